@@ -1,0 +1,126 @@
+"""The NumPy reference backend (float64, CPU): vectorised over fibres and pairs, a Python loop over replicas."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..engine.errors import BlowUp
+from ..engine.integrator import advance_replica
+from ..engine.neighbours import VerletList
+from ..engine.rigid import Interactions, RigidModel
+from ..engine.series import SeriesRecord, nematic_order
+from ..engine.state import State
+from ..physics import quaternion
+from ..physics.noise import brownian_normals
+
+
+class NumpyBackend:
+    """Advances a State with the rigid model; forces of the current state are kept for the next step."""
+
+    name = "numpy"
+
+    def __init__(self, scene, state: State):
+        self.scene = scene
+        self.model = RigidModel(scene)
+        self.state = state.copy()
+        self.lists = [VerletList(scene.half_length, scene.contact_gap, scene.skin) for _ in range(state.n_replicas)]
+        self.needs_pairs = scene.n_fibers > 1
+        self.pair_builds = 0
+        p = self.state.orientation
+        for r, vl in enumerate(self.lists):
+            if self.needs_pairs:
+                vl.build(self.state.position[r], p[r], self.state.box[r], self.state.le_offset[r])
+        self._inter = [self._interactions(r, p[r]) for r in range(state.n_replicas)]
+        self._check(self.state, self._inter, last_good=None)
+
+    # ------------------------------------------------------------------------------------------------
+    def _interactions(self, r: int, p: np.ndarray) -> Interactions:
+        st, vl = self.state, self.lists[r]
+        return self.model.interactions(st.position[r], p, st.box[r], st.le_offset[r], vl.i, vl.j)
+
+    def _check(self, state: State, inter: list[Interactions], last_good) -> None:
+        limit = -self.scene.max_overlap
+        for r, it in enumerate(inter):
+            if not np.all(np.isfinite(state.position[r])) or not np.all(np.isfinite(state.quaternion[r])):
+                bad = np.nonzero(~np.all(np.isfinite(state.position[r]), axis=1) | ~np.all(np.isfinite(state.quaternion[r]), axis=1))[0]
+                raise BlowUp(
+                    f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
+                    f" the time step dt = {self.scene.dt} is probably too large",
+                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good)
+            if it.min_gap < limit:
+                what = "the initial configuration" if last_good is None else f"step {state.step}"
+                raise BlowUp(
+                    f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
+                    f" beyond max_overlap = {self.scene.max_overlap} b; the time step dt = {self.scene.dt} is probably"
+                    f" too large for the repulsion (f_rep = {self.scene.interaction.f_rep}, a_rep = {self.scene.interaction.a_rep})",
+                    step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good)
+
+    def _record(self, r: int, p: np.ndarray, omega_det: np.ndarray) -> SeriesRecord:
+        st, it = self.state, self._inter[r]
+        volume = float(np.prod(st.box[r]))
+        total, vir, sl, br = self.model.stress(p, omega_det, it, volume, r)
+        return SeriesRecord(
+            replica=r, step=st.step, time=st.step * self.scene.dt, stress=total, stress_virial=vir,
+            stress_stresslet=sl, stress_brownian=br, order_S=nematic_order(p),
+            max_overlap=max(0.0, -it.min_gap) if np.isfinite(it.min_gap) else 0.0, contacts=it.contacts)
+
+    # ------------------------------------------------------------------------------------------------
+    def observe(self) -> list[SeriesRecord]:
+        p = self.state.orientation
+        out = []
+        for r in range(self.state.n_replicas):
+            _, w_det = self.model.deterministic_rates(self.state.position[r], p[r], self._inter[r], r)
+            out.append(self._record(r, p[r], w_det))
+        return out
+
+    def advance(self, target_step: int) -> list[SeriesRecord]:
+        records: list[SeriesRecord] = []
+        every = self.scene.series_every_steps
+        while self.state.step < target_step:
+            records.extend(self._step(record=self.state.step % every == 0))
+        return records
+
+    def _step(self, record: bool) -> list[SeriesRecord]:
+        sc, st, model = self.scene, self.state, self.model
+        dt = sc.dt
+        new = st.copy()
+        p_all = st.orientation
+        records = []
+        for r in range(st.n_replicas):
+            p = p_all[r]
+            u, omega = model.deterministic_rates(st.position[r], p, self._inter[r], r)
+            if record:
+                records.append(self._record(r, p, omega))
+            if sc.brownian:
+                normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers)
+                u_b, w_b = model.brownian_rates(p, normals, r)
+                u = u + u_b
+                omega = omega + w_b
+            q_rate = quaternion.rate(st.quaternion[r], omega)
+            unwrapped, wrapped, q_new, off_new, shift, history = advance_replica(
+                st.position[r], st.quaternion[r], u, q_rate, st.velocity_prev[r], st.quaternion_rate_prev[r],
+                st.box[r], st.le_offset[r], model.shear_rates[r], dt, st.has_history)
+            new.position[r] = wrapped
+            new.quaternion[r] = q_new
+            new.le_offset[r] = off_new
+            new.unwrap_shift[r] = st.unwrap_shift[r] + shift
+            new.velocity_prev[r] = history
+            new.quaternion_rate_prev[r] = q_rate
+            new.strain[r] = st.strain[r] + model.shear_rates[r] * dt
+            if self.needs_pairs:
+                vl = self.lists[r]
+                vl.record_motion(st.position[r], unwrapped, p, quaternion.axis(q_new), model.shear_rates[r], dt)
+        new.step = st.step + 1
+        new.has_history = True
+        p_new = new.orientation
+        self.state, previous = new, st
+        for r, vl in enumerate(self.lists):
+            if self.needs_pairs and vl.needs_rebuild(model.shear_rates[r]):
+                vl.build(new.position[r], p_new[r], new.box[r], new.le_offset[r])
+                self.pair_builds += 1
+        self._inter = [self._interactions(r, p_new[r]) for r in range(new.n_replicas)]
+        try:
+            self._check(new, self._inter, last_good=previous)
+        except BlowUp:
+            self.state = previous
+            raise
+        return records

@@ -1,0 +1,121 @@
+"""Command line: ``fiberpipe simulate | analyze | bench``, thin over the package."""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+import warnings
+
+from . import __version__
+
+
+class Progress:
+    """A one-line progress report (steps/s, ETA) on stderr; plain lines every 10 % when not a terminal."""
+
+    def __init__(self, stream=sys.stderr):
+        self.stream = stream
+        self.t0 = time.perf_counter()
+        self.first_step = None
+        self.last_decile = -1
+        self.tty = stream.isatty()
+
+    def __call__(self, step: int, total: int) -> None:
+        now = time.perf_counter()
+        if self.first_step is None:
+            self.first_step, self.t0 = step, now
+            return
+        rate = (step - self.first_step) / max(now - self.t0, 1e-9)
+        eta = (total - step) / rate if rate > 0 else float("inf")
+        line = f"step {step}/{total} ({100 * step / total:5.1f} %)  {rate:,.0f} steps/s  ETA {eta:,.0f} s"
+        if self.tty:
+            self.stream.write("\r" + line)
+            self.stream.flush()
+        elif int(10 * step / total) > self.last_decile:
+            self.last_decile = int(10 * step / total)
+            self.stream.write(line + "\n")
+            self.stream.flush()
+
+    def close(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+
+
+def _simulate(args) -> int:
+    from .engine.simulation import run
+    from .scene import load_scene
+
+    scene = load_scene(args.scene, overrides={"backend": args.backend} if args.backend else None)
+    progress = Progress()
+    try:
+        summary = run(scene, args.output, resume=args.resume, progress=progress)
+    finally:
+        progress.close()
+    print(
+        f"fiberpipe: {summary.steps} steps of {scene.n_fibers} fibres x {scene.replicas} replica(s) in {summary.wall_seconds:.1f} s"
+        f" ({summary.fiber_steps_per_second:,.0f} fibre-steps/s, {summary.pair_builds} neighbour-list builds) -> "
+        + ", ".join(str(p) for p in summary.outputs)
+    )
+    return 0
+
+
+def _bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="fiberpipe", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"fiberpipe {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="run a scene (YAML) and write its trajectory")
+    sim.add_argument("scene", help="scene YAML file")
+    sim.add_argument("-o", "--output", required=True, help="trajectory file (.nc)")
+    sim.add_argument("--backend", choices=["numpy", "cupy"], help="override the scene's backend")
+    sim.add_argument("--resume", action="store_true", help="continue from the last checkpointed frame")
+    sim.set_defaults(func=_simulate)
+
+    try:
+        from .analysis.runner import add_cli
+    except ImportError:  # analysis layer not installed
+        add_cli = None
+    if add_cli is not None:
+        add_cli(sub)
+
+    bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
+    bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
+    bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fibre numbers")
+    bench.add_argument("--steps", type=int, default=200)
+    bench.add_argument("--volume-fraction", type=float, default=0.05)
+    bench.add_argument("--aspect-ratio", type=float, default=10.0)
+    bench.add_argument("--init", default="random", choices=["random", "lattice"])
+    bench.add_argument("--replicas", type=int, default=1)
+    bench.add_argument("--append", metavar="MD", help="append the table to this markdown file (docs/benchmarks.md)")
+    bench.set_defaults(func=_bench)
+    return parser
+
+
+def main(argv=None) -> int:
+    from .engine.errors import BlowUp
+    from .scene import ConfigError
+
+    args = build_parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda msg, *a, **k: print(f"fiberpipe: warning: {msg}", file=sys.stderr)
+        try:
+            return args.func(args)
+        except ConfigError as exc:
+            print(f"fiberpipe: invalid scene: {exc}", file=sys.stderr)
+            return 2
+        except BlowUp as exc:
+            print(f"fiberpipe: run stopped: {exc}", file=sys.stderr)
+            return 3
+        except (ValueError, FileNotFoundError, RuntimeError) as exc:
+            print(f"fiberpipe: error: {exc}", file=sys.stderr)
+            return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,113 @@
+"""Initial configurations: random sequential addition, an aligned lattice, or the last frame of a trajectory."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import space
+from ..physics import quaternion
+from ..physics.geometry import segment_contact
+from .state import State
+
+MAX_ATTEMPTS_PER_FIBER = 20_000
+INITIAL_GAP = 0.2
+"""Surface gap (b) kept between randomly added fibres, so the first steps do not start inside the stiff repulsion."""
+
+
+class InitialisationError(ValueError):
+    pass
+
+
+def random_sequential_addition(n: int, box, half_length: float, rng: np.random.Generator, min_gap: float = 0.0):
+    """Place n fibres one at a time at uniform positions and orientations, rejecting any overlap (h < min_gap).
+
+    A coarse hash of cells one fibre length + contact wide keeps each test local. Raises when a fibre cannot
+    be placed (the volume fraction is too high for random addition: use init: lattice).
+    """
+    box = np.asarray(box, dtype=float)
+    reach = 2.0 * half_length + 2.0 + min_gap
+    n_cells = np.maximum(np.floor(box / reach).astype(int), 1)
+    width = box / n_cells
+    cells: dict[tuple[int, int, int], list[int]] = {}
+    pos = np.empty((n, 3))
+    axes = np.empty((n, 3))
+    for k in range(n):
+        for attempt in range(MAX_ATTEMPTS_PER_FIBER):
+            r = (rng.random(3) - 0.5) * box
+            p = rng.normal(size=3)
+            p /= np.linalg.norm(p)
+            c = np.floor((r + 0.5 * box) / width).astype(int) % n_cells
+            neigh = []
+            for dx in (-1, 0, 1):
+                for dy in (-1, 0, 1):
+                    for dz in (-1, 0, 1):
+                        neigh.extend(cells.get(tuple((c + (dx, dy, dz)) % n_cells), ()))
+            if neigh:
+                idx = np.unique(np.asarray(neigh))
+                s = space.minimum_image(pos[idx] - r, box, 0.0)
+                g = segment_contact(s, np.broadcast_to(p, s.shape), axes[idx], half_length).gap
+                if np.any(g - 2.0 < min_gap):
+                    continue
+            pos[k], axes[k] = r, p
+            cells.setdefault(tuple(c), []).append(k)
+            break
+        else:
+            raise InitialisationError(
+                f"random sequential addition placed only {k} of {n} fibres after {MAX_ATTEMPTS_PER_FIBER} attempts;"
+                " the volume fraction is too high for init: random, use init: lattice")
+    return pos, axes
+
+
+def aligned_lattice(n: int, box, half_length: float, gap: float = 0.1):
+    """Fibres aligned with the flow direction x on a rectangular lattice filling the box (Sec. 3.2.2)."""
+    box = np.asarray(box, dtype=float)
+    length = 2.0 * half_length + 2.0 + gap
+    n_axis = int(box[0] // length)
+    if n_axis < 1:
+        raise InitialisationError(f"box side Lx = {box[0]:.2f} b is shorter than one fibre ({length:.2f} b)")
+    per_layer = math.ceil(n / n_axis)
+    ny = math.ceil(math.sqrt(per_layer * box[1] / box[2]))
+    nz = math.ceil(per_layer / ny)
+    dy, dz = box[1] / ny, box[2] / nz
+    if min(dy, dz) < 2.0 + gap:
+        raise InitialisationError(f"{n} aligned fibres do not fit in the box: transverse spacing {min(dy, dz):.3f} b < {2 + gap} b")
+    ix, iy, iz = np.meshgrid(np.arange(n_axis), np.arange(ny), np.arange(nz), indexing="ij")
+    sites = np.stack([(ix + 0.5) * box[0] / n_axis, (iy + 0.5) * dy, (iz + 0.5) * dz], axis=-1).reshape(-1, 3)
+    sites = sites[:n] - 0.5 * box
+    axes = np.tile([1.0, 0.0, 0.0], (n, 1))
+    return sites, axes
+
+
+def from_trajectory(path: str, n: int, box):
+    """Centres and quaternions of the last frame of a fiberpipe trajectory."""
+    import netCDF4
+
+    with netCDF4.Dataset(path) as ds:
+        if ds.dimensions["fiber"].size != n:
+            raise InitialisationError(f"init file {path} has {ds.dimensions['fiber'].size} fibres, the scene asks for {n}")
+        file_box = np.asarray(ds.variables["box"][:], dtype=float)
+        if not np.allclose(file_box, box, rtol=1e-9):
+            raise InitialisationError(f"init file {path} has box {file_box.tolist()}, the scene's box is {list(box)}")
+        centre = np.asarray(ds.variables["center"][-1], dtype=float)
+        quat = np.asarray(ds.variables["quaternion"][-1], dtype=float)
+    return centre, quat
+
+
+def initial_state(scene) -> State:
+    """The scene's initial State (every replica gets its own configuration from its own seed)."""
+    R, n, box = scene.replicas, scene.n_fibers, np.asarray(scene.box)
+    positions, quats = [], []
+    for r in range(R):
+        if scene.init == "random":
+            rng = np.random.default_rng([scene.seed, r, 0x1A17])
+            pos, axes = random_sequential_addition(n, box, scene.half_length, rng, min_gap=INITIAL_GAP)
+            q = quaternion.from_axis(axes)
+        elif scene.init == "lattice":
+            pos, axes = aligned_lattice(n, box, scene.half_length)
+            q = quaternion.from_axis(axes)
+        else:
+            pos, q = from_trajectory(scene.init, n, box)
+        positions.append(pos)
+        quats.append(q)
+    return State.fresh(np.stack(positions), np.stack(quats), np.tile(box, (R, 1)))

@@ -1,0 +1,109 @@
+"""The Brownian rigid-spherocylinder model: pair interactions and rates of one replica (thesis Eqs. 2.66-2.82).
+
+A small compute object over pure functions: ``RigidModel(scene)`` holds the dimensionless constants; its
+methods take arrays of one replica and return arrays. The CUDA kernels implement the same sequence.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import space
+from ..physics import flow, forces, stress
+from ..physics.geometry import segment_contact
+from ..physics.resistance import apply_transversely_isotropic
+
+
+@dataclass
+class Interactions:
+    """Pair forces of one replica at one instant. Torques in T_s units (already times 3/(4 r_p^2))."""
+
+    force: np.ndarray  # (N, 3) in F_s
+    torque: np.ndarray  # (N, 3) in T_s
+    virial: np.ndarray  # (3, 3) sum over pairs r_ij F_ij (F_s b), not yet divided by the volume
+    min_gap: float  # smallest surface separation h among listed pairs (inf if none)
+    worst_pair: tuple[int, int] | None
+    contacts: int  # pairs with h < cutoff
+
+
+class RigidModel:
+    """Constants and per-replica formulas of the rigid model for one scene."""
+
+    def __init__(self, scene):
+        self.scene = scene
+        res = scene.resistance
+        self.half_length = scene.half_length
+        self.torque_factor = forces.contact_torque_factor(scene.aspect_ratio)
+        self.shape_factor = res.jeffery_shape_factor
+        # mobilities A*^-1, C*^-1 and the noise operators A*^-1/2, C*^-1/2 (Eq. 2.38 with powers -1, -1/2)
+        self.trans_mobility = (1.0 / res.Y_A, 1.0 / res.X_A)
+        self.rot_mobility = (1.0 / res.Y_C, 1.0 / res.X_C)
+        self.trans_noise_op = (res.Y_A**-0.5, res.X_A**-0.5)
+        self.rot_noise_op = (res.Y_C**-0.5, res.X_C**-0.5)
+        self.force_noise = scene.force_noise_amplitudes()
+        self.torque_noise = scene.torque_noise_amplitudes()
+        self.shear_rates = scene.shear_rates
+        self.rotational_diffusivities = scene.rotational_diffusivities
+        it = scene.interaction
+        self.law = (it.f_rep, it.a_rep, it.f_att, it.a_att)
+        self.cutoff = it.cutoff
+
+    # ---- interactions -------------------------------------------------------------------------------
+    def interactions(self, position, p, box, offset, i, j) -> Interactions:
+        """Normal forces and torques over the listed pairs (i, j) (Eqs. 2.24, 2.28).
+
+        Contributions are summed with bincount in pair order, so any superset list sorted by (i, j) gives
+        bitwise the same sums (pairs beyond the cutoff add exact zeros): resume stays exact.
+        """
+        n = position.shape[0]
+        if i.size == 0:
+            zero = np.zeros((n, 3))
+            return Interactions(zero, zero.copy(), np.zeros((3, 3)), np.inf, None, 0)
+        s = space.minimum_image(position[j] - position[i], box, offset)
+        c = segment_contact(s, p[i], p[j], self.half_length)
+        h = c.gap - 2.0
+        active = h < self.cutoff
+        f = np.where(active, forces.normal_force_magnitude(h, *self.law), 0.0)
+        F_i = -f[:, None] * c.normal  # force on i from j
+        T_i = np.cross(c.u[:, None] * p[i], F_i)
+        T_j = np.cross(c.t[:, None] * p[j], -F_i)
+        force = np.empty((n, 3))
+        torque = np.empty((n, 3))
+        idx = np.concatenate([i, j])
+        for k in range(3):
+            force[:, k] = np.bincount(idx, weights=np.concatenate([F_i[:, k], -F_i[:, k]]), minlength=n)
+            torque[:, k] = np.bincount(idx, weights=np.concatenate([T_i[:, k], T_j[:, k]]), minlength=n)
+        worst = int(np.argmin(h))
+        return Interactions(
+            force=force,
+            torque=self.torque_factor * torque,
+            virial=s.T @ F_i,
+            min_gap=float(h[worst]),
+            worst_pair=(int(i[worst]), int(j[worst])),
+            contacts=int(np.count_nonzero(active)),
+        )
+
+    # ---- rates --------------------------------------------------------------------------------------
+    def deterministic_rates(self, position, p, inter: Interactions, replica: int):
+        """u = U + A*^-1 F_c and omega = Omega - lambda (E.p) x p + C*^-1 T_c (Eqs. 2.66-2.67 without noise)."""
+        rate = self.shear_rates[replica]
+        u = flow.ambient_velocity(position, rate) + apply_transversely_isotropic(*self.trans_mobility, p, inter.force)
+        omega = flow.jeffery_angular_velocity(p, rate, self.shape_factor) + apply_transversely_isotropic(*self.rot_mobility, p, inter.torque)
+        return u, omega
+
+    def brownian_rates(self, p, normals, replica: int):
+        """Velocities from the Brownian force and torque: A*^-1 F_Br = a_F A*^-1/2 sigma_F (Eqs. 2.74-2.80)."""
+        u = self.force_noise[replica] * apply_transversely_isotropic(*self.trans_noise_op, p, normals[:, 0:3])
+        omega = self.torque_noise[replica] * apply_transversely_isotropic(*self.rot_noise_op, p, normals[:, 3:6])
+        return u, omega
+
+    # ---- observables --------------------------------------------------------------------------------
+    def stress(self, p, omega_deterministic, inter: Interactions, volume: float, replica: int):
+        """(total, virial, stresslet, brownian) particle stress components (6,) each, in eta0/t_s."""
+        rp = self.scene.aspect_ratio
+        v = stress.to_components(stress.virial_prefactor(rp, volume) * inter.virial)
+        p_dot = np.cross(omega_deterministic, p)
+        sl = stress.to_components(stress.stresslet_stress(p, p_dot, flow.velocity_gradient(self.shear_rates[replica]), rp, volume))
+        br = stress.to_components(stress.brownian_stress(p, rp, self.scene.resistance.Y_C, self.rotational_diffusivities[replica], volume))
+        return v + sl + br, v, sl, br
