@@ -1,0 +1,1 @@
+"""Run outputs: per-replica netCDF trajectories (docs/trajectory.md) and atomic checkpoints."""

@@ -1,0 +1,228 @@
+"""Per-replica netCDF trajectories in the AMBER NetCDF convention 1.0 with fiberpipe extras (docs/trajectory.md).
+
+A run writes ``OUT.nc.part`` through ``TrajectoryWriter`` and only ``finalize`` renames it to ``OUT.nc``.
+The 64-bit-offset format (CDF-2) has no 64-bit integers, so the step counters are stored as int32 (runs of
+more than 2^31 - 1 steps are refused) and the seed attribute as a double (exact for every 32-bit seed).
+"""
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from pathlib import Path
+
+import netCDF4
+import numpy as np
+import xarray as xr
+import yaml
+
+from .. import __version__
+from ..space import cell_matrix
+from .checkpoint import part_path
+
+FORMAT = "NETCDF3_64BIT_OFFSET"
+STRESS_COMPONENTS = ("xx", "xy", "xz", "yy", "yz", "zz")
+
+# name: (netCDF type, dimensions, AMBER units or None)
+_VARIABLES = {
+    "spatial": ("S1", ("spatial",), None),
+    "cell_spatial": ("S1", ("cell_spatial",), None),
+    "cell_angular": ("S1", ("cell_angular", "label"), None),
+    "time": ("f8", ("frame",), "picosecond"),
+    "coordinates": ("f4", ("frame", "atom", "spatial"), "angstrom"),
+    "cell_lengths": ("f8", ("frame", "cell_spatial"), "angstrom"),
+    "cell_angles": ("f8", ("frame", "cell_angular"), "degree"),
+    "center": ("f8", ("frame", "fiber", "spatial"), None),
+    "unwrapped_center": ("f8", ("frame", "fiber", "spatial"), None),
+    "orientation": ("f8", ("frame", "fiber", "spatial"), None),
+    "quaternion": ("f8", ("frame", "fiber", "quaternion"), None),
+    "step": ("i4", ("frame",), None),
+    "strain": ("f8", ("frame",), None),
+    "le_offset": ("f8", ("frame",), None),
+    "box": ("f8", ("spatial",), None),
+    "series_step": ("i4", ("series",), None),
+    "series_time": ("f8", ("series",), None),
+    "series_stress": ("f8", ("series", "stress_component"), None),
+    "series_stress_virial": ("f8", ("series", "stress_component"), None),
+    "series_stress_stresslet": ("f8", ("series", "stress_component"), None),
+    "series_stress_brownian": ("f8", ("series", "stress_component"), None),
+    "series_order_S": ("f8", ("series",), None),
+    "series_max_overlap": ("f8", ("series",), None),
+    "series_contacts": ("i4", ("series",), None),
+}
+
+
+def replica_paths(out_path, n_replicas: int) -> list[Path]:
+    """Output file per replica: ``[OUT.nc]`` for one replica, else ``OUT_r000.nc``, ``OUT_r001.nc``, ..."""
+    out = Path(out_path)
+    if n_replicas == 1:
+        return [out]
+    return [out.with_name(f"{out.stem}_r{r:03d}{out.suffix}") for r in range(n_replicas)]
+
+
+def _angle(u: np.ndarray, v: np.ndarray) -> float:
+    """Angle between two vectors in degrees."""
+    cos = np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v))
+    return float(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+
+
+def _check_shape(name: str, value, shape: tuple[int, ...]) -> np.ndarray:
+    value = np.asarray(value, dtype=float)
+    if value.shape != shape:
+        raise ValueError(f"{name} must have shape {shape} (one replica), got {value.shape}")
+    return value
+
+
+class TrajectoryWriter:
+    """Writes one replica's trajectory and time series to ``path + ".part"``.
+
+    ``resume=True`` re-opens an existing ``.part`` (checking that it belongs to the same scene and replica) so
+    that frames and series entries can be rewritten from a checkpoint on. As a context manager the file is
+    closed on exit but never finalized: call ``finalize()`` explicitly once the run has finished.
+    """
+
+    def __init__(self, path, scene, replica: int, resume: bool = False):
+        self.path = Path(path)
+        self.part = part_path(path)
+        self.half_length = scene.half_length
+        self.n_fibers = scene.n_fibers
+        self.n_series = scene.n_steps // scene.series_every_steps + 1
+        scene_yaml = yaml.safe_dump(scene.config)
+        if scene.n_steps > np.iinfo(np.int32).max:
+            raise ValueError(f"{scene.n_steps} steps exceed the int32 step counter of the {FORMAT} format")
+        if resume:
+            self._ds = netCDF4.Dataset(self.part, "a")
+            if self._ds.getncattr("scene") != scene_yaml or int(self._ds.getncattr("replica")) != replica:
+                self._ds.close()
+                raise ValueError(f"{self.part} was written for another scene or replica; cannot resume it")
+        else:
+            self._ds = netCDF4.Dataset(self.part, "w", format=FORMAT)
+            self._create(scene, replica, scene_yaml)
+        self._ds.set_auto_mask(False)
+
+    def _create(self, scene, replica: int, scene_yaml: str) -> None:
+        ds = self._ds
+        sizes = {
+            "frame": None, "spatial": 3, "atom": 2 * scene.n_fibers, "fiber": scene.n_fibers,
+            "cell_spatial": 3, "cell_angular": 3, "label": 5, "quaternion": 4,
+            "series": self.n_series, "stress_component": len(STRESS_COMPONENTS),
+        }  # fmt: skip
+        for name, size in sizes.items():
+            ds.createDimension(name, size)
+        for name, (dtype, dims, units) in _VARIABLES.items():
+            var = ds.createVariable(name, dtype, dims)
+            if units:
+                var.units = units
+        ds["spatial"][:] = np.array(list("xyz"), "S1")
+        ds["cell_spatial"][:] = np.array(list("abc"), "S1")
+        ds["cell_angular"][:] = netCDF4.stringtochar(np.array(["alpha", "beta", "gamma"], "S5"))
+        for name, (dtype, dims, _) in _VARIABLES.items():
+            if dims[0] == "series":
+                ds[name][:] = -1 if dtype == "i4" else np.nan  # "not written yet"
+        title = scene.config.get("title") or (
+            f"fiberpipe rigid fibres: N={scene.n_fibers}, r_p={scene.aspect_ratio:g}, "
+            f"Pe={scene.peclet[replica]:g}, replica {replica}"
+        )
+        ds.setncatts({
+            "Conventions": "AMBER", "ConventionVersion": "1.0", "program": "fiberpipe",
+            "programVersion": __version__, "title": title, "scene": scene_yaml, "replica": np.int32(replica),
+            "seed": np.float64(scene.seed), "peclet": np.float64(scene.peclet[replica]),
+            "shear_rate": np.float64(scene.shear_rates[replica]), "aspect_ratio": np.float64(scene.aspect_ratio),
+            "n_fibers": np.int32(scene.n_fibers), **scene.units(), "complete": "false",
+        })  # fmt: skip
+
+    def write_frame(
+        self, index: int, *, step: int, time: float, center, unwrapped_center, orientation, quaternion,
+        strain: float, le_offset: float, box,
+    ) -> None:  # fmt: skip
+        """Write (or overwrite) frame ``index`` of this replica, then sync the file to disk.
+
+        Arrays are per fibre, (N, 3) or (N, 4) for the quaternion. ``coordinates`` gets the two end points
+        r -+ l p of each fibre; the cell is the sheared triclinic box a = (Lx,0,0), b = (0,Ly,0), c = (delta,0,Lz).
+        """
+        n = self.n_fibers
+        center = _check_shape("center", center, (n, 3))
+        p = _check_shape("orientation", orientation, (n, 3))
+        box = _check_shape("box", box, (3,))
+        ends = np.stack([center - self.half_length * p, center + self.half_length * p], axis=1).reshape(2 * n, 3)
+        a, b, c = cell_matrix(box, le_offset)
+        ds = self._ds
+        ds["time"][index] = time
+        ds["step"][index] = step
+        ds["coordinates"][index] = ends.astype(np.float32)
+        ds["cell_lengths"][index] = [np.linalg.norm(a), np.linalg.norm(b), np.linalg.norm(c)]
+        ds["cell_angles"][index] = [_angle(b, c), _angle(a, c), _angle(a, b)]
+        ds["center"][index] = center
+        ds["unwrapped_center"][index] = _check_shape("unwrapped_center", unwrapped_center, (n, 3))
+        ds["orientation"][index] = p
+        ds["quaternion"][index] = _check_shape("quaternion", quaternion, (n, 4))
+        ds["strain"][index] = strain
+        ds["le_offset"][index] = le_offset
+        ds["box"][:] = box
+        self.sync()
+
+    def write_series(
+        self, index: int, *, step: int, time: float, stress, stress_virial, stress_stresslet, stress_brownian,
+        order_S: float, max_overlap: float, contacts: int,
+    ) -> None:  # fmt: skip
+        """Write (or overwrite) series entry ``index``; stresses have 6 components (xx, xy, xz, yy, yz, zz)."""
+        if not 0 <= index < self.n_series:
+            raise IndexError(f"series index {index} outside [0, {self.n_series})")
+        ds = self._ds
+        ds["series_step"][index] = step
+        ds["series_time"][index] = time
+        for name, value in (("series_stress", stress), ("series_stress_virial", stress_virial),
+                            ("series_stress_stresslet", stress_stresslet), ("series_stress_brownian", stress_brownian)):
+            ds[name][index] = _check_shape(name, value, (len(STRESS_COMPONENTS),))
+        ds["series_order_S"][index] = order_S
+        ds["series_max_overlap"][index] = max_overlap
+        ds["series_contacts"][index] = contacts
+
+    def sync(self) -> None:
+        """Flush everything written so far to disk."""
+        self._ds.sync()
+
+    def close(self) -> None:
+        """Close the ``.part`` file without finalizing it (after a crash or an abort); safe to call twice."""
+        if self._ds.isopen():
+            self._ds.close()
+
+    def finalize(self) -> None:
+        """Mark the file complete, close it and rename ``OUT.nc.part`` to ``OUT.nc``."""
+        self._ds.setncattr("complete", "true")
+        self.close()
+        os.replace(self.part, self.path)
+
+    def __enter__(self) -> "TrajectoryWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_trajectory(path) -> xr.Dataset:
+    """Open a trajectory lazily with xarray (times are dimensionless, so they are not decoded)."""
+    return xr.open_dataset(path, decode_times=False)
+
+
+def iter_frame_chunks(path, variables: list[str], chunk: int = 100) -> Iterator[tuple[slice, dict[str, np.ndarray]]]:
+    """Yield ``(frame_slice, {name: array})`` for at most ``chunk`` frames at a time of per-frame variables."""
+    if chunk < 1:
+        raise ValueError(f"chunk must be at least 1, got {chunk}")
+    with netCDF4.Dataset(path) as ds:
+        ds.set_auto_mask(False)
+        for name in variables:
+            if ds[name].dimensions[:1] != ("frame",):
+                raise ValueError(f"variable {name!r} is not per frame (dimensions {ds[name].dimensions})")
+        n_frames = len(ds.dimensions["frame"])
+        for start in range(0, n_frames, chunk):
+            frames = slice(start, min(start + chunk, n_frames))
+            yield frames, {name: ds[name][frames] for name in variables}
+
+
+def series(path) -> xr.Dataset:
+    """The written time-series entries (``series_step >= 0``), loaded and indexed by ``series_time``."""
+    with read_trajectory(path) as ds:
+        names = [name for name in ds.data_vars if ds[name].dims[:1] == ("series",)]
+        written = np.flatnonzero(ds["series_step"].values >= 0)
+        out = ds[names].isel(series=written).load()
+    return out.set_coords("series_time").swap_dims({"series": "series_time"})
