@@ -23,7 +23,9 @@ class NumpyBackend:
         self.model = RigidModel(scene)
         self.state = state.copy()
         self.lists = [VerletList(scene.half_length, scene.contact_gap, scene.skin) for _ in range(state.n_replicas)]
-        self.needs_pairs = scene.n_fibers > 1
+        # model no more than the scene needs: no pair search when no pair can interact
+        it = scene.interaction
+        self.needs_pairs = scene.n_fibers > 1 and (it.f_rep > 0 or it.f_att > 0)
         self.pair_builds = 0
         p = self.state.orientation
         for r, vl in enumerate(self.lists):

@@ -10,7 +10,7 @@ from ..physics import quaternion
 from ..physics.geometry import segment_contact
 from .state import State
 
-MAX_ATTEMPTS_PER_FIBER = 20_000
+MAX_ATTEMPTS_PER_FIBER = 5_000
 INITIAL_GAP = 0.2
 """Surface gap (b) kept between randomly added fibres, so the first steps do not start inside the stiff repulsion."""
 

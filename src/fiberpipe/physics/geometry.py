@@ -104,5 +104,8 @@ def segment_contact(s: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, half_length
 
     d = s + t[..., None] * p_j - u[..., None] * p_i
     g = np.sqrt(_dot(d, d))
-    n = np.where((g > 1e-12)[..., None], d / np.maximum(g, 1e-300)[..., None], _fallback_normal(p_i, p_j))
+    touching = g <= 1e-12
+    n = d / np.where(touching, 1.0, g)[..., None]
+    if np.any(touching):
+        n = np.where(touching[..., None], _fallback_normal(p_i, p_j), n)
     return SegmentContact(u=u, t=t, separation=d, gap=g, normal=n)
