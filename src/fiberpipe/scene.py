@@ -58,6 +58,7 @@ DEFAULTS: dict[str, Any] = {
     "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66},
     "neighbour": {"skin": 2.0},
     "max_overlap": 0.6,
+    "mass": 0.0,
     "allow_small_box": False,
     "backend": "numpy",
     "precision": "float64",
@@ -133,6 +134,7 @@ class Scene:
     interaction: Interaction
     skin: float
     max_overlap: float
+    mass: float
     backend: str
     precision: str
     resistance: ResistanceFunctions = field(repr=False)
@@ -180,6 +182,13 @@ class Scene:
         """sqrt(2 Y^C D_R* / dt) per replica (Eq. 2.82 when D_R* = 1)."""
         yc = self.resistance.Y_C
         return tuple(math.sqrt(2.0 * yc * d / self.dt) for d in self.rotational_diffusivities)
+
+    @property
+    def moments_of_inertia(self) -> tuple[float, float]:
+        """(I_perp*, I_par*) in 8 pi eta0 l^3 t_s from m* (Eqs. A.5, A.8):
+        I_xx = m (4 l^2 + 3 b^2)/12 -> m* (4 r_p^2 + 3)/(16 r_p^2); I_zz = m b^2/2 -> 3 m*/(8 r_p^2)."""
+        rp2 = self.aspect_ratio**2
+        return self.mass * (4.0 * rp2 + 3.0) / (16.0 * rp2), 3.0 * self.mass / (8.0 * rp2)
 
     @property
     def volume(self) -> float:
@@ -295,6 +304,9 @@ def build_scene(user: dict) -> Scene:
     )
     skin = _number(cfg["neighbour"], "skin", low=0.0, low_open=True, high=50.0, path="neighbour.skin")
     max_overlap = _number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)
+    mass = _number(cfg, "mass", low=0.0, high=1e6)
+    if mass > 0 and not cfg["brownian"]:
+        raise ConfigError("mass", "the inertial model (mass > 0) is the Brownian model of appendix A; set brownian: true or mass: 0")
     if not isinstance(cfg["allow_small_box"], bool):
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
     if cfg["backend"] not in ("numpy", "cupy"):
@@ -356,6 +368,7 @@ def build_scene(user: dict) -> Scene:
         interaction=interaction,
         skin=skin,
         max_overlap=max_overlap,
+        mass=mass,
         backend=cfg["backend"],
         precision=cfg["precision"],
         resistance=resistance_functions(rp),

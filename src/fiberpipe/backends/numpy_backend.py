@@ -3,7 +3,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import space
 from ..engine.errors import BlowUp
+from ..engine.inertial import InertialUpdate
 from ..engine.integrator import advance_replica
 from ..engine.neighbours import VerletList
 from ..engine.rigid import Interactions, RigidModel
@@ -27,6 +29,7 @@ class NumpyBackend:
         it = scene.interaction
         self.needs_pairs = scene.n_fibers > 1 and (it.f_rep > 0 or it.f_att > 0)
         self.pair_builds = 0
+        self.inertial = InertialUpdate(scene, self.model) if scene.mass > 0 else None
         p = self.state.orientation
         for r, vl in enumerate(self.lists):
             if self.needs_pairs:
@@ -92,20 +95,30 @@ class NumpyBackend:
             u, omega = model.deterministic_rates(st.position[r], p, self._inter[r], r)
             if record:
                 records.append(self._record(r, p, omega))
-            if sc.brownian:
-                normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers)
-                u_b, w_b = model.brownian_rates(p, normals, r)
-                u = u + u_b
-                omega = omega + w_b
-            q_rate = quaternion.rate(st.quaternion[r], omega)
-            unwrapped, wrapped, q_new, off_new, shift, history = advance_replica(
-                st.position[r], st.quaternion[r], u, q_rate, st.velocity_prev[r], st.quaternion_rate_prev[r],
-                st.box[r], st.le_offset[r], model.shear_rates[r], dt, st.has_history)
+            if self.inertial is not None:
+                normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers, n_blocks=3)
+                displacement, q_new, velocity, new.angular_velocity[r] = self.inertial.step(
+                    st.position[r], st.quaternion[r], st.velocity_prev[r], st.angular_velocity[r], self._inter[r], normals, r)
+                unwrapped = st.position[r] + displacement
+                off_new = space.advance_offset(st.le_offset[r], model.shear_rates[r], st.box[r], dt)
+                wrapped, shift, crossings = space.wrap(unwrapped, st.box[r], off_new)
+                velocity[:, 0] -= crossings * model.shear_rates[r] * st.box[r, 2]
+                q_rate = st.quaternion_rate_prev[r]
+            else:
+                if sc.brownian:
+                    normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers)
+                    u_b, w_b = model.brownian_rates(p, normals, r)
+                    u = u + u_b
+                    omega = omega + w_b
+                q_rate = quaternion.rate(st.quaternion[r], omega)
+                unwrapped, wrapped, q_new, off_new, shift, velocity = advance_replica(
+                    st.position[r], st.quaternion[r], u, q_rate, st.velocity_prev[r], st.quaternion_rate_prev[r],
+                    st.box[r], st.le_offset[r], model.shear_rates[r], dt, st.has_history)
             new.position[r] = wrapped
             new.quaternion[r] = q_new
             new.le_offset[r] = off_new
             new.unwrap_shift[r] = st.unwrap_shift[r] + shift
-            new.velocity_prev[r] = history
+            new.velocity_prev[r] = velocity
             new.quaternion_rate_prev[r] = q_rate
             new.strain[r] = st.strain[r] + model.shear_rates[r] * dt
             if self.needs_pairs:

@@ -110,4 +110,24 @@ def initial_state(scene) -> State:
             pos, q = from_trajectory(scene.init, n, box)
         positions.append(pos)
         quats.append(q)
-    return State.fresh(np.stack(positions), np.stack(quats), np.tile(box, (R, 1)))
+    state = State.fresh(np.stack(positions), np.stack(quats), np.tile(box, (R, 1)))
+    if scene.mass > 0:
+        thermal_velocities(scene, state)
+    return state
+
+
+def thermal_velocities(scene, state: State) -> None:
+    """Maxwell-Boltzmann translational and angular velocities for the inertial model (equipartition per axis).
+
+    k_B T = (4/3) r_p^2 Y^C D_R* in F_s b (translation, mass m*) and Y^C D_R* in T_s (rotation, I*, Eq. A.8).
+    """
+    y_c = scene.resistance.Y_C
+    i_perp, i_par = scene.moments_of_inertia
+    inertia = np.array([i_perp, i_perp, i_par])
+    for r, d_r in enumerate(scene.rotational_diffusivities):
+        rng = np.random.default_rng([scene.seed, r, 0x7E1])
+        R = quaternion.rotation_matrix(state.quaternion[r])
+        v_body = rng.normal(size=(scene.n_fibers, 3)) * np.sqrt(4.0 / 3.0 * scene.aspect_ratio**2 * y_c * d_r / scene.mass)
+        w_body = rng.normal(size=(scene.n_fibers, 3)) * np.sqrt(y_c * d_r / inertia)
+        state.velocity_prev[r] = np.einsum("nji,nj->ni", R, v_body)
+        state.angular_velocity[r] = np.einsum("nji,nj->ni", R, w_body)

@@ -15,7 +15,8 @@ class State:
     Shapes: R replicas of N fibres. ``position`` holds wrapped centres; ``unwrap_shift`` the accumulated shift
     added by wrapping, so unwrapped centres are position - unwrap_shift. ``velocity_prev`` and
     ``quaternion_rate_prev`` are the previous step's rates for AB2 (Eqs. 2.83-2.84); ``has_history`` is
-    False before the first (Euler) step.
+    False before the first (Euler) step. In the inertial model (mass > 0) ``velocity_prev`` and
+    ``angular_velocity`` are the fibres' current translational and angular velocities.
     """
 
     position: np.ndarray  # (R, N, 3)
@@ -28,6 +29,11 @@ class State:
     strain: np.ndarray  # (R,)
     step: int = 0
     has_history: bool = False
+    angular_velocity: np.ndarray | None = None  # (R, N, 3), the inertial model's state (appendix A)
+
+    def __post_init__(self):
+        if self.angular_velocity is None:
+            self.angular_velocity = np.zeros_like(self.position)
 
     @property
     def orientation(self) -> np.ndarray:
@@ -58,6 +64,8 @@ class State:
     def from_arrays(cls, arrays) -> "State":
         kwargs = {}
         for f in fields(cls):
+            if f.name not in arrays and f.name == "angular_velocity":
+                continue
             value = np.asarray(arrays[f.name])
             if f.name == "step":
                 value = int(value)
