@@ -58,6 +58,45 @@ def _simulate(args) -> int:
     return 0
 
 
+def _suggest_dt(args) -> int:
+    import yaml
+
+    from .stability import suggest_dt
+
+    text = args.tolerance.strip()
+    tolerance = float(text[:-1]) / 100.0 if text.endswith("%") else float(text)
+    if not 0 < tolerance < 1:
+        raise ValueError(f"--tolerance must be in (0, 1) or (0 %, 100 %), got {args.tolerance}")
+    from .scene import load_scene
+
+    load_scene(args.scene)  # validate first: errors name the key
+    with open(args.scene) as fh:
+        config = yaml.safe_load(fh) or {}
+    out = suggest_dt(config, tolerance=tolerance, steps=args.steps)
+    for pr in out["probes"]:
+        state = "stable" if pr.stable else f"fails ({pr.reason} at step {pr.failed_at_step})"
+        print(f"  dt = {pr.dt:.1e}: {state}")
+    print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
+    print(f"suggested: dt = {out['dt']:.1e}, precision = {out['precision']}  (Brownian step / repulsion range = {out['delta']:.3f})")
+    return 0
+
+
+def _stability_map(args) -> int:
+    from .io.checkpoint import atomic_write_bytes
+    from .stability import stability_map
+
+    base = {"aspect_ratio": args.aspect_ratio, "n_fibers": args.n_fibers, "volume_fraction": args.volume_fraction,
+            "max_overlap": args.max_overlap}
+    ds = stability_map(base, a_rep=_floats(args.a_rep), f_rep=_floats(args.f_rep), peclet=_floats(args.peclet), steps=args.steps)
+    atomic_write_bytes(args.output, ds.to_netcdf())
+    print(ds["dt_max"].to_dataframe().to_string())
+    return 0
+
+
+def _floats(text: str) -> list[float]:
+    return [float(v) for v in text.split(",") if v]
+
+
 def _bench(args) -> int:
     from .bench import main as bench_main
 
@@ -82,6 +121,24 @@ def build_parser() -> argparse.ArgumentParser:
         add_cli = None
     if add_cli is not None:
         add_cli(sub)
+
+    sug = sub.add_parser("suggest-dt", help="probe a scene's stability limit and suggest a time step and precision")
+    sug.add_argument("scene")
+    sug.add_argument("--tolerance", default="1%", help="accuracy target, e.g. 1%% or 0.01")
+    sug.add_argument("--steps", type=int, default=1500, help="steps per stability probe")
+    sug.set_defaults(func=_suggest_dt)
+
+    smap = sub.add_parser("stability-map", help="largest stable dt against a_rep, f_rep and Pe (netCDF)")
+    smap.add_argument("-o", "--output", required=True)
+    smap.add_argument("--a-rep", default="5,10,20,40")
+    smap.add_argument("--f-rep", default="10,150,1000")
+    smap.add_argument("--peclet", default="0,1,100")
+    smap.add_argument("--aspect-ratio", type=float, default=5.0)
+    smap.add_argument("--n-fibers", type=int, default=150)
+    smap.add_argument("--volume-fraction", type=float, default=0.15)
+    smap.add_argument("--max-overlap", type=float, default=1.0)
+    smap.add_argument("--steps", type=int, default=1000)
+    smap.set_defaults(func=_stability_map)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
     bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])

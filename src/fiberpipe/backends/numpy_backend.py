@@ -15,6 +15,11 @@ from ..physics import quaternion
 from ..physics.noise import brownian_normals
 
 
+MAX_ROTATION_PER_STEP = 0.5
+"""Radians. Rotational noise this large per step means D_R* dt ~ 0.1: no result would be meaningful."""
+MAX_ROTATION_COS = float(np.cos(MAX_ROTATION_PER_STEP))
+
+
 class NumpyBackend:
     """Advances a State with the rigid model; forces of the current state are kept for the next step."""
 
@@ -50,14 +55,25 @@ class NumpyBackend:
                 raise BlowUp(
                     f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
                     f" the time step dt = {self.scene.dt} is probably too large",
-                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good)
+                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
             if it.min_gap < limit:
                 what = "the initial configuration" if last_good is None else f"step {state.step}"
                 raise BlowUp(
                     f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
                     f" beyond max_overlap = {self.scene.max_overlap} b; the time step dt = {self.scene.dt} is probably"
                     f" too large for the repulsion (f_rep = {self.scene.interaction.f_rep}, a_rep = {self.scene.interaction.a_rep})",
-                    step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good)
+                    step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
+
+    def _check_rotation(self, p_old: np.ndarray, p_new: np.ndarray, state: State, last_good) -> None:
+        """A fibre axis turning by more than MAX_ROTATION_PER_STEP in one step means the step is far too large."""
+        cos = np.sum(p_old * p_new, axis=-1)
+        if np.min(cos) < MAX_ROTATION_COS:
+            r, k = np.unravel_index(np.argmin(cos), cos.shape)
+            angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
+            raise BlowUp(
+                f"orientation jump at step {state.step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
+                f" (limit {np.degrees(MAX_ROTATION_PER_STEP):.0f}); the time step dt = {self.scene.dt} is probably too large",
+                step=state.step, replica=int(r), fibers=(int(k),), last_good=last_good, reason="orientation")
 
     def _record(self, r: int, p: np.ndarray, omega_det: np.ndarray) -> SeriesRecord:
         st, it = self.state, self._inter[r]
@@ -135,6 +151,7 @@ class NumpyBackend:
         self._inter = [self._interactions(r, p_new[r]) for r in range(new.n_replicas)]
         try:
             self._check(new, self._inter, last_good=previous)
+            self._check_rotation(p_all, p_new, new, last_good=previous)
         except BlowUp:
             self.state = previous
             raise

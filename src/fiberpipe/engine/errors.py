@@ -5,8 +5,11 @@ from __future__ import annotations
 class BlowUp(RuntimeError):
     """The integration failed (NaN or runaway overlap). ``last_good`` is the State of the step before."""
 
-    def __init__(self, message: str, *, step: int, replica: int, fibers: tuple[int, ...], last_good):
+    REASONS = ("nan", "overlap", "orientation", "unspecified")
+
+    def __init__(self, message: str, *, step: int, replica: int, fibers: tuple[int, ...], last_good, reason: str = "unspecified"):
         super().__init__(message)
+        self.reason = reason
         self.step = step
         self.replica = replica
         self.fibers = fibers

@@ -1,0 +1,124 @@
+"""Where the explicit AB2 scheme fails: stability probes, the stability map, and a time-step suggestion.
+
+A probe runs a scene (in memory, no files) for ``steps`` steps and reports whether it survived and, if not, how
+it failed (``overlap``: the repulsion could not stop an approach within one step and pairs ran into each
+other; ``orientation``: an axis turned by more than 0.5 rad in one step; ``nan``). The largest stable dt on a
+ladder of time steps, scanned from small to large, is the scene's stability limit; ``stability_map`` tabulates
+it against the repulsion stiffness (a_rep, f_rep) and the Peclet number.
+
+Two mechanisms set the limit, and the map shows both. (1) Contact stiffness: linearising Eq. 2.28 at a gap h
+gives a relaxation rate lambda = a_rep f(h) (1/Y^A_i + 1/Y^A_j); explicit AB2 needs lambda dt < 1, and f(h)
+grows without bound as h decreases. (2) Resolution of the repulsion range: a Brownian step sqrt(2 D dt) that is
+not small against 1/a_rep lets pairs jump deep into the wall in one step, where (1) then fails. Hence
+dt_max ~ C / (a_rep^2 D_perp*) at rest and a weaker, Pe-dependent bound under shear.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .backends import get_backend
+from .engine.errors import BlowUp
+from .engine.initial import initial_state
+from .scene import load_scene
+
+LADDER = tuple(float(f"{m}e{e}") for e in range(-7, -1) for m in (1, 2, 5))
+"""Time steps tried, 1e-7 ... 5e-2."""
+
+
+@dataclass
+class Probe:
+    dt: float
+    stable: bool
+    reason: str | None  # overlap | orientation | nan | None
+    failed_at_step: int | None
+    max_overlap: float
+
+
+def probe(config: dict, dt: float, steps: int = 1500) -> Probe:
+    """Run ``config`` with time step dt for ``steps`` steps in memory and report how it went."""
+    cfg = {**config, "dt": dt, "t_end": dt * steps, "output": {"every": dt * steps, "series_every": max(1, steps // 50)}}
+    scene = load_scene(cfg)
+    backend = get_backend(scene.backend)(scene, initial_state(scene))
+    worst = 0.0
+    try:
+        for target in range(steps // 10, steps + 1, steps // 10):
+            for rec in backend.advance(target):
+                worst = max(worst, rec.max_overlap)
+    except BlowUp as exc:
+        return Probe(dt, False, exc.reason, exc.step, max(worst, scene.max_overlap))
+    return Probe(dt, True, None, None, worst)
+
+
+def largest_stable_dt(config: dict, steps: int = 1500, ladder=LADDER) -> tuple[float | None, list[Probe]]:
+    """Bisect the ladder (stability is monotone in dt): the largest dt that survives ``steps`` steps.
+
+    Returns (limit or None if even the smallest fails, probes in the order run; the last failing probe tells
+    how the scheme breaks just beyond the limit).
+    """
+    probes: list[Probe] = []
+    lo, hi = -1, len(ladder)  # ladder[lo] stable (or none), ladder[hi] unstable (or beyond the ladder)
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        pr = probe(config, ladder[mid], steps)
+        probes.append(pr)
+        if pr.stable:
+            lo = mid
+        else:
+            hi = mid
+    failing = [p for p in probes if not p.stable]
+    probes.sort(key=lambda p: p.dt)
+    if failing:  # keep the failure just above the limit last
+        probes.remove(min(failing, key=lambda p: p.dt))
+        probes.append(min(failing, key=lambda p: p.dt))
+    return (ladder[lo] if lo >= 0 else None), probes
+
+
+def stability_map(base: dict, a_rep=(5.0, 10.0, 20.0, 40.0), f_rep=(10.0, 150.0, 1000.0), peclet=(0.0, 1.0, 100.0), steps: int = 1500):
+    """Largest stable dt over a grid of repulsion stiffness and Peclet number, with each failure's reason."""
+    import xarray as xr
+
+    limit = np.full((len(a_rep), len(f_rep), len(peclet)), np.nan)
+    reason = np.full(limit.shape, "", dtype=object)
+    for i, a in enumerate(a_rep):
+        for j, f in enumerate(f_rep):
+            for k, pe in enumerate(peclet):
+                cfg = {**base, "peclet": pe, "interaction": {**base.get("interaction", {}), "a_rep": a, "f_rep": f}}
+                best, probes = largest_stable_dt(cfg, steps)
+                limit[i, j, k] = np.nan if best is None else best
+                reason[i, j, k] = probes[-1].reason or "none (stable at the largest dt tried)"
+    return xr.Dataset(
+        {"dt_max": (("a_rep", "f_rep", "peclet"), limit, {"long_name": "largest stable dt*", "units": "t_s"}),
+         "failure": (("a_rep", "f_rep", "peclet"), reason.astype(str), {"long_name": "how the next dt on the ladder failed"})},
+        coords={"a_rep": list(a_rep), "f_rep": list(f_rep), "peclet": list(peclet)},
+        attrs={"steps_per_probe": steps, "ladder": str(LADDER), "base_scene": repr(base)},
+    )
+
+
+def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict:
+    """A time step and precision for ``config``: safely inside the stability limit and inside the accuracy target.
+
+    Stability: half the largest stable dt found by probing the scene itself (at most 400 fibres of it).
+    Accuracy: the Brownian step must resolve the repulsion range; the dimensionless step
+    delta = a_rep sqrt(2 D_perp* dt) controls the error of contact statistics (docs/speed_accuracy.md), and an
+    error ~ delta^2 gives dt_acc = tolerance / (2 a_rep^2 D_perp*). Precision: float32 (GPU) resolves positions to
+    ~1e-7 of the box, ample unless the tolerance is below 1e-4.
+    """
+    probe_cfg = dict(config)
+    scene = load_scene(probe_cfg)
+    if scene.n_fibers > 400:
+        # keep the density: shrink the fibre count, the box follows from volume_fraction
+        probe_cfg = {**probe_cfg, "n_fibers": 400, "volume_fraction": scene.volume_fraction}
+        probe_cfg.pop("box", None)
+    limit, probes = largest_stable_dt(probe_cfg, steps)
+    res, rp = scene.resistance, scene.aspect_ratio
+    d_perp = 4.0 / 3.0 * rp**2 * res.Y_C / res.Y_A * max(scene.rotational_diffusivities)
+    a = scene.interaction.a_rep
+    dt_accuracy = tolerance / (2.0 * a * a * d_perp) if d_perp > 0 else math.inf
+    dt_stable = 0.5 * limit if limit else LADDER[0]
+    dt = min(dt_stable, dt_accuracy)
+    dt = float(f"{dt:.1g}")
+    return {"dt": dt, "dt_stability_limit": limit, "dt_accuracy": dt_accuracy, "precision": "float32" if tolerance >= 1e-4 else "float64",
+            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0}
