@@ -93,6 +93,18 @@ def _stability_map(args) -> int:
     return 0
 
 
+def _speed_accuracy(args) -> int:
+    from .io.checkpoint import atomic_write_bytes
+    from .speed_accuracy import SCENES, sweep
+
+    if args.scene not in SCENES:
+        raise ValueError(f"unknown speed-accuracy scene {args.scene!r}; allowed: {sorted(SCENES)}")
+    ds = sweep(args.scene, _floats(args.dts) if args.dts else None)
+    atomic_write_bytes(args.output, ds.to_netcdf())
+    print(ds.drop_vars([v for v in ds.data_vars if v.endswith("_reference")]).to_dataframe().to_string())
+    return 0
+
+
 def _floats(text: str) -> list[float]:
     return [float(v) for v in text.split(",") if v]
 
@@ -139,6 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
     smap.add_argument("--max-overlap", type=float, default=1.0)
     smap.add_argument("--steps", type=int, default=1000)
     smap.set_defaults(func=_stability_map)
+
+    spa = sub.add_parser("speed-accuracy", help="sweep a reference scene over dt: error against cost (netCDF)")
+    spa.add_argument("scene", help="jeffery | diffusion | rheology_pe1 | rheology_pe1000 | solid")
+    spa.add_argument("-o", "--output", required=True)
+    spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
+    spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
     bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])

@@ -1,0 +1,192 @@
+"""Speed against accuracy: reference scenes swept over dt (and backend/precision), error against a converged
+reference with statistical error bars, wall time and fibre-steps/s; failures are recorded, not hidden.
+
+Each scene is a small function of dt that runs in memory (no files) and returns measured observables with
+their standard errors. The reference of a scene is its smallest dt (or an exact value where one exists), so
+the error column is |value - reference| with the combined standard error beside it: a difference within
+two standard errors is noise, not bias.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .backends import get_backend
+from .engine.errors import BlowUp
+from .engine.initial import initial_state
+from .engine.state import State
+from .physics import quaternion
+from .scene import load_scene
+
+
+@dataclass
+class Measurement:
+    dt: float
+    wall_s: float
+    fiber_steps: int
+    values: dict[str, float] = field(default_factory=dict)
+    errors: dict[str, float] = field(default_factory=dict)  # standard errors
+    failure: str | None = None
+
+    @property
+    def fiber_steps_per_s(self) -> float:
+        return self.fiber_steps / max(self.wall_s, 1e-12)
+
+
+def jeffery_period(times: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Periods from the upward zero crossings of p_x (twice per orbit p passes the gradient axis; once upwards)."""
+    x = p[:, 0]
+    k = np.nonzero((x[:-1] < 0) & (x[1:] >= 0))[0]
+    t_cross = times[k] - x[k] * (times[k + 1] - times[k]) / (x[k + 1] - x[k])
+    return np.diff(t_cross)
+
+
+def _advance(backend, target: int, records: list | None = None):
+    out = backend.advance(target)
+    if records is not None:
+        records.extend(out)
+
+
+def jeffery_scene(dt: float, backend_name: str = "numpy", precision: str = "float64", aspect_ratio: float = 10.0) -> Measurement:
+    """(a) An isolated non-Brownian fibre in shear: the Jeffery period, exact reference 2 pi (r_e + 1/r_e)."""
+    sc = load_scene({"aspect_ratio": aspect_ratio, "n_fibers": 1, "box": [30 * aspect_ratio] * 3, "peclet": 1.0,
+                     "brownian": False, "dt": dt, "t_end": 1.0, "output": {"every": dt, "series_every": 10**6},
+                     "interaction": {"f_rep": 0.0, "f_att": 0.0}, "backend": backend_name, "precision": precision})
+    period = sc.resistance.jeffery_period
+    p0 = np.array([[0.4, 0.5, 0.6]]) / np.linalg.norm([0.4, 0.5, 0.6])
+    st = State.fresh(np.zeros((1, 1, 3)), quaternion.from_axis(p0)[None], np.array([sc.box]))
+    b = get_backend(backend_name)(sc, st)
+    n = int(math.ceil(2.3 * period / dt))
+    ps = np.empty((n, 3))
+    t0 = time.perf_counter()
+    for k in range(n):
+        b.advance(k + 1)
+        ps[k] = b.state.orientation[0, 0]
+    wall = time.perf_counter() - t0
+    periods = jeffery_period(dt * np.arange(1, n + 1), ps)
+    value = float(np.mean(periods)) if periods.size else math.nan
+    return Measurement(dt, wall, n, {"jeffery_period": value}, {"jeffery_period": 0.0},
+                       None if periods.size else "no full orbit")
+
+
+def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frames: int = 50) -> Measurement:
+    """Run a suspension for t_skip + t_run; measure S, eta_r (sheared), overlap and short-time diffusivities."""
+    from .analysis.diffusion import diffusivities
+
+    every = max(1, int(round(t_run / frames / dt)))
+    n_skip = int(round(t_skip / dt))
+    n_run = every * frames
+    cfg = {**config, "dt": dt, "t_end": dt * (n_skip + n_run), "output": {"every": dt * every, "series_every": every}}
+    sc = load_scene(cfg)
+    b = get_backend(sc.backend)(sc, initial_state(sc))
+    records = []
+    t0 = time.perf_counter()
+    try:
+        _advance(b, n_skip)
+        centers, axes, quats, times = [], [], [], []
+        for f in range(frames + 1):
+            if f:
+                _advance(b, n_skip + f * every, records)
+            centers.append(b.state.unwrapped_position[0].copy())
+            axes.append(b.state.orientation[0].copy())
+            quats.append(b.state.quaternion[0].copy())
+            times.append(b.state.step * dt)
+    except BlowUp as exc:
+        return Measurement(dt, time.perf_counter() - t0, b.state.step * sc.n_fibers, failure=f"{exc.reason} at step {exc.step}")
+    wall = time.perf_counter() - t0
+    values, errors = {}, {}
+    S = np.array([r.order_S for r in records])
+    values["S"], errors["S"] = _blocked(S)
+    overlap = np.array([r.max_overlap for r in records])
+    values["max_overlap"], errors["max_overlap"] = float(overlap.max()), 0.0
+    rate = sc.shear_rates[0]
+    if rate > 0:
+        eta = 1.0 + np.array([r.stress[2] for r in records]) / rate
+        values["eta_r"], errors["eta_r"] = _blocked(eta)
+    if sc.brownian:
+        d = diffusivities(np.array(centers), np.array(axes), np.array(times), np.array(quats),
+                          aspect_ratio=sc.aspect_ratio, rotational_diffusivity=sc.rotational_diffusivities[0])
+        for name in ("D_T_norm", "D_R_norm"):
+            values[name] = float(d[name])
+            errors[name] = float(d[name + "_sem"])
+    return Measurement(dt, wall, (n_skip + n_run) * sc.n_fibers, values, errors)
+
+
+def _blocked(x: np.ndarray, blocks: int = 5) -> tuple[float, float]:
+    """Mean and standard error from `blocks` contiguous blocks (correlated series)."""
+    x = np.asarray(x, dtype=float)
+    if x.size < blocks:
+        return float(np.mean(x)), math.nan
+    means = np.array([m.mean() for m in np.array_split(x, blocks)])
+    return float(means.mean()), float(means.std(ddof=1) / math.sqrt(blocks))
+
+
+THESIS_LAW = {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66}
+
+SCENES = {
+    # name: (description, kind, config, dts, t_run, t_skip)
+    "jeffery": ("(a) isolated non-Brownian fibre, r_p = 10: Jeffery period", "jeffery", {"aspect_ratio": 10.0},
+                (0.3, 0.1, 0.03, 0.01, 0.003), None, None),
+    "diffusion": ("(b) r_p = 5, phi = 0.3 at rest: short-time D_T*, D_R*", "suspension",
+                  {"aspect_ratio": 5.0, "n_fibers": 250, "volume_fraction": 0.3, "init": "lattice", "peclet": 0.0,
+                   "interaction": THESIS_LAW, "seed": 1},
+                  (1e-6, 2e-6, 5e-6, 1e-5, 2e-5), 0.01, 0.002),
+    "rheology_pe1": ("(c) r_p = 14, phi = 0.044, Pe = 1: eta_r, S", "suspension",
+                     {"aspect_ratio": 14.0, "n_fibers": 290, "volume_fraction": 0.044, "peclet": 1.0,
+                      "interaction": THESIS_LAW, "seed": 1},
+                     (1e-6, 2e-6, 5e-6, 1e-5, 2e-5), 0.02, 0.002),
+    "rheology_pe1000": ("(c) r_p = 14, phi = 0.044, Pe = 1e3: eta_r, S", "suspension",
+                        {"aspect_ratio": 14.0, "n_fibers": 290, "volume_fraction": 0.044, "peclet": 1000.0,
+                         "interaction": THESIS_LAW, "seed": 1},
+                        (1e-6, 1e-5, 1e-4, 1e-3, 3e-3), 0.5, 0.05),
+    "solid": ("(d) r_p = 5, phi = 0.6 lattice at rest: order and overlaps", "suspension",
+              {"aspect_ratio": 5.0, "n_fibers": 460, "volume_fraction": 0.6, "init": "lattice", "peclet": 0.0,
+               "interaction": THESIS_LAW, "seed": 1},
+              (1e-6, 2e-6, 5e-6, 1e-5), 0.005, 0.001),
+}
+THESIS_DT = 1e-6
+
+
+def sweep(name: str, dts=None):
+    """Run one reference scene over its dt ladder; returns an xarray Dataset (dims: dt)."""
+    import xarray as xr
+
+    description, kind, config, default_dts, t_run, t_skip = SCENES[name]
+    dts = tuple(dts or default_dts)
+    results = []
+    for dt in sorted(dts):
+        if kind == "jeffery":
+            results.append(jeffery_scene(dt, aspect_ratio=config["aspect_ratio"]))
+        else:
+            results.append(suspension_scene(config, dt, t_run, t_skip))
+    names = sorted({k for m in results for k in m.values})
+    data = {
+        "wall_s": ("dt", [m.wall_s for m in results], {"units": "s", "long_name": "wall time of the run"}),
+        "fiber_steps_per_s": ("dt", [m.fiber_steps_per_s for m in results], {"units": "1/s"}),
+        "failure": ("dt", [m.failure or "" for m in results], {"long_name": "empty if the run completed"}),
+    }
+    if kind == "jeffery":
+        from .physics.resistance import resistance_functions
+
+        reference = {"jeffery_period": (resistance_functions(config["aspect_ratio"]).jeffery_period, 0.0)}
+        reference_note = "exact: 2 pi (r_e + 1/r_e)"
+    else:
+        ok = [m for m in results if m.failure is None]
+        ref = min(ok, key=lambda m: m.dt) if ok else None
+        reference = {k: (ref.values.get(k, math.nan), ref.errors.get(k, math.nan)) for k in names} if ref else {}
+        reference_note = f"the smallest dt that completed ({ref.dt:g})" if ref else "no run completed"
+    for k in names:
+        v = np.array([m.values.get(k, math.nan) for m in results])
+        e = np.array([m.errors.get(k, math.nan) for m in results])
+        r, re = reference.get(k, (math.nan, math.nan))
+        data[f"{k}"] = ("dt", v, {"long_name": k})
+        data[f"{k}_sem"] = ("dt", e, {"long_name": f"standard error of {k}"})
+        data[f"{k}_error"] = ("dt", np.abs(v - r) / abs(r) if r else np.abs(v - r), {"long_name": f"relative error of {k} against the reference"})
+        data[f"{k}_error_sem"] = ("dt", np.hypot(e, re) / abs(r) if r else np.hypot(e, re), {"long_name": "combined standard error of that difference"})
+        data[f"{k}_reference"] = ((), r)
+    return xr.Dataset(data, coords={"dt": list(sorted(dts))},
+                      attrs={"scene": name, "description": description, "reference": reference_note,
+                             "thesis_dt": THESIS_DT, "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip)})
