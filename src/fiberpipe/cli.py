@@ -44,7 +44,11 @@ def _simulate(args) -> int:
     from .engine.simulation import run
     from .scene import load_scene
 
+    from .engine.plan import model_plan
+
     scene = load_scene(args.scene, overrides={"backend": args.backend} if args.backend else None)
+    for line in model_plan(scene):
+        print(f"fiberpipe: {line}", file=sys.stderr)
     progress = Progress()
     try:
         summary = run(scene, args.output, resume=args.resume, progress=progress)

@@ -73,7 +73,8 @@ def jeffery_scene(dt: float, backend_name: str = "numpy", precision: str = "floa
 
 
 def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frames: int = 50) -> Measurement:
-    """Run a suspension for t_skip + t_run; measure S, eta_r (sheared), overlap and short-time diffusivities."""
+    """Run a suspension for t_skip + t_run; measure S, the largest overlap, eta_r (if sheared) and the short-time
+    D_T*, D_R* (only at rest: under shear the aftereffect operator mixes in the flow's rotation)."""
     from .analysis.diffusion import diffusivities
 
     every = max(1, int(round(t_run / frames / dt)))
@@ -106,7 +107,7 @@ def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frame
     if rate > 0:
         eta = 1.0 + np.array([r.stress[2] for r in records]) / rate
         values["eta_r"], errors["eta_r"] = _blocked(eta)
-    if sc.brownian:
+    if sc.brownian and rate == 0:
         d = diffusivities(np.array(centers), np.array(axes), np.array(times), np.array(quats),
                           aspect_ratio=sc.aspect_ratio, rotational_diffusivity=sc.rotational_diffusivities[0])
         for name in ("D_T_norm", "D_R_norm"):
@@ -130,8 +131,10 @@ SCENES = {
     # name: (description, kind, config, dts, t_run, t_skip)
     "jeffery": ("(a) isolated non-Brownian fibre, r_p = 10: Jeffery period", "jeffery", {"aspect_ratio": 10.0},
                 (0.3, 0.1, 0.03, 0.01, 0.003), None, None),
-    "diffusion": ("(b) r_p = 5, phi = 0.3 at rest: short-time D_T*, D_R*", "suspension",
-                  {"aspect_ratio": 5.0, "n_fibers": 250, "volume_fraction": 0.3, "init": "lattice", "peclet": 0.0,
+    # phi = 0.2 rather than the issue's 0.3: random addition jams below 0.3 at r_p = 5 and an aligned lattice start
+    # does not become isotropic within a CPU-sized run (the aftereffect operator is then ill-conditioned)
+    "diffusion": ("(b) r_p = 5, phi = 0.2 at rest (random start): short-time D_T*, D_R*", "suspension",
+                  {"aspect_ratio": 5.0, "n_fibers": 250, "volume_fraction": 0.2, "init": "random", "peclet": 0.0,
                    "interaction": THESIS_LAW, "seed": 1},
                   (1e-6, 2e-6, 5e-6, 1e-5, 2e-5), 0.01, 0.002),
     "rheology_pe1": ("(c) r_p = 14, phi = 0.044, Pe = 1: eta_r, S", "suspension",
@@ -141,7 +144,7 @@ SCENES = {
     "rheology_pe1000": ("(c) r_p = 14, phi = 0.044, Pe = 1e3: eta_r, S", "suspension",
                         {"aspect_ratio": 14.0, "n_fibers": 290, "volume_fraction": 0.044, "peclet": 1000.0,
                          "interaction": THESIS_LAW, "seed": 1},
-                        (1e-6, 1e-5, 1e-4, 1e-3, 3e-3), 0.5, 0.05),
+                        (1e-6, 1e-5, 1e-4, 1e-3, 3e-3), 0.05, 0.005),
     "solid": ("(d) r_p = 5, phi = 0.6 lattice at rest: order and overlaps", "suspension",
               {"aspect_ratio": 5.0, "n_fibers": 460, "volume_fraction": 0.6, "init": "lattice", "peclet": 0.0,
                "interaction": THESIS_LAW, "seed": 1},

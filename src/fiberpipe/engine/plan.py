@@ -1,0 +1,35 @@
+"""Which terms and algorithms a scene needs, and why: printed at the start of every run (the run log)."""
+from __future__ import annotations
+
+
+def model_plan(scene) -> list[str]:
+    """One line per modelling decision, each with its reason."""
+    it = scene.interaction
+    lines = []
+    if scene.time_scale == "rotational_diffusion":
+        lines.append(f"time unit: t_s = 1/D_R, because Pe = {max(scene.peclet):g} < 1e-2 (Eq. 2.60)")
+    else:
+        lines.append("time unit: t_s = 1/shear rate" + (" (non-Brownian)" if not scene.brownian else ", because Pe >= 1e-2"))
+    if scene.n_fibers < 2:
+        lines.append("pair search: skipped (a single fibre)")
+    elif it.f_rep == 0 and it.f_att == 0:
+        lines.append("pair search: skipped (f_rep = f_att = 0: no pair can interact)")
+    else:
+        lines.append(f"pair search: Lees-Edwards cell list -> Verlet list (skin {scene.skin:g} b), rebuilt on displacement;"
+                     f" normal force of Eq. 2.28 for h < {it.cutoff:g} b" + (" with attraction" if it.f_att else ", repulsion only"))
+    if scene.brownian:
+        lines.append("Brownian force and torque: on, Philox noise keyed by (seed, replica, step, fibre)"
+                     f" (D_R* = {', '.join(f'{d:g}' for d in scene.rotational_diffusivities)})")
+    else:
+        lines.append("Brownian force and torque: off (brownian: false)")
+    rates = scene.shear_rates
+    if any(r > 0 for r in rates):
+        lines.append(f"shear: on, Lees-Edwards boundaries (shear rate* = {', '.join(f'{r:g}' for r in rates)}), Jeffery torque")
+    else:
+        lines.append("shear: off (Pe = 0): no flow, no Lees-Edwards offset")
+    if scene.mass > 0:
+        lines.append(f"integrator: exact Ornstein-Uhlenbeck update per body axis (inertial model, m* = {scene.mass:g})")
+    else:
+        lines.append("integrator: Adams-Bashforth 2 with a forward-Euler first step (inertialess, Eqs. 2.83-2.84)")
+    lines.append(f"backend: {scene.backend} ({scene.precision})")
+    return lines
