@@ -1,9 +1,8 @@
 """Neighbour search in O(N): a cell list (Lees-Edwards aware) and a Verlet list of segment pairs with a skin.
 
-``candidate_pairs`` returns every pair whose minimum-image centre distance is below a cutoff, from a cell list
-whose cells are at least one cutoff wide. Across the sheared z faces the image box is displaced by the offset,
-so the x-range of neighbouring cells is shifted by -offset and widened to four cells there. With fewer than
-three cells along a side the search falls back to all pairs (chunked), which is then the cheaper choice.
+``candidate_pairs`` returns every pair whose minimum-image centre distance is below a cutoff, from a periodic
+k-d tree (scipy's cKDTree, the cell-list idea with a compiled core) built in sheared coordinates in which the
+Lees-Edwards lattice is orthorhombic. Small systems fall back to all pairs (chunked).
 
 ``VerletList`` keeps the segment pairs with centre-line gap g < 2 + cutoff + skin and is rebuilt only when the
 largest non-affine end-point displacement since the last build could have brought an unlisted pair inside the
@@ -12,6 +11,7 @@ interaction range (see ``needs_rebuild``); that is exact under shear too.
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .. import space
 from ..physics.geometry import segment_contact
@@ -40,53 +40,26 @@ def candidate_pairs(position: np.ndarray, box, offset: float, cutoff: float) -> 
     """All pairs i < j with minimum-image centre distance < cutoff, sorted by (i, j).
 
     position (N, 3) wrapped into the box centred on the origin; box (3,); offset the Lees-Edwards offset.
+    The sheared lattice (a, b, c = (offset, 0, Lz)) becomes orthorhombic in the coordinates
+    x' = x - k z with k = offset / Lz, so a periodic k-d tree finds candidates there; a real separation s maps
+    to M s with |M s| <= sigma |s|, sigma = (|k| + sqrt(k^2 + 4)) / 2 the largest singular value of the shear
+    M, so querying at sigma * cutoff misses nothing. The true Lees-Edwards minimum image then filters them.
     """
     position = np.asarray(position, dtype=float)
     box = np.asarray(box, dtype=float)
-    n_cells = np.floor(box / cutoff).astype(int)
-    if np.any(n_cells < 3) or position.shape[0] < 64:
+    k = float(offset) / box[2]
+    sigma = 0.5 * (abs(k) + np.sqrt(k * k + 4.0))
+    if position.shape[0] < 64 or sigma * cutoff >= 0.5 * box.min():
         i, j = _brute_force_pairs(position, box, offset, cutoff)
         return _sorted(i, j, position.shape[0])
-    width = box / n_cells
-    frac = (position + 0.5 * box) / width
-    cell3 = np.clip(np.floor(frac).astype(int), 0, n_cells - 1)
-    nx, ny, nz = (int(v) for v in n_cells)
-    cell_id = (cell3[:, 0] * ny + cell3[:, 1]) * nz + cell3[:, 2]
-    order = np.argsort(cell_id, kind="stable")
-    counts = np.bincount(cell_id, minlength=nx * ny * nz)
-    max_occ = int(counts.max())
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    rank = np.arange(position.shape[0]) - starts[cell_id[order]]
-    members = np.full((nx * ny * nz, max_occ), -1, dtype=np.int64)
-    members[cell_id[order], rank] = order
-
-    # stencil: for each particle, the neighbour cells (x varies fastest over up to 4 shifted columns at z faces)
-    cx, cy, cz = cell3[:, 0], cell3[:, 1], cell3[:, 2]
-    shift_cells = offset / width[0]
-    neighbour_cells = []
-    for dz in (-1, 0, 1):
-        z = cz + dz
-        crosses = np.where(z >= nz, 1, np.where(z < 0, -1, 0))
-        z = z % nz
-        # a neighbour reached through the top face sits in the image displaced by +offset: its own x is
-        # x_i - offset in the primary box (and +offset through the bottom face)
-        x_shift = -crosses * shift_cells
-        for dy in (-1, 0, 1):
-            y = (cy + dy) % ny
-            start = np.where(crosses != 0, np.floor(cx - 1 + x_shift).astype(int), cx - 1)
-            for k in range(4):
-                # no crossing: columns cx-1..cx+1; through a z face: 4 columns shifted by the offset
-                valid = (crosses != 0) | (k < 3)
-                x = (start + k) % nx
-                cid = (x * ny + y) * nz + z
-                neighbour_cells.append(np.where(valid, cid, -1))
-    neighbour_cells = np.stack(neighbour_cells, axis=1)  # (N, 36)
-    cand = np.where(neighbour_cells[:, :, None] >= 0, members[np.maximum(neighbour_cells, 0)], -1)
-    cand = cand.reshape(position.shape[0], -1)
-    i = np.repeat(np.arange(position.shape[0]), cand.shape[1])
-    j = cand.ravel()
-    keep = j > i
-    i, j = i[keep], j[keep]
+    sheared = position.copy()
+    sheared[:, 0] -= k * position[:, 2]
+    sheared = np.mod(sheared + 0.5 * box, box)
+    sheared = np.where(sheared >= box, 0.0, sheared)  # mod can round up to the box side itself
+    found = cKDTree(sheared, boxsize=box).query_pairs(sigma * cutoff, output_type="ndarray")
+    if found.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    i, j = np.minimum(found[:, 0], found[:, 1]), np.maximum(found[:, 0], found[:, 1])
     s = space.minimum_image(position[j] - position[i], box, offset)
     close = np.einsum("pk,pk->p", s, s) < cutoff * cutoff
     return _sorted(i[close], j[close], position.shape[0])
