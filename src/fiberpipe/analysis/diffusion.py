@@ -1,0 +1,300 @@
+"""Translational and rotational diffusivities from frames (thesis Eqs. 2.133-2.135, 3.19-3.21, Fig. 3.2).
+
+* Mean-square displacement over many time origins t' of the unwrapped centres,
+  MSD(t) = <|r(t' + t) - r(t')|^2> = 2 d D_T t (d = 3 for ``directions='xyz'``: Eq. 3.19's 6 D_T t). D_T is the
+  least-squares slope (with intercept) over the window fit_start <= t <= fit_end divided by 2d. Under shear use
+  ``directions='y'`` (vorticity), which the flow does not convect.
+* Aftereffect operator (Eq. 3.20) <R(t)> = <p(t') p(t')>^(-1) . <p(t') p(t' + t)>, both averages over fibres
+  and the same origins; Tr <R> = 3 exp(-2 D_R t) (Eq. 3.21). D_R is the slope through the origin of
+  -ln(Tr R / 3) / 2 up to the first lag with Tr R <= trace_threshold (0.3 in Sec. 3.3.1).
+* Body-frame estimates (an addition): increments of the centre between frames are rotated into the fibre frame
+  with the mid-step quaternion and summed, C(t) = sum R(q_mid) (r_(k+1) - r_k); then <dC_par^2> = 2 D_par t and
+  <|dC_perp|^2> = 4 D_perp t. This needs D_R dt_frame << 1 (orientation nearly constant between frames).
+* Short-time (isolated fibre) values from the resistance functions, in b^2/t_s:
+  D_par0 = (4/3) r_p^2 (Y^C/X^A) D_R*, D_perp0 = (4/3) r_p^2 (Y^C/Y^A) D_R*, D_T0 = (D_par0 + 2 D_perp0)/3 and
+  D_R0 = D_R* (= D_R t_s: 1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate), from
+  D_par = k_B T/(6 pi eta0 l X^A) and D_R = k_B T/(8 pi eta0 l^3 Y^C). The normalised D_T* = D_T/D_T0 and
+  D_R* = D_R/D_R0 are those of Fig. 3.2 (the thesis fitted its short-time values from t* <= 1e-4 instead).
+
+Errors: fibres are split into ``groups`` interleaved groups (fibre index mod groups); each group gives its own
+estimate and the standard error is their standard deviation / sqrt(groups).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from ..physics.quaternion import rotation_matrix
+from ..physics.resistance import resistance_functions
+from .contacts import AnalysisError
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def short_time_diffusivities(aspect_ratio: float, rotational_diffusivity: float = 1.0) -> dict[str, float]:
+    """Isolated-fibre D_par0, D_perp0, D_T0 (b^2/t_s) and D_R0 (1/t_s) for D_R* = D_R t_s (module docstring)."""
+    rf = resistance_functions(aspect_ratio)
+    rp2 = float(aspect_ratio) ** 2
+    d_par = 4.0 / 3.0 * rp2 * rf.Y_C / rf.X_A * rotational_diffusivity
+    d_perp = 4.0 / 3.0 * rp2 * rf.Y_C / rf.Y_A * rotational_diffusivity
+    return {
+        "D_par0": d_par,
+        "D_perp0": d_perp,
+        "D_T0": (d_par + 2.0 * d_perp) / 3.0,
+        "D_R0": float(rotational_diffusivity),
+    }
+
+
+class DiffusionAccumulator:
+    """Streams frames (in order, any chunking) and accumulates MSDs and <pp> correlations for lags 0..max_lag.
+
+    Memory: the active origins' positions, axes and body displacements, (max_lag/origin_every + 1) x N x 9 floats.
+    """
+
+    def __init__(self, n_fibres: int, max_lag: int, origin_every: int = 1, start_frame: int = 0,
+                 directions: str = "xyz", groups: int = 10):  # fmt: skip
+        if max_lag < 1:
+            raise AnalysisError("max_lag", f"must cover at least one frame interval, got {max_lag} frames")
+        if origin_every < 1:
+            raise AnalysisError("origin_every", f"must be at least one frame interval, got {origin_every} frames")
+        if not directions or any(c not in _AXES for c in directions) or len(set(directions)) != len(directions):
+            raise AnalysisError("directions", f"must be a non-empty subset of 'xyz', got {directions!r}")
+        if not 2 <= groups <= n_fibres:
+            raise AnalysisError("groups", f"must be between 2 and the number of fibres ({n_fibres}), got {groups}")
+        self.n, self.max_lag, self.every, self.start = n_fibres, int(max_lag), int(origin_every), int(start_frame)
+        self.dirs = [_AXES[c] for c in directions]
+        self.groups = int(groups)
+        self.onehot = np.zeros((n_fibres, groups))
+        self.onehot[np.arange(n_fibres), np.arange(n_fibres) % groups] = 1.0
+        slots = self.max_lag // self.every + 1
+        self._r0 = np.zeros((slots, n_fibres, 3))
+        self._p0 = np.zeros((slots, n_fibres, 3))
+        self._c0 = np.zeros((slots, n_fibres, 3))
+        self._k0 = np.full(slots, -(10**12), dtype=np.int64)
+        self._n_origins = 0
+        L, G = self.max_lag + 1, groups
+        self.count = np.zeros((L, G))
+        self.msd = np.zeros((L, G))
+        self.msd_par = np.zeros((L, G))
+        self.msd_perp = np.zeros((L, G))
+        self.A = np.zeros((L, G, 9))
+        self.B = np.zeros((L, G, 9))
+        self._A0 = np.zeros((slots, G, 9))
+        self._k = -1
+        self._prev_r = self._prev_q = None
+        self._body = np.zeros((n_fibres, 3))
+        self._has_body = True
+
+    def _group_sum(self, values: np.ndarray) -> np.ndarray:
+        """(..., N) -> (..., G): sums over the fibres of each group."""
+        return values @ self.onehot
+
+    def _group_sum_tensor(self, values: np.ndarray) -> np.ndarray:
+        """(..., N, c) -> (..., G, c): sums over the fibres of each group."""
+        return np.einsum("...nc,ng->...gc", values, self.onehot)
+
+    def add(self, unwrapped: np.ndarray, orientation: np.ndarray, quaternion: np.ndarray | None = None) -> None:
+        """Add consecutive frames: unwrapped centres (F, N, 3), axes (F, N, 3), optional quaternions (F, N, 4)."""
+        for f in range(unwrapped.shape[0]):
+            self._add_frame(unwrapped[f], orientation[f], None if quaternion is None else quaternion[f])
+
+    def _add_frame(self, r, p, q) -> None:
+        self._k += 1
+        k = self._k
+        if q is None:
+            self._has_body = False
+        elif self._prev_r is not None:
+            sign = np.where(np.sum(q * self._prev_q, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+            q_mid = self._prev_q + sign * q
+            q_mid /= np.linalg.norm(q_mid, axis=-1, keepdims=True)
+            self._body += np.einsum("nab,nb->na", rotation_matrix(q_mid), r - self._prev_r)
+        self._prev_r, self._prev_q = r, q
+        if k >= self.start and (k - self.start) % self.every == 0:
+            slot = self._n_origins % self._k0.size
+            self._r0[slot], self._p0[slot], self._c0[slot], self._k0[slot] = r, p, self._body, k
+            self._A0[slot] = self._group_sum_tensor((p[:, :, None] * p[:, None, :]).reshape(self.n, 9))
+            self._n_origins += 1
+        lag = k - self._k0
+        act = np.flatnonzero((lag >= 0) & (lag <= self.max_lag))
+        if act.size == 0:
+            return
+        L = lag[act]
+        d = r[None, :, self.dirs] - self._r0[act][:, :, self.dirs]
+        self.msd[L] += self._group_sum(np.einsum("onk,onk->on", d, d))
+        self.count[L] += self.onehot.sum(axis=0)
+        if self._has_body:
+            dc = self._body[None] - self._c0[act]
+            self.msd_par[L] += self._group_sum(dc[:, :, 2] ** 2)
+            self.msd_perp[L] += self._group_sum(dc[:, :, 0] ** 2 + dc[:, :, 1] ** 2)
+        pp = (self._p0[act][:, :, :, None] * p[None, :, None, :]).reshape(act.size, self.n, 9)
+        self.B[L] += self._group_sum_tensor(pp)
+        self.A[L] += self._A0[act]
+
+    @property
+    def frames_seen(self) -> int:
+        return self._k + 1
+
+    @property
+    def body_frame(self) -> bool:
+        return self._has_body
+
+
+def _trace_R(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Tr(A^-1 B) for (..., 9) tensors (pseudo-inverse where A is singular, e.g. perfect alignment)."""
+    A = A.reshape(A.shape[:-1] + (3, 3))
+    B = B.reshape(B.shape[:-1] + (3, 3))
+    R = np.linalg.pinv(A) @ B
+    return np.trace(R, axis1=-2, axis2=-1), R
+
+
+def _slope(t: np.ndarray, y: np.ndarray, through_origin: bool) -> np.ndarray:
+    """Least-squares slope of y (n, ...) against t (n,), optionally through the origin."""
+    t = t.reshape((-1,) + (1,) * (y.ndim - 1))
+    if through_origin:
+        return np.sum(t * y, axis=0) / np.sum(t * t, axis=0)
+    tm, ym = t.mean(axis=0), y.mean(axis=0)
+    return np.sum((t - tm) * (y - ym), axis=0) / np.sum((t - tm) ** 2, axis=0)
+
+
+def _estimate(full: float, per_group: np.ndarray) -> tuple[float, float]:
+    g = per_group[np.isfinite(per_group)]
+    sem = float(np.std(g, ddof=1) / np.sqrt(g.size)) if g.size >= 2 else float("nan")
+    return float(full), sem
+
+
+def finish(acc: DiffusionAccumulator, dt_frame: float, *, fit_start: float = 0.0, fit_end=None,
+           trace_threshold: float = 0.3, aspect_ratio=None, rotational_diffusivity=None) -> xr.Dataset:  # fmt: skip
+    """Turn an accumulator into MSD curves, <R>(t), fitted diffusivities and their normalised values."""
+    lags = np.flatnonzero(acc.count.sum(axis=1) > 0)
+    if lags.size < 2:
+        raise AnalysisError("max_lag", "fewer than two lags have data: the trajectory is too short after 'start'")
+    t = lags * dt_frame
+    cnt, cnt_g = acc.count[lags].sum(axis=1), acc.count[lags]
+    d = len(acc.dirs)
+    msd, msd_g = acc.msd[lags].sum(axis=1) / cnt, acc.msd[lags] / cnt_g
+    msd_par, msd_par_g = acc.msd_par[lags].sum(axis=1) / cnt, acc.msd_par[lags] / cnt_g
+    msd_perp, msd_perp_g = acc.msd_perp[lags].sum(axis=1) / cnt, acc.msd_perp[lags] / cnt_g
+    trace, R = _trace_R(acc.A[lags].sum(axis=1), acc.B[lags].sum(axis=1))
+    trace_g, _ = _trace_R(acc.A[lags], acc.B[lags])
+    fit_end = t[-1] if fit_end is None else float(fit_end)
+    win = (t >= fit_start) & (t <= fit_end)
+    if win.sum() < 2:
+        raise AnalysisError(
+            "fit_end", f"the window [{fit_start}, {fit_end}] holds fewer than two lags (lag step {dt_frame:g})"
+        )
+    res = {}
+    res["D_T"] = _estimate(_slope(t[win], msd[win], False) / (2 * d), _slope(t[win], msd_g[win], False) / (2 * d))
+    if acc.body_frame:
+        res["D_par"] = _estimate(_slope(t[win], msd_par[win], False) / 2, _slope(t[win], msd_par_g[win], False) / 2)
+        res["D_perp"] = _estimate(_slope(t[win], msd_perp[win], False) / 4, _slope(t[win], msd_perp_g[win], False) / 4)
+    below = np.flatnonzero((trace <= trace_threshold) | ~(trace > 0))
+    stop = below[0] if below.size else trace.size
+    rwin = (np.arange(trace.size) < stop) & (t > 0)
+    if rwin.sum() >= 1:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            y, y_g = np.log(trace[rwin] / 3.0), np.log(trace_g[rwin] / 3.0)
+        res["D_R"] = _estimate(-_slope(t[rwin], y, True) / 2, -_slope(t[rwin], y_g, True) / 2)
+    else:
+        res["D_R"] = (float("nan"), float("nan"))
+    units = {"D_T": "b^2/t_s", "D_par": "b^2/t_s", "D_perp": "b^2/t_s", "D_R": "1/t_s"}
+    eqs = {
+        "D_T": "MSD = 2 d D_T t (Eq. 3.19)",
+        "D_R": "Tr<R> = 3 exp(-2 D_R t) (Eqs. 3.20-3.21)",
+        "D_par": "<dC_par^2> = 2 D_par t (body frame)",
+        "D_perp": "<|dC_perp|^2> = 4 D_perp t (body frame)",
+    }
+    data = {
+        "msd": ("lag", msd, {"units": "b^2", "equation": "<|r(t'+t) - r(t')|^2> over the chosen directions"}),
+        "trace_R": ("lag", trace, {"units": "1", "equation": "Tr <p(t')p(t')>^-1 . <p(t')p(t'+t)> (Eq. 3.20)"}),
+        "R": (("lag", "i", "j"), R, {"units": "1", "long_name": "aftereffect operator <R>(t)"}),
+        "samples": ("lag", cnt, {"units": "1", "long_name": "fibre-origin pairs per lag"}),
+    }
+    if acc.body_frame:
+        data["msd_par"] = ("lag", msd_par, {"units": "b^2", "long_name": "body-frame MSD along the fibre axis"})
+        data["msd_perp"] = ("lag", msd_perp, {"units": "b^2", "long_name": "body-frame MSD normal to the fibre axis"})
+    for name, (value, sem) in res.items():
+        data[name] = ((), value, {"units": units[name], "equation": eqs[name]})
+        data[f"{name}_sem"] = (
+            (),
+            sem,
+            {"units": units[name], "estimate": f"std over {acc.groups} fibre groups / sqrt(groups)"},
+        )
+    attrs = {
+        "analysis": "diffusion",
+        "thesis": "Eqs. 2.133-2.135, 3.19-3.21; Fig. 3.2",
+        "fit_start": float(fit_start),
+        "fit_end": float(fit_end),
+        "trace_threshold": float(trace_threshold),
+        "directions": "".join("xyz"[k] for k in acc.dirs),
+        "groups": acc.groups,
+        "D_R_fit_end": float(t[rwin][-1]) if rwin.any() else float("nan"),
+    }
+    if aspect_ratio is not None and rotational_diffusivity is not None and rotational_diffusivity > 0:
+        ref = short_time_diffusivities(aspect_ratio, rotational_diffusivity)
+        for name, value in ref.items():
+            data[name] = (
+                (),
+                value,
+                {"units": "1/t_s" if name == "D_R0" else "b^2/t_s", "long_name": "isolated-fibre short-time value"},
+            )
+        data["D_T_norm"] = ((), res["D_T"][0] / ref["D_T0"], {"units": "1", "equation": "D_T* = D_T / D_T0 (Fig. 3.2)"})
+        data["D_T_norm_sem"] = ((), res["D_T"][1] / ref["D_T0"], {"units": "1"})
+        data["D_R_norm"] = ((), res["D_R"][0] / ref["D_R0"], {"units": "1", "equation": "D_R* = D_R / D_R0 (Fig. 3.2)"})
+        data["D_R_norm_sem"] = ((), res["D_R"][1] / ref["D_R0"], {"units": "1"})
+        attrs["rotational_diffusivity"] = float(rotational_diffusivity)
+    return xr.Dataset(data, coords={"lag": ("lag", t, {"units": "t_s", "long_name": "lag time t"})}, attrs=attrs)
+
+
+def frame_spacing(time) -> float:
+    """The uniform spacing of frame times; refuses irregular frames, for which lags are ill-defined."""
+    t = np.asarray(time, dtype=float)
+    if t.size < 2:
+        raise AnalysisError("trajectory", "diffusion needs at least two frames")
+    dt = np.diff(t)
+    if np.any(dt <= 0) or np.ptp(dt) > 1e-6 * np.mean(dt) + 1e-12:
+        raise AnalysisError("trajectory", "frame times must be evenly spaced and increasing for the lag analysis")
+    return float(np.mean(dt))
+
+
+def to_frames(key: str, value, dt: float, default: int) -> int:
+    """A time parameter (t_s) in whole frame intervals; None gives ``default``."""
+    if value is None:
+        return default
+    n = round(float(value) / dt)
+    if n < 0 or abs(n * dt - float(value)) > 1e-6 * max(abs(float(value)), dt):
+        raise AnalysisError(key, f"must be a non-negative multiple of the frame spacing {dt:g}, got {value}")
+    return n
+
+
+def diffusivities(unwrapped_center, orientation, time, quaternion=None, *, max_lag=None, origin_every=None,
+                  start: float = 0.0, fit_start: float = 0.0, fit_end=None, trace_threshold: float = 0.3,
+                  directions: str = "xyz", groups: int = 10, aspect_ratio=None,
+                  rotational_diffusivity=None) -> xr.Dataset:  # fmt: skip
+    """D_T, D_R (and body-frame D_par, D_perp with quaternions) from frames (F, N, 3) at evenly spaced ``time``.
+
+    max_lag and origin_every are times (default: half the analysed span, every frame); start is the first time
+    origin. Returns MSD(t), Tr<R>(t), the fitted values with standard errors and, given the aspect ratio and
+    D_R* (= D_R t_s), the short-time references and normalised D_T*, D_R*.
+    """
+    t = np.asarray(time, dtype=float)
+    dt = frame_spacing(t)
+    start_frame = int(np.searchsorted(t, start - 1e-9 * dt))
+    span = t.size - 1 - start_frame
+    acc = DiffusionAccumulator(
+        np.asarray(unwrapped_center).shape[1], to_frames("max_lag", max_lag, dt, max(span // 2, 1)),
+        to_frames("origin_every", origin_every, dt, 1), start_frame, directions, groups)  # fmt: skip
+    acc.add(
+        np.asarray(unwrapped_center, dtype=float),
+        np.asarray(orientation, dtype=float),
+        None if quaternion is None else np.asarray(quaternion, dtype=float),
+    )
+    return finish(
+        acc,
+        dt,
+        fit_start=fit_start,
+        fit_end=fit_end,
+        trace_threshold=trace_threshold,
+        aspect_ratio=aspect_ratio,
+        rotational_diffusivity=rotational_diffusivity,
+    )

@@ -1,0 +1,134 @@
+"""Phase label (isotropic / nematic / smectic / solid) from S, g_par and <psi6> (thesis Sec. 3.3.2).
+
+The thesis's criteria, with the expected layer spacing L + D = 2 (r_p + 1) b (g_par peaks at r/D = 0 and
+L/D + 1, Fig. 3.4a):
+
+* isotropic: <S> <= 0.22; orientationally ordered: <S> >= 0.48 (values in between are not classified);
+* smectic or solid: g_par has a peak one layer spacing away (searched within +-25% of L + D) and goes to zero
+  between the peaks (its minimum between 0.25 and 0.75 of the peak position is <= ``zero_level``);
+  peaks (peak / minimum >= ``peak_contrast``) without the zero suggest nematic-smectic coexistence;
+* solid: <psi6> >= 0.48; smectic: the thesis observed 0.35 <= <psi6> <= 0.42. Layered systems with
+  <psi6> < 0.48 are labelled smectic, and those outside the observed smectic range are flagged.
+
+``zero_level`` and ``peak_contrast`` are not given numerically in the thesis ("going to zero"); the defaults
+0.1 and 2 are this package's reading. The label comes with all the evidence (values, thresholds, reasons).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from .contacts import AnalysisError
+
+THRESHOLDS = {
+    "S_isotropic_max": 0.22,
+    "S_nematic_min": 0.48,
+    "psi6_solid_min": 0.48,
+    "psi6_smectic_low": 0.35,
+    "psi6_smectic_high": 0.42,
+    "zero_level": 0.1,
+    "peak_contrast": 2.0,
+    "spacing_tolerance": 0.25,
+}
+LABELS = ("isotropic", "nematic", "smectic", "solid", "unclassified")
+
+
+def layering(r, g_par, spacing: float, *, zero_level: float = 0.1, peak_contrast: float = 2.0,
+             spacing_tolerance: float = 0.25) -> dict:  # fmt: skip
+    """Peak of g_par near one layer spacing and the minimum before it; returns the evidence as a dict."""
+    r = np.asarray(r, dtype=float)
+    g = np.asarray(g_par, dtype=float)
+    window = (r >= (1 - spacing_tolerance) * spacing) & (r <= (1 + spacing_tolerance) * spacing)
+    if not window.any() or not np.isfinite(g[window]).any():
+        return {
+            "layered": False,
+            "peaks": False,
+            "peak_position": np.nan,
+            "peak_value": np.nan,
+            "minimum_value": np.nan,
+            "reason": f"g_par does not reach one layer spacing ({spacing:.3g} b)",
+        }
+    k = np.flatnonzero(window)[np.nanargmax(g[window])]
+    r_peak, g_peak = r[k], g[k]
+    between = (r >= 0.25 * r_peak) & (r <= 0.75 * r_peak)
+    g_min = float(np.nanmin(g[between])) if between.any() else np.nan
+    peaks = bool(g_peak >= peak_contrast * max(g_min, 1e-300))
+    layered = bool(peaks and g_min <= zero_level)
+    return {"layered": layered, "peaks": peaks, "peak_position": float(r_peak), "peak_value": float(g_peak),
+            "minimum_value": g_min, "reason": ""}  # fmt: skip
+
+
+def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, **thresholds) -> xr.Dataset:
+    """Label a state from its averaged <S>, g_par(r) (r in b) and <psi6>; the evidence comes with the label."""
+    unknown = set(thresholds) - set(THRESHOLDS)
+    if unknown:
+        raise AnalysisError(min(unknown), f"unknown threshold; allowed: {sorted(THRESHOLDS)}")
+    th = {**THRESHOLDS, **thresholds}
+    spacing = 2.0 * (float(aspect_ratio) + 1.0)
+    lay = layering(r, g_par, spacing, zero_level=th["zero_level"], peak_contrast=th["peak_contrast"],
+                   spacing_tolerance=th["spacing_tolerance"])  # fmt: skip
+    reasons, coexistence, outside = [], False, False
+    if S <= th["S_isotropic_max"]:
+        label = "isotropic"
+        reasons.append(f"<S> = {S:.3f} <= {th['S_isotropic_max']}")
+    elif S < th["S_nematic_min"]:
+        label = "unclassified"
+        reasons.append(f"{th['S_isotropic_max']} < <S> = {S:.3f} < {th['S_nematic_min']}: between the thesis's ranges")
+    elif not lay["layered"]:
+        label = "nematic"
+        reasons.append(f"<S> = {S:.3f} >= {th['S_nematic_min']} and no layering in g_par")
+        if lay["peaks"]:
+            coexistence = True
+            reasons.append(
+                f"g_par peaks at {lay['peak_position']:.3g} b but its minimum {lay['minimum_value']:.3g} > "
+                f"{th['zero_level']}: possible nematic-smectic coexistence"
+            )
+    elif psi6 >= th["psi6_solid_min"]:
+        label = "solid"
+        reasons.append(
+            f"layered (g_par peak at {lay['peak_position']:.3g} b, minimum {lay['minimum_value']:.3g}) and "
+            f"<psi6> = {psi6:.3f} >= {th['psi6_solid_min']}"
+        )
+    else:
+        label = "smectic"
+        reasons.append(
+            f"layered (g_par peak at {lay['peak_position']:.3g} b, minimum {lay['minimum_value']:.3g}) and "
+            f"<psi6> = {psi6:.3f} < {th['psi6_solid_min']}"
+        )
+        if not th["psi6_smectic_low"] <= psi6 <= th["psi6_smectic_high"]:
+            outside = True
+            reasons.append(
+                f"<psi6> outside the thesis's observed smectic range [{th['psi6_smectic_low']}, {th['psi6_smectic_high']}]"
+            )
+    if lay["reason"]:
+        reasons.append(lay["reason"])
+    return xr.Dataset(
+        {
+            "phase": (
+                (),
+                label,
+                {"long_name": "phase label", "allowed": ", ".join(LABELS), "reasons": "; ".join(reasons)},
+            ),
+            "S_avg": ((), float(S), {"units": "1", "long_name": "<S> used for the label"}),
+            "psi6_avg": ((), float(psi6), {"units": "1", "long_name": "<psi6> = |<psi>| used for the label"}),
+            "layered": ((), int(lay["layered"])),
+            "g_par_peaks": ((), int(lay["peaks"])),
+            "g_par_peak_position": ((), lay["peak_position"], {"units": "b"}),
+            "g_par_peak_value": ((), lay["peak_value"], {"units": "1"}),
+            "g_par_minimum": (
+                (),
+                lay["minimum_value"],
+                {"units": "1", "long_name": "minimum of g_par between the peaks"},
+            ),
+            "expected_layer_spacing": ((), spacing, {"units": "b", "equation": "L + D = 2 (r_p + 1) b"}),
+            "coexistence_suspected": ((), int(coexistence)),
+            "psi6_outside_smectic_range": ((), int(outside)),
+        },
+        attrs={
+            "analysis": "phase",
+            "thesis": "Sec. 3.3.2",
+            "reasons": "; ".join(reasons),
+            **{f"threshold_{k}": float(v) for k, v in th.items()},
+        },
+    )

@@ -1,0 +1,557 @@
+"""Run an analysis over trajectory files and write a self-describing netCDF (``fiberpipe analyze``).
+
+``run(kind, trajectories, out, **params)`` opens each trajectory lazily (xarray), feeds the analysis ``chunk``
+frames at a time (so long trajectories never sit in memory at once), stacks the per-file results along a ``run``
+dimension, adds block statistics (statistics.summarise: blocks of ``block`` t_s from ``start``, pooled over runs
+and, with several runs, over seeds) and writes ``out`` atomically (``out.tmp`` then os.replace). The file's
+attributes name the inputs, the kind, the parameters (YAML) and the fiberpipe version.
+
+CLI: ``fiberpipe analyze KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...]``; values are read with
+yaml.safe_load (``--r_max 30``, ``--directions y``, ``--max_fibers null``). Bad kinds or parameters raise
+``AnalysisError`` (a ValueError) whose message names the key and the allowed values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import xarray as xr
+import yaml
+
+from .. import __version__
+from . import clusters as _clusters
+from . import diffusion as _diffusion
+from . import elastic as _elastic
+from . import hexatic as _hexatic
+from . import order as _order
+from . import pairs as _pairs
+from . import phase as _phase
+from . import segregation as _segregation
+from . import statistics
+from . import stress as _stress
+from .contacts import AnalysisError
+
+
+class UnknownKindError(AnalysisError):
+    """An analysis kind that does not exist."""
+
+    def __init__(self, kind: str):
+        self.key = "kind"
+        ValueError.__init__(self, f"unknown analysis kind {kind!r}; allowed: {sorted(KINDS)}")
+
+
+# ---- file information ---------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class FileInfo:
+    """What the analyses need from a trajectory's attributes (docs/trajectory.md)."""
+
+    path: str
+    aspect_ratio: float
+    shear_rate: float
+    peclet: float
+    rotational_diffusivity: float  # D_R* = D_R t_s (nan if unknown, 0 without Brownian motion)
+    interaction_cutoff: float
+    box: np.ndarray
+    n_frames: int
+
+
+def _scene_config(attrs) -> dict:
+    try:
+        cfg = yaml.safe_load(attrs.get("scene", "")) or {}
+    except yaml.YAMLError:
+        cfg = {}
+    return cfg if isinstance(cfg, dict) else {}
+
+
+def rotational_diffusivity_from_attrs(attrs) -> float:
+    """D_R* = D_R t_s of a file: 1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate, 0 without Brownian motion."""
+    cfg = _scene_config(attrs)
+    if cfg.get("brownian", True) is False:
+        return 0.0
+    if "D_R" in str(attrs.get("time_unit", "")):
+        return 1.0
+    pe = float(attrs.get("peclet", math.nan))
+    return 1.0 / pe if pe > 0 else math.nan
+
+
+def file_info(path: str, ds: xr.Dataset) -> FileInfo:
+    attrs = ds.attrs
+    if "aspect_ratio" not in attrs:
+        raise AnalysisError("trajectory", f"{path} has no 'aspect_ratio' attribute; is it a fiberpipe trajectory?")
+    cfg = _scene_config(attrs)
+    cutoff = (cfg.get("interaction") or {}).get("cutoff", 0.66)
+    return FileInfo(
+        path=str(path), aspect_ratio=float(attrs["aspect_ratio"]), shear_rate=float(attrs.get("shear_rate", 0.0)),
+        peclet=float(attrs.get("peclet", math.nan)), rotational_diffusivity=rotational_diffusivity_from_attrs(attrs),
+        interaction_cutoff=float(cutoff), box=np.asarray(ds["box"].values, dtype=float),
+        n_frames=int(ds.sizes.get("frame", 0)),
+    )  # fmt: skip
+
+
+# ---- parameters ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Param:
+    default: Any
+    type: str  # float, int, bool, str; a trailing '?' allows None
+    help: str
+
+
+def _coerce(key: str, value, spec: Param):
+    if value is None:
+        if spec.type.endswith("?"):
+            return None
+        raise AnalysisError(key, f"must be a {spec.type}, got null")
+    base = spec.type.rstrip("?")
+    if base == "bool":
+        if not isinstance(value, bool):
+            raise AnalysisError(key, f"must be true or false, got {value!r}")
+        return value
+    if base == "str":
+        if not isinstance(value, str):
+            raise AnalysisError(key, f"must be a string, got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise AnalysisError(
+            key,
+            f"must be a{'n' if base == 'int' else ''} {base}{' or null' if spec.type.endswith('?') else ''}, got {value!r}",
+        )
+    if not math.isfinite(value):
+        raise AnalysisError(key, f"must be finite, got {value!r}")
+    if base == "int":
+        if int(value) != value:
+            raise AnalysisError(key, f"must be a whole number, got {value!r}")
+        return int(value)
+    return float(value)
+
+
+FRAMES = {
+    "every": Param(1, "int", "analyse every n-th frame"),
+    "chunk": Param(50, "int", "frames read at a time"),
+    "block": Param(statistics.DEFAULT_BLOCK, "float", "block length for averages (t_s)"),
+    "start": Param(statistics.DEFAULT_START, "float", "first time of the block averages (t_s)"),
+}
+PAIRS = {
+    "r_max": Param(None, "float?", "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box"),
+    "dr": Param(0.2, "float", "bin width (b)"),
+    "disc_radius": Param(None, "float?", "radius of the g_par discs (b); default r_p"),
+    "slab_thickness": Param(None, "float?", "length of the g_perp shells and the hexatic layer slab (b); default r_p"),
+    "max_fibers": Param(
+        _pairs.DEFAULT_MAX_FIBRES, "int?", "random subset of fibres per frame for the pair functions (null: all)"
+    ),
+    "seed": Param(0, "int", "seed of that subset"),
+}
+HEXATIC = {
+    "r_search": Param(8.0, "float", "largest in-plane distance of a hexatic neighbour (b)"),
+    "theta_bins": Param(180, "int", "bins of f(theta) on [0, 180] degrees"),
+}
+
+
+@dataclass(frozen=True)
+class Kind:
+    """One analysis the runner knows: its parameters, per-file processing and summary variables."""
+
+    name: str
+    description: str
+    params: dict[str, Param]
+    process: Callable[[xr.Dataset, FileInfo, dict], xr.Dataset]
+    summary: tuple[str, ...] = ()
+    time_dim: str = "frame"
+    finalize: Callable[[xr.Dataset, dict], xr.Dataset] | None = None
+
+
+def validate(kind: str, params: dict) -> dict:
+    """Full parameter set of ``kind``: defaults overridden by ``params``; unknown keys and bad values raise."""
+    if kind not in KINDS:
+        raise UnknownKindError(kind)
+    spec = KINDS[kind].params
+    unknown = sorted(set(params) - set(spec))
+    if unknown:
+        raise AnalysisError(unknown[0], f"not a parameter of analysis '{kind}'; allowed: {sorted(spec)}")
+    out = {k: _coerce(k, params.get(k, p.default), p) for k, p in spec.items()}
+    for key in ("every", "chunk"):
+        if key in out and out[key] < 1:
+            raise AnalysisError(key, f"must be at least 1, got {out[key]}")
+    if "block" in out and not out["block"] > 0:
+        raise AnalysisError("block", f"must be positive, got {out['block']}")
+    return out
+
+
+# ---- per-frame processing -----------------------------------------------------------------------------------
+def _frame_chunks(ds: xr.Dataset, variables: list[str], every: int, chunk: int):
+    """Yield (frame indices, {variable: array}, time) for ``chunk`` analysed frames at a time."""
+    n = ds.sizes["frame"]
+    step = chunk * every
+    for begin in range(0, n, step):
+        sel = slice(begin, min(begin + step, n), every)
+        sub = ds[variables + ["time"]].isel(frame=sel)
+        yield (
+            np.arange(n)[sel],
+            {v: np.asarray(sub[v].values) for v in variables},
+            np.asarray(sub["time"].values, dtype=float),
+        )
+
+
+def _per_frame(ds, params, variables, fn) -> xr.Dataset:
+    pieces = []
+    for idx, arrays, time in _frame_chunks(ds, variables, params["every"], params["chunk"]):
+        piece = fn(arrays, idx, time)
+        pieces.append(piece.assign_coords(frame=idx))
+    if not pieces:
+        raise AnalysisError("trajectory", "the file has no frames")
+    return xr.concat(pieces, dim="frame", data_vars="minimal", coords="minimal", compat="override", join="outer")
+
+
+def _order_fn(ds, info, p):
+    return _per_frame(ds, p, ["orientation"], lambda a, idx, t: _order.order_parameters(a["orientation"], t))
+
+
+def _pair_kw(p):
+    return {k: p[k] for k in ("r_max", "dr", "disc_radius", "slab_thickness", "max_fibers", "seed")}
+
+
+def _pairs_fn(ds, info, p):
+    def fn(a, idx, t):
+        return _pairs.pair_distributions(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio,
+                                         orientation=a["orientation"], time=t, frame_index=idx, **_pair_kw(p))  # fmt: skip
+
+    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+
+
+def _hexatic_fn(ds, info, p):
+    def fn(a, idx, t):
+        return _hexatic.hexatic_order(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio,
+                                      orientation=a["orientation"], r_search=p["r_search"],
+                                      slab_thickness=p["slab_thickness"], theta_bins=p["theta_bins"], time=t)  # fmt: skip
+
+    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+
+
+def _h_cut(p, info, key="h_cut"):
+    return info.interaction_cutoff if p[key] is None else p[key]
+
+
+def _clusters_fn(ds, info, p):
+    def fn(a, idx, t):
+        return _clusters.find_clusters(
+            a["center"], a["orientation"], info.box, a["le_offset"], half_length=info.aspect_ratio,
+            h_cut=_h_cut(p, info), min_size=p["min_size"], time=t,
+        )  # fmt: skip
+
+    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+
+
+def _segregation_fn(ds, info, p):
+    side = 1.5 * info.aspect_ratio if p["bin_side"] is None else p["bin_side"]
+    return _per_frame(
+        ds,
+        p,
+        ["center"],
+        lambda a, idx, t: _segregation.intensity_of_segregation(
+            a["center"],
+            info.box,
+            bin_side=side,
+            segment_volume=p["segment_volume"],
+            aspect_ratio=info.aspect_ratio,
+            time=t,
+        ),
+    )
+
+
+def _elastic_fn(ds, info, p):
+    def fn(a, idx, t):
+        out = _elastic.contact_separations(
+            a["center"], a["orientation"], info.box, a["le_offset"], half_length=info.aspect_ratio,
+            h_max=_h_cut(p, info, "h_max"), bins=p["bins"], h_min=p["h_min"], time=t,
+        )  # fmt: skip
+        note = "rigid fibres have no joints: E_elas = 0 (Eq. 4.11)"
+        attrs = {"units": "units of k_b", "long_name": "<E_elas> over fibres", "note": note}
+        out["elastic_energy"] = ("frame", np.zeros(len(idx)), attrs)
+        return out
+
+    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+
+
+def _phase_fn(ds, info, p):
+    def fn(a, idx, t):
+        o = _order.order_parameters(a["orientation"], t)
+        n = o["director"].values
+        g = _pairs.pair_distributions(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio, director=n,
+                                      time=t, frame_index=idx, **_pair_kw(p))  # fmt: skip
+        h = _hexatic.hexatic_order(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio, director=n,
+                                   r_search=p["r_search"], slab_thickness=p["slab_thickness"], theta_bins=p["theta_bins"])  # fmt: skip
+        return xr.merge([o[["S", "biaxiality", "director", "time"]], g[["g", "g_par", "g_perp"]],
+                         h[["psi6", "psi6_local", "f_theta"]]], combine_attrs="drop")  # fmt: skip
+
+    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+
+
+def _phase_finalize(stacked: xr.Dataset, p: dict) -> xr.Dataset:
+    rp = float(stacked["aspect_ratio"].values.ravel()[0])
+    th = {k: p[k] for k in _phase.THRESHOLDS}
+    return _phase.classify_phase(float(stacked["S_mean"]), stacked["r"].values, stacked["g_par_mean"].values,
+                                 float(stacked["psi6_mean"]), rp, **th)  # fmt: skip
+
+
+def _stress_fn(ds, info, p):
+    written = np.flatnonzero(np.asarray(ds["series_step"].values) >= 0)
+    if written.size == 0:
+        raise AnalysisError("trajectory", f"{info.path} has no written series entries")
+    names = {
+        "virial": "series_stress_virial",
+        "stresslet": "series_stress_stresslet",
+        "brownian": "series_stress_brownian",
+    }
+    d_r = info.rotational_diffusivity if p["rotational_diffusivity"] is None else p["rotational_diffusivity"]
+    pieces = []
+    for begin in range(0, written.size, p["chunk"]):
+        sub = ds.isel(series=written[begin : begin + p["chunk"]])
+        parts = {k: sub[v].values for k, v in names.items() if v in sub}
+        pieces.append(_stress.stress_series(
+            sub["series_time"].values, sub["series_stress"].values, info.shear_rate, parts=parts,
+            order_S=sub["series_order_S"].values if "series_order_S" in sub else None, rotational_diffusivity=d_r))  # fmt: skip
+    out = xr.concat(pieces, dim="series", data_vars="minimal", coords="minimal", compat="override")
+    return out.assign_coords(series=np.arange(out.sizes["series"]))
+
+
+def _diffusion_fn(ds, info, p):
+    time = np.asarray(ds["time"].values, dtype=float)
+    dt = _diffusion.frame_spacing(time)
+    start_frame = int(np.searchsorted(time, p["start"] - 1e-9 * dt))
+    span = time.size - 1 - start_frame
+    if span < 2:
+        raise AnalysisError("start", f"leaves {span + 1} frames (the trajectory ends at t = {time[-1]:g})")
+    n_fib = ds.sizes["fiber"]
+    acc = _diffusion.DiffusionAccumulator(
+        n_fib, _diffusion.to_frames("max_lag", p["max_lag"], dt, max(span // 2, 1)),
+        _diffusion.to_frames("origin_every", p["origin_every"], dt, 1), start_frame, p["directions"], p["groups"])  # fmt: skip
+    use_q = "quaternion" in ds
+    variables = ["unwrapped_center", "orientation"] + (["quaternion"] if use_q else [])
+    for _, arrays, _ in _frame_chunks(ds, variables, 1, p["chunk"]):
+        acc.add(arrays["unwrapped_center"], arrays["orientation"], arrays.get("quaternion"))
+    d_r = info.rotational_diffusivity if p["rotational_diffusivity"] is None else p["rotational_diffusivity"]
+    return _diffusion.finish(acc, dt, fit_start=p["fit_start"], fit_end=p["fit_end"], trace_threshold=p["trace_threshold"],
+                             aspect_ratio=info.aspect_ratio, rotational_diffusivity=d_r if np.isfinite(d_r) else None)  # fmt: skip
+
+
+def _over_runs(stacked: xr.Dataset, p: dict) -> xr.Dataset:
+    """Mean and Student-t 95% half-width over runs of every scalar result (diffusivities)."""
+    out = {}
+    for name, var in stacked.data_vars.items():
+        if var.dims == ("run",) and np.issubdtype(var.dtype, np.floating) and not name.endswith("_sem"):
+            mean, half = statistics.over_runs(var.values)
+            out[f"{name}_mean"] = ((), float(mean), var.attrs)
+            out[f"{name}_ci95"] = ((), float(half), {**var.attrs, "estimate": "95% Student-t half-width over runs"})
+    return xr.Dataset(out)
+
+
+_STRESS_PARAMS = {
+    "chunk": Param(100_000, "int", "series entries read at a time"),
+    "block": FRAMES["block"], "start": FRAMES["start"],
+    "rotational_diffusivity": Param(None, "float?", "D_R* = D_R t_s for N/(eta0 D_R); default from the file"),
+}  # fmt: skip
+_DIFFUSION_PARAMS = {
+    "chunk": FRAMES["chunk"],
+    "start": Param(0.0, "float", "first time origin (t_s)"),
+    "max_lag": Param(None, "float?", "longest lag (t_s); default half the span after start"),
+    "origin_every": Param(None, "float?", "spacing of time origins (t_s); default every frame"),
+    "fit_start": Param(0.0, "float", "start of the MSD fit window (t_s)"),
+    "fit_end": Param(None, "float?", "end of the MSD fit window (t_s); default max_lag"),
+    "trace_threshold": Param(0.3, "float", "D_R is fitted until Tr<R> first falls to this value"),
+    "directions": Param("xyz", "str", "components of the MSD ('y' under shear)"),
+    "groups": Param(10, "int", "fibre groups for the standard errors"),
+    "rotational_diffusivity": _STRESS_PARAMS["rotational_diffusivity"],
+}  # fmt: skip
+
+KINDS: dict[str, Kind] = {
+    "stress": Kind("stress", "eta_r, N1, N2, S from the in-run stress series, block averaged (Eqs. 3.17-3.18)",
+                   _STRESS_PARAMS, _stress_fn, _stress.SUMMARY, time_dim="series"),
+    "order": Kind("order", "Q tensor, S, director, biaxiality per frame (Eq. 3.22)", dict(FRAMES), _order_fn,
+                  ("S", "biaxiality")),
+    "pairs": Kind("pairs", "g(r), g_par(r), g_perp(r) per frame", {**FRAMES, **PAIRS}, _pairs_fn, ("g", "g_par", "g_perp")),
+    "hexatic": Kind("hexatic", "psi_6 in layers and f(theta) (Eqs. 3.23-3.24)",
+                    {**FRAMES, "slab_thickness": PAIRS["slab_thickness"], **HEXATIC}, _hexatic_fn,
+                    ("psi6", "psi6_local", "f_theta")),
+    "diffusion": Kind("diffusion", "MSD, aftereffect operator, D_T, D_R (Eqs. 3.19-3.21)", _DIFFUSION_PARAMS,
+                      _diffusion_fn, finalize=_over_runs),
+    "clusters": Kind("clusters", "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)",
+                     {**FRAMES, "h_cut": Param(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
+                      "min_size": Param(2, "int", "smallest cluster listed in the table")},
+                     _clusters_fn, ("n_clusters", "largest_size", "largest_fraction", "mean_size", "weight_average_size",
+                                    "rg_largest", "n_contacts")),
+    "segregation": Kind("segregation", "intensity of segregation (Eqs. 2.142-2.143)",
+                        {**FRAMES, "bin_side": Param(None, "float?", "bin side (b); default 1.5 r_p"),
+                         "segment_volume": Param(None, "float?", "volume per segment (b^3); default the spherocylinder")},
+                        _segregation_fn, ("intensity",)),
+    "elastic": Kind("elastic", "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)",
+                    {**FRAMES, "h_max": Param(None, "float?", "largest separation counted (b); default the scene's cutoff"),
+                     "h_min": Param(-1.0, "float", "smallest separation bin edge (b)"), "bins": Param(50, "int", "histogram bins")},
+                    _elastic_fn, ("h_histogram", "n_close_pairs", "elastic_energy")),
+    "phase": Kind("phase", "isotropic / nematic / smectic / solid from S, g_par and psi6 (Sec. 3.3.2)",
+                  {**FRAMES, **PAIRS, **HEXATIC,
+                   **{k: Param(v, "float", "classification threshold (Sec. 3.3.2)") for k, v in _phase.THRESHOLDS.items()}},
+                  _phase_fn, ("S", "psi6", "psi6_local", "g", "g_par", "g_perp", "f_theta"), finalize=_phase_finalize),
+}  # fmt: skip
+
+
+# ---- run ----------------------------------------------------------------------------------------------------
+def _attr_value(value):
+    if isinstance(value, (bool, np.bool_)):
+        return int(value)
+    if value is None:
+        return "null"
+    if isinstance(value, (str, int, float, np.integer, np.floating)):
+        return value
+    if isinstance(value, (list, tuple, np.ndarray)) and all(
+        isinstance(v, (int, float, np.integer, np.floating)) for v in value
+    ):
+        return np.asarray(value)
+    return yaml.safe_dump(value, default_flow_style=True).strip()
+
+
+def _clean_attrs(ds: xr.Dataset) -> xr.Dataset:
+    ds.attrs = {k: _attr_value(v) for k, v in ds.attrs.items()}
+    for var in ds.variables.values():
+        var.attrs = {k: _attr_value(v) for k, v in var.attrs.items()}
+    return ds
+
+
+def write_atomic(ds: xr.Dataset, out: str) -> None:
+    """Write ``ds`` to ``out`` through ``out + '.tmp'`` and os.replace, so ``out`` is never half written."""
+    tmp = str(out) + ".tmp"
+    try:
+        ds.to_netcdf(tmp)
+        os.replace(tmp, out)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _check_blocks(stacked: xr.Dataset, kind: Kind, p: dict, paths: list[str]) -> None:
+    time = "time"
+    for r, path in enumerate(paths):
+        t = stacked[time].isel(run=r).values
+        if statistics.block_edges(t, p["block"], p["start"]).size < 2:
+            t = t[np.isfinite(t)]
+            span = f"{t.min():g} to {t.max():g}" if t.size else "empty"
+            raise AnalysisError("start", f"no complete block of {p['block']:g} t_s after t = {p['start']:g} in {path} "
+                                         f"(times {span}); lower 'start' or 'block'")  # fmt: skip
+
+
+def run(kind: str, trajectories: list[str], out: str, **params) -> xr.Dataset:
+    """Analyse ``trajectories`` with analysis ``kind`` and write the result to ``out``; returns the dataset."""
+    p = validate(kind, params)
+    spec = KINDS[kind]
+    if not trajectories:
+        raise AnalysisError("trajectories", "give at least one trajectory file")
+    for path in trajectories:
+        if not os.path.isfile(path):
+            raise AnalysisError("trajectories", f"file not found: {path}")
+    per_file, infos = [], []
+    for path in trajectories:
+        with xr.open_dataset(path, decode_times=False) as ds:
+            info = file_info(path, ds)
+            res = spec.process(ds, info, p)
+        for name, value in (
+            ("aspect_ratio", info.aspect_ratio),
+            ("shear_rate", info.shear_rate),
+            ("peclet", info.peclet),
+            ("rotational_diffusivity", info.rotational_diffusivity),
+        ):
+            res[name] = ((), value)
+        res["input"] = ((), str(path))
+        per_file.append(res)
+        infos.append(info)
+    stacked = xr.concat(per_file, dim="run", data_vars="all", coords="minimal", compat="override", join="outer",
+                        combine_attrs="override")  # fmt: skip
+    stacked = stacked.assign_coords(run=np.arange(len(per_file)))
+    attrs = dict(per_file[0].attrs)
+    names = [v for v in spec.summary if v in stacked]
+    if names:
+        _check_blocks(stacked, spec, p, list(trajectories))
+        stacked = stacked.merge(statistics.summarise(stacked, names, dim=spec.time_dim, time="time",
+                                                     block=p["block"], start=p["start"]))  # fmt: skip
+    if spec.finalize is not None:
+        stacked = stacked.merge(spec.finalize(stacked, p), combine_attrs="override")
+    stacked.attrs = {
+        **attrs, "analysis": kind, "description": spec.description, "inputs": "\n".join(str(t) for t in trajectories),
+        "n_inputs": len(trajectories), "params": yaml.safe_dump(p, sort_keys=True), "program": "fiberpipe",
+        "programVersion": __version__, "length_unit": "b (fibre radius)", "time_unit": "t_s of the input files",
+    }  # fmt: skip
+    if "phase" in stacked:
+        stacked.attrs["phase"] = str(stacked["phase"].values)
+        stacked.attrs["phase_reasons"] = str(stacked["phase"].attrs.get("reasons", ""))
+    stacked = _clean_attrs(stacked)
+    write_atomic(stacked, out)
+    return stacked
+
+
+# ---- command line -------------------------------------------------------------------------------------------
+def _kinds_help() -> str:
+    lines = ["analysis kinds and parameters (--name value):"]
+    for name, k in KINDS.items():
+        lines.append(f"  {name}: {k.description}")
+        lines.append("      " + ", ".join(f"{key}={v.default!r}" for key, v in k.params.items()))
+    return "\n".join(lines)
+
+
+def add_cli(subparsers) -> argparse.ArgumentParser:
+    """Register ``analyze KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...]`` on an argparse subparsers.
+
+    The handler ``main_analyze`` is set as both ``func`` and ``handler`` defaults.
+    """
+    parser = subparsers.add_parser(
+        "analyze", help="analyse trajectory files", formatter_class=argparse.RawDescriptionHelpFormatter,
+        usage="%(prog)s KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...]", epilog=_kinds_help(),
+    )  # fmt: skip
+    parser.add_argument("kind", help=f"one of {sorted(KINDS)}")
+    parser.add_argument("rest", nargs=argparse.REMAINDER, help="trajectories, -o OUT.nc and --name value pairs")
+    parser.set_defaults(func=main_analyze, handler=main_analyze)
+    return parser
+
+
+def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
+    """Split ``TRAJ... -o OUT --name value ...`` into trajectories, output and YAML-converted parameters."""
+    trajectories, out, params = [], None, {}
+    k = 0
+    while k < len(tokens):
+        tok = tokens[k]
+        if tok in ("-o", "--out", "--output"):
+            if k + 1 >= len(tokens):
+                raise AnalysisError("out", "-o needs a file name")
+            out, k = tokens[k + 1], k + 2
+            continue
+        if tok.startswith("--"):
+            name, eq, value = tok[2:].partition("=")
+            if not eq:
+                if k + 1 >= len(tokens):
+                    raise AnalysisError(name.replace("-", "_"), "needs a value (--name value)")
+                value, k = tokens[k + 1], k + 1
+            try:
+                params[name.replace("-", "_")] = yaml.safe_load(value)
+            except yaml.YAMLError as exc:
+                raise AnalysisError(name, f"value {value!r} is not valid YAML ({exc.problem})") from None
+            k += 1
+            continue
+        trajectories.append(tok)
+        k += 1
+    return trajectories, out, params
+
+
+def main_analyze(args) -> int:
+    """Handler of ``fiberpipe analyze``: parses the remaining tokens, runs and prints a one-line summary."""
+    if args.kind in ("-h", "--help") or "-h" in args.rest or "--help" in args.rest:
+        print(_kinds_help())
+        return 0
+    trajectories, out, params = parse_rest(list(args.rest))
+    if out is None:
+        raise AnalysisError("out", "give the output file with -o OUT.nc")
+    ds = run(args.kind, trajectories, out, **params)
+    note = f" (phase: {ds['phase'].values})" if "phase" in ds else ""
+    print(f"analysis '{args.kind}' of {len(trajectories)} file(s) written to {out}{note}")
+    return 0

@@ -1,0 +1,164 @@
+"""Block averages and Student-t confidence intervals (thesis Sec. 3.3.3: blocks of Delta t* = 10 from t* = 40).
+
+A time series x(t) is cut into consecutive blocks [start + k B, start + (k+1) B); only complete blocks are kept
+(the data must reach the block's end). The block means are treated as independent samples, so the estimate is
+their mean and the 95% confidence interval is t_{0.975, n-1} s / sqrt(n) over the n blocks (Student t, because
+n is small: with 6 blocks the normal quantile 1.96 would cover only ~89%). Several runs (seeds) are combined
+either by pooling all their blocks (the thesis's "block averaging the results for three runs") or by a t
+interval over the per-run means ("over seeds"); both are returned by ``summarise``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+from scipy import stats as _stats
+
+DEFAULT_BLOCK = 10.0
+DEFAULT_START = 40.0
+DEFAULT_LEVEL = 0.95
+
+
+def ci_name(level: float = DEFAULT_LEVEL) -> str:
+    """Suffix of a confidence-interval variable: 'ci95' for level 0.95."""
+    return f"ci{round(100 * level):d}"
+
+
+def mean_sem(samples, axis: int = 0):
+    """Mean, standard error of the mean and finite-sample count along ``axis`` (NaNs ignored)."""
+    x = np.moveaxis(np.asarray(samples, dtype=float), axis, 0)
+    n = np.sum(np.isfinite(x), axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        total = np.nansum(x, axis=0)
+        mean = np.where(n > 0, total / np.maximum(n, 1), np.nan)
+        dev = np.where(np.isfinite(x), x - mean, 0.0)
+        var = np.sum(dev * dev, axis=0) / np.maximum(n - 1, 1)
+        sem = np.where(n >= 2, np.sqrt(var / np.maximum(n, 1)), np.nan)
+    return mean, sem, n
+
+
+def t_interval(samples, level: float = DEFAULT_LEVEL, axis: int = 0):
+    """Mean, half-width t_{(1+level)/2, n-1} s/sqrt(n) of the Student-t interval, and the count (NaNs ignored).
+
+    The half-width is NaN with fewer than two samples.
+    """
+    mean, sem, n = mean_sem(samples, axis)
+    q = _stats.t.ppf(0.5 + level / 2.0, np.maximum(n - 1, 1))
+    return mean, q * sem, n
+
+
+def block_edges(time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START) -> np.ndarray:
+    """Edges of the complete blocks covered by the sample times ``time`` (one more edge than blocks).
+
+    A block counts as complete when the samples reach its end to within one sample spacing (samples at
+    t = 40, 40.1, ..., 99.9 fill the block [90, 100)).
+    """
+    t = np.asarray(time, dtype=float)
+    t = t[np.isfinite(t)]
+    if block <= 0:
+        raise ValueError(f"block length must be positive, got {block}")
+    if t.size == 0 or t.max() < start:
+        return np.array([float(start)])
+    spacing = float(np.median(np.diff(np.unique(t)))) if np.unique(t).size > 1 else 0.0
+    n = int(np.floor((t.max() - start + spacing) / block + 1e-9))
+    return start + block * np.arange(max(n, 0) + 1)
+
+
+def block_means(values, time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START):
+    """Means of ``values`` (time first, any trailing shape) over the complete blocks; returns (means, block starts)."""
+    v = np.asarray(values, dtype=float)
+    t = np.asarray(time, dtype=float)
+    edges = block_edges(t, block, start)
+    n_blocks = edges.size - 1
+    out = np.full((n_blocks,) + v.shape[1:], np.nan)
+    idx = np.searchsorted(edges, t, side="right") - 1
+    for k in range(n_blocks):
+        sel = idx == k
+        if np.any(sel):
+            out[k] = mean_sem(v[sel])[0]
+    return out, edges[:-1]
+
+
+def block_average(values, time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START,
+                  level: float = DEFAULT_LEVEL) -> xr.Dataset:  # fmt: skip
+    """Block average of one series (time first): block means, their mean, standard error and t interval."""
+    means, starts = block_means(values, time, block, start)
+    mean, sem, n = mean_sem(means)
+    q = _stats.t.ppf(0.5 + level / 2.0, np.maximum(n - 1, 1))
+    extra = [f"dim_{k}" for k in range(means.ndim - 1)]
+    return xr.Dataset(
+        {
+            "block_mean": (("block", *extra), means),
+            "block_start": ("block", starts),
+            "mean": (extra, mean),
+            "sem": (extra, sem),
+            ci_name(level): (extra, q * sem),
+            "n_blocks": (extra, n),
+        },
+        attrs={"block": block, "start": start, "level": level,
+               "method": "mean over complete blocks; Student-t interval over the block means"},
+    )  # fmt: skip
+
+
+def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "time", block: float = DEFAULT_BLOCK,
+              start: float = DEFAULT_START, level: float = DEFAULT_LEVEL) -> xr.Dataset:  # fmt: skip
+    """Block statistics of ``variables`` (each with dimension ``dim``; optionally a leading ``run`` dimension).
+
+    For each variable v it returns ``v_block`` (run, block, ...) (and once ``block_start`` (run, block)), the pooled
+    estimate ``v_mean`` and ``v_ci95`` over all blocks of all runs, and, with two or more runs, ``v_seed_mean``
+    and ``v_seed_ci95`` (t interval over the per-run block means). Variables or runs without a complete block
+    after ``start`` give NaN. Units are copied from the variable.
+    """
+    if "run" not in ds.dims:
+        ds = ds.expand_dims("run")
+    n_run = ds.sizes["run"]
+    out = {}
+    for name in variables:
+        var = ds[name].transpose("run", dim, ...)
+        rest_dims = var.dims[2:]
+        per_run, starts = [], []
+        for r in range(n_run):
+            t = ds[time].isel(run=r).values if "run" in ds[time].dims else ds[time].values
+            m, s = block_means(var.isel(run=r).values, t, block, start)
+            per_run.append(m)
+            starts.append(s)
+        n_blk = max((m.shape[0] for m in per_run), default=0)
+        shape_rest = var.shape[2:]
+        blocks = np.full((n_run, n_blk) + shape_rest, np.nan)
+        bstart = np.full((n_run, n_blk), np.nan)
+        for r, (m, s) in enumerate(zip(per_run, starts)):
+            blocks[r, : m.shape[0]] = m
+            bstart[r, : s.shape[0]] = s
+        pooled = blocks.reshape((n_run * n_blk,) + shape_rest)
+        mean, half, _ = t_interval(pooled, level)
+        attrs = {k: v for k, v in var.attrs.items() if k in ("units", "long_name", "equation")}
+        out[f"{name}_block"] = xr.DataArray(blocks, dims=("run", "block", *rest_dims), attrs=attrs)
+        out["block_start"] = xr.DataArray(
+            bstart, dims=("run", "block"), attrs={"units": "t_s", "long_name": "block start time"}
+        )
+        out[f"{name}_mean"] = xr.DataArray(
+            mean, dims=rest_dims, attrs={**attrs, "estimate": "mean over all blocks of all runs"}
+        )
+        out[f"{name}_{ci_name(level)}"] = xr.DataArray(
+            half,
+            dims=rest_dims,
+            attrs={**attrs, "estimate": f"{level:.0%} Student-t half-width over the pooled blocks"},
+        )
+        if n_run >= 2:
+            run_means = np.stack([mean_sem(blocks[r])[0] for r in range(n_run)])
+            smean, shalf, _ = t_interval(run_means, level)
+            out[f"{name}_seed_mean"] = xr.DataArray(
+                smean, dims=rest_dims, attrs={**attrs, "estimate": "mean of the per-run block averages"}
+            )
+            out[f"{name}_seed_{ci_name(level)}"] = xr.DataArray(
+                shalf,
+                dims=rest_dims,
+                attrs={**attrs, "estimate": f"{level:.0%} Student-t half-width over runs (seeds)"},
+            )
+    return xr.Dataset(out, attrs={"block": block, "start": start, "level": level})
+
+
+def over_runs(values, level: float = DEFAULT_LEVEL):
+    """Mean and t half-width over independent runs (first axis) of per-run estimates."""
+    mean, half, _ = t_interval(values, level)
+    return mean, half
