@@ -24,7 +24,7 @@ GOOD = {"aspect_ratio": 5.0, "n_fibers": 200, "volume_fraction": 0.1}
         ({"interaction": {"a_rep": 0}}, "interaction.a_rep"),
         ({"interaction": {"stiffness": 3}}, "interaction.stiffness"),
         ({"colour": "red"}, "colour"),
-        ({"model": "flexible"}, "model"),
+        ({"model": "elastic"}, "model"),
         ({"backend": "opencl"}, "backend"),
         ({"precision": "float32"}, "precision"),
         ({"init": "somewhere"}, "init"),

@@ -11,8 +11,14 @@ A backend is built from a Scene and an initial State and offers:
 from __future__ import annotations
 
 
-def get_backend(name: str):
-    """The backend class for a scene's ``backend`` key."""
+def get_backend(name: str, model: str = "rigid"):
+    """The backend class for a scene's ``backend`` key (and ``model``: 'rigid' or 'flexible')."""
+    if model == "flexible":
+        if name != "numpy":
+            raise ValueError(f"the flexible model has only the 'numpy' backend, got {name!r}")
+        from .numpy_flexible import NumpyFlexibleBackend
+
+        return NumpyFlexibleBackend
     if name == "numpy":
         from .numpy_backend import NumpyBackend
 

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 def model_plan(scene) -> list[str]:
     """One line per modelling decision, each with its reason."""
+    if getattr(scene, "model", "rigid") == "flexible":
+        from .flexible import model_plan as flexible_plan
+
+        return flexible_plan(scene)
     it = scene.interaction
     lines = []
     if scene.time_scale == "rotational_diffusion":

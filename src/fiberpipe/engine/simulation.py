@@ -57,13 +57,17 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
     checkpoint_file = ckpt.checkpoint_path(out)
     if resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths):
         state, _, _, _ = ckpt.load_checkpoint(checkpoint_file)
+        if getattr(scene, "model", "rigid") == "flexible":  # linked fibres keep more state (engine/flexible.py)
+            from .flexible import FlexibleState
+
+            state = FlexibleState.from_checkpoint(checkpoint_file)
         writers = [TrajectoryWriter(p, scene, r, resume=True) for r, p in enumerate(paths)]
     else:
         state = initial_state(scene)
         writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
         _write_frame(writers, state, 0, scene.dt)
         ckpt.save_checkpoint(checkpoint_file, state, frame_index=0, series_index=0)
-    backend = get_backend(scene.backend)(scene, state)
+    backend = get_backend(scene.backend, getattr(scene, "model", "rigid"))(scene, state)
     k, n_steps, every = scene.frame_every_steps, scene.n_steps, scene.series_every_steps
     start_step = state.step
     t0 = time.perf_counter()

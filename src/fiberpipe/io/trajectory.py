@@ -49,6 +49,15 @@ _VARIABLES = {
     "series_max_overlap": ("f8", ("series",), None),
     "series_contacts": ("i4", ("series",), None),
 }
+# written only for the flexible (linked-spherocylinder) model, whose ``fiber`` dimension holds segments
+_FLEXIBLE_VARIABLES = {
+    "fiber_of_segment": ("i4", ("fiber",), None),
+    "frame_box": ("f8", ("frame", "spatial"), None),
+    "series_elastic_energy": ("f8", ("series",), None),
+    "series_friction_contacts": ("i4", ("series",), None),
+    "series_volume_fraction": ("f8", ("series",), None),
+    "series_shear_rate": ("f8", ("series",), None),
+}
 
 
 def replica_paths(out_path, n_replicas: int) -> list[Path]:
@@ -83,8 +92,10 @@ class TrajectoryWriter:
     def __init__(self, path, scene, replica: int, resume: bool = False):
         self.path = Path(path)
         self.part = part_path(path)
-        self.half_length = scene.half_length
-        self.n_fibers = scene.n_fibers
+        self.flexible = getattr(scene, "model", "rigid") == "flexible"
+        self.segments = int(getattr(scene, "segments", 1))  # the fiber dimension holds n_fibers x segments rows
+        self.half_length = getattr(scene, "segment_half_length", scene.half_length)
+        self.n_fibers = scene.n_fibers * self.segments
         self.n_series = scene.n_steps // scene.series_every_steps + 1
         scene_yaml = yaml.safe_dump(scene.config)
         if scene.n_steps > np.iinfo(np.int32).max:
@@ -102,25 +113,29 @@ class TrajectoryWriter:
     def _create(self, scene, replica: int, scene_yaml: str) -> None:
         ds = self._ds
         sizes = {
-            "frame": None, "spatial": 3, "atom": 2 * scene.n_fibers, "fiber": scene.n_fibers,
+            "frame": None, "spatial": 3, "atom": 2 * self.n_fibers, "fiber": self.n_fibers,
             "cell_spatial": 3, "cell_angular": 3, "label": 5, "quaternion": 4,
             "series": self.n_series, "stress_component": len(STRESS_COMPONENTS),
         }  # fmt: skip
         for name, size in sizes.items():
             ds.createDimension(name, size)
-        for name, (dtype, dims, units) in _VARIABLES.items():
+        variables = {**_VARIABLES, **(_FLEXIBLE_VARIABLES if self.flexible else {})}
+        for name, (dtype, dims, units) in variables.items():
             var = ds.createVariable(name, dtype, dims)
             if units:
                 var.units = units
         ds["spatial"][:] = np.array(list("xyz"), "S1")
         ds["cell_spatial"][:] = np.array(list("abc"), "S1")
         ds["cell_angular"][:] = netCDF4.stringtochar(np.array(["alpha", "beta", "gamma"], "S5"))
-        for name, (dtype, dims, _) in _VARIABLES.items():
+        for name, (dtype, dims, _) in variables.items():
             if dims[0] == "series":
                 ds[name][:] = -1 if dtype == "i4" else np.nan  # "not written yet"
         title = scene.config.get("title") or (
             f"fiberpipe rigid fibres: N={scene.n_fibers}, r_p={scene.aspect_ratio:g}, "
             f"Pe={scene.peclet[replica]:g}, replica {replica}"
+            if not self.flexible else
+            f"fiberpipe linked fibres: N={scene.n_fibers} x {self.segments} segments, r_p={scene.aspect_ratio:g}, "
+            f"mu={scene.friction:g}, A_N={scene.attraction:g}, protocol {scene.protocol.kind}, replica {replica}"
         )
         ds.setncatts({
             "Conventions": "AMBER", "ConventionVersion": "1.0", "program": "fiberpipe",
@@ -129,6 +144,19 @@ class TrajectoryWriter:
             "shear_rate": np.float64(scene.shear_rates[replica]), "aspect_ratio": np.float64(scene.aspect_ratio),
             "n_fibers": np.int32(scene.n_fibers), **scene.units(), "complete": "false",
         })  # fmt: skip
+        if self.flexible:  # docs/trajectory.md, "Flexible fibres"
+            ds["fiber_of_segment"][:] = np.repeat(np.arange(scene.n_fibers, dtype=np.int32), self.segments)
+            ds.setncatts({
+                "model": "flexible", "segments": np.int32(self.segments),
+                "aspect_ratio": np.float64(scene.segment_aspect_ratio),
+                "fiber_aspect_ratio": np.float64(scene.aspect_ratio),
+                "segment_aspect_ratio": np.float64(scene.segment_aspect_ratio),
+                "bending_constant": np.float64(scene.bending_constant),
+                "twisting_constant": np.float64(scene.twisting_constant),
+                "bend_angle": np.float64(scene.bend_angle), "twist_angle": np.float64(scene.twist_angle),
+                "friction": np.float64(scene.friction), "attraction": np.float64(scene.attraction),
+                "protocol": scene.protocol.kind,
+            })  # fmt: skip
 
     def write_frame(
         self, index: int, *, step: int, time: float, center, unwrapped_center, orientation, quaternion,
@@ -158,13 +186,19 @@ class TrajectoryWriter:
         ds["strain"][index] = strain
         ds["le_offset"][index] = le_offset
         ds["box"][:] = box
+        if self.flexible:
+            ds["frame_box"][index] = box
         self.sync()
 
     def write_series(
         self, index: int, *, step: int, time: float, stress, stress_virial, stress_stresslet, stress_brownian,
-        order_S: float, max_overlap: float, contacts: int,
+        order_S: float, max_overlap: float, contacts: int, **extra,
     ) -> None:  # fmt: skip
-        """Write (or overwrite) series entry ``index``; stresses have 6 components (xx, xy, xz, yy, yz, zz)."""
+        """Write (or overwrite) series entry ``index``; stresses have 6 components (xx, xy, xz, yy, yz, zz).
+
+        ``extra`` holds the flexible model's additional entries (elastic_energy, friction_contacts,
+        volume_fraction, shear_rate), each written to ``series_<name>``.
+        """
         if not 0 <= index < self.n_series:
             raise IndexError(f"series index {index} outside [0, {self.n_series})")
         ds = self._ds
@@ -176,6 +210,10 @@ class TrajectoryWriter:
         ds["series_order_S"][index] = order_S
         ds["series_max_overlap"][index] = max_overlap
         ds["series_contacts"][index] = contacts
+        for name, value in extra.items():
+            if f"series_{name}" not in ds.variables:
+                raise ValueError(f"this trajectory has no series variable 'series_{name}'")
+            ds[f"series_{name}"][index] = value
 
     def sync(self) -> None:
         """Flush everything written so far to disk."""
