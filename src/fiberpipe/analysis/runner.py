@@ -59,6 +59,7 @@ class FileInfo:
     interaction_cutoff: float
     box: np.ndarray
     n_frames: int
+    fibre_of_segment: np.ndarray | None = None  # linked fibres: the fibre of each segment (docs/trajectory.md)
 
 
 def _scene_config(attrs) -> dict:
@@ -85,12 +86,17 @@ def file_info(path: str, ds: xr.Dataset) -> FileInfo:
     if "aspect_ratio" not in attrs:
         raise AnalysisError("trajectory", f"{path} has no 'aspect_ratio' attribute; is it a fiberpipe trajectory?")
     cfg = _scene_config(attrs)
-    cutoff = (cfg.get("interaction") or {}).get("cutoff", 0.66)
+    if cfg.get("model") == "flexible":
+        cutoff = (cfg.get("cutoffs") or {}).get("normal", 0.66)
+        fibre = np.asarray(ds["fiber_of_segment"].values, dtype=int) if "fiber_of_segment" in ds else None
+    else:
+        cutoff = (cfg.get("interaction") or {}).get("cutoff", 0.66)
+        fibre = None
     return FileInfo(
         path=str(path), aspect_ratio=float(attrs["aspect_ratio"]), shear_rate=float(attrs.get("shear_rate", 0.0)),
         peclet=float(attrs.get("peclet", math.nan)), rotational_diffusivity=rotational_diffusivity_from_attrs(attrs),
         interaction_cutoff=float(cutoff), box=np.asarray(ds["box"].values, dtype=float),
-        n_frames=int(ds.sizes.get("frame", 0)),
+        n_frames=int(ds.sizes.get("frame", 0)), fibre_of_segment=fibre,
     )  # fmt: skip
 
 
@@ -240,7 +246,7 @@ def _clusters_fn(ds, info, p):
     def fn(a, idx, t):
         return _clusters.find_clusters(
             a["center"], a["orientation"], info.box, a["le_offset"], half_length=info.aspect_ratio,
-            h_cut=_h_cut(p, info), min_size=p["min_size"], time=t,
+            h_cut=_h_cut(p, info), fibre=info.fibre_of_segment, min_size=p["min_size"], time=t,
         )  # fmt: skip
 
     return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
@@ -269,9 +275,18 @@ def _elastic_fn(ds, info, p):
             a["center"], a["orientation"], info.box, a["le_offset"], half_length=info.aspect_ratio,
             h_max=_h_cut(p, info, "h_max"), bins=p["bins"], h_min=p["h_min"], time=t,
         )  # fmt: skip
-        note = "rigid fibres have no joints: E_elas = 0 (Eq. 4.11)"
-        attrs = {"units": "units of k_b", "long_name": "<E_elas> over fibres", "note": note}
-        out["elastic_energy"] = ("frame", np.zeros(len(idx)), attrs)
+        if "series_elastic_energy" in ds:
+            # linked fibres: the in-run Eq. 4.11 energy at the series entry of each frame's step
+            steps = ds["series_step"].values
+            energy = ds["series_elastic_energy"].values
+            at = np.searchsorted(steps, ds["step"].values[idx])
+            value = np.where(at < steps.size, energy[np.minimum(at, steps.size - 1)], np.nan)
+            note = "in-run stored elastic energy of the linked fibres (series_elastic_energy, Eq. 4.11)"
+        else:
+            value = np.zeros(len(idx))
+            note = "rigid fibres have no joints: E_elas = 0 (Eq. 4.11)"
+        attrs = {"units": "k_b* units (T_s)", "long_name": "<E_elas> over fibres", "note": note}
+        out["elastic_energy"] = ("frame", value, attrs)
         return out
 
     return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
