@@ -49,7 +49,7 @@ DEFAULTS: dict[str, Any] = {
     "box": None,
     "peclet": 1.0,
     "brownian": True,
-    "dt": 1.0e-5,
+    "dt": 1.0e-6,
     "t_end": 10.0,
     "output": {"every": 0.1, "series_every": 100},
     "seed": 1,

@@ -1,0 +1,564 @@
+"""The CuPy RawKernel backend: the NumPy reference step on the GPU, for R replicas at once.
+
+Design (docs/gpu.md has the full account):
+
+* the kernels in ``fiberpipe/kernels`` (``rigid.cu`` with ``physics.cuh`` and ``philox.cuh``) mirror
+  physics/*.py and the engine one function at a time; the float64 build keeps NumPy's operation order and is
+  compiled with ``--fmad=false``, so it follows the reference to rounding (tests/test_gpu_backend.py);
+* a step is two launches over all replicas (integrate; forces, with the Verlet rebuild of each fibre's row
+  where its replica's drift criterion fired; ``merged=False`` gives the earlier three launches) with every
+  changing scalar in device memory, so runs of ``graph_steps`` steps are captured once in a CUDA graph and
+  replayed; the host reads one flag word every ``check_every`` steps;
+* the state is kept in the scene's precision (``float32`` or ``float64``); the Lees-Edwards offset, strain,
+  unwrap shifts, the Box-Muller transform and every stress / virial accumulator are float64 in both;
+* failures are found after the fact and replayed exactly (noise is counter-based and all sums have a fixed
+  order): on a full neighbour or cell list the chunk is redone from its snapshot with larger lists; on NaN or
+  runaway overlap the chunk is replayed to the step before the failure, which becomes ``BlowUp.last_good``.
+
+Importing this module raises ImportError when cupy or a CUDA device is missing (get_backend reports it).
+"""
+from __future__ import annotations
+
+import importlib.resources
+import math
+import re
+
+import numpy as np
+
+try:
+    import cupy as cp
+except Exception as exc:  # pragma: no cover - depends on the host
+    raise ImportError(f"cupy is not installed or cannot load ({exc}); install fiberpipe[gpu]") from exc
+
+try:
+    if cp.cuda.runtime.getDeviceCount() < 1:  # pragma: no cover
+        raise ImportError("no CUDA device is visible")
+except ImportError:
+    raise
+except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
+    raise ImportError(f"no usable CUDA device ({exc})") from exc
+
+from . import numpy_backend as _reference
+from ..engine.errors import BlowUp
+from ..engine.neighbours import VerletList
+from ..engine.rigid import RigidModel
+from ..engine.series import SeriesRecord
+from ..engine.state import State
+from ..physics import stress as stress_mod
+
+# ---- layouts (keep in sync with kernels/rigid.cu) ----------------------------------------------------------------
+P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
+           "tm_perp", "tm_diff", "rm_perp", "rm_diff", "tn_perp", "tn_diff", "rn_perp", "rn_diff", "skin", "max_overlap",
+           "list_cutoff", "max_rot_cos")
+RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = range(10)
+RP_STRIDE = 10
+RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE = range(5)
+RI_STRIDE = 8
+REP_OFF_A, REP_OFF_B, REP_STRAIN, REP_ELAPSED = range(4)
+REP_STRIDE = 4
+RU_DMAX2, RU_REBUILD, RU_FORCE_REBUILD, RU_TICKET_A, RU_TICKET_B, RU_DMAX2_B = range(6)
+RU_STRIDE = 8
+C_STEP, C_STEP_NEXT, C_HIST, C_HIST_NEXT, C_BUILDS = range(5)
+F_BAD, F_BAD_STEP, F_LIST_NEED, F_CELL_NEED = range(4)
+R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
+PARTIAL_STRIDE = 16
+_MAX_ROTATION_COS = getattr(_reference, "MAX_ROTATION_COS", None)  # the NumPy backend's orientation-jump check
+NO_STEP = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+KERNEL_FILES = ("philox.cuh", "physics.cuh", "rigid.cu")
+_TEMPLATED = ("k_bin", "k_build_list", "k_test_contact", "k_test_force", "k_test_minimum_image", "k_flops")
+_TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
+_PLAIN = ("k_test_philox", "k_test_normals")
+_MODULES: dict = {}
+
+
+def kernel_source() -> str:
+    """rigid.cu with its two headers inlined (read from the installed package)."""
+    root = importlib.resources.files("fiberpipe").joinpath("kernels")
+    text = {name: root.joinpath(name).read_text() for name in KERNEL_FILES}
+    src = text["rigid.cu"]
+    for header in ("philox.cuh", "physics.cuh"):
+        src = src.replace(f'#include "{header}"', text[header].replace("#pragma once", ""))
+    if re.search(r'#include\s+"', src):
+        raise RuntimeError("an unresolved #include remains in the kernel source")
+    return src
+
+
+def compile_options(dtype, extra=()) -> tuple[str, ...]:
+    """NVRTC options: float64 keeps NumPy's rounding (no fused multiply-add); float32 may contract."""
+    opts = ["-std=c++17"]
+    if np.dtype(dtype) == np.float64:
+        opts.append("--fmad=false")
+    return tuple(opts) + tuple(extra)
+
+
+def load_module(dtype, extra=()):
+    """The compiled RawModule for one real type (cached per process)."""
+    dtype = np.dtype(dtype)
+    key = (dtype.str, tuple(extra))
+    if key not in _MODULES:
+        ctype = "double" if dtype == np.float64 else "float"
+        names = {k: f"fp::{k}<{ctype}>" for k in _TEMPLATED}
+        for k in _TEMPLATED_MERGED:
+            names[f"{k}_merged"] = f"fp::{k}<{ctype}, true>"
+            names[f"{k}_split"] = f"fp::{k}<{ctype}, false>"
+        mod = cp.RawModule(code=kernel_source(), options=compile_options(dtype, extra), name_expressions=list(names.values()))
+        fns = {k: mod.get_function(v) for k, v in names.items()}
+        fns.update({k: mod.get_function(k) for k in _PLAIN})
+        _MODULES[key] = fns
+    return _MODULES[key]
+
+
+def _i32(x):
+    return np.int32(x)
+
+
+def _blowup(message: str, *, reason: str, **kw) -> BlowUp:
+    """A BlowUp with ``reason`` where engine.errors supports it."""
+    try:
+        return BlowUp(message, reason=reason, **kw)
+    except TypeError:
+        return BlowUp(message, **kw)
+
+
+class CupyBackend:
+    """The backend interface of fiberpipe.backends on one CUDA device (all replicas batched)."""
+
+    name = "cupy"
+
+    def __init__(self, scene, state: State, *, precision: str | None = None, graph_steps: int | None = None,
+                 check_every: int | None = None, use_graph: bool = True, block: int | None = None, extra_options=(),
+                 list_capacity: int | None = None, merged: bool = True):
+        if getattr(scene, "model", "rigid") != "rigid":
+            raise ValueError(f"the cupy backend runs the rigid model only, got model {scene.model!r}")
+        if getattr(scene, "mass", 0.0) > 0.0:
+            raise NotImplementedError("the cupy backend has no inertial model (mass > 0) yet; use backend: numpy")
+        self.scene = scene
+        self.model = RigidModel(scene)
+        self.precision = precision or scene.precision
+        if self.precision not in ("float32", "float64"):
+            raise ValueError(f"precision must be 'float32' or 'float64', got {self.precision!r}")
+        self.dtype = np.dtype(np.float32 if self.precision == "float32" else np.float64)
+        self.fns = load_module(self.dtype, extra_options)
+        self.merged = bool(merged)  # rebuild inside k_forces (2 launches a step) or in k_build_list (3)
+        self._kint = self.fns["k_integrate_merged" if self.merged else "k_integrate_split"]
+        self._kfor = self.fns["k_forces_merged" if self.merged else "k_forces_split"]
+        self.R, self.N = state.n_replicas, state.n_fibers
+        if self.R > 65535:
+            raise ValueError("at most 65535 replicas per backend (grid y dimension)")
+        it = scene.interaction  # as NumpyBackend: no pair search when no pair can interact
+        self.needs_pairs = scene.n_fibers > 1 and (it.f_rep > 0 or it.f_att > 0)
+        self.every = int(scene.series_every_steps)
+        self.use_graph = bool(use_graph)
+        n_total = self.N * self.R
+        if graph_steps is None:
+            graph_steps = 32 if n_total < 2_000_000 else 8
+        self.graph_steps = max(1, int(graph_steps))
+        if check_every is None:
+            check_every = 8 * self.graph_steps
+        self.check_every = max(self.graph_steps, int(check_every) // self.graph_steps * self.graph_steps)
+        self.rec_cap = self.check_every // self.every + 2
+        self._list_capacity = list_capacity
+        if block is None:
+            block = 128 if self.N >= 128 else max(32, -(-self.N // 32) * 32)
+        self.block = int(block)
+        self.bpr = -(-self.N // self.block)
+        self.stream = cp.cuda.Stream(non_blocking=True)
+        self._graph = None
+        self._host_state: State | None = None
+        self.step = int(state.step)
+        self.has_history = bool(state.has_history)
+        self.timings = {"graph_launches": 0, "direct_steps": 0, "replays": 0}
+        self._setup_constants(state)
+        with self.stream:
+            self._allocate()
+            self._upload(state)
+            self._initial_pass()
+        flags = self._read_flags()
+        if flags[F_BAD]:
+            self._raise_blowup(state, None, initial=True)
+
+    # ---- setup -------------------------------------------------------------------------------------------------------
+    def _setup_constants(self, state: State) -> None:
+        sc, m = self.scene, self.model
+        it = sc.interaction
+        list_gap = sc.contact_gap + sc.skin
+        prm = {
+            "dt": sc.dt, "l": sc.half_length, "contact_gap": sc.contact_gap, "list_gap": list_gap, "cutoff": it.cutoff,
+            "f_rep": it.f_rep, "a_rep": it.a_rep, "f_att": it.f_att, "a_att": it.a_att,
+            "torque_factor": m.torque_factor, "shape": m.shape_factor,
+            "tm_perp": m.trans_mobility[0], "tm_diff": m.trans_mobility[1] - m.trans_mobility[0],
+            "rm_perp": m.rot_mobility[0], "rm_diff": m.rot_mobility[1] - m.rot_mobility[0],
+            "tn_perp": m.trans_noise_op[0], "tn_diff": m.trans_noise_op[1] - m.trans_noise_op[0],
+            "rn_perp": m.rot_noise_op[0], "rn_diff": m.rot_noise_op[1] - m.rot_noise_op[0],
+            "skin": sc.skin, "max_overlap": sc.max_overlap, "list_cutoff": 2.0 * sc.half_length + list_gap,
+            "max_rot_cos": _MAX_ROTATION_COS if _MAX_ROTATION_COS is not None else -2.0,
+        }
+        self._prm_host = np.array([prm[k] for k in P_NAMES], dtype=np.float64)
+        R = self.R
+        box = np.asarray(state.box, dtype=np.float64).reshape(R, 3)
+        rprm = np.zeros((R, RP_STRIDE))
+        rint = np.zeros((R, RI_STRIDE), dtype=np.int32)
+        base = 0
+        self.cell_geometry = []
+        lc = prm["list_cutoff"]
+        for r in range(R):
+            n_cells = np.floor(box[r] / lc).astype(int)
+            brute = bool(np.any(n_cells < 3) or self.N < 64)
+            if brute:
+                n_cells = np.ones(3, dtype=int)
+            width = box[r] / n_cells
+            rprm[r, RP_SHEAR] = m.shear_rates[r]
+            rprm[r, RP_FNOISE] = m.force_noise[r]
+            rprm[r, RP_TNOISE] = m.torque_noise[r]
+            rprm[r, RP_LX:RP_LZ + 1] = box[r]
+            rprm[r, RP_WX:RP_WZ + 1] = width
+            rint[r, RI_NX:RI_NZ + 1] = n_cells
+            rint[r, RI_BASE] = base
+            rint[r, RI_BRUTE] = int(brute)
+            self.cell_geometry.append((tuple(int(v) for v in n_cells), brute))
+            if not brute:
+                base += int(np.prod(n_cells))
+        self.total_cells = max(1, base)
+        occupancy = max((self.N / np.prod(nc) for nc, brute in self.cell_geometry if not brute), default=1.0)
+        self.ccap = int(max(16, math.ceil(2.5 * occupancy + 16)))
+        self.K = (int(self._list_capacity) if self._list_capacity else 32) if self.needs_pairs else 1
+        self._rprm_host, self._rint_host, self._box = rprm, rint, box
+
+    def _allocate(self) -> None:
+        R, N, T = self.R, self.N, self.dtype
+        RN = R * N
+        z = lambda *shape, dtype=T: cp.zeros(shape, dtype=dtype)  # noqa: E731
+        self.pos, self.pax, self.quat = z(RN, 4), z(RN, 4), z(RN, 4)
+        self.vprev, self.qprev = z(RN, 4), z(RN, 4)
+        self.force, self.torque = z(RN, 4), z(RN, 4)
+        self.drift = z(RN, 2, 4)
+        self.shift = z(RN, 4, dtype=np.float64)
+        self.ctr = z(8, dtype=np.int64)
+        self.rep = z(R, REP_STRIDE, dtype=np.float64)
+        self.repu = z(R, RU_STRIDE, dtype=np.uint64)
+        self.flags = z(8, dtype=np.uint64)
+        self.prm = cp.asarray(self._prm_host)
+        self.rprm = cp.asarray(self._rprm_host)
+        self.rint = cp.asarray(self._rint_host)
+        self.partial_a = z(R, self.bpr, PARTIAL_STRIDE, dtype=np.float64)
+        self.partial_b = z(R, self.bpr, PARTIAL_STRIDE, dtype=np.float64)
+        self.records = z(R, self.rec_cap + 1, R_STRIDE, dtype=np.float64)
+        self._allocate_lists()
+        self._snap = None
+
+    def _allocate_lists(self) -> None:
+        RN = self.R * self.N
+        self.nbr = cp.zeros((RN, self.K), dtype=np.int32)
+        self.ncount = cp.zeros(RN, dtype=np.int32)
+        # two cell buffers, alternating by step parity in the merged path (buffer 0 only in the split path)
+        self.cell_count = cp.zeros(2 * self.total_cells, dtype=np.int32)
+        self.cell_slots = cp.zeros((2 * self.total_cells, self.ccap), dtype=np.int32)
+        self._graph = None
+
+    def _upload(self, state: State) -> None:
+        R, N, T = self.R, self.N, self.dtype
+
+        def pad(a, width=4, dtype=T):
+            out = np.zeros((R * N, width), dtype=dtype)
+            a = np.asarray(a, dtype=np.float64).reshape(R * N, -1)
+            out[:, : a.shape[1]] = a
+            return cp.asarray(out)
+
+        from ..physics import quaternion
+
+        self.pos[...] = pad(state.position)
+        self.quat[...] = pad(state.quaternion)
+        # p as the kernels compute it (quaternion.axis of the stored quaternion)
+        self.pax[...] = pad(quaternion.axis(np.asarray(state.quaternion, dtype=T).astype(np.float64)))
+        self.vprev[...] = pad(state.velocity_prev)
+        self.qprev[...] = pad(state.quaternion_rate_prev)
+        self.shift[...] = pad(state.unwrap_shift, dtype=np.float64)
+        self.drift.fill(0)
+        self.force.fill(0)
+        self.torque.fill(0)
+        ctr = np.zeros(8, dtype=np.int64)
+        ctr[C_STEP] = ctr[C_STEP_NEXT] = state.step
+        ctr[C_HIST] = ctr[C_HIST_NEXT] = int(state.has_history)
+        self.ctr[...] = cp.asarray(ctr)
+        rep = np.zeros((R, REP_STRIDE))
+        rep[:, REP_OFF_A] = rep[:, REP_OFF_B] = np.asarray(state.le_offset, dtype=np.float64)
+        rep[:, REP_STRAIN] = np.asarray(state.strain, dtype=np.float64)
+        self.rep[...] = cp.asarray(rep)
+        self.step = int(state.step)
+        self.has_history = bool(state.has_history)
+        self._host_state = None
+
+    # ---- launches ----------------------------------------------------------------------------------------------------
+    def _grid(self):
+        return (self.bpr, self.R), (self.block,)
+
+    def _k_integrate(self, observe: int) -> None:
+        grid, block = self._grid()
+        self._kint(grid, block, (
+            self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.quat, self.vprev,
+            self.qprev, self.force, self.torque, self.drift, self.shift, self.cell_count, self.cell_slots,
+            self.partial_a, self.records, self.flags, _i32(self.N), _i32(self.every), _i32(self.rec_cap),
+            _i32(self.ccap), _i32(self.total_cells), _i32(int(self.scene.brownian)), _i32(int(self.needs_pairs)),
+            np.uint32(self.scene.seed & 0xFFFFFFFF), _i32(observe)))
+
+    def _k_bin(self) -> None:
+        grid, block = self._grid()
+        self.fns["k_bin"](grid, block, (self.ctr, self.rprm, self.rint, self.pos, self.cell_count, self.cell_slots, self.flags,
+                                        _i32(self.N), _i32(self.ccap), _i32(self.total_cells), _i32(int(self.merged))))
+
+    def _k_build_list(self) -> None:
+        grid, block = self._grid()
+        self.fns["k_build_list"](grid, block, (
+            self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.drift,
+            self.cell_count, self.cell_slots, self.nbr, self.ncount, self.flags, _i32(self.N), _i32(self.K),
+            _i32(self.ccap)))
+
+    def _k_forces(self, mode: int) -> None:
+        grid, block = self._grid()
+        self._kfor(grid, block, (
+            self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.quat, self.force,
+            self.torque, self.nbr, self.ncount, self.cell_count, self.cell_slots, self.drift, self.partial_b, self.records,
+            self.flags, _i32(self.N), _i32(self.K), _i32(self.every), _i32(self.rec_cap), _i32(self.ccap),
+            _i32(self.total_cells), _i32(int(self.needs_pairs)), _i32(mode)))
+
+    def _launch_step(self) -> None:
+        self._k_integrate(0)
+        if self.needs_pairs and not self.merged:
+            self._k_build_list()
+        self._k_forces(1)
+
+    def _initial_pass(self) -> None:
+        """Rebuild every list and compute the forces of the current device state (upload / restore)."""
+        while True:
+            self.flags[...] = cp.asarray(np.array([0, NO_STEP, 0, 0, 0, 0, 0, 0], dtype=np.uint64))
+            repu = np.zeros((self.R, RU_STRIDE), dtype=np.uint64)
+            repu[:, RU_FORCE_REBUILD] = 1
+            self.repu[...] = cp.asarray(repu)
+            self.cell_count.fill(0)
+            if self.needs_pairs:
+                self._k_bin()
+                if not self.merged:
+                    self._k_build_list()
+            self._k_forces(1)
+            flags = self._read_flags()
+            if self._grow(flags):
+                continue
+            return
+
+    def _grow(self, flags) -> bool:
+        """Enlarge the neighbour or cell lists after an overflow; True if anything was reallocated."""
+        grew = False
+        if int(flags[F_LIST_NEED]) > self.K:
+            self.K = (int(flags[F_LIST_NEED]) * 5 // 4 // 8 + 1) * 8
+            grew = True
+        if int(flags[F_CELL_NEED]) > self.ccap:
+            self.ccap = int(int(flags[F_CELL_NEED]) * 3 // 2 + 16)
+            grew = True
+        if grew:
+            self._allocate_lists()
+        return grew
+
+    def _read_flags(self) -> np.ndarray:
+        with self.stream:
+            out = cp.asnumpy(self.flags, stream=self.stream)
+        self.stream.synchronize()
+        return out
+
+    # ---- snapshots -----------------------------------------------------------------------------------------------------
+    def _snapshot_arrays(self):
+        return (self.pos, self.pax, self.quat, self.vprev, self.qprev, self.shift, self.ctr, self.rep)
+
+    def _snapshot(self) -> None:
+        arrays = self._snapshot_arrays()
+        if self._snap is None:
+            self._snap = [cp.empty_like(a) for a in arrays]
+        for dst, src in zip(self._snap, arrays):
+            cp.copyto(dst, src)
+        self._snap_meta = (self.step, self.has_history)
+
+    def _restore(self) -> None:
+        for dst, src in zip(self._snapshot_arrays(), self._snap):
+            cp.copyto(dst, src)
+        self.step, self.has_history = self._snap_meta
+        self.drift.fill(0)
+        self._host_state = None
+        self._initial_pass()
+        self.timings["replays"] += 1
+
+    # ---- stepping ------------------------------------------------------------------------------------------------------
+    def _capture(self) -> None:
+        self.stream.begin_capture()
+        try:
+            for _ in range(self.graph_steps):
+                self._launch_step()
+        finally:
+            self._graph = self.stream.end_capture()
+
+    def _run_steps(self, n: int, allow_graph: bool = True) -> None:
+        if allow_graph and self.use_graph and n >= self.graph_steps:
+            if self._graph is None:
+                self._capture()
+            for _ in range(n // self.graph_steps):
+                self._graph.launch(self.stream)
+                self.timings["graph_launches"] += 1
+            n -= (n // self.graph_steps) * self.graph_steps
+        for _ in range(n):
+            self._launch_step()
+            self.timings["direct_steps"] += 1
+
+    def advance(self, target_step: int) -> list[SeriesRecord]:
+        records: list[SeriesRecord] = []
+        with self.stream:
+            while self.step < target_step:
+                n = min(int(target_step) - self.step, self.check_every)
+                self._snapshot()
+                start = self.step
+                self._run_steps(n)
+                flags = self._read_flags()
+                if self._grow(flags):  # a list overflowed somewhere in the chunk: redo it with larger lists
+                    self._restore()
+                    continue
+                if flags[F_BAD]:
+                    self._blowup(int(flags[F_BAD_STEP]))
+                self.step = start + n
+                self.has_history = True
+                self._host_state = None
+                records.extend(self._collect(start, self.step))
+        return records
+
+    def observe(self) -> list[SeriesRecord]:
+        with self.stream:
+            self._k_forces(2)
+            self._k_integrate(1)
+            rec = cp.asnumpy(self.records[:, self.rec_cap], stream=self.stream)
+        self.stream.synchronize()
+        return [self._make_record(r, self.step, rec[r]) for r in range(self.R)]
+
+    # ---- records -------------------------------------------------------------------------------------------------------
+    def _collect(self, start: int, stop: int) -> list[SeriesRecord]:
+        steps = [k for k in range(start, stop) if k % self.every == 0]
+        if not steps:
+            return []
+        rec = cp.asnumpy(self.records, stream=self.stream)
+        self.stream.synchronize()
+        out = []
+        for k in steps:
+            slot = (k // self.every) % self.rec_cap
+            for r in range(self.R):
+                row = rec[r, slot]
+                if int(row[R_STEP_I]) != k or int(row[R_STEP_F]) != k:
+                    raise RuntimeError(f"series record of step {k} (replica {r}) was not written (found steps {row[R_STEP_I]}, {row[R_STEP_F]})")
+                out.append(self._make_record(r, k, row))
+        out.sort(key=lambda rec_: (rec_.step, rec_.replica))
+        return out
+
+    def _make_record(self, r: int, step: int, row: np.ndarray) -> SeriesRecord:
+        sc = self.scene
+        rp = sc.aspect_ratio
+        volume = float(np.prod(self._box[r]))
+        virial = row[R_VIRIAL:R_VIRIAL + 9].reshape(3, 3)
+        v = stress_mod.to_components(stress_mod.virial_prefactor(rp, volume) * virial)
+        bracket = np.empty((3, 3))
+        pp = np.empty((3, 3))
+        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+            bracket[a, b] = bracket[b, a] = row[R_STRESSLET + k]
+            pp[a, b] = pp[b, a] = row[R_PP + k]
+        sl = stress_mod.to_components(4.0 * math.pi * rp**3 / (3.0 * math.log(2.0 * rp) * volume) * bracket)
+        d_r = self.model.rotational_diffusivities[r]
+        if d_r == 0.0:
+            br = stress_mod.to_components(np.zeros((3, 3)))
+        else:
+            Q = pp - self.N * np.eye(3) / 3.0
+            br = stress_mod.to_components(24.0 * math.pi * rp**3 * sc.resistance.Y_C * d_r / volume * Q)
+        order = pp / self.N - np.eye(3) / 3.0
+        min_gap = float(row[R_MINGAP])
+        return SeriesRecord(
+            replica=r, step=step, time=step * sc.dt, stress=v + sl + br, stress_virial=v, stress_stresslet=sl,
+            stress_brownian=br, order_S=float(1.5 * np.linalg.eigvalsh(order)[-1]),
+            max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0, contacts=int(round(row[R_CONTACTS])))
+
+    # ---- host state ------------------------------------------------------------------------------------------------------
+    @property
+    def pair_builds(self) -> int:
+        with self.stream:
+            c = cp.asnumpy(self.ctr, stream=self.stream)
+        self.stream.synchronize()
+        return int(c[C_BUILDS])
+
+    @property
+    def state(self) -> State:
+        if self._host_state is None:
+            self._host_state = self._download()
+        return self._host_state
+
+    def _download(self) -> State:
+        R, N = self.R, self.N
+        with self.stream:
+            get = lambda a: cp.asnumpy(a, stream=self.stream)  # noqa: E731
+            pos, quat, vp, qp, sh, rep = get(self.pos), get(self.quat), get(self.vprev), get(self.qprev), get(self.shift), get(self.rep)
+        self.stream.synchronize()
+        f = lambda a, w: np.array(a[:, :w], dtype=np.float64).reshape(R, N, w)  # noqa: E731
+        return State(position=f(pos, 3), quaternion=f(quat, 4), velocity_prev=f(vp, 3), quaternion_rate_prev=f(qp, 4),
+                     unwrap_shift=f(sh, 3), box=self._box.copy(), le_offset=rep[:, REP_OFF_A].copy(),
+                     strain=rep[:, REP_STRAIN].copy(), step=self.step, has_history=self.has_history)
+
+    # ---- blow-ups --------------------------------------------------------------------------------------------------------
+    def _blowup(self, bad_step: int) -> None:
+        """Replay the chunk to the step before ``bad_step`` and raise BlowUp with that state."""
+        self._restore()
+        self._run_steps(bad_step - 1 - self.step, allow_graph=False)
+        self.step = bad_step - 1
+        self.has_history = self.has_history or self.step > self._snap_meta[0]
+        self._host_state = None
+        last_good = self._download()
+        self._run_steps(1, allow_graph=False)
+        self.step = bad_step
+        self.has_history = True
+        failed = self._download()
+        # leave the backend at the last good state, as the NumPy backend does
+        self._upload(last_good)
+        self._initial_pass()
+        self._raise_blowup(failed, last_good)
+
+    def _raise_blowup(self, state: State, last_good, initial: bool = False) -> None:
+        """Raise the BlowUp NumpyBackend._check / _check_rotation would raise for ``state`` (same order, same text)."""
+        sc = self.scene
+        limit = -sc.max_overlap
+        p = state.orientation
+        for r in range(state.n_replicas):
+            finite = np.all(np.isfinite(state.position[r]), axis=1) & np.all(np.isfinite(state.quaternion[r]), axis=1)
+            if not np.all(finite):
+                bad = np.nonzero(~finite)[0]
+                raise _blowup(
+                    f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
+                    f" the time step dt = {sc.dt} is probably too large",
+                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
+            vl = VerletList(sc.half_length, sc.contact_gap, sc.skin)
+            vl.build(state.position[r], p[r], state.box[r], state.le_offset[r])
+            it = self.model.interactions(state.position[r], p[r], state.box[r], state.le_offset[r], vl.i, vl.j)
+            if it.min_gap < limit:
+                what = "the initial configuration" if initial else f"step {state.step}"
+                raise _blowup(
+                    f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
+                    f" beyond max_overlap = {sc.max_overlap} b; the time step dt = {sc.dt} is probably"
+                    f" too large for the repulsion (f_rep = {sc.interaction.f_rep}, a_rep = {sc.interaction.a_rep})",
+                    step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
+        if last_good is not None and _MAX_ROTATION_COS is not None:
+            cos = np.sum(last_good.orientation * p, axis=-1)
+            if np.min(cos) < _MAX_ROTATION_COS:
+                r, k = np.unravel_index(np.argmin(cos), cos.shape)
+                angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
+                limit_deg = np.degrees(getattr(_reference, "MAX_ROTATION_PER_STEP", np.arccos(_MAX_ROTATION_COS)))
+                raise _blowup(
+                    f"orientation jump at step {state.step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
+                    f" (limit {limit_deg:.0f}); the time step dt = {sc.dt} is probably too large",
+                    step=state.step, replica=int(r), fibers=(int(k),), last_good=last_good, reason="orientation")
+        raise _blowup(f"the GPU flagged a blow-up at step {state.step} that the host check does not reproduce"
+                      f" ({self.precision} rounding near a threshold)",
+                      step=state.step, replica=0, fibers=(), last_good=last_good, reason="unspecified")
+
+    # ---- parity helpers ----------------------------------------------------------------------------------------------------
+    def device_arrays(self) -> dict:
+        """Raw device arrays (for tests and diagnostics)."""
+        return {"force": self.force, "torque": self.torque, "nbr": self.nbr, "ncount": self.ncount, "pax": self.pax}

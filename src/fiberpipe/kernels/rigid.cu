@@ -1,0 +1,732 @@
+// Rigid Brownian spherocylinders on the GPU: the kernels behind fiberpipe.backends.cupy_backend.
+//
+// One step of all R replicas (fibres flattened as g = r * N + n; blocks never span replicas: grid (bpr, R)) is
+// two launches, with no host decision in between, so that a run of steps can be captured in a CUDA graph:
+//
+//   k_integrate   per fibre: deterministic rates from the cached forces, the series record of the step
+//                 (stresslet and <pp> sums) when step % every == 0, Philox noise, quaternion rate, AB2 (Euler
+//                 on the first step), Lees-Edwards offset and wrap, AB2-history correction on z crossings,
+//                 unwrap shift, non-affine end-point drift (block max -> one atomicMax per block and replica),
+//                 the orientation-jump check and the binning of the new centre into its cell (atomic slot;
+//                 the order inside a cell is fixed later by sorting each neighbour row);
+//   k_forces      per fibre: if the replica's drift criterion (VerletList.needs_rebuild) fired, this fibre's
+//                 full (i and j) Verlet row over the Lees-Edwards cell stencil of neighbours.candidate_pairs,
+//                 sorted by neighbour index (a row is read only by its own thread); then a gather over the row
+//                 (no write races), summed in the order of the NumPy bincount (neighbours above n, then below),
+//                 each pair evaluated in its canonical (i < j) orientation; the virial / min-gap / contacts of
+//                 the record; the NaN and overlap flag; end-of-step bookkeeping.
+//
+// The template flag MERGED = false gives the earlier three-launch step (k_integrate, k_build_list, k_forces).
+// Every value that changes during a run lives in device memory (step counters, offsets, strain, flags), read
+// from one slot and written to its twin (or alternating by step parity), so a kernel never reads what a
+// concurrent block of it writes. Sums that must be deterministic (forces, stress, virial) have a fixed order:
+// per-block warp-shuffle trees, then the last block of a replica adds the per-block partials in block order.
+//
+// The per-fibre bodies (fibre_integrate, fibre_list, fibre_forces) are host-callable, so a CPU harness
+// (host_harness.cu, tests/test_gpu_emulated.py) runs them fibre by fibre against the NumPy backend.
+#include "philox.cuh"
+#include "physics.cuh"
+
+namespace fp {
+
+// ---- layouts shared with cupy_backend.py (keep in sync) ----------------------------------------------------------
+enum Prm {
+    P_DT = 0, P_L, P_CONTACT_GAP, P_LIST_GAP, P_CUTOFF, P_FREP, P_AREP, P_FATT, P_AATT, P_TORQUE_FACTOR, P_SHAPE,
+    P_TM_PERP, P_TM_DIFF, P_RM_PERP, P_RM_DIFF, P_TN_PERP, P_TN_DIFF, P_RN_PERP, P_RN_DIFF, P_SKIN, P_MAX_OVERLAP,
+    P_LIST_CUTOFF, P_MAX_ROT_COS, P_COUNT
+};
+enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = 10 };
+enum RInt { RI_NX = 0, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_STRIDE = 8 };
+enum Rep { REP_OFF_A = 0, REP_OFF_B, REP_STRAIN, REP_ELAPSED, REP_STRIDE = 4 };
+enum RepU { RU_DMAX2 = 0, RU_REBUILD, RU_FORCE_REBUILD, RU_TICKET_A, RU_TICKET_B, RU_DMAX2_B, RU_STRIDE = 8 };
+enum Ctr { C_STEP = 0, C_STEP_NEXT, C_HIST, C_HIST_NEXT, C_BUILDS, C_COUNT = 8 };
+enum Flg { F_BAD = 0, F_BAD_STEP, F_LIST_NEED, F_CELL_NEED, F_COUNT = 8 };
+enum Rec { R_VIRIAL = 0, R_MINGAP = 9, R_CONTACTS = 10, R_STEP_F = 11, R_STRESSLET = 12, R_PP = 18, R_STEP_I = 24, R_STRIDE = 32 };
+constexpr int PARTIAL_STRIDE = 16;
+constexpr int MAX_WARPS = 8;  // blockDim.x <= 256
+
+// ---- atomics that degrade to plain updates in the serial host harness ---------------------------------------------
+FP_HD int at_add(int* a, int v) {
+#ifdef __CUDA_ARCH__
+    return atomicAdd(a, v);
+#else
+    const int old = *a;
+    *a += v;
+    return old;
+#endif
+}
+FP_HD void at_max(unsigned long long* a, unsigned long long v) {
+#ifdef __CUDA_ARCH__
+    atomicMax(a, v);
+#else
+    if (v > *a) *a = v;
+#endif
+}
+
+// ---- padded 4-wide storage --------------------------------------------------------------------------------------
+template <typename T> struct Store;
+template <> struct Store<float> {
+    static FP_HD float4 raw(const float* a, long long i) { return reinterpret_cast<const float4*>(a)[i]; }
+    static FP_HD V3<float> ld3(const float* a, long long i) { const float4 v = raw(a, i); return V3<float>{v.x, v.y, v.z}; }
+    static FP_HD Q4<float> ld4(const float* a, long long i) { const float4 v = raw(a, i); return Q4<float>{v.x, v.y, v.z, v.w}; }
+    static FP_HD void st3(float* a, long long i, const V3<float>& v) { reinterpret_cast<float4*>(a)[i] = make_float4(v.x, v.y, v.z, 0.f); }
+    static FP_HD void st4(float* a, long long i, const Q4<float>& q) { reinterpret_cast<float4*>(a)[i] = make_float4(q.w, q.x, q.y, q.z); }
+};
+template <> struct Store<double> {
+    static FP_HD V3<double> ld3(const double* a, long long i) {
+        const double2 u = reinterpret_cast<const double2*>(a)[2 * i];
+        const double2 w = reinterpret_cast<const double2*>(a)[2 * i + 1];
+        return V3<double>{u.x, u.y, w.x};
+    }
+    static FP_HD Q4<double> ld4(const double* a, long long i) {
+        const double2 u = reinterpret_cast<const double2*>(a)[2 * i];
+        const double2 w = reinterpret_cast<const double2*>(a)[2 * i + 1];
+        return Q4<double>{u.x, u.y, w.x, w.y};
+    }
+    static FP_HD void st3(double* a, long long i, const V3<double>& v) {
+        reinterpret_cast<double2*>(a)[2 * i] = make_double2(v.x, v.y);
+        reinterpret_cast<double2*>(a)[2 * i + 1] = make_double2(v.z, 0.0);
+    }
+    static FP_HD void st4(double* a, long long i, const Q4<double>& q) {
+        reinterpret_cast<double2*>(a)[2 * i] = make_double2(q.w, q.x);
+        reinterpret_cast<double2*>(a)[2 * i + 1] = make_double2(q.y, q.z);
+    }
+};
+
+// ---- cells -------------------------------------------------------------------------------------------------------
+struct Cell3 {
+    int x, y, z;
+};
+
+template <typename T> FP_HD int cell_coord(T x, T L, T w, int n) {
+    const double f = (double)f_floor((x + T(0.5) * L) / w);
+    const double c = fmin(fmax(f, 0.0), (double)(n - 1));  // clip; NaN -> 0
+    return (int)c;
+}
+
+template <typename T> FP_HD Cell3 cell_of(const V3<T>& r, const double* rp, const int* ri) {
+    Cell3 c;
+    c.x = cell_coord<T>(r.x, (T)rp[RP_LX], (T)rp[RP_WX], ri[RI_NX]);
+    c.y = cell_coord<T>(r.y, (T)rp[RP_LY], (T)rp[RP_WY], ri[RI_NY]);
+    c.z = cell_coord<T>(r.z, (T)rp[RP_LZ], (T)rp[RP_WZ], ri[RI_NZ]);
+    return c;
+}
+
+FP_HD int pymod(int a, int n) { const int m = a % n; return m < 0 ? m + n : m; }
+
+template <typename T> FP_HD void bin_fibre(const V3<T>& r, int n, const double* rp, const int* ri, int* cell_count, int* cell_slots, int ccap,
+                                          unsigned long long* flags) {
+    const Cell3 c = cell_of<T>(r, rp, ri);
+    const int cid = ri[RI_BASE] + (c.x * ri[RI_NY] + c.y) * ri[RI_NZ] + c.z;
+    const int slot = at_add(cell_count + cid, 1);
+    if (slot < ccap) cell_slots[(long long)cid * ccap + slot] = n;
+    else at_max(flags + F_CELL_NEED, (unsigned long long)(slot + 1));
+}
+
+// =====================================================================================================================
+// Per-fibre bodies
+// =====================================================================================================================
+struct StepInfo {
+    long long step;
+    double off_new;     // Lees-Edwards offset after this step (advance_offset of the current one)
+    bool hist, record, observe, brownian, needs_pairs;
+    unsigned int seed;
+};
+
+// Rates, record terms, noise, AB2, wrap, drift for fibre g = r * N + n. acc[0:6] stresslet bracket, acc[6:12]
+// pp (only when info.record); dmax2 the largest squared end drift; turned: the axis rotated by more than
+// NumpyBackend's per-step limit (p_old . p_new < P_MAX_ROT_COS); returns false if nothing was moved (observe).
+template <typename T>
+FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, T* pos, T* pax, T* quat,
+                           T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, double acc[12], double& dmax2,
+                           V3<T>& wrapped, bool& turned) {
+    const double shear_d = rp[RP_SHEAR];
+    const T shear = (T)shear_d, dt = (T)prm[P_DT], l = (T)prm[P_L];
+    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
+    const V3<T> x = Store<T>::ld3(pos, g);
+    const V3<T> p = Store<T>::ld3(pax, g);
+    const V3<T> F = Store<T>::ld3(force, g);
+    const V3<T> Tq = Store<T>::ld3(torque, g);
+    // deterministic rates (RigidModel.deterministic_rates)
+    const V3<T> mob = apply_ti<T>((T)prm[P_TM_PERP], (T)prm[P_TM_DIFF], p, F);
+    V3<T> u = v3<T>(shear * x.z + mob.x, T(0) + mob.y, T(0) + mob.z);
+    const V3<T> wj = jeffery_angular_velocity<T>(p, shear, (T)prm[P_SHAPE]);
+    const V3<T> rmob = apply_ti<T>((T)prm[P_RM_PERP], (T)prm[P_RM_DIFF], p, Tq);
+    V3<T> om = add(wj, rmob);
+    if (info.record) {
+        // stresslet bracket G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p) and pp, in float64 (stress.stresslet_stress)
+        const V3<double> pd3 = v3<double>(p.x, p.y, p.z);
+        const V3<double> pdot = cross(v3<double>(om.x, om.y, om.z), pd3);
+        const double P[3] = {pd3.x, pd3.y, pd3.z};
+        const double D[3] = {pdot.x, pdot.y, pdot.z};
+        const double G[3] = {pd3.z * shear_d, 0.0, 0.0};  // (p . G)_b with G[2][0] = shear
+        const double pGp = (pd3.z * shear_d) * pd3.x;
+        const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
+#pragma unroll
+        for (int k = 0; k < 6; ++k) {
+            const int a = ia[k], b = ib[k];
+            const double t1 = G[a] * P[b], t2 = P[a] * G[b], t3 = (pGp * P[a]) * P[b];
+            const double t4 = P[a] * D[b] + D[a] * P[b];
+            acc[k] = ((t1 + t2) - t3) - t4;
+            acc[6 + k] = P[a] * P[b];
+        }
+    }
+    if (info.observe) return false;
+    const Q4<T> q = Store<T>::ld4(quat, g);
+    if (info.brownian) {
+        double z[6];
+        brownian_six(info.seed, (unsigned int)r, info.step, (unsigned int)n, z);
+        const V3<T> sf = v3<T>((T)z[0], (T)z[1], (T)z[2]);
+        const V3<T> st = v3<T>((T)z[3], (T)z[4], (T)z[5]);
+        const V3<T> ub = scale((T)rp[RP_FNOISE], apply_ti<T>((T)prm[P_TN_PERP], (T)prm[P_TN_DIFF], p, sf));
+        const V3<T> wb = scale((T)rp[RP_TNOISE], apply_ti<T>((T)prm[P_RN_PERP], (T)prm[P_RN_DIFF], p, st));
+        u = add(u, ub);
+        om = add(om, wb);
+    }
+    const Q4<T> qr = quat_rate<T>(q, om);
+    const V3<T> vp = Store<T>::ld3(vprev, g);
+    const Q4<T> qp = Store<T>::ld4(qprev, g);
+    const bool h = info.hist;
+    const V3<T> un = v3<T>(x.x + ab2_increment(u.x, vp.x, dt, h), x.y + ab2_increment(u.y, vp.y, dt, h), x.z + ab2_increment(u.z, vp.z, dt, h));
+    const Q4<T> qn = quat_normalise<T>(Q4<T>{q.w + ab2_increment(qr.w, qp.w, dt, h), q.x + ab2_increment(qr.x, qp.x, dt, h),
+                                             q.y + ab2_increment(qr.y, qp.y, dt, h), q.z + ab2_increment(qr.z, qp.z, dt, h)});
+    // space.wrap with the new offset; crossings = the z images removed (integrator.advance_replica)
+    const T cz = f_rint(un.z / Lz);
+    const V3<T> wr = minimum_image<T>(un, Lx, Ly, Lz, (T)info.off_new);
+    V3<T> hv = u;
+    if (shear_d != 0.0) hv.x -= cz * shear * Lz;
+    const V3<T> pn = quat_axis<T>(qn);
+    turned = (double)((p.x * pn.x + p.y * pn.y) + p.z * pn.z) < prm[P_MAX_ROT_COS];
+    Store<T>::st3(pos, g, wr);
+    Store<T>::st4(quat, g, qn);
+    Store<T>::st3(vprev, g, hv);
+    Store<T>::st4(qprev, g, qr);
+    Store<T>::st3(pax, g, pn);
+    const V3<T> sh = sub(wr, un);
+    if (sizeof(T) == 8 || sh.x != T(0) || sh.y != T(0) || sh.z != T(0)) {
+        double* s = shift + 4 * g;
+        s[0] += (double)sh.x;
+        s[1] += (double)sh.y;
+        s[2] += (double)sh.z;
+    }
+    if (info.needs_pairs) {
+        // VerletList.record_motion: end-point displacement minus the affine flow at the old end
+        for (int e = 0; e < 2; ++e) {
+            const T sl = (e == 0 ? T(-1) : T(1)) * l;
+            const V3<T> oe = add(x, scale(sl, p));
+            const V3<T> ne = add(un, scale(sl, pn));
+            V3<T> d = sub(ne, oe);
+            d.x -= shear * oe.z * dt;
+            const V3<T> a = add(Store<T>::ld3(drift, 2 * g + e), d);
+            Store<T>::st3(drift, 2 * g + e, a);
+            dmax2 = fmax(dmax2, (double)dot_np(a, a));
+        }
+    }
+    wrapped = wr;
+    return true;
+}
+
+// VerletList.needs_rebuild from the replica's max squared drift (float64)
+FP_HD bool rebuild_needed(double dmax2, double shear, double elapsed, double contact_gap, double skin) {
+    const double d_max = sqrt(dmax2);
+    const double affine = fabs(shear) * elapsed * (contact_gap + 2.0 * d_max);
+    return 2.0 * d_max + affine >= skin;
+}
+
+template <typename T>
+FP_HD void consider_pair(int n, int m, const V3<T>& xn, const V3<T>& pn, const T* pos, const T* pax, long long base, T Lx, T Ly, T Lz, T off, T l,
+                         T lc2, T list_gap, int* row, int K, int& count) {
+    const V3<T> xm = Store<T>::ld3(pos, base + m);
+    const V3<T> pm = Store<T>::ld3(pax, base + m);
+    const bool n_is_i = n < m;
+    // canonical orientation i < j, exactly as neighbours.candidate_pairs / VerletList.build evaluate a pair
+    const V3<T> s = minimum_image<T>(n_is_i ? sub(xm, xn) : sub(xn, xm), Lx, Ly, Lz, off);
+    if (!(dot_np(s, s) < lc2)) return;
+    const Contact<T> c = n_is_i ? segment_contact<T>(s, pn, pm, l) : segment_contact<T>(s, pm, pn, l);
+    if (!(c.g < list_gap)) return;
+    if (count < K) {  // insertion keeps the row sorted by neighbour index
+        int k = count;
+        while (k > 0 && row[k - 1] > m) {
+            row[k] = row[k - 1];
+            --k;
+        }
+        row[k] = m;
+    }
+    ++count;
+}
+
+// The sorted Verlet row of fibre n; returns the number of neighbours found (may exceed K: overflow).
+template <typename T>
+FP_HD int fibre_list(int n, int N, long long base, const double* prm, const double* rp, const int* ri, double off_d, const T* pos, const T* pax,
+                     const int* cell_count, const int* cell_slots, int ccap, int* row, int K) {
+    const V3<T> xn = Store<T>::ld3(pos, base + n);
+    const V3<T> pn = Store<T>::ld3(pax, base + n);
+    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
+    const T off = (T)off_d;
+    const T l = (T)prm[P_L], lc = (T)prm[P_LIST_CUTOFF], list_gap = (T)prm[P_LIST_GAP];
+    const T lc2 = lc * lc;
+    int count = 0;
+    if (ri[RI_BRUTE]) {
+        for (int m = 0; m < N; ++m)
+            if (m != n) consider_pair<T>(n, m, xn, pn, pos, pax, base, Lx, Ly, Lz, off, l, lc2, list_gap, row, K, count);
+        return count;
+    }
+    const int nx = ri[RI_NX], ny = ri[RI_NY], nz = ri[RI_NZ], cbase = ri[RI_BASE];
+    const Cell3 c = cell_of<T>(xn, rp, ri);
+    const double shift_cells = off_d / rp[RP_WX];
+    for (int dz = -1; dz <= 1; ++dz) {
+        int z = c.z + dz;
+        const int crosses = z >= nz ? 1 : (z < 0 ? -1 : 0);
+        z = pymod(z, nz);
+        // through the top face the neighbour image is displaced by +offset: 4 columns shifted by -offset
+        const double x_shift = -(double)crosses * shift_cells;
+        for (int dy = -1; dy <= 1; ++dy) {
+            const int y = pymod(c.y + dy, ny);
+            const int start = crosses != 0 ? (int)floor((double)(c.x - 1) + x_shift) : c.x - 1;
+            const int ncol = crosses != 0 ? (nx < 4 ? nx : 4) : 3;
+            for (int k = 0; k < ncol; ++k) {
+                const int x = pymod(start + k, nx);
+                const int cid = cbase + (x * ny + y) * nz + z;
+                const int occ = cell_count[cid] < ccap ? cell_count[cid] : ccap;
+                const int* slots = cell_slots + (long long)cid * ccap;
+                for (int s = 0; s < occ; ++s) {
+                    const int m = slots[s];
+                    if (m != n) consider_pair<T>(n, m, xn, pn, pos, pax, base, Lx, Ly, Lz, off, l, lc2, list_gap, row, K, count);
+                }
+            }
+        }
+    }
+    return count;
+}
+
+// Forces and torques on fibre n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
+// sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
+// Returns the blow-up bits: 1 non-finite position or quaternion, 2 some h < -max_overlap.
+template <typename T>
+FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool needs_pairs, const double* prm, const double* rp, double off_d,
+                                      const T* pos, const T* pax, const T* quat, const int* row, int cnt, T* force, T* torque, double vir[10],
+                                      double& min_gap) {
+    const long long g = base + n;
+    const V3<T> xn = Store<T>::ld3(pos, g);
+    const V3<T> pn = Store<T>::ld3(pax, g);
+    V3<T> F = v3<T>(T(0), T(0), T(0));
+    V3<T> Tq = v3<T>(T(0), T(0), T(0));
+    unsigned long long bad = 0ull;
+    if (needs_pairs) {
+        const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
+        const T off = (T)off_d;
+        const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
+        const T f_rep = (T)prm[P_FREP], a_rep = (T)prm[P_AREP], f_att = (T)prm[P_FATT], a_att = (T)prm[P_AATT];
+        int split = 0;  // first neighbour above n (the row is sorted)
+        while (split < cnt && row[split] < n) ++split;
+        for (int kk = 0; kk < cnt; ++kk) {
+            int k = split + kk;
+            if (k >= cnt) k -= cnt;
+            const int m = row[k];
+            const V3<T> xm = Store<T>::ld3(pos, base + m);
+            const V3<T> pm = Store<T>::ld3(pax, base + m);
+            const bool n_is_i = m > n;
+            const V3<T> pi = n_is_i ? pn : pm;
+            const V3<T> pj = n_is_i ? pm : pn;
+            const V3<T> s = minimum_image<T>(n_is_i ? sub(xm, xn) : sub(xn, xm), Lx, Ly, Lz, off);
+            const Contact<T> c = segment_contact<T>(s, pi, pj, l);
+            const T h = c.g - T(2);
+            const bool active = h < cutoff;
+            const T f = active ? normal_force_magnitude<T>(h, f_rep, a_rep, f_att, a_att) : T(0);
+            const V3<T> Fi = v3<T>((-f) * c.n.x, (-f) * c.n.y, (-f) * c.n.z);  // force on i from j
+            if (n_is_i) {
+                F = add(F, Fi);
+                Tq = add(Tq, cross(scale(c.u, pi), Fi));
+                if (record) {
+                    const double sd[3] = {(double)s.x, (double)s.y, (double)s.z};
+                    const double fd[3] = {(double)Fi.x, (double)Fi.y, (double)Fi.z};
+                    for (int a = 0; a < 3; ++a)
+                        for (int b = 0; b < 3; ++b) vir[3 * a + b] += sd[a] * fd[b];
+                    vir[9] += active ? 1.0 : 0.0;
+                    min_gap = fmin(min_gap, (double)h);
+                }
+            } else {
+                const V3<T> Fj = neg(Fi);
+                F = add(F, Fj);
+                Tq = add(Tq, cross(scale(c.t, pj), Fj));
+            }
+            if (h < limit) bad |= 2ull;
+        }
+    }
+    const Q4<T> q = Store<T>::ld4(quat, g);
+    if (!(f_isfinite(xn.x) && f_isfinite(xn.y) && f_isfinite(xn.z) && f_isfinite(q.w) && f_isfinite(q.x) && f_isfinite(q.y) && f_isfinite(q.z)))
+        bad |= 1ull;
+    Store<T>::st3(force, g, F);
+    Store<T>::st3(torque, g, scale((T)prm[P_TORQUE_FACTOR], Tq));
+    return bad;
+}
+
+// =====================================================================================================================
+// Device-only helpers: fixed-order block reductions and the last-block ticket
+// =====================================================================================================================
+// Sum K doubles over the block; the result is valid in thread 0. Order: shuffle tree in each warp, warps in order.
+template <int K> __device__ __forceinline__ void block_sum(double (&v)[K], double (*smem)[K]) {
+    const int lane = threadIdx.x & 31, warp = threadIdx.x >> 5, nwarps = (blockDim.x + 31) >> 5;
+#pragma unroll
+    for (int k = 0; k < K; ++k) {
+#pragma unroll
+        for (int off = 16; off > 0; off >>= 1) v[k] += __shfl_down_sync(0xffffffffu, v[k], off);
+    }
+    if (lane == 0) {
+#pragma unroll
+        for (int k = 0; k < K; ++k) smem[warp][k] = v[k];
+    }
+    __syncthreads();
+    if (threadIdx.x == 0) {
+        for (int w = 1; w < nwarps; ++w) {
+#pragma unroll
+            for (int k = 0; k < K; ++k) v[k] += smem[w][k];
+        }
+    }
+}
+
+__device__ __forceinline__ double block_max(double v, double* smem) {
+#pragma unroll
+    for (int off = 16; off > 0; off >>= 1) v = fmax(v, __shfl_down_sync(0xffffffffu, v, off));
+    if ((threadIdx.x & 31) == 0) smem[threadIdx.x >> 5] = v;
+    __syncthreads();
+    double m = smem[0];
+    for (int w = 1; w < (int)((blockDim.x + 31) >> 5); ++w) m = fmax(m, smem[w]);
+    return m;  // valid in every thread
+}
+
+__device__ __forceinline__ double block_min(double v, double* smem) {
+#pragma unroll
+    for (int off = 16; off > 0; off >>= 1) v = fmin(v, __shfl_down_sync(0xffffffffu, v, off));
+    if ((threadIdx.x & 31) == 0) smem[threadIdx.x >> 5] = v;
+    __syncthreads();
+    double m = smem[0];
+    for (int w = 1; w < (int)((blockDim.x + 31) >> 5); ++w) m = fmin(m, smem[w]);
+    return m;
+}
+
+// Thread 0 of each block has written its partial row; true in every thread of the last block of the replica.
+__device__ __forceinline__ bool last_block(unsigned long long* ticket) {
+    __shared__ bool is_last;
+    __threadfence();
+    __syncthreads();
+    if (threadIdx.x == 0) {
+        const unsigned long long t = atomicAdd(ticket, 1ull);
+        is_last = (t == (unsigned long long)(gridDim.x - 1));
+    }
+    __syncthreads();
+    return is_last;
+}
+
+// =====================================================================================================================
+// Kernels. MERGED = true (the default path): two launches a step, k_integrate and k_forces, the Verlet rebuild
+// done inside k_forces (a fibre's row is read only by its own thread, so it can be built right before use);
+// the drift maximum and the cell lists then alternate between two slots by step parity, and the per-step resets
+// move to k_integrate. MERGED = false: the three-launch path (k_integrate, k_build_list, k_forces).
+// =====================================================================================================================
+template <typename T, bool MERGED>
+__global__ void k_integrate(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
+                            double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,
+                            const T* __restrict__ force, const T* __restrict__ torque, T* drift, double* shift, int* cell_count,
+                            int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every,
+                            int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, unsigned int seed, int observe) {
+    __shared__ double red12[MAX_WARPS][12];
+    __shared__ double redmax[MAX_WARPS];
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const long long g = (long long)r * N + n;
+    const double* rp = rprm + r * RP_STRIDE;
+    const int* ri = rint + r * RI_STRIDE;
+    StepInfo info;
+    info.step = ctr[C_STEP];
+    info.hist = ctr[C_HIST] != 0;
+    info.observe = observe != 0;
+    info.record = info.observe || (info.step % every) == 0;
+    info.brownian = brownian != 0;
+    info.needs_pairs = needs_pairs != 0;
+    info.seed = seed;
+    info.off_new = advance_offset(rep[r * REP_STRIDE + REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
+    // slots of the state being written (next) and of the state being left (now)
+    const int nxt = MERGED ? (int)((info.step + 1) & 1) : 0;
+    const int now = MERGED ? (int)(info.step & 1) : 0;
+    const bool cells = info.needs_pairs && !ri[RI_BRUTE];
+
+    double acc[12];
+#pragma unroll
+    for (int k = 0; k < 12; ++k) acc[k] = 0.0;
+    double dmax2 = 0.0;
+    if (n < N) {
+        V3<T> wr;
+        bool turned = false;
+        const bool moved = fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc, dmax2, wr,
+                                              turned);
+        if (moved && cells)
+            bin_fibre<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
+        if (turned) {
+            atomicOr(flags + F_BAD, 4ull);
+            atomicMin(flags + F_BAD_STEP, (unsigned long long)(info.step + 1));
+        }
+    }
+    if (!info.observe) {
+        if (MERGED && cells) {  // clear the cells of the state left behind: they are next filled one step from now
+            const int ncell = ri[RI_NX] * ri[RI_NY] * ri[RI_NZ];
+            int* cc = cell_count + (long long)now * total_cells + ri[RI_BASE];
+            for (int c = n; c < ncell; c += gridDim.x * blockDim.x) cc[c] = 0;
+        }
+        if (info.needs_pairs) {
+            const double m = block_max(dmax2, redmax);
+            if (threadIdx.x == 0) atomicMax(repu + r * RU_STRIDE + (nxt ? RU_DMAX2_B : RU_DMAX2), (unsigned long long)__double_as_longlong(m));
+        }
+        if (n == 0) {
+            double* rr = rep + r * REP_STRIDE;
+            rr[REP_OFF_B] = info.off_new;
+            rr[REP_STRAIN] = rr[REP_STRAIN] + rp[RP_SHEAR] * prm[P_DT];
+            if (MERGED) {
+                unsigned long long* ru = repu + r * RU_STRIDE;
+                if (info.needs_pairs) rr[REP_ELAPSED] = (ru[RU_REBUILD] ? 0.0 : rr[REP_ELAPSED]) + prm[P_DT];
+                ru[now ? RU_DMAX2_B : RU_DMAX2] = 0ull;
+                if (ru[RU_REBUILD]) ru[RU_FORCE_REBUILD] = 0ull;  // a forced rebuild has been done
+            } else if (info.needs_pairs) {
+                rr[REP_ELAPSED] = rr[REP_ELAPSED] + prm[P_DT];
+            }
+            if (r == 0) {
+                ctr[C_STEP_NEXT] = info.step + 1;
+                ctr[C_HIST_NEXT] = 1;
+            }
+        }
+    }
+    if (info.record) {  // uniform over the grid
+        block_sum<12>(acc, red12);
+        if (threadIdx.x == 0) {
+            double* row = partial + ((long long)r * gridDim.x + blockIdx.x) * PARTIAL_STRIDE;
+            for (int k = 0; k < 12; ++k) row[k] = acc[k];
+        }
+        if (last_block(repu + r * RU_STRIDE + RU_TICKET_A)) {
+            const int slot = info.observe ? rec_cap : (int)((info.step / every) % rec_cap);
+            double* out = records + ((long long)r * (rec_cap + 1) + slot) * R_STRIDE;
+            if (threadIdx.x < 12) {
+                double s = 0.0;
+                for (int b = 0; b < (int)gridDim.x; ++b) s += __ldcg(partial + ((long long)r * gridDim.x + b) * PARTIAL_STRIDE + threadIdx.x);
+                out[R_STRESSLET + threadIdx.x] = s;  // R_STRESSLET..+5 then R_PP..+5
+            }
+            if (threadIdx.x == 0) {
+                out[R_STEP_I] = (double)info.step;
+                repu[r * RU_STRIDE + RU_TICKET_A] = 0ull;
+            }
+        }
+    }
+}
+
+// Bin every fibre (after an upload or restore, when the cell counts are zero) into the slot of the current step.
+template <typename T>
+__global__ void k_bin(const long long* ctr, const double* __restrict__ rprm, const int* __restrict__ rint, const T* __restrict__ pos,
+                      int* cell_count, int* cell_slots, unsigned long long* flags, int N, int ccap, int total_cells, int merged) {
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    if (n >= N) return;
+    const int* ri = rint + r * RI_STRIDE;
+    if (ri[RI_BRUTE]) return;
+    const long long b = merged ? (ctr[C_STEP] & 1) : 0;
+    bin_fibre<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rprm + r * RP_STRIDE, ri, cell_count + b * total_cells,
+                 cell_slots + b * total_cells * ccap, ccap, flags);
+}
+
+// k_build_list (three-launch path only): the rebuild decision and the sorted rows of replicas that need it
+template <typename T>
+__global__ void k_build_list(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
+                             const double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, T* drift,
+                             const int* __restrict__ cell_count, const int* __restrict__ cell_slots, int* nbr, int* ncount,
+                             unsigned long long* flags, int N, int K, int ccap) {
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const double* rp = rprm + r * RP_STRIDE;
+    const unsigned long long* ru = repu + r * RU_STRIDE;
+    const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
+    const bool rebuild = forced || rebuild_needed(__longlong_as_double((long long)ru[RU_DMAX2]), rp[RP_SHEAR], rep[r * REP_STRIDE + REP_ELAPSED],
+                                                  prm[P_CONTACT_GAP], prm[P_SKIN]);
+    if (n == 0) {
+        repu[r * RU_STRIDE + RU_REBUILD] = rebuild ? 1ull : 0ull;
+        if (rebuild && !forced) atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
+    }
+    if (!rebuild || n >= N) return;
+    const long long base = (long long)r * N;
+    const long long g = base + n;
+    const int count = fibre_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count, cell_slots,
+                                    ccap, nbr + g * K, K);
+    ncount[g] = count < K ? count : K;
+    if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
+    const V3<T> zero = v3<T>(T(0), T(0), T(0));
+    Store<T>::st3(drift, 2 * g, zero);
+    Store<T>::st3(drift, 2 * g + 1, zero);
+}
+
+// k_forces: (MERGED: the rebuild decision and this fibre's new row first) forces and torques of the new state,
+// record parts, blow-up flag, step bookkeeping. mode bit 0: end-of-step bookkeeping; bit 1: observe (record into
+// the extra slot, no flags, no rebuild)
+template <typename T, bool MERGED>
+__global__ void k_forces(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
+                         double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, const T* __restrict__ quat,
+                         T* force, T* torque, int* nbr, int* ncount, int* cell_count, const int* __restrict__ cell_slots, T* drift,
+                         double* partial, double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap,
+                         int total_cells, int needs_pairs, int mode) {
+    __shared__ double red10[MAX_WARPS][10];
+    __shared__ double redmin[MAX_WARPS];
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const long long base = (long long)r * N;
+    const long long g = base + n;
+    const long long step = ctr[C_STEP_NEXT];  // the step of the state these forces belong to
+    const bool observe = (mode & 2) != 0;
+    const bool record = observe || (step % every) == 0;
+    const double* rp = rprm + r * RP_STRIDE;
+    const int* ri = rint + r * RI_STRIDE;
+
+    if (MERGED && needs_pairs && !observe) {
+        const int par = (int)(step & 1);
+        const unsigned long long* ru = repu + r * RU_STRIDE;
+        const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
+        const bool rebuild = forced || rebuild_needed(__longlong_as_double((long long)ru[par ? RU_DMAX2_B : RU_DMAX2]), rp[RP_SHEAR],
+                                                      rep[r * REP_STRIDE + REP_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN]);
+        if (n == 0 && (mode & 1)) {
+            repu[r * RU_STRIDE + RU_REBUILD] = rebuild ? 1ull : 0ull;
+            if (rebuild && !forced) atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
+        }
+        if (rebuild && n < N) {
+            const int count = fibre_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
+                                            cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap, ccap,
+                                            nbr + g * K, K);
+            ncount[g] = count < K ? count : K;
+            if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
+            const V3<T> zero = v3<T>(T(0), T(0), T(0));
+            Store<T>::st3(drift, 2 * g, zero);
+            Store<T>::st3(drift, 2 * g + 1, zero);
+        }
+    }
+
+    double vir[10];
+#pragma unroll
+    for (int k = 0; k < 10; ++k) vir[k] = 0.0;
+    double min_gap = __longlong_as_double(0x7ff0000000000000LL);  // +inf
+    if (n < N) {
+        const unsigned long long bad = fibre_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
+                                                       nbr + g * K, ncount[g], force, torque, vir, min_gap);
+        if (bad && !observe) {
+            atomicOr(flags + F_BAD, bad);
+            atomicMin(flags + F_BAD_STEP, (unsigned long long)step);
+        }
+    }
+    if (record) {
+        block_sum<10>(vir, red10);
+        const double m = block_min(min_gap, redmin);
+        if (threadIdx.x == 0) {
+            double* rowp = partial + ((long long)r * gridDim.x + blockIdx.x) * PARTIAL_STRIDE;
+            for (int k = 0; k < 10; ++k) rowp[k] = vir[k];
+            rowp[10] = m;
+        }
+        if (last_block(repu + r * RU_STRIDE + RU_TICKET_B)) {
+            const int slot = observe ? rec_cap : (int)((step / every) % rec_cap);
+            double* out = records + ((long long)r * (rec_cap + 1) + slot) * R_STRIDE;
+            if (threadIdx.x < 11) {
+                const bool is_min = threadIdx.x == 10;
+                double s = is_min ? __longlong_as_double(0x7ff0000000000000LL) : 0.0;
+                for (int b = 0; b < (int)gridDim.x; ++b) {
+                    const double v = __ldcg(partial + ((long long)r * gridDim.x + b) * PARTIAL_STRIDE + threadIdx.x);
+                    s = is_min ? fmin(s, v) : s + v;
+                }
+                const int dst = threadIdx.x < 9 ? R_VIRIAL + (int)threadIdx.x : (threadIdx.x == 9 ? R_CONTACTS : R_MINGAP);
+                out[dst] = s;
+            }
+            if (threadIdx.x == 0) {
+                out[R_STEP_F] = (double)step;
+                repu[r * RU_STRIDE + RU_TICKET_B] = 0ull;
+            }
+        }
+    }
+    if (mode & 1) {
+        if (!MERGED && needs_pairs && !ri[RI_BRUTE]) {  // clear this replica's cell counts for the next binning
+            const int ncell = ri[RI_NX] * ri[RI_NY] * ri[RI_NZ];
+            for (int c = n; c < ncell; c += gridDim.x * blockDim.x) cell_count[ri[RI_BASE] + c] = 0;
+        }
+        if (n == 0) {
+            double* rr = rep + r * REP_STRIDE;
+            rr[REP_OFF_A] = rr[REP_OFF_B];
+            if (!MERGED) {
+                unsigned long long* ru = repu + r * RU_STRIDE;
+                if (ru[RU_REBUILD]) rr[REP_ELAPSED] = 0.0;
+                ru[RU_DMAX2] = 0ull;
+                ru[RU_FORCE_REBUILD] = 0ull;
+            }
+            if (r == 0) {
+                ctr[C_STEP] = ctr[C_STEP_NEXT];
+                ctr[C_HIST] = ctr[C_HIST_NEXT];
+            }
+        }
+    }
+}
+
+// =====================================================================================================================
+// Parity and roofline helpers (tests/test_gpu_backend.py, backends/gpu_validation.py)
+// =====================================================================================================================
+template <typename T>
+__global__ void k_test_contact(const double* s, const double* pi, const double* pj, double l, int P, double* out) {
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    if (k >= P) return;
+    const V3<T> sv = v3<T>((T)s[3 * k], (T)s[3 * k + 1], (T)s[3 * k + 2]);
+    const V3<T> a = v3<T>((T)pi[3 * k], (T)pi[3 * k + 1], (T)pi[3 * k + 2]);
+    const V3<T> b = v3<T>((T)pj[3 * k], (T)pj[3 * k + 1], (T)pj[3 * k + 2]);
+    const Contact<T> c = segment_contact<T>(sv, a, b, (T)l);
+    double* o = out + 9 * k;
+    o[0] = c.u; o[1] = c.t; o[2] = c.g;
+    o[3] = c.n.x; o[4] = c.n.y; o[5] = c.n.z;
+    o[6] = c.d.x; o[7] = c.d.y; o[8] = c.d.z;
+}
+
+template <typename T>
+__global__ void k_test_force(const double* h, int P, double f_rep, double a_rep, double f_att, double a_att, double* out) {
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    if (k >= P) return;
+    out[k] = normal_force_magnitude<T>((T)h[k], (T)f_rep, (T)a_rep, (T)f_att, (T)a_att);
+}
+
+template <typename T>
+__global__ void k_test_minimum_image(const double* s, int P, double Lx, double Ly, double Lz, double offset, double* out) {
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    if (k >= P) return;
+    const V3<T> v = minimum_image<T>(v3<T>((T)s[3 * k], (T)s[3 * k + 1], (T)s[3 * k + 2]), (T)Lx, (T)Ly, (T)Lz, (T)offset);
+    out[3 * k] = v.x; out[3 * k + 1] = v.y; out[3 * k + 2] = v.z;
+}
+
+template <typename T>
+__global__ void k_flops(T* out, int iters, T seed) {
+    // 8 independent FMA chains per thread (2 flops per FMA)
+    const int t = blockIdx.x * blockDim.x + threadIdx.x;
+    T a[8];
+#pragma unroll
+    for (int k = 0; k < 8; ++k) a[k] = seed + T(t % 7) * T(1e-3) + T(k);
+    const T b = T(0.999999), c = T(1e-7);
+    for (int i = 0; i < iters; ++i) {
+#pragma unroll
+        for (int k = 0; k < 8; ++k) a[k] = fma(a[k], b, c);
+    }
+    T s = 0;
+#pragma unroll
+    for (int k = 0; k < 8; ++k) s += a[k];
+    if (s == T(-1)) out[t] = s;  // never true; keeps the chains alive
+}
+
+}  // namespace fp
+
+extern "C" __global__ void k_test_philox(const unsigned int* counter, unsigned int k0, unsigned int k1, int P, unsigned int* out) {
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    if (k >= P) return;
+    const fp::Words4 w = fp::philox4x32_10(counter[4 * k], counter[4 * k + 1], counter[4 * k + 2], counter[4 * k + 3], k0, k1);
+    out[4 * k] = w.w0; out[4 * k + 1] = w.w1; out[4 * k + 2] = w.w2; out[4 * k + 3] = w.w3;
+}
+
+extern "C" __global__ void k_test_normals(unsigned int seed, unsigned int replica, long long step, int n_fibers, double* out) {
+    const int k = blockIdx.x * blockDim.x + threadIdx.x;
+    if (k >= n_fibers) return;
+    double z[6];
+    fp::brownian_six(seed, replica, step, (unsigned int)k, z);
+    for (int i = 0; i < 6; ++i) out[6 * k + i] = z[i];
+}

@@ -1,0 +1,173 @@
+"""Parity of the CuPy RawKernel backend with the NumPy reference (needs cupy and a CUDA device).
+
+Formula by formula (segment contact, minimum image, contact force, Philox words, Brownian normals) and then
+whole steps and short trajectories of the backend against NumpyBackend. Deselected by default (marker gpu);
+run on a GPU machine with ``pytest -m gpu``. The CPU-side logic of the same backend is also checked without
+a GPU by tests/test_gpu_emulated.py.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fiberpipe import space
+from fiberpipe.backends.numpy_backend import NumpyBackend
+from fiberpipe.engine.initial import initial_state
+from fiberpipe.physics import forces, noise
+from fiberpipe.physics.geometry import segment_contact
+from fiberpipe.scene import build_scene
+
+pytestmark = pytest.mark.gpu
+
+
+@pytest.fixture(scope="module")
+def cp():
+    cupy = pytest.importorskip("cupy")
+    try:
+        if cupy.cuda.runtime.getDeviceCount() < 1:
+            pytest.skip("no CUDA device")
+    except Exception as exc:  # no driver
+        pytest.skip(f"no CUDA device ({exc})")
+    return cupy
+
+
+@pytest.fixture(scope="module")
+def gpu(cp):
+    from fiberpipe.backends import cupy_backend
+
+    return cupy_backend
+
+
+def _launch(cp, fn, n, args):
+    fn(((n + 127) // 128,), (128,), args)
+    cp.cuda.Device().synchronize()
+
+
+def _unit(rng, n):
+    v = rng.normal(size=(n, 3))
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _pairs(rng, n):
+    pi, pj = _unit(rng, n), _unit(rng, n)
+    k = n // 20
+    pj[:k] = pi[:k]  # parallel
+    pj[k:2 * k] = -pi[k:2 * k]  # antiparallel
+    near = pi[2 * k:3 * k] + 1e-6 * rng.normal(size=(k, 3))
+    pj[2 * k:3 * k] = near / np.linalg.norm(near, axis=1, keepdims=True)
+    s = rng.uniform(-25.0, 25.0, size=(n, 3))
+    s[3 * k:4 * k] *= 0.05  # crossing axes
+    return s, pi, pj
+
+
+@pytest.mark.parametrize("dtype", ["double", "float"])
+def test_segment_contact(cp, gpu, dtype):
+    rng = np.random.default_rng(1)
+    n = 100_000
+    s, pi, pj = _pairs(rng, n)
+    ref = segment_contact(s, pi, pj, 10.0)
+    fn = gpu.load_module(np.float64 if dtype == "double" else np.float32)["k_test_contact"]
+    out = cp.zeros((n, 9))
+    _launch(cp, fn, n, (cp.asarray(s), cp.asarray(pi), cp.asarray(pj), np.float64(10.0), np.int32(n), out))
+    out = cp.asnumpy(out)
+    if dtype == "double":
+        assert np.max(np.abs(out[:, 2] - ref.gap)) <= 1e-12
+        assert np.max(np.abs(out[:, 0] - ref.u)) <= 1e-9 and np.max(np.abs(out[:, 1] - ref.t)) <= 1e-9
+        assert np.max(np.abs(out[:, 3:6] - ref.normal)) <= 1e-9
+    else:
+        assert np.max(np.abs(out[:, 2] - ref.gap)) <= 1e-4
+
+
+def test_minimum_image_and_force(cp, gpu):
+    rng = np.random.default_rng(2)
+    n = 50_000
+    m = gpu.load_module(np.float64)
+    s = rng.uniform(-300, 300, size=(n, 3))
+    box = np.array([100.0, 90.0, 80.0])
+    out = cp.zeros((n, 3))
+    _launch(cp, m["k_test_minimum_image"], n, (cp.asarray(s), np.int32(n), *map(np.float64, (*box, 37.3)), out))
+    assert np.array_equal(cp.asnumpy(out), space.minimum_image(s, box, 37.3))
+    h = rng.uniform(-0.6, 0.7, n)
+    f = cp.zeros(n)
+    law = (150.0, 20.0, 3.0, 35.0)
+    _launch(cp, m["k_test_force"], n, (cp.asarray(h), np.int32(n), *map(np.float64, law), f))
+    ref = forces.normal_force_magnitude(h, *law)
+    assert np.max(np.abs(cp.asnumpy(f) - ref) / np.abs(ref).max()) <= 4e-16
+
+
+def test_philox_words_bit_identical_and_normals(cp, gpu):
+    rng = np.random.default_rng(3)
+    n = 20_000
+    counter = rng.integers(0, 2**32, size=(n, 4), dtype=np.uint64).astype(np.uint32)
+    out = cp.zeros((n, 4), dtype=np.uint32)
+    m = gpu.load_module(np.float64)
+    _launch(cp, m["k_test_philox"], n, (cp.asarray(counter), np.uint32(123456789), np.uint32(77), np.int32(n), out))
+    assert np.array_equal(cp.asnumpy(out), noise.philox4x32(counter, (123456789, 77)))
+    z = cp.zeros((n, 6))
+    step = 2**33 + 12345
+    _launch(cp, m["k_test_normals"], n, (np.uint32(9), np.uint32(4), np.int64(step), np.int32(n), z))
+    ref = noise.brownian_normals(9, 4, step, n)[:, :6]
+    z = cp.asnumpy(z)
+    # the same uniforms; log/sin/cos of libdevice and NumPy differ in the last bit for some numbers
+    # (86 % of the normals were bitwise equal on an H100, 2026-12-12)
+    assert np.max(np.abs(z - ref)) <= 4e-15
+    assert np.mean(z == ref) > 0.5
+
+
+def _small_scene(**kw):
+    base = dict(n_fibers=800, volume_fraction=0.05, peclet=[1.0, 3.0], replicas=2, dt=2e-6, t_end=1e-2, init="random",
+                output=dict(every=1e-4, series_every=10), seed=21)
+    base.update(kw)
+    return build_scene(base)
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_one_step_and_short_trajectory_float64(gpu, merged):
+    scene = _small_scene()
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    dev = gpu.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=64, merged=merged)
+    assert [g[1] for g in dev.cell_geometry] == [False, False]
+    ref.advance(1)
+    dev.advance(1)
+    assert _rel(dev.state.position, ref.state.position) <= 1e-14
+    assert _rel(dev.state.quaternion, ref.state.quaternion) <= 1e-14
+    ra, rb = ref.advance(300), dev.advance(300)
+    a, b = ref.state, dev.state
+    for name in ("position", "quaternion", "velocity_prev", "unwrap_shift", "le_offset", "strain"):
+        assert _rel(getattr(b, name), getattr(a, name)) <= 1e-10, name
+    assert len(ra) == len(rb)
+    for x, y in zip(ra, rb):
+        assert (x.step, x.replica) == (y.step, y.replica)
+        assert _rel(y.stress, x.stress) <= 1e-10
+        assert abs(x.order_S - y.order_S) <= 1e-12 and x.contacts == y.contacts
+    assert dev.pair_builds == ref.pair_builds
+
+
+def test_float32_trajectory_close(gpu):
+    scene = _small_scene()
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    dev = gpu.CupyBackend(scene, state, precision="float32")
+    ra, rb = ref.advance(200), dev.advance(200)
+    assert _rel(dev.state.position, ref.state.position) < 1e-5
+    assert _rel(dev.state.quaternion, ref.state.quaternion) < 1e-4
+    for x, y in zip(ra, rb):
+        assert abs(x.order_S - y.order_S) < 1e-4
+
+
+def test_graph_and_direct_launches_are_bitwise_identical(gpu):
+    scene = _small_scene()
+    state = initial_state(scene)
+    runs = []
+    for use_graph in (True, False, True):
+        dev = gpu.CupyBackend(scene, state, precision="float32", use_graph=use_graph, graph_steps=16, check_every=64)
+        dev.advance(160)
+        runs.append(dev.state)
+    for other in runs[1:]:
+        assert np.array_equal(other.position, runs[0].position)
+        assert np.array_equal(other.quaternion, runs[0].quaternion)

@@ -1,0 +1,283 @@
+"""The CuPy backend run on the CPU: its kernels' per-fibre bodies compiled for the host, cupy replaced by a stub.
+
+kernels/host_harness.cu emulates every kernel of kernels/rigid.cu serially with the very same per-fibre code
+(fibre_integrate, fibre_list, fibre_forces); a stub ``cupy`` (numpy arrays, kernels called through ctypes,
+graph capture recorded and replayed) lets fiberpipe.backends.cupy_backend run unchanged. This checks the
+backend's host logic (layouts, ping-pong counters, records, snapshots, replays, blow-up handling) and the
+kernels' formulas against the NumPy reference without a GPU; only the reductions, atomics and the real
+graph are left to tests/test_gpu_backend.py. Needs nvcc (as a host compiler driver); marked slow.
+"""
+from __future__ import annotations
+
+import ctypes
+import importlib
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fiberpipe
+from fiberpipe.backends.numpy_backend import NumpyBackend
+from fiberpipe.engine.errors import BlowUp
+from fiberpipe.engine.initial import initial_state, random_sequential_addition
+from fiberpipe.engine.state import State
+from fiberpipe.physics import quaternion
+from fiberpipe.scene import build_scene
+
+pytestmark = pytest.mark.slow
+
+KERNELS = Path(fiberpipe.__file__).parent / "kernels"
+
+
+@pytest.fixture(scope="module")
+def host_library(tmp_path_factory):
+    nvcc = shutil.which("nvcc")
+    if nvcc is None:
+        pytest.skip("nvcc is not available")
+    out = tmp_path_factory.mktemp("fp_host") / "libfiberpipe_host.so"
+    cmd = [nvcc, "-std=c++17", "-Xcompiler", "-fPIC", "-shared", str(KERNELS / "host_harness.cu"), "-o", str(out)]
+    res = subprocess.run(cmd, capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.fail(f"host harness does not build:\n{res.stderr}")
+    return ctypes.CDLL(str(out))
+
+
+# ---- a stub of the parts of cupy the backend uses ------------------------------------------------------------------
+def _fake_cupy(lib):
+    cp = types.ModuleType("cupy")
+    stack: list = []
+
+    class Stream:
+        def __init__(self, null=False, non_blocking=False, ptds=False, priority=None):
+            self.ptr = 0
+            self.capture = None
+
+        def __enter__(self):
+            stack.append(self)
+            return self
+
+        def __exit__(self, *exc):
+            stack.pop()
+
+        def synchronize(self):
+            pass
+
+        def begin_capture(self, mode=None):
+            self.capture = []
+
+        def end_capture(self):
+            calls, self.capture = self.capture, None
+            return Graph(calls)
+
+    class Graph:
+        def __init__(self, calls):
+            self.calls = calls
+
+        def launch(self, stream=None):
+            for call in self.calls:
+                call()
+
+    def convert(a):
+        if isinstance(a, np.ndarray):
+            return ctypes.c_void_p(a.ctypes.data)
+        if isinstance(a, (np.int32, int)):
+            return ctypes.c_int(int(a))
+        if isinstance(a, np.uint32):
+            return ctypes.c_uint(int(a))
+        if isinstance(a, (np.float64, float)):
+            return ctypes.c_double(float(a))
+        if isinstance(a, np.int64):
+            return ctypes.c_longlong(int(a))
+        raise TypeError(f"unsupported kernel argument {type(a)}")
+
+    class Kernel:
+        def __init__(self, fn):
+            self.fn = fn
+
+        def __call__(self, grid, block, args, **kw):
+            grid = tuple(grid) + (1,) * (2 - len(grid))
+            c_args = [ctypes.c_int(grid[0]), ctypes.c_int(grid[1]), ctypes.c_int(block[0])] + [convert(a) for a in args]
+            keep = list(args)
+
+            def call():
+                self.fn(*c_args)
+                return keep
+
+            current = stack[-1] if stack else None
+            if current is not None and current.capture is not None:
+                current.capture.append(call)
+            else:
+                call()
+
+    class RawModule:
+        def __init__(self, code=None, options=(), name_expressions=()):
+            assert "#include \"" not in code
+            self.options = options
+
+        def get_function(self, name):
+            if name.startswith("fp::"):
+                kernel, targs = name[4:-1].split("<")
+                targs = [a.strip() for a in targs.split(",")]
+                symbol = "_".join([f"h_{kernel}", targs[0][0]] + targs[1:])
+                if hasattr(lib, symbol):
+                    return Kernel(getattr(lib, symbol))
+            return lambda *a, **k: (_ for _ in ()).throw(NotImplementedError(name))
+
+    cuda = types.SimpleNamespace(Stream=Stream, runtime=types.SimpleNamespace(getDeviceCount=lambda: 1))
+    cp.cuda = cuda
+    cp.RawModule = RawModule
+    cp.zeros = np.zeros
+    cp.empty_like = np.empty_like
+    cp.asarray = lambda a, dtype=None: np.array(a, dtype=dtype, copy=True)
+    cp.asnumpy = lambda a, stream=None: np.array(a, copy=True)
+    cp.copyto = np.copyto
+    return cp
+
+
+@pytest.fixture
+def cupy_backend(host_library, monkeypatch):
+    monkeypatch.setitem(sys.modules, "cupy", _fake_cupy(host_library))
+    sys.modules.pop("fiberpipe.backends.cupy_backend", None)
+    module = importlib.import_module("fiberpipe.backends.cupy_backend")
+    module._MODULES.clear()
+    yield module
+    sys.modules.pop("fiberpipe.backends.cupy_backend", None)
+
+
+def _scene(**kw):
+    base = dict(n_fibers=800, volume_fraction=0.05, peclet=[1.0, 3.0], replicas=2, dt=5e-6, t_end=1e-3, init="random",
+                output=dict(every=1e-4, series_every=10), seed=11)
+    base.update(kw)
+    return build_scene(base)
+
+
+def _with_offsets(scene, offsets):
+    """A random start that stays valid for any Lees-Edwards offset: no fibre interacts across the z faces."""
+    box = np.asarray(scene.box, dtype=float)
+    inner = box.copy()
+    inner[2] -= 2.0 * scene.half_length + 2.0 + scene.interaction.cutoff + 1.0
+    pos, quat = [], []
+    for r in range(scene.replicas):
+        p, axes = random_sequential_addition(scene.n_fibers, inner, scene.half_length, np.random.default_rng([scene.seed, r]), min_gap=0.2)
+        pos.append(p)
+        quat.append(quaternion.from_axis(axes))
+    st = State.fresh(np.stack(pos), np.stack(quat), np.tile(box, (scene.replicas, 1)))
+    st.le_offset[:] = offsets
+    return st
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
+
+
+def _compare(ref, gpu, tol):
+    a, b = ref.state, gpu.state
+    assert a.step == b.step and a.has_history == b.has_history
+    out = {}
+    for name in ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain"):
+        out[name] = _rel(getattr(b, name), getattr(a, name))
+        assert out[name] <= tol, (name, out)
+    return out
+
+
+def _compare_records(ra, rb, tol):
+    assert [(r.step, r.replica) for r in ra] == [(r.step, r.replica) for r in rb]
+    for x, y in zip(ra, rb):
+        for f in ("stress", "stress_virial", "stress_stresslet", "stress_brownian"):
+            assert _rel(getattr(y, f), getattr(x, f)) <= tol, (f, x.step, getattr(x, f), getattr(y, f))
+        assert abs(x.order_S - y.order_S) <= tol
+        assert abs(x.max_overlap - y.max_overlap) <= tol * max(1.0, x.max_overlap)
+        assert x.contacts == y.contacts
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_float64_matches_numpy_with_cells_shear_and_offset(cupy_backend, merged):
+    scene = _scene()
+    state = _with_offsets(scene, [17.3, -31.9])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=32, merged=merged)
+    assert [geo[1] for geo in gpu.cell_geometry] == [False, False]  # the cell-list path, not all pairs
+    for target in (40, 100, 200):
+        ra, rb = ref.advance(target), gpu.advance(target)
+        _compare_records(ra, rb, 1e-12)
+    diffs = _compare(ref, gpu, 1e-12)
+    assert gpu.pair_builds == ref.pair_builds and ref.pair_builds > 0, (gpu.pair_builds, ref.pair_builds, diffs)
+    _compare_records(ref.observe(), gpu.observe(), 1e-12)
+    assert gpu.timings["graph_launches"] > 0
+    print(diffs)
+
+
+def test_float64_dense_lattice_all_pairs_euler_history(cupy_backend):
+    scene = build_scene(dict(n_fibers=1000, volume_fraction=0.3, init="lattice", dt=1e-6, t_end=1e-3, peclet=1.0,
+                             output=dict(every=1e-4, series_every=7), seed=5))
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=5, check_every=20)
+    assert gpu.cell_geometry[0][1]  # brute force: the box holds fewer than 3 cells a side
+    _compare_records(ref.advance(53), gpu.advance(53), 1e-12)
+    _compare(ref, gpu, 1e-12)
+
+
+def test_float32_close_to_numpy(cupy_backend):
+    scene = _scene(precision="float32", backend="cupy")
+    state = _with_offsets(scene, [5.0, -2.5])
+    ref = NumpyBackend(build_scene({**scene.config, "precision": "float64", "backend": "numpy"}), state)
+    gpu = cupy_backend.CupyBackend(scene, state)
+    assert gpu.dtype == np.float32
+    ra, rb = ref.advance(60), gpu.advance(60)
+    a, b = ref.state, gpu.state
+    assert _rel(b.position, a.position) < 1e-5
+    assert _rel(b.quaternion, a.quaternion) < 1e-4
+    for x, y in zip(ra, rb):
+        assert abs(x.order_S - y.order_S) < 1e-4
+        assert abs(x.stress[2] - y.stress[2]) < 1e-3 * max(1.0, np.max(np.abs(x.stress)))
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_list_overflow_is_replayed_exactly(cupy_backend, merged):
+    scene = _scene()
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16, list_capacity=2, merged=merged)
+    assert gpu.K > 2  # grown at the initial build
+    ref.advance(10)
+    gpu.advance(10)
+    # shrink the lists again and force a rebuild inside the next chunk: it overflows and must be redone
+    gpu.K = 1
+    gpu._allocate_lists()
+    gpu.repu[:, cupy_backend.RU_FORCE_REBUILD] = 1
+    gpu.repu[:, cupy_backend.RU_REBUILD] = 0  # so that the next integrate step keeps the request
+    _compare_records(ref.advance(40), gpu.advance(40), 1e-12)
+    assert gpu.timings["replays"] >= 1 and gpu.K > 1
+    _compare(ref, gpu, 1e-12)
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_blowup_last_good_matches_numpy(cupy_backend, merged):
+    scene = build_scene(dict(n_fibers=1000, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0, peclet=1.0,
+                             output=dict(every=5e-3, series_every=10), seed=3))
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=64, merged=merged)
+    with pytest.raises(BlowUp) as e_ref:
+        ref.advance(1000)
+    with pytest.raises(BlowUp) as e_gpu:
+        gpu.advance(1000)
+    assert e_gpu.value.step == e_ref.value.step
+    assert e_gpu.value.last_good.step == e_ref.value.last_good.step == e_ref.value.step - 1
+    assert _rel(e_gpu.value.last_good.position, e_ref.value.last_good.position) < 1e-12
+    assert gpu.state.step == ref.state.step
+
+
+def test_single_fibre_replicas(cupy_backend):
+    scene = build_scene(dict(n_fibers=1, replicas=5, peclet=0.0, dt=1e-4, t_end=1.0, allow_small_box=True, box=[200, 200, 200],
+                             output=dict(every=1e-2, series_every=25), seed=2))
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64")
+    _compare_records(ref.advance(120), gpu.advance(120), 1e-12)
+    _compare(ref, gpu, 1e-12)
