@@ -131,10 +131,11 @@ SCENES = {
     # name: (description, kind, config, dts, t_run, t_skip)
     "jeffery": ("(a) isolated non-Brownian fibre, r_p = 10: Jeffery period", "jeffery", {"aspect_ratio": 10.0},
                 (0.3, 0.1, 0.03, 0.01, 0.003), None, None),
-    # phi = 0.2 rather than the 0.3: random addition jams below 0.3 at r_p = 5 and an aligned lattice start
-    # does not become isotropic within a CPU-sized run (the aftereffect operator is then ill-conditioned)
-    "diffusion": ("(b) r_p = 5, phi = 0.2 at rest (random start): short-time D_T*, D_R*", "suspension",
-                  {"aspect_ratio": 5.0, "n_fibers": 250, "volume_fraction": 0.2, "init": "random", "peclet": 0.0,
+    # phi = 0.15 rather than the 0.3: random addition (with its 0.2 b gap) jams near 0.2 at r_p = 5 and an
+    # aligned lattice start does not become isotropic within a CPU-sized run (the aftereffect operator is then
+    # ill-conditioned)
+    "diffusion": ("(b) r_p = 5, phi = 0.15 at rest (random start): short-time D_T*, D_R*", "suspension",
+                  {"aspect_ratio": 5.0, "n_fibers": 250, "volume_fraction": 0.15, "init": "random", "peclet": 0.0,
                    "interaction": THESIS_LAW, "seed": 1},
                   (1e-6, 2e-6, 5e-6, 1e-5, 2e-5), 0.01, 0.002),
     "rheology_pe1": ("(c) r_p = 14, phi = 0.044, Pe = 1: eta_r, S", "suspension",
@@ -144,13 +145,21 @@ SCENES = {
     "rheology_pe1000": ("(c) r_p = 14, phi = 0.044, Pe = 1e3: eta_r, S", "suspension",
                         {"aspect_ratio": 14.0, "n_fibers": 290, "volume_fraction": 0.044, "peclet": 1000.0,
                          "interaction": THESIS_LAW, "seed": 1},
-                        (1e-6, 1e-5, 1e-4, 1e-3, 3e-3), 0.05, 0.005),
+                        (1e-5, 1e-4, 1e-3, 3e-3, 1e-2), 2.0, 0.5),
     "solid": ("(d) r_p = 5, phi = 0.6 lattice at rest: order and overlaps", "suspension",
-              {"aspect_ratio": 5.0, "n_fibers": 460, "volume_fraction": 0.6, "init": "lattice", "peclet": 0.0,
+              # box chosen so that three rods fit along x and the square lattice spacing is 2.14 b: phi = 0.600
+              {"aspect_ratio": 5.0, "n_fibers": 555, "box": [36.6, 30.0, 30.0], "init": "lattice", "peclet": 0.0,
                "interaction": THESIS_LAW, "seed": 1},
               (1e-6, 2e-6, 5e-6, 1e-5), 0.005, 0.001),
 }
 THESIS_DT = 1e-6
+OBSERVABLES = {
+    "jeffery": ("jeffery_period",),
+    "diffusion": ("D_T_norm", "D_R_norm", "S"),
+    "rheology_pe1": ("eta_r", "S"),
+    "rheology_pe1000": ("eta_r", "S"),
+    "solid": ("S", "max_overlap"),  # an aligned solid barely rotates: its aftereffect operator is ill-conditioned
+}
 
 
 def sweep(name: str, dts=None):
@@ -165,7 +174,7 @@ def sweep(name: str, dts=None):
             results.append(jeffery_scene(dt, aspect_ratio=config["aspect_ratio"]))
         else:
             results.append(suspension_scene(config, dt, t_run, t_skip))
-    names = sorted({k for m in results for k in m.values})
+    names = [k for k in OBSERVABLES[name] if any(k in m.values for m in results)]
     data = {
         "wall_s": ("dt", [m.wall_s for m in results], {"units": "s", "long_name": "wall time of the run"}),
         "fiber_steps_per_s": ("dt", [m.fiber_steps_per_s for m in results], {"units": "1/s"}),

@@ -10,10 +10,10 @@ import sys
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import matplotlib.ticker  # noqa: E402
-import numpy as np  # noqa: E402
-import xarray as xr  # noqa: E402
+import matplotlib.pyplot as plt
+import matplotlib.ticker
+import numpy as np
+import xarray as xr
 
 
 def observables(ds: xr.Dataset) -> list[str]:
@@ -45,10 +45,17 @@ def plot(datasets: list[xr.Dataset], out: str) -> None:
         floor = np.nanmin(err[err > 0]) / 10 if np.any(err > 0) else 1e-8
         shown = np.where(err > 0, err, floor)
         ok = ~failed
-        ax.errorbar(cost[ok], shown[ok], yerr=np.where(np.isfinite(sem[ok]), sem[ok], 0), fmt="o", color="C0", capsize=3)
-        noise = ok & np.isfinite(sem) & (err < 2 * sem)
+        reference = ok & (err == 0)
+        noise = ok & ~reference & np.isfinite(sem) & (err < 2 * sem)
+        bias = ok & ~reference & ~noise
+        yerr = np.where(np.isfinite(sem), sem, 0)
+        if bias.any():
+            ax.errorbar(cost[bias], shown[bias], yerr=yerr[bias], fmt="o", color="C0", capsize=3, label="error beyond 2 s.e.")
         if noise.any():
-            ax.plot(cost[noise], shown[noise], "o", mfc="white", color="C0", label="within 2 s.e. of the reference")
+            ax.errorbar(cost[noise], shown[noise], yerr=yerr[noise], fmt="o", mfc="white", color="C0", capsize=3,
+                        label="within 2 s.e. of the reference")
+        if reference.any():
+            ax.plot(cost[reference], shown[reference], "D", color="k", label="reference (error 0 by definition)")
         front = pareto(cost, np.where(ok, err, np.nan))
         if front.size:
             ax.plot(cost[front], shown[front], "-", color="C0", alpha=0.5, label="Pareto front")
