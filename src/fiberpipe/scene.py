@@ -114,8 +114,36 @@ class Interaction:
     cutoff: float
 
 
+class _SceneGeometry:
+    """Box and run-length quantities shared by the rigid and the flexible scene."""
+
+    @property
+    def volume(self) -> float:
+        return self.box[0] * self.box[1] * self.box[2]
+
+    @property
+    def fiber_volume(self) -> float:
+        """Volume of one spherocylinder of the fibre's length in b^3: pi b^2 L + 4/3 pi b^3 (for a linked fibre
+        as for a straight rigid one of the same r_p: the joints' caps overlap)."""
+        return fiber_volume(self.aspect_ratio)
+
+    @property
+    def volume_fraction(self) -> float:
+        """Phi = N_fib v_fib / V (Eq. 2.121 with the missing N_fib restored; Phi_min of a dry-rehydrate run)."""
+        return self.n_fibers * self.fiber_volume / self.volume
+
+    @property
+    def number_density_nL3(self) -> float:
+        """n L^3 (Eq. 2.122)."""
+        return self.n_fibers * self.fiber_length**3 / self.volume
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.t_end / self.dt))
+
+
 @dataclass(frozen=True)
-class Scene:
+class Scene(_SceneGeometry):
     """A validated rigid-fibre scene with every derived dimensionless constant."""
 
     config: dict
@@ -189,29 +217,6 @@ class Scene:
         I_xx = m (4 l^2 + 3 b^2)/12 -> m* (4 r_p^2 + 3)/(16 r_p^2); I_zz = m b^2/2 -> 3 m*/(8 r_p^2)."""
         rp2 = self.aspect_ratio**2
         return self.mass * (4.0 * rp2 + 3.0) / (16.0 * rp2), 3.0 * self.mass / (8.0 * rp2)
-
-    @property
-    def volume(self) -> float:
-        return self.box[0] * self.box[1] * self.box[2]
-
-    @property
-    def fiber_volume(self) -> float:
-        """Volume of one spherocylinder in b^3: pi b^2 L + 4/3 pi b^3."""
-        return fiber_volume(self.aspect_ratio)
-
-    @property
-    def volume_fraction(self) -> float:
-        """Phi = N_fib v_fib / V (Eq. 2.121 with the missing N_fib restored)."""
-        return self.n_fibers * self.fiber_volume / self.volume
-
-    @property
-    def number_density_nL3(self) -> float:
-        """n L^3 (Eq. 2.122)."""
-        return self.n_fibers * self.fiber_length**3 / self.volume
-
-    @property
-    def n_steps(self) -> int:
-        return int(round(self.t_end / self.dt))
 
     @property
     def contact_gap(self) -> float:
@@ -420,7 +425,7 @@ FLEXIBLE_MIN_BOX_FIBRE_LENGTHS = 2.3
 
 
 @dataclass(frozen=True)
-class FlexibleScene:
+class FlexibleScene(_SceneGeometry):
     """A validated linked-spherocylinder scene (non-Brownian, t_s = 1/shear rate) with its derived constants.
 
     ``aspect_ratio`` is the whole fibre's r_p = L/D; each of the ``segments`` segments has r_ps = r_p / segments
@@ -526,28 +531,6 @@ class FlexibleScene:
     @property
     def rotational_diffusivities(self) -> tuple[float, ...]:
         return tuple(0.0 for _ in range(self.replicas))
-
-    @property
-    def volume(self) -> float:
-        return self.box[0] * self.box[1] * self.box[2]
-
-    @property
-    def fiber_volume(self) -> float:
-        """pi b^2 L + 4/3 pi b^3 per fibre (as for a straight rigid fibre of the same r_p; joints' caps overlap)."""
-        return fiber_volume(self.aspect_ratio)
-
-    @property
-    def volume_fraction(self) -> float:
-        """Phi (Phi_min of a dry-rehydrate run) = N_fib v_fib / V."""
-        return self.n_fibers * self.fiber_volume / self.volume
-
-    @property
-    def number_density_nL3(self) -> float:
-        return self.n_fibers * self.fiber_length**3 / self.volume
-
-    @property
-    def n_steps(self) -> int:
-        return int(round(self.t_end / self.dt))
 
     def units(self) -> dict[str, str]:
         return {

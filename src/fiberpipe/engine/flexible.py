@@ -28,7 +28,7 @@ a z face is shifted, engine/integrator.py).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,11 +39,12 @@ from ..physics.geometry import segment_contact
 from ..physics.resistance import apply_transversely_isotropic, transversely_isotropic
 from .friction import FrictionSystem, drop_joint_duplicates, static_friction
 from .initial import INITIAL_GAP, MAX_ATTEMPTS_PER_FIBER, InitialisationError
+from .state import ArrayState
 
 
 # ---- state ---------------------------------------------------------------------------------------------------
 @dataclass
-class FlexibleState:
+class FlexibleState(ArrayState):
     """Everything needed to continue a flexible run exactly. R replicas, F fibres, N segments per fibre, M = F N.
 
     ``position`` (R, M, 3) holds the segment centres regrown around the wrapped fibre centres of mass
@@ -68,44 +69,12 @@ class FlexibleState:
     has_history: bool = False
 
     @property
-    def orientation(self) -> np.ndarray:
-        return quaternion.axis(self.quaternion)
-
-    @property
-    def unwrapped_position(self) -> np.ndarray:
-        return self.position - self.unwrap_shift
-
-    @property
-    def n_replicas(self) -> int:
-        return self.position.shape[0]
-
-    @property
     def n_fibers(self) -> int:
         return self.center_of_mass.shape[1]
 
     @property
     def segments(self) -> int:
         return self.position.shape[1] // self.center_of_mass.shape[1]
-
-    def copy(self) -> FlexibleState:
-        return FlexibleState(**{f.name: (np.array(getattr(self, f.name), copy=True) if isinstance(getattr(self, f.name), np.ndarray) else getattr(self, f.name)) for f in fields(self)})
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
-
-    @classmethod
-    def from_arrays(cls, arrays) -> FlexibleState:
-        kwargs = {}
-        for f in fields(cls):
-            value = np.asarray(arrays[f.name])
-            if f.name == "step":
-                value = int(value)
-            elif f.name == "has_history":
-                value = bool(value)
-            else:
-                value = np.array(value, dtype=float)
-            kwargs[f.name] = value
-        return cls(**kwargs)
 
     @classmethod
     def from_checkpoint(cls, path) -> FlexibleState:

@@ -8,8 +8,51 @@ import numpy as np
 from ..physics import quaternion
 
 
+class ArrayState:
+    """Shared behaviour of the engine states (rigid ``State``, flexible ``FlexibleState``): dataclasses of
+    arrays with a leading replica axis plus the scalars ``step`` and ``has_history``."""
+
+    @property
+    def orientation(self) -> np.ndarray:
+        """Unit axes p (R, N, 3) from the quaternions (Eq. 2.41)."""
+        return quaternion.axis(self.quaternion)
+
+    @property
+    def unwrapped_position(self) -> np.ndarray:
+        return self.position - self.unwrap_shift
+
+    @property
+    def n_replicas(self) -> int:
+        return self.position.shape[0]
+
+    def copy(self):
+        return type(self)(**{f.name: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v)
+                             for f in fields(self) for v in [getattr(self, f.name)]})
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Flat mapping for checkpoints (np.savez)."""
+        return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
+
+    @classmethod
+    def from_arrays(cls, arrays):
+        """Inverse of to_arrays; fields with a default may be missing (checkpoints of older versions)."""
+        kwargs = {}
+        for f in fields(cls):
+            if f.name not in arrays:
+                continue
+            value = np.asarray(arrays[f.name])
+            if f.name == "step":
+                value = int(value)
+            elif f.name == "has_history":
+                value = bool(value)
+            else:
+                value = np.array(value, dtype=float)
+            kwargs[f.name] = value
+        return cls(**kwargs)
+
+
 @dataclass
-class State:
+class State(ArrayState):
     """Everything needed to continue a run exactly (positions, frames, Adams-Bashforth history, box).
 
     Shapes: R replicas of N fibres. ``position`` holds wrapped centres; ``unwrap_shift`` the accumulated shift
@@ -36,45 +79,8 @@ class State:
             self.angular_velocity = np.zeros_like(self.position)
 
     @property
-    def orientation(self) -> np.ndarray:
-        """Unit axes p (R, N, 3) from the quaternions (Eq. 2.41)."""
-        return quaternion.axis(self.quaternion)
-
-    @property
-    def unwrapped_position(self) -> np.ndarray:
-        return self.position - self.unwrap_shift
-
-    @property
-    def n_replicas(self) -> int:
-        return self.position.shape[0]
-
-    @property
     def n_fibers(self) -> int:
         return self.position.shape[1]
-
-    def copy(self) -> "State":
-        return State(**{f.name: (np.array(getattr(self, f.name), copy=True) if isinstance(getattr(self, f.name), np.ndarray) else getattr(self, f.name)) for f in fields(self)})
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """Flat mapping for checkpoints (np.savez)."""
-        out = {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
-        return out
-
-    @classmethod
-    def from_arrays(cls, arrays) -> "State":
-        kwargs = {}
-        for f in fields(cls):
-            if f.name not in arrays and f.name == "angular_velocity":
-                continue
-            value = np.asarray(arrays[f.name])
-            if f.name == "step":
-                value = int(value)
-            elif f.name == "has_history":
-                value = bool(value)
-            else:
-                value = np.array(value, dtype=float)
-            kwargs[f.name] = value
-        return cls(**kwargs)
 
     @classmethod
     def fresh(cls, position: np.ndarray, quat: np.ndarray, box: np.ndarray) -> "State":
