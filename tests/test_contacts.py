@@ -1,6 +1,5 @@
 """Contact forces: action-reaction, torque balance, and fibres pressed together by shear do not overlap."""
 import numpy as np
-import pytest
 
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.rigid import RigidModel

@@ -242,7 +242,7 @@ def part_formulas(res, args):
     out["normals_maxabs"] = float(np.max(np.abs(z - zr)))
     out["normals_identical_fraction"] = float(np.mean(z == zr))
     res["formulas"] = out
-    log(f"[f] " + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in out.items()))
+    log("[f] " + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in out.items()))
 
 
 def part_a(res, args):
@@ -284,7 +284,7 @@ def part_a(res, args):
     rec = dev.advance(steps2)
     d = {**_state_diffs(dev.state, ref2.state), **_record_diffs(rec2, rec), "pair_builds": dev.pair_builds}
     out["cells_float64_split"] = d
-    log(f"[a] same, float64, three-launch path: " + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in d.items()))
+    log("[a] same, float64, three-launch path: " + ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in d.items()))
     out["pass_float64"] = bool(all(out[k]["position_rel"] <= 1e-10 and out[k]["quaternion_abs"] <= 1e-10 and out[k].get("stress_rel", 1) <= 1e-10
                                    for k in ("float64", "cells_float64", "cells_float64_split")))
     res["a"] = out
@@ -363,7 +363,6 @@ def part_b(res, args):
     scj = _scene(n_fibers=1, replicas=Rj, peclet=1.0, brownian=False, dt=dtj, box=[100.0, 100.0, 100.0],
                  output=dict(every=dtj * 10, series_every=100000), seed=1)
     statej = State.fresh(np.zeros((Rj, 1, 3)), quaternion.from_axis(p0)[:, None, :], np.tile(scj.box, (Rj, 1)))
-    import cupy as cp
 
     for prec in ("float64", "float32"):
         every = 10
