@@ -1,0 +1,26 @@
+# fiberpipe: the chapter-3 figures of Chen (2020) from simulations of Brownian rigid spherocylinders.
+#
+#   snakemake --cores 2                                  # default config (config/config.yaml), ~15 min
+#   snakemake --cores 2 --configfile config/tiny.yaml    # a few minutes (tests, SLURM check)
+#   snakemake --configfile config/thesis.yaml --workflow-profile workflow/profiles/slurm   # thesis scale, GPU
+#   snakemake --report results/report.html               # HTML report with every figure
+#
+# Layout after the Snakemake workflow template; see docs/workflow.md.
+from snakemake.utils import min_version
+
+min_version("8.0")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/simulate.smk"
+include: "workflow/rules/analyze.smk"
+include: "workflow/rules/figures.smk"
+
+
+report: "workflow/report/workflow.rst"
+
+
+rule all:
+    input:
+        ALL_FIGURES,
+    default_target: True

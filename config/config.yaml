@@ -1,0 +1,96 @@
+# fiberpipe chapter-3 workflow: the DEFAULT configuration, scaled down so that `snakemake --cores 2`
+# finishes in about 15 minutes on 2 CPU cores (NumPy backend). Every figure states this scale.
+# The thesis's own parameters are in config/thesis.yaml; what each key means is in config/README.md.
+# Checked against workflow/schemas/config.schema.yaml when the workflow starts.
+
+label: default
+backend: numpy            # numpy | cupy (cupy: SLURM jobs of the simulate rule ask for one GPU)
+precision: float64
+gpu_model: ""             # optional SLURM gpu_model for simulate jobs (cupy only), e.g. "a100"
+seeds: [1]                # one simulation per seed and point; error bars then come from block averages
+
+# Keys merged into every scene (see src/fiberpipe/scene.py). The thesis's repulsion (f_rep = 150,
+# a_rep = 20) needs dt* <= 2e-6; this softer law (range 1/3 b instead of 1/20 b, contact energy
+# f_rep/a_rep = 10 F_s b against the thesis's 7.5) is stable at dt* ~ 1e-4 for r_p = 5.
+scene:
+  interaction: {f_rep: 30.0, a_rep: 3.0, f_att: 0.0, a_att: 35.0, cutoff: 1.0}
+  neighbour: {skin: 1.5}
+  max_overlap: 1.5
+
+# dt* = courant / (a_rep^2 r_p^2 D_R*), D_R* = 1 (t_s = 1/D_R) or 1/Pe (t_s = 1/shear rate),
+# capped at dt_max, rounded down to two significant digits. `dt: <value>` fixes it for every scene
+# instead; a figure may override any of these keys with its own `timestep:` mapping.
+timestep:
+  dt: null
+  courant: 0.015
+  dt_max: 5.0e-4
+
+# Scenes at rest (or Pe < 1e-2) run to t* = t_rest (units 1/D_R); sheared scenes to the strain Pe t_rest
+# (the same time in units of 1/D_R), at least strain_min when Pe >= 1, at most strain_max
+# (units 1/shear rate, so t* = strain). Figures may override with their own `duration:`.
+duration: {t_rest: 0.6, strain_min: 1.5, strain_max: 3.0}
+
+# N from the smallest box that is >= box_min_L fibre lengths (and fits the neighbour reach); at least n_min.
+sizing: {box_min_L: 3, n_min: 20}
+random_init_max_phi: 0.2  # init "auto": random sequential addition up to this phi, aligned lattice above
+frames: 40                # frames per simulation (figures may override; shared scenes must agree)
+series_points: 1000       # in-run series entries (stress, S) per simulation
+
+# `fiberpipe analyze KIND` parameters. Block statistics run from start_fraction x t_end to the end in
+# `blocks` blocks (thesis: from t* = 40 in blocks of 10 up to t* = 100, i.e. 0.4 and 6); `params` are
+# passed on as --name value (see `fiberpipe analyze --help`). Changing them re-runs analyses and figures only.
+analysis:
+  stress: {start_fraction: 0.4, blocks: 6}
+  order: {start_fraction: 0.4, blocks: 6}
+  diffusion: {start_fraction: 0.33, max_lag_fraction: 0.5, params: {trace_threshold: 0.3, groups: 10}}
+  pairs: {start_fraction: 0.75, blocks: 3, params: {dr: 0.2}}
+  hexatic: {start_fraction: 0.75, blocks: 3}
+  phase: {start_fraction: 0.75, blocks: 3, params: {dr: 0.2}}
+
+figures:
+  fig3_2:                 # D_T*, D_R* vs phi (thesis: r_p = 5, lattice start, box >= 5 L)
+    aspect_ratio: 5       # random start up to phi = 0.2 (isotropic from t = 0), lattice above
+    volume_fraction: [0.02, 0.05, 0.1, 0.15, 0.3, 0.4]
+  phases:                 # Figs. 3.3 and 3.4: the four phases at r_p = 5 (thesis phi)
+    aspect_ratio: 5
+    volume_fraction: [0.15, 0.45, 0.52, 0.6]   # thesis solid: 0.70; the aligned square lattice start holds <= 0.66
+    labels: [isotropic, nematic, smectic, solid]
+  fig3_5:                 # phase map; the thesis spans 2 <= r_p <= 30
+    grid:
+      - {aspect_ratio: 3, reduced_volume_fraction: [0.2, 0.45, 0.6, 0.68]}
+      - {aspect_ratio: 5, volume_fraction: [0.15, 0.3, 0.4, 0.45, 0.52, 0.6]}
+  fig3_6:                 # thesis: (r_p, phi) = (50, 0.031) and (14, 0.044), 1e-4 <= Pe <= 1e5
+    # No 1e-2 <= Pe < 1: there t_s = 1/shear rate and the repulsion (in F_s, Eq. 3.7) shrinks with Pe against
+    # k_B T; the soft default law then lets fibres pass through each other (runs stop: runaway overlap).
+    peclet: [1.0e-3, 3.0e-3, 1, 10, 100, 1000, 10000]
+    panels:
+      - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
+      - {label: "(b)", aspect_ratio: 4, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
+  fig3_7:                 # thesis: r_p = 14, 3e-4 <= phi <= 0.093, Pe = 1, 10, 100
+    aspect_ratio: 4
+    volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]
+    peclet: [1, 10, 100]
+  fig3_8:                 # thesis: r_p = 14, phi = 0.044, Pe = 1e5, strain 100 (Jeffery period 62)
+    aspect_ratio: 4       # Jeffery period 2 pi (r_e + 1/r_e) = 19.8 at r_p = 4
+    volume_fraction: 0.044
+    peclet: 100000
+    duration: {strain_min: 20, strain_max: 20}
+    frames: 40
+    block_strain: 1.0
+    snapshot_strains: [0, 2.5, 5, 10, 20]
+  nematic:                # Figs. 3.9-3.12: thesis r_p = 10, phi = 0.30 and 0.46, Pe = 0.1, 1, 10
+    aspect_ratio: 5
+    volume_fraction: [0.3, 0.45]
+    peclet: [1, 10, 100]  # thesis: 0.1, 1, 10; Pe = 0.1 needs 10x more steps per unit strain
+    rest_init: lattice
+    timestep: {dt_max: 2.0e-4}   # dense and sheared: the flow pushes fibres into the soft repulsion
+    shear_duration: {strain_min: 2.0, strain_max: 2.0}
+    shear_frames: 30
+    snapshots: 5
+
+# Resources of the jobs (SLURM profile: workflow/profiles/slurm). Simulation wall time is estimated as
+# 2 x steps x (N + fixed_fibres_per_step) / fibre_steps_per_second + min_runtime minutes.
+resources:
+  simulate: {fibre_steps_per_second: 1.0e+5, fixed_fibres_per_step: 100, min_runtime: 10, mem_mb: 1000}
+  analyze: {runtime: 30, mem_mb: 2000}
+  figure: {runtime: 15, mem_mb: 2000}

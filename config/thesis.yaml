@@ -1,0 +1,89 @@
+# fiberpipe chapter-3 workflow at the THESIS's scale (Chen 2020, ch. 3): the thesis's repulsion, dt* = 1e-6,
+# t* = 100, three seeds per point, GPU backend. Run it on a cluster:
+#   snakemake --configfile config/thesis.yaml --workflow-profile workflow/profiles/slurm
+# Complete on its own (with --configfile the default config/config.yaml is not loaded); see config/README.md.
+# Where the thesis does not state a value, the comment says what was chosen.
+
+label: thesis
+backend: cupy
+precision: float64
+gpu_model: ""
+seeds: [1, 2, 3]          # "averaged over 3 runs that started with different seeds"
+
+scene:                    # Sec. 3.2.1: F_rep* = 150, a = 20/b, no attraction; Sec. 2.x: cutoff 0.66 b
+  interaction: {f_rep: 150.0, a_rep: 20.0, f_att: 0.0, a_att: 35.0, cutoff: 0.66}
+  neighbour: {skin: 2.0}
+  max_overlap: 0.6
+
+timestep: {dt: 1.0e-6, courant: 0.015, dt_max: 1.0e-6}   # Delta t* = 1e-6 everywhere
+duration: {t_rest: 100, strain_min: 100, strain_max: 100, strain_min_from_pe: 0.01}  # t* = 100 (= strain for Pe >= 1e-2)
+
+sizing: {box_min_L: 5, n_min: 1000}   # diffusivities and nematic runs: box >= 5 L; figures below override
+random_init_max_phi: 0.0  # at rest the thesis starts every run on the aligned lattice (Secs. 3.3.1-3.3.2)
+frames: 1000              # every 0.1 t*
+series_points: 10000      # every 0.01 t* (10^4 steps)
+
+analysis:
+  stress: {start_fraction: 0.4, blocks: 6}       # blocks of 10 from t* = 40 (Sec. 3.3.3)
+  order: {start_fraction: 0.4, blocks: 6}
+  diffusion: {start_fraction: 0.75, max_lag_fraction: 1.0, params: {trace_threshold: 0.3, groups: 10}}  # t' = 0 at t* = 75, lags to 25
+  pairs: {start_fraction: 0.9, blocks: 2, params: {dr: 0.1, max_fibers: 4000}}  # last 10 t* (not stated)
+  hexatic: {start_fraction: 0.9, blocks: 2}
+  phase: {start_fraction: 0.9, blocks: 2, params: {dr: 0.1, max_fibers: 4000}}
+
+figures:
+  fig3_2:                 # r_p = 5, lattice, 3610 <= N <= 7688 (box >= 5 L); phi values read off Fig. 3.2
+    aspect_ratio: 5
+    volume_fraction: [0.01, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4]
+  phases:                 # Fig. 3.3: isotropic 0.15, nematic 0.45, smectic 0.52, solid 0.70
+    aspect_ratio: 5
+    volume_fraction: [0.15, 0.45, 0.52, 0.7]
+    labels: [isotropic, nematic, smectic, solid]
+    sizing: {box_min_L: 3, n_min: 1000}
+  fig3_5:                 # 2 <= r_p <= 30, 0.001 <= phi* <= 0.8, lattice, box >= 3 L, 1014 <= N <= 24300
+    sizing: {box_min_L: 3, n_min: 1000}
+    grid:
+      - {aspect_ratio: 2, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 3, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 5, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 7, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 10, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 15, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 20, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+      - {aspect_ratio: 30, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
+  fig3_6:                 # 3200 fibres, random start, box ~ 3 L, 1e-4 <= Pe <= 1e5
+    init: random
+    sizing: {box_min_L: 3, n_fibers: 3200}
+    peclet: [1.0e-4, 1.0e-3, 1.0e-2, 0.1, 1, 10, 100, 1000, 10000, 100000]
+    panels:
+      - {label: "(a)", aspect_ratio: 50, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
+      - {label: "(b)", aspect_ratio: 14, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
+  fig3_7:                 # 3200 fibres, random start, Pe = 1, 10, 100, 3e-4 <= phi <= 0.093
+    init: random
+    sizing: {box_min_L: 3, n_fibers: 3200}
+    aspect_ratio: 14
+    volume_fraction: [3.0e-4, 1.0e-3, 3.0e-3, 0.01, 0.02, 0.044, 0.07, 0.093]
+    peclet: [1, 10, 100]
+  fig3_8:                 # the Pe = 1e5 run of Fig. 3.6(b): the same scene, simulated once
+    init: random
+    sizing: {box_min_L: 3, n_fibers: 3200}
+    aspect_ratio: 14
+    volume_fraction: 0.044
+    peclet: 100000
+    block_strain: 1.0
+    snapshot_strains: [0, 15, 30, 45, 100]   # (b)-(f); the thesis's strains are marked on its figure only
+  nematic:                # Figs. 3.9-3.12: r_p = 10, phi = 0.30 (N = 11094) and 0.46 (N = 9680), box >= 5 L
+    aspect_ratio: 10
+    volume_fraction: [0.3, 0.46]
+    peclet: [0.1, 1, 10]
+    rest_init: lattice
+    sizing: {box_min_L: 5, n_min: 1000}
+    shear_duration: {t_rest: 100, strain_min: 500, strain_max: 500, strain_min_from_pe: 0.01}   # not stated; Fig. 3.12 shows periods of ~280
+    shear_frames: 500
+    snapshots: 5
+    block_strain: 1.0
+
+resources:                # one GPU per simulation; a rough rate for the runtime request (minutes)
+  simulate: {fibre_steps_per_second: 2.0e+7, fixed_fibres_per_step: 2000, min_runtime: 60, mem_mb: 8000}
+  analyze: {runtime: 240, mem_mb: 16000}
+  figure: {runtime: 30, mem_mb: 4000}

@@ -1,0 +1,55 @@
+# fiberpipe workflow: a TINY configuration for tests and the SLURM check (every figure, a few minutes on
+# 2 CPU cores). Numbers are not meaningful beyond the checks in tests/test_workflow.py; see config/README.md.
+label: tiny
+backend: numpy
+precision: float64
+gpu_model: ""
+seeds: [1]
+scene:
+  interaction: {f_rep: 30.0, a_rep: 3.0, f_att: 0.0, a_att: 35.0, cutoff: 1.0}
+  neighbour: {skin: 1.5}
+  max_overlap: 1.5
+timestep: {dt: null, courant: 0.015, dt_max: 5.0e-4}
+duration: {t_rest: 0.1, strain_min: 0.5, strain_max: 0.5}
+sizing: {box_min_L: 3, n_min: 10}
+random_init_max_phi: 0.2
+frames: 12
+series_points: 200
+analysis:
+  stress: {start_fraction: 0.4, blocks: 3}
+  order: {start_fraction: 0.4, blocks: 3}
+  diffusion: {start_fraction: 0.25, max_lag_fraction: 0.5, params: {trace_threshold: 0.3, groups: 5}}
+  pairs: {start_fraction: 0.5, blocks: 2, params: {dr: 0.25}}
+  hexatic: {start_fraction: 0.5, blocks: 2}
+  phase: {start_fraction: 0.5, blocks: 2, params: {dr: 0.25}}
+figures:
+  fig3_2: {aspect_ratio: 3, volume_fraction: [0.05, 0.3]}
+  phases: {aspect_ratio: 3, volume_fraction: [0.1, 0.55], labels: [isotropic, solid]}
+  fig3_5:
+    grid:
+      - {aspect_ratio: 3, volume_fraction: [0.1, 0.55]}
+  fig3_6:
+    peclet: [1.0e-3, 100]
+    panels:
+      - {label: "(a)", aspect_ratio: 3, volume_fraction: 0.05, thesis: "r_p = 50, phi = 0.031"}
+  fig3_7: {aspect_ratio: 3, volume_fraction: [0.01, 0.05], peclet: [100]}
+  fig3_8:
+    aspect_ratio: 3
+    volume_fraction: 0.05
+    peclet: 100000
+    duration: {strain_min: 2, strain_max: 2}
+    block_strain: 0.25
+    snapshot_strains: [0, 1, 2]
+  nematic:
+    aspect_ratio: 3
+    volume_fraction: [0.45, 0.55]
+    peclet: [100]
+    rest_init: lattice
+    timestep: {dt_max: 2.0e-4}
+    shear_duration: {strain_min: 0.5, strain_max: 0.5}
+    shear_frames: 6
+    snapshots: 3
+resources:
+  simulate: {fibre_steps_per_second: 1.0e+5, fixed_fibres_per_step: 100, min_runtime: 5, mem_mb: 500}
+  analyze: {runtime: 10, mem_mb: 1000}
+  figure: {runtime: 10, mem_mb: 1000}

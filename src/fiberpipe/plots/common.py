@@ -1,0 +1,186 @@
+"""Shared helpers of the chapter-3 figure scripts (``python -m fiberpipe.plots.figN``).
+
+A figure script gets ``--spec SPEC.json`` (written by the workflow from its plan: points, parameters, analysis
+files, the scale line) and writes ``--png``, ``--pdf`` and ``--csv`` (the plotted numbers). It reads analysis
+outputs of ``fiberpipe analyze`` only; snapshot panels read one frame of a trajectory.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
+import matplotlib.pyplot as plt
+import numpy as np
+import xarray as xr
+from scipy import stats
+
+MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
+COLOURS = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray"]
+
+
+def parse_args(description: str, argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--spec", required=True, help="figure spec (JSON file written by the workflow)")
+    p.add_argument("--png", required=True)
+    p.add_argument("--pdf", required=True)
+    p.add_argument("--csv", required=True)
+    return p.parse_args(argv)
+
+
+def load_spec(path: str) -> dict:
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def open_analysis(path: str) -> xr.Dataset:
+    with xr.open_dataset(path, decode_times=False) as ds:
+        return ds.load()
+
+
+def value_ci(ds: xr.Dataset, name: str) -> tuple[float, float]:
+    """Estimate and 95% half-width of a block-averaged quantity: over seeds when there are several
+    (``name_seed_mean``/``name_seed_ci95``), else pooled blocks (``name_mean``/``name_ci95``)."""
+    for mean, ci in ((f"{name}_seed_mean", f"{name}_seed_ci95"), (f"{name}_mean", f"{name}_ci95")):
+        if mean in ds and ci in ds:
+            m, c = float(ds[mean].values), float(ds[ci].values)
+            if math.isfinite(m):
+                return m, (c if math.isfinite(c) else float("nan"))
+    return float("nan"), float("nan")
+
+
+def scalar_ci(ds: xr.Dataset, name: str) -> tuple[float, float]:
+    """Estimate and 95% half-width of a per-run scalar (diffusivities): a t interval over runs with two or more
+    runs, else t_{0.975, groups-1} times the run's own standard error (from fibre groups)."""
+    runs = ds.sizes.get("run", 1)
+    if runs >= 2 and f"{name}_mean" in ds and f"{name}_ci95" in ds:
+        return float(ds[f"{name}_mean"].values), float(ds[f"{name}_ci95"].values)
+    v = float(np.ravel(ds[name].values)[0])
+    sem = float(np.ravel(ds[f"{name}_sem"].values)[0]) if f"{name}_sem" in ds else float("nan")
+    groups = int(ds.attrs.get("groups", 10) or 10)
+    return v, sem * float(stats.t.ppf(0.975, max(groups - 1, 1)))
+
+
+def fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+def scale_footer(fig, spec: dict, extra: str = "") -> None:
+    """State the scale of the simulations on the figure itself."""
+    text = spec.get("scale", "")
+    if extra:
+        text = f"{text}\n{extra}" if text else extra
+    fig.text(0.01, 0.005, text, fontsize=6.5, color="0.3", ha="left", va="bottom", wrap=True)
+
+
+def save(fig, args, rows: list[dict], spec: dict | None = None) -> None:
+    """PNG (150 dpi) + PDF with metadata, and the plotted numbers as CSV."""
+    meta = {"Title": (spec or {}).get("title", ""), "Subject": (spec or {}).get("scale", ""), "Creator": "fiberpipe"}
+    for path in (args.png, args.pdf):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.png, dpi=150, metadata={k: v for k, v in meta.items() if k in ("Title", "Creator")})
+    fig.savefig(args.pdf, metadata=meta)
+    plt.close(fig)
+    write_csv(args.csv, rows, spec)
+
+
+def write_csv(path: str, rows: list[dict], spec: dict | None = None) -> None:
+    keys: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in keys:
+                keys.append(k)
+    with open(path, "w", newline="") as fh:
+        if spec:
+            fh.write(f"# {spec.get('title', '')}\n# {spec.get('scale', '')}\n")
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
+
+
+def errorbar(ax, x, y, ci, **kw):
+    """Symbols with 95% CI bars (NaN half-widths draw no bar)."""
+    ci = np.where(np.isfinite(ci), ci, 0.0)
+    kw.setdefault("capsize", 2.5)
+    kw.setdefault("linestyle", "-")
+    kw.setdefault("markersize", 5)
+    kw.setdefault("linewidth", 1.0)
+    return ax.errorbar(x, y, yerr=ci, **kw)
+
+
+# ---- snapshots -----------------------------------------------------------------------------------------
+def read_frame(traj: str, *, time: float | None = None, strain: float | None = None, index: int = -1) -> dict:
+    """One frame of a trajectory: centres, orientations, box, LE offset, time, strain (the frame nearest to
+    ``time`` or ``strain`` when given)."""
+    with xr.open_dataset(traj, decode_times=False) as ds:
+        if strain is not None and "strain" in ds:
+            index = int(np.argmin(np.abs(ds["strain"].values - strain)))
+        elif time is not None:
+            index = int(np.argmin(np.abs(ds["time"].values - time)))
+        f = ds.isel(frame=index)
+        return {
+            "center": np.asarray(f["center"].values, dtype=float),
+            "orientation": np.asarray(f["orientation"].values, dtype=float),
+            "box": np.asarray(ds["box"].values, dtype=float),
+            "le_offset": float(f["le_offset"].values) if "le_offset" in f else 0.0,
+            "time": float(f["time"].values),
+            "strain": float(f["strain"].values) if "strain" in f else 0.0,
+            "half_length": float(ds.attrs.get("aspect_ratio", 1.0)),
+            "index": index if index >= 0 else ds.sizes["frame"] + index,
+        }
+
+
+def orientation_colours(p: np.ndarray) -> np.ndarray:
+    """RGB from |p_x|, |p_y|, |p_z| (x flow: red, y vorticity: green, z gradient: blue)."""
+    c = np.abs(p)
+    return np.clip(c / np.maximum(c.max(axis=1, keepdims=True), 1e-12), 0, 1) * 0.85 + 0.1
+
+
+def draw_rods(ax, frame: dict, *, linewidth: float | None = None, title: str = "") -> None:
+    """3-D rendering of the fibres as segments centre +- l p, coloured by orientation (Line3DCollection)."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    c, p, box, l = frame["center"], frame["orientation"], frame["box"], frame["half_length"]
+    seg = np.stack([c - l * p, c + l * p], axis=1)
+    if linewidth is None:
+        linewidth = float(np.clip(150.0 / box.max(), 0.5, 3.0))
+    ax.add_collection3d(Line3DCollection(seg, colors=orientation_colours(p), linewidths=linewidth))
+    h = box / 2
+    # the periodic box outline
+    for s1 in (-1, 1):
+        for s2 in (-1, 1):
+            ax.plot([-h[0], h[0]], [s1 * h[1]] * 2, [s2 * h[2]] * 2, color="0.6", lw=0.5)
+            ax.plot([s1 * h[0]] * 2, [-h[1], h[1]], [s2 * h[2]] * 2, color="0.6", lw=0.5)
+            ax.plot([s1 * h[0]] * 2, [s2 * h[1]] * 2, [-h[2], h[2]], color="0.6", lw=0.5)
+    m = box.max() / 2 + l
+    ax.set_xlim(-m, m)
+    ax.set_ylim(-m, m)
+    ax.set_zlim(-m, m)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x (flow)", fontsize=7, labelpad=-8)
+    ax.set_ylabel("y (vorticity)", fontsize=7, labelpad=-8)
+    ax.set_zlabel("z (gradient)", fontsize=7, labelpad=-8)
+    ax.tick_params(labelsize=0, length=0)
+    ax.view_init(elev=18, azim=-60)
+    if title:
+        ax.set_title(title, fontsize=8)
+
+
+def snapshot_row(frame: dict, label: str) -> dict:
+    p = frame["orientation"]
+    q = np.einsum("na,nb->ab", p, p) / len(p) - np.eye(3) / 3
+    S = 1.5 * float(np.linalg.eigvalsh(q)[-1])
+    return {"panel": label, "time": frame["time"], "strain": frame["strain"], "frame": frame["index"],
+            "n_fibers": len(p), "S_frame": S}
+
+
+def phase_label(path: str) -> str:
+    """The label of a ``fiberpipe analyze phase`` output (isotropic, nematic, smectic, solid, unclassified)."""
+    return str(open_analysis(path)["phase"].values)

@@ -1,0 +1,44 @@
+"""Fig. 3.2: long-time D_T* and D_R* (normalised by the isolated-fibre values) against phi at r_p = 5."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import common as c
+
+
+def main(argv=None) -> int:
+    args = c.parse_args(__doc__, argv)
+    spec = c.load_spec(args.spec)
+    rows = []
+    for pt in spec["points"]:
+        ds = c.open_analysis(pt["files"]["diffusion"])
+        dt, dt_ci = c.scalar_ci(ds, "D_T_norm")
+        dr, dr_ci = c.scalar_ci(ds, "D_R_norm")
+        rows.append({"volume_fraction": pt["volume_fraction"], "aspect_ratio": pt["aspect_ratio"], "n_fibers": pt["n_fibers"],
+                     "init": pt["init"], "D_T_star": dt, "D_T_star_ci95": dt_ci, "D_R_star": dr, "D_R_star_ci95": dr_ci,
+                     "D_T": float(np.ravel(ds["D_T"].values)[0]), "D_R": float(np.ravel(ds["D_R"].values)[0]),
+                     "D_T0": float(np.ravel(ds["D_T0"].values)[0]), "D_R0": float(np.ravel(ds["D_R0"].values)[0])})
+    rows.sort(key=lambda r: r["volume_fraction"])
+    phi = np.array([r["volume_fraction"] for r in rows])
+    fig, ax = c.plt.subplots(figsize=(4.8, 3.9))
+    c.errorbar(ax, phi, [r["D_T_star"] for r in rows], np.array([r["D_T_star_ci95"] for r in rows]), marker="o",
+               color="tab:red", label=r"$D_T^*$", markerfacecolor="none")
+    c.errorbar(ax, phi, [r["D_R_star"] for r in rows], np.array([r["D_R_star_ci95"] for r in rows]), marker="s",
+               color="tab:blue", label=r"$D_R^*$", markerfacecolor="none")
+    ax.set_xlabel(r"$\phi$")
+    ax.set_ylabel(r"$D_T^*,\ D_R^*$")
+    top = max([1.15] + [r[k] + (r[k + "_ci95"] if np.isfinite(r[k + "_ci95"]) else 0) for r in rows
+                        for k in ("D_T_star", "D_R_star") if np.isfinite(r[k])])
+    ax.set_ylim(0, min(top * 1.05, 3.0))
+    ax.set_xlim(0, max(0.45, phi.max() * 1.1))
+    ax.axhline(1.0, color="0.7", lw=0.6, ls=":")
+    ax.legend(frameon=False)
+    ax.set_title(f"$r_p = {rows[0]['aspect_ratio']:g}$ (error bars: 95% CI)", fontsize=9)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    c.scale_footer(fig, spec)
+    c.save(fig, args, rows, spec)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,60 @@
+"""Fig. 3.6: block-averaged <S> and eta_r against Pe for two (r_p, phi), 95% CI error bars."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import common as c
+
+
+def rheology_rows(points, extra: dict) -> list[dict]:
+    rows = []
+    for pt in points:
+        ds = c.open_analysis(pt["files"]["stress"])
+        eta, eta_ci = c.value_ci(ds, "eta_r")
+        S, S_ci = c.value_ci(ds, "S")
+        rows.append({**extra, "peclet": pt["peclet"], "aspect_ratio": pt["aspect_ratio"], "volume_fraction": pt["volume_fraction"],
+                     "n_fibers": pt["n_fibers"], "t_end": pt["t_end"], "time_unit": pt["time_unit"], "eta_r": eta,
+                     "eta_r_ci95": eta_ci, "S": S, "S_ci95": S_ci})
+    return rows
+
+
+def main(argv=None) -> int:
+    args = c.parse_args(__doc__, argv)
+    spec = c.load_spec(args.spec)
+    panels = spec["panels"]
+    fig, axes = c.plt.subplots(2, len(panels), figsize=(4.6 * len(panels), 6.4), squeeze=False)
+    rows = []
+    for j, panel in enumerate(panels):
+        pr = rheology_rows(panel["points"], {"panel": panel["label"]})
+        pr.sort(key=lambda r: r["peclet"])
+        rows += pr
+        pe = np.array([r["peclet"] for r in pr])
+        eta = np.array([r["eta_r"] for r in pr])
+        eta_ci = np.array([r["eta_r_ci95"] for r in pr])
+        # on log axes, clip the lower bar at a tenth of the value so that it stays drawable
+        lower = np.minimum(np.nan_to_num(eta_ci), 0.9 * np.abs(eta))
+        ax = axes[0, j]
+        ax.errorbar(pe, eta, yerr=[lower, np.nan_to_num(eta_ci)], marker="o", color="tab:red", capsize=2.5,
+                    markerfacecolor="none", lw=1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_ylabel(r"$\eta_r$")
+        ax.set_title(f"{panel['label']} $r_p = {panel['aspect_ratio']:g}$, $\\phi = {panel['volume_fraction']:g}$"
+                     f"  (thesis: {panel.get('thesis', '')})", fontsize=8.5, loc="left")
+        bx = axes[1, j]
+        c.errorbar(bx, pe, [r["S"] for r in pr], np.array([r["S_ci95"] for r in pr]), marker="s", color="tab:blue",
+                   markerfacecolor="none")
+        bx.set_xscale("log")
+        bx.set_ylim(0, 1)
+        bx.set_xlabel("Pe")
+        bx.set_ylabel(r"$\langle S \rangle$")
+        for a in (ax, bx):
+            a.axvline(1e-2, color="0.8", lw=0.6, ls=":")
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    c.scale_footer(fig, spec, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages")
+    c.save(fig, args, rows, spec)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,40 @@
+"""Fig. 3.7: block-averaged eta_r and <S> against phi at Pe = 1, 10, 100 (95% CI error bars)."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import common as c
+from .fig3_6 import rheology_rows
+
+
+def main(argv=None) -> int:
+    args = c.parse_args(__doc__, argv)
+    spec = c.load_spec(args.spec)
+    fig, (ax, bx) = c.plt.subplots(1, 2, figsize=(9.5, 3.9))
+    rows = []
+    for k, curve in enumerate(spec["curves"]):
+        cr = rheology_rows(curve["points"], {"curve": f"Pe = {curve['peclet']:g}"})
+        cr.sort(key=lambda r: r["volume_fraction"])
+        rows += cr
+        phi = np.array([r["volume_fraction"] for r in cr])
+        style = {"marker": c.MARKERS[k], "color": c.COLOURS[k], "label": f"Pe = {curve['peclet']:g}", "markerfacecolor": "none"}
+        c.errorbar(ax, phi, [r["eta_r"] for r in cr], np.array([r["eta_r_ci95"] for r in cr]), **style)
+        c.errorbar(bx, phi, [r["S"] for r in cr], np.array([r["S_ci95"] for r in cr]), **style)
+    for a in (ax, bx):
+        a.set_xscale("log")
+        a.set_xlabel(r"$\phi$")
+    ax.set_ylabel(r"$\eta_r$")
+    bx.set_ylabel(r"$\langle S \rangle$")
+    bx.set_ylim(0, 1)
+    ax.legend(frameon=False, fontsize=8)
+    rp = spec["curves"][0]["points"][0]["aspect_ratio"]
+    ax.set_title(f"(a) $r_p = {rp:g}$", loc="left", fontsize=9)
+    bx.set_title(f"(b) $r_p = {rp:g}$", loc="left", fontsize=9)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    c.scale_footer(fig, spec, "bars: 95% CI of block averages")
+    c.save(fig, args, rows, spec)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

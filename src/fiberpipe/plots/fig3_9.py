@@ -1,0 +1,28 @@
+"""Fig. 3.9: snapshots of the suspensions that are nematic at rest (end of the run at rest), with <S>."""
+from __future__ import annotations
+
+from . import common as c
+
+
+def main(argv=None) -> int:
+    args = c.parse_args(__doc__, argv)
+    spec = c.load_spec(args.spec)
+    pts = spec["points"]
+    fig = c.plt.figure(figsize=(3.4 * len(pts), 3.6))
+    rows = []
+    for k, pt in enumerate(pts):
+        frame = c.read_frame(pt["traj"])
+        S, S_ci = c.value_ci(c.open_analysis(pt["files"]["order"]), "S")
+        ax = fig.add_subplot(1, len(pts), k + 1, projection="3d")
+        c.draw_rods(ax, frame, title=f"({chr(97 + k)}) $\\phi = {pt['volume_fraction']:g}$ ($\\phi^* = "
+                                     f"{pt['reduced_volume_fraction']:.2f}$), $\\langle S \\rangle = {S:.2f}$")
+        rows.append({**c.snapshot_row(frame, f"({chr(97 + k)})"), "volume_fraction": pt["volume_fraction"],
+                     "phi_star": pt["reduced_volume_fraction"], "S": S, "S_ci95": S_ci})
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    c.scale_footer(fig, spec)
+    c.save(fig, args, rows, spec)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,27 @@
+"""Figs. 3.10 and 3.11: snapshots under shear at several strains, one row per Pe."""
+from __future__ import annotations
+
+import numpy as np
+
+from . import common as c
+
+
+def main(argv=None) -> int:
+    args = c.parse_args(__doc__, argv)
+    spec = c.load_spec(args.spec)
+    pts = sorted(spec["points"], key=lambda p: p["peclet"])
+    n = int(spec.get("snapshots", 5))
+    fig = c.plt.figure(figsize=(2.3 * n, 2.5 * len(pts)))
+    rows, k = [], 0
+    for i, pt in enumerate(pts):
+        for j, g in enumerate(np.linspace(0.0, pt["t_end"], n)):
+            frame = c.read_frame(pt["traj"], strain=float(g))
+            ax = fig.add_subplot(len(pts), n, i * n + j + 1, projection="3d")
+            lab = f"({chr(97 + k)})" if k < 26 else f"({k})"
+            c.draw_rods(ax, frame, title=f"{lab} Pe = {pt['peclet']:g}, $\\gamma = {frame['strain']:.2g}$", linewidth=0.7)
+            rows.append({**c.snapshot_row(frame, lab), "peclet": pt["peclet"], "volume_fraction": pt["volume_fraction"]})
+            k += 1
+    fig.tight_layout(rect=(0, 0.04, 1, 1))
+    c.scale_footer(fig, spec, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)")
+    c.save(fig, args, rows, spec)
+    return 0

@@ -1,0 +1,312 @@
+"""The chapter-3 Snakemake workflow: lint, config validation, dry runs, reuse of simulations, SLURM resources,
+and (slow) an end-to-end run of config/tiny.yaml with checks of the plotted numbers and of the HTML report.
+
+Fast tests (default selection) take a few seconds each: they only parse the workflow. The end-to-end run and the
+report rendering are marked slow (run with ``pytest -m slow tests/test_workflow.py``).
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import io
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+SNAKEFILE = REPO / "Snakefile"
+sys.path.insert(0, str(REPO / "workflow" / "scripts"))
+import fiberplan
+
+pytestmark = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
+
+
+def load(name: str) -> dict:
+    return yaml.safe_load((REPO / "config" / name).read_text())
+
+
+def snakemake(*args, cwd=REPO, timeout=600, check=True) -> subprocess.CompletedProcess:
+    cmd = ["snakemake", "-s", str(SNAKEFILE), *args]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    res = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env, check=False)
+    if check and res.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed ({res.returncode}):\n{res.stdout[-3000:]}\n{res.stderr[-6000:]}")
+    return res
+
+
+def job_counts(text: str) -> dict[str, int]:
+    """The 'Job stats' table of a dry run: rule -> count."""
+    counts, on = {}, False
+    for line in text.splitlines():
+        if line.startswith("job ") and "count" in line:
+            on = True
+            continue
+        if on:
+            parts = line.split()
+            if len(parts) == 2 and parts[1].isdigit():
+                counts[parts[0]] = int(parts[1])
+            elif parts and parts[0] == "total":
+                break
+    return counts
+
+
+# ---- fast: structure -----------------------------------------------------------------------------------
+def test_lint_is_clean():
+    res = snakemake("--lint", check=False)
+    out = res.stdout + res.stderr
+    assert res.returncode == 0, out
+    assert "Lints for" not in out, out
+    assert "Congratulations" in out
+
+
+_DRY: dict = {}
+
+
+def dry_run(configfile, tmp_path_factory) -> str:
+    """Output of one dry run per config (cached for the module: each costs seconds)."""
+    if configfile not in _DRY:
+        args = ["-n", "-d", str(tmp_path_factory.mktemp("dry"))]
+        if configfile:
+            args += ["--configfile", str(REPO / "config" / configfile)]
+        res = snakemake(*args)
+        _DRY[configfile] = res.stdout + res.stderr
+    return _DRY[configfile]
+
+
+@pytest.mark.parametrize("configfile", [None, "thesis.yaml", "tiny.yaml"])
+def test_dry_run_builds_every_figure(configfile, tmp_path_factory):
+    counts = job_counts(dry_run(configfile, tmp_path_factory))
+    plan = fiberplan.build(load(configfile or "config.yaml"))
+    figure_jobs = sum(v for k, v in counts.items() if k.startswith("figure_fig"))
+    assert figure_jobs == len(plan.figures) == 11
+    assert counts["figure_spec"] == 11
+    assert counts["simulate"] == len(plan.sims)
+    assert counts["analyze"] == len(plan.analyses)
+
+
+def test_thesis_config_has_the_thesis_parameters():
+    cfg = load("thesis.yaml")
+    plan = fiberplan.build(cfg)
+    assert cfg["backend"] == "cupy" and len(cfg["seeds"]) == 3
+    assert {s.scene["dt"] for s in plan.sims.values()} == {1e-6}
+    ends = {round(s.scene["t_end"], 6) for s in plan.sims.values() if not s.parent}
+    assert ends == {100.0}  # t* = 100 (strain 100 under shear)
+    assert all(s.scene["interaction"]["f_rep"] == 150 and s.scene["interaction"]["a_rep"] == 20 for s in plan.sims.values())
+    rheo = [s for s in plan.sims.values() if s.point in {r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]}]
+    assert {s.scene["n_fibers"] for s in rheo} == {3200}
+    # Fig. 3.8 is the Pe = 1e5 run of Fig. 3.6(b): one simulation serves both
+    assert plan.figures["fig3_8"]["point"]["point"] in {r["point"] for r in plan.figures["fig3_6"]["panels"][1]["points"]}
+
+
+def test_bad_config_fails_naming_the_key(tmp_path):
+    cfg = load("tiny.yaml")
+    cfg["figures"]["fig3_7"]["peclet"] = ["fast"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    res = snakemake("-n", "--configfile", str(bad), "-d", str(tmp_path), check=False)
+    out = res.stdout + res.stderr
+    assert res.returncode != 0
+    assert "peclet" in out and "fig3_7" in out, out[-2000:]
+    from snakemake.utils import (
+        validate,  # the same check in-process: a typo of a top-level key
+    )
+
+    cfg = load("tiny.yaml")
+    cfg["seedz"] = [1]
+    with pytest.raises(Exception, match="seedz"):
+        validate(cfg, str(REPO / "workflow" / "schemas" / "config.schema.yaml"))
+    for name in ("config.yaml", "thesis.yaml", "tiny.yaml"):
+        validate(load(name), str(REPO / "workflow" / "schemas" / "config.schema.yaml"))
+
+
+def test_scenes_shared_between_figures_run_once():
+    plan = fiberplan.build(load("config.yaml"))
+    phase_map = {r["point"] for r in plan.figures["fig3_5"]["points"]}
+    snapshots = {r["point"] for r in plan.figures["fig3_3"]["points"]}
+    assert snapshots <= phase_map  # Fig. 3.3/3.4 reuse the phase-map runs at r_p = 5
+    rest = {r["point"] for r in plan.figures["fig3_9"]["points"]}
+    assert rest <= phase_map  # the nematic-at-rest runs are phase-map runs too
+    shared_pe = {r["point"] for r in plan.figures["fig3_6"]["panels"][1]["points"]}
+    fig37 = {r["point"] for c in plan.figures["fig3_7"]["curves"] for r in c["points"]}
+    assert shared_pe & fig37  # (r_p, phi) of Fig. 3.6(b) at Pe = 1, 10, 100 serve Fig. 3.7
+    assert len(plan.sims) == len(set(plan.sims))
+    for sim in plan.sims.values():  # readable names: the parameters are in the path
+        rp, phi = sim.scene["aspect_ratio"], sim.scene["volume_fraction"]
+        assert sim.name.startswith(f"rp{rp:g}_phi{phi:g}_pe")
+
+
+def test_analysis_parameters_do_not_rename_simulations():
+    cfg = load("config.yaml")
+    base = fiberplan.build(cfg)
+    cfg2 = copy.deepcopy(cfg)
+    cfg2["analysis"]["stress"]["start_fraction"] = 0.5
+    cfg2["analysis"]["pairs"]["params"]["dr"] = 0.1
+    other = fiberplan.build(cfg2)
+    assert set(base.sims) == set(other.sims)
+    point = next(iter(base.points))
+    assert base.analysis_args(point, "stress") != other.analysis_args(point, "stress")
+    cfg3 = copy.deepcopy(cfg)
+    cfg3["scene"]["interaction"]["f_rep"] = 31.0  # a scene value gives new names
+    assert not set(base.sims) & set(fiberplan.build(cfg3).sims)
+
+
+def test_time_step_and_duration_rules():
+    cfg = load("config.yaml")
+    plan = fiberplan.build(cfg)
+    nematic = {c["point"] for c in plan.figures["fig3_12"]["curves"]} | {r["point"] for r in plan.figures["fig3_9"]["points"]}
+    for sim in plan.sims.values():
+        sc, pe = sim.scene, sim.scene["peclet"]
+        a, rp = sc["interaction"]["a_rep"], sc["aspect_ratio"]
+        d_r = 1.0 if pe < 1e-2 else 1.0 / pe
+        dt_max = cfg["figures"]["nematic"]["timestep"]["dt_max"] if sim.point in nematic else cfg["timestep"]["dt_max"]
+        cap = min(cfg["timestep"]["courant"] / (a * a * rp * rp * d_r), dt_max)
+        assert 0.5 * cap < sc["dt"] <= cap * (1 + 1e-9)
+        k = round(sc["output"]["every"] / sc["dt"])
+        assert abs(k * sc["dt"] - sc["output"]["every"]) < 1e-9 * sc["output"]["every"]
+        assert round(sc["t_end"] / sc["dt"]) % k == 0
+
+
+def test_slurm_resources_gpu_only_for_cupy(tmp_path_factory):
+    # thesis: cupy -> simulate asks for one GPU; analyses are CPU jobs
+    out = dry_run("thesis.yaml", tmp_path_factory)
+    blocks = out.split("\nrule ")
+    sim = [b for b in blocks if b.startswith("simulate:")]
+    ana = [b for b in blocks if b.startswith("analyze:")]
+    assert sim and ana
+    assert all("gpu=1" in b and "runtime=" in b and "mem_mb=" in b and "cpus_per_task=1" in b for b in sim[:5])
+    assert not any("gpu=" in b for b in ana)
+    assert "gpu=" not in dry_run(None, tmp_path_factory)  # numpy default: no GPU request
+    prof = yaml.safe_load((REPO / "workflow" / "profiles" / "slurm" / "config.yaml").read_text())
+    assert prof["executor"] == "slurm"
+    text = yaml.safe_dump(prof)
+    assert "slurm_partition" not in text and "slurm_account" not in text
+
+
+# ---- slow: end to end ----------------------------------------------------------------------------------
+def read_csv(path: Path) -> list[dict]:
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    return list(csv.DictReader(io.StringIO("\n".join(lines))))
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    work = tmp_path_factory.mktemp("tiny")
+    snakemake("--configfile", str(REPO / "config" / "tiny.yaml"), "--cores", "2", "-d", str(work), timeout=1500)
+    return work
+
+
+@pytest.mark.slow
+def test_tiny_end_to_end_figure_data(tiny_run):
+    figs = tiny_run / "results" / "figures"
+    plan = fiberplan.build(load("tiny.yaml"))
+    for fig in plan.figures:
+        for ext in ("png", "pdf", "csv"):
+            assert (figs / f"{fig}.{ext}").stat().st_size > 0, f"{fig}.{ext}"
+    logs = list((tiny_run / "results" / "logs" / "simulate").glob("*.log"))
+    assert len(logs) == len(plan.sims) and all("step " in p.read_text() for p in logs)  # progress lines
+
+    # Fig. 3.3: a random start is isotropic (S of N ~ 40 random axes ~ N^-1/2 ~ 0.15 < 0.3) and an aligned
+    # lattice start at phi = 0.55 stays aligned over t* = 0.1 (rotational relaxation needs t* ~ 1/6): S > 0.9
+    rows = {r["phase_label"]: r for r in read_csv(figs / "fig3_3.csv")}
+    assert float(rows["isotropic"]["S_frame"]) < 0.3
+    assert float(rows["solid"]["S_frame"]) > 0.9
+    # Fig. 3.5: those two states are told apart, with one boundary between them
+    states = [r for r in read_csv(figs / "fig3_5.csv") if r["kind"] == "state"]
+    labels = {float(r["volume_fraction"]): r["phase"] for r in states}
+    assert labels[0.1] == "isotropic" and labels[0.55] in ("nematic", "smectic", "solid")
+    assert any(r["kind"] == "boundary" for r in read_csv(figs / "fig3_5.csv"))
+    # Fig. 3.2: at phi = 0.05 the fibres barely meet: D_T* = 1 within 30% (one short run; 95% CI ~ 0.2)
+    d = {float(r["volume_fraction"]): r for r in read_csv(figs / "fig3_2.csv")}
+    assert abs(float(d[0.05]["D_T_star"]) - 1.0) < 0.3
+    assert float(d[0.3]["D_T_star"]) < float(d[0.05]["D_T_star"])  # crowding slows translation
+    # Fig. 3.8: at Pe = 1e5 the flow aligns a random start: S grows from ~0.15 to > 0.3 within strain 2
+    s8 = [r for r in read_csv(figs / "fig3_8.csv") if r["panel"] == "(a)"]
+    assert float(s8[0]["S"]) < 0.25 and float(s8[-1]["S"]) > 0.3
+    # Fig. 3.6: eta_r is finite; the dilute suspension at Pe = 100 has eta_r ~ 1 + O(phi): 1 < eta_r < 1.5
+    r6 = {float(r["peclet"]): r for r in read_csv(figs / "fig3_6.csv")}
+    assert 1.0 < float(r6[100.0]["eta_r"]) < 1.5
+    # Fig. 3.12: the nematic-at-rest suspensions stay ordered over strain 0.5 at Pe = 100 (S > 0.7)
+    r12 = read_csv(figs / "fig3_12.csv")
+    assert r12 and all(float(r["S"]) > 0.7 for r in r12)
+
+
+@pytest.mark.slow
+def test_changing_an_analysis_parameter_reruns_only_analyses_and_figures(tiny_run, tmp_path):
+    cfg = load("tiny.yaml")
+    cfg["analysis"]["stress"]["start_fraction"] = 0.5
+    changed = tmp_path / "tiny_changed.yaml"
+    changed.write_text(yaml.safe_dump(cfg))
+    res = snakemake("-n", "--configfile", str(changed), "-d", str(tiny_run))
+    counts = job_counts(res.stdout + res.stderr)
+    assert counts.get("simulate", 0) == 0 and counts.get("scene", 0) == 0
+    assert counts.get("analyze", 0) > 0
+    assert sum(v for k, v in counts.items() if k.startswith("figure_fig")) > 0
+
+
+def chromium() -> str | None:
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                  "--disable-component-update", "--no-first-run", "--virtual-time-budget=15000"]
+
+
+def dump_dom(url: str) -> str:
+    res = subprocess.run([chromium(), *CHROMIUM_FLAGS, "--dump-dom", url], capture_output=True, text=True, timeout=240,
+                         check=False)
+    return res.stdout
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(chromium() is None, reason="no chromium (apt-get install chromium)")
+def test_report_renders_every_figure_in_headless_chromium(tiny_run, tmp_path):
+    """snakemake --report writes one self-contained HTML file (a React app whose results, images included, are
+    embedded as data URIs; a .zip report would hold them as files). Checks: the app renders in Chromium; every
+    figure is in the report with its caption and exactly the bytes of results/figures/FIG.png; and Chromium
+    decodes every embedded figure to an image of the figure's size."""
+    import base64
+    import json
+    import re
+    import struct
+
+    report = tiny_run / "results" / "report.html"
+    snakemake("--configfile", str(REPO / "config" / "tiny.yaml"), "-d", str(tiny_run), "--report", str(report))
+    assert not zipfile.is_zipfile(report), "expected the self-contained HTML report"
+    html = report.read_text()
+
+    dom = dump_dom(report.as_uri())
+    app = re.search(r'<div id="app">(.*?)</div>\s*<script', dom, re.DOTALL)
+    assert app and len(app.group(1)) > 100, "the report app did not render"
+    assert "fiberpipe: chapter 3" in dom
+
+    plan = fiberplan.build(load("tiny.yaml"))
+    figs = tiny_run / "results" / "figures"
+    images = []
+    for fig in plan.figures:
+        key = f'"results/figures/{fig}.png": '
+        assert key in html, f"{fig} is not in the report"
+        entry = json.JSONDecoder().raw_decode(html, html.index(key) + len(key))[0]
+        assert entry["caption"] and "Compared with the thesis" in entry["caption"], fig
+        uri = entry["data_uri"] if "data_uri" in entry else next(v for v in entry.values() if isinstance(v, str) and v.startswith("data:image/png"))
+        data = base64.b64decode(uri.split(",", 1)[1])
+        assert data == (figs / f"{fig}.png").read_bytes(), fig
+        width, height = struct.unpack(">II", data[16:24])
+        images.append((fig, uri, width, height))
+    page = tmp_path / "figures.html"
+    page.write_text("<html><body>" + "".join(f'<img id="{f}" src="{u}">' for f, u, _, _ in images) +
+                    "<script>window.onload = () => { for (const i of document.images)"
+                    " i.setAttribute('data-size', i.naturalWidth + 'x' + i.naturalHeight); };</script></body></html>")
+    rendered = dump_dom(page.as_uri())
+    for fig, _, width, height in images:
+        m = re.search(rf'id="{fig}"[^>]*data-size="(\d+)x(\d+)"', rendered) or re.search(rf'data-size="(\d+)x(\d+)"[^>]*id="{fig}"', rendered)
+        assert m, f"Chromium did not render {fig}"
+        assert (int(m.group(1)), int(m.group(2))) == (width, height), fig

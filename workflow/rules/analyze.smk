@@ -1,0 +1,23 @@
+# Analyses: `fiberpipe analyze KIND` over every seed of a point. They read trajectories and never write them;
+# their parameters (config `analysis`) are rule params, so changing one re-runs only analyses and figures.
+
+
+rule analyze:
+    input:
+        point_trajs,
+    output:
+        f"{RESULTS}/analysis/{{point}}/{{kind}}.nc",
+    log:
+        f"{RESULTS}/logs/analyze/{{point}}_{{kind}}.log",
+    params:
+        args=analysis_args,
+    threads: 1
+    conda:
+        "../envs/fiberpipe.yaml"
+    resources:
+        runtime=config["resources"]["analyze"]["runtime"],
+        mem_mb=config["resources"]["analyze"]["mem_mb"],
+        cpus_per_task=1,
+    shell:
+        "OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads} "
+        "fiberpipe analyze {wildcards.kind} {input} -o {output} {params.args} > {log} 2>&1"

@@ -1,0 +1,116 @@
+# Shared set-up: the config (validated), the plan of simulations/analyses/figures, helpers for the rules.
+import json
+import os
+import shlex
+import sys
+
+from snakemake.logging import logger
+from snakemake.utils import validate
+
+if "label" not in config:  # no --configfile given: the embedded default
+
+
+    configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+
+
+validate(config, "../schemas/config.schema.yaml")
+
+sys.path.insert(0, os.path.join(workflow.basedir, "workflow", "scripts"))
+import fiberplan  # noqa: E402
+
+RESULTS = config.get("results", "results")
+PLAN = fiberplan.build(config, RESULTS)
+for _w in dict.fromkeys(PLAN.warnings):
+    logger.warning(f"fiberpipe plan: {_w}")
+FIGURE_IDS = list(PLAN.figures)
+ALL_FIGURES = [f"{RESULTS}/figures/{f}.{ext}" for f in FIGURE_IDS for ext in ("png", "pdf", "csv")]
+CUPY = config["backend"] == "cupy"
+
+
+wildcard_constraints:
+    sim=r"[A-Za-z0-9_.\-]+",
+    point=r"[A-Za-z0-9_.\-]+",
+    kind="|".join(fiberplan.KINDS),
+    fig="|".join(FIGURE_IDS) if FIGURE_IDS else "none",
+
+
+def sim_scene_yaml(wildcards):
+    """The scene of one simulation as YAML text (fiberpipe simulate's input)."""
+    import yaml
+
+    return yaml.safe_dump(PLAN.sims[wildcards.sim].scene, sort_keys=True)
+
+
+def sim_init(wildcards):
+    """The parent trajectory of a scene that starts from another run's last frame (else nothing)."""
+    parent = PLAN.sims[wildcards.sim].parent
+    return [PLAN.traj(parent)] if parent else []
+
+
+def sim_runtime(wildcards, attempt):
+    """Minutes of wall time for a simulation: fibre-steps / rate with a margin, longer on each retry."""
+    r = config["resources"]["simulate"]
+    sim = PLAN.sims[wildcards.sim]
+    work = sim.n_steps * (sim.scene["n_fibers"] + r["fixed_fibres_per_step"])
+    return int(r["min_runtime"] + 2.0 * work / float(r["fibre_steps_per_second"]) / 60.0) * attempt
+
+
+def sim_mem(wildcards, attempt):
+    """MB of memory: frames of positions, orientations, quaternions buffered by the writer, plus numpy arrays."""
+    r = config["resources"]["simulate"]
+    n = PLAN.sims[wildcards.sim].scene["n_fibers"]
+    return int(r["mem_mb"] + n * 0.05) * attempt
+
+
+def sim_gpu_resources():
+    """SLURM GPU request of the simulate rule: one GPU (and its model) only for the cupy backend."""
+    if not CUPY:
+        return {}
+    res = {"gpu": 1}
+    if config.get("gpu_model"):
+        res["gpu_model"] = config["gpu_model"]
+    return res
+
+
+def point_trajs(wildcards):
+    return PLAN.trajs(wildcards.point)
+
+
+def analysis_args(wildcards):
+    return " ".join(shlex.quote(a) for a in PLAN.analysis_args(wildcards.point, wildcards.kind))
+
+
+def figure_inputs_for(fig):
+    """Every analysis output (and snapshot trajectory) figure ``fig`` reads, from its spec."""
+    files = []
+
+    def walk(x):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                if k == "files":
+                    files.extend(v.values())
+                elif k == "traj":
+                    files.append(v)
+                else:
+                    walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+
+    walk(PLAN.figures[fig])
+    return sorted(set(files))
+
+
+PLOTS_DIR = os.path.join(workflow.basedir, "src", "fiberpipe", "plots")
+PLOT_MODULES = {"fig3_10": "snapshots_shear", "fig3_11": "snapshots_shear", "fig3_8": "transient", "fig3_12": "transient",
+                "fig3_7": "fig3_6"}
+
+
+def figure_code(fig):
+    """The figure script and the shared plotting code it uses."""
+    names = {fig, "common", PLOT_MODULES.get(fig, fig)}
+    return sorted(os.path.join(PLOTS_DIR, f"{n}.py") for n in names)
+
+
+def figure_spec(wildcards):
+    return json.dumps(PLAN.figures[wildcards.fig], sort_keys=True, indent=1) + "\n"

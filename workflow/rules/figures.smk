@@ -1,0 +1,51 @@
+# Figures: `python -m fiberpipe.plots.FIG` reads analysis outputs (snapshots: one trajectory frame) and writes
+# the PNG, the PDF and the plotted numbers (CSV). Captions for the report are in workflow/report/.
+
+
+rule figure_spec:
+    """What a figure plots (points, labels, analysis files, scale) as JSON, from the config's plan."""
+    output:
+        f"{RESULTS}/figures/{{fig}}.spec.json",
+    params:
+        text=figure_spec,
+    log:
+        f"{RESULTS}/logs/figures/{{fig}}_spec.log",
+    localrule: True
+    conda:
+        "../envs/fiberpipe.yaml"
+    script:
+        "../scripts/write_text.py"
+
+
+for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report caption
+
+    rule:
+        name:
+            f"figure_{_fig}"
+        input:
+            data=figure_inputs_for(_fig),
+            spec=f"{RESULTS}/figures/{_fig}.spec.json",
+            code=figure_code(_fig),  # editing a figure script re-makes its figure
+        output:
+            png=report(
+                f"{RESULTS}/figures/{_fig}.png",
+                caption=f"../report/{_fig}.rst",
+                category="Chapter 3",
+                labels={"figure": _fig.replace("fig", "Fig. ").replace("_", "."), "format": "PNG"},
+            ),
+            pdf=f"{RESULTS}/figures/{_fig}.pdf",
+            csv=f"{RESULTS}/figures/{_fig}.csv",
+        log:
+            f"{RESULTS}/logs/figures/{_fig}.log",
+        params:
+            module=f"fiberpipe.plots.{_fig}",
+        threads: 1
+        conda:
+            "../envs/fiberpipe.yaml"
+        resources:
+            runtime=config["resources"]["figure"]["runtime"],
+            mem_mb=config["resources"]["figure"]["mem_mb"],
+            cpus_per_task=1,
+        shell:
+            "MPLBACKEND=Agg python -m {params.module} --spec {input.spec} "
+            "--png {output.png} --pdf {output.pdf} --csv {output.csv} > {log} 2>&1"

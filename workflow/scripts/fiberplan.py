@@ -1,0 +1,401 @@
+"""Plan of the chapter-3 workflow: which simulations, analyses and figures a config asks for.
+
+Pure Python (no Snakemake), so that the Snakefile, the tests and the docs share one source of truth.
+
+* A **point** is a scene without its seed; a **simulation** is a point plus one seed. Both are named by their
+  readable parameters plus a short hash of the complete scene, e.g.
+  ``rp5_phi0.45_pe0_lattice-3fa2c1`` (point) and ``rp5_phi0.45_pe0_lattice-3fa2c1_s1`` (simulation), so a scene
+  that two figures ask for is one simulation, and any change of a scene value gives a new name (never a stale
+  trajectory under an old name).
+* The time step follows the stability rule measured for the explicit AB2 scheme (config/README.md):
+  dt = courant / (a_rep^2 r_p^2 D_R*), D_R* = 1 at rest or for Pe < 1e-2 (t_s = 1/D_R) and 1/Pe otherwise
+  (t_s = 1/shear rate), capped at dt_max and rounded down to two significant digits; ``timestep.dt`` fixes it.
+* Durations: a scene at rest or with Pe < 1e-2 runs to ``t_rest`` (units 1/D_R); a sheared scene runs to the
+  strain Pe t_rest (the same time in units of 1/D_R), raised to at least ``strain_min`` when Pe >=
+  ``strain_min_from_pe`` (default 1) and cut at ``strain_max`` (units 1/shear rate, t* = strain).
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+
+LOW_PECLET = 1e-2
+"""Below this Pe the engine's time unit is 1/D_R (Eq. 3.6)."""
+LATTICE_GAP = 0.1
+"""Gap of fiberpipe.engine.initial.aligned_lattice (its lattice pitch along the fibres is L + 2 b + gap)."""
+KINDS = ("stress", "order", "pairs", "hexatic", "diffusion", "phase")
+
+
+def fiber_volume(rp: float) -> float:
+    """pi b^2 L + 4/3 pi b^3 in b^3 (L = 2 r_p b)."""
+    return 2.0 * math.pi * rp + 4.0 * math.pi / 3.0
+
+
+def close_packing(rp: float) -> float:
+    """phi_cp of spherocylinders (Eq. 3.25, Bolhuis and Frenkel 1997), with L/D = r_p."""
+    return 2.0 / (math.sqrt(2.0) + math.sqrt(3.0) * rp) * (math.pi / 6.0 + math.pi * rp / 4.0)
+
+
+def sig(x: float, digits: int = 3) -> float:
+    """x rounded to ``digits`` significant digits (stable names and hashes)."""
+    if x == 0:
+        return 0.0
+    return float(f"{x:.{digits}g}")
+
+
+def floor2(x: float) -> float:
+    """x rounded down to two significant digits (3.94e-5 -> 3.9e-5)."""
+    e = math.floor(math.log10(x)) - 1
+    return float(f"{math.floor(x / 10.0**e * (1 + 1e-12)) * 10.0**e:.2g}")
+
+
+def fmt(x: float) -> str:
+    return f"{x:g}".replace("+", "")
+
+
+def short_hash(obj) -> str:
+    return hashlib.sha1(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:6]
+
+
+def rotational_diffusivity(pe: float) -> float:
+    """D_R* of an isolated fibre in the scene's time unit."""
+    return 1.0 if pe < LOW_PECLET else 1.0 / pe
+
+
+@dataclass
+class Sim:
+    name: str
+    point: str
+    scene: dict
+    parent: str | None = None  # simulation whose last frame is the initial state
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        return round(self.scene["t_end"] / self.scene["dt"])
+
+
+class Plan:
+    """Everything a config asks for. ``sims``: name -> Sim; ``points``: point -> [sim names];
+    ``figures``: figure id -> spec (inputs + what to plot)."""
+
+    def __init__(self, config: dict, results: str = "results"):
+        self.config = config
+        self.results = results.rstrip("/")
+        self.sims: dict[str, Sim] = {}
+        self.points: dict[str, list[str]] = {}
+        self.point_meta: dict[str, dict] = {}
+        self.analyses: set[tuple[str, str]] = set()
+        self.figures: dict[str, dict] = {}
+        self.warnings: list[str] = []
+        for fig_id, builder in FIGURES.items():
+            if fig_id in config.get("figures", {}):
+                self.figures[fig_id] = builder(self, config["figures"][fig_id])
+
+    # ---- paths --------------------------------------------------------------------------------------
+    def traj(self, sim: str) -> str:
+        return f"{self.results}/sims/{sim}/traj.nc"
+
+    def analysis(self, point: str, kind: str) -> str:
+        self.analyses.add((point, kind))
+        return f"{self.results}/analysis/{point}/{kind}.nc"
+
+    # ---- scenes -------------------------------------------------------------------------------------
+    def timestep(self, spec: dict, rp: float, pe: float) -> float:
+        ts = {**self.config["timestep"], **spec.get("timestep", {})}
+        if ts.get("dt"):
+            return float(ts["dt"])
+        a = float(self.config["scene"]["interaction"]["a_rep"])
+        dt = float(ts["courant"]) / (a * a * rp * rp * rotational_diffusivity(pe))
+        return floor2(min(dt, float(ts["dt_max"])))
+
+    def duration(self, spec: dict, pe: float) -> float:
+        d = {**self.config["duration"], **spec.get("duration", {})}
+        if pe < LOW_PECLET:
+            return float(d["t_rest"])
+        strain = pe * float(d["t_rest"])  # the same time in units of 1/D_R as a scene at rest
+        if pe >= float(d.get("strain_min_from_pe", 1.0)):
+            strain = max(strain, float(d["strain_min"]))
+        return float(min(strain, float(d["strain_max"])))
+
+    def n_fibers(self, spec: dict, rp: float, phi: float, init: str) -> int:
+        """N for a cubic box of at least box_min_L fibre lengths that also fits the neighbour reach. For a lattice
+        start where the aligned square lattice of fiberpipe.engine.initial does not fit that box, the side is raised
+        to a whole number of lattice pitches L + 2.1 b (that lattice holds at most phi ~ 0.66 at r_p = 5)."""
+        sizing = {**self.config["sizing"], **spec.get("sizing", {})}
+        if sizing.get("n_fibers"):
+            return int(sizing["n_fibers"])
+        L = 2.0 * rp
+        it = self.config["scene"]["interaction"]
+        skin = float(self.config["scene"].get("neighbour", {}).get("skin", 2.0))
+        reach = 2.0 * (L + 2.0 + float(it.get("cutoff", 0.66)) + skin) * 1.001
+        side = max(float(sizing["box_min_L"]) * L, reach)
+        v = fiber_volume(rp)
+        n_min = int(sizing.get("n_min", 1))
+        if init != "lattice":
+            return max(math.ceil(phi * side**3 / v * 1.0005), n_min)
+        pitch = L + 2.0 + LATTICE_GAP
+        first = math.ceil(side / pitch - 1e-9)
+        # the smallest box first, then whole numbers of pitches: the transverse rows must fit too
+        for target in [side] + [k * pitch * 1.002 for k in range(first, first + 3)]:
+            n = max(math.ceil(phi * target**3 / v * 1.0005), n_min)
+            real_side = (n * v / phi) ** (1.0 / 3.0)
+            n_axis = int(real_side // pitch)
+            ny = math.ceil(math.sqrt(math.ceil(n / n_axis)))
+            if real_side / ny >= 2.0 + LATTICE_GAP:
+                return n
+        self.warnings.append(
+            f"phi = {phi:g} at r_p = {rp:g} does not fit fiberpipe's aligned square lattice start (transverse spacing "
+            f"{real_side / ny:.3f} b < {2 + LATTICE_GAP} b; it holds at most phi ~ {v / (pitch * (2 + LATTICE_GAP) ** 2):.3f}): "
+            "that simulation will fail at its start unless the engine gets a denser lattice")
+        return max(math.ceil(phi * side**3 / v * 1.0005), n_min)
+
+    def init_for(self, spec: dict, phi: float) -> str:
+        init = spec.get("init", "auto")
+        if init == "auto":
+            return "random" if phi <= float(self.config["random_init_max_phi"]) else "lattice"
+        return init
+
+    def add_point(self, spec: dict, rp: float, phi: float, pe: float, *, init: str | None = None,
+                  parent_point: str | None = None, t_end: float | None = None, frames: int | None = None,
+                  tag: str = "") -> str:
+        """Register a point (all seeds) and return its name."""
+        rp, phi, pe = sig(rp), sig(phi), sig(pe)
+        init = init or (f"from:{parent_point}" if parent_point else self.init_for(spec, phi))
+        dt = self.timestep(spec, rp, pe)
+        t_end = float(t_end if t_end is not None else self.duration(spec, pe))
+        n_frames = int(frames or spec.get("frames", self.config["frames"]))
+        n_steps = max(1, math.ceil(t_end / dt - 1e-9))
+        every = max(1, math.ceil(n_steps / n_frames - 1e-9))
+        n_steps = every * max(1, math.ceil(n_steps / every - 1e-9))  # frames at 0, every, ..., n_steps
+        series_every = max(1, n_steps // int(self.config["series_points"]))
+        if parent_point:  # same fibres and box as the run it continues
+            n = int(self.point_meta[parent_point]["n_fibers"])
+        else:
+            n = int(spec.get("n_fibers") or self.n_fibers(spec, rp, phi, init))
+        base = copy.deepcopy(self.config["scene"])
+        scene = {
+            **base,
+            "aspect_ratio": rp,
+            "n_fibers": n,
+            "volume_fraction": phi,
+            "peclet": pe,
+            "brownian": True,
+            "dt": dt,
+            "t_end": float(f"{n_steps * dt:.12g}"),
+            "output": {"every": float(f"{every * dt:.12g}"), "series_every": int(series_every)},
+            "replicas": 1,
+            "backend": self.config["backend"],
+            "precision": self.config["precision"],
+        }
+        if spec.get("allow_small_box"):
+            scene["allow_small_box"] = True
+        key = {k: v for k, v in scene.items() if k not in ("backend", "precision")}
+        key["init"] = init
+        init_word = "from" if parent_point else init
+        point = f"rp{fmt(rp)}_phi{fmt(phi)}_pe{fmt(pe)}_{init_word}{tag}-{short_hash(key)}"
+        if point not in self.points:
+            self.points[point] = []
+            self.point_meta[point] = {
+                "aspect_ratio": rp, "volume_fraction": phi, "reduced_volume_fraction": sig(phi / close_packing(rp)),
+                "peclet": pe, "n_fibers": n, "dt": dt, "t_end": scene["t_end"], "frame_every": scene["output"]["every"],
+                "init": init, "time_unit": "1/D_R" if pe < LOW_PECLET else "1/shear rate",
+                "f_rep": base["interaction"]["f_rep"], "a_rep": base["interaction"]["a_rep"],
+                "seeds": list(self.config["seeds"]), "parent": parent_point,
+            }
+            for seed in self.config["seeds"]:
+                name = f"{point}_s{seed}"
+                sc = {**scene, "seed": int(seed), "title": f"{point} seed {seed}"}
+                parent = f"{parent_point}_s{seed}" if parent_point else None
+                sc["init"] = self.traj(parent) if parent else init
+                self.sims[name] = Sim(name, point, sc, parent, self.point_meta[point])
+                self.points[point].append(name)
+        return point
+
+    def trajs(self, point: str) -> list[str]:
+        return [self.traj(s) for s in self.points[point]]
+
+    # ---- analysis parameters ------------------------------------------------------------------------
+    def analysis_args(self, point: str, kind: str) -> list[str]:
+        """Command-line parameters of ``fiberpipe analyze KIND`` for one point (from the config and the scene)."""
+        meta = self.point_meta[point]
+        a = self.config["analysis"].get(kind, {})
+        t_end, every = meta["t_end"], meta["frame_every"]
+
+        def snap(x):  # a time on the frame grid
+            return float(f"{round(x / every) * every:.12g}")
+
+        args: dict[str, object] = {}
+        if kind == "diffusion":
+            start = snap(a["start_fraction"] * t_end)
+            args["start"] = start
+            args["max_lag"] = snap(a["max_lag_fraction"] * (t_end - start))
+        else:  # block statistics from start_fraction to the end, in `blocks` blocks
+            start = snap(a["start_fraction"] * t_end)
+            args["start"] = start
+            args["block"] = sig((t_end - start) / int(a["blocks"]) * (1 - 1e-9), 9)
+        args.update(a.get("params", {}))
+        out = []
+        for k, v in args.items():
+            out += [f"--{k}", f"{v:.12g}" if isinstance(v, float) else ("null" if v is None else str(v))]
+        return out
+
+    # ---- summary ------------------------------------------------------------------------------------
+    def cost(self) -> dict:
+        """Fibre-steps and steps of every simulation (for resources and the docs)."""
+        return {n: {"steps": s.n_steps, "fibre_steps": s.n_steps * s.scene["n_fibers"]} for n, s in self.sims.items()}
+
+    def scale_note(self, points) -> str:
+        """One line stating the scale of a figure's simulations."""
+        m = [self.point_meta[p] for p in points]
+        ns = sorted({x["n_fibers"] for x in m})
+        dts = sorted({x["dt"] for x in m})
+        ts = sorted({x["t_end"] for x in m})
+        it = self.config["scene"]["interaction"]
+        rng = lambda v: fmt(v[0]) if len(v) == 1 else f"{fmt(v[0])}-{fmt(v[-1])}"
+        return (f"{self.config['label']} scale: N = {rng(ns)}, dt* = {rng(dts)}, t* = {rng(ts)}, "
+                f"f_rep = {fmt(it['f_rep'])}, a_rep = {fmt(it['a_rep'])}, seeds = {len(self.config['seeds'])}, "
+                f"backend = {self.config['backend']}")
+
+
+# ---- figures --------------------------------------------------------------------------------------------
+def _rows(plan: Plan, points, kinds) -> list[dict]:
+    return [{"point": p, **plan.point_meta[p], "files": {k: plan.analysis(p, k) for k in kinds}} for p in points]
+
+
+def fig3_2(plan: Plan, spec: dict) -> dict:
+    rp = spec["aspect_ratio"]
+    pts = [plan.add_point(spec, rp, phi, 0.0) for phi in spec["volume_fraction"]]
+    return {"title": f"Fig. 3.2: D_T*, D_R* vs phi (r_p = {fmt(rp)})", "points": _rows(plan, pts, ["diffusion"]),
+            "scale": plan.scale_note(pts)}
+
+
+def fig3_3(plan: Plan, spec: dict) -> dict:
+    rp = spec["aspect_ratio"]
+    pts = [plan.add_point(spec, rp, phi, 0.0) for phi in spec["volume_fraction"]]
+    rows = _rows(plan, pts, ["phase"])
+    for r in rows:
+        r["traj"] = plan.trajs(r["point"])[0]
+    return {"title": f"Fig. 3.3: snapshots of the four phases (r_p = {fmt(rp)})", "points": rows,
+            "labels": spec.get("labels", []), "scale": plan.scale_note(pts)}
+
+
+def fig3_4(plan: Plan, spec: dict) -> dict:
+    rp = spec["aspect_ratio"]
+    pts = [plan.add_point(spec, rp, phi, 0.0) for phi in spec["volume_fraction"]]
+    return {"title": f"Fig. 3.4: g_par, g_perp, f(theta) (r_p = {fmt(rp)})",
+            "points": _rows(plan, pts, ["pairs", "hexatic", "order", "phase"]), "labels": spec.get("labels", []),
+            "scale": plan.scale_note(pts)}
+
+
+def fig3_5(plan: Plan, spec: dict) -> dict:
+    pts = []
+    for g in spec["grid"]:
+        rp = g["aspect_ratio"]
+        phis = list(g.get("volume_fraction", []))
+        phis += [x * close_packing(rp) for x in g.get("reduced_volume_fraction", [])]
+        pts += [plan.add_point(spec, rp, phi, 0.0) for phi in phis]
+    return {"title": "Fig. 3.5: phase map phi* vs r_p", "points": _rows(plan, pts, ["phase"]),
+            "scale": plan.scale_note(pts)}
+
+
+def fig3_6(plan: Plan, spec: dict) -> dict:
+    panels, allp = [], []
+    for panel in spec["panels"]:
+        pts = [plan.add_point(spec, panel["aspect_ratio"], panel["volume_fraction"], pe) for pe in spec["peclet"]]
+        allp += pts
+        panels.append({"label": panel.get("label", ""), "thesis": panel.get("thesis", ""),
+                       "aspect_ratio": panel["aspect_ratio"], "volume_fraction": panel["volume_fraction"],
+                       "points": _rows(plan, pts, ["stress"])})
+    return {"title": "Fig. 3.6: <S> and eta_r vs Pe", "panels": panels, "scale": plan.scale_note(allp)}
+
+
+def fig3_7(plan: Plan, spec: dict) -> dict:
+    rp, curves, allp = spec["aspect_ratio"], [], []
+    for pe in spec["peclet"]:
+        pts = [plan.add_point(spec, rp, phi, pe) for phi in spec["volume_fraction"]]
+        allp += pts
+        curves.append({"peclet": pe, "points": _rows(plan, pts, ["stress"])})
+    return {"title": f"Fig. 3.7: eta_r and <S> vs phi (r_p = {fmt(rp)})", "curves": curves, "scale": plan.scale_note(allp)}
+
+
+def fig3_8(plan: Plan, spec: dict) -> dict:
+    p = plan.add_point(spec, spec["aspect_ratio"], spec["volume_fraction"], spec["peclet"])
+    row = _rows(plan, [p], ["stress"])[0]
+    row["traj"] = plan.trajs(p)[0]
+    return {"title": "Fig. 3.8: transient <S> and eta_r at high Pe", "point": row, "block_strain": spec.get("block_strain", 1.0),
+            "snapshot_strains": spec.get("snapshot_strains", []), "scale": plan.scale_note([p])}
+
+
+def _nematic(plan: Plan, spec: dict):
+    rp = spec["aspect_ratio"]
+    rest = {phi: plan.add_point(spec, rp, phi, 0.0, init=spec.get("rest_init", "lattice"),
+                                t_end=spec.get("rest_t_end")) for phi in spec["volume_fraction"]}
+    shear_spec = {**spec, "duration": spec.get("shear_duration", {})}
+    sheared = {(phi, pe): plan.add_point(shear_spec, rp, phi, pe, parent_point=rest[phi], frames=spec.get("shear_frames"))
+               for phi in spec["volume_fraction"] for pe in spec["peclet"]}
+    return rest, sheared
+
+
+def fig3_9(plan: Plan, spec: dict) -> dict:
+    rest, _ = _nematic(plan, spec)
+    rows = _rows(plan, list(rest.values()), ["order"])
+    for r in rows:
+        r["traj"] = plan.trajs(r["point"])[0]
+    return {"title": "Fig. 3.9: nematic-at-rest suspensions", "points": rows, "scale": plan.scale_note(list(rest.values()))}
+
+
+def _fig3_10_11(plan: Plan, spec: dict, which: int, fig: str) -> dict:
+    _, sheared = _nematic(plan, spec)
+    phi = spec["volume_fraction"][which]
+    pts = [sheared[(phi, pe)] for pe in spec["peclet"]]
+    rows = _rows(plan, pts, [])
+    for r in rows:
+        r["traj"] = plan.trajs(r["point"])[0]
+    return {"title": f"Fig. {fig}: snapshots under shear, phi = {fmt(phi)}", "points": rows,
+            "snapshots": spec.get("snapshots", 5), "scale": plan.scale_note(pts)}
+
+
+def fig3_10(plan, spec):
+    return _fig3_10_11(plan, spec, 0, "3.10")
+
+
+def fig3_11(plan, spec):
+    return _fig3_10_11(plan, spec, 1, "3.11")
+
+
+def fig3_12(plan: Plan, spec: dict) -> dict:
+    _, sheared = _nematic(plan, spec)
+    curves = [{"volume_fraction": phi, "peclet": pe, **_rows(plan, [p], ["stress"])[0]} for (phi, pe), p in sheared.items()]
+    return {"title": "Fig. 3.12: transient rheology of nematic-at-rest suspensions", "curves": curves,
+            "peclet": spec["peclet"], "volume_fraction": spec["volume_fraction"], "block_strain": spec.get("block_strain"),
+            "scale": plan.scale_note(list(sheared.values()))}
+
+
+FIGURES = {
+    "fig3_2": fig3_2, "fig3_3": fig3_3, "fig3_4": fig3_4, "fig3_5": fig3_5, "fig3_6": fig3_6, "fig3_7": fig3_7,
+    "fig3_8": fig3_8, "fig3_9": fig3_9, "fig3_10": fig3_10, "fig3_11": fig3_11, "fig3_12": fig3_12,
+}
+"""Figure id -> builder. Figs. 3.9-3.12 share one config entry, ``nematic`` (see ``expand_config``)."""
+
+
+def expand_config(config: dict) -> dict:
+    """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12 and ``figures.phases`` onto fig3_3/3_4."""
+    cfg = copy.deepcopy(config)
+    figs = cfg.setdefault("figures", {})
+    if "nematic" in figs:
+        nem = figs.pop("nematic")
+        for f in ("fig3_9", "fig3_10", "fig3_11", "fig3_12"):
+            figs.setdefault(f, nem)
+    if "phases" in figs:
+        ph = figs.pop("phases")
+        for f in ("fig3_3", "fig3_4"):
+            figs.setdefault(f, ph)
+    return cfg
+
+
+def build(config: dict, results: str = "results") -> Plan:
+    return Plan(expand_config(config), results)
