@@ -76,6 +76,12 @@ KNOWN_SUB = {
 def _number(cfg: dict, key: str, *, low=None, high=None, low_open=False, integer=False, path=None) -> float:
     name = path or key
     value = cfg[key]
+    if isinstance(value, str):
+        # PyYAML reads 1e-5 (no dot) as a string: accept any text that is plainly a number
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(name, f"must be a number, got {value!r}")
     if integer and int(value) != value:
