@@ -79,6 +79,13 @@ def scale_footer(fig, spec: dict, extra: str = "") -> None:
     fig.text(0.01, 0.005, text, fontsize=6.5, color="0.3", ha="left", va="bottom", wrap=True)
 
 
+def finish(fig, args, rows: list[dict], spec: dict) -> None:
+    """Lay out leaving room for the scale footer, write the footer, save PNG, PDF and CSV."""
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    scale_footer(fig, spec)
+    save(fig, args, rows, spec)
+
+
 def save(fig, args, rows: list[dict], spec: dict | None = None) -> None:
     """PNG (150 dpi) + PDF with metadata, and the plotted numbers as CSV."""
     meta = {"Title": (spec or {}).get("title", ""), "Subject": (spec or {}).get("scale", ""), "Creator": "fiberpipe"}

@@ -34,9 +34,7 @@ def main(argv=None) -> int:
     ax.axhline(1.0, color="0.7", lw=0.6, ls=":")
     ax.legend(frameon=False)
     ax.set_title(f"$r_p = {rows[0]['aspect_ratio']:g}$ (error bars: 95% CI)", fontsize=9)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    c.scale_footer(fig, spec)
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec)
     return 0
 
 

@@ -82,9 +82,7 @@ def main(argv=None) -> int:
     bx.set_title("(b) boundaries (bars: half the phi* spacing)", loc="left", fontsize=9)
     if bnd:
         bx.legend(frameon=False, fontsize=8)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    c.scale_footer(fig, spec)
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec)
     return 0
 
 
