@@ -265,6 +265,20 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None) -> Scen
     return build_scene({**user, **(overrides or {})})
 
 
+def _box(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float, float]:
+    """Box sides from ``box`` or, for a cubic box, from ``volume_fraction`` (Eq. 2.121 with N_fib)."""
+    if cfg["box"] is not None:
+        box_raw = cfg["box"]
+        if not isinstance(box_raw, list) or len(box_raw) != 3:
+            raise ConfigError("box", f"must be a list [Lx, Ly, Lz] in units of b, got {box_raw!r}")
+        if "volume_fraction" in user:
+            raise ConfigError("volume_fraction", "give either 'volume_fraction' or 'box', not both")
+        return tuple(_number({"box": v}, "box", low=0.0, low_open=True) for v in box_raw)
+    phi = _number(cfg, "volume_fraction", low=0.0, low_open=True, high=0.9069)
+    side = (n * v_fib / phi) ** (1.0 / 3.0)
+    return (side, side, side)
+
+
 def build_scene(user: dict) -> Scene:
     if user.get("model") == "flexible":
         return build_flexible_scene(user)
@@ -333,17 +347,7 @@ def build_scene(user: dict) -> Scene:
         raise ConfigError("init", f"must be 'random', 'lattice' or a path to a trajectory .nc file, got {init!r}")
 
     v_fib = fiber_volume(rp)
-    if cfg["box"] is not None:
-        box_raw = cfg["box"]
-        if not isinstance(box_raw, list) or len(box_raw) != 3:
-            raise ConfigError("box", f"must be a list [Lx, Ly, Lz] in units of b, got {box_raw!r}")
-        box = tuple(_number({"box": v}, "box", low=0.0, low_open=True) for v in box_raw)
-        if "volume_fraction" in user:
-            raise ConfigError("volume_fraction", "give either 'volume_fraction' or 'box', not both")
-    else:
-        phi = _number(cfg, "volume_fraction", low=0.0, low_open=True, high=0.9069)
-        side = (n * v_fib / phi) ** (1.0 / 3.0)
-        box = (side, side, side)
+    box = _box(cfg, user, n, v_fib)
 
     L = 2.0 * rp
     if min(box) < 3.0 * L:
@@ -678,17 +682,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
                                         f" itself (segments {s_i} and {s_j}, h = {h_self:.3f} b); use a smaller bend_angle")
 
     v_fib = fiber_volume(rp)
-    if cfg["box"] is not None:
-        box_raw = cfg["box"]
-        if not isinstance(box_raw, list) or len(box_raw) != 3:
-            raise ConfigError("box", f"must be a list [Lx, Ly, Lz] in units of b, got {box_raw!r}")
-        box = tuple(_number({"box": v}, "box", low=0.0, low_open=True) for v in box_raw)
-        if "volume_fraction" in user:
-            raise ConfigError("volume_fraction", "give either 'volume_fraction' or 'box', not both")
-    else:
-        phi = _number(cfg, "volume_fraction", low=0.0, low_open=True, high=0.9069)
-        side = (n * v_fib / phi) ** (1.0 / 3.0)
-        box = (side, side, side)
+    box = _box(cfg, user, n, v_fib)
     smallest = min(box) * protocol.box_scale(protocol.times[2]) if protocol.drying else min(box)
     L = 2.0 * rp
     if smallest < FLEXIBLE_MIN_BOX_FIBRE_LENGTHS * L:
