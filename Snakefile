@@ -4,6 +4,7 @@
 #   snakemake --cores 2 --configfile config/tiny.yaml    # a few minutes (tests, SLURM check)
 #   snakemake --configfile config/thesis.yaml --workflow-profile workflow/profiles/slurm   # thesis scale, GPU
 #   snakemake --report results/report.html               # HTML report with every figure
+#   snakemake --cores 2 speed_accuracy                   # dt sweeps: error against cost (docs/speed_accuracy.md)
 #
 # Layout after the Snakemake workflow template; see docs/workflow.md.
 from snakemake.utils import min_version
@@ -15,6 +16,7 @@ include: "workflow/rules/common.smk"
 include: "workflow/rules/simulate.smk"
 include: "workflow/rules/analyze.smk"
 include: "workflow/rules/figures.smk"
+include: "workflow/rules/speed_accuracy.smk"
 
 
 report: "workflow/report/workflow.rst"

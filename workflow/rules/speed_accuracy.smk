@@ -1,0 +1,39 @@
+# Speed against accuracy (docs/speed_accuracy.md): `snakemake --cores 2 speed_accuracy`. Not part of `all`:
+# the sweeps cost ~15 CPU minutes and measure the method rather than reproduce a thesis figure.
+
+SPEED_ACCURACY_SCENES = ["jeffery", "diffusion", "rheology_pe1", "rheology_pe1000", "solid"]
+
+
+rule speed_accuracy_sweep:
+    """One reference scene over its dt ladder: error against cost, failures recorded (fiberpipe speed-accuracy)."""
+    output:
+        f"{RESULTS}/speed_accuracy/{{scene}}.nc",
+    log:
+        f"{RESULTS}/logs/speed_accuracy/{{scene}}.log",
+    wildcard_constraints:
+        scene="|".join(SPEED_ACCURACY_SCENES),
+    threads: 1
+    conda:
+        "../envs/fiberpipe.yaml"
+    shell:
+        "fiberpipe speed-accuracy {wildcards.scene} -o {output} > {log} 2>&1"
+
+
+rule speed_accuracy_chart:
+    """Error against wall time per scene and observable, Pareto front and the thesis's dt* = 1e-6 marked."""
+    input:
+        expand(f"{RESULTS}/speed_accuracy/{{scene}}.nc", scene=SPEED_ACCURACY_SCENES),
+    output:
+        f"{RESULTS}/speed_accuracy/speed_accuracy.png",
+    log:
+        f"{RESULTS}/logs/speed_accuracy/chart.log",
+    conda:
+        "../envs/fiberpipe.yaml"
+    shell:
+        "python -m fiberpipe.plots.speed_accuracy {output} {input} > {log} 2>&1"
+
+
+rule speed_accuracy:
+    """Target: every speed-accuracy sweep and its chart."""
+    input:
+        f"{RESULTS}/speed_accuracy/speed_accuracy.png",
