@@ -121,7 +121,17 @@ class Interaction:
 
 
 class _SceneGeometry:
-    """Box and run-length quantities shared by the rigid and the flexible scene."""
+    """Fibre size, box and run-length quantities shared by the rigid and the flexible scene."""
+
+    @property
+    def half_length(self) -> float:
+        """L/2 in b = r_p: the half-length l of a rigid fibre (r_p = l/b), of a whole linked fibre otherwise."""
+        return self.aspect_ratio
+
+    @property
+    def fiber_length(self) -> float:
+        """L / b = 2 r_p."""
+        return 2.0 * self.aspect_ratio
 
     @property
     def volume(self) -> float:
@@ -174,16 +184,6 @@ class Scene(_SceneGeometry):
     resistance: ResistanceFunctions = field(repr=False)
 
     # ---- derived quantities -------------------------------------------------------------------------
-    @property
-    def half_length(self) -> float:
-        """l / b = r_p."""
-        return self.aspect_ratio
-
-    @property
-    def fiber_length(self) -> float:
-        """L / b = 2 r_p."""
-        return 2.0 * self.aspect_ratio
-
     @property
     def time_scale(self) -> str:
         """'rotational_diffusion' (t_s = 1/D_R) or 'shear' (t_s = 1/shear-rate), Eq. 2.60."""
@@ -492,15 +492,6 @@ class FlexibleScene(_SceneGeometry):
     @property
     def segment_half_length(self) -> float:
         return self.segment_aspect_ratio
-
-    @property
-    def half_length(self) -> float:
-        """L/2 in b (= r_p) of the whole fibre."""
-        return self.aspect_ratio
-
-    @property
-    def fiber_length(self) -> float:
-        return 2.0 * self.aspect_ratio
 
     @property
     def n_segments(self) -> int:
