@@ -11,7 +11,7 @@ from fiberpipe.scene import load_scene
 
 
 @pytest.mark.parametrize("offset", [0.0, 3.7, -11.2])
-def test_cell_list_equals_brute_force(rng, offset):
+def test_candidate_search_equals_brute_force(rng, offset):
     box = np.array([48.0, 36.0, 60.0])
     x = rng.uniform(-0.5, 0.5, size=(1500, 3)) * box
     got = candidate_pairs(x, box, offset, 9.0)

@@ -1,7 +1,7 @@
 """Shared pair machinery of the analyses: minimum-image neighbour pairs and segment contacts.
 
 Everything geometric is delegated: the neighbour search to ``fiberpipe.engine.neighbours.candidate_pairs``
-(O(N) cell list, Lees-Edwards aware), separations to ``fiberpipe.space.minimum_image`` and closest approach of
+(k-d tree in sheared coordinates, Lees-Edwards aware), separations to ``fiberpipe.space.minimum_image`` and closest approach of
 two segments to ``fiberpipe.physics.geometry.segment_contact`` (surface separation h = g - 2, lengths in b).
 """
 
