@@ -265,6 +265,22 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None) -> Scen
     return build_scene({**user, **(overrides or {})})
 
 
+def _run_length(cfg: dict) -> tuple[float, float, int, int, int]:
+    """(dt, t_end, frame interval in steps, series interval in steps, seed), validated."""
+    dt = _number(cfg, "dt", low=0.0, low_open=True, high=1.0)
+    t_end = _number(cfg, "t_end", low=0.0, low_open=True)
+    if t_end < dt:
+        raise ConfigError("t_end", f"must be at least one time step dt = {dt}, got {t_end}")
+    out = cfg["output"]
+    every = _number(out, "every", low=0.0, low_open=True, path="output.every")
+    frame_steps = int(round(every / dt))
+    if frame_steps < 1 or abs(frame_steps * dt - every) > 1e-6 * every:
+        raise ConfigError("output.every", f"must be a whole multiple of dt = {dt}, got {every}")
+    series_steps = _number(out, "series_every", low=1, integer=True, path="output.series_every")
+    seed = _number(cfg, "seed", low=0, high=2**32 - 1, integer=True)
+    return dt, t_end, frame_steps, series_steps, seed
+
+
 def _box(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float, float]:
     """Box sides from ``box`` or, for a cubic box, from ``volume_fraction`` (Eq. 2.121 with N_fib)."""
     if cfg["box"] is not None:
@@ -307,17 +323,7 @@ def build_scene(user: dict) -> Scene:
         if any(low) and not all(low):
             raise ConfigError("peclet", "replicas of one run must share a time scale: all Pe < 1e-2 or all Pe >= 1e-2")
 
-    dt = _number(cfg, "dt", low=0.0, low_open=True, high=1.0)
-    t_end = _number(cfg, "t_end", low=0.0, low_open=True)
-    if t_end < dt:
-        raise ConfigError("t_end", f"must be at least one time step dt = {dt}, got {t_end}")
-    out = cfg["output"]
-    every = _number(out, "every", low=0.0, low_open=True, path="output.every")
-    frame_steps = int(round(every / dt))
-    if frame_steps < 1 or abs(frame_steps * dt - every) > 1e-6 * every:
-        raise ConfigError("output.every", f"must be a whole multiple of dt = {dt}, got {every}")
-    series_steps = _number(out, "series_every", low=1, integer=True, path="output.series_every")
-    seed = _number(cfg, "seed", low=0, high=2**32 - 1, integer=True)
+    dt, t_end, frame_steps, series_steps, seed = _run_length(cfg)
 
     it = cfg["interaction"]
     interaction = Interaction(
@@ -365,7 +371,6 @@ def build_scene(user: dict) -> Scene:
     if n * v_fib / (box[0] * box[1] * box[2]) > 0.9069:
         raise ConfigError("volume_fraction", "exceeds close packing of spherocylinders (0.9069)")
 
-    frame_steps = max(1, frame_steps)
     return Scene(
         config=cfg,
         aspect_ratio=rp,
@@ -642,17 +647,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     shear = _number(cfg, "shear_rate", low=0.0)
     if cfg["brownian"] is not False:
         raise ConfigError("brownian", f"the flexible model is non-Brownian: must be false, got {cfg['brownian']!r}")
-    dt = _number(cfg, "dt", low=0.0, low_open=True, high=1.0)
-    t_end = _number(cfg, "t_end", low=0.0, low_open=True)
-    if t_end < dt:
-        raise ConfigError("t_end", f"must be at least one time step dt = {dt}, got {t_end}")
-    out = cfg["output"]
-    every = _number(out, "every", low=0.0, low_open=True, path="output.every")
-    frame_steps = int(round(every / dt))
-    if frame_steps < 1 or abs(frame_steps * dt - every) > 1e-6 * every:
-        raise ConfigError("output.every", f"must be a whole multiple of dt = {dt}, got {every}")
-    series_steps = _number(out, "series_every", low=1, integer=True, path="output.series_every")
-    seed = _number(cfg, "seed", low=0, high=2**32 - 1, integer=True)
+    dt, t_end, frame_steps, series_steps, seed = _run_length(cfg)
     skin = _number(cfg["neighbour"], "skin", low=0.0, low_open=True, high=50.0, path="neighbour.skin")
     max_overlap = _number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)
     if not isinstance(cfg["allow_small_box"], bool):
