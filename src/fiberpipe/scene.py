@@ -27,6 +27,7 @@ from typing import Any
 
 import yaml
 
+from .physics.langevin import moments_of_inertia
 from .physics.resistance import ResistanceFunctions, resistance_functions
 
 ROTATIONAL_TIME_SCALE_BELOW_PECLET = 1e-2
@@ -219,10 +220,8 @@ class Scene(_SceneGeometry):
 
     @property
     def moments_of_inertia(self) -> tuple[float, float]:
-        """(I_perp*, I_par*) in 8 pi eta0 l^3 t_s from m* (Eqs. A.5, A.8):
-        I_xx = m (4 l^2 + 3 b^2)/12 -> m* (4 r_p^2 + 3)/(16 r_p^2); I_zz = m b^2/2 -> 3 m*/(8 r_p^2)."""
-        rp2 = self.aspect_ratio**2
-        return self.mass * (4.0 * rp2 + 3.0) / (16.0 * rp2), 3.0 * self.mass / (8.0 * rp2)
+        """(I_perp*, I_par*) in 8 pi eta0 l^3 t_s from m* (Eqs. A.5, A.8; physics.langevin.moments_of_inertia)."""
+        return moments_of_inertia(self.mass, self.aspect_ratio)
 
     @property
     def contact_gap(self) -> float:
@@ -347,10 +346,9 @@ def build_scene(user: dict) -> Scene:
     if cfg["backend"] == "numpy" and cfg["precision"] != "float64":
         raise ConfigError("precision", "the numpy reference backend runs in 'float64' only")
     init = cfg["init"]
-    if not isinstance(init, str) or not init:
-        raise ConfigError("init", f"must be 'random', 'lattice' or a path to a trajectory .nc file, got {init!r}")
-    if init not in ("random", "lattice") and not init.endswith(".nc"):
-        raise ConfigError("init", f"must be 'random', 'lattice' or a path to a trajectory .nc file, got {init!r}")
+    if not isinstance(init, str) or not (init in ("random", "lattice", "hexagonal") or init.endswith(".nc")):
+        raise ConfigError("init", "must be 'random', 'lattice' (rectangular, the thesis's), 'hexagonal' or a path to a"
+                                  f" trajectory .nc file, got {init!r}")
 
     v_fib = fiber_volume(rp)
     box = _box(cfg, user, n, v_fib)
@@ -652,10 +650,10 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     max_overlap = _number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)
     if not isinstance(cfg["allow_small_box"], bool):
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
-    if cfg["backend"] != "numpy":
-        raise ConfigError("backend", f"the flexible model runs on the 'numpy' backend only (no GPU kernels yet), got {cfg['backend']!r}")
+    if cfg["backend"] not in ("numpy", "cupy"):
+        raise ConfigError("backend", f"must be 'numpy' or 'cupy' (backends/cupy_flexible.py), got {cfg['backend']!r}")
     if cfg["precision"] != "float64":
-        raise ConfigError("precision", f"the numpy reference backend runs in 'float64' only, got {cfg['precision']!r}")
+        raise ConfigError("precision", f"the flexible model runs in 'float64' only (both backends), got {cfg['precision']!r}")
     init = cfg["init"]
     if not isinstance(init, str) or not (init == "random" or init.endswith(".nc")):
         raise ConfigError("init", f"must be 'random' or a path to a flexible trajectory .nc file, got {init!r}")
@@ -692,6 +690,6 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         friction=mu, friction_iterations=friction_iterations, attraction=a_n, friction_cutoff=h_fric, normal_cutoff=h_nor, f_rep=f_rep, a_rep=a_rep,
         a_att=a_att, protocol=protocol, n_fibers=n, box=box, shear_rate=shear, dt=dt, t_end=t_end,
         frame_every_steps=frame_steps, series_every_steps=series_steps, seed=seed, replicas=replicas, init=init,
-        skin=skin, max_overlap=max_overlap, backend="numpy", precision="float64",
+        skin=skin, max_overlap=max_overlap, backend=cfg["backend"], precision="float64",
         resistance=resistance_functions(rp / segments),
     )  # fmt: skip

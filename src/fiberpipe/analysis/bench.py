@@ -69,7 +69,7 @@ def _phase(d):
     g = pair_distributions(x, box, off, aspect_ratio=rp, director=n)
     h = hexatic_order(x, box, off, aspect_ratio=rp, director=n)
     return classify_phase(float(np.mean(order_parameters(p).S)), g.r.values, g.g_par.values.mean(axis=0),
-                          float(h.psi6.mean()), rp)  # fmt: skip
+                          float(h.psi6_local.mean()), rp)  # fmt: skip
 
 
 def main(argv=None) -> int:

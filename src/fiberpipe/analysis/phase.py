@@ -10,6 +10,11 @@ L/D + 1, Fig. 3.4a):
 * solid: <psi6> >= 0.48; smectic: the thesis observed 0.35 <= <psi6> <= 0.42. Layered systems with
   <psi6> < 0.48 are labelled smectic, and those outside the observed smectic range are flagged.
 
+<psi6> here is the mean modulus <|psi_j|> (``psi6_local`` of analysis.hexatic). Eq. 3.24 averages the complex
+psi_j and leaves the modulus implicit; the thesis's smectic value 0.37 settles it: a liquid layer has no
+long-range bond orientation, so |<psi_j>| ~ N^(-1/2) there, while six random bond angles give
+<|psi_j|> = sqrt(pi/24) ~ 0.36. The global |<psi_j>| is kept with the evidence (``psi6_global``).
+
 ``zero_level`` and ``peak_contrast`` are not given numerically in the thesis ("going to zero"); the defaults
 0.1 and 2 are this package's reading. The label comes with all the evidence (values, thresholds, reasons).
 """
@@ -59,8 +64,10 @@ def layering(r, g_par, spacing: float, *, zero_level: float = 0.1, peak_contrast
             "minimum_value": g_min, "reason": ""}  # fmt: skip
 
 
-def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, **thresholds) -> xr.Dataset:
-    """Label a state from its averaged <S>, g_par(r) (r in b) and <psi6>; the evidence comes with the label."""
+def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, *, psi6_global: float = float("nan"),
+                   **thresholds) -> xr.Dataset:
+    """Label a state from its averaged <S>, g_par(r) (r in b) and <psi6> = <|psi_j|>; the evidence comes with
+    the label (``psi6_global`` = |<psi_j>|, reported only)."""
     unknown = set(thresholds) - set(THRESHOLDS)
     if unknown:
         raise AnalysisError(min(unknown), f"unknown threshold; allowed: {sorted(THRESHOLDS)}")
@@ -111,7 +118,8 @@ def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, **thres
                 {"long_name": "phase label", "allowed": ", ".join(LABELS), "reasons": "; ".join(reasons)},
             ),
             "S_avg": ((), float(S), {"units": "1", "long_name": "<S> used for the label"}),
-            "psi6_avg": ((), float(psi6), {"units": "1", "long_name": "<psi6> = |<psi>| used for the label"}),
+            "psi6_avg": ((), float(psi6), {"units": "1", "long_name": "<psi6> = <|psi_j|> used for the label"}),
+            "psi6_global": ((), float(psi6_global), {"units": "1", "long_name": "|<psi_j>| (not used for the label)"}),
             "layered": ((), int(lay["layered"])),
             "g_par_peaks": ((), int(lay["peaks"])),
             "g_par_peak_position": ((), lay["peak_position"], {"units": "b"}),

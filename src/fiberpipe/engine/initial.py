@@ -15,6 +15,10 @@ INITIAL_GAP = 0.2
 """Surface gap (b) kept between randomly added fibres, so the first steps do not start inside the stiff repulsion."""
 
 
+LATTICE_KINDS = {"lattice": "rectangular", "hexagonal": "hexagonal"}
+"""Scene ``init`` values of the lattice starts -> lattice kind of ``aligned_lattice``."""
+
+
 class InitialisationError(ValueError):
     pass
 
@@ -59,24 +63,63 @@ def random_sequential_addition(n: int, box, half_length: float, rng: np.random.G
     return pos, axes
 
 
-def aligned_lattice(n: int, box, half_length: float, gap: float = 0.1):
-    """Fibres aligned with the flow direction x on a rectangular lattice filling the box (Sec. 3.2.2)."""
+LATTICE_GAP = 0.1
+"""Surface gap (b) between neighbouring fibres of a lattice start, along and across the fibres."""
+
+
+def aligned_lattice(n: int, box, half_length: float, gap: float = LATTICE_GAP, kind: str = "rectangular"):
+    """n fibres aligned with the flow direction x, in layers normal to x (Sec. 3.2.2).
+
+    ``kind = "rectangular"``: the thesis's start, a rectangular lattice in each layer. ``kind = "hexagonal"``:
+    a triangular lattice in each layer with every layer the same (AAA stacking, the smectic-B/solid structure
+    of Sec. 1.3.2); it packs up to phi ~ 0.78 at r_p = 5 against ~0.66, and lets a short run keep a solid
+    that the thesis's t* = 100 runs reach from the rectangular start. Where the box holds more sites than
+    fibres, the vacancies are spread evenly. Raises InitialisationError when n fibres do not fit.
+    """
+    box = np.asarray(box, dtype=float)
+    n_axis, ny, nz = lattice_shape(n, box, half_length, gap, kind)
+    dy, dz = box[1] / ny, box[2] / nz
+    ix, iy, iz = np.meshgrid(np.arange(n_axis), np.arange(ny), np.arange(nz), indexing="ij")
+    stagger = 0.5 * (iz % 2) if kind == "hexagonal" else 0.0
+    sites = np.stack([(ix + 0.5) * box[0] / n_axis, (iy + 0.5 + stagger) * dy, (iz + 0.5) * dz], axis=-1).reshape(-1, 3)
+    if kind == "hexagonal":  # spread the vacancies over the whole lattice
+        sites = sites[np.floor(np.arange(n) * (len(sites) / n)).astype(int)]
+    sites = sites[:n] - 0.5 * box
+    axes = np.tile([1.0, 0.0, 0.0], (n, 1))
+    return sites, axes
+
+
+def lattice_shape(n: int, box, half_length: float, gap: float = LATTICE_GAP, kind: str = "rectangular"):
+    """(layers along x, rows along y, rows along z) of the lattice start, or InitialisationError if n fibres
+    do not fit with surface gaps >= ``gap``. A hexagonal layer has an even number of z rows (periodic
+    stagger) and the (ny, nz) that give the largest nearest-neighbour distance."""
+    if kind not in ("rectangular", "hexagonal"):
+        raise ValueError(f"lattice kind must be 'rectangular' or 'hexagonal', got {kind!r}")
     box = np.asarray(box, dtype=float)
     length = 2.0 * half_length + 2.0 + gap
     n_axis = int(box[0] // length)
     if n_axis < 1:
         raise InitialisationError(f"box side Lx = {box[0]:.2f} b is shorter than one fibre ({length:.2f} b)")
     per_layer = math.ceil(n / n_axis)
-    ny = math.ceil(math.sqrt(per_layer * box[1] / box[2]))
-    nz = math.ceil(per_layer / ny)
-    dy, dz = box[1] / ny, box[2] / nz
-    if min(dy, dz) < 2.0 + gap:
-        raise InitialisationError(f"{n} aligned fibres do not fit in the box: transverse spacing {min(dy, dz):.3f} b < {2 + gap} b")
-    ix, iy, iz = np.meshgrid(np.arange(n_axis), np.arange(ny), np.arange(nz), indexing="ij")
-    sites = np.stack([(ix + 0.5) * box[0] / n_axis, (iy + 0.5) * dy, (iz + 0.5) * dz], axis=-1).reshape(-1, 3)
-    sites = sites[:n] - 0.5 * box
-    axes = np.tile([1.0, 0.0, 0.0], (n, 1))
-    return sites, axes
+    if kind == "rectangular":
+        ny = math.ceil(math.sqrt(per_layer * box[1] / box[2]))
+        nz = math.ceil(per_layer / ny)
+        spacing = min(box[1] / ny, box[2] / nz)
+    else:
+        best = None
+        for ny in range(1, per_layer + 1):
+            nz = math.ceil(per_layer / ny)
+            nz += nz % 2
+            dy, dz = box[1] / ny, box[2] / nz
+            d = min(dy, math.hypot(0.5 * dy, dz), 2.0 * dz)  # in-row, diagonal, and same-column rows two apart
+            if best is None or d > best[0]:
+                best = (d, ny, nz)
+        spacing, ny, nz = best
+    if spacing < 2.0 + gap:
+        raise InitialisationError(
+            f"{n} aligned fibres do not fit in the box as a {kind} lattice: transverse spacing {spacing:.3f} b < "
+            f"{2 + gap} b" + ("; init: hexagonal packs denser" if kind == "rectangular" else ""))
+    return n_axis, ny, nz
 
 
 def from_trajectory(path: str, n: int, box):
@@ -107,8 +150,8 @@ def initial_state(scene) -> State:
             rng = np.random.default_rng([scene.seed, r, 0x1A17])
             pos, axes = random_sequential_addition(n, box, scene.half_length, rng, min_gap=INITIAL_GAP)
             q = quaternion.from_axis(axes)
-        elif scene.init == "lattice":
-            pos, axes = aligned_lattice(n, box, scene.half_length)
+        elif scene.init in LATTICE_KINDS:
+            pos, axes = aligned_lattice(n, box, scene.half_length, kind=LATTICE_KINDS[scene.init])
             q = quaternion.from_axis(axes)
         else:
             pos, q = from_trajectory(scene.init, n, box)

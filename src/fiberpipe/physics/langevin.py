@@ -34,3 +34,30 @@ def ou_coefficients(drag: np.ndarray, inertia: float, kT: float, dt: float):
     a = np.where(sigma_v > 0, cov / np.where(sigma_v > 0, sigma_v, 1.0), 0.0)
     b = np.sqrt(np.maximum(var_x - a * a, 0.0))
     return c, drift, sigma_v, a, b
+
+
+def moments_of_inertia(mass: float, aspect_ratio: float) -> tuple[float, float]:
+    """(I_perp*, I_par*) in 8 pi eta0 l^3 t_s of a spherocylinder of reduced mass m* (Eqs. A.5, A.8):
+    I_xx = m (4 l^2 + 3 b^2)/12 -> m* (4 r_p^2 + 3)/(16 r_p^2); I_zz = m b^2/2 -> 3 m*/(8 r_p^2)."""
+    rp2 = aspect_ratio**2
+    return mass * (4.0 * rp2 + 3.0) / (16.0 * rp2), 3.0 * mass / (8.0 * rp2)
+
+
+def relaxation_times(mass: float, aspect_ratio: float) -> dict[str, float]:
+    """Momentum relaxation times (in t_s) of a free fibre: m*/X^A, m*/Y^A (translation along / across the axis)
+    and I_perp*/Y^C (tumbling), from the drags of Eqs. A.9-A.10; all 0 without inertia."""
+    from .resistance import resistance_functions
+
+    res = resistance_functions(aspect_ratio)
+    i_perp, _ = moments_of_inertia(mass, aspect_ratio)
+    return {"par": mass / res.X_A, "perp": mass / res.Y_A, "rot": i_perp / res.Y_C}
+
+
+def ballistic_time(t: np.ndarray, tau: float) -> np.ndarray:
+    """t - tau (1 - exp(-t/tau)): the mean-square displacement of an Ornstein-Uhlenbeck velocity is 2 D times this
+    (per axis; Langevin 1908). It is ~ t^2/(2 tau) for t << tau and t - tau for t >> tau: the long-time D is that of
+    the inertialess model, reached only after a few tau."""
+    t = np.asarray(t, dtype=float)
+    if tau <= 0:
+        return t
+    return t + tau * np.expm1(-t / tau)
