@@ -7,6 +7,12 @@ def rng():
     return np.random.default_rng(20201212)
 
 
-def random_unit(rng, n):
-    v = rng.normal(size=(n, 3))
-    return v / np.linalg.norm(v, axis=1, keepdims=True)
+def require_cuda():
+    """cupy with at least one CUDA device, else skip the test."""
+    cupy = pytest.importorskip("cupy")
+    try:
+        if cupy.cuda.runtime.getDeviceCount() < 1:
+            pytest.skip("no CUDA device")
+    except Exception as exc:  # no driver
+        pytest.skip(f"no CUDA device ({exc})")
+    return cupy

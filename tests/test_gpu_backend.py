@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import require_cuda
 
 from fiberpipe import space
 from fiberpipe.backends.numpy_backend import NumpyBackend
@@ -22,13 +23,7 @@ pytestmark = pytest.mark.gpu
 
 @pytest.fixture(scope="module")
 def cp():
-    cupy = pytest.importorskip("cupy")
-    try:
-        if cupy.cuda.runtime.getDeviceCount() < 1:
-            pytest.skip("no CUDA device")
-    except Exception as exc:  # no driver
-        pytest.skip(f"no CUDA device ({exc})")
-    return cupy
+    return require_cuda()
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,5 @@
-"""Array backends behind one interface: ``numpy`` (reference, float64) and ``cupy`` (CUDA RawKernels).
+"""Array backends behind one interface: ``numpy`` (reference, float64) and ``cupy`` (CUDA RawKernels), for the
+rigid model (numpy_backend, cupy_backend) and the flexible one (numpy_flexible, cupy_flexible).
 
 A backend is built from a Scene and an initial State and offers:
 
@@ -10,23 +11,25 @@ A backend is built from a Scene and an initial State and offers:
 """
 from __future__ import annotations
 
+import importlib
+
+BACKENDS = {
+    ("rigid", "numpy"): ("numpy_backend", "NumpyBackend"),
+    ("rigid", "cupy"): ("cupy_backend", "CupyBackend"),
+    ("flexible", "numpy"): ("numpy_flexible", "NumpyFlexibleBackend"),
+    ("flexible", "cupy"): ("cupy_flexible", "CupyFlexibleBackend"),
+}
+"""(model, backend name) -> (module of this package, class)."""
+
 
 def get_backend(name: str, model: str = "rigid"):
     """The backend class for a scene's ``backend`` key (and ``model``: 'rigid' or 'flexible')."""
-    if model == "flexible":
-        if name != "numpy":
-            raise ValueError(f"the flexible model has only the 'numpy' backend, got {name!r}")
-        from .numpy_flexible import NumpyFlexibleBackend
-
-        return NumpyFlexibleBackend
-    if name == "numpy":
-        from .numpy_backend import NumpyBackend
-
-        return NumpyBackend
-    if name == "cupy":
-        try:
-            from .cupy_backend import CupyBackend
-        except ImportError as exc:  # cupy missing or no GPU
-            raise RuntimeError(f"backend 'cupy' is unavailable here: {exc}") from exc
-        return CupyBackend
-    raise ValueError(f"unknown backend {name!r}; allowed: 'numpy', 'cupy'")
+    if (model, name) not in BACKENDS:
+        raise ValueError(f"unknown backend {name!r} for model {model!r}; allowed: 'numpy', 'cupy'")
+    module, cls = BACKENDS[(model, name)]
+    try:
+        return getattr(importlib.import_module(f"{__name__}.{module}"), cls)
+    except ImportError as exc:  # cupy missing or no GPU
+        if name == "numpy":
+            raise
+        raise RuntimeError(f"backend {name!r} is unavailable here: {exc}") from exc

@@ -72,12 +72,13 @@ _PLAIN = ("k_test_philox", "k_test_normals")
 _MODULES: dict = {}
 
 
-def kernel_source() -> str:
-    """rigid.cu with its two headers inlined (read from the installed package)."""
+def kernel_source(main: str = "rigid.cu") -> str:
+    """``main`` (rigid.cu, or flexible.cu for backends/cupy_flexible.py) with its headers inlined (read from the
+    installed package)."""
     root = importlib.resources.files("fiberpipe").joinpath("kernels")
-    text = {name: root.joinpath(name).read_text() for name in KERNEL_FILES}
-    src = text["rigid.cu"]
-    for header in ("philox.cuh", "physics.cuh"):
+    text = {name: root.joinpath(name).read_text() for name in KERNEL_FILES[:-1] + (main,)}
+    src = text[main]
+    for header in KERNEL_FILES[:-1]:
         src = src.replace(f'#include "{header}"', text[header].replace("#pragma once", ""))
     if re.search(r'#include\s+"', src):
         raise RuntimeError("an unresolved #include remains in the kernel source")

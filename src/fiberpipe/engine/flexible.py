@@ -194,6 +194,30 @@ class FlexibleModel:
         """Mask of listed pairs (i < j) that are not neighbouring segments of one fibre."""
         return ~((j == i + 1) & (i // self.N == j // self.N))
 
+    def friction_setup(self, a, b, h, normal, gap, u, t, p_a, p_b, a_inv_t, c_inv_t):
+        """Lever arms G_a, G_b (Eqs. 2.117-2.118), the FrictionSystem and the Eq. 4.4 normal forces of candidate
+        contacts a < b (indices into the per-segment mobility tensors ``a_inv_t``, ``c_inv_t``)."""
+        half_g = 0.5 * gap[:, None]
+        G_a = u[:, None] * p_a + half_g * normal
+        G_b = t[:, None] * p_b - half_g * normal
+        system = FrictionSystem(a, b, G_a, G_b, normal, a_inv_t, c_inv_t, self.torque_factor)
+        return G_a, G_b, system, fx.normal_force_magnitude(h, *self.law)
+
+    @staticmethod
+    def contact_velocity(G_a, G_b, u_a, w_a, u_b, w_b, image_velocity):
+        """Relative velocity du0 of the contact points (Eq. 2.92's right-hand side) from the segment velocities of
+        both partners; the partner's image moves by -image_velocity e_x with its Lees-Edwards box (D6)."""
+        image_u = u_b.copy()
+        image_u[:, 0] -= image_velocity
+        return u_a + fx.cross(w_a, G_a) - image_u - fx.cross(w_b, G_b)
+
+    @staticmethod
+    def contact_loads(a, b, G_a, G_b, Fc, n: int):
+        """Forces and lever-arm moments G x F (n, 3) of contact forces Fc on a (and -Fc on b), summed per segment."""
+        idx = np.concatenate([a, b])
+        return (_bincount3(idx, np.concatenate([Fc, -Fc]), n),
+                _bincount3(idx, np.concatenate([fx.cross(G_a, Fc), fx.cross(G_b, -Fc)]), n))  # fmt: skip
+
     def joint_velocities(self, p: np.ndarray, X: np.ndarray):
         """(du, domega) (M, 3) of joint forces X (F, N-1, 3): A^-1 (X_(i+1) - X_i), C0 C^-1 p x (X_(i+1) + X_i)."""
         diff = fx.joint_force_on_segments(X).reshape(-1, 3)
@@ -256,27 +280,19 @@ class FlexibleModel:
             ci, cj = i[sel], j[sel]
             n_cand = int(sel.size)
             n = c.normal[sel]
-            half_g = 0.5 * c.gap[sel][:, None]
-            G_a = c.u[sel][:, None] * p[ci] + half_g * n
-            G_b = c.t[sel][:, None] * p[cj] - half_g * n
             a_inv_t = transversely_isotropic(*self.trans_mobility, p)
             c_inv_t = transversely_isotropic(*self.rot_mobility, p)
-            system = FrictionSystem(ci, cj, G_a, G_b, n, a_inv_t, c_inv_t, self.torque_factor)
-            f_n = fx.normal_force_magnitude(h[sel], *self.law)
+            G_a, G_b, system, f_n = self.friction_setup(ci, cj, h[sel], n, c.gap[sel], c.u[sel], c.t[sel], p[ci], p[cj], a_inv_t, c_inv_t)
             image = cz[sel] * shear_rate * box[2]  # the partner's image moves with its LE box (D6)
-            pair_idx = np.concatenate([ci, cj])
         X = X_prev
         for _ in range(self.friction_iterations if system is not None else 1):
             if system is not None:
                 du_x, dw_x = self.joint_velocities(p, X)
                 a1, b1 = a + du_x, b + dw_x
-                image_u = a1[cj].copy()
-                image_u[:, 0] -= image
-                du0 = a1[ci] + fx.cross(b1[ci], G_a) - image_u - fx.cross(b1[cj], G_b)
+                du0 = self.contact_velocity(G_a, G_b, a1[ci], b1[ci], a1[cj], b1[cj], image)
                 result = static_friction(system, du0, f_n, self.mu, M)
                 Fc = result.force
-                f_fric = _bincount3(pair_idx, np.concatenate([Fc, -Fc]), M)
-                t_fric = _bincount3(pair_idx, np.concatenate([fx.cross(G_a, Fc), fx.cross(G_b, -Fc)]), M)
+                f_fric, t_fric = self.contact_loads(ci, cj, G_a, G_b, Fc, M)
             u0 = a + self.a_inv(p, f_fric)
             omega0 = b + self.c_inv(p, self.torque_factor * t_fric)
             X = fx.solve_joint_forces(u0.reshape(F, N, 3), omega0.reshape(F, N, 3), p.reshape(F, N, 3), self.res, l)

@@ -175,6 +175,14 @@ template <typename T> FP_HD T normal_force_magnitude(T h, T f_rep, T a_rep, T f_
     return f;
 }
 
+// ---- physics/flexible.py: normal_force_magnitude (Eq. 4.4) -----------------------------------------------------
+// The ch. 4 law: as above for h > 0, but the attraction is the constant F_att for overlapping surfaces (h <= 0).
+template <typename T> FP_HD T normal_force_eq44(T h, T f_rep, T a_rep, T f_att, T a_att) {
+    T f = f_rep * f_exp(-a_rep * h);
+    if (f_att != T(0)) f = f - f_att * (h > T(0) ? f_exp(-a_att * h * h) : T(1));
+    return f;
+}
+
 // ---- physics/resistance.py ------------------------------------------------------------------------------------
 // (a delta + (b - a) pp) . v, with diff = b - a computed once as in Python
 template <typename T> FP_HD V3<T> apply_ti(T a, T diff, const V3<T>& p, const V3<T>& v) {

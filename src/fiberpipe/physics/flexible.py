@@ -249,6 +249,11 @@ def _mobility(perp: float, par: float, p: np.ndarray) -> np.ndarray:
     return perp * eye + (par - perp) * p[..., :, None] * p[..., None, :]
 
 
+def joint_projection_factor(res: ResistanceFunctions) -> float:
+    """C2 = 3 / (4 Y^C): l (omega x p) of a joint force pair X at +-l p is C2 (delta - pp) X (joint_matrix)."""
+    return 3.0 / (4.0 * res.Y_C)
+
+
 def joint_matrix(p: np.ndarray, res: ResistanceFunctions) -> np.ndarray:
     """The symmetric block-tridiagonal matrix M (F, 3(N-1), 3(N-1)) of the joint velocity constraints.
 
@@ -260,7 +265,7 @@ def joint_matrix(p: np.ndarray, res: ResistanceFunctions) -> np.ndarray:
     F, N, _ = p.shape
     J = N - 1
     a_inv = _mobility(1.0 / res.Y_A, 1.0 / res.X_A, p)
-    c2 = 3.0 / (4.0 * res.Y_C)
+    c2 = joint_projection_factor(res)
     proj = c2 * (np.eye(3) - p[..., :, None] * p[..., None, :])
     M = np.zeros((F, J, 3, J, 3))
     for k in range(J):  # joint k joins segments k (lower) and k+1 (upper)

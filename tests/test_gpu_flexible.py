@@ -1,0 +1,150 @@
+"""The flexible model on the CuPy backend (backends/cupy_flexible.py) against the NumPy reference.
+
+Each test runs twice: on a CUDA device with cupy (marker gpu, skipped without one) and on the CPU (marker slow),
+with the kernels of kernels/flexible.cu compiled for the host (-DFP_HOST_EMULATION, nvcc as the host compiler
+driver) behind a stub ``cupy`` of numpy arrays, which checks the backend's host logic and the kernels' formulas
+without a GPU.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import require_cuda
+
+from fiberpipe.backends.gpu_flexible_validation import PARITY_SCENE, relative
+from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
+from fiberpipe.engine.errors import BlowUp
+from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
+from fiberpipe.physics import flexible as fx
+from fiberpipe.scene import load_scene
+
+pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
+
+def _fake_cupy():
+    """numpy in cupy's clothes; RawModule compiles the source for the host and calls its loops through ctypes."""
+    cp = types.ModuleType("cupy")
+    libs: dict = {}
+
+    class RawModule:
+        def __init__(self, code, options=()):
+            key = hashlib.sha1(code.encode()).hexdigest()[:16]
+            if key not in libs:
+                tmp = Path(tempfile.mkdtemp(prefix="fp_flex_"))
+                (tmp / "k.cu").write_text(code)
+                cmd = [shutil.which("nvcc"), *options, "-DFP_HOST_EMULATION", "-Xcompiler", "-fPIC", "-shared", str(tmp / "k.cu"), "-o", str(tmp / "k.so")]
+                res = subprocess.run(cmd, capture_output=True, text=True)
+                if res.returncode != 0:
+                    pytest.fail(f"flexible.cu does not build for the host:\n{res.stderr}")
+                libs[key] = ctypes.CDLL(str(tmp / "k.so"))
+            self.lib = libs[key]
+
+        def get_function(self, name):
+            fn = getattr(self.lib, name)
+
+            def launch(grid, block, args):
+                conv = []
+                for a in args:
+                    if isinstance(a, np.ndarray):
+                        assert a.flags.c_contiguous, name
+                        conv.append(ctypes.c_void_p(a.ctypes.data))
+                    elif isinstance(a, np.int64):
+                        conv.append(ctypes.c_longlong(int(a)))
+                    elif isinstance(a, np.int32):
+                        conv.append(ctypes.c_int(int(a)))
+                    else:
+                        assert isinstance(a, np.float64), (name, type(a))
+                        conv.append(ctypes.c_double(float(a)))
+                fn(*conv)
+
+            return launch
+
+    for name in ("empty", "zeros", "argmin", "count_nonzero", "flatnonzero"):
+        setattr(cp, name, getattr(np, name))
+    cp.asarray = lambda a, dtype=None: np.array(a, dtype=dtype, copy=True)
+    cp.asnumpy = lambda a: np.array(a, copy=True)
+    cp.RawModule = RawModule
+    cp.cuda = types.SimpleNamespace(runtime=types.SimpleNamespace(getDeviceCount=lambda: 1),
+                                    Device=lambda: types.SimpleNamespace(synchronize=lambda: None))  # fmt: skip
+    return cp
+
+
+@pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), pytest.param("emulated", marks=pytest.mark.slow)])
+def gpu_flexible(request, monkeypatch):
+    """The cupy_flexible module on the device, or on the CPU behind the stub."""
+    if request.param == "gpu":
+        require_cuda()
+        yield importlib.import_module("fiberpipe.backends.cupy_flexible")
+        return
+    if shutil.which("nvcc") is None:
+        pytest.skip("nvcc is not available")
+    monkeypatch.setitem(sys.modules, "cupy", _fake_cupy())
+    names = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible")
+    for name in names:
+        sys.modules.pop(name, None)
+    module = importlib.import_module("fiberpipe.backends.cupy_flexible")
+    module._KERNELS.clear()
+    yield module
+    for name in names:
+        sys.modules.pop(name, None)
+
+
+def test_a_sheared_attracting_frictional_run_follows_numpy(gpu_flexible):
+    sc = load_scene(PARITY_SCENE)
+    st = initial_flexible_state(sc)
+    ref = NumpyFlexibleBackend(sc, st)
+    dev = gpu_flexible.CupyFlexibleBackend(sc, st)
+    rec_ref, rec_dev = ref.advance(200), dev.advance(200)
+    a, b = dev.state, ref.state
+    assert relative(a.position, b.position) < 1e-10
+    assert relative(a.quaternion, b.quaternion) < 1e-10
+    assert relative(a.joint_force, b.joint_force) < 1e-10
+    assert relative(a.velocity_prev, b.velocity_prev) < 1e-10
+    for e_dev, e_ref in zip(dev._eval, ref._eval):
+        assert e_ref.friction_candidates > 5 and e_ref.contacts > 20  # the scene exercises what it should
+        assert (e_dev.contacts, e_dev.friction_candidates, e_dev.friction_contacts) == (e_ref.contacts, e_ref.friction_candidates, e_ref.friction_contacts)
+        assert e_dev.worst_pair == e_ref.worst_pair and abs(e_dev.min_gap - e_ref.min_gap) < 1e-12
+        assert relative(e_dev.Y, e_ref.Y) < 1e-10 and relative(e_dev.theta, e_ref.theta) < 1e-10
+        assert relative(e_dev.friction_force, e_ref.friction_force) < 1e-10
+    assert any(e.friction_contacts < e.friction_candidates for e in ref._eval)  # Coulomb breaking happened
+    for x, y in zip(rec_dev + dev.observe(), rec_ref + ref.observe()):
+        assert relative(x.stress, y.stress) < 1e-10 and abs(x.elastic_energy - y.elastic_energy) <= 1e-10 * y.elastic_energy + 1e-20
+    assert dev.pair_builds == ref.pair_builds > 0 and np.any(b.unwrap_shift != 0.0)
+
+
+def test_equilibrium_shape_is_kept_at_rest(gpu_flexible):
+    sc = load_scene({"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "box": [200.0] * 3, "allow_small_box": True,
+                     "n_fibers": 1, "bend_angle": 0.6, "twist_angle": 0.3, "shear_rate": 0.0, "dt": 1e-3, "t_end": 1.0})  # fmt: skip
+    p = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    x = np.cross([0.0, 1.0, 0.0], p)
+    x /= np.linalg.norm(x)
+    frames = fx.chain_frames(np.stack([x, np.cross(p, x), p])[None], fx.equilibrium_rotation(0.6, 0.3), 5)
+    q = fx.quaternion_from_matrix(frames).reshape(1, -1, 4)
+    st = FlexibleState.fresh(np.array([[[3.0, -2.0, 1.0]]]), q, np.array([sc.box]), sc.segment_half_length)
+    dev = gpu_flexible.CupyFlexibleBackend(sc, st)
+    assert float(dev.model.elastic_energy(dev._eval[0]).sum()) < 1e-20
+    dev.advance(500)
+    assert np.max(np.abs(dev.state.position - st.position)) < 1e-12
+    assert np.max(np.abs(dev.state.quaternion - st.quaternion)) < 1e-12
+
+
+def test_blow_up_raises_with_the_last_good_state(gpu_flexible):
+    cfg = {**PARITY_SCENE, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 2e-2, "stiffness": 5.0}
+    sc = load_scene(cfg)
+    st = initial_flexible_state(sc)
+    with pytest.raises(BlowUp) as ref:
+        NumpyFlexibleBackend(sc, st).advance(100)
+    dev = gpu_flexible.CupyFlexibleBackend(sc, st)
+    with pytest.raises(BlowUp) as got:
+        dev.advance(100)
+    assert got.value.step == ref.value.step and "dt = 0.02" in str(got.value)
+    assert got.value.last_good.step == got.value.step - 1 and dev.state.step == got.value.step - 1
