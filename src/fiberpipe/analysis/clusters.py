@@ -119,11 +119,14 @@ def cluster_frame(seg_center, seg_orientation, fibre, n_fibres: int, box, offset
 
 
 def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_cut: float = 0.66, fibre=None,
-                  min_size: int = 2, time=None) -> xr.Dataset:  # fmt: skip
+                  min_size: int = 2, major_fraction: float = 0.8, time=None) -> xr.Dataset:  # fmt: skip
     """Per-frame cluster tables for segment centres and axes (frames, M, 3) with fibre index (M,) per segment.
 
     ``fibre=None`` means one segment per fibre (rigid). The table (dimension ``cluster``, largest first) lists
     clusters of at least ``min_size`` fibres, padded with NaN; per-frame scalars cover all clusters.
+    ``rg_major`` and ``volume_major`` are R_g / L_box and V / L_box^3 (V = 12^(3/2) sqrt(det G_y)) of the largest
+    cluster in frames where it holds at least ``major_fraction`` of the fibres, NaN in the others (Fig. 4.9: the
+    clusters of at least 80 % of the fibres; L_box = V_box^(1/3) of the frame's box).
     """
     x = np.asarray(center, dtype=float)
     p = np.asarray(orientation, dtype=float)
@@ -134,6 +137,8 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
     n_fib = int(fib.max()) + 1
     if not h_cut > -2.0:
         raise AnalysisError("h_cut", f"must exceed -2 (touching axes), got {h_cut}")
+    if not 0.0 < major_fraction <= 1.0:
+        raise AnalysisError("major_fraction", f"must be in (0, 1], got {major_fraction}")
     offsets = np.broadcast_to(np.asarray(le_offset, dtype=float), (n_frames,))
     frames = [cluster_frame(x[f], p[f], fib, n_fib, box, offsets[f], half_length, h_cut) for f in range(n_frames)]
     k_max = max([int(np.sum(fr["size"] >= min_size)) for fr in frames] + [1])
@@ -174,6 +179,10 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
         scalars["rg_largest"][f] = fr["rg"][0]
         scalars["n_contacts"][f] = fr["n_contacts"]
         scalars["percolating_any"][f] = float(fr["percolating"].any())
+    major = scalars["largest_size"] >= major_fraction * n_fib * (1 - 1e-12)
+    l_box = float(np.prod(np.asarray(box, dtype=float))) ** (1.0 / 3.0)
+    rg_major = np.where(major, scalars["rg_largest"] / l_box, np.nan)
+    volume_major = np.where(major, BOX_VOLUME_FACTOR * np.array([fr["volume"][0] for fr in frames]) / l_box**3, np.nan)
     fibres = "fibres"
     ds = xr.Dataset(
         {
@@ -194,6 +203,8 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
             "rg_largest": ("frame", scalars["rg_largest"], {"units": "b"}),
             "n_contacts": ("frame", scalars["n_contacts"], {"units": "1", "long_name": "segment pairs with h < h_cut"}),
             "percolating_any": ("frame", scalars["percolating_any"], {"units": "1"}),
+            "rg_major": ("frame", rg_major, {"units": "L_box", "long_name": f"R_g / L_box of a largest cluster of >= {major_fraction:g} N_fib (else NaN)"}),
+            "volume_major": ("frame", volume_major, {"units": "L_box^3", "long_name": f"12^(3/2) sqrt(det G_y) / L_box^3 of a largest cluster of >= {major_fraction:g} N_fib (else NaN)"}),
         },
         coords={"frame": np.arange(n_frames), "cluster": np.arange(k_max), "spatial": list("xyz")},
         attrs={"analysis": "clusters", "thesis": "Sec. 2.15.4 Eqs. 2.139-2.141, Sec. 4.2.4 Eq. 4.13", "h_cut": float(h_cut),

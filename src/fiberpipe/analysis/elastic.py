@@ -72,7 +72,7 @@ def contact_separations(center, orientation, box, le_offset, *, half_length: flo
     if x.ndim == 2:
         x, p = x[None], p[None]
     offsets = np.broadcast_to(np.asarray(le_offset, dtype=float), (x.shape[0],))
-    hist, n_pairs, h_low = [], [], []
+    hist, n_pairs, h_low, h_mean = [], [], [], []
     edges = None
     for f in range(x.shape[0]):
         c = segment_contacts(x[f], p[f], box, offsets[f], half_length, h_max, fibre)
@@ -80,6 +80,7 @@ def contact_separations(center, orientation, box, le_offset, *, half_length: flo
         hist.append(counts)
         n_pairs.append(c.h.size)
         h_low.append(float(c.h.min()) if c.h.size else np.nan)
+        h_mean.append(float(c.h.mean()) if c.h.size else np.nan)
     centres = 0.5 * (edges[:-1] + edges[1:])
     ds = xr.Dataset(
         {
@@ -97,6 +98,11 @@ def contact_separations(center, orientation, box, le_offset, *, half_length: flo
                 "frame",
                 np.array(h_low),
                 {"units": "b", "long_name": "smallest surface separation (negative: overlap)"},
+            ),
+            "mean_h": (
+                "frame",
+                np.array(h_mean),
+                {"units": "b", "long_name": f"mean surface separation of the pairs with h < {h_max} (Fig. 4.10's <h>)"},
             ),
         },
         coords={

@@ -25,6 +25,7 @@ import xarray as xr
 import yaml
 
 from .. import __version__
+from ..scene import fiber_volume
 from . import clusters as _clusters
 from . import diffusion as _diffusion
 from . import elastic as _elastic
@@ -57,8 +58,7 @@ class FileInfo:
     peclet: float
     rotational_diffusivity: float  # D_R* = D_R t_s (nan if unknown, 0 without Brownian motion)
     interaction_cutoff: float
-    box: np.ndarray
-    n_frames: int
+    n_frames: int  # each frame's box: frame_boxes(ds)
     fibre_of_segment: np.ndarray | None = None  # linked fibres: the fibre of each segment (docs/trajectory.md)
 
 
@@ -95,8 +95,7 @@ def file_info(path: str, ds: xr.Dataset) -> FileInfo:
     return FileInfo(
         path=str(path), aspect_ratio=float(attrs["aspect_ratio"]), shear_rate=float(attrs.get("shear_rate", 0.0)),
         peclet=float(attrs.get("peclet", math.nan)), rotational_diffusivity=rotational_diffusivity_from_attrs(attrs),
-        interaction_cutoff=float(cutoff), box=np.asarray(ds["box"].values, dtype=float),
-        n_frames=int(ds.sizes.get("frame", 0)), fibre_of_segment=fibre,
+        interaction_cutoff=float(cutoff), n_frames=int(ds.sizes.get("frame", 0)), fibre_of_segment=fibre,
     )  # fmt: skip
 
 
@@ -141,6 +140,7 @@ FRAMES = {
     "chunk": Param(50, "int", "frames read at a time"),
     "block": Param(statistics.DEFAULT_BLOCK, "float", "block length for averages (t_s)"),
     "start": Param(statistics.DEFAULT_START, "float", "first time of the block averages (t_s)"),
+    "end": Param(None, "float?", "last time of the block averages (t_s); default the end of the run"),
 }
 PAIRS = {
     "r_max": Param(None, "float?", "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box"),
@@ -203,18 +203,33 @@ def _frame_chunks(ds: xr.Dataset, variables: list[str], every: int, chunk: int):
         )
 
 
+def frame_boxes(ds: xr.Dataset) -> np.ndarray:
+    """Box sides of every frame, (frames, 3): ``frame_box`` where the file has it (linked fibres, whose box changes
+    every ``box_every`` while drying, Eq. 4.6), else the file's one ``box`` for every frame."""
+    n = ds.sizes["frame"]
+    if "frame_box" in ds:
+        return np.asarray(ds["frame_box"].values, dtype=float).reshape(n, 3)
+    return np.broadcast_to(np.asarray(ds["box"].values, dtype=float), (n, 3))
+
+
 def _per_frame(ds, params, variables, fn) -> xr.Dataset:
+    """Concatenate ``fn(arrays, frame_indices, time, box)`` over the frames, called once per run of consecutive
+    analysed frames that share one box (so every frame is analysed in its own box)."""
+    boxes = frame_boxes(ds)
     pieces = []
     for idx, arrays, time in _frame_chunks(ds, variables, params["every"], params["chunk"]):
-        piece = fn(arrays, idx, time)
-        pieces.append(piece.assign_coords(frame=idx))
+        b = boxes[idx]
+        cuts = np.flatnonzero(np.any(b[1:] != b[:-1], axis=1)) + 1
+        for part in np.split(np.arange(idx.size), cuts):
+            piece = fn({k: v[part] for k, v in arrays.items()}, idx[part], time[part], b[part[0]])
+            pieces.append(piece.assign_coords(frame=idx[part]))
     if not pieces:
         raise AnalysisError("trajectory", "the file has no frames")
     return xr.concat(pieces, dim="frame", data_vars="minimal", coords="minimal", compat="override", join="outer")
 
 
 def _order_fn(ds, info, p):
-    return _per_frame(ds, p, ["orientation"], lambda a, idx, t: _order.order_parameters(a["orientation"], t))
+    return _per_frame(ds, p, ["orientation"], lambda a, idx, t, box: _order.order_parameters(a["orientation"], t))
 
 
 def _pair_kw(p):
@@ -222,16 +237,16 @@ def _pair_kw(p):
 
 
 def _pairs_fn(ds, info, p):
-    def fn(a, idx, t):
-        return _pairs.pair_distributions(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio,
+    def fn(a, idx, t, box):
+        return _pairs.pair_distributions(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio,
                                          orientation=a["orientation"], time=t, frame_index=idx, **_pair_kw(p))  # fmt: skip
 
     return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
 
 
 def _hexatic_fn(ds, info, p):
-    def fn(a, idx, t):
-        return _hexatic.hexatic_order(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio,
+    def fn(a, idx, t, box):
+        return _hexatic.hexatic_order(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio,
                                       orientation=a["orientation"], r_search=p["r_search"],
                                       slab_thickness=p["slab_thickness"], theta_bins=p["theta_bins"], time=t)  # fmt: skip
 
@@ -243,10 +258,11 @@ def _h_cut(p, info, key="h_cut"):
 
 
 def _clusters_fn(ds, info, p):
-    def fn(a, idx, t):
+    def fn(a, idx, t, box):
         return _clusters.find_clusters(
-            a["center"], a["orientation"], info.box, a["le_offset"], half_length=info.aspect_ratio,
-            h_cut=_h_cut(p, info), fibre=info.fibre_of_segment, min_size=p["min_size"], time=t,
+            a["center"], a["orientation"], box, a["le_offset"], half_length=info.aspect_ratio,
+            h_cut=_h_cut(p, info), fibre=info.fibre_of_segment, min_size=p["min_size"], major_fraction=p["major_fraction"],
+            time=t,
         )  # fmt: skip
 
     return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
@@ -254,15 +270,18 @@ def _clusters_fn(ds, info, p):
 
 def _segregation_fn(ds, info, p):
     side = 1.5 * info.aspect_ratio if p["bin_side"] is None else p["bin_side"]
+    volume = p["segment_volume"]
+    if volume is None and info.fibre_of_segment is not None:  # linked fibres: Phi = N_fib (2 pi r_p + 4 pi/3) / V
+        volume = fiber_volume(float(ds.attrs["fiber_aspect_ratio"])) / int(ds.attrs["segments"])
     return _per_frame(
         ds,
         p,
         ["center"],
-        lambda a, idx, t: _segregation.intensity_of_segregation(
+        lambda a, idx, t, box: _segregation.intensity_of_segregation(
             a["center"],
-            info.box,
+            box,
             bin_side=side,
-            segment_volume=p["segment_volume"],
+            segment_volume=volume,
             aspect_ratio=info.aspect_ratio,
             time=t,
         ),
@@ -270,10 +289,10 @@ def _segregation_fn(ds, info, p):
 
 
 def _elastic_fn(ds, info, p):
-    def fn(a, idx, t):
+    def fn(a, idx, t, box):
         out = _elastic.contact_separations(
-            a["center"], a["orientation"], info.box, a["le_offset"], half_length=info.aspect_ratio,
-            h_max=_h_cut(p, info, "h_max"), bins=p["bins"], h_min=p["h_min"], time=t,
+            a["center"], a["orientation"], box, a["le_offset"], half_length=info.aspect_ratio,
+            h_max=_h_cut(p, info, "h_max"), bins=p["bins"], h_min=p["h_min"], fibre=info.fibre_of_segment, time=t,
         )  # fmt: skip
         if "series_elastic_energy" in ds:
             # linked fibres: the in-run Eq. 4.11 energy at the series entry of each frame's step
@@ -293,12 +312,12 @@ def _elastic_fn(ds, info, p):
 
 
 def _phase_fn(ds, info, p):
-    def fn(a, idx, t):
+    def fn(a, idx, t, box):
         o = _order.order_parameters(a["orientation"], t)
         n = o["director"].values
-        g = _pairs.pair_distributions(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio, director=n,
+        g = _pairs.pair_distributions(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio, director=n,
                                       time=t, frame_index=idx, **_pair_kw(p))  # fmt: skip
-        h = _hexatic.hexatic_order(a["center"], info.box, a["le_offset"], aspect_ratio=info.aspect_ratio, director=n,
+        h = _hexatic.hexatic_order(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio, director=n,
                                    r_search=p["r_search"], slab_thickness=p["slab_thickness"], theta_bins=p["theta_bins"])  # fmt: skip
         return xr.merge([o[["S", "biaxiality", "director", "time"]], g[["g", "g_par", "g_perp"]],
                          h[["psi6", "psi6_local", "f_theta"]]], combine_attrs="drop")  # fmt: skip
@@ -310,7 +329,8 @@ def _phase_finalize(stacked: xr.Dataset, p: dict) -> xr.Dataset:
     rp = float(stacked["aspect_ratio"].values.ravel()[0])
     th = {k: p[k] for k in _phase.THRESHOLDS}
     return _phase.classify_phase(float(stacked["S_mean"]), stacked["r"].values, stacked["g_par_mean"].values,
-                                 float(stacked["psi6_mean"]), rp, **th)  # fmt: skip
+                                 float(stacked["psi6_local_mean"]), rp, psi6_global=float(stacked["psi6_mean"]),
+                                 **th)  # fmt: skip
 
 
 def _stress_fn(ds, info, p):
@@ -367,7 +387,7 @@ def _over_runs(stacked: xr.Dataset, p: dict) -> xr.Dataset:
 
 _STRESS_PARAMS = {
     "chunk": Param(100_000, "int", "series entries read at a time"),
-    "block": FRAMES["block"], "start": FRAMES["start"],
+    "block": FRAMES["block"], "start": FRAMES["start"], "end": FRAMES["end"],
     "rotational_diffusivity": Param(None, "float?", "D_R* = D_R t_s for N/(eta0 D_R); default from the file"),
 }  # fmt: skip
 _DIFFUSION_PARAMS = {
@@ -396,17 +416,18 @@ KINDS: dict[str, Kind] = {
                       _diffusion_fn, finalize=_over_runs),
     "clusters": Kind("clusters", "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)",
                      {**FRAMES, "h_cut": Param(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
-                      "min_size": Param(2, "int", "smallest cluster listed in the table")},
+                      "min_size": Param(2, "int", "smallest cluster listed in the table"),
+                      "major_fraction": Param(0.8, "float", "rg_major, volume_major: largest clusters of at least this fraction of the fibres")},
                      _clusters_fn, ("n_clusters", "largest_size", "largest_fraction", "mean_size", "weight_average_size",
-                                    "rg_largest", "n_contacts")),
+                                    "rg_largest", "n_contacts", "rg_major", "volume_major")),
     "segregation": Kind("segregation", "intensity of segregation (Eqs. 2.142-2.143)",
                         {**FRAMES, "bin_side": Param(None, "float?", "bin side (b); default 1.5 r_p"),
-                         "segment_volume": Param(None, "float?", "volume per segment (b^3); default the spherocylinder")},
+                         "segment_volume": Param(None, "float?", "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)")},
                         _segregation_fn, ("intensity",)),
     "elastic": Kind("elastic", "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)",
                     {**FRAMES, "h_max": Param(None, "float?", "largest separation counted (b); default the scene's cutoff"),
                      "h_min": Param(-1.0, "float", "smallest separation bin edge (b)"), "bins": Param(50, "int", "histogram bins")},
-                    _elastic_fn, ("h_histogram", "n_close_pairs", "elastic_energy")),
+                    _elastic_fn, ("h_histogram", "n_close_pairs", "mean_h", "elastic_energy")),
     "phase": Kind("phase", "isotropic / nematic / smectic / solid from S, g_par and psi6 (Sec. 3.3.2)",
                   {**FRAMES, **PAIRS, **HEXATIC,
                    **{k: Param(v, "float", "classification threshold (Sec. 3.3.2)") for k, v in _phase.THRESHOLDS.items()}},
@@ -451,10 +472,11 @@ def _check_blocks(stacked: xr.Dataset, kind: Kind, p: dict, paths: list[str]) ->
     time = "time"
     for r, path in enumerate(paths):
         t = stacked[time].isel(run=r).values
-        if statistics.block_edges(t, p["block"], p["start"]).size < 2:
+        if statistics.block_edges(t, p["block"], p["start"], p["end"]).size < 2:
             t = t[np.isfinite(t)]
             span = f"{t.min():g} to {t.max():g}" if t.size else "empty"
-            raise AnalysisError("start", f"no complete block of {p['block']:g} t_s after t = {p['start']:g} in {path} "
+            window = f"after t = {p['start']:g}" + ("" if p["end"] is None else f" up to t = {p['end']:g}")
+            raise AnalysisError("start", f"no complete block of {p['block']:g} t_s {window} in {path} "
                                          f"(times {span}); lower 'start' or 'block'")  # fmt: skip
 
 
@@ -490,7 +512,7 @@ def run(kind: str, trajectories: list[str], out: str, **params) -> xr.Dataset:
     if names:
         _check_blocks(stacked, spec, p, list(trajectories))
         stacked = stacked.merge(statistics.summarise(stacked, names, dim=spec.time_dim, time="time",
-                                                     block=p["block"], start=p["start"]))  # fmt: skip
+                                                     block=p["block"], start=p["start"], end=p["end"]))  # fmt: skip
     if spec.finalize is not None:
         stacked = stacked.merge(spec.finalize(stacked, p), combine_attrs="override")
     stacked.attrs = {

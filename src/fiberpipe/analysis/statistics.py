@@ -47,28 +47,33 @@ def t_interval(samples, level: float = DEFAULT_LEVEL, axis: int = 0):
     return mean, q * sem, n
 
 
-def block_edges(time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START) -> np.ndarray:
+def block_edges(time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START, end: float | None = None) -> np.ndarray:
     """Edges of the complete blocks covered by the sample times ``time`` (one more edge than blocks).
 
     A block counts as complete when the samples reach its end to within one sample spacing (samples at
-    t = 40, 40.1, ..., 99.9 fill the block [90, 100)).
+    t = 40, 40.1, ..., 99.9 fill the block [90, 100)). ``end`` (None: the last sample) closes the window: blocks
+    end at or before it (Ch. 4 averages over t4 < t <= t5 of a longer run).
     """
     t = np.asarray(time, dtype=float)
     t = t[np.isfinite(t)]
+    if end is not None:
+        t = t[t <= end * (1 + 1e-12)]
     if block <= 0:
         raise ValueError(f"block length must be positive, got {block}")
     if t.size == 0 or t.max() < start:
         return np.array([float(start)])
     spacing = float(np.median(np.diff(np.unique(t)))) if np.unique(t).size > 1 else 0.0
     n = int(np.floor((t.max() - start + spacing) / block + 1e-9))
+    if end is not None:
+        n = min(n, int(np.floor((end - start) / block + 1e-9)))
     return start + block * np.arange(max(n, 0) + 1)
 
 
-def block_means(values, time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START):
+def block_means(values, time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START, end: float | None = None):
     """Means of ``values`` (time first, any trailing shape) over the complete blocks; returns (means, block starts)."""
     v = np.asarray(values, dtype=float)
     t = np.asarray(time, dtype=float)
-    edges = block_edges(t, block, start)
+    edges = block_edges(t, block, start, end)
     n_blocks = edges.size - 1
     out = np.full((n_blocks,) + v.shape[1:], np.nan)
     idx = np.searchsorted(edges, t, side="right") - 1
@@ -101,13 +106,13 @@ def block_average(values, time, block: float = DEFAULT_BLOCK, start: float = DEF
 
 
 def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "time", block: float = DEFAULT_BLOCK,
-              start: float = DEFAULT_START, level: float = DEFAULT_LEVEL) -> xr.Dataset:  # fmt: skip
+              start: float = DEFAULT_START, level: float = DEFAULT_LEVEL, end: float | None = None) -> xr.Dataset:  # fmt: skip
     """Block statistics of ``variables`` (each with dimension ``dim``; optionally a leading ``run`` dimension).
 
     For each variable v it returns ``v_block`` (run, block, ...) (and once ``block_start`` (run, block)), the pooled
     estimate ``v_mean`` and ``v_ci95`` over all blocks of all runs, and, with two or more runs, ``v_seed_mean``
     and ``v_seed_ci95`` (t interval over the per-run block means). Variables or runs without a complete block
-    after ``start`` give NaN. Units are copied from the variable.
+    after ``start`` (and before ``end``, None: the end of the run) give NaN. Units are copied from the variable.
     """
     if "run" not in ds.dims:
         ds = ds.expand_dims("run")
@@ -119,7 +124,7 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
         per_run, starts = [], []
         for r in range(n_run):
             t = ds[time].isel(run=r).values if "run" in ds[time].dims else ds[time].values
-            m, s = block_means(var.isel(run=r).values, t, block, start)
+            m, s = block_means(var.isel(run=r).values, t, block, start, end)
             per_run.append(m)
             starts.append(s)
         n_blk = max((m.shape[0] for m in per_run), default=0)
@@ -155,7 +160,8 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
                 dims=rest_dims,
                 attrs={**attrs, "estimate": f"{level:.0%} Student-t half-width over runs (seeds)"},
             )
-    return xr.Dataset(out, attrs={"block": block, "start": start, "level": level})
+    return xr.Dataset(out, attrs={"block": block, "start": start, "end": "end of run" if end is None else end,
+                                  "level": level})
 
 
 def over_runs(values, level: float = DEFAULT_LEVEL):
