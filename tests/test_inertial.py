@@ -70,3 +70,29 @@ def test_small_mass_recovers_inertialess_diffusivities():
     d_r = -np.log(corr.mean()) / (2 * t)
     d_r_err = corr.std() / np.sqrt(corr.size) / corr.mean() / (2 * t)
     assert d_r == pytest.approx(1.0, abs=4 * d_r_err + 0.01)
+
+
+def test_fitted_diffusivities_follow_the_langevin_prediction_of_fig_a1():
+    """Free fibres with m* = 0.1 over lags <= 0.68 t_s: the analysis's D_T*, D_R* are ~25 % low, as
+    analysis.diffusion.inertial_fit predicts for those windows (within 3 standard errors + 3 % for its first-order
+    approximation); the biases come from the ballistic start, not from a changed long-time diffusivity."""
+    from fiberpipe.analysis.diffusion import diffusivities, inertial_fit
+
+    sc = load_scene({"aspect_ratio": 5.0, "n_fibers": 400, "volume_fraction": 0.005, "peclet": 0.0, "dt": 1e-3,
+                     "t_end": 2.0, "output": {"every": 0.04, "series_every": 1000}, "mass": 0.1,
+                     "interaction": {"f_rep": 0.0, "f_att": 0.0}, "seed": 3})
+    b = NumpyBackend(sc, initial_state(sc))
+    frames = {"c": [], "p": [], "q": [], "t": []}
+    for f in range(51):
+        if f:
+            b.advance(40 * f)
+        frames["c"].append(b.state.unwrapped_position[0].copy())
+        frames["p"].append(b.state.orientation[0].copy())
+        frames["q"].append(b.state.quaternion[0].copy())
+        frames["t"].append(b.state.step * sc.dt)
+    d = diffusivities(*(np.array(frames[k]) for k in "cptq"), start=0.68, max_lag=0.68, aspect_ratio=5.0,
+                      rotational_diffusivity=1.0)
+    pred = inertial_fit(d["lag"].values, 0.1, 5.0, fit_end=float(d.attrs["fit_end"]), trace_threshold=0.3)
+    for name in ("D_T_norm", "D_R_norm"):
+        assert pred[name] < 0.8  # a bias far beyond the noise
+        assert abs(float(d[name]) - pred[name]) < 3 * float(d[name + "_sem"]) + 0.03, (name, float(d[name]), pred[name])

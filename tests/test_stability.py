@@ -38,3 +38,35 @@ def test_orientation_blow_up_is_detected():
     result = probe(cfg, 0.5, steps=20)
     assert not result.stable and result.reason == "orientation"
     assert probe(cfg, 1e-3, steps=20).stable
+
+
+@pytest.mark.slow
+def test_suggested_dt_meets_its_tolerance_in_a_measured_error():
+    """suggest-dt's step for 1 % at Pe = 1e3 (its shear-dominated accuracy bound, far above the Brownian bound's
+    ~1e-4) reproduces eta_r of a run at dt = 2e-4 within 1 % plus two combined standard errors (~25 s)."""
+    from fiberpipe.speed_accuracy import SCENES, suspension_scene
+    from fiberpipe.stability import ACCURACY_K_BROWNIAN, suggest_dt
+
+    config = SCENES["rheology_pe1000"][2]
+    out = suggest_dt(config, tolerance=0.01, steps=300)
+    assert out["dt"] > 2.0 * out["dt_accuracy"] * out["accuracy_k"] / ACCURACY_K_BROWNIAN  # the bound was relaxed
+    ref = suspension_scene(config, 2e-4, 1.0, 0.25)
+    got = suspension_scene(config, out["dt"], 1.0, 0.25)
+    assert ref.failure is None and got.failure is None
+    err = abs(got.values["eta_r"] - ref.values["eta_r"]) / ref.values["eta_r"]
+    sem = np.hypot(got.errors["eta_r"], ref.errors["eta_r"]) / ref.values["eta_r"]
+    assert err <= 0.01 + 2 * sem, (out["dt"], err, sem)
+
+
+def test_stability_map_chart_and_table(tmp_path):
+    """A one-cell map drawn by plots.stability_map: the CSV holds the cell's limit and how the next dt failed."""
+    from fiberpipe.plots.stability_map import plot
+    from fiberpipe.stability import stability_map
+
+    ds = stability_map({k: SOFT[k] for k in ("aspect_ratio", "n_fibers", "volume_fraction", "max_overlap")},
+                       a_rep=(5.0,), f_rep=(3.5,), peclet=(0.0,), steps=200)
+    rows = plot(ds, str(tmp_path / "map.png"))
+    assert (tmp_path / "map.png").stat().st_size > 0
+    text = (tmp_path / "map.csv").read_text()
+    assert len(rows) == 1 and rows[0]["dt_max"] == float(ds["dt_max"].values.ravel()[0])
+    assert rows[0]["failure"] in ("overlap", "orientation", "nan") and rows[0]["failure"] in text

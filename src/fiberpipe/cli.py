@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 import warnings
@@ -93,18 +94,23 @@ def _stability_map(args) -> int:
             "max_overlap": args.max_overlap}
     ds = stability_map(base, a_rep=_floats(args.a_rep), f_rep=_floats(args.f_rep), peclet=_floats(args.peclet), steps=args.steps)
     atomic_write_bytes(args.output, ds.to_netcdf())
-    print(ds["dt_max"].to_dataframe().to_string())
+    print(ds.to_dataframe().to_string())
+    if args.png:
+        from .plots.stability_map import plot
+
+        plot(ds, args.png)
     return 0
 
 
 def _speed_accuracy(args) -> int:
-    from .io.checkpoint import atomic_write_bytes
     from .speed_accuracy import SCENES, sweep
 
     if args.scene not in SCENES:
         raise ValueError(f"unknown speed-accuracy scene {args.scene!r}; allowed: {sorted(SCENES)}")
-    ds = sweep(args.scene, _floats(args.dts) if args.dts else None)
-    atomic_write_bytes(args.output, ds.to_netcdf())
+    ds = sweep(args.scene, _floats(args.dts) if args.dts else None, backend=args.backend, precision=args.precision)
+    part = args.output + ".part"  # through a file: any netCDF engine (netCDF4 or scipy) can write it
+    ds.to_netcdf(part)
+    os.replace(part, args.output)
     print(ds.drop_vars([v for v in ds.data_vars if v.endswith("_reference")]).to_dataframe().to_string())
     return 0
 
@@ -154,12 +160,15 @@ def build_parser() -> argparse.ArgumentParser:
     smap.add_argument("--volume-fraction", type=float, default=0.15)
     smap.add_argument("--max-overlap", type=float, default=1.0)
     smap.add_argument("--steps", type=int, default=1000)
+    smap.add_argument("--png", help="also draw the chart (python -m fiberpipe.plots.stability_map) and its CSV")
     smap.set_defaults(func=_stability_map)
 
     spa = sub.add_parser("speed-accuracy", help="sweep a reference scene over dt: error against cost (netCDF)")
     spa.add_argument("scene", help="jeffery | diffusion | rheology_pe1 | rheology_pe1000 | solid")
     spa.add_argument("-o", "--output", required=True)
     spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
+    spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
+    spa.add_argument("--precision", default="float64", choices=["float64", "float32"])
     spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")

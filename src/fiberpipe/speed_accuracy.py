@@ -9,6 +9,7 @@ two standard errors is noise, not bias.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -101,6 +102,9 @@ def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frame
     values, errors = {}, {}
     S = np.array([r.order_S for r in records])
     values["S"], errors["S"] = _blocked(S)
+    # contact pressure -tr(sigma_virial)/3 (eta0/t_s): a static contact statistic, the most dt-sensitive one at rest
+    values["P_c"], errors["P_c"] = _blocked(np.array([-(r.stress_virial[0] + r.stress_virial[3] + r.stress_virial[5]) / 3.0
+                                                      for r in records]))
     overlap = np.array([r.max_overlap for r in records])
     values["max_overlap"], errors["max_overlap"] = float(overlap.max()), 0.0
     rate = sc.shear_rates[0]
@@ -155,15 +159,26 @@ SCENES = {
 THESIS_DT = 1e-6
 OBSERVABLES = {
     "jeffery": ("jeffery_period",),
-    "diffusion": ("D_T_norm", "D_R_norm", "S"),
+    "diffusion": ("D_T_norm", "D_R_norm", "S", "P_c"),
     "rheology_pe1": ("eta_r", "S"),
     "rheology_pe1000": ("eta_r", "S"),
     "solid": ("S", "max_overlap"),  # an aligned solid barely rotates: its aftereffect operator is ill-conditioned
 }
 
 
-def sweep(name: str, dts=None):
-    """Run one reference scene over its dt ladder; returns an xarray Dataset (dims: dt)."""
+def machine(backend: str) -> str:
+    """The card a cupy sweep ran on (its CUDA device name), else 'CPU (n cores)'."""
+    if backend == "cupy":
+        import cupy
+
+        return cupy.cuda.runtime.getDeviceProperties(cupy.cuda.Device().id)["name"].decode()
+    return f"CPU ({os.cpu_count()} cores)"
+
+
+def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64"):
+    """Run one reference scene over its dt ladder on ``backend`` in ``precision``; returns an xarray Dataset
+    (dims: dt). The reference of the errors is the smallest completed dt of the same sweep, so a float32 or GPU
+    sweep is compared with itself; compare sweeps with each other through their reference values."""
     import xarray as xr
 
     description, kind, config, default_dts, t_run, t_skip = SCENES[name]
@@ -171,9 +186,9 @@ def sweep(name: str, dts=None):
     results = []
     for dt in sorted(dts):
         if kind == "jeffery":
-            results.append(jeffery_scene(dt, aspect_ratio=config["aspect_ratio"]))
+            results.append(jeffery_scene(dt, backend, precision, aspect_ratio=config["aspect_ratio"]))
         else:
-            results.append(suspension_scene(config, dt, t_run, t_skip))
+            results.append(suspension_scene({**config, "backend": backend, "precision": precision}, dt, t_run, t_skip))
     names = [k for k in OBSERVABLES[name] if any(k in m.values for m in results)]
     data = {
         "wall_s": ("dt", [m.wall_s for m in results], {"units": "s", "long_name": "wall time of the run"}),
@@ -201,4 +216,5 @@ def sweep(name: str, dts=None):
         data[f"{k}_reference"] = ((), r)
     return xr.Dataset(data, coords={"dt": list(sorted(dts))},
                       attrs={"scene": name, "description": description, "reference": reference_note,
-                             "thesis_dt": THESIS_DT, "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip)})
+                             "thesis_dt": THESIS_DT, "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip),
+                             "backend": backend, "precision": precision, "machine": machine(backend)})

@@ -10,7 +10,8 @@ Two mechanisms set the limit, and the map shows both. (1) Contact stiffness: lin
 gives a relaxation rate lambda = a_rep f(h) (1/Y^A_i + 1/Y^A_j); explicit AB2 needs lambda dt < 1, and f(h)
 grows without bound as h decreases. (2) Resolution of the repulsion range: a Brownian step sqrt(2 D dt) that is
 not small against 1/a_rep lets pairs jump deep into the wall in one step, where (1) then fails. Hence
-dt_max ~ C / (a_rep^2 D_perp*) at rest and a weaker, Pe-dependent bound under shear.
+dt_max ~ C / (a_rep^2 D_perp*) at rest (C ~ 0.036 measured for 3 <= a_rep <= 40, docs/stability_map.png) and a
+weaker, f_rep-dependent bound under shear.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .analysis.diffusion import short_time_diffusivities
 from .backends import get_backend
 from .engine.errors import BlowUp
 from .engine.initial import initial_state
@@ -97,14 +99,28 @@ def stability_map(base: dict, a_rep=(5.0, 10.0, 20.0, 40.0), f_rep=(10.0, 150.0,
     )
 
 
+ACCURACY_K_BROWNIAN = 2.0
+"""Relative error of contact statistics per unit a_rep^2 D_perp* dt where Brownian steps drive the contacts (at rest,
+or Pe < 1e2). Measured at rest (docs/speed_accuracy.md): K = 1.2 +- 1.2 (contact pressure) and 0.2 +- 1.0 (D_T*)
+with the thesis law at dt = 1e-5; 0.5 +- 0.7 (contact pressure, dt = 2e-4) and 1.9 +- 4.6 (D_T*, dt = 1e-4) with the
+default law; only D_T* at the default law's stability limit (2e-4) is larger, K ~ 6 +- 3, where half that limit
+binds instead. 2 keeps the bound on the safe side of these."""
+ACCURACY_K_SHEAR = 0.35
+"""The same for Pe >= SHEAR_DOMINATED_PECLET (t_s = 1/shear rate): at Pe = 1e3 (r_p = 14, phi = 0.044, thesis law)
+eta_r is within 0.16 % +- 0.55 % of its dt = 1e-4 value at dt = 1e-3, where K = 2 predicts 7 %: K <= 0.35 (95 %)."""
+SHEAR_DOMINATED_PECLET = 100.0
+
+
 def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict:
     """A time step and precision for ``config``: safely inside the stability limit and inside the accuracy target.
 
     Stability: half the largest stable dt found by probing the scene itself (at most 400 fibres of it).
-    Accuracy: the Brownian step must resolve the repulsion range; the dimensionless step
-    delta = a_rep sqrt(2 D_perp* dt) controls the error of contact statistics (docs/speed_accuracy.md), and an
-    error ~ delta^2 gives dt_acc = tolerance / (2 a_rep^2 D_perp*). Precision: float32 (GPU) resolves positions to
-    ~1e-7 of the box, ample unless the tolerance is below 1e-4.
+    Accuracy: the Brownian step must resolve the repulsion range (Eq. 2.28); the error of contact statistics is
+    ~ K a_rep^2 D_perp* dt (= K delta^2/2, delta = a_rep sqrt(2 D_perp* dt) the Brownian step over the repulsion
+    range), K measured against the speed-accuracy sweeps (docs/speed_accuracy.md):
+    dt_acc = tolerance / (K a_rep^2 D_perp*), K = ACCURACY_K_BROWNIAN at rest and for Pe < 1e2, ACCURACY_K_SHEAR
+    above, where the flow rather than the Brownian kicks drives the contacts. Precision: float32 (GPU) resolves
+    positions to ~1e-7 of the box, ample unless the tolerance is below 1e-4.
     """
     probe_cfg = dict(config)
     scene = load_scene(probe_cfg)
@@ -113,12 +129,13 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
         probe_cfg = {**probe_cfg, "n_fibers": 400, "volume_fraction": scene.volume_fraction}
         probe_cfg.pop("box", None)
     limit, probes = largest_stable_dt(probe_cfg, steps)
-    res, rp = scene.resistance, scene.aspect_ratio
-    d_perp = 4.0 / 3.0 * rp**2 * res.Y_C / res.Y_A * max(scene.rotational_diffusivities)
+    d_perp = short_time_diffusivities(scene.aspect_ratio, max(scene.rotational_diffusivities))["D_perp0"]
     a = scene.interaction.a_rep
-    dt_accuracy = tolerance / (2.0 * a * a * d_perp) if d_perp > 0 else math.inf
+    sheared = scene.time_scale == "shear" and min(scene.peclet) >= SHEAR_DOMINATED_PECLET
+    k = ACCURACY_K_SHEAR if sheared else ACCURACY_K_BROWNIAN
+    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 else math.inf
     dt_stable = 0.5 * limit if limit else LADDER[0]
     dt = min(dt_stable, dt_accuracy)
     dt = float(f"{dt:.1g}")
     return {"dt": dt, "dt_stability_limit": limit, "dt_accuracy": dt_accuracy, "precision": "float32" if tolerance >= 1e-4 else "float64",
-            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0}
+            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k}

@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from ..physics.langevin import ballistic_time, relaxation_times
 from ..physics.quaternion import rotation_matrix
 from ..physics.resistance import resistance_functions
 from .contacts import AnalysisError
@@ -157,6 +158,49 @@ def _slope(t: np.ndarray, y: np.ndarray, through_origin: bool) -> np.ndarray:
     return np.sum((t - tm) * (y - ym), axis=0) / np.sum((t - tm) ** 2, axis=0)
 
 
+def _fit_windows(t: np.ndarray, trace: np.ndarray, fit_start: float, fit_end: float, trace_threshold: float):
+    """Lags of the MSD fit (fit_start <= t <= fit_end) and of the D_R fit (t > 0 up to the first Tr R <= threshold)."""
+    win = (t >= fit_start) & (t <= fit_end)
+    below = np.flatnonzero((trace <= trace_threshold) | ~(trace > 0))
+    stop = below[0] if below.size else trace.size
+    return win, (np.arange(trace.size) < stop) & (t > 0)
+
+
+def inertial_fit(lag, mass: float, aspect_ratio: float, *, fit_start: float = 0.0, fit_end=None,
+                 trace_threshold: float = 0.3) -> dict[str, float]:  # fmt: skip
+    """D_T* and D_R* that the fits of ``finish`` give for free fibres of reduced mass m* (appendix A) at these lags.
+
+    The long-time diffusivities of a free Langevin particle do not depend on its mass; inertia delays the linear
+    regime by the momentum relaxation times tau (physics.langevin.relaxation_times): per body axis the MSD is
+    2 D_k (t - tau_k (1 - e^(-t/tau_k))), and Tr<R> = 3 exp(-2 D_R (t - tau_R (1 - e^(-t/tau_R)))) for Gaussian
+    tumbling increments. Both hold to first order in D_R tau (the body frame turns little within tau). Fitting
+    these curves over the analysis's own windows gives the bias of a measured D* against m* (Figs. A.1-A.2);
+    1 for m* = 0. Units: t_s = 1/D_R.
+    """
+    t = np.asarray(lag, dtype=float)
+    ref = short_time_diffusivities(aspect_ratio, 1.0)
+    tau = relaxation_times(mass, aspect_ratio)
+    msd = 2.0 * (ref["D_par0"] * ballistic_time(t, tau["par"]) + 2.0 * ref["D_perp0"] * ballistic_time(t, tau["perp"]))
+    trace = 3.0 * np.exp(-2.0 * ref["D_R0"] * ballistic_time(t, tau["rot"]))
+    win, rwin = _fit_windows(t, trace, fit_start, t[-1] if fit_end is None else float(fit_end), trace_threshold)
+    d_t = _slope(t[win], msd[win], False) / 6.0
+    d_r = -_slope(t[rwin], np.log(trace[rwin] / 3.0), True) / 2.0
+    return {"D_T_norm": float(d_t / ref["D_T0"]), "D_R_norm": float(d_r / ref["D_R0"])}
+
+
+def inertia_negligible_below(lag, aspect_ratio: float, tolerance: float = 0.01, **fit) -> float:
+    """The largest m* (on a grid of 20 per decade, 1e-8 ... 1e4) up to which both fitted D_T* and D_R* of
+    ``inertial_fit`` stay within ``tolerance`` of their inertialess values: where inertia may be neglected for
+    measurements over these windows."""
+    best = 0.0
+    for m in np.logspace(-8, 4, 241):
+        bias = inertial_fit(lag, float(m), aspect_ratio, **fit)
+        if max(abs(bias["D_T_norm"] - 1.0), abs(bias["D_R_norm"] - 1.0)) > tolerance:
+            break
+        best = float(m)
+    return best
+
+
 def _estimate(full: float, per_group: np.ndarray) -> tuple[float, float]:
     g = per_group[np.isfinite(per_group)]
     sem = float(np.std(g, ddof=1) / np.sqrt(g.size)) if g.size >= 2 else float("nan")
@@ -178,7 +222,7 @@ def finish(acc: DiffusionAccumulator, dt_frame: float, *, fit_start: float = 0.0
     trace, R = _trace_R(acc.A[lags].sum(axis=1), acc.B[lags].sum(axis=1))
     trace_g, _ = _trace_R(acc.A[lags], acc.B[lags])
     fit_end = t[-1] if fit_end is None else float(fit_end)
-    win = (t >= fit_start) & (t <= fit_end)
+    win, rwin = _fit_windows(t, trace, fit_start, fit_end, trace_threshold)
     if win.sum() < 2:
         raise AnalysisError(
             "fit_end", f"the window [{fit_start}, {fit_end}] holds fewer than two lags (lag step {dt_frame:g})"
@@ -188,9 +232,6 @@ def finish(acc: DiffusionAccumulator, dt_frame: float, *, fit_start: float = 0.0
     if acc.body_frame:
         res["D_par"] = _estimate(_slope(t[win], msd_par[win], False) / 2, _slope(t[win], msd_par_g[win], False) / 2)
         res["D_perp"] = _estimate(_slope(t[win], msd_perp[win], False) / 4, _slope(t[win], msd_perp_g[win], False) / 4)
-    below = np.flatnonzero((trace <= trace_threshold) | ~(trace > 0))
-    stop = below[0] if below.size else trace.size
-    rwin = (np.arange(trace.size) < stop) & (t > 0)
     if rwin.sum() >= 1:
         with np.errstate(invalid="ignore", divide="ignore"):
             y, y_g = np.log(trace[rwin] / 3.0), np.log(trace_g[rwin] / 3.0)

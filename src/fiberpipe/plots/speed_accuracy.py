@@ -31,48 +31,81 @@ def pareto(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
     return np.array(front, dtype=int)
 
 
+def variant(ds: xr.Dataset) -> str:
+    """'backend precision (machine)' of a sweep."""
+    machine = ds.attrs.get("machine", "CPU")
+    return f"{ds.attrs.get('backend', 'numpy')} {ds.attrs.get('precision', 'float64')} ({machine})"
+
+
+def errors_against(ds: xr.Dataset, ref: xr.Dataset, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """Relative error of ``ds``'s values of ``name`` against the reference of sweep ``ref`` (its smallest completed
+    dt, or the exact value), with the combined standard error. ``ds is ref``: the sweep's own stored errors."""
+    if ds is ref:
+        return ds[f"{name}_error"].values, ds[f"{name}_error_sem"].values
+    r = float(ref[f"{name}_reference"])
+    at = ref[f"{name}_error"].values == 0  # the reference run of ref (absent for an exact reference)
+    r_sem = float(ref[f"{name}_sem"].values[at][0]) if at.any() else 0.0
+    v, e = ds[name].values, ds[f"{name}_sem"].values
+    scale = abs(r) if r else 1.0
+    return np.abs(v - r) / scale, np.hypot(e, r_sem) / scale
+
+
 def plot(datasets: list[xr.Dataset], out: str) -> None:
-    panels = [(ds, name) for ds in datasets for name in observables(ds)]
+    """One panel per scene and observable; every sweep of that scene (backend, precision, machine) in its own
+    colour, all measured against the NumPy float64 sweep's reference where there is one."""
+    scenes: dict[str, list[xr.Dataset]] = {}
+    for ds in datasets:
+        scenes.setdefault(ds.attrs["scene"], []).append(ds)
+    panels = []
+    for group in scenes.values():
+        group.sort(key=lambda d: (not variant(d).startswith("numpy float64"), variant(d)))
+        panels += [(group, name) for name in observables(group[0])]
     ncol = min(3, len(panels))
     nrow = int(np.ceil(len(panels) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
-    for ax, (ds, name) in zip(axes.flat, panels):
-        cost = ds["wall_s"].values
-        err = ds[f"{name}_error"].values
-        sem = ds[f"{name}_error_sem"].values
-        dt = ds["dt"].values
-        failed = ds["failure"].values != ""
-        floor = np.nanmin(err[err > 0]) / 10 if np.any(err > 0) else 1e-8
-        shown = np.where(err > 0, err, floor)
-        ok = ~failed
-        reference = ok & (err == 0)
-        noise = ok & ~reference & np.isfinite(sem) & (err < 2 * sem)
-        bias = ok & ~reference & ~noise
-        yerr = np.where(np.isfinite(sem), sem, 0)
-        if bias.any():
-            ax.errorbar(cost[bias], shown[bias], yerr=yerr[bias], fmt="o", color="C0", capsize=3, label="error beyond 2 s.e.")
-        if noise.any():
-            ax.errorbar(cost[noise], shown[noise], yerr=yerr[noise], fmt="o", mfc="white", color="C0", capsize=3,
-                        label="within 2 s.e. of the reference")
-        if reference.any():
-            ax.plot(cost[reference], shown[reference], "D", color="k", label="reference (error 0 by definition)")
-        front = pareto(cost, np.where(ok, err, np.nan))
-        if front.size:
-            ax.plot(cost[front], shown[front], "-", color="C0", alpha=0.5, label="Pareto front")
-        for c, e, d in zip(cost[ok], shown[ok], dt[ok]):
-            ax.annotate(f"{d:g}", (c, e), textcoords="offset points", xytext=(4, 4), fontsize=7)
-        if failed.any():
-            ax.plot(cost[failed], np.full(failed.sum(), floor), "x", color="C3", ms=9, label="run failed (dt too large)")
-        thesis = np.isclose(dt, ds.attrs.get("thesis_dt", 1e-6))
-        if np.any(thesis & ok):
-            ax.plot(cost[thesis & ok], shown[thesis & ok], "*", color="C1", ms=14, label="thesis dt* = 1e-6")
+    for ax, (group, name) in zip(axes.flat, panels):
+        ref = group[0]
+        every = [(ds, *errors_against(ds, ref, name)) for ds in group if name in ds]
+        positive = np.concatenate([e[e > 0] for _, e, _ in every]) if every else np.array([])
+        floor = np.nanmin(positive) / 10 if positive.size else 1e-8
+        for k, (ds, err, sem) in enumerate(every):
+            colour, tag = f"C{k}", variant(ds) if len(every) > 1 else ""
+            cost, dt = ds["wall_s"].values, ds["dt"].values
+            failed = ds["failure"].values != ""
+            shown = np.where(err > 0, err, floor)
+            ok = ~failed
+            reference = ok & (err == 0)
+            noise = ok & ~reference & np.isfinite(sem) & (err < 2 * sem)
+            bias = ok & ~reference & ~noise
+            yerr = np.where(np.isfinite(sem), sem, 0)
+            if bias.any():
+                ax.errorbar(cost[bias], shown[bias], yerr=yerr[bias], fmt="o", color=colour, capsize=3,
+                            label=f"{tag} error beyond 2 s.e.".strip())
+            if noise.any():
+                ax.errorbar(cost[noise], shown[noise], yerr=yerr[noise], fmt="o", mfc="white", color=colour, capsize=3,
+                            label=f"{tag} within 2 s.e. of the reference".strip())
+            if reference.any():
+                ax.plot(cost[reference], shown[reference], "D", color="k" if k == 0 else colour,
+                        label="reference (error 0 by definition)" if k == 0 else None)
+            front = pareto(cost, np.where(ok, err, np.nan))
+            if front.size:
+                ax.plot(cost[front], shown[front], "-", color=colour, alpha=0.5, label="Pareto front" if k == 0 else None)
+            for c, e, d in zip(cost[ok], shown[ok], dt[ok]):
+                ax.annotate(f"{d:g}", (c, e), textcoords="offset points", xytext=(4, 4), fontsize=6, color=colour)
+            if failed.any():
+                ax.plot(cost[failed], np.full(failed.sum(), floor), "x", color=colour, ms=9,
+                        label=f"{tag} run failed (dt too large)".strip())
+            thesis = np.isclose(dt, ds.attrs.get("thesis_dt", 1e-6))
+            if np.any(thesis & ok):
+                ax.plot(cost[thesis & ok], shown[thesis & ok], "*", color="C1", ms=14 if k == 0 else 9,
+                        label="thesis dt* = 1e-6" if k == 0 else None)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
-        ax.set_xlabel("wall time (s, CPU)")
+        ax.set_xlabel("wall time (s)" + ("" if len(every) > 1 else f", {variant(ref)}"))
         ax.set_ylabel(f"relative error of {name}")
-        ax.set_title(ds.attrs["description"], fontsize=8)
-        ax.legend(fontsize=6)
+        ax.set_title(ref.attrs["description"], fontsize=8)
+        ax.legend(fontsize=5)
     for ax in axes.flat[len(panels):]:
         ax.axis("off")
     fig.tight_layout()
