@@ -53,12 +53,17 @@ figures:
     volume_fraction: [0.02, 0.05, 0.1, 0.15, 0.3, 0.4]
   phases:                 # Figs. 3.3 and 3.4: the four phases at r_p = 5 (thesis phi)
     aspect_ratio: 5
-    volume_fraction: [0.15, 0.45, 0.52, 0.6]   # thesis solid: 0.70; the aligned square lattice start holds <= 0.66
+    volume_fraction: [0.15, 0.45, 0.52, 0.7]
     labels: [isotropic, nematic, smectic, solid]
+    # The soft default law lets fibres overlap (effective diameter < 2 b): its layers stay liquid up to phi = 0.75
+    # (psi6 ~ 0.45). The solid starts on a triangular lattice with a 2x steeper, 2x stronger repulsion (the same
+    # contact energy f_rep/a_rep = 10) and keeps psi6 ~ 0.74 (docs/workflow.md); it runs for t* = 0.1 only.
+    point_overrides: &solid
+      - {volume_fraction: 0.7, init: hexagonal, interaction: {f_rep: 60.0, a_rep: 6.0}, duration: {t_rest: 0.1}}
   fig3_5:                 # phase map; the thesis spans 2 <= r_p <= 30
     grid:
       - {aspect_ratio: 3, reduced_volume_fraction: [0.2, 0.45, 0.6, 0.68]}
-      - {aspect_ratio: 5, volume_fraction: [0.15, 0.3, 0.4, 0.45, 0.52, 0.6]}
+      - {aspect_ratio: 5, volume_fraction: [0.15, 0.3, 0.4, 0.45, 0.52, 0.7], point_overrides: *solid}
   fig3_6:                 # thesis: (r_p, phi) = (50, 0.031) and (14, 0.044), 1e-4 <= Pe <= 1e5
     # No 1e-2 <= Pe < 1: there t_s = 1/shear rate and the repulsion (in F_s, Eq. 3.7) shrinks with Pe against
     # k_B T; the soft default law then lets fibres pass through each other (runs stop: runaway overlap).
@@ -87,6 +92,61 @@ figures:
     shear_duration: {strain_min: 2.0, strain_max: 2.0}
     shear_frames: 30
     snapshots: 5
+  # Appendix A (inertial model, scene key `mass`). Thesis: r_p = 10, N = 3200, t* = 20; here r_p = 5, N = 300,
+  # t* = 2 with a fixed dt (the rest rule's 6.6e-5 is for dense contacts; these scenes are dilute). The fits then
+  # span lags <= 0.67 t_s, so inertia biases D* from m* ~ 1e-2 on (the thesis's t* = 20 moves that up for D_T*).
+  figA_1:                 # D_T*, D_R* vs m* (thesis: 1e-6 <= m* <= 1e2 at nL^3 = 0.27)
+    aspect_ratio: 5
+    nL3: 0.27
+    mass: [1.0e-3, 1.0e-2, 3.0e-2, 0.1, 1.0]
+    sizing: {n_fibers: 300}
+    timestep: {dt: 2.0e-4}
+    duration: {t_rest: 2.0}
+    frames: 50
+  figA_2:                 # D_T*, D_R* vs nL^3 (thesis: m* = 1e-4, 0.1 <= nL^3 <= 75); m* = 1e-2: the thesis's limit
+    aspect_ratio: 5       # random addition holds phi <= 0.2 (nL^3 <= 5.6) at r_p = 5
+    nL3: [0.27, 1, 2.5, 5]
+    mass: 1.0e-2
+    sizing: {n_fibers: 300}
+    timestep: {dt: 2.0e-4}
+    duration: {t_rest: 2.0}
+    frames: 50
+  # Figs. 4.3-4.10 share one entry: linked fibres never dried (ND) or dried and rehydrated (DR), sheared, then at
+  # rest. Thesis (config/thesis.yaml): 1280 fibres, r_p = 75, 5 segments, Phi_min = 0.003, dt* = 1e-4, t* to 2000
+  # (ND) and t6 = 1756 (DR), mu = 0-15, A_N = 0-50. Here (about 7 minutes on 2 cores): 48 fibres of 4 segments,
+  # r_p = 20, Phi_min = 0.01 (nL^3 = 5 at Phi_min; thesis 21), every time x 0.004 (t6 = 7.0; drying and
+  # rehydration rates alpha^(1/0.004)), box changes every 0.4 thesis units (4 thesis Phi steps at once), and
+  # Eq. 4.4 with every length x 4 (a_rep = 20/4, a_att = 35/16, cutoffs x 4; forces and A_N as in the thesis) at
+  # dt* = 2e-4. Measured (config/README.md): with the thesis's law at r_ps = 5, or with this law at dt* = 4e-4 or at
+  # Phi_min = 0.02, the dense attractive runs grow an unstable mode (velocities x1.3 per step) and stop with a
+  # runaway overlap.
+  chapter4:
+    scene:
+      aspect_ratio: 20
+      segments: 4
+      bend_angle: 0.6
+      stiffness: 0.05
+      n_fibers: 48
+      volume_fraction: 0.01
+      cutoffs: {friction: 1.32, normal: 2.64}
+      interaction: {f_rep: 150, a_rep: 5, a_att: 2.1875}
+      allow_small_box: true       # box 1.35 L at Phi_max, 2.1 L at Phi_min (thesis: >= 2.3 L at Phi_max)
+    dt: 2.0e-4
+    time_scale: 0.004
+    friction: [0, 15]             # thesis: 0, 5, 10, 15
+    attraction: [0, 50]           # thesis: 0 ... 50
+    seeds: {never_dried: [1], dried: [1]}   # thesis: 3 and 5
+    protocol: {t: [100, 378, 678, 956, 1256, 1756], alpha: 0.9995, beta: 0.9995, ratio: 4, box_every: 0.4}
+    never_dried: {rest_from: 1500, t_end: 2000}
+    windows:                      # Sec. 4.3, thesis units
+      never_dried: {stress: [1000, 1500], segregation: [1000, 1500], clusters: [1200, 1500], elastic: [1900, 2000]}
+      dried: {stress: [956, 1256], segregation: [956, 1256], clusters: [956, 1256], elastic: [1656, 1756]}
+    frame_every: 12.5             # thesis: snapshots every 25
+    series_every: 0.5             # stress every 0.5 (Sec. 4.2.4)
+    block: {stress: 10, segregation: 25, clusters: 25, elastic: 25}   # Fig. 4.3: blocks of 10
+    major_fraction: 0.8           # Fig. 4.9: clusters of at least 80 % of the fibres
+    transient_friction: 15        # Fig. 4.3: mu = 15
+    snapshots: {cases: [[0, 0], [0, 50], [15, 0], [15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t4, t5]}
 
 # Resources of the jobs (SLURM profile: workflow/profiles/slurm). Simulation wall time is estimated as
 # 2 x steps x (N + fixed_fibres_per_step) / fibre_steps_per_second + min_runtime minutes.

@@ -82,6 +82,60 @@ figures:
     shear_frames: 500
     snapshots: 5
     block_strain: 1.0
+  # Appendix A: random starts, N = 3200, t* = 20 (Sec. A.3). The inertial model runs on the numpy backend only
+  # (the plan switches these scenes to it). The appendix's law also had attraction (F_att = 100, a_att = 35),
+  # which the shared `scene` above does not; its dt grew with m* (1e-7 ... 1e-2), here one dt (the exact
+  # per-axis update has no inertial stability limit).
+  figA_1:                 # box 500 b: nL^3 = 0.205 with L = 2 r_p b (the text's 0.27 counts the caps, L + 2 b)
+    aspect_ratio: 10
+    nL3: 0.27
+    mass: [1.0e-6, 1.0e-5, 1.0e-4, 1.0e-3, 1.0e-2, 0.1, 1.0, 10.0, 100.0]
+    init: random
+    sizing: {n_fibers: 3200}
+    timestep: {dt: 5.0e-6}
+    duration: {t_rest: 20}
+    frames: 2000
+  figA_2:                 # m* = 1e-4, dt* = 5e-6; the thesis's 0.1 <= nL^3 <= 75 (values not stated). Random
+    aspect_ratio: 10      # addition jams near phi ~ 0.15 at r_p = 10 (nL^3 ~ 18): the densest points need overlaps
+    nL3: [0.1, 0.27, 1, 3, 10]
+    mass: 1.0e-4
+    init: random
+    sizing: {n_fibers: 3200}
+    timestep: {dt: 5.0e-6}
+    duration: {t_rest: 20}
+    frames: 2000
+  # Figs. 4.3-4.10 (one entry; Secs. 4.2.3-4.3): 1280 fibres, r_p = 75, 5 segments, theta_eq = 0.6, S_eff = 0.05,
+  # Phi_min = 0.003 (box 588 b = 3.9 L; 370 b = 2.5 L at Phi_max), dt* = 1e-4, ND sheared to 1500 and at rest to 2000,
+  # DR t1..t6 = 100, 378, 678, 956, 1256, 1756, 3 ND and 5 DR seeds. One run is 2e7 steps: GPU backend (numpy
+  # takes ~3.5 days per run, docs/flexible.md).
+  chapter4:
+    backend: cupy
+    scene:
+      aspect_ratio: 75
+      segments: 5
+      bend_angle: 0.6
+      twist_angle: 0.0
+      stiffness: 0.05
+      n_fibers: 1280
+      volume_fraction: 0.003
+      cutoffs: {friction: 0.33, normal: 0.66}
+      interaction: {f_rep: 150, a_rep: 20, a_att: 35}
+    dt: 1.0e-4
+    time_scale: 1
+    friction: [0, 5, 10, 15]
+    attraction: [0, 9, 20, 30, 40, 50]   # 0 <= A_N <= 50; the grid is not stated, the text names 9, 20, 30 and 50
+    seeds: {never_dried: [1, 2, 3], dried: [1, 2, 3, 4, 5]}
+    protocol: {t: [100, 378, 678, 956, 1256, 1756], alpha: 0.9995, beta: 0.9995, ratio: 4, box_every: 0.1}
+    never_dried: {rest_from: 1500, t_end: 2000}
+    windows:
+      never_dried: {stress: [1000, 1500], segregation: [1000, 1500], clusters: [1200, 1500], elastic: [1900, 2000]}
+      dried: {stress: [956, 1256], segregation: [956, 1256], clusters: [956, 1256], elastic: [1656, 1756]}
+    frame_every: 25           # cluster snapshots every 25 (Sec. 4.3)
+    series_every: 0.5         # stress averaged every 0.5 (Sec. 4.2.4)
+    block: {stress: 10, segregation: 25, clusters: 25, elastic: 25}   # Fig. 4.3: blocks of 10
+    major_fraction: 0.8
+    transient_friction: 15
+    snapshots: {cases: [[0, 0], [0, 50], [15, 0], [15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t4, t5]}
 
 resources:                # one GPU per simulation; a rough rate for the runtime request (minutes)
   simulate: {fibre_steps_per_second: 2.0e+7, fixed_fibres_per_step: 2000, min_runtime: 60, mem_mb: 8000}

@@ -49,6 +49,27 @@ figures:
     shear_duration: {strain_min: 0.5, strain_max: 0.5}
     shear_frames: 6
     snapshots: 3
+  figA_1: {aspect_ratio: 3, nL3: 0.27, mass: [0.01, 1.0], sizing: {n_fibers: 80}, timestep: {dt: 2.0e-4}, frames: 12}
+  figA_2: {aspect_ratio: 3, nL3: [0.27, 1.5], mass: 0.01, sizing: {n_fibers: 80}, timestep: {dt: 2.0e-4}, frames: 12}
+  chapter4:               # 20 fibres of 3 segments, times x 0.001 (t6 = 1.76), mu = 15, A_N = 0 and 50
+    scene: {aspect_ratio: 12, segments: 3, bend_angle: 0.6, stiffness: 0.05, n_fibers: 20, volume_fraction: 0.012,
+            cutoffs: {friction: 1.32, normal: 2.64}, interaction: {f_rep: 150, a_rep: 5, a_att: 2.1875}, allow_small_box: true}
+    dt: 4.0e-4
+    time_scale: 0.001
+    friction: [15]
+    attraction: [0, 50]
+    seeds: {never_dried: [1], dried: [1]}
+    protocol: {t: [100, 378, 678, 956, 1256, 1756], alpha: 0.9995, beta: 0.9995, ratio: 4, box_every: 0.4}
+    never_dried: {rest_from: 1500, t_end: 2000}
+    windows:
+      never_dried: {stress: [1000, 1500], segregation: [1000, 1500], clusters: [1200, 1500], elastic: [1900, 2000]}
+      dried: {stress: [956, 1256], segregation: [956, 1256], clusters: [956, 1256], elastic: [1656, 1756]}
+    frame_every: 25
+    series_every: 0.5
+    block: {stress: 50, segregation: 50, clusters: 50, elastic: 25}
+    major_fraction: 0.8
+    transient_friction: 15
+    snapshots: {cases: [[15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t5]}
 resources:
   simulate: {fibre_steps_per_second: 1.0e+5, fixed_fibres_per_step: 100, min_runtime: 5, mem_mb: 500}
   analyze: {runtime: 10, mem_mb: 1000}

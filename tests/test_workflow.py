@@ -9,6 +9,7 @@ from __future__ import annotations
 import copy
 import csv
 import io
+import math
 import os
 import shutil
 import subprocess
@@ -23,6 +24,7 @@ REPO = Path(__file__).resolve().parents[1]
 SNAKEFILE = REPO / "Snakefile"
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))
 import fiberplan
+import fiberplan_flexible
 
 pytestmark = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 
@@ -84,15 +86,17 @@ def test_dry_run_builds_every_figure(configfile, tmp_path_factory):
     counts = job_counts(dry_run(configfile, tmp_path_factory))
     plan = fiberplan.build(load(configfile or "config.yaml"))
     figure_jobs = sum(v for k, v in counts.items() if k.startswith("figure_fig"))
-    assert figure_jobs == len(plan.figures) == 11
-    assert counts["figure_spec"] == 11
+    assert figure_jobs == len(plan.figures) >= 13
+    assert counts["figure_spec"] == len(plan.figures)
+    assert {"fig3_2", "fig3_12", "figA_1", "figA_2"} <= set(plan.figures)
+    assert set(fiberplan_flexible.FIGURE_IDS) <= set(plan.figures)  # Figs. 4.3-4.10
     assert counts["simulate"] == len(plan.sims)
     assert counts["analyze"] == len(plan.analyses)
 
 
 def test_thesis_config_has_the_thesis_parameters():
     cfg = load("thesis.yaml")
-    plan = fiberplan.build(cfg)
+    plan = fiberplan.build({**cfg, "figures": {k: v for k, v in cfg["figures"].items() if k.startswith(("fig3", "phases", "nematic"))}})
     assert cfg["backend"] == "cupy" and len(cfg["seeds"]) == 3
     assert {s.scene["dt"] for s in plan.sims.values()} == {1e-6}
     ends = {round(s.scene["t_end"], 6) for s in plan.sims.values() if not s.parent}
@@ -102,6 +106,93 @@ def test_thesis_config_has_the_thesis_parameters():
     assert {s.scene["n_fibers"] for s in rheo} == {3200}
     # Fig. 3.8 is the Pe = 1e5 run of Fig. 3.6(b): one simulation serves both
     assert plan.figures["fig3_8"]["point"]["point"] in {r["point"] for r in plan.figures["fig3_6"]["panels"][1]["points"]}
+
+
+def test_inertial_figures_reach_the_scene_and_share_runs():
+    """Figs. A.1-A.2: m* reaches the scene (key `mass`) and the point name, the inertialess reference of A.1 is a
+    point of A.2, nL^3 gives phi by Eq. 2.122, and the thesis's cupy config runs the inertial model on numpy."""
+    plan = fiberplan.build(load("config.yaml"))
+    a1, a2 = plan.figures["figA_1"], plan.figures["figA_2"]
+    spec = load("config.yaml")["figures"]["figA_1"]
+    masses = [plan.sims[plan.points[r["point"]][0]].scene["mass"] for r in a1["points"]]
+    assert masses == spec["mass"] and all(f"_m{r['mass']:g}-" in r["point"] for r in a1["points"])
+    ref = plan.sims[plan.points[a1["inertialess"]["point"]][0]].scene
+    assert "mass" not in ref and ref["init"] == "random"
+    assert a1["inertialess"]["point"] in {r["point"] for r in a2["inertialess"]}
+    rp = spec["aspect_ratio"]
+    assert ref["volume_fraction"] == pytest.approx(spec["nL3"] * fiberplan.fiber_volume(rp) / (2 * rp) ** 3, rel=2e-3)
+    assert [r["nL3"] for r in a2["inertial"]] == load("config.yaml")["figures"]["figA_2"]["nL3"]
+    thesis = fiberplan.build(load("thesis.yaml"))
+    inertial = [s for s in thesis.sims.values() if s.scene.get("mass")]
+    assert inertial and {s.scene["backend"] for s in inertial} == {"numpy"} and thesis.warnings
+    assert {s.scene["n_fibers"] for s in inertial} == {3200}
+
+
+def chapter4_sims(plan, dried: bool):
+    return [s for s in plan.sims.values() if s.scene.get("model") == "flexible"
+            and (s.scene["protocol"]["kind"] == "dry_rehydrate") == dried]  # fmt: skip
+
+
+@pytest.mark.parametrize("configfile", ["config.yaml", "thesis.yaml", "tiny.yaml"])
+def test_chapter4_points_scale_the_thesis_protocol(configfile):
+    """Figs. 4.3-4.10: one ND and one DR point per (mu, A_N), each with its own seeds, shared by all eight figures;
+    every thesis time scaled by time_scale onto the dt and frame grids, alpha' = alpha^(1/time_scale) still dries to
+    Phi_max within t2 - t1, and the averaging windows lie inside the scaled thesis windows (DR: t4 .. t5)."""
+    cfg = load(configfile)
+    spec = cfg["figures"]["chapter4"]
+    plan = fiberplan.build(cfg)
+    grid = len(spec["friction"]) * len(spec["attraction"])
+    nd, dr = chapter4_sims(plan, False), chapter4_sims(plan, True)
+    assert len(nd) == grid * len(spec["seeds"]["never_dried"]) and len(dr) == grid * len(spec["seeds"]["dried"])
+    scale, dt = spec["time_scale"], spec["dt"]
+    for sim in nd + dr:
+        sc = sim.scene
+        assert sim.name.startswith(f"flex_rp{sc['aspect_ratio']:g}_n{sc['segments']}_mu{sc['friction']:g}_an{sc['attraction']:g}_")
+        assert sc["dt"] == dt and sc["n_fibers"] == spec["scene"]["n_fibers"]
+        every = sc["output"]["every"]
+        assert round(every / dt) * dt == pytest.approx(every) and round(sc["t_end"] / dt) * dt == pytest.approx(sc["t_end"])
+    for sim in dr:
+        p, thesis = sim.scene["protocol"], spec["protocol"]
+        t = p["t"]
+        assert t[5] == sim.scene["t_end"] and t == pytest.approx([x * scale for x in thesis["t"]], abs=dt)
+        assert p["alpha"] == pytest.approx(thesis["alpha"] ** (1 / scale))
+        assert t[1] - t[0] >= math.log(thesis["ratio"]) / (-10 * math.log(p["alpha"]))  # drying reaches Phi_max
+        assert t[3] - t[2] >= math.log(thesis["ratio"]) / (-10 * math.log(p["beta"]))
+        win = plan.point_meta[sim.point]["analysis"]
+        assert t[3] - 1e-9 <= win["stress"]["start"] < win["stress"]["end"] <= t[4] + 1e-9
+        args = plan.analysis_args(sim.point, "stress")
+        assert args[args.index("--end") + 1] == f"{win['stress']['end']:.12g}"
+    for sim in nd:
+        assert sim.scene["protocol"]["rest_from"] == pytest.approx(spec["never_dried"]["rest_from"] * scale, abs=dt)
+    figs = plan.figures
+    assert {r["point"] for c in figs["fig4_4"]["curves"] for r in c["dried"] + c["never_dried"]} == {s.point for s in nd + dr}
+    snaps = {c[w]["point"] for c in figs["fig4_5"]["cases"] for w in ("dried", "never_dried")}
+    assert snaps <= {s.point for s in nd + dr}  # the snapshots reuse grid runs
+
+
+def test_chapter4_thesis_parameters():
+    spec = load("thesis.yaml")["figures"]["chapter4"]
+    plan = fiberplan.build(load("thesis.yaml"))
+    dr = chapter4_sims(plan, True)
+    sc = dr[0].scene
+    assert (sc["n_fibers"], sc["aspect_ratio"], sc["segments"], sc["stiffness"], sc["dt"]) == (1280, 75, 5, 0.05, 1e-4)
+    assert sc["protocol"]["t"] == [100, 378, 678, 956, 1256, 1756] and sc["protocol"]["alpha"] == 0.9995
+    assert sc["interaction"] == {"f_rep": 150, "a_rep": 20, "a_att": 35} and sc["volume_fraction"] == 0.003
+    assert {s.scene["t_end"] for s in chapter4_sims(plan, False)} == {2000}
+    assert spec["friction"] == [0, 5, 10, 15] and spec["seeds"] == {"never_dried": [1, 2, 3], "dried": [1, 2, 3, 4, 5]}
+
+
+def test_chapter4_bad_values_name_the_key(tmp_path):
+    from snakemake.utils import validate
+
+    cfg = load("tiny.yaml")
+    cfg["figures"]["chapter4"]["time_scale"] = 2
+    with pytest.raises(Exception, match="time_scale"):
+        validate(cfg, str(REPO / "workflow" / "schemas" / "config.schema.yaml"))
+    cfg = load("tiny.yaml")
+    cfg["figures"]["chapter4"]["transient_friction"] = 7
+    with pytest.raises(ValueError, match="transient_friction"):
+        fiberplan.build(cfg)
 
 
 def test_bad_config_fails_naming_the_key(tmp_path):
@@ -123,6 +214,10 @@ def test_bad_config_fails_naming_the_key(tmp_path):
         validate(cfg, str(REPO / "workflow" / "schemas" / "config.schema.yaml"))
     for name in ("config.yaml", "thesis.yaml", "tiny.yaml"):
         validate(load(name), str(REPO / "workflow" / "schemas" / "config.schema.yaml"))
+    cfg = load("tiny.yaml")
+    cfg["figures"]["figA_2"]["mass"] = -1.0  # the inertial figures' keys are checked too
+    with pytest.raises(Exception, match="mass"):
+        validate(cfg, str(REPO / "workflow" / "schemas" / "config.schema.yaml"))
 
 
 def test_scenes_shared_between_figures_run_once():
@@ -136,9 +231,13 @@ def test_scenes_shared_between_figures_run_once():
     fig37 = {r["point"] for c in plan.figures["fig3_7"]["curves"] for r in c["points"]}
     assert shared_pe & fig37  # (r_p, phi) of Fig. 3.6(b) at Pe = 1, 10, 100 serve Fig. 3.7
     assert len(plan.sims) == len(set(plan.sims))
-    for sim in plan.sims.values():  # readable names: the parameters are in the path
+    for sim in rigid_sims(plan):  # readable names: the parameters are in the path (chapter 4: flex_...)
         rp, phi = sim.scene["aspect_ratio"], sim.scene["volume_fraction"]
         assert sim.name.startswith(f"rp{rp:g}_phi{phi:g}_pe")
+
+
+def rigid_sims(plan):
+    return [s for s in plan.sims.values() if s.scene.get("model", "rigid") != "flexible"]
 
 
 def test_analysis_parameters_do_not_rename_simulations():
@@ -152,16 +251,24 @@ def test_analysis_parameters_do_not_rename_simulations():
     point = next(iter(base.points))
     assert base.analysis_args(point, "stress") != other.analysis_args(point, "stress")
     cfg3 = copy.deepcopy(cfg)
-    cfg3["scene"]["interaction"]["f_rep"] = 31.0  # a scene value gives new names
-    assert not set(base.sims) & set(fiberplan.build(cfg3).sims)
+    cfg3["scene"]["interaction"]["a_att"] = 36.0  # a scene value gives new names (the rigid scenes' only; the
+    # solid's point_overrides replace f_rep and a_rep, not a_att)
+    assert not {s.name for s in rigid_sims(base)} & set(fiberplan.build(cfg3).sims)
 
 
 def test_time_step_and_duration_rules():
     cfg = load("config.yaml")
     plan = fiberplan.build(cfg)
     nematic = {c["point"] for c in plan.figures["fig3_12"]["curves"]} | {r["point"] for r in plan.figures["fig3_9"]["points"]}
-    for sim in plan.sims.values():
+    a1, a2 = plan.figures["figA_1"], plan.figures["figA_2"]  # dilute, with their own fixed dt (timestep.dt)
+    fixed = {r["point"]: cfg["figures"][f]["timestep"]["dt"]
+             for f, rows in (("figA_1", a1["points"] + [a1["inertialess"]]), ("figA_2", a2["inertial"] + a2["inertialess"]))
+             for r in rows}
+    for sim in rigid_sims(plan):
         sc, pe = sim.scene, sim.scene["peclet"]
+        if sim.point in fixed:
+            assert sc["dt"] == fixed[sim.point]
+            continue
         a, rp = sc["interaction"]["a_rep"], sc["aspect_ratio"]
         d_r = 1.0 if pe < 1e-2 else 1.0 / pe
         dt_max = cfg["figures"]["nematic"]["timestep"]["dt_max"] if sim.point in nematic else cfg["timestep"]["dt_max"]
@@ -225,6 +332,9 @@ def test_tiny_end_to_end_figure_data(tiny_run):
     d = {float(r["volume_fraction"]): r for r in read_csv(figs / "fig3_2.csv")}
     assert abs(float(d[0.05]["D_T_star"]) - 1.0) < 0.3
     assert float(d[0.3]["D_T_star"]) < float(d[0.05]["D_T_star"])  # crowding slows translation
+    # D_R* from the aftereffect operator counts only for isotropic runs (<S> <= 0.22): flagged otherwise
+    assert all(int(r["D_R_star_valid"]) == int(float(r["S"]) <= 0.22) for r in d.values())
+    assert int(d[0.05]["D_R_star_valid"]) == 1
     # Fig. 3.8: at Pe = 1e5 the flow aligns a random start: S grows from ~0.15 to > 0.3 within strain 2
     s8 = [r for r in read_csv(figs / "fig3_8.csv") if r["panel"] == "(a)"]
     assert float(s8[0]["S"]) < 0.25 and float(s8[-1]["S"]) > 0.3
@@ -234,6 +344,40 @@ def test_tiny_end_to_end_figure_data(tiny_run):
     # Fig. 3.12: the nematic-at-rest suspensions stay ordered over strain 0.5 at Pe = 100 (S > 0.7)
     r12 = read_csv(figs / "fig3_12.csv")
     assert r12 and all(float(r["S"]) > 0.7 for r in r12)
+    check_chapter4_csvs(figs, load("tiny.yaml")["figures"]["chapter4"])
+
+
+def check_chapter4_csvs(figs: Path, spec: dict) -> None:
+    """Figs. 4.3-4.10 of a finished run: one row per (mu, A_N), finite values in their physical ranges."""
+    grid = {(float(m), float(a)) for m in spec["friction"] for a in spec["attraction"]}
+
+    def rows(fig, columns):
+        out = read_csv(figs / f"{fig}.csv")
+        assert {(float(r["friction"]), float(r["attraction"])) for r in out} == grid, fig
+        for r in out:
+            for col in columns:
+                assert math.isfinite(float(r[col])), (fig, col, r)
+        return out
+
+    for r in rows("fig4_4", ["eta_r_ND", "eta_r_DR", "delta_eta_r"]):  # dilute, sheared: eta_r ~ 1 + O(Phi)
+        assert 0.5 < float(r["eta_r_ND"]) < 10 and 0.5 < float(r["eta_r_DR"]) < 10
+    for r in rows("fig4_6", ["elastic_energy_ND", "elastic_energy_DR"]):
+        assert float(r["elastic_energy_ND"]) >= 0 and float(r["elastic_energy_DR"]) >= 0
+    for r in rows("fig4_7", ["intensity_ND", "intensity_DR"]):
+        assert float(r["intensity_ND"]) >= 0 and float(r["intensity_DR"]) >= 0
+    for r in rows("fig4_8", ["largest_fraction_ND", "largest_fraction_DR"]):
+        assert 0 < float(r["largest_fraction_ND"]) <= 1 and 0 < float(r["largest_fraction_DR"]) <= 1
+    rows("fig4_9", [])
+    h_nor = spec["scene"]["cutoffs"]["normal"]
+    for r in rows("fig4_10", ["mean_h_DR", "mean_h_ND"]):
+        assert -1 < float(r["mean_h_DR"]) < h_nor and -1 < float(r["mean_h_ND"]) < h_nor
+        assert (float(r["attraction"]) == 0) == (not math.isfinite(float(r["h_eq"])))
+    r3 = read_csv(figs / "fig4_3.csv")
+    assert r3 and all(math.isfinite(float(r["delta_eta_r"])) for r in r3)
+    snaps = read_csv(figs / "fig4_5.csv")  # each frame in its own box: Phi_max at t3 is `ratio` x Phi at t1
+    box = {(r["protocol"], r["panel"].rsplit(" ", 1)[-1]): float(r["box_side"]) for r in snaps}
+    assert box[("dr", "t1")] / box[("dr", "t3")] == pytest.approx(spec["protocol"]["ratio"] ** (1 / 3), rel=0.03)
+    assert all(0 <= float(r["S_frame"]) <= 1 for r in snaps)
 
 
 @pytest.mark.slow

@@ -103,12 +103,12 @@ def figure_inputs_for(fig):
 
 PLOTS_DIR = os.path.join(workflow.basedir, "src", "fiberpipe", "plots")
 PLOT_MODULES = {"fig3_10": "snapshots_shear", "fig3_11": "snapshots_shear", "fig3_8": "transient", "fig3_12": "transient",
-                "fig3_7": "fig3_6"}
+                "fig3_7": "fig3_6", "figA_2": "figA_1"}
 
 
 def figure_code(fig):
-    """The figure script and the shared plotting code it uses."""
-    names = {fig, "common", PLOT_MODULES.get(fig, fig)}
+    """The figure script and the shared plotting code it uses (chapter4.py for Figs. 4.x)."""
+    names = {fig, "common", PLOT_MODULES.get(fig, fig)} | ({"chapter4"} if fig.startswith("fig4_") else set())
     return sorted(os.path.join(PLOTS_DIR, f"{n}.py") for n in names)
 
 

@@ -17,6 +17,10 @@ rule figure_spec:
         "../scripts/write_text.py"
 
 
+# report category of a figure, by the prefix of its id (fig3_2 -> fig3)
+REPORT_CATEGORIES = {"fig3": "Chapter 3", "fig4": "Chapter 4", "figA": "Appendix A"}
+
+
 for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report caption
 
     rule:
@@ -30,7 +34,7 @@ for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report 
             png=report(
                 f"{RESULTS}/figures/{_fig}.png",
                 caption=f"../report/{_fig}.rst",
-                category="Chapter 3",
+                category=REPORT_CATEGORIES[_fig.split("_")[0]],
                 labels={"figure": _fig.replace("fig", "Fig. ").replace("_", "."), "format": "PNG"},
             ),
             pdf=f"{RESULTS}/figures/{_fig}.pdf",

@@ -26,7 +26,7 @@ rule simulate:
     log:
         f"{RESULTS}/logs/simulate/{{sim}}.log",
     params:
-        backend=config["backend"],
+        backend=lambda wildcards: PLAN.sims[wildcards.sim].scene["backend"],  # numpy for the inertial model
     threads: 1
     conda:
         "../envs/fiberpipe.yaml"

@@ -16,7 +16,9 @@ $defs:
   phi_list: {type: array, minItems: 1, items: {$ref: "#/$defs/phi"}}
   peclet: {type: number, minimum: 0}
   peclet_list: {type: array, minItems: 1, items: {$ref: "#/$defs/peclet"}}
-  init: {type: string, enum: [auto, random, lattice]}
+  init: {type: string, enum: [auto, random, lattice, hexagonal]}
+  nL3: {type: number, exclusiveMinimum: 0, maximum: 200, description: "number density n L^3 (Eq. 2.122, L = 2 r_p b)"}
+  mass: {type: number, exclusiveMinimum: 0, maximum: 1.0e+6, description: "reduced mass m* of Eq. A.8 (inertial model)"}
   duration:
     type: object
     additionalProperties: false
@@ -39,6 +41,29 @@ $defs:
       box_min_L: {type: number, minimum: 1, description: "smallest box side in fibre lengths"}
       n_min: {type: integer, minimum: 1}
       n_fibers: {oneOf: [{type: "null"}, {type: integer, minimum: 1}], description: "fixed N (thesis: 3200)"}
+  interaction:
+    type: object
+    additionalProperties: false
+    properties:
+      f_rep: {type: number, minimum: 0}
+      a_rep: {$ref: "#/$defs/positive"}
+      f_att: {type: number, minimum: 0}
+      a_att: {type: number, minimum: 0}
+      cutoff: {type: number, exclusiveMinimum: 0, maximum: 20}
+  point_overrides:
+    type: array
+    description: "per-point changes (fiberplan.point_spec): the point at volume_fraction gets these keys"
+    items:
+      type: object
+      additionalProperties: false
+      required: [volume_fraction]
+      properties:
+        volume_fraction: {$ref: "#/$defs/phi"}
+        init: {$ref: "#/$defs/init"}
+        interaction: {$ref: "#/$defs/interaction"}
+        duration: {$ref: "#/$defs/duration"}
+        timestep: {$ref: "#/$defs/timestep"}
+        frames: {type: integer, minimum: 2}
   figure_common: &figure_common
     init: {$ref: "#/$defs/init"}
     frames: {type: integer, minimum: 2}
@@ -69,15 +94,7 @@ properties:
     required: [interaction]
     properties:
       interaction:
-        type: object
-        additionalProperties: false
-        required: [f_rep, a_rep]
-        properties:
-          f_rep: {type: number, minimum: 0}
-          a_rep: {$ref: "#/$defs/positive"}
-          f_att: {type: number, minimum: 0}
-          a_att: {type: number, minimum: 0}
-          cutoff: {type: number, exclusiveMinimum: 0, maximum: 20}
+        allOf: [{$ref: "#/$defs/interaction"}, {required: [f_rep, a_rep]}]
       neighbour:
         type: object
         additionalProperties: false
@@ -134,6 +151,7 @@ properties:
           aspect_ratio: {$ref: "#/$defs/aspect_ratio"}
           volume_fraction: {$ref: "#/$defs/phi_list"}
           labels: {type: array, items: {type: string}}
+          point_overrides: {$ref: "#/$defs/point_overrides"}
       fig3_5:
         type: object
         additionalProperties: false
@@ -151,6 +169,7 @@ properties:
                 aspect_ratio: {$ref: "#/$defs/aspect_ratio"}
                 volume_fraction: {$ref: "#/$defs/phi_list"}
                 reduced_volume_fraction: {type: array, items: {type: number, exclusiveMinimum: 0, maximum: 1}}
+                point_overrides: {$ref: "#/$defs/point_overrides"}
       fig3_6:
         type: object
         additionalProperties: false
@@ -199,12 +218,137 @@ properties:
           aspect_ratio: {$ref: "#/$defs/aspect_ratio"}
           volume_fraction: {type: array, minItems: 2, maxItems: 2, items: {$ref: "#/$defs/phi"}}
           peclet: {type: array, minItems: 1, items: {type: number, exclusiveMinimum: 0}}
-          rest_init: {type: string, enum: [random, lattice]}
+          rest_init: {type: string, enum: [random, lattice, hexagonal]}
           rest_t_end: {$ref: "#/$defs/positive"}
           shear_duration: {$ref: "#/$defs/duration"}
           shear_frames: {type: integer, minimum: 2}
           snapshots: {type: integer, minimum: 1}
           block_strain: {$ref: "#/$defs/positive"}
+      figA_1:
+        type: object
+        description: "appendix A: D_T*, D_R* vs reduced mass m* of dilute fibres at rest (inertial model)"
+        additionalProperties: false
+        required: [aspect_ratio, nL3, mass]
+        properties:
+          <<: *figure_common
+          aspect_ratio: {$ref: "#/$defs/aspect_ratio"}
+          nL3: {$ref: "#/$defs/nL3"}
+          mass: {type: array, minItems: 1, items: {$ref: "#/$defs/mass"}}
+      figA_2:
+        type: object
+        description: "appendix A: D_T*, D_R* vs nL^3, inertial (one m*) and inertialess"
+        additionalProperties: false
+        required: [aspect_ratio, nL3, mass]
+        properties:
+          <<: *figure_common
+          aspect_ratio: {$ref: "#/$defs/aspect_ratio"}
+          nL3: {type: array, minItems: 1, items: {$ref: "#/$defs/nL3"}}
+          mass: {$ref: "#/$defs/mass"}
+      chapter4:
+        type: object
+        description: "Figs. 4.3-4.10 (one entry for all eight): linked fibres never dried (ND) and dried-rehydrated (DR),
+          sheared then at rest (Sec. 4.3; workflow/scripts/fiberplan_flexible.py). Times in thesis units, x time_scale"
+        additionalProperties: false
+        required: [scene, dt, time_scale, friction, attraction, seeds, protocol, never_dried, windows, frame_every,
+                   series_every, block, major_fraction, transient_friction, snapshots]
+        properties:
+          backend: {type: string, enum: [numpy, cupy], description: "backend of these runs (default: the config's)"}
+          scene:
+            type: object
+            description: "keys merged into every chapter-4 scene (docs/flexible.md)"
+            additionalProperties: false
+            required: [aspect_ratio, segments, n_fibers, volume_fraction]
+            properties:
+              aspect_ratio: {$ref: "#/$defs/aspect_ratio", description: "whole-fibre r_p = L/D"}
+              segments: {type: integer, minimum: 2, maximum: 1000}
+              bend_angle: {type: number, minimum: 0, maximum: 1.5707963}
+              twist_angle: {type: number, minimum: -3.1415927, maximum: 3.1415927}
+              stiffness: {$ref: "#/$defs/positive", description: "S_eff (Eq. 2.65)"}
+              friction_iterations: {type: integer, minimum: 1, maximum: 1000}
+              n_fibers: {type: integer, minimum: 1}
+              volume_fraction: {$ref: "#/$defs/phi", description: "Phi_min"}
+              cutoffs:
+                type: object
+                additionalProperties: false
+                properties: {friction: {$ref: "#/$defs/positive"}, normal: {$ref: "#/$defs/positive"}}
+              interaction:
+                type: object
+                additionalProperties: false
+                properties:
+                  f_rep: {type: number, minimum: 0}
+                  a_rep: {$ref: "#/$defs/positive"}
+                  a_att: {type: number, minimum: 0}
+              neighbour:
+                type: object
+                additionalProperties: false
+                properties: {skin: {$ref: "#/$defs/positive"}}
+              max_overlap: {$ref: "#/$defs/positive"}
+              allow_small_box: {type: boolean}
+          dt: {$ref: "#/$defs/positive"}
+          time_scale: {type: number, exclusiveMinimum: 0, maximum: 1, description: "factor on every thesis time"}
+          friction: {type: array, minItems: 1, uniqueItems: true, items: {type: number, minimum: 0}, description: "mu values"}
+          attraction: {type: array, minItems: 1, uniqueItems: true, items: {type: number, minimum: 0}, description: "A_N values"}
+          seeds:
+            type: object
+            additionalProperties: false
+            required: [never_dried, dried]
+            properties:
+              never_dried: &seed_list {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0, maximum: 4294967295}}
+              dried: *seed_list
+          protocol:
+            type: object
+            description: "Eq. 4.6 in thesis units; alpha and beta become alpha^(1/time_scale), beta^(1/time_scale)"
+            additionalProperties: false
+            required: [t, alpha, beta, ratio, box_every]
+            properties:
+              t: {type: array, minItems: 6, maxItems: 6, items: {type: number, minimum: 0}, description: "t1 ... t6"}
+              alpha: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+              beta: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+              ratio: {type: number, exclusiveMinimum: 1, description: "Phi_max / Phi_min"}
+              box_every: {$ref: "#/$defs/positive"}
+          never_dried:
+            type: object
+            additionalProperties: false
+            required: [rest_from, t_end]
+            properties: {rest_from: {$ref: "#/$defs/positive"}, t_end: {$ref: "#/$defs/positive"}}
+          windows:
+            type: object
+            description: "averaging windows [start, end] per analysis, thesis units"
+            additionalProperties: false
+            required: [never_dried, dried]
+            properties:
+              never_dried: &windows
+                type: object
+                additionalProperties: false
+                required: [stress, segregation, clusters, elastic]
+                properties:
+                  stress: &window {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0}}
+                  segregation: *window
+                  clusters: *window
+                  elastic: *window
+              dried: *windows
+          frame_every: {$ref: "#/$defs/positive", description: "frame spacing, thesis units (25)"}
+          series_every: {$ref: "#/$defs/positive", description: "stress-series spacing, thesis units (0.5)"}
+          block:
+            type: object
+            description: "block lengths of the averages, thesis units (at least one frame for frame analyses)"
+            additionalProperties: false
+            required: [stress, segregation, clusters, elastic]
+            properties:
+              stress: {$ref: "#/$defs/positive"}
+              segregation: {$ref: "#/$defs/positive"}
+              clusters: {$ref: "#/$defs/positive"}
+              elastic: {$ref: "#/$defs/positive"}
+          major_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, description: "Fig. 4.9: clusters of >= this N_fib"}
+          transient_friction: {type: number, minimum: 0, description: "mu of Fig. 4.3 (one of friction)"}
+          snapshots:
+            type: object
+            additionalProperties: false
+            required: [cases, never_dried_time, dried_times]
+            properties:
+              cases: {type: array, minItems: 1, items: {type: array, minItems: 2, maxItems: 2, items: {type: number, minimum: 0}}, description: "[mu, A_N] pairs"}
+              never_dried_time: {$ref: "#/$defs/positive"}
+              dried_times: {type: array, minItems: 1, items: {type: string, enum: [t1, t2, t3, t4, t5, t6]}}
   resources:
     type: object
     additionalProperties: false

@@ -1,6 +1,6 @@
-"""Plan of the chapter-3 workflow: which simulations, analyses and figures a config asks for.
+"""Plan of the workflow: which simulations, analyses and figures a config asks for (chapter 4: fiberplan_flexible).
 
-Pure Python (no Snakemake), so that the Snakefile, the tests and the docs share one source of truth.
+Python without Snakemake (it uses fiberpipe's lattice geometry), so that the Snakefile, the tests and the docs share one source of truth.
 
 * A **point** is a scene without its seed; a **simulation** is a point plus one seed. Both are named by their
   readable parameters plus a short hash of the complete scene, e.g.
@@ -22,11 +22,11 @@ import json
 import math
 from dataclasses import dataclass, field
 
+from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_shape
+
 LOW_PECLET = 1e-2
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6)."""
-LATTICE_GAP = 0.1
-"""Gap of fiberpipe.engine.initial.aligned_lattice (its lattice pitch along the fibres is L + 2 b + gap)."""
-KINDS = ("stress", "order", "pairs", "hexatic", "diffusion", "phase")
+KINDS = ("stress", "order", "pairs", "hexatic", "diffusion", "phase", "clusters", "segregation", "elastic")
 
 
 def fiber_volume(rp: float) -> float:
@@ -65,6 +65,14 @@ def rotational_diffusivity(pe: float) -> float:
     return 1.0 if pe < LOW_PECLET else 1.0 / pe
 
 
+def cli_args(args: dict) -> list[str]:
+    """``--name value`` tokens of ``fiberpipe analyze`` (floats to 12 digits, None as null)."""
+    out = []
+    for k, v in args.items():
+        out += [f"--{k}", f"{v:.12g}" if isinstance(v, float) else ("null" if v is None else str(v))]
+    return out
+
+
 @dataclass
 class Sim:
     name: str
@@ -91,6 +99,7 @@ class Plan:
         self.analyses: set[tuple[str, str]] = set()
         self.figures: dict[str, dict] = {}
         self.warnings: list[str] = []
+        self.shared: dict[str, object] = {}  # state that the builders of several figures share (fiberplan_flexible)
         for fig_id, builder in FIGURES.items():
             if fig_id in config.get("figures", {}):
                 self.figures[fig_id] = builder(self, config["figures"][fig_id])
@@ -104,11 +113,15 @@ class Plan:
         return f"{self.results}/analysis/{point}/{kind}.nc"
 
     # ---- scenes -------------------------------------------------------------------------------------
+    def interaction(self, spec: dict) -> dict:
+        """The pair law of a figure's points: the config's ``scene.interaction`` updated by the spec's own."""
+        return {**self.config["scene"]["interaction"], **spec.get("interaction", {})}
+
     def timestep(self, spec: dict, rp: float, pe: float) -> float:
         ts = {**self.config["timestep"], **spec.get("timestep", {})}
         if ts.get("dt"):
             return float(ts["dt"])
-        a = float(self.config["scene"]["interaction"]["a_rep"])
+        a = float(self.interaction(spec)["a_rep"])
         dt = float(ts["courant"]) / (a * a * rp * rp * rotational_diffusivity(pe))
         return floor2(min(dt, float(ts["dt_max"])))
 
@@ -123,48 +136,64 @@ class Plan:
 
     def n_fibers(self, spec: dict, rp: float, phi: float, init: str) -> int:
         """N for a cubic box of at least box_min_L fibre lengths that also fits the neighbour reach. For a lattice
-        start where the aligned square lattice of fiberpipe.engine.initial does not fit that box, the side is raised
-        to a whole number of lattice pitches L + 2.1 b (that lattice holds at most phi ~ 0.66 at r_p = 5)."""
+        start (init lattice or hexagonal) that does not fit that box, the side is raised to a whole number of
+        lattice pitches L + 2 b + gap (fiberpipe.engine.initial.lattice_shape decides what fits)."""
         sizing = {**self.config["sizing"], **spec.get("sizing", {})}
         if sizing.get("n_fibers"):
             return int(sizing["n_fibers"])
-        L = 2.0 * rp
-        it = self.config["scene"]["interaction"]
-        skin = float(self.config["scene"].get("neighbour", {}).get("skin", 2.0))
-        reach = 2.0 * (L + 2.0 + float(it.get("cutoff", 0.66)) + skin) * 1.001
-        side = max(float(sizing["box_min_L"]) * L, reach)
-        v = fiber_volume(rp)
+        side = self._box_side(spec, rp, sizing)
         n_min = int(sizing.get("n_min", 1))
-        if init != "lattice":
-            return max(math.ceil(phi * side**3 / v * 1.0005), n_min)
-        pitch = L + 2.0 + LATTICE_GAP
-        first = math.ceil(side / pitch - 1e-9)
-        # the smallest box first, then whole numbers of pitches: the transverse rows must fit too
-        for target in [side] + [k * pitch * 1.002 for k in range(first, first + 3)]:
-            n = max(math.ceil(phi * target**3 / v * 1.0005), n_min)
-            real_side = (n * v / phi) ** (1.0 / 3.0)
-            n_axis = int(real_side // pitch)
-            ny = math.ceil(math.sqrt(math.ceil(n / n_axis)))
-            if real_side / ny >= 2.0 + LATTICE_GAP:
-                return n
-        self.warnings.append(
-            f"phi = {phi:g} at r_p = {rp:g} does not fit fiberpipe's aligned square lattice start (transverse spacing "
-            f"{real_side / ny:.3f} b < {2 + LATTICE_GAP} b; it holds at most phi ~ {v / (pitch * (2 + LATTICE_GAP) ** 2):.3f}): "
-            "that simulation will fail at its start unless the engine gets a denser lattice")
-        return max(math.ceil(phi * side**3 / v * 1.0005), n_min)
+        free = max(math.ceil(phi * side**3 / fiber_volume(rp) * 1.0005), n_min)
+        if init not in LATTICE_KINDS:
+            return free
+        n, why = self._lattice_n(spec, rp, phi, LATTICE_KINDS[init])
+        if n is None:
+            self.warnings.append(f"phi = {phi:g} at r_p = {rp:g}: {why}; that simulation will fail at its start")
+            return free
+        return n
 
-    def init_for(self, spec: dict, phi: float) -> str:
+    def _box_side(self, spec: dict, rp: float, sizing: dict) -> float:
+        """Smallest cubic box side: box_min_L fibre lengths, and twice the neighbour reach."""
+        it = self.interaction(spec)
+        skin = float(self.config["scene"].get("neighbour", {}).get("skin", 2.0))
+        reach = 2.0 * (2.0 * rp + 2.0 + float(it.get("cutoff", 0.66)) + skin) * 1.001
+        return max(float(sizing["box_min_L"]) * 2.0 * rp, reach)
+
+    def _lattice_n(self, spec: dict, rp: float, phi: float, kind: str) -> tuple[int | None, str]:
+        """(N, "") of the smallest box that holds a ``kind`` lattice start at phi (the smallest box first, then
+        whole numbers of lattice pitches: the transverse rows must fit too), or (None, why) if none does."""
+        sizing = {**self.config["sizing"], **spec.get("sizing", {})}
+        side, v = self._box_side(spec, rp, sizing), fiber_volume(rp)
+        pitch = 2.0 * rp + 2.0 + LATTICE_GAP
+        first = math.ceil(side / pitch - 1e-9)
+        why = ""
+        for target in [side] + [k * pitch * 1.002 for k in range(first, first + 3)]:
+            n = max(math.ceil(phi * target**3 / v * 1.0005), int(sizing.get("n_min", 1)))
+            real_side = (n * v / phi) ** (1.0 / 3.0)
+            try:
+                lattice_shape(n, [real_side] * 3, rp, LATTICE_GAP, kind)
+                return n, ""
+            except InitialisationError as err:
+                why = str(err)
+        return None, why
+
+    def init_for(self, spec: dict, rp: float, phi: float) -> str:
+        """``init: auto``: random addition up to random_init_max_phi, above it the thesis's rectangular lattice,
+        or the hexagonal one where the rectangular lattice cannot hold phi."""
         init = spec.get("init", "auto")
-        if init == "auto":
-            return "random" if phi <= float(self.config["random_init_max_phi"]) else "lattice"
-        return init
+        if init != "auto":
+            return init
+        if phi <= float(self.config["random_init_max_phi"]):
+            return "random"
+        return "lattice" if self._lattice_n(spec, rp, phi, "rectangular")[0] is not None else "hexagonal"
 
     def add_point(self, spec: dict, rp: float, phi: float, pe: float, *, init: str | None = None,
                   parent_point: str | None = None, t_end: float | None = None, frames: int | None = None,
-                  tag: str = "") -> str:
-        """Register a point (all seeds) and return its name."""
+                  tag: str = "", mass: float = 0.0) -> str:
+        """Register a point (all seeds) and return its name. ``mass`` > 0: the inertial model of appendix A (scene
+        key ``mass``, m* of Eq. A.8), also in the name (``_m0.01``) and the point's metadata."""
         rp, phi, pe = sig(rp), sig(phi), sig(pe)
-        init = init or (f"from:{parent_point}" if parent_point else self.init_for(spec, phi))
+        init = init or (f"from:{parent_point}" if parent_point else self.init_for(spec, rp, phi))
         dt = self.timestep(spec, rp, pe)
         t_end = float(t_end if t_end is not None else self.duration(spec, pe))
         n_frames = int(frames or spec.get("frames", self.config["frames"]))
@@ -177,6 +206,7 @@ class Plan:
         else:
             n = int(spec.get("n_fibers") or self.n_fibers(spec, rp, phi, init))
         base = copy.deepcopy(self.config["scene"])
+        base["interaction"] = self.interaction(spec)
         scene = {
             **base,
             "aspect_ratio": rp,
@@ -193,25 +223,40 @@ class Plan:
         }
         if spec.get("allow_small_box"):
             scene["allow_small_box"] = True
+        if mass:
+            scene["mass"] = sig(mass)
+            tag += f"_m{fmt(sig(mass))}"
+            if scene["backend"] != "numpy":
+                self.warnings.append("the inertial model (appendix A) runs on the numpy backend only: its simulations "
+                                     "use backend numpy, float64")
+                scene.update(backend="numpy", precision="float64")
         key = {k: v for k, v in scene.items() if k not in ("backend", "precision")}
         key["init"] = init
         init_word = "from" if parent_point else init
         point = f"rp{fmt(rp)}_phi{fmt(phi)}_pe{fmt(pe)}_{init_word}{tag}-{short_hash(key)}"
+        meta = {
+            "aspect_ratio": rp, "volume_fraction": phi, "reduced_volume_fraction": sig(phi / close_packing(rp)),
+            "peclet": pe, "n_fibers": n, "dt": dt, "t_end": scene["t_end"], "frame_every": scene["output"]["every"],
+            "init": init, "time_unit": "1/D_R" if pe < LOW_PECLET else "1/shear rate",
+            "f_rep": base["interaction"]["f_rep"], "a_rep": base["interaction"]["a_rep"],
+            "seeds": list(self.config["seeds"]), "parent": parent_point,
+            **({"mass": sig(mass)} if mass else {}),
+        }
+        return self.register_point(point, {**scene, "init": init}, meta, self.config["seeds"], parent_point)
+
+    def register_point(self, point: str, scene: dict, meta: dict, seeds, parent_point: str | None = None) -> str:
+        """Register ``point`` (its metadata and one simulation of ``scene`` per seed) unless it exists; with
+        ``parent_point`` each simulation starts from the last frame of that point's run of the same seed."""
         if point not in self.points:
             self.points[point] = []
-            self.point_meta[point] = {
-                "aspect_ratio": rp, "volume_fraction": phi, "reduced_volume_fraction": sig(phi / close_packing(rp)),
-                "peclet": pe, "n_fibers": n, "dt": dt, "t_end": scene["t_end"], "frame_every": scene["output"]["every"],
-                "init": init, "time_unit": "1/D_R" if pe < LOW_PECLET else "1/shear rate",
-                "f_rep": base["interaction"]["f_rep"], "a_rep": base["interaction"]["a_rep"],
-                "seeds": list(self.config["seeds"]), "parent": parent_point,
-            }
-            for seed in self.config["seeds"]:
+            self.point_meta[point] = meta
+            for seed in seeds:
                 name = f"{point}_s{seed}"
                 sc = {**scene, "seed": int(seed), "title": f"{point} seed {seed}"}
                 parent = f"{parent_point}_s{seed}" if parent_point else None
-                sc["init"] = self.traj(parent) if parent else init
-                self.sims[name] = Sim(name, point, sc, parent, self.point_meta[point])
+                if parent:
+                    sc["init"] = self.traj(parent)
+                self.sims[name] = Sim(name, point, sc, parent, meta)
                 self.points[point].append(name)
         return point
 
@@ -223,6 +268,8 @@ class Plan:
         """Command-line parameters of ``fiberpipe analyze KIND`` for one point (from the config and the scene)."""
         meta = self.point_meta[point]
         a = self.config["analysis"].get(kind, {})
+        if "analysis" in meta:  # chapter-4 points carry their windows and parameters per kind (fiberplan_flexible)
+            return cli_args({**meta["analysis"][kind], **a.get("params", {})})
         t_end, every = meta["t_end"], meta["frame_every"]
 
         def snap(x):  # a time on the frame grid
@@ -238,10 +285,7 @@ class Plan:
             args["start"] = start
             args["block"] = sig((t_end - start) / int(a["blocks"]) * (1 - 1e-9), 9)
         args.update(a.get("params", {}))
-        out = []
-        for k, v in args.items():
-            out += [f"--{k}", f"{v:.12g}" if isinstance(v, float) else ("null" if v is None else str(v))]
-        return out
+        return cli_args(args)
 
     # ---- summary ------------------------------------------------------------------------------------
     def cost(self) -> dict:
@@ -254,14 +298,27 @@ class Plan:
         ns = sorted({x["n_fibers"] for x in m})
         dts = sorted({x["dt"] for x in m})
         ts = sorted({x["t_end"] for x in m})
-        it = self.config["scene"]["interaction"]
+        laws = sorted({(x["f_rep"], x["a_rep"]) for x in m if "f_rep" in x})
         rng = lambda v: fmt(v[0]) if len(v) == 1 else f"{fmt(v[0])}-{fmt(v[-1])}"
+        law = "; ".join(f"f_rep = {fmt(f)}, a_rep = {fmt(a)}" for f, a in laws)
         return (f"{self.config['label']} scale: N = {rng(ns)}, dt* = {rng(dts)}, t* = {rng(ts)}, "
-                f"f_rep = {fmt(it['f_rep'])}, a_rep = {fmt(it['a_rep'])}, seeds = {len(self.config['seeds'])}, "
-                f"backend = {self.config['backend']}")
+                f"{law}, seeds = {len(self.config['seeds'])}, backend = {self.config['backend']}")
 
 
 # ---- figures --------------------------------------------------------------------------------------------
+OVERRIDABLE = ("init", "interaction", "duration", "timestep", "frames")
+"""Keys a figure's ``point_overrides`` entry may set for the point of its volume fraction."""
+
+
+def point_spec(spec: dict, phi: float) -> dict:
+    """The spec of the point at volume fraction ``phi``: ``spec`` updated by the ``point_overrides`` entry with
+    that ``volume_fraction`` (e.g. the solid of Figs. 3.3-3.5: a hexagonal start and a stiffer repulsion)."""
+    match = [o for o in spec.get("point_overrides", []) if math.isclose(o["volume_fraction"], phi, rel_tol=1e-9)]
+    if not match:
+        return spec
+    return {**spec, **{k: v for k, v in match[0].items() if k in OVERRIDABLE}}
+
+
 def _rows(plan: Plan, points, kinds) -> list[dict]:
     return [{"point": p, **plan.point_meta[p], "files": {k: plan.analysis(p, k) for k in kinds}} for p in points]
 
@@ -269,13 +326,13 @@ def _rows(plan: Plan, points, kinds) -> list[dict]:
 def fig3_2(plan: Plan, spec: dict) -> dict:
     rp = spec["aspect_ratio"]
     pts = [plan.add_point(spec, rp, phi, 0.0) for phi in spec["volume_fraction"]]
-    return {"title": f"Fig. 3.2: D_T*, D_R* vs phi (r_p = {fmt(rp)})", "points": _rows(plan, pts, ["diffusion"]),
+    return {"title": f"Fig. 3.2: D_T*, D_R* vs phi (r_p = {fmt(rp)})", "points": _rows(plan, pts, ["diffusion", "order"]),
             "scale": plan.scale_note(pts)}
 
 
 def fig3_3(plan: Plan, spec: dict) -> dict:
     rp = spec["aspect_ratio"]
-    pts = [plan.add_point(spec, rp, phi, 0.0) for phi in spec["volume_fraction"]]
+    pts = [plan.add_point(point_spec(spec, phi), rp, phi, 0.0) for phi in spec["volume_fraction"]]
     rows = _rows(plan, pts, ["phase"])
     for r in rows:
         r["traj"] = plan.trajs(r["point"])[0]
@@ -285,7 +342,7 @@ def fig3_3(plan: Plan, spec: dict) -> dict:
 
 def fig3_4(plan: Plan, spec: dict) -> dict:
     rp = spec["aspect_ratio"]
-    pts = [plan.add_point(spec, rp, phi, 0.0) for phi in spec["volume_fraction"]]
+    pts = [plan.add_point(point_spec(spec, phi), rp, phi, 0.0) for phi in spec["volume_fraction"]]
     return {"title": f"Fig. 3.4: g_par, g_perp, f(theta) (r_p = {fmt(rp)})",
             "points": _rows(plan, pts, ["pairs", "hexatic", "order", "phase"]), "labels": spec.get("labels", []),
             "scale": plan.scale_note(pts)}
@@ -297,7 +354,7 @@ def fig3_5(plan: Plan, spec: dict) -> dict:
         rp = g["aspect_ratio"]
         phis = list(g.get("volume_fraction", []))
         phis += [x * close_packing(rp) for x in g.get("reduced_volume_fraction", [])]
-        pts += [plan.add_point(spec, rp, phi, 0.0) for phi in phis]
+        pts += [plan.add_point(point_spec({**spec, **g}, phi), rp, phi, 0.0) for phi in phis]
     return {"title": "Fig. 3.5: phase map phi* vs r_p", "points": _rows(plan, pts, ["phase"]),
             "scale": plan.scale_note(pts)}
 
@@ -375,15 +432,57 @@ def fig3_12(plan: Plan, spec: dict) -> dict:
             "scale": plan.scale_note(list(sheared.values()))}
 
 
+# ---- appendix A: the inertial model ----------------------------------------------------------------------
+def volume_fraction_from_nL3(rp: float, nL3: float) -> float:
+    """phi of the number density nL^3 (Eq. 2.122, L = 2 r_p b): phi = n v_fib (Eq. 2.121)."""
+    return nL3 * fiber_volume(rp) / (2.0 * rp) ** 3
+
+
+def _diffusion_rows(plan: Plan, points) -> list[dict]:
+    """Diffusion rows with the number density nL^3 of each point's (rounded) phi."""
+    rows = _rows(plan, points, ["diffusion"])
+    for r in rows:
+        r["nL3"] = sig(r["volume_fraction"] / volume_fraction_from_nL3(r["aspect_ratio"], 1.0))
+    return rows
+
+
+def figA_1(plan: Plan, spec: dict) -> dict:
+    """Isolated (dilute) fibres at rest: the inertial model over m*, and the inertialess run of the same scene."""
+    rp, spec = spec["aspect_ratio"], {"init": "random", **spec}
+    phi = volume_fraction_from_nL3(rp, spec["nL3"])
+    ref = plan.add_point(spec, rp, phi, 0.0)
+    pts = [plan.add_point(spec, rp, phi, 0.0, mass=m) for m in spec["mass"]]
+    return {"title": f"Fig. A.1: D_T*, D_R* vs m* (r_p = {fmt(rp)}, nL^3 = {fmt(spec['nL3'])})",
+            "points": _diffusion_rows(plan, pts), "inertialess": _diffusion_rows(plan, [ref])[0],
+            "scale": plan.scale_note(pts + [ref])}
+
+
+def figA_2(plan: Plan, spec: dict) -> dict:
+    """D_T*, D_R* against nL^3, inertial (one m*) and inertialess, random starts at rest."""
+    rp, m, spec = spec["aspect_ratio"], spec["mass"], {"init": "random", **spec}
+    phis = [volume_fraction_from_nL3(rp, x) for x in spec["nL3"]]
+    inertial = [plan.add_point(spec, rp, phi, 0.0, mass=m) for phi in phis]
+    inertialess = [plan.add_point(spec, rp, phi, 0.0) for phi in phis]
+    return {"title": f"Fig. A.2: D_T*, D_R* vs nL^3, inertial (m* = {fmt(m)}) and inertialess (r_p = {fmt(rp)})",
+            "mass": m, "inertial": _diffusion_rows(plan, inertial), "inertialess": _diffusion_rows(plan, inertialess),
+            "scale": plan.scale_note(inertial + inertialess)}
+
+
 FIGURES = {
     "fig3_2": fig3_2, "fig3_3": fig3_3, "fig3_4": fig3_4, "fig3_5": fig3_5, "fig3_6": fig3_6, "fig3_7": fig3_7,
     "fig3_8": fig3_8, "fig3_9": fig3_9, "fig3_10": fig3_10, "fig3_11": fig3_11, "fig3_12": fig3_12,
+    "figA_1": figA_1, "figA_2": figA_2,
 }
 """Figure id -> builder. Figs. 3.9-3.12 share one config entry, ``nematic`` (see ``expand_config``)."""
 
+from fiberplan_flexible import FIGURES as CHAPTER4_FIGURES  # noqa: E402  (it imports the helpers above)
+
+FIGURES.update(CHAPTER4_FIGURES)  # Figs. 4.3-4.10 share ``chapter4``
+
 
 def expand_config(config: dict) -> dict:
-    """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12 and ``figures.phases`` onto fig3_3/3_4."""
+    """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12, ``figures.phases`` onto fig3_3/3_4 and
+    ``figures.chapter4`` onto fig4_3 ... fig4_10."""
     cfg = copy.deepcopy(config)
     figs = cfg.setdefault("figures", {})
     if "nematic" in figs:
@@ -394,6 +493,10 @@ def expand_config(config: dict) -> dict:
         ph = figs.pop("phases")
         for f in ("fig3_3", "fig3_4"):
             figs.setdefault(f, ph)
+    if "chapter4" in figs:
+        ch4 = figs.pop("chapter4")
+        for f in CHAPTER4_FIGURES:
+            figs.setdefault(f, ch4)
     return cfg
 
 

@@ -135,7 +135,7 @@ def read_frame(traj: str, *, time: float | None = None, strain: float | None = N
         return {
             "center": np.asarray(f["center"].values, dtype=float),
             "orientation": np.asarray(f["orientation"].values, dtype=float),
-            "box": np.asarray(ds["box"].values, dtype=float),
+            "box": np.asarray((f["frame_box"] if "frame_box" in f else ds["box"]).values, dtype=float),  # its own box
             "le_offset": float(f["le_offset"].values) if "le_offset" in f else 0.0,
             "time": float(f["time"].values),
             "strain": float(f["strain"].values) if "strain" in f else 0.0,
@@ -191,3 +191,22 @@ def snapshot_row(frame: dict, label: str) -> dict:
 def phase_label(path: str) -> str:
     """The label of a ``fiberpipe analyze phase`` output (isotropic, nematic, smectic, solid, unclassified)."""
     return str(open_analysis(path)["phase"].values)
+
+
+# ---- diffusivities (Figs. 3.2, A.1, A.2) --------------------------------------------------------------------
+def diffusion_row(point: dict) -> dict:
+    """A point's parameters with D_T*, D_R* and their 95 % half-widths from its ``fiberpipe analyze diffusion``
+    output, plus the analysis's fit windows (attrs) and lags for predictions over the same windows."""
+    ds = open_analysis(point["files"]["diffusion"])
+    row = {k: point[k] for k in ("aspect_ratio", "volume_fraction", "nL3", "n_fibers", "dt", "t_end") if k in point}
+    row["mass"] = point.get("mass", 0.0)
+    for name, key in (("D_T_norm", "D_T_star"), ("D_R_norm", "D_R_star")):
+        row[key], row[key + "_ci95"] = scalar_ci(ds, name)
+    row["fit"] = {"lag": ds["lag"].values, "fit_start": float(ds.attrs["fit_start"]), "fit_end": float(ds.attrs["fit_end"]),
+                  "trace_threshold": float(ds.attrs["trace_threshold"])}
+    return row
+
+
+def csv_rows(rows: list[dict]) -> list[dict]:
+    """The rows without their non-scalar entries (for the CSV)."""
+    return [{k: v for k, v in r.items() if not isinstance(v, (dict, list, np.ndarray))} for r in rows]

@@ -52,7 +52,7 @@ def main(argv=None) -> int:
         states.append((pt["aspect_ratio"], pt["reduced_volume_fraction"], label))
         rows.append({"kind": "state", "aspect_ratio": pt["aspect_ratio"], "volume_fraction": pt["volume_fraction"],
                      "phi_star": pt["reduced_volume_fraction"], "phase": label, "S": _scalar(ds, "S"),
-                     "psi6": _scalar(ds, "psi6"), "layered": int(ds["layered"].values),
+                     "psi6": float(ds["psi6_avg"].values), "layered": int(ds["layered"].values),
                      "g_par_minimum": float(ds["g_par_minimum"].values), "init": pt["init"], "n_fibers": pt["n_fibers"]})
     bnd = boundaries(states)
     rows += [{"kind": "boundary", **b} for b in bnd]

@@ -1,0 +1,14 @@
+"""Fig. 4.6: stored elastic energy <E_elas> (Eq. 4.11, per fibre, k_b* units) at rest at the end of the runs against
+A_N for each mu: (a) never dried, (b) dried and rehydrated, (c) Delta E_elas = DR - ND."""
+from __future__ import annotations
+
+from . import chapter4
+
+
+def main(argv=None) -> int:
+    return chapter4.nd_dr_delta_figure(argv, __doc__, "elastic", "elastic_energy", r"E^{elas}",
+                                       "E_elas averaged over fibres, 1900-2000 (ND) and t6 - 100 to t6 (DR)")
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

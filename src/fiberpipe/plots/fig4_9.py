@@ -1,0 +1,25 @@
+"""Fig. 4.9: DR clusters holding at least 80 % of the fibres, against A_N for each mu: (a) radius of gyration
+R_g / L_box (R_g = sqrt(tr G_y), Eq. 4.13), (b) volume V / L_box^3 (V = 12^(3/2) sqrt(det G_y), the cuboid of the
+same gyration tensor); frames of t4-t5 whose largest cluster is smaller are left out (no point: none qualified)."""
+from __future__ import annotations
+
+from . import chapter4
+from . import common as c
+
+
+def main(argv=None) -> int:
+    args = c.parse_args(__doc__, argv)
+    spec = c.load_spec(args.spec)
+    rows = chapter4.table(spec, "clusters", "rg_major", which=("dried",))
+    for r, v in zip(rows, chapter4.table(spec, "clusters", "volume_major", which=("dried",))):
+        r.update(v)
+    fig, axes = c.plt.subplots(1, 2, figsize=(8.4, 3.8))
+    chapter4.plot_against_attraction(axes[0], rows, "rg_major_DR", r"$\langle R_{g,DR} \rangle / L_{box}$", "(a) radius of gyration")
+    chapter4.plot_against_attraction(axes[1], rows, "volume_major_DR", r"$\langle V_{DR} \rangle / L_{box}^3$", "(b) cluster volume")
+    fig.suptitle(spec["title"], fontsize=10)
+    chapter4.finish(fig, args, rows, spec, f"clusters of >= {spec['major_fraction']:g} N_fib only")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
