@@ -1,5 +1,5 @@
 # fiberpipe chapter-3 workflow: the DEFAULT configuration, scaled down so that `snakemake --cores 2`
-# finishes in about 15 minutes on 2 CPU cores (NumPy backend). Every figure states this scale.
+# finishes in about 22 minutes on 2 CPU cores (NumPy backend; measured 21 min 51 s). Every figure states this scale.
 # The thesis's own parameters are in config/thesis.yaml; what each key means is in config/README.md.
 # Checked against workflow/schemas/config.schema.yaml when the workflow starts.
 
