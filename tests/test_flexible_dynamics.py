@@ -1,5 +1,6 @@
 """Dynamics of linked fibres: equilibrium shape at rest, relaxation, closed joints in shear, Jeffery orbits,
 static friction and Coulomb breaking, the attractive equilibrium separation of Eq. 4.4."""
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ from fiberpipe.engine.flexible import FlexibleState
 from fiberpipe.physics import flexible as fx
 from fiberpipe.physics.geometry import segment_contact
 from fiberpipe.physics.resistance import resistance_functions
-from fiberpipe.scene import load_scene
+from fiberpipe.scene import ConfigError, load_scene
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 
@@ -67,10 +68,10 @@ def test_bent_fibre_relaxes_to_its_equilibrium_shape_with_zero_elastic_energy():
     th, ph = 0.6, 0.3
     frames = fx.chain_frames(np.eye(3)[None], fx.equilibrium_rotation(th, ph), 5)[0]
     bent = np.stack([f @ rotation(rng.normal(size=3) * 0.15).T for f in frames])
-    sc, b = backend({"bend_angle": th, "twist_angle": ph, "shear_rate": 0.0, "dt": 2e-3}, [[0.0, 0.0, 0.0]], [bent])
+    sc, b = backend({"bend_angle": th, "twist_angle": ph, "shear_rate": 0.0, "dt": 1.25e-3}, [[0.0, 0.0, 0.0]], [bent])
     e0 = energy(b)
     assert e0 > 1.0
-    b.advance(2500)  # t = 5: about 30 e-foldings of the slowest mode
+    b.advance(4000)  # t = 5: about 30 e-foldings of the slowest mode
     assert energy(b) < 1e-14 * e0
     ev = b._eval[0]
     assert np.max(ev.theta) < 1e-7 and np.max(ev.phi) < 1e-7
@@ -126,6 +127,55 @@ def test_straight_fibre_in_shear_has_the_jeffery_period_of_its_segment_chain():
     assert abs(b.state.orientation[0][:, 1]).max() < 1e-9  # stays in the flow-gradient plane
     rigid = resistance_functions(sc.aspect_ratio).jeffery_period
     assert 0.75 < period / rigid < 0.85  # the known difference to the rigid model (see docstring)
+
+
+# ---- time-step limit of the elastic modes ----------------------------------------------------------------------
+def test_chain_mode_factor_is_the_largest_eigenvalue_of_the_path_laplacian():
+    for n in range(2, 12):
+        lap = 2 * np.eye(n) - np.eye(n, k=1) - np.eye(n, k=-1)
+        lap[0, 0] = lap[-1, -1] = 1  # free ends: the end segments have one joint
+        assert fx.chain_mode_factor(n) == pytest.approx(np.linalg.eigvalsh(lap).max(), rel=1e-12)
+    assert fx.chain_mode_factor(2) == pytest.approx(2.0) and fx.chain_mode_factor(1000) == pytest.approx(4.0, rel=1e-5)
+
+
+def perturbed_energy_gain(bend: float, dt_factor: float, segments: int, aspect_ratio: float, steps: int = 3000):
+    """E_elas after ``steps`` steps / E_elas at the start of a fibre whose joints are perturbed by ~0.01 rad, at
+    dt = dt_factor x the straight-chain limit (elastic_stability_limit without the bent-shape margin)."""
+    rng = np.random.default_rng(3)
+    frames = fx.chain_frames(np.eye(3)[None], fx.equilibrium_rotation(bend, 0.0), segments)[0]
+    bent = np.stack([f @ rotation(rng.normal(size=3) * 0.01).T for f in frames])
+    res = resistance_functions(aspect_ratio / segments)
+    straight_limit = fx.elastic_stability_limit(0.05, segments, 0.0, res)
+    sc, b = backend({"bend_angle": bend, "shear_rate": 0.0, "segments": segments, "aspect_ratio": aspect_ratio, "dt": 1e-5},
+                    [[0.0, 0.0, 0.0]], [bent])  # fmt: skip
+    b.scene = sc = dataclasses.replace(sc, dt=dt_factor * straight_limit)  # past the scene's own check on purpose
+    e0 = energy(b)
+    b.advance(steps)
+    return energy(b) / e0
+
+
+@pytest.mark.parametrize("segments, aspect_ratio", [(3, 30.0), (5, 25.0), (5, 75.0)])
+def test_a_straight_fibre_is_stable_just_below_the_predicted_limit_and_unstable_just_above(segments, aspect_ratio):
+    """Linear stability of AB2 on the twist modes (physics.flexible.elastic_stability_limit): exact for a straight
+    fibre, so 3 % either side decides (measured critical / prediction: 1.00 for N_seg = 3 and 5)."""
+    assert perturbed_energy_gain(0.0, 0.97, segments, aspect_ratio) < 1e-2  # decays (slow bending modes remain)
+    assert perturbed_energy_gain(0.0, 1.03, segments, aspect_ratio) > 1.0
+
+
+def test_a_bent_fibre_needs_the_margin_and_is_stable_with_it():
+    """A bent shape couples bending and twisting and lowers the limit (0.86 of the straight one at bend 0.9, N_seg
+    = 4): unstable at the straight-chain limit, stable at BENT_SHAPE_MARGIN of it, the limit the scene enforces."""
+    assert perturbed_energy_gain(0.9, 1.0, 4, 20.0) > 1.0
+    assert perturbed_energy_gain(0.9, fx.BENT_SHAPE_MARGIN, 4, 20.0) < 1e-3
+
+
+def test_a_scene_beyond_the_elastic_limit_is_rejected_with_the_allowed_range():
+    limit = fx.elastic_stability_limit(0.05, 5, 0.6, resistance_functions(5.0))
+    base = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "bend_angle": 0.6, "n_fibers": 1,
+            "box": [200.0] * 3, "allow_small_box": True, "t_end": 1.0, "output": {"every": 0.5, "series_every": 10}}  # fmt: skip
+    load_scene({**base, "dt": 1e-3})  # below the limit: fine
+    with pytest.raises(ConfigError, match=rf"'dt'.*must be below {limit:.4g}"):
+        load_scene({**base, "dt": 2.5e-3})
 
 
 # ---- friction -------------------------------------------------------------------------------------------------
@@ -235,6 +285,23 @@ def test_attraction_gives_the_mechanical_equilibrium_separation_of_eq_4_4():
     _, h = free_slip(b)
     assert h == pytest.approx(h_eq, abs=1e-6)
     assert h_eq == pytest.approx((20 - math.sqrt(400 - 4 * 35 * math.log(150 / 20))) / 70)
+
+
+def test_an_attractive_contact_holds_h_eq_within_its_limit_and_oscillates_silently_beyond():
+    """contact_stability_limit: at that dt the pair settles at h_eq of Eq. 4.4; at 2.5x it keeps oscillating about
+    it without any overlap the run checks could catch (why the suggestion computes this limit instead of probing)."""
+    a_n = 50.0
+    sc, _ = crossed_pair(0.0, h0=0.14, attraction=a_n, shear=0.0)
+    h_eq = fx.equilibrium_separation(sc.f_rep, sc.a_rep, a_n, sc.a_att)
+    limit = fx.contact_stability_limit(sc.f_rep, sc.a_rep, a_n, sc.a_att, sc.resistance)
+    deviation = {}
+    for factor in (1.0, 2.5):
+        sc, b = crossed_pair(0.0, h0=0.14, attraction=a_n, shear=0.0)
+        b.scene = dataclasses.replace(sc, dt=factor * limit)
+        b.advance(int(1.5 / (factor * limit)))
+        deviation[factor] = abs(free_slip(b)[1] - h_eq)
+        assert b.observe()[0].max_overlap < sc.max_overlap
+    assert deviation[1.0] < 1e-5 and deviation[2.5] > 1e-3
 
 
 # ---- cessation of shear ---------------------------------------------------------------------------------------

@@ -79,11 +79,13 @@ def test_resume_equals_uninterrupted(tmp_path):
 
 
 def test_blow_up_names_the_step_and_keeps_the_last_good_frame(tmp_path):
-    cfg = {**SMALL, "dt": 2e-2, "t_end": 2.0, "stiffness": 5.0, "output": {"every": 0.02, "series_every": 5}}
+    # a repulsion far too stiff for dt across a long range: segments within h_nor = 5 b collide in one step
+    cfg = {**SMALL, "dt": 1e-3, "t_end": 0.6, "output": {"every": 0.03, "series_every": 5},
+           "cutoffs": {"normal": 5.0}, "interaction": {"f_rep": 1e4, "a_rep": 2.0}}
     out = tmp_path / "bad.nc"
     with pytest.raises(BlowUp) as info:
         run(load_scene(cfg), out)
-    assert "dt = 0.02" in str(info.value) and (tmp_path / "bad.failed.nc").exists()
+    assert info.value.reason == "overlap" and "dt = 0.001" in str(info.value) and (tmp_path / "bad.failed.nc").exists()
 
 
 def test_stress_of_a_fibre_does_not_depend_on_its_periodic_image():

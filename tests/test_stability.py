@@ -70,3 +70,43 @@ def test_stability_map_chart_and_table(tmp_path):
     text = (tmp_path / "map.csv").read_text()
     assert len(rows) == 1 and rows[0]["dt_max"] == float(ds["dt_max"].values.ravel()[0])
     assert rows[0]["failure"] in ("overlap", "orientation", "nan") and rows[0]["failure"] in text
+
+
+# ---- linked fibres ------------------------------------------------------------------------------------------------
+FLEXIBLE = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "bend_angle": 0.6, "stiffness": 0.05,
+            "friction": 15.0, "attraction": 50.0, "n_fibers": 40, "box": [70.0] * 3, "allow_small_box": True,
+            "dt": 1e-4, "t_end": 0.1, "output": {"every": 0.1, "series_every": 50}, "seed": 1}  # fmt: skip
+
+
+@pytest.mark.filterwarnings("ignore:the smallest box side")
+def test_flexible_suggestion_is_half_the_binding_limit_and_runs():
+    """The suggestion for linked fibres takes the smallest of the elastic, attractive-contact and probed limits, never
+    probes beyond the elastic one (the scene would reject it) and is itself a dt the scene accepts and survives."""
+    from fiberpipe.physics import flexible as fx
+    from fiberpipe.stability import suggest_dt
+
+    out = suggest_dt(FLEXIBLE, steps=300)
+    sc = load_scene(FLEXIBLE)
+    assert out["dt_elastic"] == pytest.approx(fx.elastic_stability_limit(0.05, 5, 0.6, sc.resistance))
+    assert out["dt_contact"] == pytest.approx(fx.contact_stability_limit(sc.f_rep, sc.a_rep, 50.0, sc.a_att, sc.resistance))
+    assert all(p.dt <= out["dt_elastic"] for p in out["probes"])
+    limits = {"elastic modes": out["dt_elastic"], "attractive contact": out["dt_contact"]}
+    if out["dt_stability_limit"] is not None and out["binding"] == "probed run":
+        limits["probed run"] = out["dt_stability_limit"]
+    assert out["binding"] == min(limits, key=limits.get)
+    assert out["dt"] == pytest.approx(0.5 * limits[out["binding"]], rel=0.5)  # rounded to one digit
+    assert probe(FLEXIBLE, out["dt"], steps=300).stable
+    assert probe(FLEXIBLE, 1.01 * out["dt_elastic"], steps=300).reason == "elastic"
+
+
+def test_contact_limit_is_the_linearised_eq_4_4_stiffness():
+    """lambda = 2 k / Y^A with k = -dF/dh at h_eq (finite differences of Eq. 4.4); no attraction: no limit."""
+    from fiberpipe.physics import flexible as fx
+    from fiberpipe.physics.resistance import resistance_functions
+
+    res = resistance_functions(15.0)
+    h = fx.equilibrium_separation(150.0, 20.0, 50.0, 35.0)
+    eps = 1e-7
+    k = -(fx.normal_force_magnitude(h + eps, 150.0, 20.0, 50.0, 35.0) - fx.normal_force_magnitude(h - eps, 150.0, 20.0, 50.0, 35.0)) / (2 * eps)
+    assert fx.contact_stability_limit(150.0, 20.0, 50.0, 35.0, res) == pytest.approx(res.Y_A / (2 * k), rel=1e-6)
+    assert fx.contact_stability_limit(150.0, 20.0, 0.0, 35.0, res) == np.inf

@@ -12,8 +12,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from .backends import get_backend
-from .engine.initial import initial_state
+from .backends import backend_for
 from .scene import load_scene
 
 
@@ -40,7 +39,7 @@ def time_backend(backend_name: str, n: int, steps: int, volume_fraction: float, 
     scene = load_scene({"aspect_ratio": aspect_ratio, "n_fibers": n, "volume_fraction": volume_fraction, "peclet": 1.0,
                         "dt": 1e-6, "t_end": 1.0, "output": {"every": 1e-3, "series_every": 1000}, "init": init,
                         "replicas": replicas, "backend": backend_name, "precision": "float64" if backend_name == "numpy" else "float32"})
-    backend = get_backend(backend_name)(scene, initial_state(scene))
+    backend = backend_for(scene)
     backend.advance(5)  # warm-up: first steps, kernel compilation
     t0 = time.perf_counter()
     backend.advance(5 + steps)

@@ -81,6 +81,12 @@ def _suggest_dt(args) -> int:
     for pr in out["probes"]:
         state = "stable" if pr.stable else f"fails ({pr.reason} at step {pr.failed_at_step})"
         print(f"  dt = {pr.dt:.1e}: {state}")
+    if out["dt_accuracy"] is None:  # flexible: three stability limits, no calibrated accuracy constant
+        print(f"limits: elastic modes {out['dt_elastic']:.2e}, attractive contact {out['dt_contact']:.2e},"
+              f" probed run {out['dt_stability_limit']}; binding: {out['binding']}")
+        print(f"suggested: dt = {out['dt']:.1e} (half the binding limit), precision = {out['precision']}; the tolerance"
+              f" is not used for linked fibres (no calibrated dt error): compare results at dt and dt/2")
+        return 0
     print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
     print(f"suggested: dt = {out['dt']:.1e}, precision = {out['precision']}  (Brownian step / repulsion range = {out['delta']:.3f})")
     return 0

@@ -658,7 +658,15 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     if not isinstance(init, str) or not (init == "random" or init.endswith(".nc")):
         raise ConfigError("init", f"must be 'random' or a path to a flexible trajectory .nc file, got {init!r}")
     protocol = _protocol(cfg, dt, t_end)
-    from .physics.flexible import self_overlap
+    from .physics.flexible import elastic_stability_limit, self_overlap
+
+    res = resistance_functions(rp / segments)
+    dt_elastic = elastic_stability_limit(stiffness, segments, bend, res)
+    if dt > dt_elastic:
+        raise ConfigError("dt", f"must be below {dt_elastic:.4g}, the stability limit of the explicit step for the"
+                                f" bending and twisting modes (stiffness {stiffness}, {segments} segments of r_ps ="
+                                f" {rp / segments:g}; physics.flexible.elastic_stability_limit), got {dt}; beyond it"
+                                f" the fibres' deviations grow without a NaN, so the run would be wrong, not stopped")
 
     h_self, s_i, s_j = self_overlap(bend, twist, segments, rp / segments)
     if h_self < 0.0:
@@ -691,5 +699,5 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         a_att=a_att, protocol=protocol, n_fibers=n, box=box, shear_rate=shear, dt=dt, t_end=t_end,
         frame_every_steps=frame_steps, series_every_steps=series_steps, seed=seed, replicas=replicas, init=init,
         skin=skin, max_overlap=max_overlap, backend=cfg["backend"], precision="float64",
-        resistance=resistance_functions(rp / segments),
+        resistance=res,
     )  # fmt: skip

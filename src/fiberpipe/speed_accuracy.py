@@ -15,9 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import get_backend
+from .backends import backend_for, get_backend
 from .engine.errors import BlowUp
-from .engine.initial import initial_state
 from .engine.state import State
 from .physics import quaternion
 from .scene import load_scene
@@ -83,7 +82,7 @@ def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frame
     n_run = every * frames
     cfg = {**config, "dt": dt, "t_end": dt * (n_skip + n_run), "output": {"every": dt * every, "series_every": every}}
     sc = load_scene(cfg)
-    b = get_backend(sc.backend)(sc, initial_state(sc))
+    b = backend_for(sc)
     records = []
     t0 = time.perf_counter()
     try:

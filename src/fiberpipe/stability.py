@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .analysis.diffusion import short_time_diffusivities
-from .backends import get_backend
+from .backends import backend_for
 from .engine.errors import BlowUp
-from .engine.initial import initial_state
-from .scene import load_scene
+from .physics import flexible as fx
+from .scene import ConfigError, load_scene
 
 LADDER = tuple(float(f"{m}e{e}") for e in range(-7, -1) for m in (1, 2, 5))
 """Time steps tried, 1e-7 ... 5e-2."""
@@ -40,10 +40,16 @@ class Probe:
 
 
 def probe(config: dict, dt: float, steps: int = 1500) -> Probe:
-    """Run ``config`` with time step dt for ``steps`` steps in memory and report how it went."""
+    """Run ``config`` with time step dt for ``steps`` steps in memory and report how it went. A flexible scene whose
+    dt is beyond the elastic modes' limit is not run (the scene rejects it): reason ``elastic``."""
     cfg = {**config, "dt": dt, "t_end": dt * steps, "output": {"every": dt * steps, "series_every": max(1, steps // 50)}}
-    scene = load_scene(cfg)
-    backend = get_backend(scene.backend)(scene, initial_state(scene))
+    try:
+        scene = load_scene(cfg)
+    except ConfigError as exc:
+        if exc.key == "dt" and config.get("model") == "flexible":
+            return Probe(dt, False, "elastic", 0, 0.0)
+        raise
+    backend = backend_for(scene)
     worst = 0.0
     try:
         for target in range(steps // 10, steps + 1, steps // 10):
@@ -124,6 +130,8 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     """
     probe_cfg = dict(config)
     scene = load_scene(probe_cfg)
+    if scene.model == "flexible":
+        return suggest_flexible_dt(config, scene, steps)
     if scene.n_fibers > 400:
         # keep the density: shrink the fibre count, the box follows from volume_fraction
         probe_cfg = {**probe_cfg, "n_fibers": 400, "volume_fraction": scene.volume_fraction}
@@ -139,3 +147,39 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     dt = float(f"{dt:.1g}")
     return {"dt": dt, "dt_stability_limit": limit, "dt_accuracy": dt_accuracy, "precision": "float32" if tolerance >= 1e-4 else "float64",
             "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k}
+
+
+def flexible_probe_config(config: dict, scene) -> dict:
+    """The scene a flexible suggestion probes: sheared throughout (protocol none) in its densest box (Phi_max of a
+    drying protocol), with at most 400 fibres at that volume fraction."""
+    volume = float(np.prod(scene.box))
+    if scene.protocol.drying:
+        volume *= scene.protocol.box_scale(scene.protocol.times[2]) ** 3
+    cfg = {k: v for k, v in config.items() if k not in ("box", "volume_fraction", "protocol", "init")}
+    cfg.update(n_fibers=min(scene.n_fibers, 400), volume_fraction=scene.n_fibers * scene.fiber_volume / volume,
+               protocol={"kind": "none"}, allow_small_box=True, shear_rate=scene.shear_rate or 1.0)
+    return cfg
+
+
+def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
+    """A time step for a linked-fibre scene: half the smallest of three stability limits of the explicit AB2 step.
+
+    (1) the bending and twisting modes, exact (physics.flexible.elastic_stability_limit); (2) an attractive contact
+    at its equilibrium separation (physics.flexible.contact_stability_limit); neither fails loudly beyond its limit,
+    which is why they are computed, not probed; (3) the largest dt on the ladder that survives ``steps`` steps of
+    the scene in its densest, sheared state (flexible_probe_config), which catches repulsive collisions. The model
+    is non-Brownian and its dt error has no calibrated constant yet, so no accuracy bound enters: compare the
+    observables at dt and dt / 2 (docs/flexible.md). Precision: float64, the only one the flexible model runs in.
+    """
+    res = scene.resistance
+    dt_elastic = fx.elastic_stability_limit(scene.stiffness, scene.segments, scene.bend_angle, res)
+    dt_contact = fx.contact_stability_limit(scene.f_rep, scene.a_rep, scene.attraction, scene.a_att, res)
+    ladder = tuple(d for d in LADDER if d <= dt_elastic)
+    limit, probes = largest_stable_dt(flexible_probe_config(config, scene), steps, ladder=ladder)
+    # stable at the ladder's top: the run found no limit below the elastic one
+    probed = math.inf if limit == ladder[-1] else (limit or LADDER[0])
+    limits = {"elastic modes": dt_elastic, "attractive contact": dt_contact, "probed run": probed}
+    binding = min(limits, key=limits.get)
+    dt = float(f"{0.5 * limits[binding]:.1g}")
+    return {"dt": dt, "dt_stability_limit": limit, "dt_elastic": dt_elastic, "dt_contact": dt_contact,
+            "binding": binding, "dt_accuracy": None, "precision": "float64", "probes": probes}

@@ -33,3 +33,13 @@ def get_backend(name: str, model: str = "rigid"):
         if name == "numpy":
             raise
         raise RuntimeError(f"backend {name!r} is unavailable here: {exc}") from exc
+
+
+def backend_for(scene, state=None):
+    """The backend a scene asks for (its ``backend`` and ``model`` keys), started from ``state`` (default: the
+    scene's initial state, engine/initial.py)."""
+    if state is None:
+        from ..engine.initial import initial_state
+
+        state = initial_state(scene)
+    return get_backend(scene.backend, getattr(scene, "model", "rigid"))(scene, state)

@@ -91,7 +91,7 @@ class NumpyFlexibleBackend:
                 raise BlowUp(
                     f"non-finite positions, orientations or velocities at step {state.step} (replica {r}, fibres"
                     f" {tuple(bad[:10].tolist())}); the time step dt = {self.scene.dt} is probably too large",
-                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good)
+                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
             if ev.min_gap < limit:
                 what = "the initial configuration" if last_good is None else f"step {state.step}"
                 pair = tuple(int(k) // N for k in ev.worst_pair)
@@ -99,7 +99,8 @@ class NumpyFlexibleBackend:
                     f"runaway overlap at {what} (replica {r}): segments {ev.worst_pair} (fibres {pair}) overlap by"
                     f" {-ev.min_gap:.3f} b, beyond max_overlap = {self.scene.max_overlap} b; the time step"
                     f" dt = {self.scene.dt} is probably too large for the repulsion (f_rep = {self.scene.f_rep},"
-                    f" a_rep = {self.scene.a_rep})", step=state.step, replica=r, fibers=pair, last_good=last_good)
+                    f" a_rep = {self.scene.a_rep})", step=state.step, replica=r, fibers=pair, last_good=last_good,
+                    reason="overlap")
 
     def _record(self, r: int) -> FlexibleSeriesRecord:
         st, ev, sc = self.state, self._eval[r], self.scene

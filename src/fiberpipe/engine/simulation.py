@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Callable
 
 
-from ..backends import get_backend
+from ..backends import backend_for
 from ..io import checkpoint as ckpt
 from ..io.trajectory import TrajectoryWriter, replica_paths
 from ..physics import quaternion
@@ -66,7 +66,7 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
         writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
         _write_frame(writers, state, 0, scene.dt)
         ckpt.save_checkpoint(checkpoint_file, state, frame_index=0, series_index=0)
-    backend = get_backend(scene.backend, getattr(scene, "model", "rigid"))(scene, state)
+    backend = backend_for(scene, state)
     k, n_steps, every = scene.frame_every_steps, scene.n_steps, scene.series_every_steps
     start_step = state.step
     t0 = time.perf_counter()

@@ -57,6 +57,37 @@ def joint_torque_factor(segment_aspect_ratio: float) -> float:
     return 3.0 / (4.0 * segment_aspect_ratio)
 
 
+# ---- time-step limit of the elastic modes ----------------------------------------------------------------------
+BENT_SHAPE_MARGIN = 0.8
+"""Factor on the straight-chain limit for a bent equilibrium shape, whose bending and twisting modes couple.
+Measured critical dt / straight-chain prediction (tests/test_flexible_stability.py, docs/flexible.md): 0.97, 0.91,
+0.89, 0.90 at bend angles 0.3, 0.6, 0.9, 1.2 (N_seg = 5, r_ps = 5); 0.95 at 0.6 (N_seg = 5, r_ps = 15, Ch. 4);
+0.91, 0.86 at 0.6, 0.9 (N_seg = 4, r_ps = 5); a twist angle alone changes nothing."""
+
+
+def chain_mode_factor(segments: int) -> float:
+    """4 sin^2(pi (N_seg - 1) / (2 N_seg)): the largest eigenvalue of the nearest-neighbour coupling of the joint
+    springs along a chain of N_seg segments (the path-graph Laplacian); 2 for two segments, -> 4 for long fibres."""
+    return 4.0 * math.sin(math.pi * (segments - 1) / (2.0 * segments)) ** 2
+
+
+def elastic_stability_limit(stiffness: float, segments: int, bend_angle: float, res: ResistanceFunctions) -> float:
+    """The largest dt* (t_s) at which the explicit AB2 step damps every bending and twisting mode of a fibre.
+
+    Linearised about a straight equilibrium shape, the twist of segment i obeys d(phi_i)/dt = -(k_t / X^C) (2 phi_i
+    - phi_(i-1) - phi_(i+1)) (restoring torques of Eqs. 2.48-2.49 on a segment of axial rotational resistance X^C),
+    so its modes decay at rates (k_t / X^C) mu_m, mu_m the eigenvalues of the path Laplacian, the largest
+    chain_mode_factor(N_seg). Bending is the same with k_b / Y^C (free rotation: the joint forces only slow it).
+    AB2 (y_(n+1) = y_n + dt (3/2 f_n - 1/2 f_(n-1))) on y' = -lambda y is stable for lambda dt < 1, hence
+    dt_max = 1 / (chain_mode_factor max(k_t / X^C, k_b / Y^C)), times BENT_SHAPE_MARGIN for a bent shape. Beyond
+    it the deviations do not run away to NaN: they grow until the angles wrap and then stay large, so a run would
+    write wrong fibres without failing; the scene therefore rejects such a dt (scene.build_flexible_scene).
+    """
+    k_b = bending_constant(stiffness, segments)
+    rate = chain_mode_factor(segments) * max(TWIST_TO_BEND * k_b / res.X_C, k_b / res.Y_C)
+    return (BENT_SHAPE_MARGIN if bend_angle > 0.0 else 1.0) / rate
+
+
 # ---- normal force (Eq. 4.4) ----------------------------------------------------------------------------------
 def normal_force_magnitude(h, f_rep: float, a_rep: float, f_att: float = 0.0, a_att: float = 0.0):
     """f(h) = F_rep e^(-a_rep h) - F_att e^(-a_att h^2) for h > 0 and F_rep e^(-a_rep h) - F_att for h <= 0 (Eq. 4.4).
@@ -87,6 +118,24 @@ def equilibrium_separation(f_rep: float, a_rep: float, f_att: float, a_att: floa
         return math.nan
     h = (a_rep - math.sqrt(disc)) / (2.0 * a_att)
     return h if h > 0.0 else math.nan
+
+
+def contact_stability_limit(f_rep: float, a_rep: float, f_att: float, a_att: float, res: ResistanceFunctions) -> float:
+    """The largest dt* at which explicit AB2 holds an attractive contact at its equilibrium separation (Eq. 4.4).
+
+    Linearised at h_eq the normal force changes by -k dh, k = (a_rep - 2 a_att h_eq) F_att e^(-a_att h_eq^2), and
+    two free segments pushed at their centres close the gap at 2 / Y^A per unit force: lambda = 2 k / Y^A, stable
+    for lambda dt < 1. The joints of real fibres only lower that mobility (two crossed fibres at A_N = 50 stay put
+    at 1.3x this dt), while a contact near a segment end adds lever-arm rotation (up to 0.75 / Y^C per segment).
+    Beyond the limit the gap oscillates about h_eq without any overlap, so no run check can see it. Infinite
+    without attraction or without a separation where the forces balance."""
+    if f_att <= 0.0:
+        return math.inf
+    h_eq = equilibrium_separation(f_rep, a_rep, f_att, a_att)
+    if not math.isfinite(h_eq):
+        return math.inf
+    stiffness = (a_rep - 2.0 * a_att * h_eq) * f_att * math.exp(-a_att * h_eq * h_eq)
+    return res.Y_A / (2.0 * stiffness) if stiffness > 0.0 else math.inf
 
 
 # ---- frames ----------------------------------------------------------------------------------------------------
