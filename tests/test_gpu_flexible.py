@@ -138,7 +138,9 @@ def test_equilibrium_shape_is_kept_at_rest(gpu_flexible):
 
 
 def test_blow_up_raises_with_the_last_good_state(gpu_flexible):
-    cfg = {**PARITY_SCENE, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 2e-2, "stiffness": 5.0}
+    # a repulsion far too stiff for dt across a long range (h_nor = 5 b): NumPy stops at step 3 with a runaway overlap
+    cfg = {**PARITY_SCENE, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
+           "interaction": {"f_rep": 4e3, "a_rep": 2.0}}
     sc = load_scene(cfg)
     st = initial_flexible_state(sc)
     with pytest.raises(BlowUp) as ref:
@@ -146,5 +148,5 @@ def test_blow_up_raises_with_the_last_good_state(gpu_flexible):
     dev = gpu_flexible.CupyFlexibleBackend(sc, st)
     with pytest.raises(BlowUp) as got:
         dev.advance(100)
-    assert got.value.step == ref.value.step and "dt = 0.02" in str(got.value)
+    assert got.value.step == ref.value.step > 1 and got.value.reason == ref.value.reason == "overlap" and "dt = 0.001" in str(got.value)
     assert got.value.last_good.step == got.value.step - 1 and dev.state.step == got.value.step - 1
