@@ -86,6 +86,8 @@ def _suggest_dt(args) -> int:
               f" probed run {out['dt_stability_limit']}; binding: {out['binding']}")
         print(f"suggested: dt = {out['dt']:.1e} (half the binding limit), precision = {out['precision']}; the tolerance"
               f" is not used for linked fibres (no calibrated dt error): compare results at dt and dt/2")
+        if out["caution"]:
+            print(f"caution: {out['caution']}")
         return 0
     print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
     print(f"suggested: dt = {out['dt']:.1e}, precision = {out['precision']}  (Brownian step / repulsion range = {out['delta']:.3f})")

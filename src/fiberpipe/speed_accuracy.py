@@ -104,6 +104,8 @@ def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frame
     # contact pressure -tr(sigma_virial)/3 (eta0/t_s): a static contact statistic, the most dt-sensitive one at rest
     values["P_c"], errors["P_c"] = _blocked(np.array([-(r.stress_virial[0] + r.stress_virial[3] + r.stress_virial[5]) / 3.0
                                                       for r in records]))
+    if hasattr(records[0], "elastic_energy"):  # linked fibres: mean stored elastic energy per fibre (Eq. 4.11)
+        values["E_elas"], errors["E_elas"] = _blocked(np.array([r.elastic_energy for r in records]))
     overlap = np.array([r.max_overlap for r in records])
     values["max_overlap"], errors["max_overlap"] = float(overlap.max()), 0.0
     rate = sc.shear_rates[0]
@@ -154,14 +156,26 @@ SCENES = {
               {"aspect_ratio": 5.0, "n_fibers": 555, "box": [36.6, 30.0, 30.0], "init": "lattice", "peclet": 0.0,
                "interaction": THESIS_LAW, "seed": 1},
               (1e-6, 2e-6, 5e-6, 1e-5), 0.005, 0.001),
+    # the chapter-4 default's fibres and law (config/config.yaml: r_p = 20, 4 segments, Eq. 4.4 lengths x 4), never
+    # dried, at twice its Phi_min; the linked-fibre limits are 1.6e-3 (attractive contact) and 5.1e-3 (elastic)
+    "flexible": ("(e) linked fibres r_p = 20 x 4 segments, Phi = 0.02, mu = 15, A_N = 50, sheared: eta_r, E_elas",
+                 "suspension",
+                 {"model": "flexible", "aspect_ratio": 20.0, "segments": 4, "bend_angle": 0.6, "stiffness": 0.05,
+                  "n_fibers": 48, "volume_fraction": 0.02, "friction": 15.0, "attraction": 50.0,
+                  "cutoffs": {"friction": 1.32, "normal": 2.64}, "interaction": {"f_rep": 150.0, "a_rep": 5.0, "a_att": 2.1875},
+                  "allow_small_box": True, "seed": 1},
+                 (5e-5, 1e-4, 2e-4, 5e-4, 1e-3), 2.0, 0.5),
 }
 THESIS_DT = 1e-6
+"""The thesis's dt* for chapter 3 (rigid); chapter 4 (linked fibres) used THESIS_DT_FLEXIBLE."""
+THESIS_DT_FLEXIBLE = 1e-4
 OBSERVABLES = {
     "jeffery": ("jeffery_period",),
     "diffusion": ("D_T_norm", "D_R_norm", "S", "P_c"),
     "rheology_pe1": ("eta_r", "S"),
     "rheology_pe1000": ("eta_r", "S"),
     "solid": ("S", "max_overlap"),  # an aligned solid barely rotates: its aftereffect operator is ill-conditioned
+    "flexible": ("eta_r", "E_elas", "S"),
 }
 
 
@@ -215,5 +229,6 @@ def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64
         data[f"{k}_reference"] = ((), r)
     return xr.Dataset(data, coords={"dt": list(sorted(dts))},
                       attrs={"scene": name, "description": description, "reference": reference_note,
-                             "thesis_dt": THESIS_DT, "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip),
+                             "thesis_dt": THESIS_DT_FLEXIBLE if config.get("model") == "flexible" else THESIS_DT,
+                             "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip),
                              "backend": backend, "precision": precision, "machine": machine(backend)})

@@ -12,6 +12,10 @@ grows without bound as h decreases. (2) Resolution of the repulsion range: a Bro
 not small against 1/a_rep lets pairs jump deep into the wall in one step, where (1) then fails. Hence
 dt_max ~ C / (a_rep^2 D_perp*) at rest (C ~ 0.036 measured for 3 <= a_rep <= 40, docs/stability_map.png) and a
 weaker, f_rep-dependent bound under shear.
+
+Linked fibres (suggest_flexible_dt) add two limits that are computed rather than probed, because beyond them a
+run neither overlaps nor turns NaN: the bending/twisting modes (exact, enforced by the scene) and an attractive
+contact at its equilibrium separation (physics/flexible.py, docs/flexible.md).
 """
 from __future__ import annotations
 
@@ -170,6 +174,11 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
     the scene in its densest, sheared state (flexible_probe_config), which catches repulsive collisions. The model
     is non-Brownian and its dt error has no calibrated constant yet, so no accuracy bound enters: compare the
     observables at dt and dt / 2 (docs/flexible.md). Precision: float64, the only one the flexible model runs in.
+
+    Known to be optimistic for attractive scenes that flocculate later than the probe runs: a segment held by z
+    contacts has up to z times the single-contact rate (Gershgorin), and the Ch. 4 default at Phi_max = 0.04 failed
+    at dt = 4e-4 (0.25 of the single-contact limit) after forming flocs, while 1500 probe steps passed at 5e-4.
+    The result's ``caution`` says so.
     """
     res = scene.resistance
     dt_elastic = fx.elastic_stability_limit(scene.stiffness, scene.segments, scene.bend_angle, res)
@@ -181,5 +190,10 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
     limits = {"elastic modes": dt_elastic, "attractive contact": dt_contact, "probed run": probed}
     binding = min(limits, key=limits.get)
     dt = float(f"{0.5 * limits[binding]:.1g}")
+    caution = None
+    if math.isfinite(dt_contact):
+        caution = (f"attractive scene: flocs that form after the probe's {steps} steps hold segments by several contacts,"
+                   f" each adding to the stiffness (z contacts: up to z x the rate); dt = {dt_contact / 8:.1g}, half the"
+                   f" limit for 4 contacts per segment, held where the Ch. 4 default failed at twice it (docs/flexible.md)")
     return {"dt": dt, "dt_stability_limit": limit, "dt_elastic": dt_elastic, "dt_contact": dt_contact,
-            "binding": binding, "dt_accuracy": None, "precision": "float64", "probes": probes}
+            "binding": binding, "dt_accuracy": None, "precision": "float64", "probes": probes, "caution": caution}

@@ -1,7 +1,7 @@
 # Speed against accuracy (docs/speed_accuracy.md): `snakemake --cores 2 speed_accuracy`. Not part of `all`:
 # the sweeps cost ~15 CPU minutes and measure the method rather than reproduce a thesis figure.
 
-SPEED_ACCURACY_SCENES = ["jeffery", "diffusion", "rheology_pe1", "rheology_pe1000", "solid"]
+SPEED_ACCURACY_SCENES = ["jeffery", "diffusion", "rheology_pe1", "rheology_pe1000", "solid", "flexible"]
 
 
 rule speed_accuracy_sweep:
