@@ -30,6 +30,8 @@ class Measurement:
     values: dict[str, float] = field(default_factory=dict)
     errors: dict[str, float] = field(default_factory=dict)  # standard errors
     failure: str | None = None
+    series: dict[str, np.ndarray] = field(default_factory=dict)  # the sampled values behind a blocked mean
+    deterministic: bool = False  # no Brownian kicks: runs at two dt from one start follow nearly the same path
 
     @property
     def fiber_steps_per_s(self) -> float:
@@ -99,26 +101,25 @@ def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frame
         return Measurement(dt, time.perf_counter() - t0, b.state.step * sc.n_fibers, failure=f"{exc.reason} at step {exc.step}")
     wall = time.perf_counter() - t0
     values, errors = {}, {}
-    S = np.array([r.order_S for r in records])
-    values["S"], errors["S"] = _blocked(S)
-    # contact pressure -tr(sigma_virial)/3 (eta0/t_s): a static contact statistic, the most dt-sensitive one at rest
-    values["P_c"], errors["P_c"] = _blocked(np.array([-(r.stress_virial[0] + r.stress_virial[3] + r.stress_virial[5]) / 3.0
-                                                      for r in records]))
+    series = {"S": np.array([r.order_S for r in records]),
+              # contact pressure -tr(sigma_virial)/3 (eta0/t_s): a static contact statistic, the most dt-sensitive at rest
+              "P_c": np.array([-(r.stress_virial[0] + r.stress_virial[3] + r.stress_virial[5]) / 3.0 for r in records])}
     if hasattr(records[0], "elastic_energy"):  # linked fibres: mean stored elastic energy per fibre (Eq. 4.11)
-        values["E_elas"], errors["E_elas"] = _blocked(np.array([r.elastic_energy for r in records]))
+        series["E_elas"] = np.array([r.elastic_energy for r in records])
     overlap = np.array([r.max_overlap for r in records])
     values["max_overlap"], errors["max_overlap"] = float(overlap.max()), 0.0
     rate = sc.shear_rates[0]
     if rate > 0:
-        eta = 1.0 + np.array([r.stress[2] for r in records]) / rate
-        values["eta_r"], errors["eta_r"] = _blocked(eta)
+        series["eta_r"] = 1.0 + np.array([r.stress[2] for r in records]) / rate
+    for name, x in series.items():
+        values[name], errors[name] = _blocked(x)
     if sc.brownian and rate == 0:
         d = diffusivities(np.array(centers), np.array(axes), np.array(times), np.array(quats),
                           aspect_ratio=sc.aspect_ratio, rotational_diffusivity=sc.rotational_diffusivities[0])
         for name in ("D_T_norm", "D_R_norm"):
             values[name] = float(d[name])
             errors[name] = float(d[name + "_sem"])
-    return Measurement(dt, wall, (n_skip + n_run) * sc.n_fibers, values, errors)
+    return Measurement(dt, wall, (n_skip + n_run) * sc.n_fibers, values, errors, series=series, deterministic=not sc.brownian)
 
 
 def _blocked(x: np.ndarray, blocks: int = 5) -> tuple[float, float]:
@@ -128,6 +129,17 @@ def _blocked(x: np.ndarray, blocks: int = 5) -> tuple[float, float]:
         return float(np.mean(x)), math.nan
     means = np.array([m.mean() for m in np.array_split(x, blocks)])
     return float(means.mean()), float(means.std(ddof=1) / math.sqrt(blocks))
+
+
+def difference_sem(series, reference_series, sem: float, reference_sem: float) -> float:
+    """Standard error of mean(series) - mean(reference_series): the blocked error of the sample-by-sample difference
+    where both were sampled at the same times (deterministic runs from one start stay correlated, and the pairing
+    removes the fluctuations they share), else (no reference samples given) the two errors combined."""
+    a = None if series is None else np.asarray(series, dtype=float)
+    b = None if reference_series is None else np.asarray(reference_series, dtype=float)
+    if a is not None and b is not None and a.shape == b.shape and np.all(np.isfinite(a)) and np.all(np.isfinite(b)):
+        return _blocked(a - b)[1]
+    return math.hypot(sem, reference_sem)
 
 
 THESIS_LAW = {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66}
@@ -213,11 +225,16 @@ def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64
 
         reference = {"jeffery_period": (resistance_functions(config["aspect_ratio"]).jeffery_period, 0.0)}
         reference_note = "exact: 2 pi (r_e + 1/r_e)"
+        ref = None
     else:
         ok = [m for m in results if m.failure is None]
         ref = min(ok, key=lambda m: m.dt) if ok else None
         reference = {k: (ref.values.get(k, math.nan), ref.errors.get(k, math.nan)) for k in names} if ref else {}
         reference_note = f"the smallest dt that completed ({ref.dt:g})" if ref else "no run completed"
+    samples = max((len(x) for m in results for x in m.series.values()), default=0)
+    # pair the samples only without Brownian kicks: with them, runs at two dt get different kicks and their
+    # difference drifts over the run (a random walk from the common start), which 5 blocks cannot resolve
+    paired = ref is not None and ref.deterministic
     for k in names:
         v = np.array([m.values.get(k, math.nan) for m in results])
         e = np.array([m.errors.get(k, math.nan) for m in results])
@@ -225,10 +242,20 @@ def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64
         data[f"{k}"] = ("dt", v, {"long_name": k})
         data[f"{k}_sem"] = ("dt", e, {"long_name": f"standard error of {k}"})
         data[f"{k}_error"] = ("dt", np.abs(v - r) / abs(r) if r else np.abs(v - r), {"long_name": f"relative error of {k} against the reference"})
-        data[f"{k}_error_sem"] = ("dt", np.hypot(e, re) / abs(r) if r else np.hypot(e, re), {"long_name": "combined standard error of that difference"})
+        ref_series = ref.series.get(k) if paired else None
+        diff_sem = np.array([difference_sem(m.series.get(k), ref_series, ek, re) for m, ek in zip(results, e)])
+        data[f"{k}_error_sem"] = ("dt", diff_sem / abs(r) if r else diff_sem,
+                                  {"long_name": "standard error of that difference (paired samples where both have them)"})
         data[f"{k}_reference"] = ((), r)
+        if any(k in m.series for m in results):
+            table = np.full((len(results), samples), np.nan)
+            for row, m in zip(table, results):
+                x = m.series.get(k, np.zeros(0))
+                row[: len(x)] = x
+            data[f"{k}_series"] = (("dt", "sample"), table, {"long_name": f"the samples of {k} behind its mean"})
     return xr.Dataset(data, coords={"dt": list(sorted(dts))},
                       attrs={"scene": name, "description": description, "reference": reference_note,
                              "thesis_dt": THESIS_DT_FLEXIBLE if config.get("model") == "flexible" else THESIS_DT,
                              "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip),
-                             "backend": backend, "precision": precision, "machine": machine(backend)})
+                             "backend": backend, "precision": precision, "machine": machine(backend),
+                             "paired_errors": "yes" if paired else "no"})

@@ -6,6 +6,7 @@ Reads only the sweep datasets written by ``fiberpipe speed-accuracy``. Usage:
 from __future__ import annotations
 
 import sys
+import textwrap
 
 import matplotlib
 
@@ -14,6 +15,8 @@ import matplotlib.pyplot as plt
 import matplotlib.ticker
 import numpy as np
 import xarray as xr
+
+from ..speed_accuracy import difference_sem
 
 
 def observables(ds: xr.Dataset) -> list[str]:
@@ -43,11 +46,16 @@ def errors_against(ds: xr.Dataset, ref: xr.Dataset, name: str) -> tuple[np.ndarr
     if ds is ref:
         return ds[f"{name}_error"].values, ds[f"{name}_error_sem"].values
     r = float(ref[f"{name}_reference"])
-    at = ref[f"{name}_error"].values == 0  # the reference run of ref (absent for an exact reference)
-    r_sem = float(ref[f"{name}_sem"].values[at][0]) if at.any() else 0.0
+    at = np.flatnonzero(ref[f"{name}_error"].values == 0)  # the reference run of ref (absent for an exact reference)
+    r_sem = float(ref[f"{name}_sem"].values[at[0]]) if at.size else 0.0
+    series = f"{name}_series"
+    paired = ref.attrs.get("paired_errors") == "yes" and ds.attrs.get("paired_errors") == "yes"
+    r_series = ref[series].values[at[0]] if paired and at.size and series in ref and series in ds else None
     v, e = ds[name].values, ds[f"{name}_sem"].values
+    sem = np.array([difference_sem(ds[series].values[k] if r_series is not None else None, r_series, e[k], r_sem)
+                    for k in range(v.size)])
     scale = abs(r) if r else 1.0
-    return np.abs(v - r) / scale, np.hypot(e, r_sem) / scale
+    return np.abs(v - r) / scale, sem / scale
 
 
 def plot(datasets: list[xr.Dataset], out: str) -> None:
@@ -98,13 +106,13 @@ def plot(datasets: list[xr.Dataset], out: str) -> None:
             thesis = np.isclose(dt, ds.attrs.get("thesis_dt", 1e-6))
             if np.any(thesis & ok):
                 ax.plot(cost[thesis & ok], shown[thesis & ok], "*", color="C1", ms=14 if k == 0 else 9,
-                        label="thesis dt* = 1e-6" if k == 0 else None)
+                        label=f"thesis dt* = {ds.attrs.get('thesis_dt', 1e-6):g}" if k == 0 else None)
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel("wall time (s)" + ("" if len(every) > 1 else f", {variant(ref)}"))
         ax.set_ylabel(f"relative error of {name}")
-        ax.set_title(ref.attrs["description"], fontsize=8)
+        ax.set_title(textwrap.fill(ref.attrs["description"], 60), fontsize=8)
         ax.legend(fontsize=5)
     for ax in axes.flat[len(panels):]:
         ax.axis("off")
