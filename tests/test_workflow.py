@@ -14,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import warnings
 import zipfile
 from pathlib import Path
 
@@ -25,6 +26,8 @@ SNAKEFILE = REPO / "Snakefile"
 sys.path.insert(0, str(REPO / "workflow" / "scripts"))
 import fiberplan
 import fiberplan_flexible
+
+from fiberpipe.scene import load_scene
 
 pytestmark = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 
@@ -147,6 +150,9 @@ def test_chapter4_points_scale_the_thesis_protocol(configfile):
     scale, dt = spec["time_scale"], spec["dt"]
     for sim in nd + dr:
         sc = sim.scene
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the small boxes of the scaled configs are allowed, with a warning
+            load_scene(sc)  # valid scenes, the time-step limits of linked fibres included (docs/flexible.md)
         assert sim.name.startswith(f"flex_rp{sc['aspect_ratio']:g}_n{sc['segments']}_mu{sc['friction']:g}_an{sc['attraction']:g}_")
         assert sc["dt"] == dt and sc["n_fibers"] == spec["scene"]["n_fibers"]
         every = sc["output"]["every"]
