@@ -110,3 +110,17 @@ def test_contact_limit_is_the_linearised_eq_4_4_stiffness():
     k = -(fx.normal_force_magnitude(h + eps, 150.0, 20.0, 50.0, 35.0) - fx.normal_force_magnitude(h - eps, 150.0, 20.0, 50.0, 35.0)) / (2 * eps)
     assert fx.contact_stability_limit(150.0, 20.0, 50.0, 35.0, res) == pytest.approx(res.Y_A / (2 * k), rel=1e-6)
     assert fx.contact_stability_limit(150.0, 20.0, 0.0, 35.0, res) == np.inf
+
+
+def test_rigid_suggestion_still_takes_the_brownian_route():
+    """suggest_dt on a rigid scene: the stability probes and the accuracy bound (the flexible route has neither)."""
+    from fiberpipe.stability import suggest_dt
+
+    out = suggest_dt({"aspect_ratio": 5.0, "n_fibers": 60, "volume_fraction": 0.05, "peclet": 0.0, "seed": 1}, steps=50)
+    assert out["dt_accuracy"] > 0 and out["dt"] <= out["dt_accuracy"] and "binding" not in out
+
+
+def test_suggestions_round_down():
+    from fiberpipe.stability import round_down_one_digit
+
+    assert [round_down_one_digit(x) for x in (9.9e-4, 1.02e-4, 1e-4, 8.74e-7, 3e-3)] == [9e-4, 1e-4, 1e-4, 8e-7, 3e-3]

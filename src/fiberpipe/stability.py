@@ -109,6 +109,12 @@ def stability_map(base: dict, a_rep=(5.0, 10.0, 20.0, 40.0), f_rep=(10.0, 150.0,
     )
 
 
+def round_down_one_digit(x: float) -> float:
+    """x rounded down to one significant digit (9.9e-4 -> 9e-4), so that a suggestion never exceeds its bounds."""
+    exponent = math.floor(math.log10(x))
+    return float(f"{math.floor(x / 10.0**exponent * (1.0 + 1e-12))}e{exponent}")
+
+
 ACCURACY_K_BROWNIAN = 2.0
 """Relative error of contact statistics per unit a_rep^2 D_perp* dt where Brownian steps drive the contacts (at rest,
 or Pe < 1e2). Measured at rest (docs/speed_accuracy.md): K = 1.2 +- 1.2 (contact pressure) and 0.2 +- 1.0 (D_T*)
@@ -134,7 +140,7 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     """
     probe_cfg = dict(config)
     scene = load_scene(probe_cfg)
-    if scene.model == "flexible":
+    if getattr(scene, "model", "rigid") == "flexible":
         return suggest_flexible_dt(config, scene, steps)
     if scene.n_fibers > 400:
         # keep the density: shrink the fibre count, the box follows from volume_fraction
@@ -148,7 +154,7 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 else math.inf
     dt_stable = 0.5 * limit if limit else LADDER[0]
     dt = min(dt_stable, dt_accuracy)
-    dt = float(f"{dt:.1g}")
+    dt = round_down_one_digit(dt)
     return {"dt": dt, "dt_stability_limit": limit, "dt_accuracy": dt_accuracy, "precision": "float32" if tolerance >= 1e-4 else "float64",
             "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k}
 
@@ -189,7 +195,7 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
     probed = math.inf if limit == ladder[-1] else (limit or LADDER[0])
     limits = {"elastic modes": dt_elastic, "attractive contact": dt_contact, "probed run": probed}
     binding = min(limits, key=limits.get)
-    dt = float(f"{0.5 * limits[binding]:.1g}")
+    dt = round_down_one_digit(0.5 * limits[binding])
     caution = None
     if math.isfinite(dt_contact):
         caution = (f"attractive scene: flocs that form after the probe's {steps} steps hold segments by several contacts,"
