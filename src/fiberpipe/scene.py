@@ -513,6 +513,21 @@ class FlexibleScene(_SceneGeometry):
         return 0.67 * self.bending_constant
 
     @property
+    def elastic_dt_limit(self) -> float:
+        """Largest stable dt* of the bending and twisting modes (physics.flexible.elastic_stability_limit)."""
+        from .physics.flexible import elastic_stability_limit
+
+        return elastic_stability_limit(self.stiffness, self.segments, self.bend_angle, self.resistance)
+
+    @property
+    def contact_dt_limit(self) -> float:
+        """Largest dt* that holds an attractive contact at h_eq (physics.flexible.contact_stability_limit; inf
+        without attraction)."""
+        from .physics.flexible import contact_stability_limit
+
+        return contact_stability_limit(self.f_rep, self.a_rep, self.attraction, self.a_att, self.resistance)
+
+    @property
     def contact_gap(self) -> float:
         """Centre-line distance below which two segments exert normal forces: 2 + h_nor."""
         return 2.0 + self.normal_cutoff

@@ -27,7 +27,6 @@ import numpy as np
 from .analysis.diffusion import short_time_diffusivities
 from .backends import backend_for
 from .engine.errors import BlowUp
-from .physics import flexible as fx
 from .scene import ConfigError, load_scene
 
 LADDER = tuple(float(f"{m}e{e}") for e in range(-7, -1) for m in (1, 2, 5))
@@ -186,9 +185,7 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
     at dt = 4e-4 (0.25 of the single-contact limit) after forming flocs, while 1500 probe steps passed at 5e-4.
     The result's ``caution`` says so.
     """
-    res = scene.resistance
-    dt_elastic = fx.elastic_stability_limit(scene.stiffness, scene.segments, scene.bend_angle, res)
-    dt_contact = fx.contact_stability_limit(scene.f_rep, scene.a_rep, scene.attraction, scene.a_att, res)
+    dt_elastic, dt_contact = scene.elastic_dt_limit, scene.contact_dt_limit
     ladder = tuple(d for d in LADDER if d <= dt_elastic)
     limit, probes = largest_stable_dt(flexible_probe_config(config, scene), steps, ladder=ladder)
     # stable at the ladder's top: the run found no limit below the elastic one
@@ -199,7 +196,7 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
     caution = None
     if math.isfinite(dt_contact):
         caution = (f"attractive scene: flocs that form after the probe's {steps} steps hold segments by several contacts,"
-                   f" each adding to the stiffness (z contacts: up to z x the rate); dt = {dt_contact / 8:.1g}, half the"
+                   f" each adding to the stiffness (z contacts: up to z x the rate); dt = {round_down_one_digit(dt_contact / 8):g}, half the"
                    f" limit for 4 contacts per segment, held where the Ch. 4 default failed at twice it (docs/flexible.md)")
     return {"dt": dt, "dt_stability_limit": limit, "dt_elastic": dt_elastic, "dt_contact": dt_contact,
             "binding": binding, "dt_accuracy": None, "precision": "float64", "probes": probes, "caution": caution}

@@ -471,9 +471,7 @@ def model_plan(scene) -> list[str]:
         lines.append("protocol: never dried" + (f", shear off from t = {p.rest_from:g}" if p.rest_from is not None else ""))
     lines.append(f"shear: {'on' if scene.shear_rate > 0 else 'off'} (shear rate* = {scene.shear_rate:g}), Lees-Edwards boundaries")
     lines.append("integrator: Adams-Bashforth 2 with a forward-Euler first step (Eqs. 2.83-2.84, 2.123)")
-    res = scene.resistance
-    dt_elastic = fx.elastic_stability_limit(scene.stiffness, scene.segments, scene.bend_angle, res)
-    dt_contact = fx.contact_stability_limit(scene.f_rep, scene.a_rep, scene.attraction, scene.a_att, res)
+    dt_elastic, dt_contact = scene.elastic_dt_limit, scene.contact_dt_limit
     lines.append(f"time step: dt* = {scene.dt:g} = {scene.dt / dt_elastic:.2f} of the bending/twisting limit {dt_elastic:.3g}"
                  + (f", {scene.dt / dt_contact:.2f} of the attractive-contact limit {dt_contact:.3g}" if math.isfinite(dt_contact) else "")
                  + " (neither fails loudly beyond it; `fiberpipe suggest-dt` also probes collisions)")
