@@ -124,3 +124,29 @@ def test_suggestions_round_down():
     from fiberpipe.stability import round_down_one_digit
 
     assert [round_down_one_digit(x) for x in (9.9e-4, 1.02e-4, 1e-4, 8.74e-7, 3e-3)] == [9e-4, 1e-4, 1e-4, 8e-7, 3e-3]
+
+
+@pytest.mark.filterwarnings("ignore:the smallest box side")
+def test_flexible_accuracy_check_halves_until_the_measured_error_is_within_tolerance():
+    """The measured check (dt against dt/2 on the probed scene) catches a real time-step error: in this scene a
+    contact event differs at dt = 2e-4 (eta_r 0.7 % off its dt = 2.5e-5 value, resolved by the paired samples),
+    while 1e-4 agrees with 5e-5 to ~1e-6; so a 0.5 % target rejects 2e-4 and accepts 1e-4."""
+    from fiberpipe.stability import ERROR_PER_HALVING, check_flexible_accuracy
+
+    accepted, checks = check_flexible_accuracy(FLEXIBLE, load_scene(FLEXIBLE), 2e-4, 0.005, strain=0.3, skip=0.05)
+    first, last = checks[0], checks[-1]
+    assert first.failure is None and first.difference["eta_r"] > 3 * first.difference_sem["eta_r"]
+    assert first.error_bound["eta_r"] >= ERROR_PER_HALVING * first.difference["eta_r"] > 0.005 and not first.within(0.005)
+    assert accepted == pytest.approx(1e-4) and len(checks) == 2 and last.within(0.005)
+    assert set(last.difference) == {"eta_r", "E_elas"} and max(last.error_bound.values()) < 1e-3
+
+
+def test_check_accuracy_is_refused_for_rigid_scenes(tmp_path, capsys):
+    from fiberpipe.cli import main
+
+    path = tmp_path / "rigid.yaml"
+    path.write_text("aspect_ratio: 5\nn_fibers: 10\nvolume_fraction: 0.01\n")
+    assert main(["suggest-dt", str(path), "--check-accuracy"]) == 2
+    assert "--check-accuracy applies to linked-fibre scenes" in capsys.readouterr().err
+    assert main(["suggest-dt", str(path), "--check-strain", "0"]) == 2
+    assert "--check-strain must be > 0" in capsys.readouterr().err

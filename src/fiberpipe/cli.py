@@ -77,6 +77,11 @@ def _suggest_dt(args) -> int:
     load_scene(args.scene)  # validate first: errors name the key
     with open(args.scene) as fh:
         config = yaml.safe_load(fh) or {}
+    if not args.check_strain > 0:
+        raise ValueError(f"--check-strain must be > 0, got {args.check_strain}")
+    if args.check_accuracy and config.get("model") != "flexible":
+        raise ValueError("--check-accuracy applies to linked-fibre scenes (model: flexible); a rigid scene's accuracy"
+                         " bound is calibrated against the speed-accuracy sweeps (docs/speed_accuracy.md)")
     out = suggest_dt(config, tolerance=tolerance, steps=args.steps)
     for pr in out["probes"]:
         state = "stable" if pr.stable else f"fails ({pr.reason} at step {pr.failed_at_step})"
@@ -84,13 +89,36 @@ def _suggest_dt(args) -> int:
     if out["dt_accuracy"] is None:  # flexible: three stability limits, no calibrated accuracy constant
         print(f"limits: elastic modes {out['dt_elastic']:.2e}, attractive contact {out['dt_contact']:.2e},"
               f" probed run {out['dt_stability_limit']}; binding: {out['binding']}")
-        print(f"suggested: dt = {out['dt']:.1e} (half the binding limit), precision = {out['precision']}; the tolerance"
-              f" is not used for linked fibres (no calibrated dt error): compare results at dt and dt/2")
         if out["caution"]:
             print(f"caution: {out['caution']}")
-        return 0
+        if not args.check_accuracy:
+            print(f"suggested: dt = {out['dt']:.1e} (half the binding limit), precision = {out['precision']}; no"
+                  f" calibrated dt error for linked fibres: --check-accuracy measures it (dt against dt/2)")
+            return 0
+        return _check_flexible_accuracy(config, out["dt"], tolerance, args.check_strain)
     print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
     print(f"suggested: dt = {out['dt']:.1e}, precision = {out['precision']}  (Brownian step / repulsion range = {out['delta']:.3f})")
+    return 0
+
+
+def _check_flexible_accuracy(config: dict, dt: float, tolerance: float, strain: float) -> int:
+    from .scene import load_scene
+    from .stability import check_flexible_accuracy
+
+    scene = load_scene(config)
+    accepted, checks = check_flexible_accuracy(config, scene, dt, tolerance, strain=strain, skip=0.2 * strain)
+    for c in checks:
+        if c.failure:
+            print(f"  dt = {c.dt:.1e} against dt/2: {c.failure}")
+            continue
+        pct = lambda x: f"{100 * x:.2g} %"  # noqa: E731
+        parts = [f"{k} {pct(c.difference[k])} +- {pct(c.difference_sem[k])} (error <= {pct(c.error_bound[k])})" for k in c.difference]
+        print(f"  dt = {c.dt:.1e} against dt/2 over strain {strain:g}: " + ("; ".join(parts) or "nothing resolved from zero"))
+    if accepted is None:
+        print(f"no dt down to {checks[-1].dt:.1e} was shown to be within {tolerance:.2%}: run a longer check"
+              f" (--check-strain) or a convergence study (docs/flexible.md)")
+        return 1
+    print(f"suggested: dt = {accepted:.1e}, precision = float64; measured within {tolerance:.2%} on the probed scene")
     return 0
 
 
@@ -156,6 +184,9 @@ def build_parser() -> argparse.ArgumentParser:
     sug.add_argument("scene")
     sug.add_argument("--tolerance", default="1%", help="accuracy target, e.g. 1%% or 0.01")
     sug.add_argument("--steps", type=int, default=1500, help="steps per stability probe")
+    sug.add_argument("--check-accuracy", action="store_true",
+                     help="linked fibres: run the probed scene at dt and dt/2 and halve dt until the measured error is within the tolerance")
+    sug.add_argument("--check-strain", type=float, default=0.5, help="strain of each accuracy-check run (after 0.2 x it unsampled)")
     sug.set_defaults(func=_suggest_dt)
 
     smap = sub.add_parser("stability-map", help="largest stable dt against a_rep, f_rep and Pe (netCDF)")

@@ -177,8 +177,8 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
     at its equilibrium separation (physics.flexible.contact_stability_limit); neither fails loudly beyond its limit,
     which is why they are computed, not probed; (3) the largest dt on the ladder that survives ``steps`` steps of
     the scene in its densest, sheared state (flexible_probe_config), which catches repulsive collisions. The model
-    is non-Brownian and its dt error has no calibrated constant yet, so no accuracy bound enters: compare the
-    observables at dt and dt / 2 (docs/flexible.md). Precision: float64, the only one the flexible model runs in.
+    is non-Brownian and its dt error has no calibrated constant, so no accuracy bound enters here; the tolerance is
+    met by measurement instead (check_flexible_accuracy: dt against dt / 2). Precision: float64, the only one the flexible model runs in.
 
     Known to be optimistic for attractive scenes that flocculate later than the probe runs: a segment held by z
     contacts has up to z times the single-contact rate (Gershgorin), and the Ch. 4 default at Phi_max = 0.04 failed
@@ -200,3 +200,69 @@ def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
                    f" limit for 4 contacts per segment, held where the Ch. 4 default failed at twice it (docs/flexible.md)")
     return {"dt": dt, "dt_stability_limit": limit, "dt_elastic": dt_elastic, "dt_contact": dt_contact,
             "binding": binding, "dt_accuracy": None, "precision": "float64", "probes": probes, "caution": caution}
+
+
+@dataclass
+class AccuracyCheck:
+    """dt against dt/2 on one scene: the paired relative difference of each observable and its standard error."""
+    dt: float
+    difference: dict[str, float]  # |mean(dt) - mean(dt/2)| / |mean(dt/2)|
+    difference_sem: dict[str, float]
+    failure: str | None = None
+
+    @property
+    def error_bound(self) -> dict[str, float]:
+        """An upper bound of the relative error at dt: ERROR_PER_HALVING x (difference + 2 standard errors)."""
+        return {k: ERROR_PER_HALVING * (d + 2 * self.difference_sem[k]) for k, d in self.difference.items()}
+
+    def within(self, tolerance: float) -> bool:
+        """The run completed at both steps, something was measured, and every bound is within the tolerance."""
+        return self.failure is None and bool(self.difference) and max(self.error_bound.values()) <= tolerance
+
+
+ERROR_PER_HALVING = 2.0
+"""error(dt) / |value(dt) - value(dt/2)| for a first-order error (the Richardson factor 2^p/(2^p - 1) at p = 1).
+AB2 is second order (4/3) for smooth dynamics, but friction breaking and contact formation are events that a step
+resolves only to O(dt); p = 1 is the safe side. Scene (e) of docs/speed_accuracy.md: eta_r +0.26 % at 1e-4 and
++0.45 % at 2e-4 against 5e-5, about first order."""
+ACCURACY_OBSERVABLES = ("eta_r", "E_elas")
+
+
+def flexible_accuracy_check(config: dict, scene, dt: float, strain: float = 1.0, skip: float = 0.25) -> AccuracyCheck:
+    """Run the scene the flexible suggestion probes (flexible_probe_config: densest box, sheared) from one start
+    at dt and dt/2 for ``skip`` + ``strain`` and compare eta_r and the stored elastic energy E_elas (Eq. 4.11).
+
+    The model is non-Brownian, so the two runs follow nearly the same path and their sample-by-sample difference
+    (speed_accuracy.difference_sem) resolves a time-step error far below the fluctuations of either run. An
+    observable whose dt/2 mean is not resolved from zero (E_elas of straight fibres without friction) has no
+    relative error and is left out.
+    """
+    from .speed_accuracy import difference_sem, suspension_scene
+
+    probe_cfg = flexible_probe_config(config, scene)
+    rate = probe_cfg["shear_rate"]
+    coarse, fine = (suspension_scene(probe_cfg, d, strain / rate, skip / rate) for d in (dt, 0.5 * dt))
+    failed = coarse.failure or fine.failure
+    if failed:
+        return AccuracyCheck(dt, {}, {}, failure=f"dt = {dt:g}: {coarse.failure}" if coarse.failure else f"dt/2: {fine.failure}")
+    difference, sem = {}, {}
+    for k in ACCURACY_OBSERVABLES:
+        ref, ref_sem = fine.values.get(k), fine.errors.get(k)
+        if ref is None or not abs(ref) > 2 * ref_sem:
+            continue
+        difference[k] = abs(coarse.values[k] - ref) / abs(ref)
+        sem[k] = difference_sem(coarse.series[k], fine.series[k], coarse.errors[k], ref_sem) / abs(ref)
+    return AccuracyCheck(dt, difference, sem)
+
+
+def check_flexible_accuracy(config: dict, scene, dt: float, tolerance: float, halvings: int = 3, **run) -> tuple[float | None, list[AccuracyCheck]]:
+    """Halve dt from the stability-based suggestion until the measured error (flexible_accuracy_check) is within
+    ``tolerance``; at most ``halvings`` halvings. Returns (the first dt that meets it, or None, and the checks)."""
+    checks = []
+    for _ in range(halvings + 1):
+        check = flexible_accuracy_check(config, scene, dt, **run)
+        checks.append(check)
+        if check.within(tolerance):
+            return dt, checks
+        dt = round_down_one_digit(0.5 * dt)
+    return None, checks
