@@ -19,9 +19,7 @@ Importing this module raises ImportError when cupy or a CUDA device is missing (
 """
 from __future__ import annotations
 
-import importlib.resources
 import math
-import re
 
 import numpy as np
 
@@ -39,6 +37,7 @@ except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
     raise ImportError(f"no usable CUDA device ({exc})") from exc
 
 from . import numpy_backend as _reference
+from .kernel_source import PLAIN, compile_options, kernel_source, rigid_name_expressions
 from ..engine.errors import BlowUp
 from ..engine.neighbours import VerletList
 from ..engine.rigid import RigidModel
@@ -65,32 +64,7 @@ PARTIAL_STRIDE = 16
 _MAX_ROTATION_COS = getattr(_reference, "MAX_ROTATION_COS", None)  # the NumPy backend's orientation-jump check
 NO_STEP = np.uint64(0xFFFFFFFFFFFFFFFF)
 
-KERNEL_FILES = ("philox.cuh", "physics.cuh", "rigid.cu")
-_TEMPLATED = ("k_bin", "k_build_list", "k_test_contact", "k_test_force", "k_test_minimum_image", "k_flops")
-_TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
-_PLAIN = ("k_test_philox", "k_test_normals")
 _MODULES: dict = {}
-
-
-def kernel_source(main: str = "rigid.cu") -> str:
-    """``main`` (rigid.cu, or flexible.cu for backends/cupy_flexible.py) with its headers inlined (read from the
-    installed package)."""
-    root = importlib.resources.files("fiberpipe").joinpath("kernels")
-    text = {name: root.joinpath(name).read_text() for name in KERNEL_FILES[:-1] + (main,)}
-    src = text[main]
-    for header in KERNEL_FILES[:-1]:
-        src = src.replace(f'#include "{header}"', text[header].replace("#pragma once", ""))
-    if re.search(r'#include\s+"', src):
-        raise RuntimeError("an unresolved #include remains in the kernel source")
-    return src
-
-
-def compile_options(dtype, extra=()) -> tuple[str, ...]:
-    """NVRTC options: float64 keeps NumPy's rounding (no fused multiply-add); float32 may contract."""
-    opts = ["-std=c++17"]
-    if np.dtype(dtype) == np.float64:
-        opts.append("--fmad=false")
-    return tuple(opts) + tuple(extra)
 
 
 def load_module(dtype, extra=()):
@@ -98,14 +72,10 @@ def load_module(dtype, extra=()):
     dtype = np.dtype(dtype)
     key = (dtype.str, tuple(extra))
     if key not in _MODULES:
-        ctype = "double" if dtype == np.float64 else "float"
-        names = {k: f"fp::{k}<{ctype}>" for k in _TEMPLATED}
-        for k in _TEMPLATED_MERGED:
-            names[f"{k}_merged"] = f"fp::{k}<{ctype}, true>"
-            names[f"{k}_split"] = f"fp::{k}<{ctype}, false>"
+        names = rigid_name_expressions(dtype)
         mod = cp.RawModule(code=kernel_source(), options=compile_options(dtype, extra), name_expressions=list(names.values()))
         fns = {k: mod.get_function(v) for k, v in names.items()}
-        fns.update({k: mod.get_function(k) for k in _PLAIN})
+        fns.update({k: mod.get_function(k) for k in PLAIN})
         _MODULES[key] = fns
     return _MODULES[key]
 

@@ -1,0 +1,51 @@
+"""The CUDA sources of the GPU backends as NVRTC sees them, without importing cupy.
+
+Kept apart from cupy_backend so that the sources can be checked where no GPU (and no cupy) is:
+tests/test_gpu_compile.py compiles exactly this text, with the same options and the same template
+instantiations, for the H100/H200 architecture with nvcc.
+"""
+from __future__ import annotations
+
+import importlib.resources
+import re
+
+import numpy as np
+
+KERNEL_FILES = ("philox.cuh", "physics.cuh", "rigid.cu")
+TEMPLATED = ("k_bin", "k_build_list", "k_test_contact", "k_test_force", "k_test_minimum_image", "k_flops")
+TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
+PLAIN = ("k_test_philox", "k_test_normals")
+FLEXIBLE_KERNELS = ("k_frames", "k_pairs", "k_gather", "k_joints", "k_rates", "k_add_loads", "k_joint_velocity", "k_joint_solve")
+"""The extern "C" kernels of flexible.cu (float64 only)."""
+
+
+def kernel_source(main: str = "rigid.cu") -> str:
+    """``main`` (rigid.cu, or flexible.cu for backends/cupy_flexible.py) with its headers inlined (read from the
+    installed package)."""
+    root = importlib.resources.files("fiberpipe").joinpath("kernels")
+    text = {name: root.joinpath(name).read_text() for name in KERNEL_FILES[:-1] + (main,)}
+    src = text[main]
+    for header in KERNEL_FILES[:-1]:
+        src = src.replace(f'#include "{header}"', text[header].replace("#pragma once", ""))
+    if re.search(r'#include\s+"', src):
+        raise RuntimeError("an unresolved #include remains in the kernel source")
+    return src
+
+
+def compile_options(dtype, extra=()) -> tuple[str, ...]:
+    """NVRTC options: float64 keeps NumPy's rounding (no fused multiply-add); float32 may contract."""
+    opts = ["-std=c++17"]
+    if np.dtype(dtype) == np.float64:
+        opts.append("--fmad=false")
+    return tuple(opts) + tuple(extra)
+
+
+def rigid_name_expressions(dtype) -> dict[str, str]:
+    """Key -> C++ name expression of each templated kernel of rigid.cu for one real type (the keys the backend
+    calls them by: k_integrate_merged / k_integrate_split for the two step layouts)."""
+    ctype = "double" if np.dtype(dtype) == np.float64 else "float"
+    names = {k: f"fp::{k}<{ctype}>" for k in TEMPLATED}
+    for k in TEMPLATED_MERGED:
+        names[f"{k}_merged"] = f"fp::{k}<{ctype}, true>"
+        names[f"{k}_split"] = f"fp::{k}<{ctype}, false>"
+    return names
