@@ -22,7 +22,10 @@ timeout "$(left 30)" fp simulate config/scenes/flexible_example.yaml --backend c
 for p in float64 float32; do
   for s in jeffery diffusion rheology_pe1 rheology_pe1000 solid; do
     start=$(date +%s)
-    timeout "$(left 25)" fp speed-accuracy $s --backend cupy --precision $p -o "$work/sa_${s}_cupy_${p}.nc" > "$work/sa_${s}_cupy_${p}.log" 2>&1
+    # Pe = 1e3 without its dt = 1e-5 point (250 000 steps, about a minute of a launch-bound GPU): the chart
+    # measures every variant against the NumPy float64 reference, which has that point
+    dts=(); [[ $s == rheology_pe1000 ]] && dts=(--dts 1e-4,1e-3,3e-3,1e-2)
+    timeout "$(left 40)" fp speed-accuracy $s --backend cupy --precision $p "${dts[@]}" -o "$work/sa_${s}_cupy_${p}.nc" > "$work/sa_${s}_cupy_${p}.log" 2>&1
     echo "== sweep $s $p rc=$? $(( $(date +%s) - start )) s"
   done
 done

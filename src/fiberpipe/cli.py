@@ -203,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     smap.set_defaults(func=_stability_map)
 
     spa = sub.add_parser("speed-accuracy", help="sweep a reference scene over dt: error against cost (netCDF)")
-    spa.add_argument("scene", help="jeffery | diffusion | rheology_pe1 | rheology_pe1000 | solid")
+    spa.add_argument("scene", help="jeffery | diffusion | rheology_pe1 | rheology_pe1000 | solid | flexible")
     spa.add_argument("-o", "--output", required=True)
     spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
     spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
