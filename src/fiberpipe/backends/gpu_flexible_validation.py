@@ -7,12 +7,14 @@
    dt 1e-4) at 1280 fibres and Phi = 0.003 and 0.012 from a random start: fibre-steps/s of NumPy and CuPy on this
    machine, and where a CuPy step's time goes (device parts synchronised one by one; the rest of the step is the
    host loop of numpy_flexible: AB2, regrowth, Verlet bookkeeping, records);
-3. the joint solve: the kernel (block elimination per fibre) against cupy's batched dense solve of the same systems.
+3. the joint solve: the kernel (block elimination per fibre) against cupy's batched dense solve of the same systems;
+4. the static-friction solve: on the host (as the backend does) against moving it to the device, per solve.
 
 A short table is printed last.
 """
 from __future__ import annotations
 
+import functools
 import time
 import warnings
 from pathlib import Path
@@ -51,7 +53,10 @@ def parity() -> dict:
     return out
 
 
+@functools.lru_cache(maxsize=None)
 def _ch4(n_fibers: int, phi: float, backend: str):
+    """The Ch. 4 scene at n_fibers and phi with its random start (cached: random addition of 1280 fibres takes
+    a while, and backends do not modify the state they start from)."""
     from ..engine.flexible import initial_flexible_state
     from ..scene import load_scene
 
@@ -151,6 +156,61 @@ def joint_solve_comparison(n_fibers: int = 1280) -> dict:
     return out
 
 
+def friction_solve_comparison(n_fibers: int = 1280, phi: float = 0.012, warm: int = 20) -> dict:
+    """Where the static-friction solve should run. The backend assembles the no-slip system of the frictional
+    contacts (engine/friction.py: dense up to DENSE_LIMIT unknowns, sparse above) and solves it on the host, once
+    per Coulomb pass. Capture the systems of a real run (the Ch. 4 scene, as in speed()) and time, per step, the
+    host solve as the backend does it (static_friction, all passes) against one device solve of the same first-pass
+    system (upload, cupy's dense or cupyx's sparse solve, download): the device side is a lower bound of moving it."""
+    import cupy as cp
+    import cupyx.scipy.sparse as csp
+    import cupyx.scipy.sparse.linalg as csl
+
+    from . import cupy_flexible
+    from ..engine import friction
+
+    sc, st = _ch4(n_fibers, phi, "numpy")
+    captured = []
+    solve = cupy_flexible.static_friction
+
+    def capture(system, du0, f_n, mu, n_segments, **kw):
+        captured.append((system, du0, f_n, mu, n_segments))
+        return solve(system, du0, f_n, mu, n_segments, **kw)
+
+    cupy_flexible.static_friction = capture
+    try:
+        cupy_flexible.CupyFlexibleBackend(sc, st).advance(warm)
+    finally:
+        cupy_flexible.static_friction = solve
+    systems = captured[-10:]
+    if not systems:
+        return {"contacts": 0}
+
+    def host():
+        for args in systems:
+            friction.static_friction(*args)
+
+    def device():
+        for system, du0, *_ in systems:
+            rhs = cp.asarray(system.rhs(du0))
+            if isinstance(system.K, np.ndarray):
+                y = cp.linalg.solve(cp.asarray(system.K), rhs)
+            else:
+                y = csl.spsolve(csp.csr_matrix(system.K), rhs)
+            cp.asnumpy(y)
+
+    out = {"contacts": float(np.mean([sy.C for sy, *_ in systems])), "dense": isinstance(systems[-1][0].K, np.ndarray)}
+    for name, fn in (("host (all passes)", host), ("device (one pass, incl. transfers)", device)):
+        fn()
+        cp.cuda.Device().synchronize()
+        t0 = time.perf_counter()
+        for _ in range(10):
+            fn()
+        out[name] = 1e6 * (time.perf_counter() - t0) / (10 * len(systems))
+    print(f"friction solve (us per step, mean of {len(systems)} steps): {out}", flush=True)
+    return out
+
+
 def main() -> None:
     warnings.simplefilter("ignore")
     import cupy as cp
@@ -160,6 +220,7 @@ def main() -> None:
     par = parity()
     rows = [speed(1280, 0.003), speed(1280, 0.012)]
     js = joint_solve_comparison()
+    fs = friction_solve_comparison()
     print("\n| what | value |\n|---|---|")
     for k in ("position", "quaternion", "joint_force", "velocity_prev", "stress"):
         print(f"| parity {k} (max rel, 200 steps) | {par[k]:.2e} |")
@@ -171,6 +232,8 @@ def main() -> None:
             print(f"| {tag}: CuPy {k} | {v:.3f} ms/step |")
     for k, v in js.items():
         print(f"| joint solve {k} | {v:.3g} |")
+    for k, v in fs.items():
+        print(f"| friction solve (Phi 0.012, 1280 fibres) {k} | {v:.3g} |")
 
 
 if __name__ == "__main__":
