@@ -74,17 +74,23 @@ def plot(datasets: list[xr.Dataset], out: str) -> None:
     for ax, (group, name) in zip(axes.flat, panels):
         ref = group[0]
         every = [(ds, *errors_against(ds, ref, name)) for ds in group if name in ds]
-        positive = np.concatenate([e[e > 0] for _, e, _ in every]) if every else np.array([])
+        # the axis follows the reference sweep's own errors: a variant that agrees with it far below them (a GPU
+        # float64 run at the reference dt matches NumPy to ~1e-15) is drawn at the floor as a down-triangle
+        positive = next((e[e > 0] for _, e, _ in every if np.any(e > 0)), np.array([]))  # the reference sweep's first
         floor = np.nanmin(positive) / 10 if positive.size else 1e-8
         for k, (ds, err, sem) in enumerate(every):
             colour, tag = f"C{k}", variant(ds) if len(every) > 1 else ""
             cost, dt = ds["wall_s"].values, ds["dt"].values
             failed = ds["failure"].values != ""
-            shown = np.where(err > 0, err, floor)
+            shown = np.where(err > floor, err, floor)
             ok = ~failed
             reference = ok & (err == 0)
-            noise = ok & ~reference & np.isfinite(sem) & (err < 2 * sem)
-            bias = ok & ~reference & ~noise
+            below = ok & ~reference & (err <= floor)
+            noise = ok & ~reference & ~below & np.isfinite(sem) & (err < 2 * sem)
+            bias = ok & ~reference & ~below & ~noise
+            if below.any():
+                ax.plot(cost[below], shown[below], "v", color=colour, ms=7,
+                        label=f"{tag} below the axis (error in brackets)".strip())
             yerr = np.where(np.isfinite(sem), sem, 0)
             if bias.any():
                 ax.errorbar(cost[bias], shown[bias], yerr=yerr[bias], fmt="o", color=colour, capsize=3,
@@ -98,8 +104,9 @@ def plot(datasets: list[xr.Dataset], out: str) -> None:
             front = pareto(cost, np.where(ok, err, np.nan))
             if front.size:
                 ax.plot(cost[front], shown[front], "-", color=colour, alpha=0.5, label="Pareto front" if k == 0 else None)
-            for c, e, d in zip(cost[ok], shown[ok], dt[ok]):
-                ax.annotate(f"{d:g}", (c, e), textcoords="offset points", xytext=(4, 4), fontsize=6, color=colour)
+            for c, e, d, low, true in zip(cost[ok], shown[ok], dt[ok], below[ok], err[ok]):
+                ax.annotate(f"{d:g} ({true:.0e})" if low else f"{d:g}", (c, e), textcoords="offset points", xytext=(4, 4),
+                            fontsize=6, color=colour)
             if failed.any():
                 ax.plot(cost[failed], np.full(failed.sum(), floor), "x", color=colour, ms=9,
                         label=f"{tag} run failed (dt too large)".strip())
