@@ -50,3 +50,24 @@ def test_brownian_sweep_combines_the_errors_instead_of_pairing(monkeypatch):
     r = float(ds["eta_r_reference"])
     sem = ds["eta_r_sem"].values
     assert ds["eta_r_error_sem"].values[1] == pytest.approx(math.hypot(sem[1], sem[0]) / abs(r), rel=1e-12)
+
+
+def test_gpu_sweeps_in_docs_chart_against_one_reference(tmp_path):
+    """The committed GPU sweep files (docs/speed_accuracy_gpu) chart together: a variant's error is measured against
+    the reference sweep's reference value, and the float32 sweep stays within 1e-3 of float64 where both ran."""
+    from pathlib import Path
+
+    import xarray as xr
+
+    from fiberpipe.plots.speed_accuracy import errors_against, plot
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "speed_accuracy_gpu"
+    f64 = xr.open_dataset(root / "sa_rheology_pe1000_cupy_float64.nc")
+    f32 = xr.open_dataset(root / "sa_rheology_pe1000_cupy_float32.nc")
+    err, sem = errors_against(f32, f64, "eta_r")
+    r = float(f64["eta_r_reference"])
+    assert np.allclose(err, np.abs(f32["eta_r"].values - r) / abs(r), equal_nan=True)
+    ran = f32["failure"].values == ""
+    assert ran.sum() >= 2 and np.all(err[ran] < 1e-3 + f64["eta_r_error"].values[ran]) and np.all(np.isfinite(sem[ran]))
+    plot([f64, f32], str(tmp_path / "chart.png"))
+    assert (tmp_path / "chart.png").stat().st_size > 10_000
