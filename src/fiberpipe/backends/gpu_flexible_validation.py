@@ -108,6 +108,19 @@ def speed(n_fibers: int, phi: float, numpy_steps: int = 100, cupy_steps: int = 3
     return row
 
 
+def _time_us(fn, reps: int) -> float:
+    """Microseconds per call of ``fn`` after one warm-up call, the device synchronised before and after."""
+    import cupy as cp
+
+    fn()
+    cp.cuda.Device().synchronize()
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        fn()
+    cp.cuda.Device().synchronize()
+    return 1e6 * (time.perf_counter() - t0) / reps
+
+
 def joint_solve_comparison(n_fibers: int = 1280) -> dict:
     import cupy as cp
 
@@ -137,15 +150,7 @@ def joint_solve_comparison(n_fibers: int = 1280) -> dict:
     def dense():
         return cp.linalg.solve(A, rhs)
 
-    out = {}
-    for name, fn in (("kernel", kernel), ("cupy batched dense solve", dense)):
-        fn()
-        cp.cuda.Device().synchronize()
-        t0 = time.perf_counter()
-        for _ in range(200):
-            fn()
-        cp.cuda.Device().synchronize()
-        out[name] = 1e6 * (time.perf_counter() - t0) / 200
+    out = {"kernel": _time_us(kernel, 200), "cupy batched dense solve": _time_us(dense, 200)}
     out["kernel vs numpy (max rel)"] = relative(cp.asnumpy(X), ref)
     out["dense vs numpy (max rel)"] = relative(cp.asnumpy(dense()).reshape(ref.shape), ref)
     host = time.perf_counter()
@@ -200,13 +205,8 @@ def friction_solve_comparison(n_fibers: int = 1280, phi: float = 0.012, warm: in
             cp.asnumpy(y)
 
     out = {"contacts": float(np.mean([sy.C for sy, *_ in systems])), "dense": isinstance(systems[-1][0].K, np.ndarray)}
-    for name, fn in (("host (all passes)", host), ("device (one pass, incl. transfers)", device)):
-        fn()
-        cp.cuda.Device().synchronize()
-        t0 = time.perf_counter()
-        for _ in range(10):
-            fn()
-        out[name] = 1e6 * (time.perf_counter() - t0) / (10 * len(systems))
+    out["host (all passes)"] = _time_us(host, 10) / len(systems)
+    out["device (one pass, incl. transfers)"] = _time_us(device, 10) / len(systems)
     print(f"friction solve (us per step, mean of {len(systems)} steps): {out}", flush=True)
     return out
 
