@@ -76,7 +76,7 @@ def plot(datasets: list[xr.Dataset], out: str) -> None:
         every = [(ds, *errors_against(ds, ref, name)) for ds in group if name in ds]
         # the axis follows the reference sweep's own errors: a variant that agrees with it far below them (a GPU
         # float64 run at the reference dt matches NumPy to ~1e-15) is drawn at the floor as a down-triangle
-        positive = next((e[e > 0] for _, e, _ in every if np.any(e > 0)), np.array([]))  # the reference sweep's first
+        positive = next((e[e > 0] for _, e, _ in every if np.any(e > 0)), np.array([]))  # reference sweep first
         floor = np.nanmin(positive) / 10 if positive.size else 1e-8
         for k, (ds, err, sem) in enumerate(every):
             colour, tag = f"C{k}", variant(ds) if len(every) > 1 else ""
