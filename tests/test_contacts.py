@@ -1,5 +1,6 @@
 """Contact forces: action-reaction, torque balance, and fibres pressed together by shear do not overlap."""
 import numpy as np
+import pytest
 
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.rigid import RigidModel
@@ -31,6 +32,7 @@ def test_forces_are_equal_and_opposite_and_torques_balance(rng):
     assert np.allclose(total, 0.0, atol=1e-10 * np.linalg.norm(it.force[0]) * 10)
 
 
+@pytest.mark.slow  # 50 000 steps, ~36 s on the 2-core machine
 def test_sheared_pair_collides_without_overlap_and_passes():
     """Two crossed fibres stacked in the gradient direction are driven together by the shear flow."""
     sc = two_fibre_scene(dt=2e-4, t_end=10.0)

@@ -254,7 +254,7 @@ class FlexibleModel:
             idx = np.concatenate([i, j])
             f_normal = _bincount3(idx, np.concatenate([F_i, -F_i]), M)
             t_normal = _bincount3(idx, np.concatenate([fx.cross(c.u[:, None] * p[i], F_i), fx.cross(c.t[:, None] * p[j], -F_i)]), M)
-            virial = s.T @ F_i
+            virial = stress.pair_virial(s, F_i)
             k = int(np.argmin(h))
             min_gap, worst, n_contacts = float(h[k]), (int(i[k]), int(j[k])), int(np.count_nonzero(active))
             fric = np.flatnonzero(h < self.h_fric) if self.mu > 0.0 else np.zeros(0, dtype=np.int64)
@@ -298,7 +298,7 @@ class FlexibleModel:
             omega0 = b + self.c_inv(p, self.torque_factor * t_fric)
             X = fx.solve_joint_forces(u0.reshape(F, N, 3), omega0.reshape(F, N, 3), p.reshape(F, N, 3), self.res, l)
         if system is not None:
-            virial = virial + s[sel].T @ Fc
+            virial = virial + stress.pair_virial(s[sel], Fc)
             n_held, passes = int(np.count_nonzero(result.active)), result.passes
             held = FrictionContacts(ci, cj, G_a, G_b, n, cz[sel], Fc, f_n, result.active)
 

@@ -78,7 +78,7 @@ class RigidModel:
         return Interactions(
             force=force,
             torque=self.torque_factor * torque,
-            virial=s.T @ F_i,
+            virial=stress.pair_virial(s, F_i),
             min_gap=float(h[worst]),
             worst_pair=(int(i[worst]), int(j[worst])),
             contacts=int(np.count_nonzero(active)),

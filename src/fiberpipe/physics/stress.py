@@ -38,9 +38,23 @@ def virial_prefactor(aspect_ratio: float, volume: float) -> float:
     return 6.0 * math.pi * aspect_ratio / volume
 
 
+def pair_virial(pair_separation: np.ndarray, pair_force: np.ndarray) -> np.ndarray:
+    """sum_pairs r_ij F_ij (3, 3), summed strictly in pair order.
+
+    A matrix product would sum in blocks whose boundaries move with the list length, so a superset Verlet list
+    (extra pairs adding exact zeros) would change the last bits and a resumed run would not equal an
+    uninterrupted one; bincount accumulates each component sequentially, like the force sums.
+    """
+    s = np.asarray(pair_separation, dtype=float)
+    f = np.asarray(pair_force, dtype=float)
+    terms = (s[:, :, None] * f[:, None, :]).reshape(-1, 9)
+    component = np.broadcast_to(np.arange(9), terms.shape)
+    return np.bincount(component.ravel(), weights=terms.ravel(), minlength=9).reshape(3, 3)
+
+
 def virial_stress(pair_separation: np.ndarray, pair_force: np.ndarray, aspect_ratio: float, volume: float) -> np.ndarray:
     """(6 pi r_p / V*) sum_pairs r_ij F_ij  (3, 3): the interparticle part of Eq. 2.131 built from pairs."""
-    return virial_prefactor(aspect_ratio, volume) * (np.asarray(pair_separation).T @ np.asarray(pair_force))
+    return virial_prefactor(aspect_ratio, volume) * pair_virial(pair_separation, pair_force)
 
 
 def stresslet_stress(p: np.ndarray, p_dot: np.ndarray, velocity_gradient: np.ndarray, aspect_ratio: float, volume: float) -> np.ndarray:
