@@ -148,9 +148,9 @@ figures:
     transient_friction: 15        # Fig. 4.3: mu = 15
     snapshots: {cases: [[0, 0], [0, 50], [15, 0], [15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t4, t5]}
 
-# Resources of the jobs (SLURM profile: workflow/profiles/slurm). Simulation wall time is estimated as
-# 2 x steps x (N + fixed_fibres_per_step) / fibre_steps_per_second + min_runtime minutes.
+# Resources of the jobs (SLURM profile: workflow/profiles/slurm). Simulation wall time: min_runtime + 2 x the
+# estimate of fiberpipe.cost (measured step times per backend and card; workflow/scripts/plan_cost.py prints it).
 resources:
-  simulate: {fibre_steps_per_second: 1.0e+5, fixed_fibres_per_step: 100, min_runtime: 10, mem_mb: 1000}
+  simulate: {min_runtime: 10, mem_mb: 1000}
   analyze: {runtime: 30, mem_mb: 2000}
   figure: {runtime: 15, mem_mb: 2000}

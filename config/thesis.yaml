@@ -8,6 +8,7 @@ label: thesis
 backend: cupy
 precision: float64
 gpu_model: ""
+batch: {max_replicas: 64, max_fibres: 250000}   # seeds and Pe of a point as replicas of one GPU job (~6 % of a card each)
 seeds: [1, 2, 3]          # "averaged over 3 runs that started with different seeds"
 
 scene:                    # Sec. 3.2.1: F_rep* = 150, a = 20/b, no attraction; Sec. 2.x: cutoff 0.66 b
@@ -138,6 +139,6 @@ figures:
     snapshots: {cases: [[0, 0], [0, 50], [15, 0], [15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t4, t5]}
 
 resources:                # one GPU per simulation; a rough rate for the runtime request (minutes)
-  simulate: {fibre_steps_per_second: 2.0e+7, fixed_fibres_per_step: 2000, min_runtime: 60, mem_mb: 8000}
+  simulate: {min_runtime: 60, mem_mb: 8000}
   analyze: {runtime: 240, mem_mb: 16000}
   figure: {runtime: 30, mem_mb: 4000}

@@ -71,6 +71,6 @@ figures:
     transient_friction: 15
     snapshots: {cases: [[15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t5]}
 resources:
-  simulate: {fibre_steps_per_second: 1.0e+5, fixed_fibres_per_step: 100, min_runtime: 5, mem_mb: 500}
+  simulate: {min_runtime: 5, mem_mb: 500}
   analyze: {runtime: 10, mem_mb: 1000}
   figure: {runtime: 10, mem_mb: 1000}

@@ -211,6 +211,21 @@ def test_float64_matches_numpy_with_cells_shear_and_offset(cupy_backend, merged)
     print(diffs)
 
 
+def test_a_batch_of_independent_seeds_matches_each_run_alone(cupy_backend):
+    """A seed list (a workflow batch): each device replica draws its own (seed, 0) stream, so replica r equals the
+    NumPy run of seed_r alone (the kernel reads the key per replica, not the launch's replica index)."""
+    scene = _scene(seed=[23, 5], peclet=[1.0, 3.0])
+    state = initial_state(scene)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=32)
+    gpu.advance(60)
+    for r, (seed, pe) in enumerate([(23, 1.0), (5, 3.0)]):
+        alone = _scene(seed=seed, peclet=pe, replicas=1)
+        ref = NumpyBackend(alone, initial_state(alone))
+        ref.advance(60)
+        assert _rel(gpu.state.position[r], ref.state.position[0]) <= 1e-12
+        assert _rel(gpu.state.quaternion[r], ref.state.quaternion[0]) <= 1e-12
+
+
 def test_float64_dense_lattice_all_pairs_euler_history(cupy_backend):
     scene = build_scene(dict(n_fibers=1000, volume_fraction=0.3, init="lattice", dt=1e-6, t_end=1e-3, peclet=1.0,
                              output=dict(every=1e-4, series_every=7), seed=5))

@@ -93,7 +93,9 @@ def test_dry_run_builds_every_figure(configfile, tmp_path_factory):
     assert counts["figure_spec"] == len(plan.figures)
     assert {"fig3_2", "fig3_12", "figA_1", "figA_2"} <= set(plan.figures)
     assert set(fiberplan_flexible.FIGURE_IDS) <= set(plan.figures)  # Figs. 4.3-4.10
-    assert counts["simulate"] == len(plan.sims)
+    assert counts["simulate"] + counts.get("batch_member", 0) == len(plan.sims)
+    assert counts["batch_member"] == len(plan.batch_of) if plan.batches else "batch_member" not in counts
+    assert counts.get("simulate_batch", 0) == len(plan.batches)
     assert counts["analyze"] == len(plan.analyses)
 
 
@@ -101,7 +103,10 @@ def test_thesis_config_has_the_thesis_parameters():
     cfg = load("thesis.yaml")
     plan = fiberplan.build({**cfg, "figures": {k: v for k, v in cfg["figures"].items() if k.startswith(("fig3", "phases", "nematic"))}})
     assert cfg["backend"] == "cupy" and len(cfg["seeds"]) == 3
-    assert {s.scene["dt"] for s in plan.sims.values()} == {1e-6}
+    # dt* = 1e-6 wherever the AB2 stability law allows it; the other points get half the law, each named in a warning
+    # (tests/test_planned_dt.py checks the rule point by point)
+    assert 1e-6 in {s.scene["dt"] for s in plan.sims.values()} and max(s.scene["dt"] for s in plan.sims.values()) == 1e-6
+    assert any("beyond the AB2" in w for w in plan.warnings)
     ends = {round(s.scene["t_end"], 6) for s in plan.sims.values() if not s.parent}
     assert ends == {100.0}  # t* = 100 (strain 100 under shear)
     assert all(s.scene["interaction"]["f_rep"] == 150 and s.scene["interaction"]["a_rep"] == 20 for s in plan.sims.values())

@@ -158,6 +158,28 @@ class _SceneGeometry:
     def n_steps(self) -> int:
         return int(round(self.t_end / self.dt))
 
+    # ---- replicas as independent runs ----------------------------------------------------------------
+    def noise_key(self, replica: int) -> tuple[int, int]:
+        """The (seed, stream) key of replica ``replica``'s random numbers (noise and initial state).
+
+        With one ``seed`` the replicas are streams of it, (seed, r). With a list of seeds each replica is the
+        run of its own seed, (seed_r, 0): exactly what a one-replica scene with that seed draws, so a replica
+        of a batch equals the simulation run on its own, whatever else is in the batch.
+        """
+        if self.replica_seeds:
+            return int(self.replica_seeds[replica]), 0
+        return int(self.seed), int(replica)
+
+    def replica_config(self, replica: int) -> dict:
+        """The scene of one replica as a one-replica config (its own seed and Pe) when the replicas are a batch of
+        independent runs (a list of seeds); otherwise the whole scene's config."""
+        if not self.replica_seeds:
+            return self.config
+        cfg = {**self.config, "replicas": 1, "seed": int(self.replica_seeds[replica])}
+        if isinstance(self.config.get("peclet"), list):
+            cfg["peclet"] = self.config["peclet"][replica]
+        return cfg
+
 
 @dataclass(frozen=True)
 class Scene(_SceneGeometry):
@@ -183,6 +205,7 @@ class Scene(_SceneGeometry):
     backend: str
     precision: str
     resistance: ResistanceFunctions = field(repr=False)
+    replica_seeds: tuple[int, ...] = ()  # a list of seeds: each replica an independent run (noise_key)
 
     # ---- derived quantities -------------------------------------------------------------------------
     @property
@@ -276,8 +299,19 @@ def _run_length(cfg: dict) -> tuple[float, float, int, int, int]:
     if frame_steps < 1 or abs(frame_steps * dt - every) > 1e-6 * every:
         raise ConfigError("output.every", f"must be a whole multiple of dt = {dt}, got {every}")
     series_steps = _number(out, "series_every", low=1, integer=True, path="output.series_every")
-    seed = _number(cfg, "seed", low=0, high=2**32 - 1, integer=True)
+    seed_cfg = {"seed": cfg["seed"][0] if isinstance(cfg["seed"], list) and cfg["seed"] else cfg["seed"]}
+    seed = _number(seed_cfg, "seed", low=0, high=2**32 - 1, integer=True)
     return dt, t_end, frame_steps, series_steps, seed
+
+
+def _replica_seeds(cfg: dict, replicas: int) -> tuple[int, ...]:
+    """``seed`` as a list: one seed per replica (a batch of independent runs, docs/scene.md), else ()."""
+    raw = cfg["seed"]
+    if not isinstance(raw, list):
+        return ()
+    if len(raw) != replicas:
+        raise ConfigError("seed", f"a list of seeds needs one value per replica ({replicas}), got {len(raw)}")
+    return tuple(_number({"seed": v}, "seed", low=0, high=2**32 - 1, integer=True) for v in raw)
 
 
 def _box(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float, float]:
@@ -390,6 +424,7 @@ def build_scene(user: dict) -> Scene:
         backend=cfg["backend"],
         precision=cfg["precision"],
         resistance=resistance_functions(rp),
+        replica_seeds=_replica_seeds(cfg, replicas),
     )
 
 
@@ -476,6 +511,7 @@ class FlexibleScene(_SceneGeometry):
     backend: str
     precision: str
     resistance: ResistanceFunctions = field(repr=False)  # of one segment (r_e = 0.7 r_ps)
+    replica_seeds: tuple[int, ...] = ()  # a list of seeds: each replica an independent run (noise_key)
 
     model = "flexible"
     brownian = False
@@ -714,5 +750,5 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         a_att=a_att, protocol=protocol, n_fibers=n, box=box, shear_rate=shear, dt=dt, t_end=t_end,
         frame_every_steps=frame_steps, series_every_steps=series_steps, seed=seed, replicas=replicas, init=init,
         skin=skin, max_overlap=max_overlap, backend=cfg["backend"], precision="float64",
-        resistance=res,
+        resistance=res, replica_seeds=_replica_seeds(cfg, replicas),
     )  # fmt: skip

@@ -126,6 +126,67 @@ eta_r is within 0.16 % +- 0.55 % of its dt = 1e-4 value at dt = 1e-3, where K = 
 SHEAR_DOMINATED_PECLET = 100.0
 
 
+STABILITY_C_BROWNIAN = 0.036
+"""dt_max a_rep^2 D_perp* where Brownian steps set the limit (the law of the module docstring): 0.026 - 0.071 over
+the stability map's rows with Brownian binding (docs/stability_map.csv: a_rep 3 - 40 at rest and Pe 1, a_rep >= 20
+at Pe 100; the ladder quantises each limit down by up to 2.5x), 0.074 for scene (c) of docs/speed_accuracy.md
+(r_p = 14, Pe = 1, stable at 2e-6). The plan takes half of it, so its steps stay below every measured limit."""
+STABILITY_C_SHEAR = 0.5
+"""dt_max a_rep gamma_dot* L where the flow drives pairs into contact: scene (c) of docs/speed_accuracy.md (r_p = 14,
+Pe = 1e3, thesis law) is stable at a_rep gamma* L dt = 0.56 and fails at 1.7. Valid for laws like the thesis's
+(a_rep >= 10, f_rep <= 150; tests/test_planned_dt.py against every such row of the map): softer or much stronger
+ones fail earlier under shear through the f_rep-dependent contact stiffness (the map's a_rep <= 5 and f_rep = 1000
+rows at Pe = 100), which the plan does not model; use ``timestep.dt`` there."""
+PLANNED_STIFF_A_REP = 10.0
+
+
+@dataclass
+class PlannedStep:
+    dt: float
+    binding: str  # "Brownian stability", "shear stability", "accuracy" or "cap"
+    limits: dict[str, float]
+
+
+def stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, brownian: bool = True) -> dict[str, float]:
+    """The measured AB2 stability limits of a rigid scene (the laws above), by mechanism; {} without repulsion."""
+    from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
+
+    if f_rep <= 0:
+        return {}
+    low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
+    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
+    shear = (peclet if low else 1.0) if peclet > 0 else 0.0
+    out = {}
+    if d_perp > 0:
+        out["Brownian stability"] = STABILITY_C_BROWNIAN / (a_rep * a_rep * d_perp)
+    if shear > 0:
+        out["shear stability"] = STABILITY_C_SHEAR / (a_rep * shear * 2.0 * aspect_ratio)
+    return out
+
+
+def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, tolerance: float | None = 0.01,
+               dt_max: float = 1e-2, brownian: bool = True) -> PlannedStep:
+    """The time step of a rigid scene without probing it: half the measured AB2 stability law and within the
+    accuracy bound of suggest_dt, rounded down to one digit.
+
+    Stability: dt < STABILITY_C_BROWNIAN / (a_rep^2 D_perp*) (Brownian steps into the repulsion range) and
+    dt < STABILITY_C_SHEAR / (a_rep gamma* L) (the flow's approach, L = 2 r_p); the plan takes half the smaller.
+    Accuracy: tolerance / (K a_rep^2 D_perp*) with K of suggest_dt (ACCURACY_K_BROWNIAN, or ACCURACY_K_SHEAR for
+    Pe >= SHEAR_DOMINATED_PECLET). D_perp* of an isolated fibre in the scene's time unit (1/D_R below Pe = 1e-2,
+    1/shear rate above: D_R* = 1/Pe there; Eq. 2.60). Without repulsion (f_rep = 0) no contact limit applies.
+    """
+    from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
+
+    limits = {"cap": dt_max, **{k: 0.5 * v for k, v in stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian).items()}}
+    low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
+    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
+    if f_rep > 0 and d_perp > 0 and tolerance is not None:
+        k = ACCURACY_K_SHEAR if (not low and peclet >= SHEAR_DOMINATED_PECLET) else ACCURACY_K_BROWNIAN
+        limits["accuracy"] = tolerance / (k * a_rep * a_rep * d_perp)
+    binding = min(limits, key=limits.get)
+    return PlannedStep(round_down_one_digit(limits[binding]), binding, limits)
+
+
 def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict:
     """A time step and precision for ``config``: safely inside the stability limit and inside the accuracy target.
 

@@ -17,6 +17,7 @@ validate(config, "../schemas/config.schema.yaml")
 
 sys.path.insert(0, os.path.join(workflow.basedir, "workflow", "scripts"))
 import fiberplan  # noqa: E402
+from fiberpipe.cost import RUNTIME_MARGIN, simulation_seconds  # noqa: E402
 
 RESULTS = config.get("results", "results")
 PLAN = fiberplan.build(config, RESULTS)
@@ -29,6 +30,7 @@ CUPY = config["backend"] == "cupy"
 
 wildcard_constraints:
     sim=r"[A-Za-z0-9_.\-]+",
+    batch=r"batch_[A-Za-z0-9_.\-]+",
     point=r"[A-Za-z0-9_.\-]+",
     kind="|".join(fiberplan.KINDS),
     fig="|".join(FIGURE_IDS) if FIGURE_IDS else "none",
@@ -48,17 +50,48 @@ def sim_init(wildcards):
 
 
 def sim_runtime(wildcards, attempt):
-    """Minutes of wall time for a simulation: fibre-steps / rate with a margin, longer on each retry."""
-    r = config["resources"]["simulate"]
+    """Minutes of wall time for a simulation: the plan-time estimate (fiberpipe.cost, the same as
+    workflow/scripts/plan_cost.py) x RUNTIME_MARGIN plus min_runtime, longer on each retry."""
     sim = PLAN.sims[wildcards.sim]
-    work = sim.n_steps * (sim.scene["n_fibers"] + r["fixed_fibres_per_step"])
-    return int(r["min_runtime"] + 2.0 * work / float(r["fibre_steps_per_second"]) / 60.0) * attempt
+    return runtime_minutes(simulation_seconds(sim.scene, 1, config.get("card") or None), attempt)
+
+
+def runtime_minutes(estimate_s, attempt):
+    return int(config["resources"]["simulate"]["min_runtime"] + RUNTIME_MARGIN * estimate_s / 60.0) * attempt
 
 
 def sim_mem(wildcards, attempt):
     """MB of memory: frames of positions, orientations, quaternions buffered by the writer, plus numpy arrays."""
     r = config["resources"]["simulate"]
     n = PLAN.sims[wildcards.sim].scene["n_fibers"]
+    return int(r["mem_mb"] + n * 0.05) * attempt
+
+
+def batch_scene_yaml(wildcards):
+    """The scene of one batch as YAML text."""
+    import yaml
+
+    return yaml.safe_dump(PLAN.batch_scene(wildcards.batch), sort_keys=True)
+
+
+def names_regex(names):
+    """A wildcard constraint that matches exactly these names (none: a pattern that matches nothing)."""
+    import re
+
+    names = sorted(names)
+    return "|".join(re.escape(n) for n in names) if names else "(?!x)x"
+
+
+def batch_runtime(wildcards, attempt):
+    """Minutes of wall time for a batch: the estimate of its replicas in one launch set, as for one simulation."""
+    members = PLAN.batches[wildcards.batch]
+    return runtime_minutes(simulation_seconds(PLAN.sims[members[0]].scene, len(members), config.get("card") or None), attempt)
+
+
+def batch_mem(wildcards, attempt):
+    """MB of memory of a batch: as for one simulation of all its replicas' fibres."""
+    r = config["resources"]["simulate"]
+    n = sum(PLAN.sims[m].scene["n_fibers"] for m in PLAN.batches[wildcards.batch])
     return int(r["mem_mb"] + n * 0.05) * attempt
 
 

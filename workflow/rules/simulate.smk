@@ -1,4 +1,7 @@
-# Simulations: one per scene and seed, named by its parameters plus a hash of the full scene.
+# Simulations: one per scene and seed, named by its parameters plus a hash of the full scene. Where the config
+# asks for batches (`batch: {max_replicas, max_fibres}`), simulations that differ only in seed and Pe run as the
+# replicas of one `fiberpipe simulate` (one GPU job); each member's trajectory is then linked to its own name, so
+# analyses, figures and reuse by name are the same either way.
 
 
 rule scene:
@@ -23,6 +26,8 @@ rule simulate:
         init=sim_init,
     output:
         traj=f"{RESULTS}/sims/{{sim}}/traj.nc",
+    wildcard_constraints:
+        sim=names_regex(s for s in PLAN.sims if s not in PLAN.batch_of),
     log:
         f"{RESULTS}/logs/simulate/{{sim}}.log",
     params:
@@ -38,3 +43,63 @@ rule simulate:
     shell:
         "OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads} "
         "fiberpipe simulate {input.scene} -o {output.traj} --backend {params.backend} --resume > {log} 2>&1"
+
+
+rule batch_scene:
+    """The scene of a batch: its members' scene with one seed and one Pe per replica."""
+    output:
+        f"{RESULTS}/batches/{{batch}}/scene.yaml",
+    params:
+        text=batch_scene_yaml,
+    log:
+        f"{RESULTS}/logs/batch_scene/{{batch}}.log",
+    localrule: True
+    conda:
+        "../envs/fiberpipe.yaml"
+    script:
+        "../scripts/write_text.py"
+
+
+rule simulate_batch:
+    """One fiberpipe simulate for all members of a batch (replica r writes traj_r{r:03d}.nc); the marker is
+    written only when every member is complete, and --resume continues a killed batch from its checkpoint."""
+    input:
+        scene=f"{RESULTS}/batches/{{batch}}/scene.yaml",
+    output:
+        done=f"{RESULTS}/batches/{{batch}}/done",
+    log:
+        f"{RESULTS}/logs/simulate_batch/{{batch}}.log",
+    params:
+        traj=lambda wildcards: PLAN.batch_traj(wildcards.batch),
+        backend=lambda wildcards: PLAN.sims[PLAN.batches[wildcards.batch][0]].scene["backend"],
+    threads: 1
+    conda:
+        "../envs/fiberpipe.yaml"
+    resources:
+        runtime=batch_runtime,
+        mem_mb=batch_mem,
+        cpus_per_task=1,
+        **sim_gpu_resources(),
+    shell:
+        "OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads} "
+        "fiberpipe simulate {input.scene} -o {params.traj} --backend {params.backend} --resume > {log} 2>&1 "
+        "&& touch {output.done}"
+
+
+rule batch_member:
+    """A member's trajectory under its own name: a hard link to its batch's replica file (a copy across devices)."""
+    input:
+        done=lambda wildcards: f"{RESULTS}/batches/{PLAN.batch_of[wildcards.sim]}/done",
+    output:
+        traj=f"{RESULTS}/sims/{{sim}}/traj.nc",
+    wildcard_constraints:
+        sim=names_regex(PLAN.batch_of),
+    params:
+        member=lambda wildcards: PLAN.batch_member_file(wildcards.sim),
+    log:
+        f"{RESULTS}/logs/batch_member/{{sim}}.log",
+    localrule: True
+    conda:
+        "../envs/fiberpipe.yaml"
+    shell:
+        "(ln -f {params.member} {output.traj} || cp {params.member} {output.traj}) > {log} 2>&1"

@@ -31,7 +31,9 @@ $defs:
     type: object
     additionalProperties: false
     properties:
-      dt: {oneOf: [{type: "null"}, {$ref: "#/$defs/positive"}], description: "fixed dt* for every scene"}
+      rule: {type: string, enum: [fixed, auto], description: "auto: dt of each point from the measured stability law and the accuracy tolerance (fiberpipe.stability.planned_dt); fixed (default): dt, or the courant rule"}
+      tolerance: {type: number, exclusiveMinimum: 0, maximum: 0.5, description: "relative accuracy target of rule auto (default 0.01)"}
+      dt: {oneOf: [{type: "null"}, {$ref: "#/$defs/positive"}], description: "fixed dt* for every scene (replaced by half the stability law where it is beyond it, with a warning)"}
       courant: {$ref: "#/$defs/positive", description: "dt* = courant / (a_rep^2 r_p^2 D_R*)"}
       dt_max: {$ref: "#/$defs/positive", description: "cap of dt*"}
   sizing:
@@ -84,6 +86,16 @@ properties:
   label: {type: string, minLength: 1, description: "name of the scale, printed on every figure"}
   results: {type: string, minLength: 1, description: "output folder (default results)"}
   backend: {type: string, enum: [numpy, cupy]}
+  card: {type: string, description: "card of the cost calibration (fiberpipe.cost); default H100 for cupy"}
+  batch:
+    type: object
+    additionalProperties: false
+    description: >
+      simulations that differ only in seed and Pe run as the replicas of one job (docs/workflow.md, "Batches"):
+      at most max_replicas of them and max_fibres fibres in all; max_replicas 1 (the default) runs each alone
+    properties:
+      max_replicas: {type: integer, minimum: 1}
+      max_fibres: {type: integer, minimum: 1}
   precision: {type: string, enum: [float64, float32]}
   gpu_model: {type: string, description: "SLURM gpu_model of simulate jobs (cupy only); empty: any GPU"}
   seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0, maximum: 4294967295}}
@@ -357,10 +369,8 @@ properties:
       simulate:
         type: object
         additionalProperties: false
-        required: [fibre_steps_per_second, fixed_fibres_per_step, min_runtime, mem_mb]
+        required: [min_runtime, mem_mb]
         properties:
-          fibre_steps_per_second: {$ref: "#/$defs/positive"}
-          fixed_fibres_per_step: {type: number, minimum: 0}
           min_runtime: {type: integer, minimum: 1}
           mem_mb: {type: integer, minimum: 100}
       analyze: &job

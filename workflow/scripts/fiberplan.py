@@ -20,9 +20,11 @@ import copy
 import hashlib
 import json
 import math
+import os
 from dataclasses import dataclass, field
 
 from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_shape
+from fiberpipe.stability import planned_dt, round_down_one_digit, stability_law
 
 LOW_PECLET = 1e-2
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6)."""
@@ -103,10 +105,65 @@ class Plan:
         for fig_id, builder in FIGURES.items():
             if fig_id in config.get("figures", {}):
                 self.figures[fig_id] = builder(self, config["figures"][fig_id])
+        self.batches: dict[str, list[str]] = {}  # batch -> member simulations (replica r = members[r])
+        self.batch_of: dict[str, str] = {}  # member simulation -> its batch
+        self._group_batches()
 
     # ---- paths --------------------------------------------------------------------------------------
     def traj(self, sim: str) -> str:
         return f"{self.results}/sims/{sim}/traj.nc"
+
+    def batch_traj(self, batch: str) -> str:
+        """The ``-o`` of a batch's ``fiberpipe simulate``: replica r writes traj_r{r:03d}.nc beside it."""
+        return f"{self.results}/batches/{batch}/traj.nc"
+
+    # ---- batches ------------------------------------------------------------------------------------
+    def _group_batches(self) -> None:
+        """Group simulations that can share one ``fiberpipe simulate`` as replicas (config ``batch``).
+
+        Members share everything but their seed and Pe (one time-scale regime: the scene's rule), are rigid, start from no
+        other run's frame, and their trajectories do not exist yet: a finished simulation is never rerun, and a
+        seed added later forms a batch of the new simulations only. Each member is the run of its own seed
+        (``seed`` as a list, Scene.noise_key), so its trajectory does not depend on the batch it ran in.
+        """
+        spec = {"max_replicas": 1, "max_fibres": 10**9, **self.config.get("batch", {})}
+        cap_r, cap_n = int(spec["max_replicas"]), int(spec["max_fibres"])
+        if cap_r < 2:
+            return
+        groups: dict[str, list[str]] = {}
+        for name, sim in self.sims.items():
+            if sim.parent or sim.scene.get("model") == "flexible" or os.path.exists(self.traj(name)):
+                continue  # linked fibres: one system per run on both backends (issue on the device step)
+            sc = sim.scene
+            key = {k: v for k, v in sc.items() if k not in ("seed", "peclet", "title")}
+            key["regime"] = float(sc.get("peclet", 0.0)) < LOW_PECLET
+            groups.setdefault(short_hash(key), []).append(name)
+        for members in groups.values():
+            n = int(self.sims[members[0]].scene["n_fibers"])
+            size = max(1, min(cap_r, cap_n // max(n, 1)))
+            members = sorted(members)
+            for k in range(0, len(members), size):
+                chunk = members[k:k + size]
+                if len(chunk) < 2:
+                    continue
+                batch = f"batch_{self.sims[chunk[0]].point}_x{len(chunk)}-{short_hash(chunk)}"
+                self.batches[batch] = chunk
+                for m in chunk:
+                    self.batch_of[m] = batch
+
+    def batch_scene(self, batch: str) -> dict:
+        """The scene of a batch: its members' common scene with one seed and one Pe per replica."""
+        members = [self.sims[m].scene for m in self.batches[batch]]
+        scene = {k: v for k, v in members[0].items() if k != "title"}
+        scene.update(replicas=len(members), seed=[int(m["seed"]) for m in members],
+                     peclet=[float(m["peclet"]) for m in members], title=batch)
+        return scene
+
+    def batch_member_file(self, sim: str) -> str:
+        """The file replica r of ``sim``'s batch writes (fiberpipe.io.trajectory.replica_paths)."""
+        batch = self.batch_of[sim]
+        r = self.batches[batch].index(sim)
+        return f"{self.results}/batches/{batch}/traj_r{r:03d}.nc"
 
     def analysis(self, point: str, kind: str) -> str:
         self.analyses.add((point, kind))
@@ -117,11 +174,28 @@ class Plan:
         """The pair law of a figure's points: the config's ``scene.interaction`` updated by the spec's own."""
         return {**self.config["scene"]["interaction"], **spec.get("interaction", {})}
 
-    def timestep(self, spec: dict, rp: float, pe: float) -> float:
+    def timestep(self, spec: dict, rp: float, pe: float, mass: float = 0.0) -> float:
+        """dt of a point: ``rule: auto`` (fiberpipe.stability.planned_dt: half the measured stability law, within the
+        accuracy ``tolerance``), a fixed ``dt`` (kept where it is inside the stability law; where it is not, half
+        the law, named in the plan's warnings), or the Courant-type rule of the module docstring."""
         ts = {**self.config["timestep"], **spec.get("timestep", {})}
-        if ts.get("dt"):
+        it = self.interaction(spec)
+        a, f = float(it["a_rep"]), float(it["f_rep"])
+        if mass and ts.get("dt"):  # the inertial model's exact update (appendix A): the AB2 laws do not apply
             return float(ts["dt"])
-        a = float(self.interaction(spec)["a_rep"])
+        if ts.get("rule") == "auto":
+            step = planned_dt(rp, pe, a, f, tolerance=float(ts.get("tolerance", 0.01)), dt_max=float(ts["dt_max"]))
+            return step.dt
+        if ts.get("dt"):
+            dt = float(ts["dt"])
+            limits = stability_law(rp, pe, a, f)
+            if limits and dt > min(limits.values()):
+                why = min(limits, key=limits.get)
+                safe = round_down_one_digit(0.5 * limits[why])
+                self.warnings.append(f"r_p = {fmt(rp)}, Pe = {fmt(pe)}: dt* = {fmt(dt)} is beyond the AB2 {why} limit"
+                                     f" {limits[why]:.2g} (fiberpipe.stability.stability_law); its points use dt* = {fmt(safe)}")
+                return safe
+            return dt
         dt = float(ts["courant"]) / (a * a * rp * rp * rotational_diffusivity(pe))
         return floor2(min(dt, float(ts["dt_max"])))
 
@@ -194,7 +268,7 @@ class Plan:
         key ``mass``, m* of Eq. A.8), also in the name (``_m0.01``) and the point's metadata."""
         rp, phi, pe = sig(rp), sig(phi), sig(pe)
         init = init or (f"from:{parent_point}" if parent_point else self.init_for(spec, rp, phi))
-        dt = self.timestep(spec, rp, pe)
+        dt = self.timestep(spec, rp, pe, mass)
         t_end = float(t_end if t_end is not None else self.duration(spec, pe))
         n_frames = int(frames or spec.get("frames", self.config["frames"]))
         n_steps = max(1, math.ceil(t_end / dt - 1e-9))
@@ -289,7 +363,7 @@ class Plan:
 
     # ---- summary ------------------------------------------------------------------------------------
     def cost(self) -> dict:
-        """Fibre-steps and steps of every simulation (for resources and the docs)."""
+        """Fibre-steps and steps of every simulation (for resources and the docs; fiberpipe.cost per figure)."""
         return {n: {"steps": s.n_steps, "fibre_steps": s.n_steps * s.scene["n_fibers"]} for n, s in self.sims.items()}
 
     def scale_note(self, points) -> str:

@@ -96,7 +96,7 @@ class Chapter4:
             **copy.deepcopy(spec["scene"]), "model": "flexible", "friction": mu, "attraction": a_n, "protocol": protocol,
             "shear_rate": 1.0, "brownian": False, "dt": self.dt, "t_end": t_end,
             "output": {"every": self.frame_every, "series_every": self.series_every}, "replicas": 1,
-            "backend": spec.get("backend", plan.config["backend"]), "precision": plan.config["precision"],
+            "backend": spec.get("backend", plan.config["backend"]), "precision": "float64",  # the linked model runs in float64 only
         }  # fmt: skip
         key = {k: v for k, v in scene.items() if k not in ("backend", "precision")}
         sc = spec["scene"]

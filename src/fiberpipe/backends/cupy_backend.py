@@ -51,7 +51,7 @@ P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_
            "list_cutoff", "max_rot_cos")
 RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = range(10)
 RP_STRIDE = 10
-RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE = range(5)
+RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM = range(7)
 RI_STRIDE = 8
 REP_OFF_A, REP_OFF_B, REP_STRAIN, REP_ELAPSED = range(4)
 REP_STRIDE = 4
@@ -187,6 +187,7 @@ class CupyBackend:
             rint[r, RI_NX:RI_NZ + 1] = n_cells
             rint[r, RI_BASE] = base
             rint[r, RI_BRUTE] = int(brute)
+            rint[r, RI_SEED:RI_STREAM + 1] = np.array(sc.noise_key(r), dtype=np.uint32).view(np.int32)  # uint32 bits
             self.cell_geometry.append((tuple(int(v) for v in n_cells), brute))
             if not brute:
                 base += int(np.prod(n_cells))
@@ -271,7 +272,7 @@ class CupyBackend:
             self.qprev, self.force, self.torque, self.drift, self.shift, self.cell_count, self.cell_slots,
             self.partial_a, self.records, self.flags, _i32(self.N), _i32(self.every), _i32(self.rec_cap),
             _i32(self.ccap), _i32(self.total_cells), _i32(int(self.scene.brownian)), _i32(int(self.needs_pairs)),
-            np.uint32(self.scene.seed & 0xFFFFFFFF), _i32(observe)))
+            _i32(observe)))
 
     def _k_bin(self) -> None:
         grid, block = self._grid()

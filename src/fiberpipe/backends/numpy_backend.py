@@ -112,7 +112,7 @@ class NumpyBackend:
             if record:
                 records.append(self._record(r, p, omega))
             if self.inertial is not None:
-                normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers, n_blocks=3)
+                normals = brownian_normals(*sc.noise_key(r), st.step, sc.n_fibers, n_blocks=3)
                 displacement, q_new, velocity, new.angular_velocity[r] = self.inertial.step(
                     st.position[r], st.quaternion[r], st.velocity_prev[r], st.angular_velocity[r], self._inter[r], normals, r)
                 unwrapped = st.position[r] + displacement
@@ -122,7 +122,7 @@ class NumpyBackend:
                 q_rate = st.quaternion_rate_prev[r]
             else:
                 if sc.brownian:
-                    normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers)
+                    normals = brownian_normals(*sc.noise_key(r), st.step, sc.n_fibers)
                     u_b, w_b = model.brownian_rates(p, normals, r)
                     u = u + u_b
                     omega = omega + w_b

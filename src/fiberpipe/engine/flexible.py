@@ -440,7 +440,7 @@ def initial_flexible_state(scene) -> FlexibleState:
     coms, quats = [], []
     for r in range(R):
         if scene.init == "random":
-            rng = np.random.default_rng([scene.seed, r, 0xF1E7])
+            rng = np.random.default_rng([*scene.noise_key(r), 0xF1E7])
             com, q = random_sequential_addition(scene, rng, box)
         else:
             com, q = from_trajectory(scene.init, scene, box)

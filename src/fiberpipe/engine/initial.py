@@ -147,7 +147,7 @@ def initial_state(scene) -> State:
     positions, quats = [], []
     for r in range(R):
         if scene.init == "random":
-            rng = np.random.default_rng([scene.seed, r, 0x1A17])
+            rng = np.random.default_rng([*scene.noise_key(r), 0x1A17])
             pos, axes = random_sequential_addition(n, box, scene.half_length, rng, min_gap=INITIAL_GAP)
             q = quaternion.from_axis(axes)
         elif scene.init in LATTICE_KINDS:
@@ -172,7 +172,7 @@ def thermal_velocities(scene, state: State) -> None:
     i_perp, i_par = scene.moments_of_inertia
     inertia = np.array([i_perp, i_perp, i_par])
     for r, d_r in enumerate(scene.rotational_diffusivities):
-        rng = np.random.default_rng([scene.seed, r, 0x7E1])
+        rng = np.random.default_rng([*scene.noise_key(r), 0x7E1])
         R = quaternion.rotation_matrix(state.quaternion[r])
         v_body = rng.normal(size=(scene.n_fibers, 3)) * np.sqrt(4.0 / 3.0 * scene.aspect_ratio**2 * y_c * d_r / scene.mass)
         w_body = rng.normal(size=(scene.n_fibers, 3)) * np.sqrt(y_c * d_r / inertia)

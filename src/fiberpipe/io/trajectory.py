@@ -97,7 +97,7 @@ class TrajectoryWriter:
         self.half_length = getattr(scene, "segment_half_length", scene.half_length)
         self.n_fibers = scene.n_fibers * self.segments
         self.n_series = scene.n_steps // scene.series_every_steps + 1
-        scene_yaml = yaml.safe_dump(scene.config)
+        scene_yaml = yaml.safe_dump(scene.replica_config(replica))  # a batch member's own scene
         if scene.n_steps > np.iinfo(np.int32).max:
             raise ValueError(f"{scene.n_steps} steps exceed the int32 step counter of the {FORMAT} format")
         if resume:
@@ -140,7 +140,7 @@ class TrajectoryWriter:
         ds.setncatts({
             "Conventions": "AMBER", "ConventionVersion": "1.0", "program": "fiberpipe",
             "programVersion": __version__, "title": title, "scene": scene_yaml, "replica": np.int32(replica),
-            "seed": np.float64(scene.seed), "peclet": np.float64(scene.peclet[replica]),
+            "seed": np.float64(scene.noise_key(replica)[0]), "peclet": np.float64(scene.peclet[replica]),
             "shear_rate": np.float64(scene.shear_rates[replica]), "aspect_ratio": np.float64(scene.aspect_ratio),
             "n_fibers": np.int32(scene.n_fibers), **scene.units(), "complete": "false",
         })  # fmt: skip

@@ -16,7 +16,7 @@ template <typename T, bool MERGED>
 void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, double* rep, unsigned long long* repu,
                  T* pos, T* pax, T* quat, T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, int* cell_count,
                  int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap, int ccap,
-                 int total_cells, int brownian, int needs_pairs, unsigned int seed, int observe) {
+                 int total_cells, int brownian, int needs_pairs, int observe) {
     const long long step0 = ctr[C_STEP];
     const int nxt = MERGED ? (int)((step0 + 1) & 1) : 0;
     const int now = MERGED ? (int)(step0 & 1) : 0;
@@ -30,7 +30,8 @@ void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, cons
         info.record = info.observe || (info.step % every) == 0;
         info.brownian = brownian != 0;
         info.needs_pairs = needs_pairs != 0;
-        info.seed = seed;
+        info.seed = (unsigned int)ri[RI_SEED];
+        info.stream = (unsigned int)ri[RI_STREAM];
         info.off_new = advance_offset(rep[r * REP_STRIDE + REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
         const bool cells = info.needs_pairs && !ri[RI_BRUTE];
         double sums[12] = {0};
@@ -215,10 +216,10 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                              double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,             \
                                              const T* force, const T* torque, T* drift, double* shift, int* cell_count, int* cell_slots,     \
                                              double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap,     \
-                                             int ccap, int total_cells, int brownian, int needs_pairs, unsigned int seed, int observe) {     \
+                                             int ccap, int total_cells, int brownian, int needs_pairs, int observe) {                         \
         fp::h_integrate<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, vprev, qprev, force, torque, drift, shift,        \
                               cell_count, cell_slots, partial, records, flags, N, every, rec_cap, ccap, total_cells, brownian, needs_pairs,   \
-                              seed, observe);                                                                                                \
+                              observe);                                                                                                      \
     }                                                                                                                                            \
     extern "C" void h_k_forces_##S##_##MS(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint,      \
                                           double* rep, unsigned long long* repu, const T* pos, const T* pax, const T* quat, T* force,          \

@@ -36,7 +36,7 @@ enum Prm {
     P_LIST_CUTOFF, P_MAX_ROT_COS, P_COUNT
 };
 enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = 10 };
-enum RInt { RI_NX = 0, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_STRIDE = 8 };
+enum RInt { RI_NX = 0, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM, RI_STRIDE = 8 };  // RI_SEED/STREAM: the noise key (Scene.noise_key), as uint32 bits
 enum Rep { REP_OFF_A = 0, REP_OFF_B, REP_STRAIN, REP_ELAPSED, REP_STRIDE = 4 };
 enum RepU { RU_DMAX2 = 0, RU_REBUILD, RU_FORCE_REBUILD, RU_TICKET_A, RU_TICKET_B, RU_DMAX2_B, RU_STRIDE = 8 };
 enum Ctr { C_STEP = 0, C_STEP_NEXT, C_HIST, C_HIST_NEXT, C_BUILDS, C_COUNT = 8 };
@@ -130,7 +130,7 @@ struct StepInfo {
     long long step;
     double off_new;     // Lees-Edwards offset after this step (advance_offset of the current one)
     bool hist, record, observe, brownian, needs_pairs;
-    unsigned int seed;
+    unsigned int seed, stream;  // the replica's Philox key (Scene.noise_key)
 };
 
 // Rates, record terms, noise, AB2, wrap, drift for fibre g = r * N + n. acc[0:6] stresslet bracket, acc[6:12]
@@ -175,7 +175,7 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
     const Q4<T> q = Store<T>::ld4(quat, g);
     if (info.brownian) {
         double z[6];
-        brownian_six(info.seed, (unsigned int)r, info.step, (unsigned int)n, z);
+        brownian_six(info.seed, info.stream, info.step, (unsigned int)n, z);
         const V3<T> sf = v3<T>((T)z[0], (T)z[1], (T)z[2]);
         const V3<T> st = v3<T>((T)z[3], (T)z[4], (T)z[5]);
         const V3<T> ub = scale((T)rp[RP_FNOISE], apply_ti<T>((T)prm[P_TN_PERP], (T)prm[P_TN_DIFF], p, sf));
@@ -429,7 +429,7 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
                             double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,
                             const T* __restrict__ force, const T* __restrict__ torque, T* drift, double* shift, int* cell_count,
                             int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every,
-                            int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, unsigned int seed, int observe) {
+                            int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, int observe) {
     __shared__ double red12[MAX_WARPS][12];
     __shared__ double redmax[MAX_WARPS];
     const int r = blockIdx.y;
@@ -444,7 +444,8 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     info.record = info.observe || (info.step % every) == 0;
     info.brownian = brownian != 0;
     info.needs_pairs = needs_pairs != 0;
-    info.seed = seed;
+    info.seed = (unsigned int)ri[RI_SEED];
+    info.stream = (unsigned int)ri[RI_STREAM];
     info.off_new = advance_offset(rep[r * REP_STRIDE + REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
     // slots of the state being written (next) and of the state being left (now)
     const int nxt = MERGED ? (int)((info.step + 1) & 1) : 0;

@@ -1,0 +1,84 @@
+"""What a simulation costs before it runs: a calibration table of measured step times per backend, card and model.
+
+A step of a system of N fibres (all replicas of one launch together, N = R x n) takes about
+
+    t_step = fixed + N / rate
+
+where ``fixed`` is the latency floor (launches and host checks on a GPU, Python and array overhead on the CPU)
+and ``rate`` the fibre-steps per second the hardware reaches on large systems. Both are read off the benchmark
+tables of docs/benchmarks.md (each entry names its source row); a dense start (the phi = 0.5 lattice rows)
+has its own rate, and volume fractions in between are interpolated linearly. The estimate is a planning figure,
+good to a factor of about two: tests/test_cost.py holds it against a short measured run on the CPU.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class StepCost:
+    """Step time t = fixed_s + N / rate of one (backend, card, model, precision, batched) combination."""
+
+    fixed_s: float
+    rate_dilute: float  # fibre-steps/s of large systems at phi 0.05
+    rate_dense: float  # ... at phi 0.5
+    source: str
+
+    def seconds_per_step(self, n_total: int, volume_fraction: float) -> float:
+        w = min(1.0, max(0.0, (volume_fraction - 0.05) / 0.45))
+        rate = (1.0 - w) * self.rate_dilute + w * self.rate_dense
+        return self.fixed_s + n_total / rate
+
+
+CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
+    # (backend, card, model, precision, batched)
+    ("cupy", "H100", "rigid", "float32", False): StepCost(
+        20e-6, 2.8e9, 1.3e9, "docs/benchmarks.md, GPU backend run B (2026-12-12): 20 us at N 1600, 2.84e9 at 1.6e6, 1.32e9 dense"),
+    ("cupy", "H100", "rigid", "float64", False): StepCost(
+        26e-6, 1.45e9, 5.5e8, "docs/benchmarks.md, GPU backend run B: 26 us at N 1600, 1.45e9 at 4.1e5, 4.6e8-5.8e8 dense"),
+    ("cupy", "H100", "rigid", "float32", True): StepCost(
+        20e-6, 1.0e9, 4.6e8, "docs/benchmarks.md, 64 x 3200 batch at 224 us (9.1e8); dense scaled like the single system"),
+    ("cupy", "H100", "rigid", "float64", True): StepCost(
+        26e-6, 5.7e8, 2.2e8, "derived: the float32 batch rate x the float64/float32 ratio of the single system (0.57)"),
+    ("cupy", "H100", "flexible", "float64", False): StepCost(
+        7.0e-3, 1.28e7, 1.28e7, "docs/benchmarks.md, flexible on cupy (2026-12-15): 7.5-8.8 ms a step at 1280 x 5 segments, host-bound"),
+    ("numpy", "CPU-2core", "rigid", "float64", False): StepCost(
+        1.1e-3, 6.9e5, 4.0e5, "docs/benchmarks.md, numpy backend (2026-12-12): 1.49 ms at N 250, 23.3 ms at 16000"),
+    ("numpy", "CPU-2core", "rigid", "float64", True): StepCost(
+        1.1e-3, 6.9e5, 4.0e5, "the NumPy backend loops over replicas: a batch costs its members' sum"),
+    ("numpy", "CPU-2core", "flexible", "float64", False): StepCost(
+        6.0e-3, 6.0e5, 6.0e5, "docs/benchmarks.md, flexible on numpy: 16.8-20.2 ms a step at 1280 x 5 segments"),
+}
+"""Measured step costs. Cards not listed are refused by ``step_cost`` with the list of those that are."""
+
+CARD_OF_BACKEND = {"cupy": "H100", "numpy": "CPU-2core"}
+"""The card an estimate assumes for each backend unless one is named."""
+
+RUNTIME_MARGIN = 2.0
+"""SLURM runtime requests ask for RUNTIME_MARGIN x the estimate (plus the rule's minimum)."""
+
+
+def step_cost(backend: str, model: str, precision: str, batched: bool, card: str | None = None) -> StepCost:
+    card = card or CARD_OF_BACKEND.get(backend, "")
+    key = (backend, card, model, precision if backend == "cupy" else "float64", batched and backend == "cupy")
+    if backend == "numpy" and batched:
+        key = (backend, card, model, "float64", False)
+    if key not in CALIBRATION:
+        known = sorted({k[:4] for k in CALIBRATION})
+        raise KeyError(f"no measured step cost for {key[:4]}; calibrated: {known}")
+    return CALIBRATION[key]
+
+
+def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) -> float:
+    """Estimated wall seconds of one ``fiberpipe simulate`` of ``scene`` (a workflow scene mapping) run with
+    ``replicas`` systems of its size in one launch set (a batch)."""
+    model = scene.get("model", "rigid")
+    backend = scene.get("backend", "numpy")
+    precision = scene.get("precision", "float64")
+    n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
+    steps = round(float(scene["t_end"]) / float(scene["dt"]))
+    cost = step_cost(backend, model, precision, replicas > 1, card)
+    phi = float(scene.get("volume_fraction", 0.05))
+    if backend == "numpy":  # replicas are a Python loop: each pays the fixed cost
+        return steps * replicas * cost.seconds_per_step(n, phi)
+    return steps * cost.seconds_per_step(n * replicas, phi)

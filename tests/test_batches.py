@@ -1,0 +1,127 @@
+"""Batches: replicas as independent runs (a list of seeds), the workflow's grouping of simulations into batch jobs,
+and the plan-time cost estimate."""
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from fiberpipe.backends.numpy_backend import NumpyBackend
+from fiberpipe.engine.initial import initial_state
+from fiberpipe.scene import ConfigError, load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
+import fiberplan  # noqa: E402
+
+BASE = {"aspect_ratio": 5.0, "n_fibers": 80, "volume_fraction": 0.1, "dt": 1e-5, "t_end": 0.001, "init": "random",
+        "output": {"every": 0.0005, "series_every": 10}}
+
+
+def test_each_replica_of_a_seed_list_is_the_run_of_its_own_seed():
+    """Replica r of a batch (seed list, Pe list) is bitwise the one-replica run of seed_r and Pe_r: its noise and
+    initial state are keyed by (seed_r, 0), never by its place in the batch."""
+    members = [(4, 1.0), (7, 2.0), (9, 1.0)]
+    batch = load_scene({**BASE, "replicas": 3, "seed": [s for s, _ in members], "peclet": [pe for _, pe in members]})
+    b = NumpyBackend(batch, initial_state(batch))
+    b.advance(40)
+    for r, (seed, pe) in enumerate(members):
+        alone = load_scene({**BASE, "seed": seed, "peclet": pe})
+        a = NumpyBackend(alone, initial_state(alone))
+        a.advance(40)
+        assert np.array_equal(a.state.position[0], b.state.position[r])
+        assert np.array_equal(a.state.quaternion[0], b.state.quaternion[r])
+        assert batch.replica_config(r) == alone.config  # the member's file carries its own scene
+    # with one seed the replicas stay streams of it, (seed, r), as before
+    streams = load_scene({**BASE, "replicas": 2, "seed": 4, "peclet": 1.0})
+    assert [streams.noise_key(r) for r in range(2)] == [(4, 0), (4, 1)]
+
+
+def test_a_seed_list_needs_one_seed_per_replica():
+    with pytest.raises(ConfigError, match="one value per replica"):
+        load_scene({**BASE, "replicas": 3, "seed": [1, 2]})
+    with pytest.raises(ConfigError, match="seed"):
+        load_scene({**BASE, "replicas": 2, "seed": [1, -2]})
+
+
+def _thesis(**batch):
+    cfg = yaml.safe_load((ROOT / "config" / "thesis.yaml").read_text())
+    cfg["batch"] = batch or cfg["batch"]
+    return cfg
+
+
+def test_the_thesis_plan_batches_seeds_and_peclet_numbers_of_one_scene(tmp_path):
+    plan = fiberplan.build(_thesis(), str(tmp_path / "results"))
+    assert plan.batches and len(plan.batches) < len(plan.sims)
+    for batch, members in plan.batches.items():
+        scenes = [plan.sims[m].scene for m in members]
+        assert 2 <= len(members) <= 64 and sum(s["n_fibers"] for s in scenes) <= 250000
+        common = [{k: v for k, v in s.items() if k not in ("seed", "peclet", "title")} for s in scenes]
+        assert all(c == common[0] for c in common)
+        assert len({(s["seed"], s["peclet"]) for s in scenes}) == len(members)
+        assert len({s["peclet"] < fiberplan.LOW_PECLET for s in scenes}) == 1  # one time-scale regime
+        sc = load_scene({k: v for k, v in plan.batch_scene(batch).items() if k != "init"} | {"init": "random"})
+        assert sc.replicas == len(members)
+    batched = set(plan.batch_of)
+    assert not any(plan.sims[s].parent or plan.sims[s].scene.get("model") == "flexible" for s in batched)
+    # Fig. 3.6(b): its 10 Pe x 3 seeds at N = 3200 run as fewer jobs than points (Pe of one dt and regime together)
+    fig = plan.figures["fig3_6"]["panels"][1]
+    sims = [s for row in fig["points"] for s in plan.points[row["point"]]]
+    assert all(s in plan.batch_of for s in sims) and len({plan.batch_of[s] for s in sims}) < len(fig["points"])
+
+
+def test_finished_simulations_are_not_batched_again_and_a_new_seed_reruns_nothing_else(tmp_path):
+    cfg = _thesis(max_replicas=64, max_fibres=250000)
+    cfg["figures"] = {"fig3_6": cfg["figures"]["fig3_6"]}
+    results = tmp_path / "results"
+    plan = fiberplan.build(cfg, str(results))
+    for name in plan.sims:  # every simulation finished
+        path = Path(plan.traj(name))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"")
+    cfg2 = copy.deepcopy(cfg)
+    cfg2["seeds"] = cfg["seeds"] + [4]
+    plan2 = fiberplan.build(cfg2, str(results))
+    new = set(plan2.sims) - set(plan.sims)
+    assert new and all(n.endswith("_s4") for n in new)
+    assert plan2.batch_of and set(plan2.batch_of) <= new  # only the new seed's runs are batched (and run)
+
+
+def test_max_replicas_one_runs_every_simulation_alone(tmp_path):
+    assert not fiberplan.build(_thesis(max_replicas=1), str(tmp_path)).batches
+
+
+def test_cost_report_counts_each_simulation_once_in_the_total(tmp_path):
+    import plan_cost
+
+    plan = fiberplan.build(_thesis(), str(tmp_path))
+    rows = {r["figure"]: r for r in plan_cost.report(plan)}
+    total = rows["total"]
+    assert total["simulations"] == len(plan.sims)
+    assert total["jobs"] == len(plan.batches) + len(set(plan.sims) - set(plan.batch_of))
+    assert total["fibre_steps"] == sum(s.n_steps * s.scene["n_fibers"] for s in plan.sims.values())
+    assert max(r["device_hours"] for f, r in rows.items() if f != "total") <= total["device_hours"]
+    # batching is what makes chapter 3 cheaper: the same plan with one job per simulation costs more (the 3200-fibre
+    # systems of Fig. 3.6 sit near the card's latency floor, which a batch pays once)
+    alone = {r["figure"]: r for r in plan_cost.report(fiberplan.build(_thesis(max_replicas=1), str(tmp_path)))}
+    assert alone["fig3_6"]["jobs"] == alone["fig3_6"]["simulations"] > 4 * rows["fig3_6"]["jobs"]
+    assert alone["fig3_6"]["device_hours"] > 1.5 * rows["fig3_6"]["device_hours"]
+
+
+@pytest.mark.slow
+def test_the_cpu_estimate_is_within_a_factor_of_three_of_a_measured_run(tmp_path):
+    """fiberpipe.cost against a short NumPy run on this machine (a planning figure: a factor of three)."""
+    from fiberpipe.cost import simulation_seconds
+    from fiberpipe.engine.simulation import run
+
+    cfg = {"aspect_ratio": 10.0, "n_fibers": 1000, "volume_fraction": 0.05, "peclet": 1.0, "dt": 1e-6, "t_end": 3e-4,
+           "init": "random", "output": {"every": 1e-4, "series_every": 50}, "seed": 1, "backend": "numpy"}
+    scene = load_scene(cfg)
+    run(scene, tmp_path / "warm.nc")  # imports and caches
+    summary = run(scene, tmp_path / "t.nc")
+    measured = summary.wall_seconds  # the stepping (with frames and checkpoints), not the initial placement
+    estimate = simulation_seconds({**cfg, "precision": "float64"})
+    assert summary.steps == 300
+    assert estimate / 3 < measured < 3 * estimate, (measured, estimate)

@@ -1,0 +1,76 @@
+"""The time step of each point without probing: the measured AB2 stability law, half of it in the plan, and the
+accuracy bound (fiberpipe.stability.planned_dt), held against the measured stability map."""
+import csv
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from fiberpipe.stability import planned_dt, stability_law
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
+import fiberplan  # noqa: E402
+
+
+def _map_rows():
+    lines = [x for x in (ROOT / "docs" / "stability_map.csv").read_text().splitlines() if not x.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+@pytest.mark.parametrize("row", [r for r in _map_rows() if float(r["a_rep"]) >= 10 and float(r["f_rep"]) <= 150], ids=lambda r: f"a{r['a_rep']}-f{r['f_rep']}-pe{r['peclet']}")
+def test_the_planned_step_is_below_every_measured_limit_of_a_stiff_law(row):
+    """docs/stability_map.csv (r_p = 5, phi = 0.15, 1000 AB2 steps): the plan's step is stable wherever the law
+    claims validity (a_rep >= 10, f_rep <= 150: the thesis's law and its neighbours), and within a factor of 20 of the measured limit (not wastefully small)."""
+    step = planned_dt(5.0, float(row["peclet"]), float(row["a_rep"]), float(row["f_rep"]), tolerance=None, dt_max=1.0)
+    measured = float(row["dt_max"])
+    assert step.dt <= measured
+    assert step.dt >= measured / 20, (step, measured)
+
+
+def test_the_measured_speed_accuracy_limits_hold():
+    """Scene (c) of docs/speed_accuracy.md, r_p = 14, phi = 0.044, thesis law: stable at 2e-6 (Pe 1) and 1e-3 (Pe 1e3)."""
+    for pe, stable in ((1.0, 2e-6), (1e3, 1e-3)):
+        assert planned_dt(14.0, pe, 20.0, 150.0, tolerance=None).dt <= stable
+    # the Brownian law scales as 1/(a_rep^2 D_perp*), D_perp* = D_R* x (4/3) r_p^2 Y^C / Y^A: ten times Pe, ten times dt
+    hi, lo = stability_law(14.0, 1e3, 20.0, 150.0), stability_law(14.0, 1e2, 20.0, 150.0)
+    assert hi["Brownian stability"] == pytest.approx(10 * lo["Brownian stability"])
+    assert stability_law(14.0, 1.0, 20.0, 0.0) == {}  # no repulsion, no contact limit
+
+
+def test_the_accuracy_bound_binds_at_rest_and_the_flow_at_high_peclet():
+    rest = planned_dt(5.0, 0.0, 20.0, 150.0, tolerance=0.01)
+    assert rest.binding == "accuracy" and rest.dt <= rest.limits["Brownian stability"]
+    fast = planned_dt(14.0, 1e5, 20.0, 150.0, tolerance=0.01)
+    assert fast.binding == "shear stability"
+
+
+def _thesis():
+    return yaml.safe_load((ROOT / "config" / "thesis.yaml").read_text())
+
+
+def test_the_thesis_config_keeps_its_step_where_stable_and_names_each_point_where_not(tmp_path):
+    plan = fiberplan.build(_thesis(), str(tmp_path))
+    for name, sim in plan.sims.items():
+        sc = sim.scene
+        if sc.get("model") == "flexible" or sc.get("mass"):
+            continue
+        limits = stability_law(sc["aspect_ratio"], sc["peclet"], sc["interaction"]["a_rep"], sc["interaction"]["f_rep"])
+        if sc["dt"] != 1e-6:
+            assert sc["dt"] <= 0.5 * min(limits.values())
+            assert any(f"r_p = {fiberplan.fmt(sc['aspect_ratio'])}, Pe = {fiberplan.fmt(sc['peclet'])}:" in w for w in plan.warnings)
+        else:
+            assert not limits or 1e-6 <= min(limits.values())
+    assert any(s.scene["dt"] == 1e-6 for s in plan.sims.values())  # the thesis's step where it is stable
+
+
+def test_rule_auto_gives_every_point_its_planned_step(tmp_path):
+    cfg = yaml.safe_load((ROOT / "config" / "thesis_fast.yaml").read_text())
+    plan = fiberplan.build(cfg, str(tmp_path))
+    for sim in plan.sims.values():
+        sc = sim.scene
+        if sc.get("model") == "flexible" or sc.get("mass"):
+            continue
+        it = sc["interaction"]
+        assert sc["dt"] == planned_dt(sc["aspect_ratio"], sc["peclet"], it["a_rep"], it["f_rep"], tolerance=0.01, dt_max=1e-3).dt

@@ -1,0 +1,89 @@
+"""The cost of a config before it runs: per figure its simulations, batches, fibre-steps and estimated device-hours.
+
+    python3 workflow/scripts/plan_cost.py --configfile config/thesis.yaml [--card H100]
+
+Estimates come from fiberpipe.cost (step times measured on each backend and card, docs/benchmarks.md); a
+simulation that two figures share is counted in both rows and once in the total. The SLURM runtime requests of
+the workflow use the same estimate with the margin fiberpipe.cost.RUNTIME_MARGIN.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+
+import yaml
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import fiberplan  # noqa: E402
+
+from fiberpipe.cost import simulation_seconds  # noqa: E402
+
+
+def job_seconds(plan, card=None) -> dict[str, tuple[float, list[str]]]:
+    """Every job that runs a simulation: a batch (its members) or a single simulation -> (seconds, members)."""
+    jobs = {b: (simulation_seconds(plan.sims[m[0]].scene, len(m), card), m) for b, m in plan.batches.items()}
+    for name, sim in plan.sims.items():
+        if name not in plan.batch_of:
+            jobs[name] = (simulation_seconds(sim.scene, 1, card), [name])
+    return jobs
+
+
+def figure_points(spec) -> set[str]:
+    """The points a figure's spec names (rows carry a ``point`` key)."""
+    found = set()
+
+    def walk(x):
+        if isinstance(x, dict):
+            if isinstance(x.get("point"), str):
+                found.add(x["point"])
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+
+    walk(spec)
+    return found
+
+
+def report(plan, card=None) -> list[dict]:
+    """One row per figure and a total: simulations, jobs (batches + single runs), fibre-steps, device-hours."""
+    jobs = job_seconds(plan, card)
+    job_of = {m: j for j, (_, members) in jobs.items() for m in members}
+    share = {m: jobs[j][0] / len(jobs[j][1]) for m, j in job_of.items()}  # a batch's time split over its members
+
+    def row(label, sims):
+        sims = sorted(sims)
+        return {"figure": label, "simulations": len(sims), "jobs": len({job_of[s] for s in sims}),
+                "fibre_steps": sum(plan.sims[s].n_steps * plan.sims[s].scene["n_fibers"] for s in sims),
+                "device_hours": sum(share[s] for s in sims) / 3600.0}
+
+    rows = []
+    for fig, spec in plan.figures.items():
+        points = figure_points(spec)
+        sims = {s for p in points for s in plan.points.get(p, [])}
+        sims |= {plan.sims[s].parent for s in list(sims) if plan.sims[s].parent}  # runs a figure's runs start from
+        rows.append(row(fig, sims))
+    rows.append(row("total", plan.sims))
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--configfile", required=True)
+    ap.add_argument("--card", default=None, help="card of the calibration table (default: H100 for cupy)")
+    args = ap.parse_args(argv)
+    with open(args.configfile) as fh:
+        config = yaml.safe_load(fh)
+    plan = fiberplan.build(config, config.get("results", "results"))
+    print(f"{'figure':<10} {'sims':>6} {'jobs':>6} {'fibre-steps':>12} {'device-h':>10}")
+    for r in report(plan, args.card):
+        print(f"{r['figure']:<10} {r['simulations']:>6} {r['jobs']:>6} {r['fibre_steps']:>12.3g} {r['device_hours']:>10.1f}")
+    for w in dict.fromkeys(plan.warnings):
+        print(f"warning: {w}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
