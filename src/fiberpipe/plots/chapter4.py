@@ -68,8 +68,6 @@ def nd_dr_delta_figure(argv, doc: str, kind: str, name: str, symbol: str, note: 
 
 def finish(fig, args, rows: list[dict], spec: dict, note: str = "") -> None:
     """Footer with the scale, the averaging and ``note``; PNG, PDF, CSV."""
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
     delta = any(k.startswith("delta_") for r in rows for k in r)
-    c.scale_footer(fig, spec, "bars: 95% CI (over seeds with several, else over blocks of the window)"
-                              + ("; Delta bars: sqrt(ci_ND^2 + ci_DR^2)" if delta else "") + (f"; {note}" if note else ""))  # fmt: skip
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "bars: 95% CI (over seeds with several, else over blocks of the window)"
+                                    + ("; Delta bars: sqrt(ci_ND^2 + ci_DR^2)" if delta else "") + (f"; {note}" if note else ""))  # fmt: skip

@@ -71,19 +71,149 @@ def fmt(x: float) -> str:
     return f"{x:g}"
 
 
-def scale_footer(fig, spec: dict, extra: str = "") -> None:
-    """State the scale of the simulations on the figure itself."""
+def footer_text(spec: dict, extra: str = "") -> str:
+    """The scale of the simulations (``spec["scale"]``) and ``extra`` on two lines."""
     text = spec.get("scale", "")
-    if extra:
-        text = f"{text}\n{extra}" if text else extra
-    fig.text(0.01, 0.005, text, fontsize=6.5, color="0.3", ha="left", va="bottom", wrap=True)
+    return f"{text}\n{extra}" if text and extra else text or extra
 
 
-def finish(fig, args, rows: list[dict], spec: dict) -> None:
-    """Lay out leaving room for the scale footer, write the footer, save PNG, PDF and CSV."""
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    scale_footer(fig, spec)
+def finish(fig, args, rows: list[dict], spec: dict, extra: str = "") -> None:
+    """Lay out (one figure legend, error bars clipped to the view and marked, the scale footer with ``extra``) and
+    save PNG, PDF and CSV."""
+    layout(fig, footer_text(spec, extra))
     save(fig, args, rows, spec)
+
+
+CLIPPED_GID = "clipped error bar end"
+"""The ``gid`` of the carets that mark where an error bar was cut at the edge of its panel."""
+BAR_REACH = 1.0
+"""How far an error bar may widen a panel's autoscaled y range beyond its points, in units of the larger of the
+points' span and the panel's median bar length (on a log axis in decades, at least one); longer bars are cut there
+and marked."""
+
+
+def layout(fig, footer: str = "", *, handles=None, labels=None) -> None:
+    """Lay a figure out for reading: error bars cut to their panel and marked (:func:`clip_error_bars`), one legend
+    for the whole figure below the panels (the entries of every panel's legend, each label once; ``handles`` and
+    ``labels`` replace them), ``footer`` in small grey text at the bottom."""
+    for ax in fig.axes:
+        if errorbar_containers(ax):
+            fit_y_to_points(ax)
+            clip_error_bars(ax)
+    renderer = fig.canvas.get_renderer()
+    height = fig.get_window_extent(renderer).height
+    bottom = 0.0
+    if footer:
+        text = fig.text(0.01, 0.005, footer, fontsize=6.5, color="0.3", ha="left", va="bottom", wrap=True)
+        bottom = 0.005 + text.get_window_extent(renderer).height / height + 0.01
+    legend = figure_legend(fig, handles, labels, bottom=bottom)
+    if legend is not None:
+        bottom += legend.get_window_extent(renderer).height / height + 0.01
+    fig.tight_layout(rect=(0, min(bottom, 0.5), 1, 1))
+
+
+def figure_legend(fig, handles=None, labels=None, *, bottom: float = 0.0):
+    """One legend for the figure, centred below its panels at height ``bottom`` (figure fraction), in as many
+    columns as fit its width; the panels' own legends are removed. Without ``handles`` the entries are those of
+    every panel (each label once, the first handle of it), and there is none when no panel had a legend."""
+    if handles is None:
+        had_legend = any(ax.get_legend() is not None for ax in fig.axes)
+        entries: dict[str, object] = {}
+        for ax in fig.axes:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                entries.setdefault(lab, h)
+        if not had_legend or not entries:
+            return None
+        labels, handles = list(entries), list(entries.values())
+    for ax in fig.axes:
+        if ax.get_legend() is not None:
+            ax.get_legend().remove()
+    renderer = fig.canvas.get_renderer()
+    width = fig.get_window_extent(renderer).width
+    for ncol in range(len(handles), 0, -1):
+        legend = fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, bottom), ncol=ncol,
+                            fontsize=7, frameon=False, columnspacing=1.2, handletextpad=0.4)
+        if ncol == 1 or legend.get_window_extent(renderer).width <= 0.98 * width:
+            return legend
+        legend.remove()
+    return None
+
+
+def errorbar_containers(ax) -> list:
+    from matplotlib.container import ErrorbarContainer
+
+    return [cont for cont in ax.containers if isinstance(cont, ErrorbarContainer)]
+
+
+def _bar_segments(ax):
+    """(collection, segments) of the vertical error bars of ``ax``."""
+    for cont in errorbar_containers(ax):
+        for col in cont.lines[2]:
+            segs = [np.asarray(s, dtype=float) for s in col.get_segments()]
+            if segs and all(s.shape == (2, 2) and s[0, 0] == s[1, 0] for s in segs):
+                yield col, segs
+
+
+def fit_y_to_points(ax) -> None:
+    """An autoscaled y axis covers the lines of ``ax`` (points, curves, horizontal reference lines) and its error
+    bars up to :data:`BAR_REACH` beyond them, so that one wide bar cannot flatten the others (the bars cut there
+    are marked by :func:`clip_error_bars`)."""
+    if not ax.get_autoscaley_on():
+        return
+    log = ax.get_yscale() == "log"
+    caps = {id(cap) for cont in errorbar_containers(ax) for cap in cont.lines[1]}
+    points = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in ax.lines
+                             if id(line) not in caps and line.get_transform().contains_branch_seperately(ax.transData)[1]]
+                            or [np.empty(0)])
+    bars = np.array([s[:, 1] for _, segs in _bar_segments(ax) for s in segs]).reshape(-1, 2)
+    valid = np.isfinite(bars) & ((bars > 0) if log else True)
+    keep = np.isfinite(points) & ((points > 0) if log else True)
+    if not keep.any() or not valid.any():
+        return
+    ax.autoscale_view()
+    view = ax.get_ylim()
+    f = np.log10 if log else (lambda v: v)
+    ends = f(bars[valid])
+    whole = valid.all(axis=1)
+    typical = float(np.median(np.abs(np.diff(f(bars[whole]), axis=1)))) if whole.any() else 0.0
+    lo, hi = f(points[keep].min()), f(points[keep].max())
+    reach = BAR_REACH * max(hi - lo, typical, 1.0 if log else abs(hi) * 0.1 or 1.0)
+    lo_bar, hi_bar = min(lo, max(ends.min(), lo - reach)), max(hi, min(ends.max(), hi + reach))
+    if f(view[0]) >= lo_bar - 1e-12 and f(view[1]) <= hi_bar + 1e-12:
+        return  # the bars already fit within their reach
+    margin = 0.05 * (hi_bar - lo_bar or 1.0)
+    a, b = lo_bar - margin, hi_bar + margin
+    ax.set_ylim(*((10**a, 10**b) if log else (a, b)))
+
+
+def clip_error_bars(ax, bounds: tuple[float, float] | None = None) -> int:
+    """Cut every vertical error bar of ``ax`` to ``bounds`` (default: the y view limits), drop the caps beyond
+    them and mark each cut end with a caret at the bound pointing on (gid :data:`CLIPPED_GID`). Returns how many
+    ends were cut."""
+    ax.set_ylim(ax.get_ylim())  # fixed: the carets must not widen the view
+    lo, hi = sorted(bounds if bounds is not None else ax.get_ylim())
+    cut = 0
+    for col, segs in _bar_segments(ax):
+        colour = col.get_colors()[0] if len(col.get_colors()) else "0.3"
+        ups, downs = [], []
+        for s in segs:
+            y0, y1 = sorted(s[:, 1])
+            if y0 < lo:
+                downs.append(s[0, 0])
+            if y1 > hi:
+                ups.append(s[0, 0])
+            s[:, 1] = np.clip([y0, y1], lo, hi)
+        col.set_segments(segs)
+        for xs, y, marker in ((ups, hi, 10), (downs, lo, 11)):  # CARETUPBASE, CARETDOWNBASE
+            if xs:
+                ax.plot(xs, [y] * len(xs), ls="none", marker=marker, ms=6, color=colour, clip_on=False,
+                        zorder=4, gid=CLIPPED_GID)
+                cut += len(xs)
+    for cont in errorbar_containers(ax):
+        for cap in cont.lines[1]:
+            y = np.asarray(cap.get_ydata(), dtype=float)
+            cap.set_ydata(np.where((y < lo) | (y > hi), np.nan, y))
+    return cut
 
 
 def save(fig, args, rows: list[dict], spec: dict | None = None) -> None:

@@ -37,9 +37,7 @@ def main(argv=None) -> int:
     axes[0, 0].legend(frameon=False, fontsize=7)
     for ax in axes.ravel():
         ax.axhline(0, color="0.85", lw=0.5)
-    fig.tight_layout(rect=(0, 0.05, 1, 1))
-    c.scale_footer(fig, spec, "N/(eta0 D_R) = N* Pe for t_s = 1/shear rate")
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "N/(eta0 D_R) = N* Pe for t_s = 1/shear rate")
     return 0
 
 

@@ -22,9 +22,7 @@ def main(argv=None) -> int:
                                      f"classified here: {found}, $t^* = {frame['time']:.3g}$")
         rows.append({**c.snapshot_row(frame, f"({chr(97 + k)})"), "phase_label": name, "phase_classified": found,
                      "volume_fraction": pt["volume_fraction"], "aspect_ratio": pt["aspect_ratio"], "init": pt["init"]})
-    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
-    c.scale_footer(fig, spec, "colour: red = flow x, green = vorticity y, blue = gradient z component of p")
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "colour: red = flow x, green = vorticity y, blue = gradient z component of p")
     return 0
 
 

@@ -10,7 +10,7 @@ def main(argv=None) -> int:
     pts = spec["points"]
     labels = spec.get("labels") or [""] * len(pts)
     fig, axes = c.plt.subplots(1, 3, figsize=(11.5, 3.6))
-    rows = []
+    rows, psis = [], []
     for k, pt in enumerate(pts):
         name = labels[k] if k < len(labels) else ""
         found = c.phase_label(pt["files"]["phase"]) if "phase" in pt["files"] else ""
@@ -27,7 +27,8 @@ def main(argv=None) -> int:
         axes[0].plot(rD, gpar, label=lab, **style)
         axes[1].plot(rD, gperp, label=lab, **style)
         if k >= 2 or name in ("smectic", "solid"):
-            axes[2].plot(theta, f, label=f"{lab}, $\\langle\\psi\\rangle = {psi:.2f}$", **style)
+            axes[2].plot(theta, f, label=lab, **style)
+            psis.append(f"{name or 'phi = ' + format(pt['volume_fraction'], 'g')} {psi:.2f}")
         for i, r in enumerate(rD):
             rows.append({"panel": "a,b", "phase_label": name, "phase_classified": found, "volume_fraction": pt["volume_fraction"], "r_over_D": float(r),
                          "g_par": float(gpar[i]), "g_perp": float(gperp[i]), "S": S, "S_ci95": S_ci, "psi6": psi, "psi6_ci95": psi_ci})
@@ -40,17 +41,14 @@ def main(argv=None) -> int:
         ax.set_ylabel(yl)
         ax.set_title(ttl, loc="left", fontsize=9)
         ax.axvline(rp + 1, color="0.7", lw=0.6, ls=":")  # L/D + 1: one layer spacing
-    axes[0].legend(frameon=False, fontsize=7)
+    axes[0].legend(frameon=False, fontsize=7)  # one legend for the three panels (common.layout)
     axes[2].set_xlabel(r"$\theta$ (degrees)")
     axes[2].set_ylabel(r"$\langle f(\theta) \rangle$")
-    axes[2].set_title("(c)", loc="left", fontsize=9)
+    axes[2].set_title("(c)" + (r" $\langle\psi\rangle$: " + ", ".join(psis) if psis else ""), loc="left", fontsize=9)
     axes[2].set_xlim(0, 180)
     for t in (60, 120):
         axes[2].axvline(t, color="0.7", lw=0.6, ls=":")
-    axes[2].legend(frameon=False, fontsize=7)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    c.scale_footer(fig, spec, f"dotted: r/D = L/D + 1 = {rp + 1:g} (one layer spacing); 60 and 120 degrees (triangular lattice)")
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, f"dotted: r/D = L/D + 1 = {rp + 1:g} (one layer spacing); 60 and 120 degrees (triangular lattice)")
     return 0
 
 

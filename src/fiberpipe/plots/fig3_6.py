@@ -31,11 +31,8 @@ def main(argv=None) -> int:
         pe = np.array([r["peclet"] for r in pr])
         eta = np.array([r["eta_r"] for r in pr])
         eta_ci = np.array([r["eta_r_ci95"] for r in pr])
-        # on log axes, clip the lower bar at a tenth of the value so that it stays drawable
-        lower = np.minimum(np.nan_to_num(eta_ci), 0.9 * np.abs(eta))
         ax = axes[0, j]
-        ax.errorbar(pe, eta, yerr=[lower, np.nan_to_num(eta_ci)], marker="o", color="tab:red", capsize=2.5,
-                    markerfacecolor="none", lw=1)
+        c.errorbar(ax, pe, eta, eta_ci, marker="o", color="tab:red", markerfacecolor="none")  # cut bars: marked
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_ylabel(r"$\eta_r$")
@@ -50,9 +47,7 @@ def main(argv=None) -> int:
         bx.set_ylabel(r"$\langle S \rangle$")
         for a in (ax, bx):
             a.axvline(1e-2, color="0.8", lw=0.6, ls=":")
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    c.scale_footer(fig, spec, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages")
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages")
     return 0
 
 

@@ -30,9 +30,7 @@ def main(argv=None) -> int:
     rp = spec["curves"][0]["points"][0]["aspect_ratio"]
     ax.set_title(f"(a) $r_p = {rp:g}$", loc="left", fontsize=9)
     bx.set_title(f"(b) $r_p = {rp:g}$", loc="left", fontsize=9)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    c.scale_footer(fig, spec, "bars: 95% CI of block averages")
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "bars: 95% CI of block averages")
     return 0
 
 

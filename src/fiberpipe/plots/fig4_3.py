@@ -30,10 +30,8 @@ def main(argv=None) -> int:
     ax.set_ylabel(r"$\Delta\eta_r$")
     ax.set_title(spec["title"], fontsize=9, loc="left")
     ax.legend(fontsize=7, frameon=False, ncol=2)
-    fig.tight_layout(rect=(0, 0.1, 1, 1))
-    c.scale_footer(fig, spec, "points: DR block averages of eta_r minus the ND mean; bars: 95% CI over DR seeds "
-                              "(none with one seed)")  # fmt: skip
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "points: DR block averages of eta_r minus the ND mean; bars: 95% CI over DR seeds "
+                                    "(none with one seed)")  # fmt: skip
     return 0
 
 

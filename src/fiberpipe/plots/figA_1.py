@@ -49,8 +49,7 @@ def main(argv=None) -> int:
     out = c.csv_rows(rows) + c.csv_rows([{**ref, "D_T_star_predicted": 1.0, "D_R_star_predicted": 1.0}])
     extra = (f"Inertia may be neglected (D_T*, D_R* biased < 1 % / 2 %) for m* <= {limits[0.01]:.2g} / {limits[0.02]:.2g} "
              f"with these fit windows (MSD lags {window['fit_start']:g}-{window['fit_end']:g}, D_R up to Tr R = {window['trace_threshold']:g}).")
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
-    c.scale_footer(fig, spec, extra)
+    c.layout(fig, c.footer_text(spec, extra))
     c.save(fig, args, out, {**spec, "scale": f"{spec.get('scale', '')}; {extra}"})
     return 0
 

@@ -21,7 +21,5 @@ def main(argv=None) -> int:
             c.draw_rods(ax, frame, title=f"{lab} Pe = {pt['peclet']:g}, $\\gamma = {frame['strain']:.2g}$", linewidth=0.7)
             rows.append({**c.snapshot_row(frame, lab), "peclet": pt["peclet"], "volume_fraction": pt["volume_fraction"]})
             k += 1
-    fig.tight_layout(rect=(0, 0.04, 1, 1))
-    c.scale_footer(fig, spec, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)")
-    c.save(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)")
     return 0

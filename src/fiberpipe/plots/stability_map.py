@@ -20,7 +20,7 @@ import numpy as np
 import xarray as xr
 
 from ..analysis.diffusion import short_time_diffusivities
-from .common import COLOURS, write_csv
+from .common import COLOURS, layout, write_csv
 
 FAILURE_MARKERS = {"overlap": ("x", "runaway overlap"), "orientation": ("^", "orientation jump"), "nan": ("s", "NaN")}
 STABLE = ("o", "stable at the largest dt tried")
@@ -71,28 +71,28 @@ def plot(ds: xr.Dataset, out: str) -> list[dict]:
         # the contact-resolution law dt = C / (a_rep^2 D_perp*), C the median over the cells (f_rep <= 150)
         scale = contact_scale(ds, pe)
         cs = [r["dt_max"] * r["a_rep"] ** 2 / scale for r in table if r["peclet"] == pe and r["f_rep"] <= 150 and np.isfinite(r["dt_max"])]
+        title = f"Pe = {pe:g}" + (" (t_s = 1/D_R)" if pe < 1e-2 else " (t_s = 1/shear rate)")
         if cs:
             C = float(np.median(cs))
-            ax.plot(a_all, C * scale / a_all**2, "--", color="0.5", lw=0.8, label=r"$C/(a_{rep}^2 D_\perp^*)$, C = " + f"{C:.2g}")
+            ax.plot(a_all, C * scale / a_all**2, "--", color="0.5", lw=0.8,
+                    label=r"$C/(a_{rep}^2 D_\perp^*)$, C: median over $f_{rep} \leq 150$")
+            title += f"; C = {C:.2g}"
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xticks(a_all, [f"{x:g}" for x in a_all])
         ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
         ax.set_xlabel(r"repulsion stiffness $a_{rep}$ (1/b)")
-        ax.set_title(f"Pe = {pe:g}" + (" (t_s = 1/D_R)" if pe < 1e-2 else " (t_s = 1/shear rate)"), fontsize=9)
+        ax.set_title(title, fontsize=9)
         ax.grid(True, which="major", lw=0.3, alpha=0.5)
         ax.axhline(BELOW_LADDER * 1.4, color="0.6", lw=0.5, ls=":")
     axes[0, 0].set_ylabel(r"largest stable $\Delta t^*$")
-    for ax in axes[0]:
-        ax.legend(fontsize=6, frameon=False, loc="lower left")
+    lines, names = axes[0, 0].get_legend_handles_labels()  # the same f_rep lines and law in every panel
     markers = [plt.Line2D([], [], marker=m, color="0.3", ls="none", mfc="none" if m == "o" else "0.3", label=f"next dt: {lab}")
                for m, lab in sorted(seen)]
-    fig.legend(handles=markers, fontsize=7, frameon=False, loc="lower right", ncol=len(markers))
     note = (f"AB2, r_p = {base['aspect_ratio']:g}, N = {base['n_fibers']}, phi = {base['volume_fraction']:g} (random start), "
             f"max_overlap = {base.get('max_overlap', 0.6):g} b; {ds.attrs.get('steps_per_probe')} steps per probe, "
             "bisection on the ladder 1e-7, 2e-7, 5e-7, ..., 5e-2")
-    fig.text(0.01, 0.005, note, fontsize=6.5, color="0.3", ha="left", va="bottom")
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    layout(fig, note, handles=lines + markers, labels=names + [m.get_label() for m in markers])
     fig.savefig(out, dpi=130)
     plt.close(fig)
     write_csv(str(Path(out).with_suffix(".csv")), table,
