@@ -25,9 +25,10 @@ from matplotlib.lines import Line2D
 from ..speed_accuracy import difference_sem
 from .common import clip_error_bars
 
-MARKERS = ["o", "s", "^", "p", "h", "v"]
-"""One marker per variant (with its colour C0, C1, ...); the diamond marks reference runs, the X failures."""
-ROW = 0.08
+MARKERS = ["o", "s", "p", "h", "P", "d"]
+"""One marker per variant (with its colour C0, C1, ...); the black diamond marks reference runs, the X failures,
+triangles the cut ends of error bars."""
+ROW = 0.1
 """The height of the bottom (error 0 or below the scale) and top (blew up) rows, as a fraction of the panel."""
 NAMES = {"jeffery_period": "Jeffery period", "D_T_norm": "$D_T^*$", "D_R_norm": "$D_R^*$", "S": r"$\langle S\rangle$",
          "P_c": "$P_c$", "eta_r": r"$\eta_r$", "E_elas": "$E_{elas}$", "max_overlap": "largest overlap"}
@@ -108,7 +109,8 @@ def floor_of(ref: xr.Dataset, name: str) -> float:
 
 
 def scale_limits(runs: list[Runs]) -> tuple[float, float]:
-    """(lo, hi) of the log scale: every point on it and the error bars up to a decade beyond them."""
+    """(lo, hi) of the log scale: half the smallest error to the highest bar top, at most ten times the largest
+    error (and at least a decade)."""
     pts = np.concatenate([r.err[r.shown] for r in runs])
     if not pts.size:
         return 1e-8, 1e-6
@@ -171,10 +173,11 @@ def draw_panel(ax, runs: list[Runs], floor: float, styles: dict[str, tuple[str, 
     ax.set_ylim(ymin, ymax)
     for y_edge in (lo, hi):
         ax.axhline(y_edge, color="0.75", lw=0.6, ls=":", zorder=0)
+    clear = (ymin * (ymax / ymin) ** (ROW + 0.03), ymax / (ymax / ymin) ** (ROW + 0.03))  # away from the rows' labels
     decades = [t for t in matplotlib.ticker.LogLocator(subs=(1.0,) if hi / lo > 30 else (1.0, 2.0, 5.0)).tick_values(lo, hi)
-               if lo <= t <= hi]
+               if clear[0] <= t <= clear[1]]
     sci = matplotlib.ticker.LogFormatterSciNotation(labelOnlyBase=False)
-    ax.set_yticks(decades + [y_bottom, y_top], [sci(t) for t in decades] + [f"≤{floor:.0e}" if floor > 0 else "0", "blew up"],
+    ax.set_yticks(decades + [y_bottom, y_top], [sci(t) for t in decades] + [f"≤{sci(float(f'{floor:.0e}'))}" if floor > 0 else "0", "blew up"],
                   fontsize=7)
     ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
     ax.set_xscale("log")
@@ -210,16 +213,21 @@ def rows_of(counts: list[int]) -> list[list[int]]:
     return rows
 
 
+def reference_first(name: str) -> tuple:
+    """Sort key of variants: NumPy float64 first (the reference), then the other float64 ones, then by name."""
+    return not name.startswith("numpy float64"), "float64" not in name, name
+
+
 def chart(datasets: list[xr.Dataset]) -> plt.Figure:
     """The figure: per scene (sorted by its description) one panel per observable, every variant measured against
-    the scene's NumPy float64 sweep (its reference value) where there is one."""
+    the reference value of the scene's NumPy float64 sweep (without one: of another float64 sweep)."""
     scenes: dict[str, list[xr.Dataset]] = {}
     for ds in datasets:
         scenes.setdefault(ds.attrs["scene"], []).append(ds)
     groups = sorted(scenes.values(), key=lambda g: g[0].attrs["description"])
     for group in groups:
-        group.sort(key=lambda d: (not variant(d).startswith("numpy float64"), variant(d)))
-    names = sorted({variant(d) for d in datasets}, key=lambda v: (not v.startswith("numpy float64"), v))
+        group.sort(key=lambda d: reference_first(variant(d)))
+    names = sorted({variant(d) for d in datasets}, key=reference_first)
     styles = {v: (f"C{k}", MARKERS[k % len(MARKERS)]) for k, v in enumerate(names)}
     counts = [len(observables(g[0])) for g in groups]
     rows = rows_of(counts)
