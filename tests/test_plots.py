@@ -91,6 +91,8 @@ def test_speed_accuracy_chart_reads():
     assert panel.get_ylim() == pytest.approx((ymin, ymax))
     blown = [line for line in panel.lines if line.get_marker() == "X"]
     assert len(blown) == 2 and all(line.get_ydata()[0] == pytest.approx(y_top) for line in blown)
+    stars = sorted(float(line.get_xdata()[0]) for line in panel.lines if line.get_marker() == "*")
+    assert stars == [1.0, 40.0]  # the thesis's dt = 1e-4 of both variants
     sa.plt.close(fig)
 
 
