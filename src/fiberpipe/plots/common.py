@@ -94,8 +94,8 @@ and marked."""
 
 def layout(fig, footer: str = "", *, handles=None, labels=None) -> None:
     """Lay a figure out for reading: error bars cut to their panel and marked (:func:`clip_error_bars`), one legend
-    for the whole figure below the panels (the entries of every panel's legend, each label once; ``handles`` and
-    ``labels`` replace them), ``footer`` in small grey text at the bottom."""
+    for the whole figure below the panels (the entries of every panel's legend, each label once; ``handles``, with
+    their own labels or ``labels``, replace them), ``footer`` in small grey text at the bottom."""
     for ax in fig.axes:
         if errorbar_containers(ax):
             fit_y_to_points(ax)
@@ -125,6 +125,8 @@ def figure_legend(fig, handles=None, labels=None, *, bottom: float = 0.0):
         if not had_legend or not entries:
             return None
         labels, handles = list(entries), list(entries.values())
+    elif labels is None:
+        labels = [h.get_label() for h in handles]
     for ax in fig.axes:
         if ax.get_legend() is not None:
             ax.get_legend().remove()

@@ -86,13 +86,13 @@ def plot(ds: xr.Dataset, out: str) -> list[dict]:
         ax.grid(True, which="major", lw=0.3, alpha=0.5)
         ax.axhline(BELOW_LADDER * 1.4, color="0.6", lw=0.5, ls=":")
     axes[0, 0].set_ylabel(r"largest stable $\Delta t^*$")
-    lines, names = axes[0, 0].get_legend_handles_labels()  # the same f_rep lines and law in every panel
+    lines = axes[0, 0].get_legend_handles_labels()[0]  # the same f_rep lines and law in every panel
     markers = [plt.Line2D([], [], marker=m, color="0.3", ls="none", mfc="none" if m == "o" else "0.3", label=f"next dt: {lab}")
                for m, lab in sorted(seen)]
     note = (f"AB2, r_p = {base['aspect_ratio']:g}, N = {base['n_fibers']}, phi = {base['volume_fraction']:g} (random start), "
             f"max_overlap = {base.get('max_overlap', 0.6):g} b; {ds.attrs.get('steps_per_probe')} steps per probe, "
             "bisection on the ladder 1e-7, 2e-7, 5e-7, ..., 5e-2")
-    layout(fig, note, handles=lines + markers, labels=names + [m.get_label() for m in markers])
+    layout(fig, note, handles=lines + markers)
     fig.savefig(out, dpi=130)
     plt.close(fig)
     write_csv(str(Path(out).with_suffix(".csv")), table,
