@@ -127,9 +127,8 @@ def row_positions(lo: float, hi: float) -> tuple[tuple[float, float], float, flo
     return (lo / pad, hi * pad), lo / pad**0.5, hi * pad**0.5
 
 
-def draw_panel(ax, runs: list[Runs], floor: float, styles: dict[str, tuple[str, str]]) -> int:
-    """Draw one observable of one scene (``runs[0]``: the reference sweep); returns how many error bar ends
-    were cut."""
+def draw_panel(ax, runs: list[Runs], floor: float, styles: dict[str, tuple[str, str]]) -> None:
+    """Draw one observable of one scene (``runs[0]``: the reference sweep)."""
     lo, hi = scale_limits(runs)
     (ymin, ymax), y_bottom, y_top = row_positions(lo, hi)
     plotted = [np.where(r.shown, r.err, np.where(r.failed, y_top, y_bottom)) for r in runs]
@@ -177,13 +176,13 @@ def draw_panel(ax, runs: list[Runs], floor: float, styles: dict[str, tuple[str, 
     decades = [t for t in matplotlib.ticker.LogLocator(subs=(1.0,) if hi / lo > 30 else (1.0, 2.0, 5.0)).tick_values(lo, hi)
                if clear[0] <= t <= clear[1]]
     sci = matplotlib.ticker.LogFormatterSciNotation(labelOnlyBase=False)
-    ax.set_yticks(decades + [y_bottom, y_top], [sci(t) for t in decades] + [f"≤{sci(float(f'{floor:.0e}'))}" if floor > 0 else "0", "blew up"],
-                  fontsize=7)
+    bottom = f"≤{sci(float(f'{floor:.0e}'))}" if floor > 0 else "0"
+    ax.set_yticks(decades + [y_bottom, y_top], [sci(t) for t in decades] + [bottom, "blew up"], fontsize=7)
     ax.yaxis.set_minor_locator(matplotlib.ticker.NullLocator())
     ax.set_xscale("log")
     ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax.tick_params(axis="x", labelsize=7)
-    return clip_error_bars(ax, (lo, hi))
+    clip_error_bars(ax, (lo, hi))
 
 
 def legend_entries(styles: dict[str, tuple[str, str]]) -> list[Line2D]:
