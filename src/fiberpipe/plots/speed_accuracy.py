@@ -139,9 +139,10 @@ def draw_panel(ax, runs: list[Runs], floor: float, styles: dict[str, tuple[str, 
     front = pareto(cost, err)
     if front.size:
         ax.step(cost[front], y[front], where="post", color="0.55", lw=6, alpha=0.35, solid_capstyle="round", zorder=1)
-    on_front = set(front.tolist())
+    starts = np.cumsum([0] + [r.dt.size for r in runs])
+    sweep_of = np.searchsorted(starts, front, side="right") - 1
+    on_front = {(int(k), int(i - starts[k])) for k, i in zip(sweep_of, front)}  # (sweep, run) pairs
     thesis = float(runs[0].ds.attrs.get("thesis_dt", 1e-6))
-    offset = 0
     for k, (r, yk) in enumerate(zip(runs, plotted)):
         colour, marker = styles[variant(r.ds)]
         done = r.shown | r.below | r.reference
@@ -162,12 +163,21 @@ def draw_panel(ax, runs: list[Runs], floor: float, styles: dict[str, tuple[str, 
         at_thesis = np.isclose(r.dt, thesis, rtol=1e-9, atol=0)
         if at_thesis.any():
             ax.plot(r.cost[at_thesis], yk[at_thesis], "*", mfc="none", mec="k", mew=0.8, ms=17, ls="none", zorder=5)
-        for j in range(r.dt.size):
-            if k == 0 or offset + j in on_front:  # dt of the reference sweep's runs and of the front's
-                text = f"{r.dt[j]:g}" + (f" ({r.err[j]:.0e})" if r.below[j] else "")
-                ax.annotate(text, (r.cost[j], yk[j]), textcoords="offset points", xytext=(4, 3), fontsize=6,
-                            color=colour if k else "0.2", zorder=6)
-        offset += r.dt.size
+    # each dt labelled once: at its run on the front if there is one, else at the reference sweep's (else the
+    # first); of the runs that blew up only the smallest dt (the stability limit: larger ones fail too)
+    failed_dts = [d for r in runs for d in r.dt[r.failed].tolist()]
+    label_at: dict[float, tuple[int, int]] = {}
+    for k, r in enumerate(runs):
+        for j, d in enumerate(r.dt.tolist()):
+            if r.failed[j] and d != min(failed_dts):
+                continue
+            if d not in label_at or ((k, j) in on_front and label_at[d] not in on_front):
+                label_at[d] = (k, j)
+    for k, j in label_at.values():
+        r = runs[k]
+        text = f"{r.dt[j]:g}" + (f" ({r.err[j]:.0e})" if r.below[j] else "")
+        ax.annotate(text, (r.cost[j], plotted[k][j]), textcoords="offset points", xytext=(4, 3), fontsize=6,
+                    color=styles[variant(r.ds)][0] if k else "0.2", zorder=6)
     ax.set_yscale("log")
     ax.set_ylim(ymin, ymax)
     for y_edge in (lo, hi):
