@@ -41,7 +41,7 @@ def main(argv=None) -> int:
         ax.step(h, hist / max(hist.sum(), 1e-300) / (h[1] - h[0]), where="mid", color=c.COLOURS[k], lw=1,
                 label=rf"$\mu = {cv['friction']:g}$")  # fmt: skip
     if np.isfinite(h_eq(row)):
-        ax.axvline(h_eq(row), color="tab:cyan", lw=1.2, ls="--", label="$h_{eq}$")
+        ax.axvline(h_eq(row), color="tab:cyan", lw=1.2, ls="--", label=rf"$h_{{eq}}$ at $A_N = {a_max:g}$ (panel c)")
     ax.set_xlabel("h (b)")
     ax.set_ylabel("pdf of h (1/b)")
     ax.set_title(f"(c) DR, $A_N = {a_max:g}$", fontsize=9, loc="left")
