@@ -74,3 +74,23 @@ def test_rule_auto_gives_every_point_its_planned_step(tmp_path):
             continue
         it = sc["interaction"]
         assert sc["dt"] == planned_dt(sc["aspect_ratio"], sc["peclet"], it["a_rep"], it["f_rep"], tolerance=0.01, dt_max=1e-3).dt
+
+
+def test_every_thesis_phase_map_point_starts_including_the_densest(tmp_path):
+    """r_p = 2 at phi* = 0.8 (phi 0.687) fits no lattice with 0.1 b gaps; the denser gaps of
+    engine.initial.DENSE_LATTICE_GAPS hold it without overlap, and its first steps run at the plan's dt."""
+    from fiberpipe.backends.numpy_backend import NumpyBackend
+    from fiberpipe.engine.initial import initial_state
+    from fiberpipe.scene import load_scene
+
+    cfg = _thesis()
+    cfg["figures"] = {"fig3_5": {**cfg["figures"]["fig3_5"], "grid": [{"aspect_ratio": 2, "reduced_volume_fraction": [0.8]}]}}
+    plan = fiberplan.build(cfg, str(tmp_path))
+    assert not [w for w in plan.warnings if "fail at its start" in w]
+    sim = next(iter(plan.sims.values()))
+    scene = load_scene({**sim.scene, "backend": "numpy", "precision": "float64", "t_end": 20 * sim.scene["dt"],
+                        "output": {"every": 20 * sim.scene["dt"], "series_every": 10}})
+    backend = NumpyBackend(scene, initial_state(scene))
+    assert backend._inter[0].min_gap > 0  # no overlap at the start
+    backend.advance(20)
+    assert backend._inter[0].min_gap > -scene.max_overlap

@@ -23,7 +23,7 @@ import math
 import os
 from dataclasses import dataclass, field
 
-from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_shape
+from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_gap
 from fiberpipe.stability import planned_dt, round_down_one_digit, stability_law
 
 LOW_PECLET = 1e-2
@@ -245,7 +245,7 @@ class Plan:
             n = max(math.ceil(phi * target**3 / v * 1.0005), int(sizing.get("n_min", 1)))
             real_side = (n * v / phi) ** (1.0 / 3.0)
             try:
-                lattice_shape(n, [real_side] * 3, rp, LATTICE_GAP, kind)
+                lattice_gap(n, [real_side] * 3, rp, kind)  # the denser gaps where LATTICE_GAP does not fit
                 return n, ""
             except InitialisationError as err:
                 why = str(err)

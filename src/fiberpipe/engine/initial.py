@@ -65,6 +65,22 @@ def random_sequential_addition(n: int, box, half_length: float, rng: np.random.G
 
 LATTICE_GAP = 0.1
 """Surface gap (b) between neighbouring fibres of a lattice start, along and across the fibres."""
+DENSE_LATTICE_GAPS = (0.1, 0.07, 0.05, 0.03, 0.02)
+"""Gaps tried, largest first, where the lattice does not fit with LATTICE_GAP (the densest phase-map points, e.g.
+r_p = 2 at phi* = 0.8). Even 0.02 b is an overlap-free start: the thesis law's force there, 150 exp(-0.4) F_s,
+relaxes at a_rep f / Y^A per t_s, far below 1/dt for any stable dt."""
+
+
+def lattice_gap(n: int, box, half_length: float, kind: str = "rectangular") -> float:
+    """The largest gap of DENSE_LATTICE_GAPS at which n fibres fit as a ``kind`` lattice (else the error of the
+    smallest)."""
+    for gap in DENSE_LATTICE_GAPS:
+        try:
+            lattice_shape(n, box, half_length, gap, kind)
+            return gap
+        except InitialisationError as exc:
+            error = exc
+    raise error
 
 
 def aligned_lattice(n: int, box, half_length: float, gap: float = LATTICE_GAP, kind: str = "rectangular"):
@@ -151,7 +167,8 @@ def initial_state(scene) -> State:
             pos, axes = random_sequential_addition(n, box, scene.half_length, rng, min_gap=INITIAL_GAP)
             q = quaternion.from_axis(axes)
         elif scene.init in LATTICE_KINDS:
-            pos, axes = aligned_lattice(n, box, scene.half_length, kind=LATTICE_KINDS[scene.init])
+            kind = LATTICE_KINDS[scene.init]
+            pos, axes = aligned_lattice(n, box, scene.half_length, gap=lattice_gap(n, box, scene.half_length, kind), kind=kind)
             q = quaternion.from_axis(axes)
         else:
             pos, q = from_trajectory(scene.init, n, box)
