@@ -41,18 +41,21 @@ def start_of(scene_cfg: dict, seed: int) -> State:
     return _STARTS[key]
 
 
-def batch_state(cfg: dict) -> State:
-    parts = [start_of(cfg, s) for s in cfg["seed"]]
+def batch_state(cfg: dict, start_seeds=None) -> State:
+    """The replicas' starts: each seed's own, or (``start_seeds``) those of a few seeds in turn, for a speed-only
+    measurement of many replicas without as many random additions."""
+    seeds = cfg["seed"] if start_seeds is None else [start_seeds[k % len(start_seeds)] for k in range(len(cfg["seed"]))]
+    parts = [start_of(cfg, s) for s in seeds]
     return State.fresh(np.concatenate([p.position for p in parts]), np.concatenate([p.quaternion for p in parts]),
                        np.concatenate([p.box for p in parts]))
 
 
-def measure(cfg: dict, steps: int, backend_name: str = "cupy") -> dict:
+def measure(cfg: dict, steps: int, backend_name: str = "cupy", start_seeds=None) -> dict:
     """Step a scene mapping (one or more replicas) on a backend (cupy; numpy for a CPU smoke run); wall time of ``steps`` steady steps."""
     R = int(cfg["replicas"])
     run_cfg = {**cfg, "t_end": cfg["dt"] * (steps + 400), "output": {"every": cfg["dt"] * (steps + 400), "series_every": 100}}
     scene = load_scene({k: v for k, v in run_cfg.items() if k != "init"} | {"init": "random"})
-    state = batch_state(run_cfg) if R > 1 else start_of(run_cfg, int(run_cfg["seed"]))
+    state = batch_state(run_cfg, start_seeds) if R > 1 else start_of(run_cfg, int(run_cfg["seed"]))
     backend = get_backend(backend_name, "rigid")(scene, state)
     warm = 200 if backend_name == "cupy" else 2
     backend.advance(warm)  # compile, graph capture, first rebuilds
@@ -100,7 +103,7 @@ def main(argv=None) -> int:
     if args.big:
         base = plan.batch_scene(batches[-1])
         big = {**base, "replicas": args.big, "seed": list(range(1, args.big + 1)), "peclet": [1000.0] * args.big, "dt": 4e-4}
-        row = measure(big, args.steps // 2, args.backend)
+        row = measure(big, args.steps // 2, args.backend, start_seeds=base["seed"][:3])
         row.update(job=f"{args.big} x 3200 at Pe 1e3", peclet=[1000.0])
         rows.append(row)
         print(json.dumps(row), flush=True)

@@ -166,3 +166,20 @@ def test_graph_and_direct_launches_are_bitwise_identical(gpu):
     for other in runs[1:]:
         assert np.array_equal(other.position, runs[0].position)
         assert np.array_equal(other.quaternion, runs[0].quaternion)
+
+
+def test_a_batch_of_independent_seeds_matches_each_run_alone(gpu):
+    """A workflow batch (a list of seeds): device replica r equals the NumPy run of seed_r alone, so a member's
+    trajectory does not depend on the batch it ran in (docs/workflow.md, "Batches")."""
+    base = dict(aspect_ratio=10.0, n_fibers=800, volume_fraction=0.05, dt=5e-6, t_end=1e-3, init="random",
+                output=dict(every=1e-4, series_every=10))
+    batch = build_scene({**base, "replicas": 3, "seed": [23, 5, 8], "peclet": [1.0, 3.0, 1.0]})
+    dev = gpu.CupyBackend(batch, initial_state(batch), precision="float64")
+    dev.advance(100)
+    for r, (seed, pe) in enumerate([(23, 1.0), (5, 3.0), (8, 1.0)]):
+        alone = build_scene({**base, "seed": seed, "peclet": pe})
+        ref = NumpyBackend(alone, initial_state(alone))
+        ref.advance(100)
+        scale = np.max(np.abs(ref.state.position[0]))
+        assert np.max(np.abs(dev.state.position[r] - ref.state.position[0])) <= 1e-10 * scale
+        assert np.max(np.abs(dev.state.quaternion[r] - ref.state.quaternion[0])) <= 1e-10
