@@ -24,21 +24,13 @@ import os
 from dataclasses import dataclass, field
 
 from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_gap
+from fiberpipe.physics.geometry import close_packing
+from fiberpipe.scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
 from fiberpipe.stability import planned_dt, round_down_one_digit, stability_law
 
-LOW_PECLET = 1e-2
-"""Below this Pe the engine's time unit is 1/D_R (Eq. 3.6)."""
+LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
+"""Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
 KINDS = ("stress", "order", "pairs", "hexatic", "diffusion", "phase", "clusters", "segregation", "elastic")
-
-
-def fiber_volume(rp: float) -> float:
-    """pi b^2 L + 4/3 pi b^3 in b^3 (L = 2 r_p b)."""
-    return 2.0 * math.pi * rp + 4.0 * math.pi / 3.0
-
-
-def close_packing(rp: float) -> float:
-    """phi_cp of spherocylinders (Eq. 3.25, Bolhuis and Frenkel 1997), with L/D = r_p."""
-    return 2.0 / (math.sqrt(2.0) + math.sqrt(3.0) * rp) * (math.pi / 6.0 + math.pi * rp / 4.0)
 
 
 def sig(x: float, digits: int = 3) -> float:

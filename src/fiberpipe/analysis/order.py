@@ -18,11 +18,7 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-
-def q_tensor(p: np.ndarray) -> np.ndarray:
-    """Q = <p p> - I/3 over the fibre axis (second to last) of unit vectors p (..., N, 3); returns (..., 3, 3)."""
-    p = np.asarray(p, dtype=float)
-    return np.einsum("...na,...nb->...ab", p, p) / p.shape[-2] - np.eye(3) / 3.0
+from ..physics.order import order_parameter, q_tensor
 
 
 def _canonical_sign(v: np.ndarray) -> np.ndarray:
@@ -60,7 +56,7 @@ def order_parameters(orientation, time=None) -> xr.Dataset:
         {
             "S": (
                 "frame",
-                1.5 * w[:, 0],
+                order_parameter(w[:, 0]),
                 {
                     "units": "1",
                     "long_name": "nematic order parameter",

@@ -9,7 +9,8 @@ from ..engine.inertial import InertialUpdate
 from ..engine.integrator import advance_replica
 from ..engine.neighbours import VerletList
 from ..engine.rigid import Interactions, RigidModel
-from ..engine.series import SeriesRecord, nematic_order
+from ..engine.series import SeriesRecord
+from ..physics.order import nematic_order
 from ..engine.state import State
 from ..physics import quaternion
 from ..physics.noise import brownian_normals

@@ -20,7 +20,8 @@ from ..engine.errors import BlowUp
 from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState
 from ..engine.integrator import advance_replica
 from ..engine.neighbours import VerletList
-from ..engine.series import SeriesRecord, nematic_order
+from ..engine.series import SeriesRecord
+from ..physics.order import nematic_order
 from ..physics import flexible as fx
 from ..physics import quaternion
 

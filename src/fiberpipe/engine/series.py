@@ -25,7 +25,3 @@ class SeriesRecord:
         return {k: getattr(self, k) for k in ("step", "time", "stress", "stress_virial", "stress_stresslet", "stress_brownian", "order_S", "max_overlap", "contacts")}
 
 
-def nematic_order(p: np.ndarray) -> float:
-    """S = (3/2) lambda_max(<pp> - delta/3): 1 for perfect alignment, ~0 isotropic (see docs/analysis.md)."""
-    Q = np.einsum("na,nb->ab", p, p) / p.shape[0] - np.eye(3) / 3.0
-    return float(1.5 * np.linalg.eigvalsh(Q)[-1])

@@ -11,6 +11,7 @@ vanish by symmetry. The distance itself is exact in every case.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -109,3 +110,9 @@ def segment_contact(s: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, half_length
     if np.any(touching):
         n = np.where(touching[..., None], _fallback_normal(p_i, p_j), n)
     return SegmentContact(u=u, t=t, separation=d, gap=g, normal=n)
+
+
+def close_packing(aspect_ratio: float) -> float:
+    """Close-packing volume fraction of spherocylinders with L/D = r_p (Eq. 3.25, Bolhuis and Frenkel 1997)."""
+    rp = aspect_ratio
+    return 2.0 / (math.sqrt(2.0) + math.sqrt(3.0) * rp) * (math.pi / 6.0 + math.pi * rp / 4.0)

@@ -21,6 +21,8 @@ import numpy as np
 import xarray as xr
 from scipy import stats
 
+from ..physics.order import nematic_order
+
 MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
 COLOURS = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray"]
 
@@ -314,8 +316,7 @@ def draw_rods(ax, frame: dict, *, linewidth: float | None = None, title: str = "
 
 def snapshot_row(frame: dict, label: str) -> dict:
     p = frame["orientation"]
-    q = np.einsum("na,nb->ab", p, p) / len(p) - np.eye(3) / 3
-    S = 1.5 * float(np.linalg.eigvalsh(q)[-1])
+    S = nematic_order(p)
     return {"panel": label, "time": frame["time"], "strain": frame["strain"], "frame": frame["index"],
             "n_fibers": len(p), "S_frame": S}
 
