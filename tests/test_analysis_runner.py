@@ -12,6 +12,7 @@ from fiberpipe import __version__
 from fiberpipe.analysis import AnalysisError
 from fiberpipe.analysis import synthetic as syn
 from fiberpipe.analysis.runner import KINDS, UnknownKindError, add_cli, parse_rest, run
+from fiberpipe.io.reader import TrajectoryError
 
 BOX = np.array([40.0, 40.0, 40.0])
 RP = 3.0
@@ -91,7 +92,7 @@ def test_bad_parameters_name_the_key(tmp_path, files):
         run("order", files, out)  # the thesis's start t = 40 is beyond these 3 t_s
     with pytest.raises(AnalysisError, match="'r_max'"):
         run("pairs", files, out, r_max=25.0, **FAST)
-    with pytest.raises(AnalysisError, match="file not found"):
+    with pytest.raises(TrajectoryError, match="file not found"):
         run("order", [out + ".missing"], out)
     assert not os.path.exists(out) and not os.path.exists(out + ".tmp")
 

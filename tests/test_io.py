@@ -139,7 +139,7 @@ def test_resume_overwrites_frames(tmp_path, scene):
     for k in range(3):
         writer.write_frame(k, **fake_frame(scene, k))
     writer.close()
-    new = [fake_frame(scene, 10 + k) for k in range(2)]
+    new = [{**fake_frame(scene, 10 + k), "step": 5 * (k + 1)} for k in range(2)]  # new data, the same steps
     writer = TrajectoryWriter(path, scene, replica=0, resume=True)
     writer.write_frame(1, **new[0])
     writer.write_frame(2, **new[1])

@@ -25,13 +25,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
+from . import config_yaml
 from .physics.langevin import moments_of_inertia
 from .physics.resistance import ResistanceFunctions, resistance_functions
 
 ROTATIONAL_TIME_SCALE_BELOW_PECLET = 1e-2
 """Eq. 2.60: below this Peclet number the time unit is 1/D_R."""
+MAX_FIBERS = 2**30
+"""Most fibres of one replica (2 per fibre atoms of a netCDF dimension; memory is checked before a run too)."""
+MAX_REPLICAS = 4096
+"""Most replicas of one run (one trajectory file each)."""
 
 
 class ConfigError(ValueError):
@@ -39,6 +42,7 @@ class ConfigError(ValueError):
 
     def __init__(self, key: str, message: str):
         self.key = key
+        self.source = None  # the scene file, set by load_scene
         super().__init__(f"config key '{key}': {message}")
 
 
@@ -85,10 +89,14 @@ def _number(cfg: dict, key: str, *, low=None, high=None, low_open=False, integer
             pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(name, f"must be a number, got {value!r}")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an integer beyond the float range
+        finite = False
+    if not finite:
+        raise ConfigError(name, f"must be finite, got {value!r}")
     if integer and int(value) != value:
         raise ConfigError(name, f"must be a whole number, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(name, f"must be finite, got {value!r}")
     rng = f"{'(' if low_open else '['}{low if low is not None else '-inf'}, {high if high is not None else 'inf'}]"
     if low is not None and (value < low or (low_open and value == low)):
         raise ConfigError(name, f"must be in {rng}, got {value!r}")
@@ -97,13 +105,28 @@ def _number(cfg: dict, key: str, *, low=None, high=None, low_open=False, integer
     return int(value) if integer else float(value)
 
 
+def _first_unknown(keys) -> str:
+    """The first of some unknown keys, as text (keys of any YAML type sort by their text)."""
+    return str(sorted(keys, key=str)[0])
+
+
+def _check_keys(mapping: dict, where: str = "") -> None:
+    """Every key of a scene mapping is text (YAML also allows numbers, null and lists as keys)."""
+    for key in mapping:
+        if not isinstance(key, str):
+            raise ConfigError(f"{where}{key!r}", "keys must be text (a name such as 'n_fibers')")
+
+
 def _merge(defaults: dict, user: dict) -> dict:
     out = copy.deepcopy(defaults)
     for key, value in user.items():
-        if key in KNOWN_SUB and isinstance(value, dict):
+        if key in KNOWN_SUB:
+            if not isinstance(value, dict):
+                raise ConfigError(key, f"must be a mapping with keys {sorted(KNOWN_SUB[key])}, got {value!r}")
+            _check_keys(value, f"{key}.")
             unknown = set(value) - KNOWN_SUB[key]
             if unknown:
-                raise ConfigError(f"{key}.{sorted(unknown)[0]}", f"unknown key; allowed: {sorted(KNOWN_SUB[key])}")
+                raise ConfigError(f"{key}.{_first_unknown(unknown)}", f"unknown key; allowed: {sorted(KNOWN_SUB[key])}")
             out[key].update(value)
         else:
             out[key] = value
@@ -250,18 +273,23 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None) -> Scen
     Raises ConfigError on the first bad key.
     """
     if isinstance(source, dict):
-        user = copy.deepcopy(source)
+        user, where = copy.deepcopy(source), None
     else:
-        path = Path(source)
-        if not path.exists():
-            raise ConfigError("scene", f"file not found: {path}")
+        where = str(source)
         try:
-            user = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError("scene", f"not valid YAML: {exc}") from None
+            user = config_yaml.read_file(source)
+        except config_yaml.YamlInputError as exc:
+            raise ConfigError("scene", str(exc)) from None
+        if user is None or user == {}:
+            raise ConfigError("scene", f"{where} is empty; a scene file must set its keys (an empty file is never run"
+                                       f" as the default scene)")  # fmt: skip
     if not isinstance(user, dict):
-        raise ConfigError("scene", "must be a mapping of keys to values")
-    return build_scene({**user, **(overrides or {})})
+        raise ConfigError("scene", f"must be a mapping of keys to values, got {type(user).__name__} {user!r:.60}")
+    try:
+        return build_scene({**user, **(overrides or {})})
+    except ConfigError as exc:
+        exc.source = where
+        raise
 
 
 def _run_length(cfg: dict) -> tuple[float, float, int, int, int]:
@@ -295,11 +323,14 @@ def _box(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float, flo
 
 
 def build_scene(user: dict) -> Scene:
+    if not isinstance(user, dict):
+        raise ConfigError("scene", f"must be a mapping of keys to values, got {user!r:.60}")
+    _check_keys(user)
     if user.get("model") == "flexible":
         return build_flexible_scene(user)
     unknown = set(user) - KNOWN_TOP
     if unknown:
-        raise ConfigError(sorted(unknown)[0], f"unknown key; allowed: {sorted(KNOWN_TOP)}")
+        raise ConfigError(_first_unknown(unknown), f"unknown key; allowed: {sorted(KNOWN_TOP)}")
     cfg = _merge(DEFAULTS, user)
 
     if cfg["model"] != "rigid":
@@ -307,8 +338,8 @@ def build_scene(user: dict) -> Scene:
     rp = _number(cfg, "aspect_ratio", low=1.0 / 0.7, low_open=True)
     if rp <= 1.5:
         raise ConfigError("aspect_ratio", f"must be > 1.5 so that r_e = 0.7 r_p > 1, got {rp}")
-    n = _number(cfg, "n_fibers", low=1, integer=True)
-    replicas = _number(cfg, "replicas", low=1, integer=True)
+    n = _number(cfg, "n_fibers", low=1, high=MAX_FIBERS, integer=True)
+    replicas = _number(cfg, "replicas", low=1, high=MAX_REPLICAS, integer=True)
     if not isinstance(cfg["brownian"], bool):
         raise ConfigError("brownian", f"must be true or false, got {cfg['brownian']!r}")
 
@@ -345,6 +376,8 @@ def build_scene(user: dict) -> Scene:
         raise ConfigError("precision", f"must be 'float64' or 'float32', got {cfg['precision']!r}")
     if cfg["backend"] == "numpy" and cfg["precision"] != "float64":
         raise ConfigError("precision", "the numpy reference backend runs in 'float64' only")
+    if not isinstance(cfg["title"], str):
+        raise ConfigError("title", f"must be text, got {cfg['title']!r}")
     init = cfg["init"]
     if not isinstance(init, str) or not (init in ("random", "lattice", "hexagonal") or init.endswith(".nc")):
         raise ConfigError("init", "must be 'random', 'lattice' (rectangular, the thesis's), 'hexagonal' or a path to a"
@@ -567,13 +600,15 @@ def _flexible_merge(user: dict) -> dict:
         if key in FLEXIBLE_KNOWN_SUB:
             if not isinstance(value, dict):
                 raise ConfigError(key, f"must be a mapping with keys {sorted(FLEXIBLE_KNOWN_SUB[key])}, got {value!r}")
+            _check_keys(value, f"{key}.")
             unknown = set(value) - FLEXIBLE_KNOWN_SUB[key]
             if unknown:
-                raise ConfigError(f"{key}.{sorted(unknown)[0]}", f"unknown key; allowed: {sorted(FLEXIBLE_KNOWN_SUB[key])}")
+                raise ConfigError(f"{key}.{_first_unknown(unknown)}", f"unknown key; allowed: {sorted(FLEXIBLE_KNOWN_SUB[key])}")
             out[key].update(value)
         elif key == "protocol":
             if not isinstance(value, dict):
                 raise ConfigError("protocol", f"must be a mapping such as {{kind: none}} or {{kind: dry_rehydrate, t: [...]}}, got {value!r}")
+            _check_keys(value, "protocol.")
             out[key] = copy.deepcopy(value)
         else:
             out[key] = value
@@ -585,11 +620,11 @@ def _protocol(cfg: dict, dt: float, t_end: float):
 
     raw = cfg["protocol"]
     kind = raw.get("kind", "none")
-    if kind not in PROTOCOL_KEYS:
+    if not isinstance(kind, str) or kind not in PROTOCOL_KEYS:
         raise ConfigError("protocol.kind", f"must be 'none' or 'dry_rehydrate', got {kind!r}")
     unknown = set(raw) - PROTOCOL_KEYS[kind]
     if unknown:
-        raise ConfigError(f"protocol.{sorted(unknown)[0]}", f"unknown key for kind '{kind}'; allowed: {sorted(PROTOCOL_KEYS[kind])}")
+        raise ConfigError(f"protocol.{_first_unknown(unknown)}", f"unknown key for kind '{kind}'; allowed: {sorted(PROTOCOL_KEYS[kind])}")
     full = {**{k: v for k, v in PROTOCOL_DEFAULTS.items() if k in PROTOCOL_KEYS[kind]}, **raw, "kind": kind}
     cfg["protocol"] = full
     if kind == "none":
@@ -630,7 +665,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     known = set(FLEXIBLE_DEFAULTS)
     unknown = set(user) - known
     if unknown:
-        bad = sorted(unknown)[0]
+        bad = _first_unknown(unknown)
         hint = "; the flexible model is non-Brownian, use 'shear_rate'" if bad == "peclet" else ""
         raise ConfigError(bad, f"unknown key for model 'flexible'{hint}; allowed: {sorted(known)}")
     cfg = _flexible_merge(user)
@@ -655,8 +690,8 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     f_rep = _number(it, "f_rep", low=0.0, path="interaction.f_rep")
     a_rep = _number(it, "a_rep", low=0.0, low_open=True, path="interaction.a_rep")
     a_att = _number(it, "a_att", low=0.0, path="interaction.a_att")
-    n = _number(cfg, "n_fibers", low=1, integer=True)
-    replicas = _number(cfg, "replicas", low=1, integer=True)
+    n = _number(cfg, "n_fibers", low=1, high=MAX_FIBERS, integer=True)
+    replicas = _number(cfg, "replicas", low=1, high=MAX_REPLICAS, integer=True)
     shear = _number(cfg, "shear_rate", low=0.0)
     if cfg["brownian"] is not False:
         raise ConfigError("brownian", f"the flexible model is non-Brownian: must be false, got {cfg['brownian']!r}")

@@ -25,6 +25,9 @@ import xarray as xr
 import yaml
 
 from .. import __version__
+from ..config_yaml import parse_value
+from ..io.reader import Trajectory, TrajectoryMeta, open_trajectory
+from ..preflight import check_output, is_analysis_output
 from ..scene import fiber_volume
 from . import clusters as _clusters
 from . import diffusion as _diffusion
@@ -48,55 +51,8 @@ class UnknownKindError(AnalysisError):
 
 
 # ---- file information ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class FileInfo:
-    """What the analyses need from a trajectory's attributes (docs/trajectory.md)."""
-
-    path: str
-    aspect_ratio: float
-    shear_rate: float
-    peclet: float
-    rotational_diffusivity: float  # D_R* = D_R t_s (nan if unknown, 0 without Brownian motion)
-    interaction_cutoff: float
-    n_frames: int  # each frame's box: frame_boxes(ds)
-    fibre_of_segment: np.ndarray | None = None  # linked fibres: the fibre of each segment (docs/trajectory.md)
-
-
-def _scene_config(attrs) -> dict:
-    try:
-        cfg = yaml.safe_load(attrs.get("scene", "")) or {}
-    except yaml.YAMLError:
-        cfg = {}
-    return cfg if isinstance(cfg, dict) else {}
-
-
-def rotational_diffusivity_from_attrs(attrs) -> float:
-    """D_R* = D_R t_s of a file: 1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate, 0 without Brownian motion."""
-    cfg = _scene_config(attrs)
-    if cfg.get("brownian", True) is False:
-        return 0.0
-    if "D_R" in str(attrs.get("time_unit", "")):
-        return 1.0
-    pe = float(attrs.get("peclet", math.nan))
-    return 1.0 / pe if pe > 0 else math.nan
-
-
-def file_info(path: str, ds: xr.Dataset) -> FileInfo:
-    attrs = ds.attrs
-    if "aspect_ratio" not in attrs:
-        raise AnalysisError("trajectory", f"{path} has no 'aspect_ratio' attribute; is it a fiberpipe trajectory?")
-    cfg = _scene_config(attrs)
-    if cfg.get("model") == "flexible":
-        cutoff = (cfg.get("cutoffs") or {}).get("normal", 0.66)
-        fibre = np.asarray(ds["fiber_of_segment"].values, dtype=int) if "fiber_of_segment" in ds else None
-    else:
-        cutoff = (cfg.get("interaction") or {}).get("cutoff", 0.66)
-        fibre = None
-    return FileInfo(
-        path=str(path), aspect_ratio=float(attrs["aspect_ratio"]), shear_rate=float(attrs.get("shear_rate", 0.0)),
-        peclet=float(attrs.get("peclet", math.nan)), rotational_diffusivity=rotational_diffusivity_from_attrs(attrs),
-        interaction_cutoff=float(cutoff), n_frames=int(ds.sizes.get("frame", 0)), fibre_of_segment=fibre,
-    )  # fmt: skip
+FileInfo = TrajectoryMeta
+"""What the analyses need from a trajectory: the reader's typed metadata (io/reader.py)."""
 
 
 # ---- parameters ---------------------------------------------------------------------------------------------
@@ -165,10 +121,11 @@ class Kind:
     name: str
     description: str
     params: dict[str, Param]
-    process: Callable[[xr.Dataset, FileInfo, dict], xr.Dataset]
+    process: Callable[[Trajectory, FileInfo, dict], xr.Dataset]
     summary: tuple[str, ...] = ()
     time_dim: str = "frame"
     finalize: Callable[[xr.Dataset, dict], xr.Dataset] | None = None
+    needs: tuple[str, ...] = ("time", "center", "orientation", "le_offset")  # variables the file must have
 
 
 def validate(kind: str, params: dict) -> dict:
@@ -189,20 +146,6 @@ def validate(kind: str, params: dict) -> dict:
 
 
 # ---- per-frame processing -----------------------------------------------------------------------------------
-def _frame_chunks(ds: xr.Dataset, variables: list[str], every: int, chunk: int):
-    """Yield (frame indices, {variable: array}, time) for ``chunk`` analysed frames at a time."""
-    n = ds.sizes["frame"]
-    step = chunk * every
-    for begin in range(0, n, step):
-        sel = slice(begin, min(begin + step, n), every)
-        sub = ds[variables + ["time"]].isel(frame=sel)
-        yield (
-            np.arange(n)[sel],
-            {v: np.asarray(sub[v].values) for v in variables},
-            np.asarray(sub["time"].values, dtype=float),
-        )
-
-
 def frame_boxes(ds: xr.Dataset) -> np.ndarray:
     """Box sides of every frame, (frames, 3): ``frame_box`` where the file has it (linked fibres, whose box changes
     every ``box_every`` while drying, Eq. 4.6), else the file's one ``box`` for every frame."""
@@ -212,12 +155,12 @@ def frame_boxes(ds: xr.Dataset) -> np.ndarray:
     return np.broadcast_to(np.asarray(ds["box"].values, dtype=float), (n, 3))
 
 
-def _per_frame(ds, params, variables, fn) -> xr.Dataset:
-    """Concatenate ``fn(arrays, frame_indices, time, box)`` over the frames, called once per run of consecutive
-    analysed frames that share one box (so every frame is analysed in its own box)."""
-    boxes = frame_boxes(ds)
+def _per_frame(traj: Trajectory, params, variables, fn) -> xr.Dataset:
+    """Concatenate ``fn(arrays, frame_indices, time, box)`` over the (checked) frames, called once per run of
+    consecutive analysed frames that share one box (so every frame is analysed in its own box)."""
+    boxes = frame_boxes(traj.ds)
     pieces = []
-    for idx, arrays, time in _frame_chunks(ds, variables, params["every"], params["chunk"]):
+    for idx, arrays, time in traj.frames(variables, params["every"], params["chunk"]):
         b = boxes[idx]
         cuts = np.flatnonzero(np.any(b[1:] != b[:-1], axis=1)) + 1
         for part in np.split(np.arange(idx.size), cuts):
@@ -228,36 +171,36 @@ def _per_frame(ds, params, variables, fn) -> xr.Dataset:
     return xr.concat(pieces, dim="frame", data_vars="minimal", coords="minimal", compat="override", join="outer")
 
 
-def _order_fn(ds, info, p):
-    return _per_frame(ds, p, ["orientation"], lambda a, idx, t, box: _order.order_parameters(a["orientation"], t))
+def _order_fn(traj, info, p):
+    return _per_frame(traj, p, ["orientation"], lambda a, idx, t, box: _order.order_parameters(a["orientation"], t))
 
 
 def _pair_kw(p):
     return {k: p[k] for k in ("r_max", "dr", "disc_radius", "slab_thickness", "max_fibers", "seed")}
 
 
-def _pairs_fn(ds, info, p):
+def _pairs_fn(traj, info, p):
     def fn(a, idx, t, box):
         return _pairs.pair_distributions(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio,
                                          orientation=a["orientation"], time=t, frame_index=idx, **_pair_kw(p))  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
-def _hexatic_fn(ds, info, p):
+def _hexatic_fn(traj, info, p):
     def fn(a, idx, t, box):
         return _hexatic.hexatic_order(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio,
                                       orientation=a["orientation"], r_search=p["r_search"],
                                       slab_thickness=p["slab_thickness"], theta_bins=p["theta_bins"], time=t)  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
 def _h_cut(p, info, key="h_cut"):
     return info.interaction_cutoff if p[key] is None else p[key]
 
 
-def _clusters_fn(ds, info, p):
+def _clusters_fn(traj, info, p):
     def fn(a, idx, t, box):
         return _clusters.find_clusters(
             a["center"], a["orientation"], box, a["le_offset"], half_length=info.aspect_ratio,
@@ -265,16 +208,16 @@ def _clusters_fn(ds, info, p):
             time=t,
         )  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
-def _segregation_fn(ds, info, p):
+def _segregation_fn(traj, info, p):
     side = 1.5 * info.aspect_ratio if p["bin_side"] is None else p["bin_side"]
     volume = p["segment_volume"]
     if volume is None and info.fibre_of_segment is not None:  # linked fibres: Phi = N_fib (2 pi r_p + 4 pi/3) / V
-        volume = fiber_volume(float(ds.attrs["fiber_aspect_ratio"])) / int(ds.attrs["segments"])
+        volume = fiber_volume(info.fiber_aspect_ratio) / info.segments
     return _per_frame(
-        ds,
+        traj,
         p,
         ["center"],
         lambda a, idx, t, box: _segregation.intensity_of_segregation(
@@ -288,7 +231,9 @@ def _segregation_fn(ds, info, p):
     )
 
 
-def _elastic_fn(ds, info, p):
+def _elastic_fn(traj, info, p):
+    ds = traj.ds
+
     def fn(a, idx, t, box):
         out = _elastic.contact_separations(
             a["center"], a["orientation"], box, a["le_offset"], half_length=info.aspect_ratio,
@@ -308,10 +253,10 @@ def _elastic_fn(ds, info, p):
         out["elastic_energy"] = ("frame", value, attrs)
         return out
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
-def _phase_fn(ds, info, p):
+def _phase_fn(traj, info, p):
     def fn(a, idx, t, box):
         o = _order.order_parameters(a["orientation"], t)
         n = o["director"].values
@@ -322,7 +267,7 @@ def _phase_fn(ds, info, p):
         return xr.merge([o[["S", "biaxiality", "director", "time"]], g[["g", "g_par", "g_perp"]],
                          h[["psi6", "psi6_local", "f_theta"]]], combine_attrs="drop")  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
 def _phase_finalize(stacked: xr.Dataset, p: dict) -> xr.Dataset:
@@ -333,7 +278,8 @@ def _phase_finalize(stacked: xr.Dataset, p: dict) -> xr.Dataset:
                                  **th)  # fmt: skip
 
 
-def _stress_fn(ds, info, p):
+def _stress_fn(traj, info, p):
+    ds = traj.ds
     written = np.flatnonzero(np.asarray(ds["series_step"].values) >= 0)
     if written.size == 0:
         raise AnalysisError("trajectory", f"{info.path} has no written series entries")
@@ -354,8 +300,9 @@ def _stress_fn(ds, info, p):
     return out.assign_coords(series=np.arange(out.sizes["series"]))
 
 
-def _diffusion_fn(ds, info, p):
-    time = np.asarray(ds["time"].values, dtype=float)
+def _diffusion_fn(traj, info, p):
+    ds = traj.ds
+    time = traj.frame_values("time")
     dt = _diffusion.frame_spacing(time)
     start_frame = int(np.searchsorted(time, p["start"] - 1e-9 * dt))
     span = time.size - 1 - start_frame
@@ -367,7 +314,7 @@ def _diffusion_fn(ds, info, p):
         _diffusion.to_frames("origin_every", p["origin_every"], dt, 1), start_frame, p["directions"], p["groups"])  # fmt: skip
     use_q = "quaternion" in ds
     variables = ["unwrapped_center", "orientation"] + (["quaternion"] if use_q else [])
-    for _, arrays, _ in _frame_chunks(ds, variables, 1, p["chunk"]):
+    for _, arrays, _ in traj.frames(variables, 1, p["chunk"]):
         acc.add(arrays["unwrapped_center"], arrays["orientation"], arrays.get("quaternion"))
     d_r = info.rotational_diffusivity if p["rotational_diffusivity"] is None else p["rotational_diffusivity"]
     return _diffusion.finish(acc, dt, fit_start=p["fit_start"], fit_end=p["fit_end"], trace_threshold=p["trace_threshold"],
@@ -405,15 +352,16 @@ _DIFFUSION_PARAMS = {
 
 KINDS: dict[str, Kind] = {
     "stress": Kind("stress", "eta_r, N1, N2, S from the in-run stress series, block averaged (Eqs. 3.17-3.18)",
-                   _STRESS_PARAMS, _stress_fn, _stress.SUMMARY, time_dim="series"),
+                   _STRESS_PARAMS, _stress_fn, _stress.SUMMARY, time_dim="series",
+                   needs=("series_step", "series_time", "series_stress")),
     "order": Kind("order", "Q tensor, S, director, biaxiality per frame (Eq. 3.22)", dict(FRAMES), _order_fn,
-                  ("S", "biaxiality")),
+                  ("S", "biaxiality"), needs=("time", "orientation")),
     "pairs": Kind("pairs", "g(r), g_par(r), g_perp(r) per frame", {**FRAMES, **PAIRS}, _pairs_fn, ("g", "g_par", "g_perp")),
     "hexatic": Kind("hexatic", "psi_6 in layers and f(theta) (Eqs. 3.23-3.24)",
                     {**FRAMES, "slab_thickness": PAIRS["slab_thickness"], **HEXATIC}, _hexatic_fn,
                     ("psi6", "psi6_local", "f_theta")),
     "diffusion": Kind("diffusion", "MSD, aftereffect operator, D_T, D_R (Eqs. 3.19-3.21)", _DIFFUSION_PARAMS,
-                      _diffusion_fn, finalize=_over_runs),
+                      _diffusion_fn, finalize=_over_runs, needs=("time", "unwrapped_center", "orientation")),
     "clusters": Kind("clusters", "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)",
                      {**FRAMES, "h_cut": Param(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
                       "min_size": Param(2, "int", "smallest cluster listed in the table"),
@@ -423,7 +371,7 @@ KINDS: dict[str, Kind] = {
     "segregation": Kind("segregation", "intensity of segregation (Eqs. 2.142-2.143)",
                         {**FRAMES, "bin_side": Param(None, "float?", "bin side (b); default 1.5 r_p"),
                          "segment_volume": Param(None, "float?", "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)")},
-                        _segregation_fn, ("intensity",)),
+                        _segregation_fn, ("intensity",), needs=("time", "center")),
     "elastic": Kind("elastic", "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)",
                     {**FRAMES, "h_max": Param(None, "float?", "largest separation counted (b); default the scene's cutoff"),
                      "h_min": Param(-1.0, "float", "smallest separation bin edge (b)"), "bins": Param(50, "int", "histogram bins")},
@@ -480,20 +428,24 @@ def _check_blocks(stacked: xr.Dataset, kind: Kind, p: dict, paths: list[str]) ->
                                          f"(times {span}); lower 'start' or 'block'")  # fmt: skip
 
 
-def run(kind: str, trajectories: list[str], out: str, **params) -> xr.Dataset:
-    """Analyse ``trajectories`` with analysis ``kind`` and write the result to ``out``; returns the dataset."""
+def run(kind: str, trajectories: list[str], out: str, *, allow_partial: bool = False, overwrite: bool = False,
+        **params) -> xr.Dataset:
+    """Analyse ``trajectories`` with analysis ``kind`` and write the result to ``out``; returns the dataset.
+
+    Every input goes through the checked reader (io/reader.py; ``allow_partial`` admits unfinished runs' files).
+    ``out`` must not be an input, a directory or a device; an existing file there is replaced only if it is an
+    earlier analysis output, or with ``overwrite`` (preflight.check_output)."""
     p = validate(kind, params)
     spec = KINDS[kind]
     if not trajectories:
         raise AnalysisError("trajectories", "give at least one trajectory file")
-    for path in trajectories:
-        if not os.path.isfile(path):
-            raise AnalysisError("trajectories", f"file not found: {path}")
+    check_output(out, inputs=trajectories, overwrite=overwrite, replaceable=is_analysis_output)
     per_file, infos = [], []
     for path in trajectories:
-        with xr.open_dataset(path, decode_times=False) as ds:
-            info = file_info(path, ds)
-            res = spec.process(ds, info, p)
+        with open_trajectory(path, allow_partial=allow_partial, purpose=f"analysis '{kind}'") as traj:
+            traj.require(spec.needs, f"analysis '{kind}'")
+            info = traj.meta
+            res = spec.process(traj, info, p)
         for name, value in (
             ("aspect_ratio", info.aspect_ratio),
             ("shear_rate", info.shear_rate),
@@ -552,8 +504,14 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
+FLAGS = {"--allow-partial": "allow_partial", "--overwrite": "overwrite"}
+"""Options of ``analyze`` without a value."""
+
+
 def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
-    """Split ``TRAJ... -o OUT --name value ...`` into trajectories, output and YAML-converted parameters."""
+    """Split ``TRAJ... -o OUT --name value ...`` into trajectories, output and parameters (values parsed like the
+    scene's YAML, config_yaml.parse_value: 1e9 is a number). The flags ``--allow-partial`` and ``--overwrite``
+    come back as True under ``allow_partial`` / ``overwrite``."""
     trajectories, out, params = [], None, {}
     k = 0
     while k < len(tokens):
@@ -563,6 +521,10 @@ def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
                 raise AnalysisError("out", "-o needs a file name")
             out, k = tokens[k + 1], k + 2
             continue
+        if tok in FLAGS:
+            params[FLAGS[tok]] = True
+            k += 1
+            continue
         if tok.startswith("--"):
             name, eq, value = tok[2:].partition("=")
             if not eq:
@@ -570,9 +532,9 @@ def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
                     raise AnalysisError(name.replace("-", "_"), "needs a value (--name value)")
                 value, k = tokens[k + 1], k + 1
             try:
-                params[name.replace("-", "_")] = yaml.safe_load(value)
-            except yaml.YAMLError as exc:
-                raise AnalysisError(name, f"value {value!r} is not valid YAML ({exc.problem})") from None
+                params[name.replace("-", "_")] = parse_value(value)
+            except ValueError as exc:
+                raise AnalysisError(name, f"value {value!r} is not valid ({exc})") from None
             k += 1
             continue
         trajectories.append(tok)

@@ -39,7 +39,7 @@ from ..physics import flow, forces, quaternion, stress
 from ..physics.geometry import segment_contact
 from ..physics.resistance import apply_transversely_isotropic, transversely_isotropic
 from .friction import FrictionSystem, drop_joint_duplicates, static_friction
-from .initial import INITIAL_GAP, MAX_ATTEMPTS_PER_FIBER, InitialisationError
+from .initial import INITIAL_GAP, MAX_ATTEMPTS_PER_FIBER, InitialisationError, last_init_frame
 from .state import ArrayState
 
 
@@ -417,18 +417,9 @@ def random_sequential_addition(scene, rng: np.random.Generator, box, min_gap: fl
 
 
 def from_trajectory(path: str, scene, box):
-    """Centres of mass and segment quaternions of the last frame of a flexible fiberpipe trajectory."""
-    import netCDF4
-
-    M = scene.n_fibers * scene.segments
-    with netCDF4.Dataset(path) as ds:
-        if "fiber_of_segment" not in ds.variables or ds.dimensions["fiber"].size != M:
-            raise InitialisationError(f"init file {path} is not a flexible trajectory of {scene.n_fibers} fibres x {scene.segments} segments")
-        file_box = np.asarray(ds.variables["frame_box"][-1], dtype=float)
-        if not np.allclose(file_box, box, rtol=1e-9):
-            raise InitialisationError(f"init file {path} ends with box {file_box.tolist()}, the scene's box is {list(box)}")
-        centre = np.asarray(ds.variables["center"][-1], dtype=float)
-        quat = np.asarray(ds.variables["quaternion"][-1], dtype=float)
+    """Centres of mass and segment quaternions of the last frame of a (checked) flexible fiberpipe trajectory."""
+    frame = last_init_frame(path, scene.n_fibers * scene.segments, box, flexible=True)
+    centre, quat = np.asarray(frame["center"], dtype=float), np.asarray(frame["quaternion"], dtype=float)
     com = centre.reshape(scene.n_fibers, scene.segments, 3).mean(axis=1)
     return space.wrap(com, box, 0.0)[0], quat
 

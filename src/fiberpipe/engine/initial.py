@@ -122,19 +122,33 @@ def lattice_shape(n: int, box, half_length: float, gap: float = LATTICE_GAP, kin
     return n_axis, ny, nz
 
 
-def from_trajectory(path: str, n: int, box):
-    """Centres and quaternions of the last frame of a fiberpipe trajectory."""
-    import netCDF4
+def last_init_frame(path: str, n_rows: int, box, *, flexible: bool, variables=("center", "quaternion")) -> dict:
+    """The checked last frame of an ``init:`` trajectory (io/reader.py: complete, untruncated, no fill values),
+    refused with a message naming the key when it does not fit the scene (rows of the fiber dimension, box)."""
+    from ..io.reader import TrajectoryError, open_trajectory
 
-    with netCDF4.Dataset(path) as ds:
-        if ds.dimensions["fiber"].size != n:
-            raise InitialisationError(f"init file {path} has {ds.dimensions['fiber'].size} fibres, the scene asks for {n}")
-        file_box = np.asarray(ds.variables["box"][:], dtype=float)
-        if not np.allclose(file_box, box, rtol=1e-9):
-            raise InitialisationError(f"init file {path} has box {file_box.tolist()}, the scene's box is {list(box)}")
-        centre = np.asarray(ds.variables["center"][-1], dtype=float)
-        quat = np.asarray(ds.variables["quaternion"][-1], dtype=float)
-    return centre, quat
+    try:
+        with open_trajectory(path, purpose="init:") as traj:
+            meta = traj.meta
+            model = "flexible" if flexible else "rigid"
+            if meta.model != model or meta.n_rows != n_rows:
+                raise InitialisationError(f"config key 'init': {path} is a {meta.model} trajectory of {meta.n_rows}"
+                                          f" fibres/segments, the scene is {model} with {n_rows}")  # fmt: skip
+            names = list(variables) + (["frame_box"] if "frame_box" in traj.ds.variables else [])
+            frame = traj.frame(-1, names)
+            file_box = frame.get("frame_box", np.asarray(traj.ds["box"].values, dtype=float))
+    except TrajectoryError as exc:
+        raise InitialisationError(f"config key 'init': {exc}") from None
+    if not np.allclose(file_box, box, rtol=1e-9):
+        raise InitialisationError(f"config key 'init': {path} ends with box {np.asarray(file_box).tolist()}, the scene's"
+                                  f" box is {list(box)}")  # fmt: skip
+    return frame
+
+
+def from_trajectory(path: str, n: int, box):
+    """Centres and quaternions of the last frame of a (checked) rigid fiberpipe trajectory."""
+    frame = last_init_frame(path, n, box, flexible=False)
+    return np.asarray(frame["center"], dtype=float), np.asarray(frame["quaternion"], dtype=float)
 
 
 def initial_state(scene) -> State:

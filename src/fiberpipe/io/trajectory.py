@@ -18,6 +18,7 @@ import yaml
 from .. import __version__
 from ..space import cell_matrix
 from .checkpoint import part_path
+from .reader import open_trajectory
 
 FORMAT = "NETCDF3_64BIT_OFFSET"
 STRESS_COMPONENTS = ("xx", "xy", "xz", "yy", "yz", "zz")
@@ -143,6 +144,12 @@ class TrajectoryWriter:
             "seed": np.float64(scene.seed), "peclet": np.float64(scene.peclet[replica]),
             "shear_rate": np.float64(scene.shear_rates[replica]), "aspect_ratio": np.float64(scene.aspect_ratio),
             "n_fibers": np.int32(scene.n_fibers), **scene.units(), "complete": "false",
+            # explicit run metadata for the reader (io/reader.py), so nothing is inferred from strings
+            "model": "flexible" if self.flexible else "rigid",
+            "rotational_diffusivity": np.float64(scene.rotational_diffusivities[replica]),
+            "interaction_cutoff": np.float64(scene.interaction.cutoff), "dt": np.float64(scene.dt),
+            "n_steps": np.int32(scene.n_steps), "frame_every_steps": np.int32(scene.frame_every_steps),
+            "series_every_steps": np.int32(scene.series_every_steps),
         })  # fmt: skip
         if self.flexible:  # docs/trajectory.md, "Flexible fibres"
             ds["fiber_of_segment"][:] = np.repeat(np.arange(scene.n_fibers, dtype=np.int32), self.segments)
@@ -237,24 +244,23 @@ class TrajectoryWriter:
         self.close()
 
 
-def read_trajectory(path) -> xr.Dataset:
-    """Open a trajectory lazily with xarray (times are dimensionless, so they are not decoded)."""
-    return xr.open_dataset(path, decode_times=False)
+def read_trajectory(path, *, allow_partial: bool = False) -> xr.Dataset:
+    """Open a checked trajectory lazily with xarray (io/reader.open_trajectory; times are not decoded)."""
+    return open_trajectory(path, allow_partial=allow_partial).ds
 
 
 def iter_frame_chunks(path, variables: list[str], chunk: int = 100) -> Iterator[tuple[slice, dict[str, np.ndarray]]]:
-    """Yield ``(frame_slice, {name: array})`` for at most ``chunk`` frames at a time of per-frame variables."""
+    """Yield ``(frame_slice, {name: array})`` for at most ``chunk`` frames at a time of per-frame variables
+    of a checked trajectory (io/reader.py)."""
     if chunk < 1:
         raise ValueError(f"chunk must be at least 1, got {chunk}")
-    with netCDF4.Dataset(path) as ds:
-        ds.set_auto_mask(False)
+    with open_trajectory(path) as traj:
         for name in variables:
-            if ds[name].dimensions[:1] != ("frame",):
-                raise ValueError(f"variable {name!r} is not per frame (dimensions {ds[name].dimensions})")
-        n_frames = len(ds.dimensions["frame"])
-        for start in range(0, n_frames, chunk):
-            frames = slice(start, min(start + chunk, n_frames))
-            yield frames, {name: ds[name][frames] for name in variables}
+            traj.require([name], "iter_frame_chunks")
+            if traj.ds[name].dims[:1] != ("frame",):
+                raise ValueError(f"variable {name!r} is not per frame (dimensions {traj.ds[name].dims})")
+        for idx, arrays, _ in traj.frames(variables, chunk=chunk):
+            yield slice(int(idx[0]), int(idx[-1]) + 1), arrays
 
 
 def series(path) -> xr.Dataset:

@@ -124,23 +124,27 @@ def errorbar(ax, x, y, ci, **kw):
 
 # ---- snapshots -----------------------------------------------------------------------------------------
 def read_frame(traj: str, *, time: float | None = None, strain: float | None = None, index: int = -1) -> dict:
-    """One frame of a trajectory: centres, orientations, box, LE offset, time, strain (the frame nearest to
-    ``time`` or ``strain`` when given)."""
-    with xr.open_dataset(traj, decode_times=False) as ds:
+    """One checked frame of a trajectory (io/reader.py): centres, orientations, box, LE offset, time, strain
+    (the frame nearest to ``time`` or ``strain`` when given)."""
+    from ..io.reader import open_trajectory
+
+    with open_trajectory(traj, purpose="a snapshot") as t:
+        ds = t.ds
         if strain is not None and "strain" in ds:
-            index = int(np.argmin(np.abs(ds["strain"].values - strain)))
+            index = int(np.argmin(np.abs(t.frame_values("strain") - strain)))
         elif time is not None:
-            index = int(np.argmin(np.abs(ds["time"].values - time)))
-        f = ds.isel(frame=index)
+            index = int(np.argmin(np.abs(t.frame_values("time") - time)))
+        optional = [v for v in ("frame_box", "le_offset", "strain") if v in ds.variables]
+        f = t.frame(index, ["center", "orientation", "time"] + optional)
         return {
-            "center": np.asarray(f["center"].values, dtype=float),
-            "orientation": np.asarray(f["orientation"].values, dtype=float),
-            "box": np.asarray((f["frame_box"] if "frame_box" in f else ds["box"]).values, dtype=float),  # its own box
-            "le_offset": float(f["le_offset"].values) if "le_offset" in f else 0.0,
-            "time": float(f["time"].values),
-            "strain": float(f["strain"].values) if "strain" in f else 0.0,
-            "half_length": float(ds.attrs.get("aspect_ratio", 1.0)),
-            "index": index if index >= 0 else ds.sizes["frame"] + index,
+            "center": np.asarray(f["center"], dtype=float),
+            "orientation": np.asarray(f["orientation"], dtype=float),
+            "box": np.asarray(f["frame_box"] if "frame_box" in f else ds["box"].values, dtype=float),  # its own box
+            "le_offset": float(f["le_offset"]) if "le_offset" in f else 0.0,
+            "time": float(f["time"]),
+            "strain": float(f["strain"]) if "strain" in f else 0.0,
+            "half_length": t.meta.aspect_ratio,
+            "index": index if index >= 0 else t.meta.n_frames + index,
         }
 
 
