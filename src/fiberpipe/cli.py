@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import time
@@ -42,14 +43,22 @@ class Progress:
 
 
 def _simulate(args) -> int:
+    from .engine.plan import model_plan
     from .engine.simulation import run
+    from .preflight import check_memory, simulation_outputs_state
     from .scene import load_scene
 
-    from .engine.plan import model_plan
-
     scene = load_scene(args.scene, overrides={"backend": args.backend} if args.backend else None)
+    state = simulation_outputs_state(scene, args.output, scene_file=args.scene, resume=args.resume, overwrite=args.overwrite)
+    if state == "complete":
+        print(f"fiberpipe: {args.output} is already a complete run of this scene; nothing to do (--overwrite runs it again)")
+        return 0
+    check_memory(scene)
     for line in model_plan(scene):
         print(f"fiberpipe: {line}", file=sys.stderr)
+    if args.dry_run:
+        print(f"fiberpipe: dry run: {args.scene} is valid and {args.output} can be written; nothing simulated")
+        return 0
     progress = Progress()
     try:
         summary = run(scene, args.output, resume=args.resume, progress=progress)
@@ -170,7 +179,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("scene", help="scene YAML file")
     sim.add_argument("-o", "--output", required=True, help="trajectory file (.nc)")
     sim.add_argument("--backend", choices=["numpy", "cupy"], help="override the scene's backend")
-    sim.add_argument("--resume", action="store_true", help="continue from the last checkpointed frame")
+    sim.add_argument("--resume", action="store_true",
+                     help="continue from the last checkpoint (a complete output: say so and exit 0)")
+    sim.add_argument("--overwrite", action="store_true",
+                     help="replace an existing output or discard a partial run (the old file stays until the new run is complete)")
+    sim.add_argument("--dry-run", action="store_true", help="validate the scene and the outputs, simulate nothing")
     sim.set_defaults(func=_simulate)
 
     try:
@@ -223,25 +236,73 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+TRACEBACK_ENV = "FIBERPIPE_TRACEBACK"
+"""Set to 1 to see the Python traceback of an internal error (otherwise one line)."""
+
+
+class _StderrLines(logging.Handler):
+    """A logging handler that prints each record as one line on the current sys.stderr."""
+
+    def emit(self, record):
+        print(self.format(record), file=sys.stderr)
+
+
+def _setup_logging() -> None:
+    """Library progress reports (logger 'fiberpipe', e.g. the random placement) as 'fiberpipe: ...' lines."""
+    logger = logging.getLogger("fiberpipe")
+    if not any(getattr(h, "_fiberpipe_cli", False) for h in logger.handlers):
+        handler = _StderrLines()
+        handler.setFormatter(logging.Formatter("fiberpipe: %(message)s"))
+        handler._fiberpipe_cli = True
+        logger.addHandler(handler)
+        logger.setLevel(logging.INFO)
+        logger.propagate = False
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text
+
+
 def main(argv=None) -> int:
-    from .engine.errors import BlowUp
+    """Exit codes: 0 done (or nothing to do), 2 bad input (scene, files, parameters, outputs, resources),
+    3 run stopped (blow-up, signal, full disk) with what was kept, 1 internal error (a bug: please report)."""
+    from .engine.errors import BlowUp, RunStopped
     from .scene import ConfigError
 
     args = build_parser().parse_args(argv)
+    _setup_logging()
     with warnings.catch_warnings():
         warnings.simplefilter("always")
-        warnings.showwarning = lambda msg, *a, **k: print(f"fiberpipe: warning: {msg}", file=sys.stderr)
+        warnings.showwarning = lambda msg, *a, **k: print(f"fiberpipe: warning: {_one_line(msg)}", file=sys.stderr)
         try:
             return args.func(args)
         except ConfigError as exc:
-            print(f"fiberpipe: invalid scene: {exc}", file=sys.stderr)
+            where = f" {exc.source}" if getattr(exc, "source", None) else ""
+            print(f"fiberpipe: invalid scene{where}: {_one_line(exc)}", file=sys.stderr)
             return 2
-        except BlowUp as exc:
-            print(f"fiberpipe: run stopped: {exc}", file=sys.stderr)
+        except (BlowUp, RunStopped) as exc:
+            print(f"fiberpipe: run stopped: {_one_line(exc)}", file=sys.stderr)
             return 3
-        except (ValueError, FileNotFoundError, RuntimeError) as exc:
-            print(f"fiberpipe: error: {exc}", file=sys.stderr)
+        except KeyboardInterrupt:
+            print("fiberpipe: interrupted before the run started; nothing was written", file=sys.stderr)
+            return 3
+        except MemoryError as exc:
+            print(f"fiberpipe: error: out of memory ({_one_line(exc)}); use fewer fibres, replicas or frames", file=sys.stderr)
             return 2
+        except OSError as exc:
+            name = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+            print(f"fiberpipe: error: {name}{exc.strerror or _one_line(exc)}", file=sys.stderr)
+            return 2
+        except (ValueError, RuntimeError) as exc:
+            print(f"fiberpipe: error: {_one_line(exc)}", file=sys.stderr)
+            return 2
+        except Exception as exc:  # a bug: one line, the traceback on request
+            if os.environ.get(TRACEBACK_ENV) == "1":
+                raise
+            print(f"fiberpipe: internal error: {type(exc).__name__}: {_one_line(exc)} (a bug, please report it; "
+                  f"{TRACEBACK_ENV}=1 shows the traceback)", file=sys.stderr)  # fmt: skip
+            return 1
 
 
 if __name__ == "__main__":

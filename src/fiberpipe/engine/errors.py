@@ -14,3 +14,7 @@ class BlowUp(RuntimeError):
         self.replica = replica
         self.fibers = fibers
         self.last_good = last_good
+
+
+class RunStopped(RuntimeError):
+    """The run was stopped from outside (a signal, a full disk); its checkpoint and written frames are kept."""

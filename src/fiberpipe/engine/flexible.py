@@ -39,7 +39,7 @@ from ..physics import flow, forces, quaternion, stress
 from ..physics.geometry import segment_contact
 from ..physics.resistance import apply_transversely_isotropic, transversely_isotropic
 from .friction import FrictionSystem, drop_joint_duplicates, static_friction
-from .initial import INITIAL_GAP, MAX_ATTEMPTS_PER_FIBER, InitialisationError, last_init_frame
+from .initial import INITIAL_GAP, MAX_ATTEMPTS_PER_FIBER, InitialisationError, PlacementMonitor, last_init_frame
 from .state import ArrayState
 
 
@@ -381,8 +381,10 @@ def random_sequential_addition(scene, rng: np.random.Generator, box, min_gap: fl
     seg_p = np.empty((F * N, 3))
     com = np.empty((F, 3))
     quats = np.empty((F * N, 4))
+    monitor = PlacementMonitor(F, scene.volume_fraction, "linked fibres")
     for m in range(F):
         for _ in range(MAX_ATTEMPTS_PER_FIBER):
+            monitor.attempt(m)
             r = (rng.random(3) - 0.5) * box
             q0 = random_quaternions(rng, 1)
             frames, d = equilibrium_shape(scene, quaternion.rotation_matrix(q0))
@@ -411,7 +413,8 @@ def random_sequential_addition(scene, rng: np.random.Generator, box, min_gap: fl
             break
         else:
             raise InitialisationError(
-                f"random sequential addition placed only {m} of {F} fibres after {MAX_ATTEMPTS_PER_FIBER} attempts;"
+                f"config key 'init': random sequential addition placed only {m} of {F} fibres after"
+                f" {MAX_ATTEMPTS_PER_FIBER} attempts for the next;"
                 " the volume fraction is too high for init: random")
     return com, quats
 

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -23,6 +24,53 @@ class InitialisationError(ValueError):
     pass
 
 
+PLACEMENT_REPORT_SECONDS = 10.0
+"""Random placement reports its progress (logger 'fiberpipe') at most this often."""
+PLACEMENT_TIME_LIMIT = 600.0
+"""Random placement gives up when the fibres still to place would take longer than this at the current rate."""
+
+
+class PlacementMonitor:
+    """Progress and give-up rule of a random sequential addition: ``attempt(placed)`` after every trial.
+
+    It logs ``placed k of n fibres`` every PLACEMENT_REPORT_SECONDS, and raises InitialisationError (naming
+    the key ``init`` and why) when the acceptance rate of the last report interval projects more than
+    PLACEMENT_TIME_LIMIT for the rest (the rate only falls as the box fills, so the projection is optimistic).
+    """
+
+    def __init__(self, n: int, volume_fraction: float | None = None, what: str = "fibres"):
+        import logging
+
+        self.log = logging.getLogger("fiberpipe")
+        self.n, self.what, self.phi = n, what, volume_fraction
+        self.t0 = self.t_report = time.perf_counter()
+        self.attempts = self.window_attempts = 0
+        self.window_placed = 0
+
+    def attempt(self, placed: int) -> None:
+        self.attempts += 1
+        self.window_attempts += 1
+        if self.attempts % 64:
+            return
+        now = time.perf_counter()
+        if now - self.t_report < PLACEMENT_REPORT_SECONDS:
+            return
+        rate = (placed - self.window_placed) / (now - self.t_report)  # fibres per second
+        accept = (placed - self.window_placed) / max(self.window_attempts, 1)
+        left = self.n - placed
+        eta = left / rate if rate > 0 else math.inf
+        self.log.info(f"random placement: {placed} of {self.n} {self.what} placed after {now - self.t0:.0f} s"
+                      f" (acceptance {accept:.2%} lately; at least {eta:,.0f} s more)")  # fmt: skip
+        if eta > PLACEMENT_TIME_LIMIT:
+            phi = f" (volume fraction {self.phi:.3g})" if self.phi is not None else ""
+            raise InitialisationError(
+                f"config key 'init': random sequential addition gave up after {now - self.t0:.0f} s with {placed} of"
+                f" {self.n} {self.what} placed: at the current acceptance ({accept:.2%}) the rest would take more than"
+                f" {PLACEMENT_TIME_LIMIT:.0f} s; the scene is too dense for init: random{phi}, use init: lattice or"
+                f" hexagonal")  # fmt: skip
+        self.t_report, self.window_attempts, self.window_placed = now, 0, placed
+
+
 def random_sequential_addition(n: int, box, half_length: float, rng: np.random.Generator, min_gap: float = 0.0):
     """Place n fibres one at a time at uniform positions and orientations, rejecting any overlap (h < min_gap).
 
@@ -36,8 +84,10 @@ def random_sequential_addition(n: int, box, half_length: float, rng: np.random.G
     cells: dict[tuple[int, int, int], list[int]] = {}
     pos = np.empty((n, 3))
     axes = np.empty((n, 3))
+    monitor = PlacementMonitor(n, n * (2 * math.pi * half_length + 4 * math.pi / 3) / float(np.prod(box)))
     for k in range(n):
         for attempt in range(MAX_ATTEMPTS_PER_FIBER):
+            monitor.attempt(k)
             r = (rng.random(3) - 0.5) * box
             p = rng.normal(size=3)
             p /= np.linalg.norm(p)
@@ -58,7 +108,8 @@ def random_sequential_addition(n: int, box, half_length: float, rng: np.random.G
             break
         else:
             raise InitialisationError(
-                f"random sequential addition placed only {k} of {n} fibres after {MAX_ATTEMPTS_PER_FIBER} attempts;"
+                f"config key 'init': random sequential addition placed only {k} of {n} fibres after"
+                f" {MAX_ATTEMPTS_PER_FIBER} attempts for the next;"
                 " the volume fraction is too high for init: random, use init: lattice")
     return pos, axes
 

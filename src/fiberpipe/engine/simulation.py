@@ -6,7 +6,11 @@ through ``advance``, ``observe`` and ``state`` (see fiberpipe.backends).
 """
 from __future__ import annotations
 
+import errno
+import signal
+import threading
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -14,9 +18,10 @@ from typing import Callable
 
 from ..backends import backend_for
 from ..io import checkpoint as ckpt
+from ..io.reader import TrajectoryError, open_trajectory
 from ..io.trajectory import TrajectoryWriter, replica_paths
 from ..physics import quaternion
-from .errors import BlowUp
+from .errors import BlowUp, RunStopped
 from .initial import initial_state
 from .state import State
 
@@ -48,58 +53,164 @@ def _write_series(writers, records, every: int) -> None:
         writers[rec.replica].write_series(rec.step // every, **rec.as_kwargs())
 
 
-def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int, int], None] | None = None) -> RunSummary:
-    """Simulate ``scene`` into ``out`` (one file per replica). Raises BlowUp after saving the last good frame."""
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    paths = replica_paths(out, scene.replicas)
-    checkpoint_file = ckpt.checkpoint_path(out)
-    if resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths):
-        state, _, _, _ = ckpt.load_checkpoint(checkpoint_file)
+def _resume_state(scene, paths, checkpoint_file):
+    """The checkpointed state, after checking the checkpoint and that every ``.part`` holds the frames up to it
+    (io/reader.py); a damaged one is refused with what to do instead (ValueError: an input error)."""
+    try:
+        state, frame_index, series_index, _ = ckpt.load_checkpoint(checkpoint_file)
         if getattr(scene, "model", "rigid") == "flexible":  # linked fibres keep more state (engine/flexible.py)
             from .flexible import FlexibleState
 
             state = FlexibleState.from_checkpoint(checkpoint_file)
-        writers = [TrajectoryWriter(p, scene, r, resume=True) for r, p in enumerate(paths)]
-    else:
-        state = initial_state(scene)
-        writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
-        _write_frame(writers, state, 0, scene.dt)
-        ckpt.save_checkpoint(checkpoint_file, state, frame_index=0, series_index=0)
-    backend = backend_for(scene, state)
+    except Exception as exc:  # a torn or foreign .npz fails in zipfile, numpy or the state's own checks
+        raise ValueError(f"checkpoint {checkpoint_file} is damaged ({type(exc).__name__}: {exc}); --overwrite starts"
+                         f" the run again") from None  # fmt: skip
+    if state.n_replicas != scene.replicas or state.step > scene.n_steps:
+        raise ValueError(f"checkpoint {checkpoint_file} (step {state.step}, {state.n_replicas} replicas) does not belong"
+                         f" to this scene; --overwrite starts the run again")  # fmt: skip
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a .part is partial by definition
+        for p in paths:
+            try:
+                with open_trajectory(ckpt.part_path(p), allow_partial=True, purpose="--resume") as traj:
+                    have = traj.meta.n_frames
+            except TrajectoryError as exc:
+                raise ValueError(f"cannot resume: {exc}; --overwrite starts the run again") from None
+            if have < frame_index:  # frames before the checkpoint's must be on disk (its own is rewritten)
+                raise ValueError(f"cannot resume: {ckpt.part_path(p)} holds {have} intact frames, the checkpoint needs"
+                                 f" {frame_index}; --overwrite starts the run again")  # fmt: skip
+    return state
+
+
+class _StopSignals:
+    """While active, SIGTERM and SIGINT only set ``received`` (the run loop then stops at the next safe point)."""
+
+    SIGNALS = (signal.SIGTERM, signal.SIGINT)
+
+    def __init__(self):
+        self.received = None
+        self._old = {}
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.SIGNALS:
+                self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.received = signal.Signals(signum).name
+
+    def __exit__(self, *exc):
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+
+POLL_SECONDS = 2.0
+"""Longest wall time between two checks for a stop signal (the backend advances in pieces of about this)."""
+
+_DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+
+
+def _disk_full(exc: BaseException) -> bool:
+    if isinstance(exc, OSError) and exc.errno in _DISK_FULL:
+        return True
+    text = str(exc)
+    return isinstance(exc, (OSError, RuntimeError)) and ("No space left" in text or "Disk quota" in text)
+
+
+def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int, int], None] | None = None) -> RunSummary:
+    """Simulate ``scene`` into ``out`` (one file per replica). Raises BlowUp after saving the last good frame,
+    RunStopped after a stop signal (final checkpoint written) or a full disk (last checkpoint kept)."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    paths = replica_paths(out, scene.replicas)
+    checkpoint_file = ckpt.checkpoint_path(out)
+    writers: list[TrajectoryWriter] = []
+    backend = None
+    saved = {"step": None}
+
+    def checkpoint(st):
+        ckpt.save_checkpoint(checkpoint_file, st, frame_index=-(-st.step // k), series_index=st.step // every)
+        saved["step"] = st.step
+
     k, n_steps, every = scene.frame_every_steps, scene.n_steps, scene.series_every_steps
-    start_step = state.step
-    t0 = time.perf_counter()
-    try:
-        while backend.state.step < n_steps:
-            target = min(n_steps, (backend.state.step // k + 1) * k)
-            _write_series(writers, backend.advance(target), every)
-            st = backend.state
-            _write_frame(writers, st, -(-st.step // k), scene.dt)
-            ckpt.save_checkpoint(checkpoint_file, st, frame_index=-(-st.step // k), series_index=st.step // every)
-            if progress:
-                progress(st.step, n_steps)
-        if n_steps % every == 0:
-            _write_series(writers, backend.observe(), every)
-    except BlowUp as exc:
-        good = exc.last_good if exc.last_good is not None else backend.state
-        if good.step % k:  # frames at multiples of k are on disk already
-            _write_frame(writers, good, good.step // k + 1, scene.dt)
-        failed = []
-        for w, p in zip(writers, paths):
-            w.close()
-            target = p.with_name(p.stem + ".failed" + p.suffix)
-            ckpt.part_path(p).replace(target)
-            failed.append(target)
-        exc.args = (exc.args[0] + f"; the last good frame (step {good.step}) is saved in {', '.join(map(str, failed))}",)
-        raise
-    except BaseException:
-        for w in writers:
-            w.close()
-        raise
+    with _StopSignals() as stop:
+        try:
+            if resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths):
+                state = _resume_state(scene, paths, checkpoint_file)
+                saved["step"] = state.step
+                writers = [TrajectoryWriter(p, scene, r, resume=True) for r, p in enumerate(paths)]
+            else:
+                state = initial_state(scene)
+                writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
+                _write_frame(writers, state, 0, scene.dt)
+                checkpoint(state)
+            backend = backend_for(scene, state)
+            start_step = state.step
+            t0 = time.perf_counter()
+            piece = max(1, min(k, 100))
+            while backend.state.step < n_steps:
+                target = min(n_steps, (backend.state.step // k + 1) * k)
+                while backend.state.step < target:
+                    t_piece = time.perf_counter()
+                    _write_series(writers, backend.advance(min(target, backend.state.step + piece)), every)
+                    if stop.received:
+                        checkpoint(backend.state)
+                        raise RunStopped(f"stopped by {stop.received} at step {saved['step']}")
+                    elapsed = time.perf_counter() - t_piece
+                    piece = max(1, int(piece * min(4.0, POLL_SECONDS / max(elapsed, 1e-6))))
+                st = backend.state
+                _write_frame(writers, st, -(-st.step // k), scene.dt)
+                checkpoint(st)
+                if progress:
+                    progress(st.step, n_steps)
+            if n_steps % every == 0:
+                _write_series(writers, backend.observe(), every)
+        except BlowUp as exc:
+            good = exc.last_good if exc.last_good is not None else backend.state
+            if good.step % k:  # frames at multiples of k are on disk already
+                _write_frame(writers, good, good.step // k + 1, scene.dt)
+            failed = []
+            for w, p in zip(writers, paths):
+                w.close()
+                target = p.with_name(p.stem + ".failed" + p.suffix)
+                ckpt.part_path(p).replace(target)
+                failed.append(target)
+            exc.args = (exc.args[0] + f"; the last good frame (step {good.step}) is saved in {', '.join(map(str, failed))}",)
+            raise
+        except BaseException as exc:
+            _close_quietly(writers)
+            kept = (f"the checkpoint of step {saved['step']} ({checkpoint_file}) and the frames up to it in"
+                    f" {ckpt.part_path(paths[0])}{' ...' if len(paths) > 1 else ''} are kept; continue with --resume")
+            if isinstance(exc, RunStopped):
+                raise RunStopped(f"{exc}: {kept}") from None
+            if _disk_full(exc) and saved["step"] is not None:
+                where = getattr(exc, "filename", None) or out.parent
+                raise RunStopped(f"no space left on the device of {where} (at step {_step_of(backend)}): {kept}"
+                                 f" after freeing space") from None  # fmt: skip
+            if _disk_full(exc):
+                raise RunStopped(f"no space left on the device of {out.parent} before the first checkpoint; nothing"
+                                 f" to keep, free space and run again") from None  # fmt: skip
+            raise
     wall = time.perf_counter() - t0
     for w in writers:
         w.finalize()
     checkpoint_file.unlink(missing_ok=True)
     steps = n_steps - start_step
     return RunSummary(steps, steps * scene.n_fibers * scene.replicas, wall, getattr(backend, "pair_builds", 0), paths)
+
+
+def _step_of(backend) -> str:
+    """The step a failed run had reached, for its message ('?' before the backend existed)."""
+    try:
+        return str(backend.state.step) if backend is not None else "?"
+    except Exception:
+        return "?"
+
+
+def _close_quietly(writers) -> None:
+    for w in writers:
+        try:
+            w.close()
+        except Exception:  # closing a file on a full disk may fail again; the checkpoint is what matters
+            pass
