@@ -86,7 +86,7 @@ def test_bad_parameters_name_the_key(tmp_path, files):
         run("order", files, out, bogus=1)
     with pytest.raises(AnalysisError, match="'dr': must be a float"):
         run("pairs", files, out, dr="abc")
-    with pytest.raises(AnalysisError, match="'every': must be at least 1"):
+    with pytest.raises(AnalysisError, match=r"'every': must be in \[1, "):
         run("order", files, out, every=0)
     with pytest.raises(AnalysisError, match="'start'"):
         run("order", files, out)  # the thesis's start t = 40 is beyond these 3 t_s

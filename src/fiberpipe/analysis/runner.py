@@ -61,9 +61,21 @@ class Param:
     default: Any
     type: str  # float, int, bool, str; a trailing '?' allows None
     help: str
+    low: float | None = None  # allowed range of a number: [low, high], (low, high] with low_open
+    high: float | None = None
+    low_open: bool = False
+
+    def range_text(self) -> str:
+        def text(v, missing):
+            return missing if v is None else (str(int(v)) if float(v).is_integer() else f"{v:g}")
+
+        lo, hi = text(self.low, "-inf"), text(self.high, "inf")
+        return f"{'(' if self.low_open else '['}{lo}, {hi}]"
 
 
 def _coerce(key: str, value, spec: Param):
+    """A parameter value checked like a scene value: its type, a number in any spelling (1e9, '1e9'), finite
+    and inside the parameter's range."""
     if value is None:
         if spec.type.endswith("?"):
             return None
@@ -77,41 +89,72 @@ def _coerce(key: str, value, spec: Param):
         if not isinstance(value, str):
             raise AnalysisError(key, f"must be a string, got {value!r}")
         return value
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise AnalysisError(
             key,
             f"must be a{'n' if base == 'int' else ''} {base}{' or null' if spec.type.endswith('?') else ''}, got {value!r}",
         )
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:
+        finite = False
+    if not finite:
         raise AnalysisError(key, f"must be finite, got {value!r}")
-    if base == "int":
-        if int(value) != value:
-            raise AnalysisError(key, f"must be a whole number, got {value!r}")
-        return int(value)
-    return float(value)
+    if base == "int" and int(value) != value:
+        raise AnalysisError(key, f"must be a whole number, got {value!r}")
+    out = int(value) if base == "int" else float(value)
+    if (spec.low is not None and (out < spec.low or (spec.low_open and out == spec.low))) or (
+        spec.high is not None and out > spec.high
+    ):
+        raise AnalysisError(key, f"must be in {spec.range_text()}, got {value!r}")
+    return out
+
+
+def _positive(default, type_: str, help_: str) -> Param:
+    return Param(default, type_, help_, low=0.0, low_open=True)
+
+
+def _count(default, help_: str, low: int = 1, type_: str = "int") -> Param:
+    return Param(default, type_, help_, low=low, high=2**31 - 1)
 
 
 FRAMES = {
-    "every": Param(1, "int", "analyse every n-th frame"),
-    "chunk": Param(50, "int", "frames read at a time"),
-    "block": Param(statistics.DEFAULT_BLOCK, "float", "block length for averages (t_s)"),
+    "every": _count(1, "analyse every n-th frame"),
+    "chunk": _count(50, "frames read at a time"),
+    "block": _positive(statistics.DEFAULT_BLOCK, "float", "block length for averages (t_s)"),
     "start": Param(statistics.DEFAULT_START, "float", "first time of the block averages (t_s)"),
-    "end": Param(None, "float?", "last time of the block averages (t_s); default the end of the run"),
+    "end": Param(None, "float?", "last time of the block averages (t_s, > start); default the end of the run"),
 }
 PAIRS = {
-    "r_max": Param(None, "float?", "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box"),
-    "dr": Param(0.2, "float", "bin width (b)"),
-    "disc_radius": Param(None, "float?", "radius of the g_par discs (b); default r_p"),
-    "slab_thickness": Param(None, "float?", "length of the g_perp shells and the hexatic layer slab (b); default r_p"),
-    "max_fibers": Param(
-        _pairs.DEFAULT_MAX_FIBRES, "int?", "random subset of fibres per frame for the pair functions (null: all)"
-    ),
-    "seed": Param(0, "int", "seed of that subset"),
+    "r_max": _positive(None, "float?", "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box"),
+    "dr": _positive(0.2, "float", "bin width (b)"),
+    "disc_radius": _positive(None, "float?", "radius of the g_par discs (b); default r_p"),
+    "slab_thickness": _positive(None, "float?", "length of the g_perp shells and the hexatic layer slab (b); default r_p"),
+    "max_fibers": _count(_pairs.DEFAULT_MAX_FIBRES, "random subset of fibres per frame for the pair functions (null: all)",
+                         type_="int?"),
+    "seed": Param(0, "int", "seed of that subset", low=0, high=2**32 - 1),
 }
 HEXATIC = {
-    "r_search": Param(8.0, "float", "largest in-plane distance of a hexatic neighbour (b)"),
-    "theta_bins": Param(180, "int", "bins of f(theta) on [0, 180] degrees"),
+    "r_search": _positive(8.0, "float", "largest in-plane distance of a hexatic neighbour (b)"),
+    "theta_bins": _count(180, "bins of f(theta) on [0, 180] degrees"),
 }
+_PHASE_RANGES = {  # each threshold's own range; their order is checked in validate (ORDERED)
+    "S_isotropic_max": (-0.5, 1.0, False), "S_nematic_min": (-0.5, 1.0, False), "psi6_solid_min": (0.0, 1.0, False),
+    "psi6_smectic_low": (0.0, 1.0, False), "psi6_smectic_high": (0.0, 1.0, False), "zero_level": (0.0, None, False),
+    "peak_contrast": (0.0, None, True), "spacing_tolerance": (0.0, 1.0, True),
+}  # fmt: skip
+ORDERED = (
+    ("start", "end", True), ("fit_start", "fit_end", True), ("h_min", "h_max", True),
+    ("S_isotropic_max", "S_nematic_min", False), ("psi6_smectic_low", "psi6_smectic_high", False),
+    ("psi6_smectic_high", "psi6_solid_min", False),
+)
+"""(lower, upper, strict): parameters whose first must lie below (strict) or not above the second, when both
+are given."""
 
 
 @dataclass(frozen=True)
@@ -137,11 +180,14 @@ def validate(kind: str, params: dict) -> dict:
     if unknown:
         raise AnalysisError(unknown[0], f"not a parameter of analysis '{kind}'; allowed: {sorted(spec)}")
     out = {k: _coerce(k, params.get(k, p.default), p) for k, p in spec.items()}
-    for key in ("every", "chunk"):
-        if key in out and out[key] < 1:
-            raise AnalysisError(key, f"must be at least 1, got {out[key]}")
-    if "block" in out and not out["block"] > 0:
-        raise AnalysisError("block", f"must be positive, got {out['block']}")
+    for low, high, strict in ORDERED:
+        a, b = out.get(low), out.get(high)
+        if a is not None and b is not None and (a >= b if strict else a > b):
+            raise AnalysisError(high, f"must be {'above' if strict else 'at least'} '{low}' = {a:g}, got {b:g}")
+    if "directions" in out:
+        d = out["directions"]
+        if not d or any(c not in "xyz" for c in d) or len(set(d)) != len(d):
+            raise AnalysisError("directions", f"must be a non-empty subset of 'xyz' such as 'xyz' or 'y', got {d!r}")
     return out
 
 
@@ -333,20 +379,21 @@ def _over_runs(stacked: xr.Dataset, p: dict) -> xr.Dataset:
 
 
 _STRESS_PARAMS = {
-    "chunk": Param(100_000, "int", "series entries read at a time"),
+    "chunk": _count(100_000, "series entries read at a time"),
     "block": FRAMES["block"], "start": FRAMES["start"], "end": FRAMES["end"],
-    "rotational_diffusivity": Param(None, "float?", "D_R* = D_R t_s for N/(eta0 D_R); default from the file"),
+    "rotational_diffusivity": Param(None, "float?", "D_R* = D_R t_s for N/(eta0 D_R); default from the file", low=0.0),
 }  # fmt: skip
 _DIFFUSION_PARAMS = {
     "chunk": FRAMES["chunk"],
-    "start": Param(0.0, "float", "first time origin (t_s)"),
-    "max_lag": Param(None, "float?", "longest lag (t_s); default half the span after start"),
-    "origin_every": Param(None, "float?", "spacing of time origins (t_s); default every frame"),
-    "fit_start": Param(0.0, "float", "start of the MSD fit window (t_s)"),
-    "fit_end": Param(None, "float?", "end of the MSD fit window (t_s); default max_lag"),
-    "trace_threshold": Param(0.3, "float", "D_R is fitted until Tr<R> first falls to this value"),
+    "start": Param(0.0, "float", "first time origin (t_s)", low=0.0),
+    "max_lag": _positive(None, "float?", "longest lag (t_s); default half the span after start"),
+    "origin_every": _positive(None, "float?", "spacing of time origins (t_s); default every frame"),
+    "fit_start": Param(0.0, "float", "start of the MSD fit window (t_s)", low=0.0),
+    "fit_end": _positive(None, "float?", "end of the MSD fit window (t_s, > fit_start); default max_lag"),
+    "trace_threshold": Param(0.3, "float", "D_R is fitted until Tr<R> first falls to this value", low=0.0, high=1.0,
+                             low_open=True),
     "directions": Param("xyz", "str", "components of the MSD ('y' under shear)"),
-    "groups": Param(10, "int", "fibre groups for the standard errors"),
+    "groups": _count(10, "fibre groups for the standard errors", low=2),
     "rotational_diffusivity": _STRESS_PARAMS["rotational_diffusivity"],
 }  # fmt: skip
 
@@ -363,22 +410,25 @@ KINDS: dict[str, Kind] = {
     "diffusion": Kind("diffusion", "MSD, aftereffect operator, D_T, D_R (Eqs. 3.19-3.21)", _DIFFUSION_PARAMS,
                       _diffusion_fn, finalize=_over_runs, needs=("time", "unwrapped_center", "orientation")),
     "clusters": Kind("clusters", "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)",
-                     {**FRAMES, "h_cut": Param(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
-                      "min_size": Param(2, "int", "smallest cluster listed in the table"),
-                      "major_fraction": Param(0.8, "float", "rg_major, volume_major: largest clusters of at least this fraction of the fibres")},
+                     {**FRAMES, "h_cut": _positive(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
+                      "min_size": _count(2, "smallest cluster listed in the table"),
+                      "major_fraction": Param(0.8, "float", "rg_major, volume_major: largest clusters of at least this fraction of the fibres",
+                                              low=0.0, high=1.0, low_open=True)},
                      _clusters_fn, ("n_clusters", "largest_size", "largest_fraction", "mean_size", "weight_average_size",
                                     "rg_largest", "n_contacts", "rg_major", "volume_major")),
     "segregation": Kind("segregation", "intensity of segregation (Eqs. 2.142-2.143)",
-                        {**FRAMES, "bin_side": Param(None, "float?", "bin side (b); default 1.5 r_p"),
-                         "segment_volume": Param(None, "float?", "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)")},
+                        {**FRAMES, "bin_side": _positive(None, "float?", "bin side (b); default 1.5 r_p"),
+                         "segment_volume": _positive(None, "float?", "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)")},
                         _segregation_fn, ("intensity",), needs=("time", "center")),
     "elastic": Kind("elastic", "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)",
-                    {**FRAMES, "h_max": Param(None, "float?", "largest separation counted (b); default the scene's cutoff"),
-                     "h_min": Param(-1.0, "float", "smallest separation bin edge (b)"), "bins": Param(50, "int", "histogram bins")},
+                    {**FRAMES, "h_max": _positive(None, "float?", "largest separation counted (b); default the scene's cutoff"),
+                     "h_min": Param(-1.0, "float", "smallest separation bin edge (b, < h_max)", low=-2.0),
+                     "bins": _count(50, "histogram bins")},
                     _elastic_fn, ("h_histogram", "n_close_pairs", "mean_h", "elastic_energy")),
     "phase": Kind("phase", "isotropic / nematic / smectic / solid from S, g_par and psi6 (Sec. 3.3.2)",
                   {**FRAMES, **PAIRS, **HEXATIC,
-                   **{k: Param(v, "float", "classification threshold (Sec. 3.3.2)") for k, v in _phase.THRESHOLDS.items()}},
+                   **{k: Param(v, "float", "classification threshold (Sec. 3.3.2)", *_PHASE_RANGES[k])
+                      for k, v in _phase.THRESHOLDS.items()}},
                   _phase_fn, ("S", "psi6", "psi6_local", "g", "g_par", "g_perp", "f_theta"), finalize=_phase_finalize),
 }  # fmt: skip
 
