@@ -460,3 +460,30 @@ def test_report_renders_every_figure_in_headless_chromium(tiny_run, tmp_path):
         m = re.search(rf'id="{fig}"[^>]*data-size="(\d+)x(\d+)"', rendered) or re.search(rf'data-size="(\d+)x(\d+)"[^>]*id="{fig}"', rendered)
         assert m, f"Chromium did not render {fig}"
         assert (int(m.group(1)), int(m.group(2))) == (width, height), fig
+
+
+def test_plan_validates_every_scene_and_cross_field_rule():
+    """Bad values that only a job would have found fail the plan, naming the figure, the point and the key."""
+    cases = [
+        (lambda c: c["figures"]["chapter4"].__setitem__("dt", 0.5), r"fig4_.*config key 'dt'"),
+        (lambda c: c["figures"]["chapter4"]["protocol"].__setitem__("t", [100, 378, 300, 956, 1256, 1756]),
+         r"fig4_.*config key 'protocol.t'"),
+        (lambda c: c["duration"].update(strain_min=100.0, strain_max=10.0), "strain_min = 100"),
+        (lambda c: c["figures"]["phases"].__setitem__("labels", ["isotropic"]), r"figures.phases.labels: 1 labels"),
+    ]
+    for change, message in cases:
+        cfg = load("tiny.yaml")
+        change(cfg)
+        with pytest.raises(ValueError, match=message):
+            fiberplan.build(cfg)
+    fiberplan.build(load("tiny.yaml"))  # and the shipped config passes
+
+
+def test_config_without_label_is_refused(tmp_path):
+    cfg = load("tiny.yaml")
+    del cfg["label"]
+    bad = tmp_path / "nolabel.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    res = snakemake("-n", "--configfile", str(bad), "-d", str(tmp_path), check=False)
+    out = res.stdout + res.stderr
+    assert res.returncode != 0 and "has no 'label'" in out, out[-2000:]

@@ -7,10 +7,18 @@ import sys
 from snakemake.logging import logger
 from snakemake.utils import validate
 
-if "label" not in config:  # no --configfile given: the embedded default
+_USER_CONFIGFILES = [str(f) for f in (getattr(workflow, "overwrite_configfiles", None) or [])]
+if "label" not in config:
+    if _USER_CONFIGFILES:  # never fill a user's config from the default beneath it
+        raise ValueError(f"fiberpipe: config {', '.join(_USER_CONFIGFILES)} has no 'label' (the name of its scale,"
+                         f" printed on every figure); every config must set it, e.g. label: my-scale")
 
 
     configfile: os.path.join(workflow.basedir, "config", "config.yaml")
+
+
+    logger.warning(f"fiberpipe: no --configfile given: using the default config/config.yaml (label"
+                   f" '{config.get('label')}'; ~22 min on 2 cores)")
 
 
 validate(config, "../schemas/config.schema.yaml")

@@ -500,5 +500,75 @@ def expand_config(config: dict) -> dict:
     return cfg
 
 
-def build(config: dict, results: str = "results") -> Plan:
-    return Plan(expand_config(config), results)
+def check_config(config: dict) -> None:
+    """Cross-field rules the schema cannot state: strain_min <= strain_max (global and per figure) and one
+    label per volume fraction. Raises ValueError naming the key."""
+    entries = [("duration", config.get("duration", {}))] + [
+        (f"figures.{f}.duration", spec.get("duration", {})) for f, spec in config.get("figures", {}).items()
+        if isinstance(spec, dict)
+    ]  # fmt: skip
+    base = config.get("duration", {})
+    for where, d in entries:
+        d = {**base, **d}
+        if "strain_min" in d and "strain_max" in d and float(d["strain_min"]) > float(d["strain_max"]):
+            raise ValueError(f"{where}: strain_min = {d['strain_min']} must not exceed strain_max = {d['strain_max']}")
+    for fig, spec in config.get("figures", {}).items():
+        if isinstance(spec, dict) and spec.get("labels") is not None and isinstance(spec.get("volume_fraction"), list):
+            if len(spec["labels"]) != len(spec["volume_fraction"]):
+                raise ValueError(f"figures.{fig}.labels: {len(spec['labels'])} labels for"
+                                 f" {len(spec['volume_fraction'])} volume fractions; give one label per volume fraction")
+
+
+def validate_plan(plan: Plan) -> None:
+    """Build and check every scene of every figure point with the simulator's own validator (fiberpipe.scene)
+    and every analysis's parameters with the analysis runner's, before the first job. Raises ValueError naming
+    the figure, the point and the key."""
+    import warnings
+
+    from fiberpipe.analysis.runner import parse_rest, validate
+    from fiberpipe.scene import ConfigError, load_scene
+
+    figures_of = {}
+    for fig, spec in plan.figures.items():
+        for point in _points_in(spec):
+            figures_of.setdefault(point, set()).add(fig)
+    for name, sim in plan.sims.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # allow_small_box notices: the plan warns about its own choices
+            try:
+                load_scene(sim.scene)
+            except ConfigError as exc:
+                figs = ", ".join(sorted(figures_of.get(sim.point, ()))) or "?"
+                raise ValueError(f"figure {figs}, point {sim.point}: the scene is invalid: {exc}") from None
+    for point, kind in sorted(plan.analyses):
+        _, _, params = parse_rest(plan.analysis_args(point, kind))
+        try:
+            validate(kind, params)
+        except ValueError as exc:
+            figs = ", ".join(sorted(figures_of.get(point, ()))) or "?"
+            raise ValueError(f"figure {figs}, point {point}: analysis '{kind}': {exc}") from None
+
+
+def _points_in(x) -> set[str]:
+    """Every point name a figure spec refers to (its rows' ``point`` entries, at any depth)."""
+    found = set()
+    if isinstance(x, dict):
+        if isinstance(x.get("point"), str):
+            found.add(x["point"])
+        for v in x.values():
+            found |= _points_in(v)
+    elif isinstance(x, list):
+        for v in x:
+            found |= _points_in(v)
+    return found
+
+
+def build(config: dict, results: str = "results", *, validate_scenes: bool = True) -> Plan:
+    """The plan of ``config``; with ``validate_scenes`` every scene and analysis is checked (validate_plan)."""
+    check_config(config)  # as the user wrote it (figures.phases), then as expanded
+    cfg = expand_config(config)
+    check_config(cfg)
+    plan = Plan(cfg, results)
+    if validate_scenes:
+        validate_plan(plan)
+    return plan
