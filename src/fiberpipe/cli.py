@@ -49,11 +49,11 @@ def _simulate(args) -> int:
     from .scene import load_scene
 
     scene = load_scene(args.scene, overrides={"backend": args.backend} if args.backend else None)
+    check_memory(scene)
     state = simulation_outputs_state(scene, args.output, scene_file=args.scene, resume=args.resume, overwrite=args.overwrite)
     if state == "complete":
         print(f"fiberpipe: {args.output} is already a complete run of this scene; nothing to do (--overwrite runs it again)")
         return 0
-    check_memory(scene)
     for line in model_plan(scene):
         print(f"fiberpipe: {line}", file=sys.stderr)
     if args.dry_run:

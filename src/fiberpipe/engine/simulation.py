@@ -107,6 +107,8 @@ class _StopSignals:
 
 POLL_SECONDS = 2.0
 """Longest wall time between two checks for a stop signal (the backend advances in pieces of about this)."""
+FIRST_PIECE_STEPS = 100
+"""Steps of the first piece, before the rate is known."""
 
 _DISK_FULL = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
 
@@ -148,13 +150,13 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
             backend = backend_for(scene, state)
             start_step = state.step
             t0 = time.perf_counter()
-            piece = max(1, min(k, 100))
+            piece = max(1, min(k, FIRST_PIECE_STEPS))
             while backend.state.step < n_steps:
                 target = min(n_steps, (backend.state.step // k + 1) * k)
                 while backend.state.step < target:
                     t_piece = time.perf_counter()
                     _write_series(writers, backend.advance(min(target, backend.state.step + piece)), every)
-                    if stop.received:
+                    if stop.received and backend.state.step < target:  # mid-frame: checkpoint where it is
                         checkpoint(backend.state)
                         raise RunStopped(f"stopped by {stop.received} at step {saved['step']}")
                     elapsed = time.perf_counter() - t_piece
@@ -164,6 +166,8 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
                 checkpoint(st)
                 if progress:
                     progress(st.step, n_steps)
+                if stop.received and st.step < n_steps:  # at a frame: its frame and checkpoint are written
+                    raise RunStopped(f"stopped by {stop.received} at step {saved['step']}")
             if n_steps % every == 0:
                 _write_series(writers, backend.observe(), every)
         except BlowUp as exc:
