@@ -272,20 +272,20 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None) -> Scen
 
     Raises ConfigError on the first bad key.
     """
-    if isinstance(source, dict):
-        user, where = copy.deepcopy(source), None
-    else:
-        where = str(source)
-        try:
-            user = config_yaml.read_file(source)
-        except config_yaml.YamlInputError as exc:
-            raise ConfigError("scene", str(exc)) from None
-        if user is None or user == {}:
-            raise ConfigError("scene", f"{where} is empty; a scene file must set its keys (an empty file is never run"
-                                       f" as the default scene)")  # fmt: skip
-    if not isinstance(user, dict):
-        raise ConfigError("scene", f"must be a mapping of keys to values, got {type(user).__name__} {user!r:.60}")
+    where = None if isinstance(source, dict) else str(source)
     try:
+        if where is None:
+            user = copy.deepcopy(source)
+        else:
+            try:
+                user = config_yaml.read_file(source)
+            except config_yaml.YamlInputError as exc:
+                raise ConfigError("scene", str(exc)) from None
+            if user is None or user == {}:
+                raise ConfigError("scene", "the file is empty; a scene file must set its keys (an empty file is never"
+                                           " run as the default scene)")  # fmt: skip
+        if not isinstance(user, dict):
+            raise ConfigError("scene", f"must be a mapping of keys to values, got {type(user).__name__} {user!r:.60}")
         return build_scene({**user, **(overrides or {})})
     except ConfigError as exc:
         exc.source = where
