@@ -370,3 +370,12 @@ def test_disk_full_stops_with_one_line_and_keeps_the_checkpoint(tmp_path, capsys
     assert cli(capsys, "simulate", scene, "-o", out, "--resume")[0] == 0
     with open_trajectory(out) as t:
         assert t.meta.n_frames == 5
+
+
+def test_an_earlier_failure_file_is_kept(tmp_path):
+    from fiberpipe.engine.simulation import _unused
+
+    first = tmp_path / "t.failed.nc"
+    assert _unused(first) == first
+    first.write_text("old")
+    assert _unused(first) == tmp_path / "t.failed.1.nc"

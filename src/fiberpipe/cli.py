@@ -73,8 +73,7 @@ def _simulate(args) -> int:
 
 
 def _suggest_dt(args) -> int:
-    import yaml
-
+    from .config_yaml import read_file
     from .stability import suggest_dt
 
     text = args.tolerance.strip()
@@ -84,8 +83,7 @@ def _suggest_dt(args) -> int:
     from .scene import load_scene
 
     load_scene(args.scene)  # validate first: errors name the key
-    with open(args.scene) as fh:
-        config = yaml.safe_load(fh) or {}
+    config = read_file(args.scene)  # the same strict YAML (numbers in any spelling, no duplicate keys)
     if not args.check_strain > 0:
         raise ValueError(f"--check-strain must be > 0, got {args.check_strain}")
     if args.check_accuracy and config.get("model") != "flexible":
@@ -133,8 +131,10 @@ def _check_flexible_accuracy(config: dict, dt: float, tolerance: float, strain: 
 
 def _stability_map(args) -> int:
     from .io.checkpoint import atomic_write_bytes
+    from .preflight import check_output
     from .stability import stability_map
 
+    check_output(args.output, overwrite=True)  # a directory, device or unwritable place is refused before the work
     base = {"aspect_ratio": args.aspect_ratio, "n_fibers": args.n_fibers, "volume_fraction": args.volume_fraction,
             "max_overlap": args.max_overlap}
     ds = stability_map(base, a_rep=_floats(args.a_rep), f_rep=_floats(args.f_rep), peclet=_floats(args.peclet), steps=args.steps)
@@ -152,6 +152,9 @@ def _speed_accuracy(args) -> int:
 
     if args.scene not in SCENES:
         raise ValueError(f"unknown speed-accuracy scene {args.scene!r}; allowed: {sorted(SCENES)}")
+    from .preflight import check_output
+
+    check_output(args.output, overwrite=True)
     ds = sweep(args.scene, _floats(args.dts) if args.dts else None, backend=args.backend, precision=args.precision)
     part = args.output + ".part"  # through a file: any netCDF engine (netCDF4 or scipy) can write it
     ds.to_netcdf(part)

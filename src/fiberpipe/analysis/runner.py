@@ -458,6 +458,7 @@ def _clean_attrs(ds: xr.Dataset) -> xr.Dataset:
 def write_atomic(ds: xr.Dataset, out: str) -> None:
     """Write ``ds`` to ``out`` through ``out + '.tmp'`` and os.replace, so ``out`` is never half written."""
     tmp = str(out) + ".tmp"
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     try:
         ds.to_netcdf(tmp)
         os.replace(tmp, out)

@@ -177,7 +177,7 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
             failed = []
             for w, p in zip(writers, paths):
                 w.close()
-                target = p.with_name(p.stem + ".failed" + p.suffix)
+                target = _unused(p.with_name(p.stem + ".failed" + p.suffix))
                 ckpt.part_path(p).replace(target)
                 failed.append(target)
             exc.args = (exc.args[0] + f"; the last good frame (step {good.step}) is saved in {', '.join(map(str, failed))}",)
@@ -202,6 +202,15 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
     checkpoint_file.unlink(missing_ok=True)
     steps = n_steps - start_step
     return RunSummary(steps, steps * scene.n_fibers * scene.replicas, wall, getattr(backend, "pair_builds", 0), paths)
+
+
+def _unused(path: Path) -> Path:
+    """``path``, or ``NAME.1.SUFFIX``, ``NAME.2.SUFFIX``, ... if it exists (an earlier failure's file is kept)."""
+    k, candidate = 0, path
+    while candidate.exists():
+        k += 1
+        candidate = path.with_name(f"{path.stem}.{k}{path.suffix}")
+    return candidate
 
 
 def _step_of(backend) -> str:
