@@ -379,3 +379,43 @@ def test_an_earlier_failure_file_is_kept(tmp_path):
     assert _unused(first) == first
     first.write_text("old")
     assert _unused(first) == tmp_path / "t.failed.1.nc"
+
+
+# ---- the real process ------------------------------------------------------------------------------------
+def _fiberpipe(*args, **kw):
+    import subprocess
+    import sys
+
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1] / "src")}
+    return subprocess.Popen([sys.executable, "-m", "fiberpipe.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, **kw)  # fmt: skip
+
+
+@pytest.mark.slow  # a fresh interpreter imports for ~5 s on the 2-core machine
+def test_a_real_process_reports_input_errors_in_one_line(tmp_path):
+    scene = tmp_path / "s.yaml"
+    scene.write_bytes(b"\x00\x01binary")
+    proc = _fiberpipe("simulate", scene, "-o", tmp_path / "t.nc")
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 2 and err.strip().count("\n") == 0 and "binary" in err and "Traceback" not in err
+
+
+@pytest.mark.slow
+def test_sigterm_to_a_real_process_keeps_the_checkpoint(tmp_path):
+    import time
+
+    scene = write_scene(tmp_path / "s.yaml", {**TINY, "n_fibers": 60, "volume_fraction": 0.05, "dt": 1e-5,
+                                               "t_end": 0.2, "output": {"every": 0.0005, "series_every": 50}})  # fmt: skip
+    out = tmp_path / "t.nc"
+    proc = _fiberpipe("simulate", scene, "-o", out)
+    deadline = time.time() + 120
+    while not ckpt.checkpoint_path(out).exists() or ckpt.load_checkpoint(ckpt.checkpoint_path(out))[0].step < 100:
+        assert time.time() < deadline and proc.poll() is None
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 3 and "stopped by SIGTERM" in err and "Traceback" not in err, err
+    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out))
+    with pytest.warns(UserWarning, match="using"):
+        with open_trajectory(ckpt.part_path(out), allow_partial=True) as t:
+            assert int(t.frame_values("step")[-1]) <= state.step
