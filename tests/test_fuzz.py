@@ -171,3 +171,18 @@ def test_the_fuzzed_space_reaches_success_and_failure(tmp_path, capsys, trajecto
     assert check_cli(capsys, ["simulate", scene, "-o", tmp_path / "u.nc"]) == 2
     assert check_cli(capsys, ["analyze", "order", trajectory, "-o", tmp_path / "o.nc", "--start", "0",
                               "--block", "0.0005"]) == 0  # fmt: skip
+
+
+@FUZZ
+@given(fraction=st.floats(0.0, 1.0), partial=st.booleans())
+def test_truncated_trajectories_are_refused_or_read_partially(tmp_path_factory, capsys, trajectory, fraction, partial):
+    """A copy cut at any length: refused (2), or with --allow-partial analysed from the frames fully on disk (0),
+    never analysed as if complete."""
+    d = tmp_path_factory.mktemp("cut")
+    data = trajectory.read_bytes()
+    cut = d / "cut.nc"
+    cut.write_bytes(data[: int(fraction * len(data))])
+    args = ["analyze", "order", cut, "-o", d / "o.nc", "--start", "0", "--block", "0.0005"]
+    code = check_cli(capsys, args + (["--allow-partial"] if partial else []))
+    if len(cut.read_bytes()) < len(data):
+        assert code == 2 or (partial and code == 0)

@@ -57,6 +57,9 @@ def _simulate(args) -> int:
     for line in model_plan(scene):
         print(f"fiberpipe: {line}", file=sys.stderr)
     if args.dry_run:
+        from .backends import get_backend
+
+        get_backend(scene.backend, getattr(scene, "model", "rigid"))  # its module loads (cupy present, ...)
         print(f"fiberpipe: dry run: {args.scene} is valid and {args.output} can be written; nothing simulated")
         return 0
     progress = Progress()

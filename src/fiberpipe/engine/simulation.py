@@ -138,16 +138,16 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
     k, n_steps, every = scene.frame_every_steps, scene.n_steps, scene.series_every_steps
     with _StopSignals() as stop:
         try:
-            if resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths):
-                state = _resume_state(scene, paths, checkpoint_file)
+            resuming = resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths)
+            state = _resume_state(scene, paths, checkpoint_file) if resuming else initial_state(scene)
+            backend = backend_for(scene, state)  # before any file is written: a backend that cannot start leaves none
+            if resuming:
                 saved["step"] = state.step
                 writers = [TrajectoryWriter(p, scene, r, resume=True) for r, p in enumerate(paths)]
             else:
-                state = initial_state(scene)
                 writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
                 _write_frame(writers, state, 0, scene.dt)
                 checkpoint(state)
-            backend = backend_for(scene, state)
             start_step = state.step
             t0 = time.perf_counter()
             piece = max(1, min(k, FIRST_PIECE_STEPS))

@@ -237,8 +237,9 @@ class Trajectory:
     """An opened, checked trajectory: ``meta`` (TrajectoryMeta) and ``ds``, the xarray Dataset of its usable
     frames (lazy). Close it, or use it as a context manager."""
 
-    def __init__(self, path, ds: xr.Dataset, meta: TrajectoryMeta):
+    def __init__(self, path, ds: xr.Dataset, meta: TrajectoryMeta, fills: dict | None = None):
         self.path, self.ds, self.meta = str(path), ds, meta
+        self._fills = dict(fills or {})  # variable -> its fill value (None: NaN or none)
 
     def require(self, names, purpose: str) -> None:
         """Refuse a file without the variables ``names`` that ``purpose`` needs."""
@@ -285,10 +286,6 @@ class Trajectory:
                                              f" {frame}; the file is damaged or was not written by a finished run")  # fmt: skip
         return values
 
-    @property
-    def _fills(self) -> dict:
-        return self.__dict__.setdefault("_fill_cache", {})
-
     def close(self) -> None:
         self.ds.close()
 
@@ -329,9 +326,7 @@ def open_trajectory(path, *, allow_partial: bool = False, purpose: str = "readin
         raise TrajectoryError(path, f"is not readable by xarray ({exc})") from None
     if "frame" in ds.dims and meta.n_frames < ds.sizes["frame"]:
         ds = ds.isel(frame=slice(0, meta.n_frames))
-    traj = Trajectory(path, ds, meta)
-    traj._fills.update(fills)
-    return traj
+    return Trajectory(path, ds, meta, fills)
 
 
 def _check(path, nc, layout: _Layout | None, allow_partial: bool, purpose: str):
