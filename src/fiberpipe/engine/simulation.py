@@ -6,6 +6,7 @@ through ``advance``, ``observe`` and ``state`` (see fiberpipe.backends).
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import signal
 import threading
@@ -136,7 +137,8 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
         saved["step"] = st.step
 
     k, n_steps, every = scene.frame_every_steps, scene.n_steps, scene.series_every_steps
-    with _StopSignals() as stop:
+    stop = _StopSignals()
+    with contextlib.ExitStack() as handlers:
         try:
             resuming = resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths)
             state = _resume_state(scene, paths, checkpoint_file) if resuming else initial_state(scene)
@@ -148,6 +150,7 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
                 writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
                 _write_frame(writers, state, 0, scene.dt)
                 checkpoint(state)
+            handlers.enter_context(stop)  # from here a signal stops at a safe point (before: nothing to keep)
             start_step = state.step
             t0 = time.perf_counter()
             piece = max(1, min(k, FIRST_PIECE_STEPS))

@@ -343,8 +343,8 @@ def _check(path, nc, layout: _Layout | None, allow_partial: bool, purpose: str):
     if layout is not None:
         on_disk = _frames_on_disk(path, layout, n)
         if on_disk < 0:
-            raise TrajectoryError(path, f"is truncated: {os.path.getsize(path)} bytes, its header needs at least"
-                                        f" {layout.fixed_end}")  # fmt: skip
+            raise TrajectoryError(path, f"is truncated: {os.path.getsize(path)} bytes, shorter than the"
+                                        f" {layout.fixed_end} bytes its header lays out before the first frame")  # fmt: skip
         if on_disk < n:
             damaged.append(f"truncated: only {on_disk} of its {n} frames are on disk ({os.path.getsize(path)} bytes)")
             n = on_disk
@@ -360,7 +360,7 @@ def _check(path, nc, layout: _Layout | None, allow_partial: bool, purpose: str):
         n = first
     n_steps = _optional_int(attrs, "n_steps")
     if complete and not damaged and n_steps is not None and n and int(step[n - 1]) != n_steps:
-        damaged.append(f"is marked complete but its last frame is step {int(step[n - 1])}, not the run's {n_steps}")
+        damaged.append(f"its last frame is step {int(step[n - 1])}, not the run's last step {n_steps}")
     if damaged or not complete:
         kind = "a stopped run's" if ".failed" in path.name else "an unfinished run's (.part)"
         why = "; ".join(damaged) if damaged else "'complete' is not true"
