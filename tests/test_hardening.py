@@ -419,3 +419,12 @@ def test_sigterm_to_a_real_process_keeps_the_checkpoint(tmp_path):
     with pytest.warns(UserWarning, match="using"):
         with open_trajectory(ckpt.part_path(out), allow_partial=True) as t:
             assert int(t.frame_values("step")[-1]) <= state.step
+
+
+def test_resume_never_replaces_a_trajectory_of_another_scene(finished, tmp_path, capsys):
+    scene, traj = finished
+    out = tmp_path / "t.nc"
+    out.write_bytes(traj.read_bytes())
+    other = write_scene(tmp_path / "other.yaml", {**TINY, "seed": 99})
+    code, err = cli(capsys, "simulate", other, "-o", out, "--resume")
+    assert code == 2 and "not a complete trajectory of this scene" in err and digest(out) == digest(traj)

@@ -167,16 +167,17 @@ def simulation_outputs_state(scene, out, *, scene_file=None, resume: bool = Fals
     partial = [p for p in [part_path(p) for p in finals] + [ckpt] if p.exists()]
     existing = [p for p in finals if p.exists()]
     if existing and not overwrite:
-        complete = all(_complete_of_scene(p, scene) for p in finals)
-        if complete and resume and not partial:
-            return "complete"
-        if complete:
+        if not all(_complete_of_scene(p, scene) for p in finals):
+            raise OutputError(existing[0], "exists and is not a complete trajectory of this scene; pass --overwrite"
+                                           " to replace it, or choose another -o")  # fmt: skip
+        if not resume:
             raise OutputError(existing[0], "exists and is a complete trajectory of this scene; --resume says so and"
                                            " exits, --overwrite runs it again (the old file stays until the new one is"
                                            " complete)")  # fmt: skip
-        if not resume:
-            raise OutputError(existing[0], "exists and is not a complete trajectory of this scene; pass --overwrite"
-                                           " to replace it, or choose another -o")  # fmt: skip
+        if not partial:
+            return "complete"
+        # else: an --overwrite run of this output was stopped; --resume continues it (it replaces the old files
+        # only when it is complete)
     if partial and not (resume or overwrite):
         raise OutputError(partial[0], "a partial run of this output exists (its .part files and checkpoint);"
                                       " --resume continues it, --overwrite discards it and starts again")  # fmt: skip
