@@ -470,6 +470,9 @@ def test_plan_validates_every_scene_and_cross_field_rule():
          r"fig4_.*config key 'protocol.t'"),
         (lambda c: c["duration"].update(strain_min=100.0, strain_max=10.0), "strain_min = 100"),
         (lambda c: c["figures"]["phases"].__setitem__("labels", ["isotropic"]), r"figures.phases.labels: 1 labels"),
+        (lambda c: c["analysis"]["pairs"]["params"].__setitem__("dr", -0.25), r"analysis 'pairs'.*'dr': must be in"),
+        (lambda c: c["analysis"]["diffusion"]["params"].__setitem__("trace_threshold", "1e9"),
+         r"analysis 'diffusion'.*'trace_threshold'"),
     ]
     for change, message in cases:
         cfg = load("tiny.yaml")
