@@ -154,12 +154,14 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
             start_step = state.step
             t0 = time.perf_counter()
             piece = max(1, min(k, FIRST_PIECE_STEPS))
-            while backend.state.step < n_steps:
-                target = min(n_steps, (backend.state.step // k + 1) * k)
-                while backend.state.step < target:
+            step = state.step  # advance(t) ends at step t; backend.state (a device copy on the GPU) is read per frame
+            while step < n_steps:
+                target = min(n_steps, (step // k + 1) * k)
+                while step < target:
                     t_piece = time.perf_counter()
-                    _write_series(writers, backend.advance(min(target, backend.state.step + piece)), every)
-                    if stop.received and backend.state.step < target:  # mid-frame: checkpoint where it is
+                    step = min(target, step + piece)
+                    _write_series(writers, backend.advance(step), every)
+                    if stop.received and step < target:  # mid-frame: checkpoint where it is
                         checkpoint(backend.state)
                         raise RunStopped(f"stopped by {stop.received} at step {saved['step']}")
                     elapsed = time.perf_counter() - t_piece
