@@ -16,7 +16,7 @@ nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$work/ca
 echo "git HEAD there: $(git rev-parse --short HEAD) $(git status --porcelain | grep -q . && echo '+ changes')" | tee -a "$work/card.txt"
 # the CLI as a command, not a shell function: `timeout` can only run executables
 fp=(python3 -m fiberpipe.cli)
-timeout "$(left 170)" python3 -m pytest -q -m gpu tests/test_gpu_flexible.py tests/test_gpu_backend.py -p no:cacheprovider > "$work/pytest.txt" 2>&1
+timeout "$(left 170)" python3 -m pytest -q -m gpu tests/test_gpu_flexible.py tests/test_gpu_backend.py tests/test_hardening.py -p no:cacheprovider > "$work/pytest.txt" 2>&1
 echo "== pytest rc=$?"; tail -25 "$work/pytest.txt"
 timeout "$(left 120)" python3 -m fiberpipe.backends.gpu_flexible_validation > "$work/flexible_validation.txt" 2>&1
 echo "== flexible validation rc=$?"; tail -25 "$work/flexible_validation.txt"

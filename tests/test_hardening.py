@@ -428,3 +428,39 @@ def test_resume_never_replaces_a_trajectory_of_another_scene(finished, tmp_path,
     other = write_scene(tmp_path / "other.yaml", {**TINY, "seed": 99})
     code, err = cli(capsys, "simulate", other, "-o", out, "--resume")
     assert code == 2 and "not a complete trajectory of this scene" in err and digest(out) == digest(traj)
+
+
+@pytest.mark.gpu
+@pytest.mark.parametrize("model", ["rigid", "flexible"])
+def test_gpu_runs_in_pieces_and_resumed_are_bit_identical(tmp_path, monkeypatch, model):
+    """The run loop advances in pieces of ~POLL_SECONDS (to notice stop signals): on the GPU too the pieces,
+    and a stop and --resume, must not change a bit of the trajectory."""
+    from conftest import require_cuda
+
+    require_cuda()
+    import fiberpipe.engine.simulation as sim
+
+    if model == "rigid":
+        cfg = {**TINY, "n_fibers": 200, "volume_fraction": 0.05, "dt": 1e-5, "t_end": 0.004, "backend": "cupy",
+               "output": {"every": 0.001, "series_every": 10}}  # fmt: skip
+    else:
+        cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "config/scenes/flexible_example.yaml").read_text())
+        cfg.update(backend="cupy", t_end=40 * cfg["dt"], output={"every": 10 * cfg["dt"], "series_every": 5})
+    scene = load_scene(cfg)
+    whole = tmp_path / "whole.nc"
+    monkeypatch.setattr(sim, "FIRST_PIECE_STEPS", 10**9)  # one advance per frame interval, as before pieces
+    run(scene, whole)
+    monkeypatch.setattr(sim, "FIRST_PIECE_STEPS", 7)  # pieces that cut through the backend's own chunks
+    monkeypatch.setattr(sim, "POLL_SECONDS", 1e-9)
+    pieces = tmp_path / "pieces.nc"
+    with pytest.raises(Crash):
+        run(scene, pieces, progress=crash_at(2 * scene.frame_every_steps))
+    run(scene, pieces, resume=True)
+    with netCDF4.Dataset(whole) as a, netCDF4.Dataset(pieces) as b:
+        a.set_auto_mask(False)
+        b.set_auto_mask(False)
+        for name in ("step", "center", "quaternion", "unwrapped_center", "series_step"):
+            np.testing.assert_array_equal(a[name][:], b[name][:], err_msg=name)
+        # the in-run stress after a resume differs from an uninterrupted run's by round-off on NumPy too (the virial's
+        # pair order; tests/test_simulation.py::test_resume_equals_uninterrupted, open before this change)
+        np.testing.assert_allclose(a["series_stress"][:], b["series_stress"][:], rtol=1e-12, atol=1e-12)
