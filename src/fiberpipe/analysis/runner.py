@@ -1,13 +1,15 @@
 """Run an analysis over trajectory files and write a self-describing netCDF (``fiberpipe analyze``).
 
-``run(kind, trajectories, out, **params)`` opens each trajectory lazily (xarray), feeds the analysis ``chunk``
+``run(kind, trajectories, out, **params)`` opens each trajectory through the checked reader (io/reader.py), feeds
+the analysis ``chunk``
 frames at a time (so long trajectories never sit in memory at once), stacks the per-file results along a ``run``
 dimension, adds block statistics (statistics.summarise: blocks of ``block`` t_s from ``start``, pooled over runs
 and, with several runs, over seeds) and writes ``out`` atomically (``out.tmp`` then os.replace). The file's
 attributes name the inputs, the kind, the parameters (YAML) and the fiberpipe version.
 
-CLI: ``fiberpipe analyze KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...]``; values are read with
-yaml.safe_load (``--r_max 30``, ``--directions y``, ``--max_fibers null``). Bad kinds or parameters raise
+CLI: ``fiberpipe analyze KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...] [--allow-partial] [--overwrite]``;
+values are read with the scene's strict YAML (config_yaml.parse_value: ``--r_max 30``, ``--start 1e9``,
+``--directions y``, ``--max_fibers null``) and checked against each parameter's range. Bad kinds or parameters raise
 ``AnalysisError`` (a ValueError) whose message names the key and the allowed values.
 """
 
