@@ -291,7 +291,7 @@ def main(argv=None) -> int:
             print(f"fiberpipe: run stopped: {_one_line(exc)}", file=sys.stderr)
             return 3
         except KeyboardInterrupt:
-            print("fiberpipe: interrupted before the run started; nothing was written", file=sys.stderr)
+            print("fiberpipe: interrupted; no output was written (outputs appear only when complete)", file=sys.stderr)
             return 3
         except MemoryError as exc:
             print(f"fiberpipe: error: out of memory ({_one_line(exc)}); use fewer fibres, replicas or frames", file=sys.stderr)
