@@ -106,7 +106,7 @@ plausible = st.fixed_dictionaries({}, optional={
 })  # fmt: skip
 
 
-@FUZZ
+@settings(FUZZ, max_examples=40)  # these run: fewer cases keep the suite fast
 @given(changes=plausible)
 def test_plausible_scenes_run_or_fail_cleanly(tmp_path_factory, capsys, changes):
     """Values near a valid scene: most validate and run; a blow-up is exit 3, never a traceback."""
