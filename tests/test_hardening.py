@@ -461,6 +461,6 @@ def test_gpu_runs_in_pieces_and_resumed_are_bit_identical(tmp_path, monkeypatch,
         b.set_auto_mask(False)
         for name in ("step", "center", "quaternion", "unwrapped_center", "series_step"):
             np.testing.assert_array_equal(a[name][:], b[name][:], err_msg=name)
-        # the in-run stress after a resume differs from an uninterrupted run's by round-off on NumPy too (the virial's
-        # pair order; tests/test_simulation.py::test_resume_equals_uninterrupted, open before this change)
+        # the in-run stress: bitwise on NumPy (tests/test_simulation.py); the GPU kernels' stress reduction is only
+        # promised to round-off here
         np.testing.assert_allclose(a["series_stress"][:], b["series_stress"][:], rtol=1e-12, atol=1e-12)

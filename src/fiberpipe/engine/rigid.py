@@ -78,7 +78,9 @@ class RigidModel:
         return Interactions(
             force=force,
             torque=self.torque_factor * torque,
-            virial=s.T @ F_i,
+            # the interacting pairs only, in pair order, without BLAS: a matrix product over the whole (superset)
+            # list blocks its sum by the list's length, so a resumed run's virial differed in the last bit
+            virial=np.einsum("pa,pb->ab", s[active], F_i[active]),
             min_gap=float(h[worst]),
             worst_pair=(int(i[worst]), int(j[worst])),
             contacts=int(np.count_nonzero(active)),
