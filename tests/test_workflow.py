@@ -490,3 +490,46 @@ def test_config_without_label_is_refused(tmp_path):
     res = snakemake("-n", "--configfile", str(bad), "-d", str(tmp_path), check=False)
     out = res.stdout + res.stderr
     assert res.returncode != 0 and "has no 'label'" in out, out[-2000:]
+
+
+def _leaves(x, path=()):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _leaves(v, path + (k,))
+    elif isinstance(x, list):
+        for k, v in enumerate(x):
+            yield from _leaves(v, path + (k,))
+    else:
+        yield path
+
+
+def test_fuzzed_configs_are_rejected_by_the_schema_or_the_plan_or_planned():
+    """One config value changed to an odd one (hypothesis, derandomized): the schema refuses it, the plan refuses it
+    with a ValueError naming the key, or the plan is built; never another exception (which would be a traceback)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from snakemake.utils import validate
+
+    base = load("tiny.yaml")
+    leaves = sorted(_leaves(base), key=str)
+    schema = str(REPO / "workflow" / "schemas" / "config.schema.yaml")
+
+    @settings(max_examples=15, deadline=None, derandomize=True, database=None)  # ~0.3 s each
+    @given(path=st.sampled_from(leaves), value=st.sampled_from([0, -1, 1e-9, 1e9, 0.5, 2, 1000, [], [0], "x", None,
+                                                                 True, 1e-3, 3.0]))  # fmt: skip
+    def check(path, value):
+        cfg = copy.deepcopy(base)
+        node = cfg
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = value
+        try:
+            validate(cfg, schema)
+        except Exception:
+            return
+        try:
+            fiberplan.build(cfg)
+        except ValueError:
+            pass
+
+    check()

@@ -35,6 +35,9 @@ MAX_FIBERS = 2**30
 """Most fibres of one replica (2 per fibre atoms of a netCDF dimension; memory is checked before a run too)."""
 MAX_REPLICAS = 4096
 """Most replicas of one run (one trajectory file each)."""
+MAX_ASPECT_RATIO = 1e4
+"""Largest r_p of a fibre (of a segment, linked fibres): the resistance functions (Eqs. 2.13-2.18, through
+e = sqrt(1 - 1/r_e^2)) keep about eight digits there and none near 1e8, where 1 - e rounds to zero."""
 
 
 class ConfigError(ValueError):
@@ -335,7 +338,7 @@ def build_scene(user: dict) -> Scene:
 
     if cfg["model"] != "rigid":
         raise ConfigError("model", f"must be 'rigid' or 'flexible', got {cfg['model']!r}")
-    rp = _number(cfg, "aspect_ratio", low=1.0 / 0.7, low_open=True)
+    rp = _number(cfg, "aspect_ratio", low=1.0 / 0.7, low_open=True, high=MAX_ASPECT_RATIO)
     if rp <= 1.5:
         raise ConfigError("aspect_ratio", f"must be > 1.5 so that r_e = 0.7 r_p > 1, got {rp}")
     n = _number(cfg, "n_fibers", low=1, high=MAX_FIBERS, integer=True)
@@ -671,7 +674,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     cfg = _flexible_merge(user)
 
     segments = _number(cfg, "segments", low=2, high=1000, integer=True)
-    rp = _number(cfg, "aspect_ratio", low=0.0, low_open=True)
+    rp = _number(cfg, "aspect_ratio", low=0.0, low_open=True, high=MAX_ASPECT_RATIO * segments)
     if rp / segments <= 1.5:
         raise ConfigError("aspect_ratio", f"must exceed 1.5 x segments = {1.5 * segments} so that each segment has"
                                           f" r_ps = r_p / segments > 1.5 (r_e = 0.7 r_ps > 1), got {rp}")
