@@ -503,6 +503,7 @@ def _leaves(x, path=()):
         yield path
 
 
+@pytest.mark.slow  # ~7 s on the 2-core machine (schema validation and a plan per case)
 def test_fuzzed_configs_are_rejected_by_the_schema_or_the_plan_or_planned():
     """One config value changed to an odd one (hypothesis, derandomized): the schema refuses it, the plan refuses it
     with a ValueError naming the key, or the plan is built; never another exception (which would be a traceback)."""
@@ -514,7 +515,7 @@ def test_fuzzed_configs_are_rejected_by_the_schema_or_the_plan_or_planned():
     leaves = sorted(_leaves(base), key=str)
     schema = str(REPO / "workflow" / "schemas" / "config.schema.yaml")
 
-    @settings(max_examples=15, deadline=None, derandomize=True, database=None)  # ~0.3 s each
+    @settings(max_examples=40, deadline=None, derandomize=True, database=None)
     @given(path=st.sampled_from(leaves), value=st.sampled_from([0, -1, 1e-9, 1e9, 0.5, 2, 1000, [], [0], "x", None,
                                                                  True, 1e-3, 3.0]))  # fmt: skip
     def check(path, value):
