@@ -465,3 +465,77 @@ def test_report_renders_every_figure_in_headless_chromium(tiny_run, tmp_path):
         m = re.search(rf'id="{fig}"[^>]*data-size="(\d+)x(\d+)"', rendered) or re.search(rf'data-size="(\d+)x(\d+)"[^>]*id="{fig}"', rendered)
         assert m, f"Chromium did not render {fig}"
         assert (int(m.group(1)), int(m.group(2))) == (width, height), fig
+
+
+def test_plan_validates_every_scene_and_cross_field_rule():
+    """Bad values that only a job would have found fail the plan, naming the figure, the point and the key."""
+    cases = [
+        (lambda c: c["figures"]["chapter4"].__setitem__("dt", 0.5), r"fig4_.*config key 'dt'"),
+        (lambda c: c["figures"]["chapter4"]["protocol"].__setitem__("t", [100, 378, 300, 956, 1256, 1756]),
+         r"fig4_.*config key 'protocol.t'"),
+        (lambda c: c["duration"].update(strain_min=100.0, strain_max=10.0), "strain_min = 100"),
+        (lambda c: c["figures"]["phases"].__setitem__("labels", ["isotropic"]), r"figures.phases.labels: 1 labels"),
+        (lambda c: c["analysis"]["pairs"]["params"].__setitem__("dr", -0.25), r"analysis 'pairs'.*'dr': must be in"),
+        (lambda c: c["analysis"]["diffusion"]["params"].__setitem__("trace_threshold", "1e9"),
+         r"analysis 'diffusion'.*'trace_threshold'"),
+    ]
+    for change, message in cases:
+        cfg = load("tiny.yaml")
+        change(cfg)
+        with pytest.raises(ValueError, match=message):
+            fiberplan.build(cfg)
+    fiberplan.build(load("tiny.yaml"))  # and the shipped config passes
+
+
+def test_config_without_label_is_refused(tmp_path):
+    cfg = load("tiny.yaml")
+    del cfg["label"]
+    bad = tmp_path / "nolabel.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    res = snakemake("-n", "--configfile", str(bad), "-d", str(tmp_path), check=False)
+    out = res.stdout + res.stderr
+    assert res.returncode != 0 and "has no 'label'" in out, out[-2000:]
+
+
+def _leaves(x, path=()):
+    if isinstance(x, dict):
+        for k, v in x.items():
+            yield from _leaves(v, path + (k,))
+    elif isinstance(x, list):
+        for k, v in enumerate(x):
+            yield from _leaves(v, path + (k,))
+    else:
+        yield path
+
+
+@pytest.mark.slow  # ~7 s on the 2-core machine (schema validation and a plan per case)
+def test_fuzzed_configs_are_rejected_by_the_schema_or_the_plan_or_planned():
+    """One config value changed to an odd one (hypothesis, derandomized): the schema refuses it, the plan refuses it
+    with a ValueError naming the key, or the plan is built; never another exception (which would be a traceback)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from snakemake.utils import validate
+
+    base = load("tiny.yaml")
+    leaves = sorted(_leaves(base), key=str)
+    schema = str(REPO / "workflow" / "schemas" / "config.schema.yaml")
+
+    @settings(max_examples=40, deadline=None, derandomize=True, database=None)
+    @given(path=st.sampled_from(leaves), value=st.sampled_from([0, -1, 1e-9, 1e9, 0.5, 2, 1000, [], [0], "x", None,
+                                                                 True, 1e-3, 3.0]))  # fmt: skip
+    def check(path, value):
+        cfg = copy.deepcopy(base)
+        node = cfg
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = value
+        try:
+            validate(cfg, schema)
+        except Exception:
+            return
+        try:
+            fiberplan.build(cfg)
+        except ValueError:
+            pass
+
+    check()

@@ -1,13 +1,15 @@
 """Run an analysis over trajectory files and write a self-describing netCDF (``fiberpipe analyze``).
 
-``run(kind, trajectories, out, **params)`` opens each trajectory lazily (xarray), feeds the analysis ``chunk``
+``run(kind, trajectories, out, **params)`` opens each trajectory through the checked reader (io/reader.py), feeds
+the analysis ``chunk``
 frames at a time (so long trajectories never sit in memory at once), stacks the per-file results along a ``run``
 dimension, adds block statistics (statistics.summarise: blocks of ``block`` t_s from ``start``, pooled over runs
 and, with several runs, over seeds) and writes ``out`` atomically (``out.tmp`` then os.replace). The file's
 attributes name the inputs, the kind, the parameters (YAML) and the fiberpipe version.
 
-CLI: ``fiberpipe analyze KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...]``; values are read with
-yaml.safe_load (``--r_max 30``, ``--directions y``, ``--max_fibers null``). Bad kinds or parameters raise
+CLI: ``fiberpipe analyze KIND TRAJ.nc [TRAJ2.nc ...] -o OUT.nc [--name value ...] [--allow-partial] [--overwrite]``;
+values are read with the scene's strict YAML (config_yaml.parse_value: ``--r_max 30``, ``--start 1e9``,
+``--directions y``, ``--max_fibers null``) and checked against each parameter's range. Bad kinds or parameters raise
 ``AnalysisError`` (a ValueError) whose message names the key and the allowed values.
 """
 
@@ -25,6 +27,9 @@ import xarray as xr
 import yaml
 
 from .. import __version__
+from ..config_yaml import parse_value
+from ..io.reader import Trajectory, TrajectoryMeta, open_trajectory
+from ..preflight import check_output, is_analysis_output
 from ..scene import fiber_volume
 from . import clusters as _clusters
 from . import diffusion as _diffusion
@@ -48,55 +53,8 @@ class UnknownKindError(AnalysisError):
 
 
 # ---- file information ---------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class FileInfo:
-    """What the analyses need from a trajectory's attributes (docs/trajectory.md)."""
-
-    path: str
-    aspect_ratio: float
-    shear_rate: float
-    peclet: float
-    rotational_diffusivity: float  # D_R* = D_R t_s (nan if unknown, 0 without Brownian motion)
-    interaction_cutoff: float
-    n_frames: int  # each frame's box: frame_boxes(ds)
-    fibre_of_segment: np.ndarray | None = None  # linked fibres: the fibre of each segment (docs/trajectory.md)
-
-
-def _scene_config(attrs) -> dict:
-    try:
-        cfg = yaml.safe_load(attrs.get("scene", "")) or {}
-    except yaml.YAMLError:
-        cfg = {}
-    return cfg if isinstance(cfg, dict) else {}
-
-
-def rotational_diffusivity_from_attrs(attrs) -> float:
-    """D_R* = D_R t_s of a file: 1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate, 0 without Brownian motion."""
-    cfg = _scene_config(attrs)
-    if cfg.get("brownian", True) is False:
-        return 0.0
-    if "D_R" in str(attrs.get("time_unit", "")):
-        return 1.0
-    pe = float(attrs.get("peclet", math.nan))
-    return 1.0 / pe if pe > 0 else math.nan
-
-
-def file_info(path: str, ds: xr.Dataset) -> FileInfo:
-    attrs = ds.attrs
-    if "aspect_ratio" not in attrs:
-        raise AnalysisError("trajectory", f"{path} has no 'aspect_ratio' attribute; is it a fiberpipe trajectory?")
-    cfg = _scene_config(attrs)
-    if cfg.get("model") == "flexible":
-        cutoff = (cfg.get("cutoffs") or {}).get("normal", 0.66)
-        fibre = np.asarray(ds["fiber_of_segment"].values, dtype=int) if "fiber_of_segment" in ds else None
-    else:
-        cutoff = (cfg.get("interaction") or {}).get("cutoff", 0.66)
-        fibre = None
-    return FileInfo(
-        path=str(path), aspect_ratio=float(attrs["aspect_ratio"]), shear_rate=float(attrs.get("shear_rate", 0.0)),
-        peclet=float(attrs.get("peclet", math.nan)), rotational_diffusivity=rotational_diffusivity_from_attrs(attrs),
-        interaction_cutoff=float(cutoff), n_frames=int(ds.sizes.get("frame", 0)), fibre_of_segment=fibre,
-    )  # fmt: skip
+FileInfo = TrajectoryMeta
+"""What the analyses need from a trajectory: the reader's typed metadata (io/reader.py)."""
 
 
 # ---- parameters ---------------------------------------------------------------------------------------------
@@ -105,9 +63,21 @@ class Param:
     default: Any
     type: str  # float, int, bool, str; a trailing '?' allows None
     help: str
+    low: float | None = None  # allowed range of a number: [low, high], (low, high] with low_open
+    high: float | None = None
+    low_open: bool = False
+
+    def range_text(self) -> str:
+        def text(v, missing):
+            return missing if v is None else (str(int(v)) if float(v).is_integer() else f"{v:g}")
+
+        lo, hi = text(self.low, "-inf"), text(self.high, "inf")
+        return f"{'(' if self.low_open else '['}{lo}, {hi}]"
 
 
 def _coerce(key: str, value, spec: Param):
+    """A parameter value checked like a scene value: its type, a number in any spelling (1e9, '1e9'), finite
+    and inside the parameter's range."""
     if value is None:
         if spec.type.endswith("?"):
             return None
@@ -121,41 +91,72 @@ def _coerce(key: str, value, spec: Param):
         if not isinstance(value, str):
             raise AnalysisError(key, f"must be a string, got {value!r}")
         return value
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise AnalysisError(
             key,
             f"must be a{'n' if base == 'int' else ''} {base}{' or null' if spec.type.endswith('?') else ''}, got {value!r}",
         )
-    if not math.isfinite(value):
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:
+        finite = False
+    if not finite:
         raise AnalysisError(key, f"must be finite, got {value!r}")
-    if base == "int":
-        if int(value) != value:
-            raise AnalysisError(key, f"must be a whole number, got {value!r}")
-        return int(value)
-    return float(value)
+    if base == "int" and int(value) != value:
+        raise AnalysisError(key, f"must be a whole number, got {value!r}")
+    out = int(value) if base == "int" else float(value)
+    if (spec.low is not None and (out < spec.low or (spec.low_open and out == spec.low))) or (
+        spec.high is not None and out > spec.high
+    ):
+        raise AnalysisError(key, f"must be in {spec.range_text()}, got {value!r}")
+    return out
+
+
+def _positive(default, type_: str, help_: str) -> Param:
+    return Param(default, type_, help_, low=0.0, low_open=True)
+
+
+def _count(default, help_: str, low: int = 1, type_: str = "int") -> Param:
+    return Param(default, type_, help_, low=low, high=2**31 - 1)
 
 
 FRAMES = {
-    "every": Param(1, "int", "analyse every n-th frame"),
-    "chunk": Param(50, "int", "frames read at a time"),
-    "block": Param(statistics.DEFAULT_BLOCK, "float", "block length for averages (t_s)"),
+    "every": _count(1, "analyse every n-th frame"),
+    "chunk": _count(50, "frames read at a time"),
+    "block": _positive(statistics.DEFAULT_BLOCK, "float", "block length for averages (t_s)"),
     "start": Param(statistics.DEFAULT_START, "float", "first time of the block averages (t_s)"),
-    "end": Param(None, "float?", "last time of the block averages (t_s); default the end of the run"),
+    "end": Param(None, "float?", "last time of the block averages (t_s, > start); default the end of the run"),
 }
 PAIRS = {
-    "r_max": Param(None, "float?", "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box"),
-    "dr": Param(0.2, "float", "bin width (b)"),
-    "disc_radius": Param(None, "float?", "radius of the g_par discs (b); default r_p"),
-    "slab_thickness": Param(None, "float?", "length of the g_perp shells and the hexatic layer slab (b); default r_p"),
-    "max_fibers": Param(
-        _pairs.DEFAULT_MAX_FIBRES, "int?", "random subset of fibres per frame for the pair functions (null: all)"
-    ),
-    "seed": Param(0, "int", "seed of that subset"),
+    "r_max": _positive(None, "float?", "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box"),
+    "dr": _positive(0.2, "float", "bin width (b)"),
+    "disc_radius": _positive(None, "float?", "radius of the g_par discs (b); default r_p"),
+    "slab_thickness": _positive(None, "float?", "length of the g_perp shells and the hexatic layer slab (b); default r_p"),
+    "max_fibers": _count(_pairs.DEFAULT_MAX_FIBRES, "random subset of fibres per frame for the pair functions (null: all)",
+                         type_="int?"),
+    "seed": Param(0, "int", "seed of that subset", low=0, high=2**32 - 1),
 }
 HEXATIC = {
-    "r_search": Param(8.0, "float", "largest in-plane distance of a hexatic neighbour (b)"),
-    "theta_bins": Param(180, "int", "bins of f(theta) on [0, 180] degrees"),
+    "r_search": _positive(8.0, "float", "largest in-plane distance of a hexatic neighbour (b)"),
+    "theta_bins": _count(180, "bins of f(theta) on [0, 180] degrees"),
 }
+_PHASE_RANGES = {  # each threshold's own range; their order is checked in validate (ORDERED)
+    "S_isotropic_max": (-0.5, 1.0, False), "S_nematic_min": (-0.5, 1.0, False), "psi6_solid_min": (0.0, 1.0, False),
+    "psi6_smectic_low": (0.0, 1.0, False), "psi6_smectic_high": (0.0, 1.0, False), "zero_level": (0.0, None, False),
+    "peak_contrast": (0.0, None, True), "spacing_tolerance": (0.0, 1.0, True),
+}  # fmt: skip
+ORDERED = (
+    ("start", "end", True), ("fit_start", "fit_end", True), ("h_min", "h_max", True),
+    ("S_isotropic_max", "S_nematic_min", False), ("psi6_smectic_low", "psi6_smectic_high", False),
+    ("psi6_smectic_high", "psi6_solid_min", False),
+)
+"""(lower, upper, strict): parameters whose first must lie below (strict) or not above the second, when both
+are given."""
 
 
 @dataclass(frozen=True)
@@ -165,10 +166,11 @@ class Kind:
     name: str
     description: str
     params: dict[str, Param]
-    process: Callable[[xr.Dataset, FileInfo, dict], xr.Dataset]
+    process: Callable[[Trajectory, FileInfo, dict], xr.Dataset]
     summary: tuple[str, ...] = ()
     time_dim: str = "frame"
     finalize: Callable[[xr.Dataset, dict], xr.Dataset] | None = None
+    needs: tuple[str, ...] = ("time", "center", "orientation", "le_offset")  # variables the file must have
 
 
 def validate(kind: str, params: dict) -> dict:
@@ -180,29 +182,18 @@ def validate(kind: str, params: dict) -> dict:
     if unknown:
         raise AnalysisError(unknown[0], f"not a parameter of analysis '{kind}'; allowed: {sorted(spec)}")
     out = {k: _coerce(k, params.get(k, p.default), p) for k, p in spec.items()}
-    for key in ("every", "chunk"):
-        if key in out and out[key] < 1:
-            raise AnalysisError(key, f"must be at least 1, got {out[key]}")
-    if "block" in out and not out["block"] > 0:
-        raise AnalysisError("block", f"must be positive, got {out['block']}")
+    for low, high, strict in ORDERED:
+        a, b = out.get(low), out.get(high)
+        if a is not None and b is not None and (a >= b if strict else a > b):
+            raise AnalysisError(high, f"must be {'above' if strict else 'at least'} '{low}' = {a:g}, got {b:g}")
+    if "directions" in out:
+        d = out["directions"]
+        if not d or any(c not in "xyz" for c in d) or len(set(d)) != len(d):
+            raise AnalysisError("directions", f"must be a non-empty subset of 'xyz' such as 'xyz' or 'y', got {d!r}")
     return out
 
 
 # ---- per-frame processing -----------------------------------------------------------------------------------
-def _frame_chunks(ds: xr.Dataset, variables: list[str], every: int, chunk: int):
-    """Yield (frame indices, {variable: array}, time) for ``chunk`` analysed frames at a time."""
-    n = ds.sizes["frame"]
-    step = chunk * every
-    for begin in range(0, n, step):
-        sel = slice(begin, min(begin + step, n), every)
-        sub = ds[variables + ["time"]].isel(frame=sel)
-        yield (
-            np.arange(n)[sel],
-            {v: np.asarray(sub[v].values) for v in variables},
-            np.asarray(sub["time"].values, dtype=float),
-        )
-
-
 def frame_boxes(ds: xr.Dataset) -> np.ndarray:
     """Box sides of every frame, (frames, 3): ``frame_box`` where the file has it (linked fibres, whose box changes
     every ``box_every`` while drying, Eq. 4.6), else the file's one ``box`` for every frame."""
@@ -212,12 +203,12 @@ def frame_boxes(ds: xr.Dataset) -> np.ndarray:
     return np.broadcast_to(np.asarray(ds["box"].values, dtype=float), (n, 3))
 
 
-def _per_frame(ds, params, variables, fn) -> xr.Dataset:
-    """Concatenate ``fn(arrays, frame_indices, time, box)`` over the frames, called once per run of consecutive
-    analysed frames that share one box (so every frame is analysed in its own box)."""
-    boxes = frame_boxes(ds)
+def _per_frame(traj: Trajectory, params, variables, fn) -> xr.Dataset:
+    """Concatenate ``fn(arrays, frame_indices, time, box)`` over the (checked) frames, called once per run of
+    consecutive analysed frames that share one box (so every frame is analysed in its own box)."""
+    boxes = frame_boxes(traj.ds)
     pieces = []
-    for idx, arrays, time in _frame_chunks(ds, variables, params["every"], params["chunk"]):
+    for idx, arrays, time in traj.frames(variables, params["every"], params["chunk"]):
         b = boxes[idx]
         cuts = np.flatnonzero(np.any(b[1:] != b[:-1], axis=1)) + 1
         for part in np.split(np.arange(idx.size), cuts):
@@ -228,36 +219,36 @@ def _per_frame(ds, params, variables, fn) -> xr.Dataset:
     return xr.concat(pieces, dim="frame", data_vars="minimal", coords="minimal", compat="override", join="outer")
 
 
-def _order_fn(ds, info, p):
-    return _per_frame(ds, p, ["orientation"], lambda a, idx, t, box: _order.order_parameters(a["orientation"], t))
+def _order_fn(traj, info, p):
+    return _per_frame(traj, p, ["orientation"], lambda a, idx, t, box: _order.order_parameters(a["orientation"], t))
 
 
 def _pair_kw(p):
     return {k: p[k] for k in ("r_max", "dr", "disc_radius", "slab_thickness", "max_fibers", "seed")}
 
 
-def _pairs_fn(ds, info, p):
+def _pairs_fn(traj, info, p):
     def fn(a, idx, t, box):
         return _pairs.pair_distributions(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio,
                                          orientation=a["orientation"], time=t, frame_index=idx, **_pair_kw(p))  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
-def _hexatic_fn(ds, info, p):
+def _hexatic_fn(traj, info, p):
     def fn(a, idx, t, box):
         return _hexatic.hexatic_order(a["center"], box, a["le_offset"], aspect_ratio=info.aspect_ratio,
                                       orientation=a["orientation"], r_search=p["r_search"],
                                       slab_thickness=p["slab_thickness"], theta_bins=p["theta_bins"], time=t)  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
 def _h_cut(p, info, key="h_cut"):
     return info.interaction_cutoff if p[key] is None else p[key]
 
 
-def _clusters_fn(ds, info, p):
+def _clusters_fn(traj, info, p):
     def fn(a, idx, t, box):
         return _clusters.find_clusters(
             a["center"], a["orientation"], box, a["le_offset"], half_length=info.aspect_ratio,
@@ -265,16 +256,16 @@ def _clusters_fn(ds, info, p):
             time=t,
         )  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
-def _segregation_fn(ds, info, p):
+def _segregation_fn(traj, info, p):
     side = 1.5 * info.aspect_ratio if p["bin_side"] is None else p["bin_side"]
     volume = p["segment_volume"]
     if volume is None and info.fibre_of_segment is not None:  # linked fibres: Phi = N_fib (2 pi r_p + 4 pi/3) / V
-        volume = fiber_volume(float(ds.attrs["fiber_aspect_ratio"])) / int(ds.attrs["segments"])
+        volume = fiber_volume(info.fiber_aspect_ratio) / info.segments
     return _per_frame(
-        ds,
+        traj,
         p,
         ["center"],
         lambda a, idx, t, box: _segregation.intensity_of_segregation(
@@ -288,7 +279,9 @@ def _segregation_fn(ds, info, p):
     )
 
 
-def _elastic_fn(ds, info, p):
+def _elastic_fn(traj, info, p):
+    ds = traj.ds
+
     def fn(a, idx, t, box):
         out = _elastic.contact_separations(
             a["center"], a["orientation"], box, a["le_offset"], half_length=info.aspect_ratio,
@@ -308,10 +301,10 @@ def _elastic_fn(ds, info, p):
         out["elastic_energy"] = ("frame", value, attrs)
         return out
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
-def _phase_fn(ds, info, p):
+def _phase_fn(traj, info, p):
     def fn(a, idx, t, box):
         o = _order.order_parameters(a["orientation"], t)
         n = o["director"].values
@@ -322,7 +315,7 @@ def _phase_fn(ds, info, p):
         return xr.merge([o[["S", "biaxiality", "director", "time"]], g[["g", "g_par", "g_perp"]],
                          h[["psi6", "psi6_local", "f_theta"]]], combine_attrs="drop")  # fmt: skip
 
-    return _per_frame(ds, p, ["center", "orientation", "le_offset"], fn)
+    return _per_frame(traj, p, ["center", "orientation", "le_offset"], fn)
 
 
 def _phase_finalize(stacked: xr.Dataset, p: dict) -> xr.Dataset:
@@ -333,7 +326,8 @@ def _phase_finalize(stacked: xr.Dataset, p: dict) -> xr.Dataset:
                                  **th)  # fmt: skip
 
 
-def _stress_fn(ds, info, p):
+def _stress_fn(traj, info, p):
+    ds = traj.ds
     written = np.flatnonzero(np.asarray(ds["series_step"].values) >= 0)
     if written.size == 0:
         raise AnalysisError("trajectory", f"{info.path} has no written series entries")
@@ -354,8 +348,9 @@ def _stress_fn(ds, info, p):
     return out.assign_coords(series=np.arange(out.sizes["series"]))
 
 
-def _diffusion_fn(ds, info, p):
-    time = np.asarray(ds["time"].values, dtype=float)
+def _diffusion_fn(traj, info, p):
+    ds = traj.ds
+    time = traj.frame_values("time")
     dt = _diffusion.frame_spacing(time)
     start_frame = int(np.searchsorted(time, p["start"] - 1e-9 * dt))
     span = time.size - 1 - start_frame
@@ -367,7 +362,7 @@ def _diffusion_fn(ds, info, p):
         _diffusion.to_frames("origin_every", p["origin_every"], dt, 1), start_frame, p["directions"], p["groups"])  # fmt: skip
     use_q = "quaternion" in ds
     variables = ["unwrapped_center", "orientation"] + (["quaternion"] if use_q else [])
-    for _, arrays, _ in _frame_chunks(ds, variables, 1, p["chunk"]):
+    for _, arrays, _ in traj.frames(variables, 1, p["chunk"]):
         acc.add(arrays["unwrapped_center"], arrays["orientation"], arrays.get("quaternion"))
     d_r = info.rotational_diffusivity if p["rotational_diffusivity"] is None else p["rotational_diffusivity"]
     return _diffusion.finish(acc, dt, fit_start=p["fit_start"], fit_end=p["fit_end"], trace_threshold=p["trace_threshold"],
@@ -386,51 +381,56 @@ def _over_runs(stacked: xr.Dataset, p: dict) -> xr.Dataset:
 
 
 _STRESS_PARAMS = {
-    "chunk": Param(100_000, "int", "series entries read at a time"),
+    "chunk": _count(100_000, "series entries read at a time"),
     "block": FRAMES["block"], "start": FRAMES["start"], "end": FRAMES["end"],
-    "rotational_diffusivity": Param(None, "float?", "D_R* = D_R t_s for N/(eta0 D_R); default from the file"),
+    "rotational_diffusivity": Param(None, "float?", "D_R* = D_R t_s for N/(eta0 D_R); default from the file", low=0.0),
 }  # fmt: skip
 _DIFFUSION_PARAMS = {
     "chunk": FRAMES["chunk"],
-    "start": Param(0.0, "float", "first time origin (t_s)"),
-    "max_lag": Param(None, "float?", "longest lag (t_s); default half the span after start"),
-    "origin_every": Param(None, "float?", "spacing of time origins (t_s); default every frame"),
-    "fit_start": Param(0.0, "float", "start of the MSD fit window (t_s)"),
-    "fit_end": Param(None, "float?", "end of the MSD fit window (t_s); default max_lag"),
-    "trace_threshold": Param(0.3, "float", "D_R is fitted until Tr<R> first falls to this value"),
+    "start": Param(0.0, "float", "first time origin (t_s)", low=0.0),
+    "max_lag": _positive(None, "float?", "longest lag (t_s); default half the span after start"),
+    "origin_every": _positive(None, "float?", "spacing of time origins (t_s); default every frame"),
+    "fit_start": Param(0.0, "float", "start of the MSD fit window (t_s)", low=0.0),
+    "fit_end": _positive(None, "float?", "end of the MSD fit window (t_s, > fit_start); default max_lag"),
+    "trace_threshold": Param(0.3, "float", "D_R is fitted until Tr<R> first falls to this value", low=0.0, high=1.0,
+                             low_open=True),
     "directions": Param("xyz", "str", "components of the MSD ('y' under shear)"),
-    "groups": Param(10, "int", "fibre groups for the standard errors"),
+    "groups": _count(10, "fibre groups for the standard errors", low=2),
     "rotational_diffusivity": _STRESS_PARAMS["rotational_diffusivity"],
 }  # fmt: skip
 
 KINDS: dict[str, Kind] = {
     "stress": Kind("stress", "eta_r, N1, N2, S from the in-run stress series, block averaged (Eqs. 3.17-3.18)",
-                   _STRESS_PARAMS, _stress_fn, _stress.SUMMARY, time_dim="series"),
+                   _STRESS_PARAMS, _stress_fn, _stress.SUMMARY, time_dim="series",
+                   needs=("series_step", "series_time", "series_stress")),
     "order": Kind("order", "Q tensor, S, director, biaxiality per frame (Eq. 3.22)", dict(FRAMES), _order_fn,
-                  ("S", "biaxiality")),
+                  ("S", "biaxiality"), needs=("time", "orientation")),
     "pairs": Kind("pairs", "g(r), g_par(r), g_perp(r) per frame", {**FRAMES, **PAIRS}, _pairs_fn, ("g", "g_par", "g_perp")),
     "hexatic": Kind("hexatic", "psi_6 in layers and f(theta) (Eqs. 3.23-3.24)",
                     {**FRAMES, "slab_thickness": PAIRS["slab_thickness"], **HEXATIC}, _hexatic_fn,
                     ("psi6", "psi6_local", "f_theta")),
     "diffusion": Kind("diffusion", "MSD, aftereffect operator, D_T, D_R (Eqs. 3.19-3.21)", _DIFFUSION_PARAMS,
-                      _diffusion_fn, finalize=_over_runs),
+                      _diffusion_fn, finalize=_over_runs, needs=("time", "unwrapped_center", "orientation")),
     "clusters": Kind("clusters", "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)",
-                     {**FRAMES, "h_cut": Param(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
-                      "min_size": Param(2, "int", "smallest cluster listed in the table"),
-                      "major_fraction": Param(0.8, "float", "rg_major, volume_major: largest clusters of at least this fraction of the fibres")},
+                     {**FRAMES, "h_cut": _positive(None, "float?", "contact if h < h_cut (b); default the scene's cutoff"),
+                      "min_size": _count(2, "smallest cluster listed in the table"),
+                      "major_fraction": Param(0.8, "float", "rg_major, volume_major: largest clusters of at least this fraction of the fibres",
+                                              low=0.0, high=1.0, low_open=True)},
                      _clusters_fn, ("n_clusters", "largest_size", "largest_fraction", "mean_size", "weight_average_size",
                                     "rg_largest", "n_contacts", "rg_major", "volume_major")),
     "segregation": Kind("segregation", "intensity of segregation (Eqs. 2.142-2.143)",
-                        {**FRAMES, "bin_side": Param(None, "float?", "bin side (b); default 1.5 r_p"),
-                         "segment_volume": Param(None, "float?", "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)")},
-                        _segregation_fn, ("intensity",)),
+                        {**FRAMES, "bin_side": _positive(None, "float?", "bin side (b); default 1.5 r_p"),
+                         "segment_volume": _positive(None, "float?", "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)")},
+                        _segregation_fn, ("intensity",), needs=("time", "center")),
     "elastic": Kind("elastic", "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)",
-                    {**FRAMES, "h_max": Param(None, "float?", "largest separation counted (b); default the scene's cutoff"),
-                     "h_min": Param(-1.0, "float", "smallest separation bin edge (b)"), "bins": Param(50, "int", "histogram bins")},
+                    {**FRAMES, "h_max": _positive(None, "float?", "largest separation counted (b); default the scene's cutoff"),
+                     "h_min": Param(-1.0, "float", "smallest separation bin edge (b, < h_max)", low=-2.0),
+                     "bins": _count(50, "histogram bins")},
                     _elastic_fn, ("h_histogram", "n_close_pairs", "mean_h", "elastic_energy")),
     "phase": Kind("phase", "isotropic / nematic / smectic / solid from S, g_par and psi6 (Sec. 3.3.2)",
                   {**FRAMES, **PAIRS, **HEXATIC,
-                   **{k: Param(v, "float", "classification threshold (Sec. 3.3.2)") for k, v in _phase.THRESHOLDS.items()}},
+                   **{k: Param(v, "float", "classification threshold (Sec. 3.3.2)", *_PHASE_RANGES[k])
+                      for k, v in _phase.THRESHOLDS.items()}},
                   _phase_fn, ("S", "psi6", "psi6_local", "g", "g_par", "g_perp", "f_theta"), finalize=_phase_finalize),
 }  # fmt: skip
 
@@ -460,6 +460,7 @@ def _clean_attrs(ds: xr.Dataset) -> xr.Dataset:
 def write_atomic(ds: xr.Dataset, out: str) -> None:
     """Write ``ds`` to ``out`` through ``out + '.tmp'`` and os.replace, so ``out`` is never half written."""
     tmp = str(out) + ".tmp"
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     try:
         ds.to_netcdf(tmp)
         os.replace(tmp, out)
@@ -480,20 +481,24 @@ def _check_blocks(stacked: xr.Dataset, kind: Kind, p: dict, paths: list[str]) ->
                                          f"(times {span}); lower 'start' or 'block'")  # fmt: skip
 
 
-def run(kind: str, trajectories: list[str], out: str, **params) -> xr.Dataset:
-    """Analyse ``trajectories`` with analysis ``kind`` and write the result to ``out``; returns the dataset."""
+def run(kind: str, trajectories: list[str], out: str, *, allow_partial: bool = False, overwrite: bool = False,
+        **params) -> xr.Dataset:
+    """Analyse ``trajectories`` with analysis ``kind`` and write the result to ``out``; returns the dataset.
+
+    Every input goes through the checked reader (io/reader.py; ``allow_partial`` admits unfinished runs' files).
+    ``out`` must not be an input, a directory or a device; an existing file there is replaced only if it is an
+    earlier analysis output, or with ``overwrite`` (preflight.check_output)."""
     p = validate(kind, params)
     spec = KINDS[kind]
     if not trajectories:
         raise AnalysisError("trajectories", "give at least one trajectory file")
-    for path in trajectories:
-        if not os.path.isfile(path):
-            raise AnalysisError("trajectories", f"file not found: {path}")
+    check_output(out, inputs=trajectories, overwrite=overwrite, replaceable=is_analysis_output)
     per_file, infos = [], []
     for path in trajectories:
-        with xr.open_dataset(path, decode_times=False) as ds:
-            info = file_info(path, ds)
-            res = spec.process(ds, info, p)
+        with open_trajectory(path, allow_partial=allow_partial, purpose=f"analysis '{kind}'") as traj:
+            traj.require(spec.needs, f"analysis '{kind}'")
+            info = traj.meta
+            res = spec.process(traj, info, p)
         for name, value in (
             ("aspect_ratio", info.aspect_ratio),
             ("shear_rate", info.shear_rate),
@@ -552,8 +557,14 @@ def add_cli(subparsers) -> argparse.ArgumentParser:
     return parser
 
 
+FLAGS = {"--allow-partial": "allow_partial", "--overwrite": "overwrite"}
+"""Options of ``analyze`` without a value."""
+
+
 def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
-    """Split ``TRAJ... -o OUT --name value ...`` into trajectories, output and YAML-converted parameters."""
+    """Split ``TRAJ... -o OUT --name value ...`` into trajectories, output and parameters (values parsed like the
+    scene's YAML, config_yaml.parse_value: 1e9 is a number). The flags ``--allow-partial`` and ``--overwrite``
+    come back as True under ``allow_partial`` / ``overwrite``."""
     trajectories, out, params = [], None, {}
     k = 0
     while k < len(tokens):
@@ -563,6 +574,10 @@ def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
                 raise AnalysisError("out", "-o needs a file name")
             out, k = tokens[k + 1], k + 2
             continue
+        if tok in FLAGS:
+            params[FLAGS[tok]] = True
+            k += 1
+            continue
         if tok.startswith("--"):
             name, eq, value = tok[2:].partition("=")
             if not eq:
@@ -570,9 +585,9 @@ def parse_rest(tokens: list[str]) -> tuple[list[str], str | None, dict]:
                     raise AnalysisError(name.replace("-", "_"), "needs a value (--name value)")
                 value, k = tokens[k + 1], k + 1
             try:
-                params[name.replace("-", "_")] = yaml.safe_load(value)
-            except yaml.YAMLError as exc:
-                raise AnalysisError(name, f"value {value!r} is not valid YAML ({exc.problem})") from None
+                params[name.replace("-", "_")] = parse_value(value)
+            except ValueError as exc:
+                raise AnalysisError(name, f"value {value!r} is not valid ({exc})") from None
             k += 1
             continue
         trajectories.append(tok)
