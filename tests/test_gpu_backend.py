@@ -143,6 +143,21 @@ def test_one_step_and_short_trajectory_float64(gpu, merged):
     assert dev.pair_builds == ref.pair_builds
 
 
+@pytest.mark.parametrize("stress,noise", [("spheroid", "euler"), ("spheroid", "ab2"), ("thesis", "euler")])
+def test_stress_forms_and_noise_schemes_float64(gpu, stress, noise):
+    """The spheroid stresslet / lambda Brownian stress and the Euler-Maruyama noise follow NumPy on the card too."""
+    scene = _small_scene(stress=stress, noise=noise, peclet=[1.0, 10.0])
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    dev = gpu.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=64)
+    ra, rb = ref.advance(200), dev.advance(200)
+    for name in ("position", "quaternion", "velocity_prev", "quaternion_rate_prev"):
+        assert _rel(getattr(dev.state, name), getattr(ref.state, name)) <= 1e-10, name
+    for x, y in zip(ra, rb):
+        for f in ("stress", "stress_stresslet", "stress_brownian"):
+            assert _rel(getattr(y, f), getattr(x, f)) <= 1e-10, f
+
+
 def test_float32_trajectory_close(gpu):
     scene = _small_scene()
     state = initial_state(scene)

@@ -281,3 +281,31 @@ def test_single_fibre_replicas(cupy_backend):
     gpu = cupy_backend.CupyBackend(scene, state, precision="float64")
     _compare_records(ref.advance(120), gpu.advance(120), 1e-12)
     _compare(ref, gpu, 1e-12)
+
+
+@pytest.mark.parametrize("stress,noise", [("spheroid", "euler"), ("spheroid", "ab2"), ("thesis", "euler")])
+def test_float64_stress_forms_and_noise_schemes(cupy_backend, stress, noise):
+    """stress: spheroid (Kim-Karrila stresslet with the contact-torque rotation, lambda Brownian stress) and
+    noise: euler (Brownian increment outside the AB2 history) in the kernels = NumPy, with contacts and shear."""
+    scene = _scene(stress=stress, noise=noise, peclet=[1.0, 10.0], n_fibers=400, volume_fraction=0.08)
+    state = _with_offsets(scene, [3.1, -7.7])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    for target in (20, 60):
+        _compare_records(ref.advance(target), gpu.advance(target), 1e-12)
+    assert max(r.contacts for r in ref.observe()) > 0  # contact torques enter p_dot of the stresslet
+    _compare(ref, gpu, 1e-12)
+    _compare_records(ref.observe(), gpu.observe(), 1e-12)
+
+
+def test_orientation_jump_limit_is_per_replica(cupy_backend):
+    """A replica whose Brownian step is large (D_R* dt = 0.02) runs where the fixed 0.5 rad check tripped; the
+    kernel reads each replica's own limit (RP_MAX_TURN_COS) as NumPy does."""
+    scene = build_scene(dict(n_fibers=300, peclet=[1e-3, 1e-3], replicas=2, dt=2e-2, t_end=1.0, volume_fraction=0.002,
+                             interaction=dict(f_rep=0.0), output=dict(every=0.2, series_every=5), seed=4, noise="euler"))
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=5, check_every=10)
+    assert np.allclose(gpu.rprm[:, cupy_backend.RP_MAX_TURN_COS], ref.model.max_turn_cos)
+    _compare_records(ref.advance(30), gpu.advance(30), 1e-12)
+    _compare(ref, gpu, 1e-12)

@@ -28,7 +28,9 @@ from typing import Any
 import yaml
 
 from .physics.langevin import moments_of_inertia
+from .engine.integrator import NOISE_SCHEMES
 from .physics.resistance import ResistanceFunctions, resistance_functions
+from .physics.stress import STRESS_FORMS
 
 ROTATIONAL_TIME_SCALE_BELOW_PECLET = 1e-2
 """Eq. 2.60: below this Peclet number the time unit is 1/D_R."""
@@ -64,6 +66,8 @@ DEFAULTS: dict[str, Any] = {
     "backend": "numpy",
     "precision": "float64",
     "title": "",
+    "stress": "thesis",
+    "noise": "ab2",
 }
 
 KNOWN_TOP = set(DEFAULTS)
@@ -183,8 +187,17 @@ class Scene(_SceneGeometry):
     backend: str
     precision: str
     resistance: ResistanceFunctions = field(repr=False)
+    stress: str = "thesis"  # physics.stress.STRESS_FORMS: the thesis's slender-body form or the spheroid's own
+    noise: str = "ab2"  # engine.integrator.NOISE_SCHEMES: AB2 on the noise too (thesis) or Euler-Maruyama
 
     # ---- derived quantities -------------------------------------------------------------------------
+    @property
+    def hydrodynamic_volume_fraction(self) -> float:
+        """N (4 pi/3) l^3 / r_e^2 / V: volume fraction of the equivalent spheroids (semi-axes l, l/r_e) that set the
+        drag and the ``spheroid`` stress; compare with the spheroid literature at this Phi, not volume_fraction."""
+        r_e = self.resistance.equivalent_aspect_ratio
+        return self.n_fibers * (4.0 * math.pi / 3.0) * self.aspect_ratio**3 / r_e**2 / self.volume
+
     @property
     def time_scale(self) -> str:
         """'rotational_diffusion' (t_s = 1/D_R) or 'shear' (t_s = 1/shear-rate), Eq. 2.60."""
@@ -345,6 +358,12 @@ def build_scene(user: dict) -> Scene:
         raise ConfigError("precision", f"must be 'float64' or 'float32', got {cfg['precision']!r}")
     if cfg["backend"] == "numpy" and cfg["precision"] != "float64":
         raise ConfigError("precision", "the numpy reference backend runs in 'float64' only")
+    if cfg["stress"] not in STRESS_FORMS:
+        raise ConfigError("stress", f"must be one of {list(STRESS_FORMS)} (the thesis's slender-body stresslet or the"
+                                    f" equivalent spheroid's full one), got {cfg['stress']!r}")
+    if cfg["noise"] not in NOISE_SCHEMES:
+        raise ConfigError("noise", f"must be one of {list(NOISE_SCHEMES)} (AB2 on the whole velocity, the thesis's, or"
+                                   f" AB2 deterministic + Euler-Maruyama Brownian increment), got {cfg['noise']!r}")
     init = cfg["init"]
     if not isinstance(init, str) or not (init in ("random", "lattice", "hexagonal") or init.endswith(".nc")):
         raise ConfigError("init", "must be 'random', 'lattice' (rectangular, the thesis's), 'hexagonal' or a path to a"
@@ -390,6 +409,8 @@ def build_scene(user: dict) -> Scene:
         backend=cfg["backend"],
         precision=cfg["precision"],
         resistance=resistance_functions(rp),
+        stress=cfg["stress"],
+        noise=cfg["noise"],
     )
 
 

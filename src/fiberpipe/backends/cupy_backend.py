@@ -39,6 +39,7 @@ except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
 from . import numpy_backend as _reference
 from .kernel_source import PLAIN, compile_options, kernel_source, rigid_name_expressions
 from ..engine.errors import BlowUp
+from ..engine.integrator import NOISE_SCHEME_CODES
 from ..engine.neighbours import VerletList
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
@@ -48,8 +49,8 @@ from ..physics import stress as stress_mod
 # ---- layouts (keep in sync with kernels/rigid.cu) ----------------------------------------------------------------
 P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
            "tm_perp", "tm_diff", "rm_perp", "rm_diff", "tn_perp", "tn_diff", "rn_perp", "rn_diff", "skin", "max_overlap",
-           "list_cutoff", "max_rot_cos")
-RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = range(10)
+           "list_cutoff", "reserved_22", "stress_form", "XM", "YM", "ZM", "YH", "noise_scheme")
+RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS = range(10)
 RP_STRIDE = 10
 RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE = range(5)
 RI_STRIDE = 8
@@ -61,7 +62,6 @@ C_STEP, C_STEP_NEXT, C_HIST, C_HIST_NEXT, C_BUILDS = range(5)
 F_BAD, F_BAD_STEP, F_LIST_NEED, F_CELL_NEED = range(4)
 R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
 PARTIAL_STRIDE = 16
-_MAX_ROTATION_COS = getattr(_reference, "MAX_ROTATION_COS", None)  # the NumPy backend's orientation-jump check
 NO_STEP = np.uint64(0xFFFFFFFFFFFFFFFF)
 
 _MODULES: dict = {}
@@ -163,7 +163,9 @@ class CupyBackend:
             "tn_perp": m.trans_noise_op[0], "tn_diff": m.trans_noise_op[1] - m.trans_noise_op[0],
             "rn_perp": m.rot_noise_op[0], "rn_diff": m.rot_noise_op[1] - m.rot_noise_op[0],
             "skin": sc.skin, "max_overlap": sc.max_overlap, "list_cutoff": 2.0 * sc.half_length + list_gap,
-            "max_rot_cos": _MAX_ROTATION_COS if _MAX_ROTATION_COS is not None else -2.0,
+            "reserved_22": 0.0, "stress_form": float(stress_mod.STRESS_FORMS.index(m.stress_form)),
+            "XM": sc.resistance.X_M, "YM": sc.resistance.Y_M, "ZM": sc.resistance.Z_M, "YH": sc.resistance.Y_H,
+            "noise_scheme": float(NOISE_SCHEME_CODES[m.integrator.noise]),
         }
         self._prm_host = np.array([prm[k] for k in P_NAMES], dtype=np.float64)
         R = self.R
@@ -184,6 +186,7 @@ class CupyBackend:
             rprm[r, RP_TNOISE] = m.torque_noise[r]
             rprm[r, RP_LX:RP_LZ + 1] = box[r]
             rprm[r, RP_WX:RP_WZ + 1] = width
+            rprm[r, RP_MAX_TURN_COS] = m.max_turn_cos[r]
             rint[r, RI_NX:RI_NZ + 1] = n_cells
             rint[r, RI_BASE] = base
             rint[r, RI_BRUTE] = int(brute)
@@ -435,13 +438,10 @@ class CupyBackend:
         for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
             bracket[a, b] = bracket[b, a] = row[R_STRESSLET + k]
             pp[a, b] = pp[b, a] = row[R_PP + k]
-        sl = stress_mod.to_components(4.0 * math.pi * rp**3 / (3.0 * math.log(2.0 * rp) * volume) * bracket)
-        d_r = self.model.rotational_diffusivities[r]
-        if d_r == 0.0:
-            br = stress_mod.to_components(np.zeros((3, 3)))
-        else:
-            Q = pp - self.N * np.eye(3) / 3.0
-            br = stress_mod.to_components(24.0 * math.pi * rp**3 * sc.resistance.Y_C * d_r / volume * Q)
+        m = self.model
+        sl = stress_mod.to_components(stress_mod.stresslet_prefactor(m.stress_form, rp, volume) * bracket)
+        br = stress_mod.to_components(stress_mod.brownian_stress_from_sum(
+            pp, self.N, rp, m.brownian_coefficient, m.rotational_diffusivities[r], volume))
         order = pp / self.N - np.eye(3) / 3.0
         min_gap = float(row[R_MINGAP])
         return SeriesRecord(
@@ -515,16 +515,8 @@ class CupyBackend:
                     f" beyond max_overlap = {sc.max_overlap} b; the time step dt = {sc.dt} is probably"
                     f" too large for the repulsion (f_rep = {sc.interaction.f_rep}, a_rep = {sc.interaction.a_rep})",
                     step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
-        if last_good is not None and _MAX_ROTATION_COS is not None:
-            cos = np.sum(last_good.orientation * p, axis=-1)
-            if np.min(cos) < _MAX_ROTATION_COS:
-                r, k = np.unravel_index(np.argmin(cos), cos.shape)
-                angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
-                limit_deg = np.degrees(getattr(_reference, "MAX_ROTATION_PER_STEP", np.arccos(_MAX_ROTATION_COS)))
-                raise _blowup(
-                    f"orientation jump at step {state.step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
-                    f" (limit {limit_deg:.0f}); the time step dt = {sc.dt} is probably too large",
-                    step=state.step, replica=int(r), fibers=(int(k),), last_good=last_good, reason="orientation")
+        if last_good is not None:
+            _reference.check_orientation_jump(self.model, sc.dt, np.sum(last_good.orientation * p, axis=-1), state.step, last_good)
         raise _blowup(f"the GPU flagged a blow-up at step {state.step} that the host check does not reproduce"
                       f" ({self.precision} rounding near a threshold)",
                       step=state.step, replica=0, fibers=(), last_good=last_good, reason="unspecified")

@@ -15,9 +15,19 @@ from ..physics import quaternion
 from ..physics.noise import brownian_normals
 
 
-MAX_ROTATION_PER_STEP = 0.5
-"""Radians. Rotational noise this large per step means D_R* dt ~ 0.1: no result would be meaningful."""
-MAX_ROTATION_COS = float(np.cos(MAX_ROTATION_PER_STEP))
+
+def check_orientation_jump(model: RigidModel, dt: float, cos: np.ndarray, step: int, last_good) -> None:
+    """Raise BlowUp for the first replica (then fibre of smallest cos) whose p_old . p_new (R, N) is below its
+    replica's limit cos (RigidModel.max_turn_cos: 0.5 rad plus the 1e-9 Brownian tail, engine.integrator)."""
+    for r in range(cos.shape[0]):
+        if np.min(cos[r]) < model.max_turn_cos[r]:
+            k = int(np.argmin(cos[r]))
+            angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
+            raise BlowUp(
+                f"orientation jump at step {step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
+                f" (limit {np.degrees(model.max_turn[r]):.0f}: 0.5 rad plus the Brownian tail of probability 1e-9);"
+                f" the time step dt = {dt} is probably too large",
+                step=step, replica=int(r), fibers=(k,), last_good=last_good, reason="orientation")
 
 
 class NumpyBackend:
@@ -65,15 +75,8 @@ class NumpyBackend:
                     step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
 
     def _check_rotation(self, p_old: np.ndarray, p_new: np.ndarray, state: State, last_good) -> None:
-        """A fibre axis turning by more than MAX_ROTATION_PER_STEP in one step means the step is far too large."""
-        cos = np.sum(p_old * p_new, axis=-1)
-        if np.min(cos) < MAX_ROTATION_COS:
-            r, k = np.unravel_index(np.argmin(cos), cos.shape)
-            angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
-            raise BlowUp(
-                f"orientation jump at step {state.step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
-                f" (limit {np.degrees(MAX_ROTATION_PER_STEP):.0f}); the time step dt = {self.scene.dt} is probably too large",
-                step=state.step, replica=int(r), fibers=(int(k),), last_good=last_good, reason="orientation")
+        """An axis turning by more than its replica's model.max_turn in one step means the step is far too large."""
+        check_orientation_jump(self.model, self.scene.dt, np.sum(p_old * p_new, axis=-1), state.step, last_good)
 
     def _record(self, r: int, p: np.ndarray, omega_det: np.ndarray) -> SeriesRecord:
         st, it = self.state, self._inter[r]
@@ -121,15 +124,17 @@ class NumpyBackend:
                 velocity[:, 0] -= crossings * model.shear_rates[r] * st.box[r, 2]
                 q_rate = st.quaternion_rate_prev[r]
             else:
+                u_b = w_b = None
                 if sc.brownian:
                     normals = brownian_normals(sc.seed, r, st.step, sc.n_fibers)
                     u_b, w_b = model.brownian_rates(p, normals, r)
-                    u = u + u_b
-                    omega = omega + w_b
+                u, u_euler = model.integrator.split(u, u_b)
+                omega, w_euler = model.integrator.split(omega, w_b)
                 q_rate = quaternion.rate(st.quaternion[r], omega)
+                q_euler = None if w_euler is None else quaternion.rate(st.quaternion[r], w_euler)
                 unwrapped, wrapped, q_new, off_new, shift, velocity = advance_replica(
                     st.position[r], st.quaternion[r], u, q_rate, st.velocity_prev[r], st.quaternion_rate_prev[r],
-                    st.box[r], st.le_offset[r], model.shear_rates[r], dt, st.has_history)
+                    st.box[r], st.le_offset[r], model.shear_rates[r], dt, st.has_history, u_euler, q_euler)
             new.position[r] = wrapped
             new.quaternion[r] = q_new
             new.le_offset[r] = off_new

@@ -11,6 +11,7 @@ import numpy as np
 
 from .. import space
 from ..physics import flow, forces, stress
+from .integrator import Integrator, orientation_jump_cos, orientation_jump_limit
 from ..physics.geometry import segment_contact
 from ..physics.resistance import apply_transversely_isotropic
 
@@ -48,6 +49,12 @@ class RigidModel:
         it = scene.interaction
         self.law = (it.f_rep, it.a_rep, it.f_att, it.a_att)
         self.cutoff = it.cutoff
+        self.stress_form = scene.stress
+        self.brownian_coefficient = stress.brownian_coefficient(scene.stress, res)
+        self.integrator = Integrator(scene.noise)
+        # per replica: the largest believable turn of an axis in one step and its cosine (integrator.orientation_jump_limit)
+        self.max_turn = tuple(orientation_jump_limit(d, scene.dt, self.integrator) for d in self.rotational_diffusivities)
+        self.max_turn_cos = tuple(orientation_jump_cos(t) for t in self.max_turn)
 
     # ---- interactions -------------------------------------------------------------------------------
     def interactions(self, position, p, box, offset, i, j) -> Interactions:
@@ -100,10 +107,11 @@ class RigidModel:
 
     # ---- observables --------------------------------------------------------------------------------
     def stress(self, p, omega_deterministic, inter: Interactions, volume: float, replica: int):
-        """(total, virial, stresslet, brownian) particle stress components (6,) each, in eta0/t_s."""
+        """(total, virial, stresslet, brownian) particle stress components (6,) each, in eta0/t_s (scene.stress form)."""
         rp = self.scene.aspect_ratio
         v = stress.to_components(stress.virial_prefactor(rp, volume) * inter.virial)
         p_dot = np.cross(omega_deterministic, p)
-        sl = stress.to_components(stress.stresslet_stress(p, p_dot, flow.velocity_gradient(self.shear_rates[replica]), rp, volume))
-        br = stress.to_components(stress.brownian_stress(p, rp, self.scene.resistance.Y_C, self.rotational_diffusivities[replica], volume))
+        G = flow.velocity_gradient(self.shear_rates[replica])
+        sl = stress.to_components(stress.stresslet_stress(p, p_dot, G, rp, volume, self.stress_form, self.scene.resistance))
+        br = stress.to_components(stress.brownian_stress(p, rp, self.brownian_coefficient, self.rotational_diffusivities[replica], volume))
         return v + sl + br, v, sl, br

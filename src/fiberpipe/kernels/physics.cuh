@@ -201,6 +201,45 @@ template <typename T> FP_HD V3<T> jeffery_angular_velocity(const V3<T>& p, T she
     return w;
 }
 
+// ---- physics/stress.py (float64, simple shear G[2][0] = shear; components xx, xy, xz, yy, yz, zz) -------------
+// thesis_stresslet_bracket of one fibre: G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p), P the axis, D = p_dot
+FP_HD void thesis_stresslet_bracket(double shear, const double P[3], const double D[3], double out[6]) {
+    const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
+    const double G[3] = {P[2] * shear, 0.0, 0.0};  // (p . G)_b
+    const double pGp = (P[2] * shear) * P[0];
+#pragma unroll
+    for (int k = 0; k < 6; ++k) {
+        const int a = ia[k], b = ib[k];
+        const double t1 = G[a] * P[b], t2 = P[a] * G[b], t3 = (pGp * P[a]) * P[b];
+        const double t4 = P[a] * D[b] + D[a] * P[b];
+        out[k] = ((t1 + t2) - t3) - t4;
+    }
+}
+
+// spheroid_stresslet_bracket of one fibre: 5/3 [X^M d0 + Y^M d1 + Z^M d2]:E + Y^H [p (W.p - p_dot) + (W.p - p_dot) p]
+FP_HD void spheroid_stresslet_bracket(double shear, double XM, double YM, double ZM, double YH, const double P[3], const double D[3],
+                                      double out[6]) {
+    const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
+    const double half = 0.5 * shear;
+    const double E[3][3] = {{0.0, 0.0, half}, {0.0, 0.0, 0.0}, {half, 0.0, 0.0}};
+    const double Ep[3] = {P[2] * half, 0.0, P[0] * half};    // p . E
+    const double Wp[3] = {P[2] * half, 0.0, P[0] * (-half)};  // p . (G - G^T)/2 = Omega x p
+    const double pEp = (P[0] * Ep[0] + P[1] * Ep[1]) + P[2] * Ep[2];
+    const double slip[3] = {Wp[0] - D[0], Wp[1] - D[1], Wp[2] - D[2]};
+#pragma unroll
+    for (int k = 0; k < 6; ++k) {
+        const int a = ia[k], b = ib[k];
+        const double delta = a == b ? 1.0 : 0.0;
+        const double pp = P[a] * P[b];
+        const double sym = P[a] * Ep[b] + Ep[a] * P[b];
+        const double d0 = 1.5 * (pp - delta / 3.0) * pEp;
+        const double d1 = sym - 2.0 * pp * pEp;
+        const double d2 = ((E[a][b] + 0.5 * delta * pEp) - sym) + 0.5 * pp * pEp;
+        const double rot = P[a] * slip[b] + slip[a] * P[b];
+        out[k] = (5.0 / 3.0) * ((XM * d0 + YM * d1) + ZM * d2) + YH * rot;
+    }
+}
+
 // ---- physics/quaternion.py --------------------------------------------------------------------------------------
 template <typename T> struct Q4 {
     T w, x, y, z;  // q0..q3

@@ -33,9 +33,18 @@ namespace fp {
 enum Prm {
     P_DT = 0, P_L, P_CONTACT_GAP, P_LIST_GAP, P_CUTOFF, P_FREP, P_AREP, P_FATT, P_AATT, P_TORQUE_FACTOR, P_SHAPE,
     P_TM_PERP, P_TM_DIFF, P_RM_PERP, P_RM_DIFF, P_TN_PERP, P_TN_DIFF, P_RN_PERP, P_RN_DIFF, P_SKIN, P_MAX_OVERLAP,
-    P_LIST_CUTOFF, P_MAX_ROT_COS, P_COUNT
+    P_LIST_CUTOFF,
+    P_RESERVED_22,  // was a scene-wide orientation-jump cosine; now per replica (RP_MAX_TURN_COS)
+    P_STRESS_FORM,  // StressForm
+    P_XM, P_YM, P_ZM, P_YH,  // resistance functions of the spheroid stresslet (STRESS_SPHEROID)
+    P_NOISE_SCHEME,  // NoiseScheme
+    P_COUNT
 };
-enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = 10 };
+// physics/stress.py STRESS_FORMS and engine/integrator.py NOISE_SCHEMES, in their order
+enum StressForm { STRESS_THESIS = 0, STRESS_SPHEROID = 1 };
+enum NoiseScheme { NOISE_AB2 = 0, NOISE_EULER = 1 };
+// RP_MAX_TURN_COS: cos of RigidModel.max_turn (0.5 rad + the 1e-9 Brownian tail of the replica's D_R* dt)
+enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS, RP_STRIDE = 10 };
 enum RInt { RI_NX = 0, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_STRIDE = 8 };
 enum Rep { REP_OFF_A = 0, REP_OFF_B, REP_STRAIN, REP_ELAPSED, REP_STRIDE = 4 };
 enum RepU { RU_DMAX2 = 0, RU_REBUILD, RU_FORCE_REBUILD, RU_TICKET_A, RU_TICKET_B, RU_DMAX2_B, RU_STRIDE = 8 };
@@ -133,9 +142,18 @@ struct StepInfo {
     unsigned int seed;
 };
 
-// Rates, record terms, noise, AB2, wrap, drift for fibre g = r * N + n. acc[0:6] stresslet bracket, acc[6:12]
-// pp (only when info.record); dmax2 the largest squared end drift; turned: the axis rotated by more than
-// NumpyBackend's per-step limit (p_old . p_new < P_MAX_ROT_COS); returns false if nothing was moved (observe).
+// The per-fibre stresslet bracket of the scene's stress form (physics.cuh), float64, for axis P and rotation rate D.
+FP_HD void stresslet_bracket(const double* prm, double shear_d, const double P[3], const double D[3], double out[6]) {
+    if (prm[P_STRESS_FORM] == (double)STRESS_SPHEROID)
+        spheroid_stresslet_bracket(shear_d, prm[P_XM], prm[P_YM], prm[P_ZM], prm[P_YH], P, D, out);
+    else
+        thesis_stresslet_bracket(shear_d, P, D, out);
+}
+
+// Rates, record terms, noise, AB2 (with the Brownian increment per P_NOISE_SCHEME), wrap, drift for fibre
+// g = r * N + n. acc[0:6] stresslet bracket, acc[6:12] pp (only when info.record); dmax2 the largest squared end
+// drift; turned: the axis rotated by more than its replica's limit (p_old . p_new < RP_MAX_TURN_COS); returns
+// false if nothing was moved (observe).
 template <typename T>
 FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, T* pos, T* pax, T* quat,
                            T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, double acc[12], double& dmax2,
@@ -154,25 +172,21 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
     const V3<T> rmob = apply_ti<T>((T)prm[P_RM_PERP], (T)prm[P_RM_DIFF], p, Tq);
     V3<T> om = add(wj, rmob);
     if (info.record) {
-        // stresslet bracket G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p) and pp, in float64 (stress.stresslet_stress)
+        // stresslet bracket and pp, in float64 (stress.stresslet_stress)
         const V3<double> pd3 = v3<double>(p.x, p.y, p.z);
         const V3<double> pdot = cross(v3<double>(om.x, om.y, om.z), pd3);
         const double P[3] = {pd3.x, pd3.y, pd3.z};
         const double D[3] = {pdot.x, pdot.y, pdot.z};
-        const double G[3] = {pd3.z * shear_d, 0.0, 0.0};  // (p . G)_b with G[2][0] = shear
-        const double pGp = (pd3.z * shear_d) * pd3.x;
+        stresslet_bracket(prm, shear_d, P, D, acc);
         const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
 #pragma unroll
-        for (int k = 0; k < 6; ++k) {
-            const int a = ia[k], b = ib[k];
-            const double t1 = G[a] * P[b], t2 = P[a] * G[b], t3 = (pGp * P[a]) * P[b];
-            const double t4 = P[a] * D[b] + D[a] * P[b];
-            acc[k] = ((t1 + t2) - t3) - t4;
-            acc[6 + k] = P[a] * P[b];
-        }
+        for (int k = 0; k < 6; ++k) acc[6 + k] = P[ia[k]] * P[ib[k]];
     }
     if (info.observe) return false;
     const Q4<T> q = Store<T>::ld4(quat, g);
+    // Integrator.split: ab2 adds the Brownian rates to the AB2 rates; euler adds dt x them outside the history
+    const bool euler = info.brownian && prm[P_NOISE_SCHEME] == (double)NOISE_EULER;
+    V3<T> ue = v3<T>(T(0), T(0), T(0)), we = v3<T>(T(0), T(0), T(0));
     if (info.brownian) {
         double z[6];
         brownian_six(info.seed, (unsigned int)r, info.step, (unsigned int)n, z);
@@ -180,23 +194,35 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
         const V3<T> st = v3<T>((T)z[3], (T)z[4], (T)z[5]);
         const V3<T> ub = scale((T)rp[RP_FNOISE], apply_ti<T>((T)prm[P_TN_PERP], (T)prm[P_TN_DIFF], p, sf));
         const V3<T> wb = scale((T)rp[RP_TNOISE], apply_ti<T>((T)prm[P_RN_PERP], (T)prm[P_RN_DIFF], p, st));
-        u = add(u, ub);
-        om = add(om, wb);
+        if (euler) {
+            ue = ub;
+            we = wb;
+        } else {
+            u = add(u, ub);
+            om = add(om, wb);
+        }
     }
     const Q4<T> qr = quat_rate<T>(q, om);
     const V3<T> vp = Store<T>::ld3(vprev, g);
     const Q4<T> qp = Store<T>::ld4(qprev, g);
     const bool h = info.hist;
-    const V3<T> un = v3<T>(x.x + ab2_increment(u.x, vp.x, dt, h), x.y + ab2_increment(u.y, vp.y, dt, h), x.z + ab2_increment(u.z, vp.z, dt, h));
-    const Q4<T> qn = quat_normalise<T>(Q4<T>{q.w + ab2_increment(qr.w, qp.w, dt, h), q.x + ab2_increment(qr.x, qp.x, dt, h),
-                                             q.y + ab2_increment(qr.y, qp.y, dt, h), q.z + ab2_increment(qr.z, qp.z, dt, h)});
+    V3<T> dx = v3<T>(ab2_increment(u.x, vp.x, dt, h), ab2_increment(u.y, vp.y, dt, h), ab2_increment(u.z, vp.z, dt, h));
+    Q4<T> dq = Q4<T>{ab2_increment(qr.w, qp.w, dt, h), ab2_increment(qr.x, qp.x, dt, h), ab2_increment(qr.y, qp.y, dt, h),
+                     ab2_increment(qr.z, qp.z, dt, h)};
+    if (euler) {  // integrator.advance_replica: dx + dt * euler_velocity, dq + dt * euler_quat_rate
+        const Q4<T> qe = quat_rate<T>(q, we);
+        dx = add(dx, scale(dt, ue));
+        dq = Q4<T>{dq.w + dt * qe.w, dq.x + dt * qe.x, dq.y + dt * qe.y, dq.z + dt * qe.z};
+    }
+    const V3<T> un = v3<T>(x.x + dx.x, x.y + dx.y, x.z + dx.z);
+    const Q4<T> qn = quat_normalise<T>(Q4<T>{q.w + dq.w, q.x + dq.x, q.y + dq.y, q.z + dq.z});
     // space.wrap with the new offset; crossings = the z images removed (integrator.advance_replica)
     const T cz = f_rint(un.z / Lz);
     const V3<T> wr = minimum_image<T>(un, Lx, Ly, Lz, (T)info.off_new);
     V3<T> hv = u;
     if (shear_d != 0.0) hv.x -= cz * shear * Lz;
     const V3<T> pn = quat_axis<T>(qn);
-    turned = (double)((p.x * pn.x + p.y * pn.y) + p.z * pn.z) < prm[P_MAX_ROT_COS];
+    turned = (double)((p.x * pn.x + p.y * pn.y) + p.z * pn.z) < rp[RP_MAX_TURN_COS];
     Store<T>::st3(pos, g, wr);
     Store<T>::st4(quat, g, qn);
     Store<T>::st3(vprev, g, hv);

@@ -1,6 +1,8 @@
 """Resistance functions of the equivalent prolate spheroid and the tensors built from them.
 
-Thesis Sec. 2.4, Eqs. 2.10-2.18 and Eq. 2.38.
+Thesis Sec. 2.4, Eqs. 2.10-2.18 and Eq. 2.38; the stresslet functions X^M, Y^M, Z^M (not in the thesis) are those
+of Kim & Karrila, "Microhydrodynamics" (1991), Table 3.4, in the same eccentricity and normalisation (S in units of
+(20/3) pi eta0 l^3 E), used by the ``stress: spheroid`` form of physics/stress.py.
 
 Correction to the thesis: Sec. 2.4 writes the eccentricity as e = (1 - r_e^2)^(1/2), which is imaginary for a
 prolate body (r_e > 1). The correct value, used here and in the thesis's own code, is e = sqrt(1 - 1/r_e^2).
@@ -17,9 +19,11 @@ EQUIVALENT_ASPECT_FRACTION = 0.7
 
 @dataclass(frozen=True)
 class ResistanceFunctions:
-    """Scalar resistance functions X^A, Y^A, X^C, Y^C, Y^H of a prolate spheroid (Eqs. 2.13-2.17).
+    """Scalar resistance functions X^A, Y^A, X^C, Y^C, Y^H (Eqs. 2.13-2.17) and X^M, Y^M, Z^M of a prolate spheroid.
 
-    A* = Y^A delta + (X^A - Y^A) pp in units of 6 pi eta0 l;  C* likewise in units of 8 pi eta0 l^3.
+    A* = Y^A delta + (X^A - Y^A) pp in units of 6 pi eta0 l;  C* likewise in units of 8 pi eta0 l^3;
+    M = X^M d0 + Y^M d1 + Z^M d2 (Kim & Karrila Sec. 3.3, Table 3.4) in units of (20/3) pi eta0 l^3.
+    All are 1 for a sphere except Y^H (0).
     """
 
     equivalent_aspect_ratio: float
@@ -28,6 +32,9 @@ class ResistanceFunctions:
     X_C: float
     Y_C: float
     Y_H: float
+    X_M: float
+    Y_M: float
+    Z_M: float
 
     @property
     def jeffery_shape_factor(self) -> float:
@@ -60,7 +67,12 @@ def resistance_functions(aspect_ratio: float, fraction: float = EQUIVALENT_ASPEC
     X_C = (4.0 / 3.0) * e**3 * (1.0 - e**2) / (2.0 * e - (1.0 - e**2) * E)  # Eq. 2.15
     Y_C = (4.0 / 3.0) * e**3 * (2.0 - e**2) / common  # Eq. 2.16
     Y_H = (4.0 / 3.0) * e**5 / common  # Eq. 2.17
-    return ResistanceFunctions(r_e, float(X_A), float(Y_A), float(X_C), float(Y_C), float(Y_H))
+    # Kim & Karrila Table 3.4 (stresslet of a spheroid held fixed in a pure strain)
+    X_M = (8.0 / 15.0) * e**5 / ((3.0 - e**2) * E - 6.0 * e)
+    Y_M = (4.0 / 5.0) * e**5 * (2.0 * e * (1.0 - 2.0 * e**2) - (1.0 - e**2) * E) / (
+        (2.0 * e * (2.0 * e**2 - 3.0) + 3.0 * (1.0 - e**2) * E) * common)
+    Z_M = (16.0 / 5.0) * e**5 * (1.0 - e**2) / (3.0 * (1.0 - e**2) ** 2 * E - 2.0 * e * (3.0 - 5.0 * e**2))
+    return ResistanceFunctions(r_e, float(X_A), float(Y_A), float(X_C), float(Y_C), float(Y_H), float(X_M), float(Y_M), float(Z_M))
 
 
 def transversely_isotropic(perpendicular: float, parallel: float, p: np.ndarray) -> np.ndarray:
