@@ -299,9 +299,9 @@ def test_float64_stress_forms_and_noise_schemes(cupy_backend, stress, noise):
 
 
 def test_orientation_jump_limit_is_per_replica(cupy_backend):
-    """A replica whose Brownian step is large (D_R* dt = 0.02) runs where the fixed 0.5 rad check tripped; the
+    """A replica whose Brownian step is large (D_R* dt = 0.01) runs where the fixed 0.5 rad check tripped; the
     kernel reads each replica's own limit (RP_MAX_TURN_COS) as NumPy does."""
-    scene = build_scene(dict(n_fibers=300, peclet=[1e-3, 1e-3], replicas=2, dt=2e-2, t_end=1.0, volume_fraction=0.002,
+    scene = build_scene(dict(n_fibers=300, peclet=[1e-3, 1e-3], replicas=2, dt=1e-2, t_end=1.0, volume_fraction=0.002,
                              interaction=dict(f_rep=0.0), output=dict(every=0.2, series_every=5), seed=4, noise="euler"))
     state = initial_state(scene)
     ref = NumpyBackend(scene, state)

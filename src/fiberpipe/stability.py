@@ -126,6 +126,16 @@ eta_r is within 0.16 % +- 0.55 % of its dt = 1e-4 value at dt = 1e-3, where K = 
 SHEAR_DOMINATED_PECLET = 100.0
 
 
+def contact_range_inverse(interaction) -> float:
+    """1/range of the contact law that acts: a_rep with the repulsion on, else sqrt(a_att) for the Gaussian attraction
+    alone (exp(-a_att h^2), Eq. 2.28), else 0 (no contact force: nothing for the Brownian step to resolve)."""
+    if interaction.f_rep > 0:
+        return interaction.a_rep
+    if interaction.f_att > 0:
+        return math.sqrt(interaction.a_att)
+    return 0.0
+
+
 def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict:
     """A time step and precision for ``config``: safely inside the stability limit and inside the accuracy target.
 
@@ -134,7 +144,8 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     ~ K a_rep^2 D_perp* dt (= K delta^2/2, delta = a_rep sqrt(2 D_perp* dt) the Brownian step over the repulsion
     range), K measured against the speed-accuracy sweeps (docs/speed_accuracy.md):
     dt_acc = tolerance / (K a_rep^2 D_perp*), K = ACCURACY_K_BROWNIAN at rest and for Pe < 1e2, ACCURACY_K_SHEAR
-    above, where the flow rather than the Brownian kicks drives the contacts. Precision: float32 (GPU) resolves
+    above, where the flow rather than the Brownian kicks drives the contacts. With no contact force (f_rep = f_att = 0)
+    there is no such bound and the probed stability alone sets dt (contact_range_inverse). Precision: float32 (GPU) resolves
     positions to ~1e-7 of the box, ample unless the tolerance is below 1e-4.
     """
     probe_cfg = dict(config)
@@ -147,10 +158,10 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
         probe_cfg.pop("box", None)
     limit, probes = largest_stable_dt(probe_cfg, steps)
     d_perp = short_time_diffusivities(scene.aspect_ratio, max(scene.rotational_diffusivities))["D_perp0"]
-    a = scene.interaction.a_rep
+    a = contact_range_inverse(scene.interaction)
     sheared = scene.time_scale == "shear" and min(scene.peclet) >= SHEAR_DOMINATED_PECLET
     k = ACCURACY_K_SHEAR if sheared else ACCURACY_K_BROWNIAN
-    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 else math.inf
+    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 and a > 0 else math.inf
     dt_stable = 0.5 * limit if limit else LADDER[0]
     dt = min(dt_stable, dt_accuracy)
     dt = round_down_one_digit(dt)

@@ -98,6 +98,8 @@ def advance_replica(position, quat, velocity, quat_rate, velocity_prev, quat_rat
 
 DETERMINISTIC_TURN_LIMIT = 0.5
 """Radians: a fibre axis turned this much in one step by the deterministic rates means a step far too large."""
+MAX_TURN_LIMIT = 0.5 * np.pi
+"""Radians: no step is trusted to turn an axis by more than a right angle, however large its noise."""
 FALSE_ALARM_PER_FIBRE_STEP = 1e-9
 """Probability per fibre and step that the Brownian rotation alone exceeds its share of the orientation-jump limit."""
 
@@ -112,12 +114,14 @@ def orientation_jump_limit(rotational_diffusivity: float, dt: float, integrator:
     theta_B = sqrt(4 k D_R* dt ln(1/false_alarm)) is exceeded with probability ``false_alarm``; a finite rotation
     turns the axis by at most its angle, and the deterministic and Brownian parts add at most their angles, so a
     step that turns an axis by more than the limit has either a deterministic turn above 0.5 rad or a Brownian tail
-    of probability below ``false_alarm``. Without noise the limit is the deterministic 0.5 rad.
+    of probability below ``false_alarm``. Without noise the limit is the deterministic 0.5 rad. It is capped at
+    MAX_TURN_LIMIT: a step whose Brownian tail alone reaches ~1 rad (k D_R* dt > 0.014) resolves nothing of the
+    rotational diffusion, and the check then stops it rather than trusting it.
     """
     theta_b = np.sqrt(4.0 * integrator.brownian_variance_factor * rotational_diffusivity * dt * np.log(1.0 / false_alarm))
-    return float(DETERMINISTIC_TURN_LIMIT + theta_b)
+    return float(min(DETERMINISTIC_TURN_LIMIT + theta_b, MAX_TURN_LIMIT))
 
 
 def orientation_jump_cos(limit: float) -> float:
-    """cos of the limit; -2 (never reached) when the limit is pi or more, i.e. any turn is believable."""
-    return float(np.cos(limit)) if limit < np.pi else -2.0
+    """cos of the limit (the check is p_old . p_new < cos)."""
+    return float(np.cos(limit))
