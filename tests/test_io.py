@@ -88,6 +88,9 @@ def test_contract(written, scene):
     path, frames = written
     with netCDF4.Dataset(path) as nc:
         assert nc.data_model == "NETCDF3_64BIT_OFFSET"
+        assert nc.getncattr("volume_fraction") == pytest.approx(scene.volume_fraction)
+        assert nc.getncattr("volume_fraction_spheroid") == pytest.approx(scene.hydrodynamic_volume_fraction)
+        assert (nc.getncattr("stress_form"), nc.getncattr("noise_scheme")) == (scene.stress, scene.noise)
     n, n_series = scene.n_fibers, scene.n_steps // scene.series_every_steps + 1
     with read_trajectory(path) as ds:
         assert dict(ds.sizes) == {"frame": 3, "spatial": 3, "atom": 2 * n, "fiber": n, "cell_spatial": 3,

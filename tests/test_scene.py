@@ -32,6 +32,8 @@ GOOD = {"aspect_ratio": 5.0, "n_fibers": 200, "volume_fraction": 0.1}
         ({"peclet": [1.0, 2.0]}, "peclet"),
         ({"replicas": 2, "peclet": [1e-3, 1.0]}, "peclet"),
         ({"t_end": 1e-9}, "t_end"),
+        ({"stress": "slender"}, "stress"),
+        ({"noise": "heun"}, "noise"),
     ],
 )
 def test_bad_values_name_their_key(change, key):
@@ -76,3 +78,14 @@ def test_yaml_file_errors(tmp_path):
     bad.write_text("a: [1, 2\n")
     with pytest.raises(ConfigError, match="YAML"):
         load_scene(bad)
+
+
+def test_stress_form_noise_scheme_and_both_volume_fractions():
+    sc = load_scene(GOOD)
+    assert (sc.stress, sc.noise) == ("thesis", "ab2")  # the thesis's, for reproduction
+    sp = load_scene({**GOOD, "stress": "spheroid", "noise": "euler"})
+    assert (sp.stress, sp.noise) == ("spheroid", "euler")
+    # the equivalent spheroid (semi-axes l = r_p b, l/r_e) against the spherocylinder: (4/3) r_p^3/r_e^2 / (2 r_p + 4/3)
+    r_e = 0.7 * 5.0
+    ratio = (4.0 / 3.0) * 5.0**3 / r_e**2 / (2.0 * 5.0 + 4.0 / 3.0)
+    assert sp.hydrodynamic_volume_fraction == pytest.approx(sp.volume_fraction * ratio)

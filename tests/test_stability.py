@@ -40,6 +40,18 @@ def test_orientation_blow_up_is_detected():
     assert probe(cfg, 1e-3, steps=20).stable
 
 
+def test_no_contact_force_sets_no_contact_range_bound():
+    """suggest-dt's accuracy bound resolves the range of the contact law that acts; with f_rep = f_att = 0 there is
+    none (it suggested 2e-7 from the unused a_rep before)."""
+    from fiberpipe.stability import contact_range_inverse
+
+    it = load_scene({**SOFT, "interaction": {"f_rep": 0.0, "a_rep": 20.0}}).interaction
+    assert contact_range_inverse(it) == 0.0
+    it = load_scene({**SOFT, "interaction": {"f_rep": 0.0, "f_att": 1.0, "a_att": 36.0}}).interaction
+    assert contact_range_inverse(it) == pytest.approx(6.0)
+    assert contact_range_inverse(load_scene(SOFT).interaction) == 5.0
+
+
 @pytest.mark.slow
 def test_suggested_dt_meets_its_tolerance_in_a_measured_error():
     """suggest-dt's step for 1 % at Pe = 1e3 (its shear-dominated accuracy bound, far above the Brownian bound's

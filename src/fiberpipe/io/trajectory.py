@@ -144,6 +144,12 @@ class TrajectoryWriter:
             "shear_rate": np.float64(scene.shear_rates[replica]), "aspect_ratio": np.float64(scene.aspect_ratio),
             "n_fibers": np.int32(scene.n_fibers), **scene.units(), "complete": "false",
         })  # fmt: skip
+        if not self.flexible:  # docs/trajectory.md: both volume fractions; the stress and noise forms of the run
+            ds.setncatts({
+                "volume_fraction": np.float64(scene.volume_fraction),
+                "volume_fraction_spheroid": np.float64(scene.hydrodynamic_volume_fraction),
+                "stress_form": scene.stress, "noise_scheme": scene.noise,
+            })  # fmt: skip
         if self.flexible:  # docs/trajectory.md, "Flexible fibres"
             ds["fiber_of_segment"][:] = np.repeat(np.arange(scene.n_fibers, dtype=np.int32), self.segments)
             ds.setncatts({
