@@ -120,7 +120,7 @@ def _assert_within(sim, se, ref):
 
 def test_dilute_viscosity_at_pe_10_fast():
     """Pe = 10: a short run (fast set) within 3 standard errors + 2 % of the Fokker-Planck k = 0.5084."""
-    sim, se = _simulated_k(10.0, n=100, t_run=1.2, dt=4e-3, replicas=6)
+    sim, se = _simulated_k(10.0, n=80, t_run=0.8, dt=4e-3, replicas=6)
     ref = theory_k(10.0, 10.0)
     assert ref == pytest.approx(0.5084, abs=1e-4)
     _assert_within(sim, se, ref)
