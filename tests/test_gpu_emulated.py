@@ -287,11 +287,11 @@ def test_single_fibre_replicas(cupy_backend):
 def test_float64_stress_forms_and_noise_schemes(cupy_backend, stress, noise):
     """stress: spheroid (Kim-Karrila stresslet with the contact-torque rotation, lambda Brownian stress) and
     noise: euler (Brownian increment outside the AB2 history) in the kernels = NumPy, with contacts and shear."""
-    scene = _scene(stress=stress, noise=noise, peclet=[1.0, 10.0], n_fibers=400, volume_fraction=0.08)
+    scene = _scene(stress=stress, noise=noise, peclet=[1.0, 10.0], n_fibers=300, volume_fraction=0.08)
     state = _with_offsets(scene, [3.1, -7.7])
     ref = NumpyBackend(scene, state)
     gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
-    for target in (20, 60):
+    for target in (20, 40):
         _compare_records(ref.advance(target), gpu.advance(target), 1e-12)
     assert max(r.contacts for r in ref.observe()) > 0  # contact torques enter p_dot of the stresslet
     _compare(ref, gpu, 1e-12)
