@@ -34,8 +34,9 @@ class Crash(Exception):
     pass
 
 
-def test_resume_equals_uninterrupted(tmp_path):
-    scene = load_scene(SMALL)
+@pytest.mark.parametrize("forms", [{}, {"stress": "spheroid", "noise": "euler"}])
+def test_resume_equals_uninterrupted(tmp_path, forms):
+    scene = load_scene({**SMALL, **forms})
     ref = tmp_path / "ref.nc"
     run(scene, ref)
 
