@@ -17,7 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import sph_harm_y
+try:
+    from scipy.special import sph_harm_y
+except ImportError:  # scipy < 1.15 (pyproject allows >= 1.10): the older name, arguments (m, l, azimuth, polar)
+    from scipy.special import sph_harm
+
+    def sph_harm_y(l, m, theta, phi):
+        return sph_harm(m, l, phi, theta)
 
 STRAIN = np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])  # E for unit shear rate
 VORTICITY = np.array([0.0, 0.5, 0.0])  # Omega = curl(U)/2
