@@ -39,7 +39,7 @@ def test_jeffery_shape_factor_is_exact(rp):
 def test_sphere_limit():
     # as r_e -> 1 all functions tend to the sphere's value 1
     r = resistance_functions(1.001 / 0.7)  # r_e = 1.001: deviations are O(r_e - 1)
-    assert np.allclose([r.X_A, r.Y_A, r.X_C, r.Y_C], 1.0, atol=5e-3)
+    assert np.allclose([r.X_A, r.Y_A, r.X_C, r.Y_C, r.X_M, r.Y_M, r.Z_M], 1.0, atol=5e-3)
     assert r.Y_H < 5e-3
 
 
@@ -62,3 +62,11 @@ def test_power_tensors_eq_2_38(rng):
     assert np.allclose(Mhalf @ Mhalf, M)
     v = rng.normal(size=(10, 3))
     assert np.allclose(apply_transversely_isotropic(a, b, p, v), np.einsum("nij,nj->ni", M, v))
+
+
+def test_stresslet_functions_slender_limit():
+    """Kim & Karrila Table 3.4 for e -> 1: X^M -> 2/(15 (ln 2 r_e - 3/2)), Z^M -> 4/(5 r_e^2) (Hinch-Leal's 2 phi E term)."""
+    r = resistance_functions(1e4)
+    re = 0.7e4
+    assert r.X_M == pytest.approx(2.0 / (15.0 * (np.log(2 * re) - 1.5)), rel=1e-3)
+    assert r.Z_M == pytest.approx(4.0 / (5.0 * re**2), rel=1e-3)
