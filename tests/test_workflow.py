@@ -247,6 +247,20 @@ def test_scenes_shared_between_figures_run_once():
         assert sim.name.startswith(f"rp{rp:g}_phi{phi:g}_pe")
 
 
+def test_stress_twin_reuses_the_thesis_runs_and_adds_spheroid_ones():
+    """fig3_6_spheroid plots fig3_6's points (the same simulations) and a twin of each with stress: spheroid."""
+    plan = fiberplan.build(load("tiny.yaml"))
+    forms = plan.figures["fig3_6_spheroid"]["forms"]
+    thesis = {r["point"] for p in forms["thesis"] for r in p["points"]}
+    spheroid = {r["point"] for p in forms["spheroid"] for r in p["points"]}
+    assert thesis == {r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]}
+    assert len(spheroid) == len(thesis) and not spheroid & thesis
+    for point in spheroid:
+        assert plan.point_meta[point]["stress"] == "spheroid" and "_spheroid-" in point
+        assert all(plan.sims[s].scene["stress"] == "spheroid" for s in plan.points[point])
+    assert all("stress" not in plan.sims[s].scene for point in thesis for s in plan.points[point])
+
+
 def rigid_sims(plan):
     return [s for s in plan.sims.values() if s.scene.get("model", "rigid") != "flexible"]
 

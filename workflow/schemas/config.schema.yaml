@@ -201,6 +201,11 @@ properties:
                 thesis: {type: string}
                 aspect_ratio: {$ref: "#/$defs/aspect_ratio"}
                 volume_fraction: {$ref: "#/$defs/phi"}
+      fig3_6_spheroid:
+        # the twin of Fig. 3.6: its points again with stress: spheroid (docs/simulator.md); takes fig3_6's spec
+        type: object
+        additionalProperties: false
+        properties: {}
       fig3_7:
         type: object
         additionalProperties: false

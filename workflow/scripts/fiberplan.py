@@ -297,6 +297,9 @@ class Plan:
         }
         if spec.get("allow_small_box"):
             scene["allow_small_box"] = True
+        if spec.get("stress", "thesis") != "thesis":  # the stress model (scene key `stress`); in the name and hash
+            scene["stress"] = spec["stress"]
+            tag += f"_{spec['stress']}"
         if mass:
             scene["mass"] = sig(mass)
             tag += f"_m{fmt(sig(mass))}"
@@ -313,7 +316,7 @@ class Plan:
             "peclet": pe, "n_fibers": n, "dt": dt, "t_end": scene["t_end"], "frame_every": scene["output"]["every"],
             "init": init, "time_unit": "1/D_R" if pe < LOW_PECLET else "1/shear rate",
             "f_rep": base["interaction"]["f_rep"], "a_rep": base["interaction"]["a_rep"],
-            "seeds": list(self.config["seeds"]), "parent": parent_point,
+            "seeds": list(self.config["seeds"]), "parent": parent_point, "stress": scene.get("stress", "thesis"),
             **({"mass": sig(mass)} if mass else {}),
         }
         return self.register_point(point, {**scene, "init": init}, meta, self.config["seeds"], parent_point)
@@ -444,6 +447,14 @@ def fig3_6(plan: Plan, spec: dict) -> dict:
     return {"title": "Fig. 3.6: <S> and eta_r vs Pe", "panels": panels, "scale": plan.scale_note(allp)}
 
 
+def fig3_6_spheroid(plan: Plan, spec: dict) -> dict:
+    """The twin of Fig. 3.6: the same points with the thesis's stress model and with the spheroid's (``stress``)."""
+    forms = {form: fig3_6(plan, {**spec, "stress": form})["panels"] for form in ("thesis", "spheroid")}
+    pts = [r["point"] for panels in forms.values() for panel in panels for r in panel["points"]]
+    return {"title": "Fig. 3.6 twin: eta_r vs Pe, stress: thesis and stress: spheroid", "forms": forms,
+            "scale": plan.scale_note(pts)}
+
+
 def fig3_7(plan: Plan, spec: dict) -> dict:
     rp, curves, allp = spec["aspect_ratio"], [], []
     for pe in spec["peclet"]:
@@ -543,7 +554,8 @@ def figA_2(plan: Plan, spec: dict) -> dict:
 
 
 FIGURES = {
-    "fig3_2": fig3_2, "fig3_3": fig3_3, "fig3_4": fig3_4, "fig3_5": fig3_5, "fig3_6": fig3_6, "fig3_7": fig3_7,
+    "fig3_2": fig3_2, "fig3_3": fig3_3, "fig3_4": fig3_4, "fig3_5": fig3_5, "fig3_6": fig3_6,
+    "fig3_6_spheroid": fig3_6_spheroid, "fig3_7": fig3_7,
     "fig3_8": fig3_8, "fig3_9": fig3_9, "fig3_10": fig3_10, "fig3_11": fig3_11, "fig3_12": fig3_12,
     "figA_1": figA_1, "figA_2": figA_2,
 }
@@ -555,8 +567,8 @@ FIGURES.update(CHAPTER4_FIGURES)  # Figs. 4.3-4.10 share ``chapter4``
 
 
 def expand_config(config: dict) -> dict:
-    """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12, ``figures.phases`` onto fig3_3/3_4 and
-    ``figures.chapter4`` onto fig4_3 ... fig4_10."""
+    """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12, ``figures.phases`` onto fig3_3/3_4,
+    ``figures.fig3_6`` onto its twin fig3_6_spheroid and ``figures.chapter4`` onto fig4_3 ... fig4_10."""
     cfg = copy.deepcopy(config)
     figs = cfg.setdefault("figures", {})
     if "nematic" in figs:
@@ -567,6 +579,8 @@ def expand_config(config: dict) -> dict:
         ph = figs.pop("phases")
         for f in ("fig3_3", "fig3_4"):
             figs.setdefault(f, ph)
+    if "fig3_6_spheroid" in figs and "fig3_6" in figs:  # the twin plots fig3_6's points (and their spheroid twins)
+        figs["fig3_6_spheroid"] = {**figs["fig3_6"], **figs["fig3_6_spheroid"]}
     if "chapter4" in figs:
         ch4 = figs.pop("chapter4")
         for f in CHAPTER4_FIGURES:
