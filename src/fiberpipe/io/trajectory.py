@@ -151,6 +151,12 @@ class TrajectoryWriter:
             "n_steps": np.int32(scene.n_steps), "frame_every_steps": np.int32(scene.frame_every_steps),
             "series_every_steps": np.int32(scene.series_every_steps),
         })  # fmt: skip
+        if not self.flexible:  # docs/trajectory.md: both volume fractions; the stress and noise forms of the run
+            ds.setncatts({
+                "volume_fraction": np.float64(scene.volume_fraction),
+                "volume_fraction_spheroid": np.float64(scene.hydrodynamic_volume_fraction),
+                "stress_form": scene.stress, "noise_scheme": scene.noise,
+            })  # fmt: skip
         if self.flexible:  # docs/trajectory.md, "Flexible fibres"
             ds["fiber_of_segment"][:] = np.repeat(np.arange(scene.n_fibers, dtype=np.int32), self.segments)
             ds.setncatts({
