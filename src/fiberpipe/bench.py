@@ -38,7 +38,8 @@ def _machine(backend_name: str) -> str:
 def time_backend(backend_name: str, n: int, steps: int, volume_fraction: float, aspect_ratio: float, init: str, replicas: int = 1):
     scene = load_scene({"aspect_ratio": aspect_ratio, "n_fibers": n, "volume_fraction": volume_fraction, "peclet": 1.0,
                         "dt": 1e-6, "t_end": 1.0, "output": {"every": 1e-3, "series_every": 1000}, "init": init,
-                        "replicas": replicas, "backend": backend_name, "precision": "float64" if backend_name == "numpy" else "float32"})
+                        "replicas": replicas, "backend": backend_name, "allow_small_box": True,
+                        "precision": "float32" if backend_name == "cupy" else "float64"})
     backend = backend_for(scene)
     backend.advance(5)  # warm-up: first steps, kernel compilation
     t0 = time.perf_counter()

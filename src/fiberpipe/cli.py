@@ -169,7 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="run a scene (YAML) and write its trajectory")
     sim.add_argument("scene", help="scene YAML file")
     sim.add_argument("-o", "--output", required=True, help="trajectory file (.nc)")
-    sim.add_argument("--backend", choices=["numpy", "cupy"], help="override the scene's backend")
+    sim.add_argument("--backend", choices=["numpy", "cupy", "cpu", "auto"], help="override the scene's backend")
     sim.add_argument("--resume", action="store_true", help="continue from the last checkpointed frame")
     sim.set_defaults(func=_simulate)
 
@@ -206,12 +206,12 @@ def build_parser() -> argparse.ArgumentParser:
     spa.add_argument("scene", help="jeffery | diffusion | rheology_pe1 | rheology_pe1000 | solid | flexible")
     spa.add_argument("-o", "--output", required=True)
     spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
-    spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
+    spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy", "cpu", "auto"])
     spa.add_argument("--precision", default="float64", choices=["float64", "float32"])
     spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
-    bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
+    bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy", "cpu", "auto"])
     bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fibre numbers")
     bench.add_argument("--steps", type=int, default=200)
     bench.add_argument("--volume-fraction", type=float, default=0.05)

@@ -339,12 +339,14 @@ def build_scene(user: dict) -> Scene:
         raise ConfigError("mass", "the inertial model (mass > 0) is the Brownian model of appendix A; set brownian: true or mass: 0")
     if not isinstance(cfg["allow_small_box"], bool):
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
-    if cfg["backend"] not in ("numpy", "cupy"):
-        raise ConfigError("backend", f"must be 'numpy' or 'cupy', got {cfg['backend']!r}")
+    if cfg["backend"] not in ("numpy", "cupy", "cpu", "auto"):
+        raise ConfigError("backend", f"must be 'numpy', 'cupy', 'cpu' or 'auto', got {cfg['backend']!r}")
+    if cfg["backend"] == "cpu" and mass > 0:
+        raise ConfigError("backend", "the cpu backend has no inertial model (mass > 0); use 'numpy' or 'auto'")
     if cfg["precision"] not in ("float64", "float32"):
         raise ConfigError("precision", f"must be 'float64' or 'float32', got {cfg['precision']!r}")
-    if cfg["backend"] == "numpy" and cfg["precision"] != "float64":
-        raise ConfigError("precision", "the numpy reference backend runs in 'float64' only")
+    if cfg["backend"] in ("numpy", "auto") and cfg["precision"] != "float64":
+        raise ConfigError("precision", f"the {cfg['backend']} backend runs in 'float64' only")
     init = cfg["init"]
     if not isinstance(init, str) or not (init in ("random", "lattice", "hexagonal") or init.endswith(".nc")):
         raise ConfigError("init", "must be 'random', 'lattice' (rectangular, the thesis's), 'hexagonal' or a path to a"
@@ -665,8 +667,9 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     max_overlap = _number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)
     if not isinstance(cfg["allow_small_box"], bool):
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
-    if cfg["backend"] not in ("numpy", "cupy"):
-        raise ConfigError("backend", f"must be 'numpy' or 'cupy' (backends/cupy_flexible.py), got {cfg['backend']!r}")
+    if cfg["backend"] not in ("numpy", "cupy", "auto"):
+        raise ConfigError("backend", f"must be 'numpy', 'cupy' (backends/cupy_flexible.py) or 'auto' (numpy: the cpu backend"
+                                     f" has no linked fibres yet), got {cfg['backend']!r}")
     if cfg["precision"] != "float64":
         raise ConfigError("precision", f"the flexible model runs in 'float64' only (both backends), got {cfg['precision']!r}")
     init = cfg["init"]

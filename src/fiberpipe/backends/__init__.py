@@ -1,5 +1,8 @@
-"""Array backends behind one interface: ``numpy`` (reference, float64) and ``cupy`` (CUDA RawKernels), for the
-rigid model (numpy_backend, cupy_backend) and the flexible one (numpy_flexible, cupy_flexible).
+"""Array backends behind one interface: ``numpy`` (reference, float64), ``cupy`` (CUDA RawKernels) and ``cpu``
+(the same kernels' per-fibre bodies compiled for the host, rigid model only), for the rigid model (numpy_backend,
+cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible). ``auto`` is ``cpu`` where the
+scene is one it runs (rigid, no inertia) and its engine builds, else ``numpy``; ``cpu`` where the engine cannot
+build falls back to ``numpy`` with a one-line notice.
 
 A backend is built from a Scene and an initial State and offers:
 
@@ -12,10 +15,12 @@ A backend is built from a Scene and an initial State and offers:
 from __future__ import annotations
 
 import importlib
+import warnings
 
 BACKENDS = {
     ("rigid", "numpy"): ("numpy_backend", "NumpyBackend"),
     ("rigid", "cupy"): ("cupy_backend", "CupyBackend"),
+    ("rigid", "cpu"): ("cpu_backend", "CpuBackend"),
     ("flexible", "numpy"): ("numpy_flexible", "NumpyFlexibleBackend"),
     ("flexible", "cupy"): ("cupy_flexible", "CupyFlexibleBackend"),
 }
@@ -25,7 +30,8 @@ BACKENDS = {
 def get_backend(name: str, model: str = "rigid"):
     """The backend class for a scene's ``backend`` key (and ``model``: 'rigid' or 'flexible')."""
     if (model, name) not in BACKENDS:
-        raise ValueError(f"unknown backend {name!r} for model {model!r}; allowed: 'numpy', 'cupy'")
+        allowed = ", ".join(repr(b) for m, b in BACKENDS if m == model)
+        raise ValueError(f"unknown backend {name!r} for model {model!r}; allowed: {allowed}")
     module, cls = BACKENDS[(model, name)]
     try:
         return getattr(importlib.import_module(f"{__name__}.{module}"), cls)
@@ -35,6 +41,23 @@ def get_backend(name: str, model: str = "rigid"):
         raise RuntimeError(f"backend {name!r} is unavailable here: {exc}") from exc
 
 
+def resolve(scene) -> str:
+    """The backend a scene runs on: its ``backend`` key with ``auto`` and an unbuildable ``cpu`` resolved."""
+    name = scene.backend
+    if name not in ("cpu", "auto"):
+        return name
+    if name == "auto" and (getattr(scene, "model", "rigid") != "rigid" or scene.mass > 0):
+        return "numpy"  # the cpu engine runs the rigid model without inertia only
+    from .cpu_build import EngineUnavailable, load_engine
+
+    try:
+        load_engine()
+    except EngineUnavailable as exc:
+        warnings.warn(f"backend {name!r}: {exc}; running on the NumPy backend instead")
+        return "numpy"
+    return "cpu"
+
+
 def backend_for(scene, state=None):
     """The backend a scene asks for (its ``backend`` and ``model`` keys), started from ``state`` (default: the
     scene's initial state, engine/initial.py)."""
@@ -42,4 +65,4 @@ def backend_for(scene, state=None):
         from ..engine.initial import initial_state
 
         state = initial_state(scene)
-    return get_backend(scene.backend, getattr(scene, "model", "rigid"))(scene, state)
+    return get_backend(resolve(scene), getattr(scene, "model", "rigid"))(scene, state)

@@ -36,32 +36,20 @@ except ImportError:
 except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
     raise ImportError(f"no usable CUDA device ({exc})") from exc
 
-from . import numpy_backend as _reference
 from .kernel_source import PLAIN, compile_options, kernel_source, rigid_name_expressions
-from ..engine.errors import BlowUp
-from ..engine.neighbours import VerletList
+from .rigid_layout import R_STEP_F, R_STEP_I, R_STRIDE, kernel_constants, raise_blowup, record_from_row
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
 from ..engine.state import State
-from ..physics import stress as stress_mod
 
-# ---- layouts (keep in sync with kernels/rigid.cu) ----------------------------------------------------------------
-P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
-           "tm_perp", "tm_diff", "rm_perp", "rm_diff", "tn_perp", "tn_diff", "rn_perp", "rn_diff", "skin", "max_overlap",
-           "list_cutoff", "max_rot_cos")
-RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_STRIDE = range(10)
-RP_STRIDE = 10
-RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE = range(5)
-RI_STRIDE = 8
+# ---- layouts (keep in sync with kernels/rigid.cu; the parameter and record layouts are in rigid_layout) -------------
 REP_OFF_A, REP_OFF_B, REP_STRAIN, REP_ELAPSED = range(4)
 REP_STRIDE = 4
 RU_DMAX2, RU_REBUILD, RU_FORCE_REBUILD, RU_TICKET_A, RU_TICKET_B, RU_DMAX2_B = range(6)
 RU_STRIDE = 8
 C_STEP, C_STEP_NEXT, C_HIST, C_HIST_NEXT, C_BUILDS = range(5)
 F_BAD, F_BAD_STEP, F_LIST_NEED, F_CELL_NEED = range(4)
-R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
 PARTIAL_STRIDE = 16
-_MAX_ROTATION_COS = getattr(_reference, "MAX_ROTATION_COS", None)  # the NumPy backend's orientation-jump check
 NO_STEP = np.uint64(0xFFFFFFFFFFFFFFFF)
 
 _MODULES: dict = {}
@@ -82,14 +70,6 @@ def load_module(dtype, extra=()):
 
 def _i32(x):
     return np.int32(x)
-
-
-def _blowup(message: str, *, reason: str, **kw) -> BlowUp:
-    """A BlowUp with ``reason`` where engine.errors supports it."""
-    try:
-        return BlowUp(message, reason=reason, **kw)
-    except TypeError:
-        return BlowUp(message, **kw)
 
 
 class CupyBackend:
@@ -151,50 +131,11 @@ class CupyBackend:
 
     # ---- setup -------------------------------------------------------------------------------------------------------
     def _setup_constants(self, state: State) -> None:
-        sc, m = self.scene, self.model
-        it = sc.interaction
-        list_gap = sc.contact_gap + sc.skin
-        prm = {
-            "dt": sc.dt, "l": sc.half_length, "contact_gap": sc.contact_gap, "list_gap": list_gap, "cutoff": it.cutoff,
-            "f_rep": it.f_rep, "a_rep": it.a_rep, "f_att": it.f_att, "a_att": it.a_att,
-            "torque_factor": m.torque_factor, "shape": m.shape_factor,
-            "tm_perp": m.trans_mobility[0], "tm_diff": m.trans_mobility[1] - m.trans_mobility[0],
-            "rm_perp": m.rot_mobility[0], "rm_diff": m.rot_mobility[1] - m.rot_mobility[0],
-            "tn_perp": m.trans_noise_op[0], "tn_diff": m.trans_noise_op[1] - m.trans_noise_op[0],
-            "rn_perp": m.rot_noise_op[0], "rn_diff": m.rot_noise_op[1] - m.rot_noise_op[0],
-            "skin": sc.skin, "max_overlap": sc.max_overlap, "list_cutoff": 2.0 * sc.half_length + list_gap,
-            "max_rot_cos": _MAX_ROTATION_COS if _MAX_ROTATION_COS is not None else -2.0,
-        }
-        self._prm_host = np.array([prm[k] for k in P_NAMES], dtype=np.float64)
-        R = self.R
-        box = np.asarray(state.box, dtype=np.float64).reshape(R, 3)
-        rprm = np.zeros((R, RP_STRIDE))
-        rint = np.zeros((R, RI_STRIDE), dtype=np.int32)
-        base = 0
-        self.cell_geometry = []
-        lc = prm["list_cutoff"]
-        for r in range(R):
-            n_cells = np.floor(box[r] / lc).astype(int)
-            brute = bool(np.any(n_cells < 3) or self.N < 64)
-            if brute:
-                n_cells = np.ones(3, dtype=int)
-            width = box[r] / n_cells
-            rprm[r, RP_SHEAR] = m.shear_rates[r]
-            rprm[r, RP_FNOISE] = m.force_noise[r]
-            rprm[r, RP_TNOISE] = m.torque_noise[r]
-            rprm[r, RP_LX:RP_LZ + 1] = box[r]
-            rprm[r, RP_WX:RP_WZ + 1] = width
-            rint[r, RI_NX:RI_NZ + 1] = n_cells
-            rint[r, RI_BASE] = base
-            rint[r, RI_BRUTE] = int(brute)
-            self.cell_geometry.append((tuple(int(v) for v in n_cells), brute))
-            if not brute:
-                base += int(np.prod(n_cells))
-        self.total_cells = max(1, base)
-        occupancy = max((self.N / np.prod(nc) for nc, brute in self.cell_geometry if not brute), default=1.0)
-        self.ccap = int(max(16, math.ceil(2.5 * occupancy + 16)))
+        c = kernel_constants(self.scene, self.model, state.box, self.N)
+        self._prm_host, self._rprm_host, self._rint_host, self._box = c.prm, c.rprm, c.rint, c.box
+        self.cell_geometry, self.total_cells = c.cell_geometry, c.total_cells
+        self.ccap = int(max(16, math.ceil(2.5 * c.occupancy + 16)))
         self.K = (int(self._list_capacity) if self._list_capacity else 32) if self.needs_pairs else 1
-        self._rprm_host, self._rint_host, self._box = rprm, rint, box
 
     def _allocate(self) -> None:
         R, N, T = self.R, self.N, self.dtype
@@ -425,29 +366,7 @@ class CupyBackend:
         return out
 
     def _make_record(self, r: int, step: int, row: np.ndarray) -> SeriesRecord:
-        sc = self.scene
-        rp = sc.aspect_ratio
-        volume = float(np.prod(self._box[r]))
-        virial = row[R_VIRIAL:R_VIRIAL + 9].reshape(3, 3)
-        v = stress_mod.to_components(stress_mod.virial_prefactor(rp, volume) * virial)
-        bracket = np.empty((3, 3))
-        pp = np.empty((3, 3))
-        for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-            bracket[a, b] = bracket[b, a] = row[R_STRESSLET + k]
-            pp[a, b] = pp[b, a] = row[R_PP + k]
-        sl = stress_mod.to_components(4.0 * math.pi * rp**3 / (3.0 * math.log(2.0 * rp) * volume) * bracket)
-        d_r = self.model.rotational_diffusivities[r]
-        if d_r == 0.0:
-            br = stress_mod.to_components(np.zeros((3, 3)))
-        else:
-            Q = pp - self.N * np.eye(3) / 3.0
-            br = stress_mod.to_components(24.0 * math.pi * rp**3 * sc.resistance.Y_C * d_r / volume * Q)
-        order = pp / self.N - np.eye(3) / 3.0
-        min_gap = float(row[R_MINGAP])
-        return SeriesRecord(
-            replica=r, step=step, time=step * sc.dt, stress=v + sl + br, stress_virial=v, stress_stresslet=sl,
-            stress_brownian=br, order_S=float(1.5 * np.linalg.eigvalsh(order)[-1]),
-            max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0, contacts=int(round(row[R_CONTACTS])))
+        return record_from_row(self.scene, self.model, self._box, self.N, r, step, row)
 
     # ---- host state ------------------------------------------------------------------------------------------------------
     @property
@@ -493,41 +412,10 @@ class CupyBackend:
         self._raise_blowup(failed, last_good)
 
     def _raise_blowup(self, state: State, last_good, initial: bool = False) -> None:
-        """Raise the BlowUp NumpyBackend._check / _check_rotation would raise for ``state`` (same order, same text)."""
-        sc = self.scene
-        limit = -sc.max_overlap
-        p = state.orientation
-        for r in range(state.n_replicas):
-            finite = np.all(np.isfinite(state.position[r]), axis=1) & np.all(np.isfinite(state.quaternion[r]), axis=1)
-            if not np.all(finite):
-                bad = np.nonzero(~finite)[0]
-                raise _blowup(
-                    f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
-                    f" the time step dt = {sc.dt} is probably too large",
-                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
-            vl = VerletList(sc.half_length, sc.contact_gap, sc.skin)
-            vl.build(state.position[r], p[r], state.box[r], state.le_offset[r])
-            it = self.model.interactions(state.position[r], p[r], state.box[r], state.le_offset[r], vl.i, vl.j)
-            if it.min_gap < limit:
-                what = "the initial configuration" if initial else f"step {state.step}"
-                raise _blowup(
-                    f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
-                    f" beyond max_overlap = {sc.max_overlap} b; the time step dt = {sc.dt} is probably"
-                    f" too large for the repulsion (f_rep = {sc.interaction.f_rep}, a_rep = {sc.interaction.a_rep})",
-                    step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
-        if last_good is not None and _MAX_ROTATION_COS is not None:
-            cos = np.sum(last_good.orientation * p, axis=-1)
-            if np.min(cos) < _MAX_ROTATION_COS:
-                r, k = np.unravel_index(np.argmin(cos), cos.shape)
-                angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
-                limit_deg = np.degrees(getattr(_reference, "MAX_ROTATION_PER_STEP", np.arccos(_MAX_ROTATION_COS)))
-                raise _blowup(
-                    f"orientation jump at step {state.step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
-                    f" (limit {limit_deg:.0f}); the time step dt = {sc.dt} is probably too large",
-                    step=state.step, replica=int(r), fibers=(int(k),), last_good=last_good, reason="orientation")
-        raise _blowup(f"the GPU flagged a blow-up at step {state.step} that the host check does not reproduce"
-                      f" ({self.precision} rounding near a threshold)",
-                      step=state.step, replica=0, fibers=(), last_good=last_good, reason="unspecified")
+        """Raise the BlowUp the NumPy backend would raise for ``state`` (rigid_layout.raise_blowup)."""
+        raise_blowup(self.scene, self.model, state, last_good, initial=initial,
+                     unexplained=f"the GPU flagged a blow-up at step {state.step} that the host check does not reproduce"
+                                 f" ({self.precision} rounding near a threshold)")
 
     # ---- parity helpers ----------------------------------------------------------------------------------------------------
     def device_arrays(self) -> dict:

@@ -361,6 +361,7 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
     return bad;
 }
 
+#ifndef FP_HOST_ENGINE  // kernels/host_engine.cpp (the CPU backend) compiles only the per-fibre bodies above with g++
 // =====================================================================================================================
 // Device-only helpers: fixed-order block reductions and the last-block ticket
 // =====================================================================================================================
@@ -714,8 +715,10 @@ __global__ void k_flops(T* out, int iters, T seed) {
     if (s == T(-1)) out[t] = s;  // never true; keeps the chains alive
 }
 
+#endif  // FP_HOST_ENGINE
 }  // namespace fp
 
+#ifndef FP_HOST_ENGINE
 extern "C" __global__ void k_test_philox(const unsigned int* counter, unsigned int k0, unsigned int k1, int P, unsigned int* out) {
     const int k = blockIdx.x * blockDim.x + threadIdx.x;
     if (k >= P) return;
@@ -730,3 +733,4 @@ extern "C" __global__ void k_test_normals(unsigned int seed, unsigned int replic
     fp::brownian_six(seed, replica, step, (unsigned int)k, z);
     for (int i = 0; i < 6; ++i) out[6 * k + i] = z[i];
 }
+#endif  // FP_HOST_ENGINE

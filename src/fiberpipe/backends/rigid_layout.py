@@ -1,0 +1,149 @@
+"""What the two compiled rigid backends share on the host: the layouts of kernels/rigid.cu (parameter vectors,
+record rows), the cell geometry, the record row -> SeriesRecord conversion and the blow-up diagnosis.
+
+Used by backends/cupy_backend.py (the GPU) and backends/cpu_backend.py (the same per-fibre bodies compiled for
+the host, kernels/host_engine.cpp). Imports neither cupy nor a compiler.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import numpy_backend as _reference
+from ..engine.errors import BlowUp
+from ..engine.neighbours import VerletList
+from ..engine.series import SeriesRecord
+from ..physics import stress as stress_mod
+
+# ---- layouts (keep in sync with kernels/rigid.cu) ----------------------------------------------------------------
+P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
+           "tm_perp", "tm_diff", "rm_perp", "rm_diff", "tn_perp", "tn_diff", "rn_perp", "rn_diff", "skin", "max_overlap",
+           "list_cutoff", "max_rot_cos")
+RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ = range(9)
+RP_STRIDE = 10
+RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE = range(5)
+RI_STRIDE = 8
+R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
+MAX_ROTATION_COS = _reference.MAX_ROTATION_COS  # the NumPy backend's orientation-jump check
+
+
+@dataclass
+class KernelConstants:
+    """The parameter vectors of rigid.cu for one scene and its replicas' boxes, with the cell geometry:
+    ``cell_geometry[r]`` = ((nx, ny, nz), brute) where brute means all pairs (fewer than 3 cells a side or
+    N < 64, as neighbours.candidate_pairs); the cells of the replicas that use them are numbered consecutively."""
+
+    prm: np.ndarray  # (len(P_NAMES),) float64
+    rprm: np.ndarray  # (R, RP_STRIDE) float64
+    rint: np.ndarray  # (R, RI_STRIDE) int32
+    box: np.ndarray  # (R, 3)
+    cell_geometry: list
+    total_cells: int
+    occupancy: float  # the largest mean number of fibres a cell
+
+
+def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:
+    it = scene.interaction
+    list_gap = scene.contact_gap + scene.skin
+    prm = {
+        "dt": scene.dt, "l": scene.half_length, "contact_gap": scene.contact_gap, "list_gap": list_gap, "cutoff": it.cutoff,
+        "f_rep": it.f_rep, "a_rep": it.a_rep, "f_att": it.f_att, "a_att": it.a_att,
+        "torque_factor": model.torque_factor, "shape": model.shape_factor,
+        "tm_perp": model.trans_mobility[0], "tm_diff": model.trans_mobility[1] - model.trans_mobility[0],
+        "rm_perp": model.rot_mobility[0], "rm_diff": model.rot_mobility[1] - model.rot_mobility[0],
+        "tn_perp": model.trans_noise_op[0], "tn_diff": model.trans_noise_op[1] - model.trans_noise_op[0],
+        "rn_perp": model.rot_noise_op[0], "rn_diff": model.rot_noise_op[1] - model.rot_noise_op[0],
+        "skin": scene.skin, "max_overlap": scene.max_overlap, "list_cutoff": 2.0 * scene.half_length + list_gap,
+        "max_rot_cos": MAX_ROTATION_COS,
+    }
+    box = np.asarray(box, dtype=np.float64).reshape(-1, 3)
+    R = box.shape[0]
+    rprm = np.zeros((R, RP_STRIDE))
+    rint = np.zeros((R, RI_STRIDE), dtype=np.int32)
+    base = 0
+    geometry = []
+    lc = prm["list_cutoff"]
+    for r in range(R):
+        n_cells = np.floor(box[r] / lc).astype(int)
+        brute = bool(np.any(n_cells < 3) or n_fibers < 64)
+        if brute:
+            n_cells = np.ones(3, dtype=int)
+        rprm[r, RP_SHEAR] = model.shear_rates[r]
+        rprm[r, RP_FNOISE] = model.force_noise[r]
+        rprm[r, RP_TNOISE] = model.torque_noise[r]
+        rprm[r, RP_LX:RP_LZ + 1] = box[r]
+        rprm[r, RP_WX:RP_WZ + 1] = box[r] / n_cells
+        rint[r, RI_NX:RI_NZ + 1] = n_cells
+        rint[r, RI_BASE] = base
+        rint[r, RI_BRUTE] = int(brute)
+        geometry.append((tuple(int(v) for v in n_cells), brute))
+        if not brute:
+            base += int(np.prod(n_cells))
+    occupancy = max((n_fibers / np.prod(nc) for nc, brute in geometry if not brute), default=1.0)
+    return KernelConstants(np.array([prm[k] for k in P_NAMES], dtype=np.float64), rprm, rint, box, geometry, max(1, base),
+                           float(occupancy))
+
+
+def record_from_row(scene, model, box, n_fibers: int, r: int, step: int, row: np.ndarray) -> SeriesRecord:
+    """The SeriesRecord of replica ``r`` from a record row of rigid.cu (raw sums: virial, stresslet bracket, pp)."""
+    rp = scene.aspect_ratio
+    volume = float(np.prod(box[r]))
+    virial = row[R_VIRIAL:R_VIRIAL + 9].reshape(3, 3)
+    v = stress_mod.to_components(stress_mod.virial_prefactor(rp, volume) * virial)
+    bracket = np.empty((3, 3))
+    pp = np.empty((3, 3))
+    for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
+        bracket[a, b] = bracket[b, a] = row[R_STRESSLET + k]
+        pp[a, b] = pp[b, a] = row[R_PP + k]
+    sl = stress_mod.to_components(4.0 * math.pi * rp**3 / (3.0 * math.log(2.0 * rp) * volume) * bracket)
+    d_r = model.rotational_diffusivities[r]
+    if d_r == 0.0:
+        br = stress_mod.to_components(np.zeros((3, 3)))
+    else:
+        Q = pp - n_fibers * np.eye(3) / 3.0
+        br = stress_mod.to_components(24.0 * math.pi * rp**3 * scene.resistance.Y_C * d_r / volume * Q)
+    order = pp / n_fibers - np.eye(3) / 3.0
+    min_gap = float(row[R_MINGAP])
+    return SeriesRecord(
+        replica=r, step=step, time=step * scene.dt, stress=v + sl + br, stress_virial=v, stress_stresslet=sl,
+        stress_brownian=br, order_S=float(1.5 * np.linalg.eigvalsh(order)[-1]),
+        max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0, contacts=int(round(row[R_CONTACTS])))
+
+
+def raise_blowup(scene, model, state, last_good, *, initial: bool = False, unexplained: str = "") -> None:
+    """Raise the BlowUp NumpyBackend._check / _check_rotation would raise for ``state`` (same order, same text);
+    ``unexplained`` is the message when the host check finds nothing (a flag raised by rounding near a threshold)."""
+    limit = -scene.max_overlap
+    p = state.orientation
+    for r in range(state.n_replicas):
+        finite = np.all(np.isfinite(state.position[r]), axis=1) & np.all(np.isfinite(state.quaternion[r]), axis=1)
+        if not np.all(finite):
+            bad = np.nonzero(~finite)[0]
+            raise BlowUp(
+                f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
+                f" the time step dt = {scene.dt} is probably too large",
+                step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
+        vl = VerletList(scene.half_length, scene.contact_gap, scene.skin)
+        vl.build(state.position[r], p[r], state.box[r], state.le_offset[r])
+        it = model.interactions(state.position[r], p[r], state.box[r], state.le_offset[r], vl.i, vl.j)
+        if it.min_gap < limit:
+            what = "the initial configuration" if initial else f"step {state.step}"
+            raise BlowUp(
+                f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
+                f" beyond max_overlap = {scene.max_overlap} b; the time step dt = {scene.dt} is probably"
+                f" too large for the repulsion (f_rep = {scene.interaction.f_rep}, a_rep = {scene.interaction.a_rep})",
+                step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
+    if last_good is not None:
+        cos = np.sum(last_good.orientation * p, axis=-1)
+        if np.min(cos) < MAX_ROTATION_COS:
+            r, k = np.unravel_index(np.argmin(cos), cos.shape)
+            angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
+            limit_deg = np.degrees(_reference.MAX_ROTATION_PER_STEP)
+            raise BlowUp(
+                f"orientation jump at step {state.step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
+                f" (limit {limit_deg:.0f}); the time step dt = {scene.dt} is probably too large",
+                step=state.step, replica=int(r), fibers=(int(k),), last_good=last_good, reason="orientation")
+    raise BlowUp(unexplained or f"a blow-up was flagged at step {state.step} that the host check does not reproduce",
+                  step=state.step, replica=0, fibers=(), last_good=last_good, reason="unspecified")

@@ -1,0 +1,239 @@
+"""The compiled CPU backend (backends/cpu_backend.py over kernels/host_engine.cpp) against the NumPy reference.
+
+float64 parity on identical states and the same counter-based noise: the engine runs the GPU kernels' per-fibre
+bodies with NumPy's operation order and sums in fibre order, so on this host the trajectories agree bit for bit
+(the tolerance 1e-12 allows for a libm whose last bits differ from NumPy's); exact resume; the same blow-up
+diagnosis; results that do not depend on the number of threads; the fallback to NumPy where nothing builds.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fiberpipe.backends import backend_for, cpu_build, resolve
+from fiberpipe.backends.numpy_backend import NumpyBackend
+from fiberpipe.engine.errors import BlowUp
+from fiberpipe.engine.initial import initial_state, random_sequential_addition
+from fiberpipe.engine.simulation import run
+from fiberpipe.engine.state import State
+from fiberpipe.physics import quaternion
+from fiberpipe.scene import ConfigError, build_scene
+
+STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain")
+
+
+@pytest.fixture(scope="module")
+def cpu():
+    try:
+        cpu_build.load_engine()
+    except cpu_build.EngineUnavailable as exc:
+        pytest.skip(f"the CPU engine does not build here: {exc}")
+    from fiberpipe.backends.cpu_backend import CpuBackend
+
+    return CpuBackend
+
+
+def _rel(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
+
+
+def _compare_states(a, b, tol):
+    assert a.step == b.step and a.has_history == b.has_history
+    for name in STATE_FIELDS:
+        assert _rel(getattr(b, name), getattr(a, name)) <= tol, name
+
+
+def _compare_records(ra, rb, tol):
+    assert [(r.step, r.replica) for r in ra] == [(r.step, r.replica) for r in rb]
+    for x, y in zip(ra, rb):
+        for f in ("stress", "stress_virial", "stress_stresslet", "stress_brownian"):
+            assert _rel(getattr(y, f), getattr(x, f)) <= tol, (f, x.step)
+        assert abs(x.order_S - y.order_S) <= tol
+        assert abs(x.max_overlap - y.max_overlap) <= tol * max(1.0, x.max_overlap)
+        assert x.contacts == y.contacts
+
+
+def _sheared_start(scene, offsets):
+    """A random start valid for any Lees-Edwards offset (no fibre interacts across the z faces), with offsets."""
+    box = np.asarray(scene.box, dtype=float)
+    inner = box.copy()
+    inner[2] -= 2.0 * scene.half_length + 2.0 + scene.interaction.cutoff + 1.0
+    pos, quat = [], []
+    for r in range(scene.replicas):
+        p, axes = random_sequential_addition(scene.n_fibers, inner, scene.half_length, np.random.default_rng([scene.seed, r]), min_gap=0.2)
+        pos.append(p)
+        quat.append(quaternion.from_axis(axes))
+    st = State.fresh(np.stack(pos), np.stack(quat), np.tile(box, (scene.replicas, 1)))
+    st.le_offset[:] = offsets
+    return st
+
+
+def _cells_scene(**kw):
+    """Two sheared replicas (Pe 1 and 3) in boxes of 3+ cells a side: the cell-list path with Lees-Edwards."""
+    base = dict(aspect_ratio=5.0, n_fibers=400, volume_fraction=0.05, peclet=[1.0, 3.0], replicas=2, dt=2e-5, t_end=1e-2,
+                init="random", output=dict(every=1e-3, series_every=10), seed=11, backend="cpu")
+    base.update(kw)
+    return build_scene(base)
+
+
+def test_float64_matches_numpy_with_cells_shear_offsets_and_rebuilds(cpu):
+    scene = _cells_scene()
+    state = _sheared_start(scene, [17.3, -31.9])
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    assert [geo[1] for geo in eng.constants.cell_geometry] == [False, False]  # cells, not all pairs
+    for target in (23, 51, 70):  # calls that end between records
+        _compare_records(ref.advance(target), eng.advance(target), 1e-12)
+    _compare_states(ref.state, eng.state, 1e-12)
+    assert eng.pair_builds == ref.pair_builds > 0
+    _compare_records(ref.observe(), eng.observe(), 1e-12)
+
+
+def test_verlet_rows_equal_the_numpy_list(cpu):
+    scene = _cells_scene(replicas=1, peclet=1.0)
+    state = _sheared_start(scene, [7.1])
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    vl = ref.lists[0]
+    expected = [[] for _ in range(scene.n_fibers)]
+    for i, j in zip(vl.i.tolist(), vl.j.tolist()):
+        expected[i].append(j)
+        expected[j].append(i)
+    assert eng.neighbour_rows() == [sorted(row) for row in expected]
+
+
+def test_dense_lattice_all_pairs_and_euler_start(cpu):
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=1e-6, t_end=1e-3, peclet=1.0,
+                             output=dict(every=1e-4, series_every=7), seed=5, backend="cpu"))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    assert eng.constants.cell_geometry[0][1]  # all pairs
+    _compare_records(ref.advance(53), eng.advance(53), 1e-12)
+    _compare_states(ref.state, eng.state, 1e-12)
+
+
+def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path):
+    """Sums over fibres are done in fibre order by one thread: 1 and 2 threads give the same bits."""
+    script = (
+        "import numpy as np, sys\n"
+        "from fiberpipe.scene import build_scene\n"
+        "from fiberpipe.engine.initial import initial_state\n"
+        "from fiberpipe.backends.cpu_backend import CpuBackend\n"
+        "sc = build_scene(dict(aspect_ratio=5.0, n_fibers=400, volume_fraction=0.05, peclet=[1.0, 3.0], replicas=2, dt=2e-5,"
+        " t_end=1e-2, output=dict(every=1e-3, series_every=10), seed=3, backend='cpu', init='lattice'))\n"
+        "b = CpuBackend(sc, initial_state(sc))\n"
+        "rec = b.advance(60)\n"
+        "np.save(sys.argv[1], np.concatenate([b.state.position.ravel(), b.state.quaternion.ravel(),"
+        " np.ravel([r.stress for r in rec])]))\n"
+        "print(b.threads)\n")
+    out = {}
+    for threads in (1, 2):
+        env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+        res = subprocess.run([sys.executable, "-c", script, str(tmp_path / f"t{threads}.npy")], capture_output=True, text=True, env=env)
+        assert res.returncode == 0, res.stderr
+        assert int(res.stdout.split()[-1]) == threads
+        out[threads] = np.load(tmp_path / f"t{threads}.npy")
+    assert np.array_equal(out[1], out[2])
+
+
+def test_single_fibre_replicas_without_pairs(cpu):
+    scene = build_scene(dict(n_fibers=1, replicas=5, peclet=0.0, dt=1e-4, t_end=1.0, allow_small_box=True, box=[200, 200, 200],
+                             output=dict(every=1e-2, series_every=25), seed=2, backend="cpu"))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    _compare_records(ref.advance(60), eng.advance(60), 1e-12)
+    _compare_states(ref.state, eng.state, 1e-12)
+
+
+def test_float32_close_to_numpy(cpu):
+    scene = _cells_scene(precision="float32")
+    state = _sheared_start(scene, [5.0, -2.5])
+    ref = NumpyBackend(build_scene({**scene.config, "precision": "float64", "backend": "numpy"}), state)
+    eng = cpu(scene, state)
+    assert eng.dtype == np.float32
+    ra, rb = ref.advance(40), eng.advance(40)
+    assert _rel(eng.state.position, ref.state.position) < 1e-5
+    assert _rel(eng.state.quaternion, ref.state.quaternion) < 1e-4
+    for x, y in zip(ra, rb):
+        assert abs(x.order_S - y.order_S) < 1e-4
+
+
+def test_blowup_last_good_matches_numpy(cpu):
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0, peclet=1.0,
+                             output=dict(every=5e-3, series_every=10), seed=3, backend="cpu"))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    with pytest.raises(BlowUp) as e_ref:
+        ref.advance(1000)
+    with pytest.raises(BlowUp) as e_cpu:
+        eng.advance(1000)
+    assert str(e_cpu.value) == str(e_ref.value)
+    assert (e_cpu.value.step, e_cpu.value.reason, e_cpu.value.fibers) == (e_ref.value.step, e_ref.value.reason, e_ref.value.fibers)
+    assert e_cpu.value.last_good.step == e_ref.value.step - 1
+    _compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
+    _compare_states(ref.state, eng.state, 1e-12)  # both left at the last good state
+
+
+SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-5, t_end=0.003,
+             output=dict(every=0.001, series_every=50), seed=11, backend="cpu")
+
+
+class Crash(Exception):
+    pass
+
+
+def test_resume_is_exact_and_equals_numpy(cpu, tmp_path):
+    import netCDF4
+
+    scene = build_scene(SMALL)
+    ref = tmp_path / "ref.nc"
+    run(scene, ref)
+    out = tmp_path / "crash.nc"
+
+    def crash_after_two_frames(step, total):
+        if step >= 200:
+            raise Crash
+
+    with pytest.raises(Crash):
+        run(scene, out, progress=crash_after_two_frames)
+    run(scene, out, resume=True)
+    reference = tmp_path / "numpy.nc"
+    run(build_scene({**SMALL, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
+        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S"):
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert _rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+
+
+def test_auto_and_cpu_resolve(cpu):
+    assert resolve(build_scene({**SMALL, "backend": "auto"})) == "cpu"
+    assert resolve(build_scene({**SMALL, "backend": "auto", "mass": 1e-3})) == "numpy"  # no inertial model
+    with pytest.raises(ConfigError, match="backend"):
+        build_scene({**SMALL, "mass": 1e-3})
+    with pytest.raises(ConfigError, match="precision"):
+        build_scene({**SMALL, "backend": "auto", "precision": "float32"})
+
+
+def test_no_compiler_falls_back_to_numpy_with_one_notice(monkeypatch, tmp_path):
+    monkeypatch.setattr(cpu_build, "_LOADED", {})
+    monkeypatch.setenv("FIBERPIPE_CACHE", str(tmp_path))
+    monkeypatch.setattr(cpu_build, "find_compiler", lambda: None)
+    scene = build_scene(SMALL)
+    with pytest.warns(UserWarning, match="no C\\+\\+ compiler") as notes:
+        backend = backend_for(scene)
+    assert len(notes) == 1 and backend.name == "numpy"
+
+
+def test_compile_failure_falls_back_to_numpy(monkeypatch, tmp_path):
+    monkeypatch.setattr(cpu_build, "_LOADED", {})
+    monkeypatch.setenv("FIBERPIPE_CACHE", str(tmp_path))
+    broken = tmp_path / "broken-cxx"
+    broken.write_text("#!/bin/sh\necho 'broken-cxx 1.0'\n[ \"$1\" = --version ] && exit 0\necho 'error: no' >&2\nexit 1\n")
+    broken.chmod(0o755)
+    monkeypatch.setenv("CXX", str(broken))
+    with pytest.warns(UserWarning, match="does not build") as notes:
+        backend = backend_for(build_scene({**SMALL, "backend": "auto"}))
+    assert len(notes) == 1 and backend.name == "numpy"
+    assert not list(tmp_path.glob("*.so")) and not list(tmp_path.glob("*.tmp"))
