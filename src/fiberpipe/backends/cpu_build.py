@@ -6,6 +6,12 @@ The shared library is compiled with the host's C++ compiler (``$CXX``, else g++,
 and the compiler's version, so an edited kernel or another compiler builds anew and concurrent runs (the
 workflow's jobs) share one build (written to a temporary file, then renamed). No -march=native: the cache may
 be shared between machines, and float64 parity needs no fused multiply-add (-ffp-contract=off).
+``$FIBERPIPE_CXXFLAGS`` adds flags (part of the hash).
+
+Threads: OpenMP's defaults (``OMP_NUM_THREADS``, else all cores), with ``OMP_WAIT_POLICY=passive`` unless the user
+sets a wait policy: a thread that spins at a barrier while the machine is shared (another run, another user)
+makes a step up to 30x slower than one thread (docs/cpu.md); on free cores passive waiting costs a few
+microseconds a step.
 """
 from __future__ import annotations
 
@@ -13,6 +19,7 @@ import ctypes
 import hashlib
 import importlib.resources
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -84,7 +91,8 @@ def library_path(compiler: str | None = None) -> Path:
     if compiler is None:
         raise EngineUnavailable("no C++ compiler found ($CXX, g++, c++, clang++)")
     errors = []
-    for flags in (BASE_FLAGS + OPENMP_FLAGS, BASE_FLAGS):  # without OpenMP the engine runs on one core
+    extra = tuple(shlex.split(os.environ.get("FIBERPIPE_CXXFLAGS", "")))
+    for flags in (BASE_FLAGS + OPENMP_FLAGS + extra, BASE_FLAGS + extra):  # without OpenMP the engine runs on one core
         target = cache_dir() / f"fiberpipe_cpu_{_digest(compiler, flags)}.so"
         if target.exists():
             return target
@@ -115,6 +123,8 @@ def load_engine() -> ctypes.CDLL:
     """The engine library (built and cached on first use, loaded once per process). Raises EngineUnavailable."""
     if "lib" not in _LOADED:
         path = library_path()
+        if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
+            os.environ["OMP_WAIT_POLICY"] = "passive"  # read by the OpenMP runtime when the library loads
         try:
             lib = ctypes.CDLL(str(path))
         except OSError as exc:

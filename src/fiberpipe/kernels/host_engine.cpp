@@ -46,7 +46,25 @@ enum EngineRep { E_OFF = 0, E_STRAIN, E_ELAPSED, E_STRIDE = 4 };
 // what fpe_advance reports
 enum Result { X_STEPS = 0, X_BAD, X_BAD_STEP, X_BUILDS, X_RECORDS, X_STRIDE = 8 };
 constexpr int ACC = 12;  // record terms of fibre_integrate: stresslet bracket (6), pp (6)
-constexpr int VIR = 11;  // record terms of fibre_forces: virial (9), active pairs, min gap
+constexpr int VIR = 11;  // record terms of the pairs: virial (9), active pairs, min gap
+
+// One replica's Verlet rows (full rows, sorted: fibre_list) and the half list derived from them: each pair is
+// evaluated once, by its i, into ``pairs`` (the entries above n of row n, from start[n]); the entries below n
+// point to their pair through ``lower``.
+template <typename T> struct Lists {
+    int K = 32;
+    std::vector<int> nbr, count, found, split, start, lower;
+    std::vector<PairLoad<T>> pairs;
+};
+
+// Where one replica stands inside an advance call
+struct Progress {
+    long long done = 0, n_rec = 0, builds = 0;
+    unsigned long long bad = 0;
+    bool rebuild = false;
+    double off_next = 0.0;
+    double pending[R_STRIDE] = {0};  // the virial half of the record of the current step
+};
 
 template <typename T> struct Engine {
     int R, N, every, brownian, needs_pairs;
@@ -57,19 +75,70 @@ template <typename T> struct Engine {
     T *pos, *pax, *quat, *vprev, *qprev;  // caller's state, (R N, 4)
     double *shift, *rep;                  // (R N, 4) float64, (R, E_STRIDE)
     std::vector<T> force, torque, drift;
-    std::vector<int> nbr, ncount, found, cell_count, cell_slots;
-    int K, ccap;
-    bool regrow;
-    std::vector<double> acc, vir, dmax2, pending, off_next;
+    std::vector<int> cell_count, cell_slots;
+    int ccap;
+    std::vector<double> acc, vir, dmax2;
     std::vector<unsigned long long> bad;
-    std::vector<char> rebuild;
+    std::vector<Lists<T>> lists;
+    std::vector<Progress> prog;
     long long builds;
 
     const double* rp(int r) const { return rprm.data() + r * RP_STRIDE; }
     const int* ri(int r) const { return rint.data() + r * RI_STRIDE; }
     long long RN() const { return (long long)R * N; }
+    double off(int r) const { return rep[r * E_STRIDE + E_OFF]; }
 
-    // ---- cells and lists (one replica, called by one thread) --------------------------------------------------------
+    // ---- phases of one step; [n0, n1) a range of the fibres of replica r ----------------------------------------------
+    void integrate(int r, int n0, int n1, long long k, bool h, bool record) {
+        StepInfo si;
+        si.step = k;
+        si.off_new = prog[r].off_next;
+        si.hist = h;
+        si.record = record;
+        si.observe = false;
+        si.brownian = brownian != 0;
+        si.needs_pairs = needs_pairs != 0;
+        si.seed = seed;
+        for (int n = n0; n < n1; ++n) {
+            const long long g = (long long)r * N + n;
+            double scratch[ACC];
+            double d2 = 0.0;
+            bool turned = false;
+            V3<T> wr;
+            fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
+                               record ? acc.data() + ACC * g : scratch, d2, wr, turned);
+            dmax2[g] = d2;
+            bad[g] = turned ? 4ull : 0ull;
+        }
+    }
+
+    // after integrate (one thread a replica): the record row of step k, offset, strain, the rebuild decision and
+    // the binning for it
+    void bookkeep(int r, long long k, bool record, double* records, long long max_records) {
+        Progress& pr = prog[r];
+        if (record && pr.n_rec < max_records) {
+            double* row = records + ((size_t)pr.n_rec * R + r) * R_STRIDE;
+            std::memcpy(row, pr.pending, sizeof(pr.pending));
+            stresslet_row(r, k, row);
+        }
+        if (record) ++pr.n_rec;
+        double* rr = rep + r * E_STRIDE;
+        rr[E_OFF] = pr.off_next;
+        rr[E_STRAIN] = rr[E_STRAIN] + rp(r)[RP_SHEAR] * prm[P_DT];
+        pr.off_next = advance_offset(rr[E_OFF], rp(r)[RP_SHEAR], rp(r)[RP_LX], rp(r)[RP_LZ], prm[P_DT]);
+        pr.rebuild = false;
+        if (!needs_pairs) return;
+        rr[E_ELAPSED] = rr[E_ELAPSED] + prm[P_DT];
+        double dm = 0.0;
+        for (int n = 0; n < N; ++n) dm = fmax(dm, dmax2[(size_t)r * N + n]);
+        if (rebuild_needed(dm, rp(r)[RP_SHEAR], rr[E_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN])) {
+            pr.rebuild = true;
+            rr[E_ELAPSED] = 0.0;
+            ++pr.builds;
+            bin_replica(r);
+        }
+    }
+
     void bin_replica(int r) {
         const int* rr = ri(r);
         if (rr[RI_BRUTE]) return;
@@ -80,59 +149,121 @@ template <typename T> struct Engine {
             for (int n = 0; n < N; ++n)
                 bin_fibre<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rp(r), rr, cell_count.data(), cell_slots.data(), ccap, flags);
             if (flags[F_CELL_NEED] <= (unsigned long long)ccap) return;
-            grow_cells((int)flags[F_CELL_NEED]);
+            // more fibres in a cell than slots (cell_slots is shared by the replicas: binning runs on one thread)
+            std::vector<int> old(cell_slots);
+            const int old_cap = ccap;
+            ccap = (int)flags[F_CELL_NEED] * 3 / 2 + 16;
+            cell_slots.assign((size_t)total_cells * ccap, 0);
+            for (int c = 0; c < total_cells; ++c)
+                for (int s = 0; s < std::min(cell_count[c], old_cap); ++s) cell_slots[(size_t)c * ccap + s] = old[(size_t)c * old_cap + s];
         }
     }
 
-    void grow_cells(int need) {
-        std::vector<int> old(cell_slots);
-        const int old_cap = ccap;
-        ccap = need * 3 / 2 + 16;
-        cell_slots.assign((size_t)total_cells * ccap, 0);
-        for (int c = 0; c < total_cells; ++c)
-            for (int s = 0; s < std::min(cell_count[c], old_cap); ++s) cell_slots[(size_t)c * ccap + s] = old[(size_t)c * old_cap + s];
+    void list_rows(int r, int n0, int n1) {
+        Lists<T>& L = lists[r];
+        const long long base = (long long)r * N;
+        for (int n = n0; n < n1; ++n) {
+            L.found[n] = fibre_list<T>(n, N, base, prm.data(), rp(r), ri(r), off(r), pos, pax, cell_count.data(), cell_slots.data(), ccap,
+                                       L.nbr.data() + (size_t)n * L.K, L.K);
+            L.count[n] = std::min(L.found[n], L.K);
+            const V3<T> zero = v3<T>(T(0), T(0), T(0));
+            Store<T>::st3(drift.data(), 2 * (base + n), zero);
+            Store<T>::st3(drift.data(), 2 * (base + n) + 1, zero);
+        }
     }
 
-    // the rows of fibres g in [0, RN) whose replica rebuilds (a shared loop inside a parallel region), grown and
-    // redone until no row overflows
-    void list_rows() {
-        for (;;) {
-#pragma omp for schedule(dynamic, 32)
-            for (long long g = 0; g < RN(); ++g) {
-                const int r = (int)(g / N), n = (int)(g - (long long)r * N);
-                if (!rebuild[r]) continue;
-                const long long base = (long long)r * N;
-                found[g] = fibre_list<T>(n, N, base, prm.data(), rp(r), ri(r), rep[r * E_STRIDE + E_OFF], pos, pax, cell_count.data(),
-                                         cell_slots.data(), ccap, nbr.data() + g * K, K);
-                ncount[g] = found[g] < K ? found[g] : K;
-                const V3<T> zero = v3<T>(T(0), T(0), T(0));
-                Store<T>::st3(drift.data(), 2 * g, zero);
-                Store<T>::st3(drift.data(), 2 * g + 1, zero);
+    // after list_rows of all of replica r's fibres: false if a row overflowed (then the rows are larger: redo them);
+    // else the half list
+    bool finish_lists(int r) {
+        Lists<T>& L = lists[r];
+        const int need = *std::max_element(L.found.begin(), L.found.end());
+        if (need > L.K) {
+            L.K = (need * 5 / 4 / 8 + 1) * 8;
+            L.nbr.assign((size_t)N * L.K, 0);
+            L.lower.assign((size_t)N * L.K, 0);
+            return false;
+        }
+        int total = 0;
+        for (int n = 0; n < N; ++n) {
+            const int* row = L.nbr.data() + (size_t)n * L.K;
+            L.split[n] = (int)(std::upper_bound(row, row + L.count[n], n) - row);
+            L.start[n] = total;
+            total += L.count[n] - L.split[n];
+        }
+        L.pairs.resize(std::max(total, 1));
+        for (int n = 0; n < N; ++n) {
+            const int* row = L.nbr.data() + (size_t)n * L.K;
+            for (int k = 0; k < L.split[n]; ++k) {
+                const int m = row[k];
+                const int* up = L.nbr.data() + (size_t)m * L.K;
+                const int at = (int)(std::lower_bound(up + L.split[m], up + L.count[m], n) - up);
+                L.lower[(size_t)n * L.K + k] = L.start[m] + at - L.split[m];
             }
-#pragma omp single
-            {
-                int need = 0;
-                for (long long g = 0; g < RN(); ++g)
-                    if (rebuild[g / N]) need = std::max(need, found[g]);
-                regrow = need > K;
-                if (regrow) {
-                    K = (need * 5 / 4 / 8 + 1) * 8;
-                    nbr.assign((size_t)RN() * K, 0);
+        }
+        return true;
+    }
+
+    // each pair once, by its i (RigidModel.interactions); the record terms per fibre; bit 2 for runaway overlap
+    void pairs_of(int r, int n0, int n1, bool record) {
+        Lists<T>& L = lists[r];
+        const double* q = rp(r);
+        const T Lx = (T)q[RP_LX], Ly = (T)q[RP_LY], Lz = (T)q[RP_LZ], o = (T)off(r);
+        const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
+        const T f_rep = (T)prm[P_FREP], a_rep = (T)prm[P_AREP], f_att = (T)prm[P_FATT], a_att = (T)prm[P_AATT];
+        for (int n = n0; n < n1; ++n) {
+            const long long g = (long long)r * N + n;
+            double* v = vir.data() + VIR * g;
+            if (record) {
+                for (int k = 0; k < VIR - 1; ++k) v[k] = 0.0;
+                v[VIR - 1] = INFINITY;
+            }
+            const V3<T> xn = Store<T>::ld3(pos, g), pn = Store<T>::ld3(pax, g);
+            const int* row = L.nbr.data() + (size_t)n * L.K;
+            for (int k = L.split[n]; k < L.count[n]; ++k) {
+                const long long gm = (long long)r * N + row[k];
+                const PairLoad<T> pl = pair_load<T>(xn, pn, Store<T>::ld3(pos, gm), Store<T>::ld3(pax, gm), Lx, Ly, Lz, o, l, cutoff, f_rep,
+                                                    a_rep, f_att, a_att);
+                L.pairs[L.start[n] + k - L.split[n]] = pl;
+                if (record) pair_virial(pl, v, v[VIR - 1]);
+                if (pl.h < limit) bad[g] |= 2ull;
+            }
+        }
+    }
+
+    // force and torque of each fibre in fibre_forces's order (its pairs above n, then below); bit 1 for NaN
+    void gather(int r, int n0, int n1) {
+        const Lists<T>& L = lists[r];
+        const T tf = (T)prm[P_TORQUE_FACTOR];
+        for (int n = n0; n < n1; ++n) {
+            const long long g = (long long)r * N + n;
+            V3<T> F = v3<T>(T(0), T(0), T(0)), Tq = F;
+            if (needs_pairs) {
+                for (int k = L.split[n]; k < L.count[n]; ++k) {
+                    const PairLoad<T>& pl = L.pairs[L.start[n] + k - L.split[n]];
+                    F = add(F, pl.Fi);
+                    Tq = add(Tq, pl.Ti);
+                }
+                for (int k = 0; k < L.split[n]; ++k) {
+                    const PairLoad<T>& pl = L.pairs[L.lower[(size_t)n * L.K + k]];
+                    F = add(F, neg(pl.Fi));
+                    Tq = add(Tq, pl.Tj);
                 }
             }
-            if (!regrow) return;
+            const V3<T> x = Store<T>::ld3(pos, g);
+            const Q4<T> qq = Store<T>::ld4(quat, g);
+            if (!(f_isfinite(x.x) && f_isfinite(x.y) && f_isfinite(x.z) && f_isfinite(qq.w) && f_isfinite(qq.x) && f_isfinite(qq.y) &&
+                  f_isfinite(qq.z)))
+                bad[g] |= 1ull;
+            Store<T>::st3(force.data(), g, F);
+            Store<T>::st3(torque.data(), g, scale(tf, Tq));
         }
     }
 
-    // ---- forces of the current state --------------------------------------------------------------------------------
-    // fibre g's forces and torques; its virial terms into vir[VIR g] when ``record``
-    unsigned long long forces_of(long long g, bool record) {
-        const int r = (int)(g / N), n = (int)(g - (long long)r * N);
-        double* v = vir.data() + VIR * g;
-        for (int k = 0; k < VIR - 1; ++k) v[k] = 0.0;
-        v[VIR - 1] = INFINITY;
-        return fibre_forces<T>(n, (long long)r * N, record, needs_pairs != 0, prm.data(), rp(r), rep[r * E_STRIDE + E_OFF], pos, pax, quat,
-                               nbr.data() + g * K, ncount[g], force.data(), torque.data(), v, v[VIR - 1]);
+    // after gather (one thread a replica): the virial half of the next record, the blow-up bits of the step
+    void finish_step(int r, long long k_new, bool record) {
+        Progress& pr = prog[r];
+        if (record) virial_row(r, k_new, pr.pending);
+        for (int n = 0; n < N; ++n) pr.bad |= bad[(size_t)r * N + n];
     }
 
     // the virial half of a record row (R_VIRIAL, R_CONTACTS, R_MINGAP, R_STEP_F), summed in fibre order
@@ -161,139 +292,167 @@ template <typename T> struct Engine {
         row[R_STEP_I] = (double)step;
     }
 
-    StepInfo info(long long step, bool hist, bool observe, int r) const {
-        StepInfo s;
-        s.step = step;
-        s.off_new = off_next[r];
-        s.hist = hist;
-        s.record = observe || step % every == 0;
-        s.observe = observe;
-        s.brownian = brownian != 0;
-        s.needs_pairs = needs_pairs != 0;
-        s.seed = seed;
-        return s;
+    // ---- one replica on one thread: a whole call without synchronisation ---------------------------------------------
+    void forces_serial(int r, long long k_new, bool record) {
+        if (needs_pairs || record) pairs_of(r, 0, N, record);  // without pairs: zero record terms
+        gather(r, 0, N);
+        finish_step(r, k_new, record);
     }
 
-    void next_offsets() {
-        for (int r = 0; r < R; ++r) off_next[r] = advance_offset(rep[r * E_STRIDE + E_OFF], rp(r)[RP_SHEAR], rp(r)[RP_LX], rp(r)[RP_LZ], prm[P_DT]);
+    void lists_serial(int r) {
+        do list_rows(r, 0, N);
+        while (!finish_lists(r));
+    }
+
+    void advance_replica(int r, long long step, bool hist, long long n_steps, double* records, long long max_records) {
+        Progress& pr = prog[r];
+        for (long long s = 0; s < n_steps; ++s) {
+            const long long k = step + s;
+            const bool record = k % every == 0;
+            integrate(r, 0, N, k, hist || s > 0, record);
+            bool rebuild;
+#pragma omp critical(fp_cells)  // the cell buffer (and its capacity) is shared by the replicas
+            {
+                bookkeep(r, k, record, records, max_records);
+                rebuild = pr.rebuild;
+                if (rebuild) lists_serial(r);
+            }
+            forces_serial(r, k + 1, (k + 1) % every == 0);
+            pr.done = s + 1;
+            if (pr.bad) return;
+        }
+    }
+
+    // ---- all replicas, fibres shared by the threads (fewer replicas than threads) --------------------------------------
+    void advance_shared(long long step, bool hist, long long n_steps, double* records, long long max_records) {
+        const long long RNn = RN();
+        bool any_rebuild = false, regrow = false, stop = false;
+#pragma omp parallel
+        {
+            for (long long s = 0; s < n_steps && !stop; ++s) {
+                const long long k = step + s;
+                const bool record = k % every == 0, record_next = (k + 1) % every == 0;
+#pragma omp for schedule(static)
+                for (long long g = 0; g < RNn; ++g) integrate((int)(g / N), (int)(g % N), (int)(g % N) + 1, k, hist || s > 0, record);
+#pragma omp single
+                {
+                    any_rebuild = false;
+                    for (int r = 0; r < R; ++r) {
+                        bookkeep(r, k, record, records, max_records);
+                        any_rebuild = any_rebuild || prog[r].rebuild;
+                    }
+                }
+                while (any_rebuild) {
+#pragma omp for schedule(dynamic, 32)
+                    for (long long g = 0; g < RNn; ++g)
+                        if (prog[g / N].rebuild) list_rows((int)(g / N), (int)(g % N), (int)(g % N) + 1);
+#pragma omp single
+                    {
+                        regrow = false;
+                        for (int r = 0; r < R; ++r)
+                            if (prog[r].rebuild && !finish_lists(r)) regrow = true;
+                    }
+                    if (!regrow) break;
+                }
+                if (needs_pairs || record_next) {
+#pragma omp for schedule(static)
+                    for (long long g = 0; g < RNn; ++g) pairs_of((int)(g / N), (int)(g % N), (int)(g % N) + 1, record_next);
+                }
+#pragma omp for schedule(static)
+                for (long long g = 0; g < RNn; ++g) gather((int)(g / N), (int)(g % N), (int)(g % N) + 1);
+#pragma omp single
+                {
+                    for (int r = 0; r < R; ++r) {
+                        finish_step(r, k + 1, record_next);
+                        prog[r].done = s + 1;
+                        stop = stop || prog[r].bad != 0;
+                    }
+                }
+            }
+        }
+    }
+
+    // Advance n_steps from ``step``; records of steps k % every == 0 into records[j, R, R_STRIDE]; a replica stops
+    // after its first step whose new state is bad (result[X_BAD] the bits, result[X_BAD_STEP] the first such step).
+    void advance(long long step, bool hist, long long n_steps, double* records, long long max_records, long long* result) {
+        for (int r = 0; r < R; ++r) {
+            Progress& pr = prog[r];
+            pr.done = pr.n_rec = pr.builds = 0;
+            pr.bad = 0;
+            pr.off_next = advance_offset(off(r), rp(r)[RP_SHEAR], rp(r)[RP_LX], rp(r)[RP_LZ], prm[P_DT]);
+        }
+#ifdef _OPENMP
+        const bool by_replica = R >= omp_get_max_threads() && R > 1;
+#else
+        const bool by_replica = false;
+#endif
+        if (by_replica) {
+#pragma omp parallel for schedule(dynamic, 1)
+            for (int r = 0; r < R; ++r) advance_replica(r, step, hist, n_steps, records, max_records);
+        } else {
+            advance_shared(step, hist, n_steps, records, max_records);
+        }
+        unsigned long long bits = 0;
+        long long first_bad = -1, done = n_steps, n_rec = 0;
+        for (int r = 0; r < R; ++r) {
+            const Progress& pr = prog[r];
+            bits |= pr.bad;
+            builds += pr.builds;
+            if (pr.bad && (first_bad < 0 || step + pr.done < first_bad)) first_bad = step + pr.done;
+            done = std::min(done, pr.done);
+            n_rec = std::max(n_rec, pr.n_rec);
+        }
+        result[X_STEPS] = done;
+        result[X_BAD] = (long long)bits;
+        result[X_BAD_STEP] = first_bad;
+        result[X_BUILDS] = builds;
+        result[X_RECORDS] = n_rec;
     }
 
     // Rebuild every list, compute the forces of the current state and the virial half of its record; returns the
     // blow-up bits (1 non-finite, 2 runaway overlap).
     unsigned long long reset(long long step) {
-        for (int r = 0; r < R; ++r) {
-            rebuild[r] = (char)needs_pairs;
-            rep[r * E_STRIDE + E_ELAPSED] = 0.0;
-            if (needs_pairs) bin_replica(r);
-        }
         std::fill(drift.begin(), drift.end(), T(0));
-        unsigned long long b = 0;
-#pragma omp parallel reduction(| : b)
-        {
-            if (needs_pairs) list_rows();
-#pragma omp for schedule(static)
-            for (long long g = 0; g < RN(); ++g) b |= forces_of(g, true);
+        unsigned long long bits = 0;
+        for (int r = 0; r < R; ++r) {
+            rep[r * E_STRIDE + E_ELAPSED] = 0.0;
+            prog[r].bad = 0;
+            for (int n = 0; n < N; ++n) bad[(size_t)r * N + n] = 0;
+            if (needs_pairs) {
+                bin_replica(r);
+                lists_serial(r);
+            }
+            forces_serial(r, step, true);
+            bits |= prog[r].bad;
+            prog[r].bad = 0;
         }
-        for (int r = 0; r < R; ++r) virial_row(r, step, pending.data() + (size_t)r * R_STRIDE);
-        return b;
+        return bits;
     }
 
-    // The record row of the current state (the forces again, as the GPU's observe does), into out[R, R_STRIDE].
+    // The record row of the current state into out[R, R_STRIDE] (forces again, then the rates, as the GPU's observe)
     void observe(long long step, bool hist, double* out) {
-        next_offsets();
-#pragma omp parallel for schedule(static)
-        for (long long g = 0; g < RN(); ++g) {
-            const int r = (int)(g / N), n = (int)(g - (long long)r * N);
-            forces_of(g, true);
-            double d2 = 0.0;
-            bool turned = false;
-            V3<T> wr;
-            const StepInfo si = info(step, hist, true, r);
-            fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
-                               acc.data() + ACC * g, d2, wr, turned);
-        }
         for (int r = 0; r < R; ++r) {
+            forces_serial(r, step, true);
+            prog[r].bad = 0;
             virial_row(r, step, out + (size_t)r * R_STRIDE);
+            StepInfo si;
+            si.step = step;
+            si.off_new = off(r);
+            si.hist = hist;
+            si.record = si.observe = true;
+            si.brownian = brownian != 0;
+            si.needs_pairs = needs_pairs != 0;
+            si.seed = seed;
+            for (int n = 0; n < N; ++n) {
+                const long long g = (long long)r * N + n;
+                double d2 = 0.0;
+                bool turned = false;
+                V3<T> wr;
+                fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(),
+                                   shift, acc.data() + ACC * g, d2, wr, turned);
+            }
             stresslet_row(r, step, out + (size_t)r * R_STRIDE);
         }
-    }
-
-    // Advance n_steps from ``step``; records of steps k % every == 0 into records[j, R, R_STRIDE]; stops after the
-    // first step whose new state is bad (result[X_BAD] its bits, result[X_BAD_STEP] its step).
-    void advance(long long step, bool hist, long long n_steps, double* records, long long max_records, long long* result) {
-        next_offsets();
-        long long done = 0, n_rec = 0;
-        unsigned long long bad_bits = 0;
-        bool any_rebuild = false, stop = false;
-        const long long RNn = RN();
-#pragma omp parallel
-        {
-            for (long long s = 0; s < n_steps; ++s) {
-                const long long k = step + s;
-                const bool record = k % every == 0;
-                const bool h = hist || s > 0;
-#pragma omp for schedule(static)
-                for (long long g = 0; g < RNn; ++g) {
-                    const int r = (int)(g / N), n = (int)(g - (long long)r * N);
-                    double scratch[ACC];
-                    double d2 = 0.0;
-                    bool turned = false;
-                    V3<T> wr;
-                    const StepInfo si = info(k, h, false, r);
-                    fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(),
-                                       shift, record ? acc.data() + ACC * g : scratch, d2, wr, turned);
-                    dmax2[g] = d2;
-                    bad[g] = turned ? 4ull : 0ull;
-                }
-#pragma omp single
-                {
-                    any_rebuild = false;
-                    for (int r = 0; r < R; ++r) {
-                        if (record && n_rec < max_records) {
-                            double* row = records + ((size_t)n_rec * R + r) * R_STRIDE;
-                            std::memcpy(row, pending.data() + (size_t)r * R_STRIDE, sizeof(double) * R_STRIDE);
-                            stresslet_row(r, k, row);
-                        }
-                        double* rr = rep + r * E_STRIDE;
-                        rr[E_OFF] = off_next[r];
-                        rr[E_STRAIN] = rr[E_STRAIN] + rp(r)[RP_SHEAR] * prm[P_DT];
-                        rebuild[r] = 0;
-                        if (needs_pairs) {
-                            rr[E_ELAPSED] = rr[E_ELAPSED] + prm[P_DT];
-                            double dm = 0.0;
-                            for (int n = 0; n < N; ++n) dm = fmax(dm, dmax2[(size_t)r * N + n]);
-                            if (rebuild_needed(dm, rp(r)[RP_SHEAR], rr[E_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN])) {
-                                rebuild[r] = 1;
-                                any_rebuild = true;
-                                rr[E_ELAPSED] = 0.0;
-                                ++builds;
-                                bin_replica(r);
-                            }
-                        }
-                    }
-                    if (record) ++n_rec;
-                    next_offsets();
-                }
-                if (any_rebuild) list_rows();
-                const bool record_next = (k + 1) % every == 0;
-#pragma omp for schedule(static)
-                for (long long g = 0; g < RNn; ++g) bad[g] |= forces_of(g, record_next);
-#pragma omp single
-                {
-                    done = s + 1;
-                    for (long long g = 0; g < RNn; ++g) bad_bits |= bad[g];
-                    if (record_next)
-                        for (int r = 0; r < R; ++r) virial_row(r, k + 1, pending.data() + (size_t)r * R_STRIDE);
-                    if (bad_bits) stop = true;
-                }
-                if (stop) break;
-            }
-        }
-        result[X_STEPS] = done;
-        result[X_BAD] = (long long)bad_bits;
-        result[X_BAD_STEP] = bad_bits ? step + done : -1;
-        result[X_BUILDS] = builds;
-        result[X_RECORDS] = n_rec;
     }
 };
 
@@ -322,11 +481,6 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
     e->force.assign(4 * RN, T(0));
     e->torque.assign(4 * RN, T(0));
     e->drift.assign(8 * RN, T(0));
-    e->K = needs_pairs ? 32 : 1;
-    e->nbr.assign(RN * e->K, 0);
-    e->ncount.assign(RN, 0);
-    e->found.assign(RN, 0);
-    e->regrow = false;
     e->ccap = 16;
     e->cell_count.assign(total_cells, 0);
     e->cell_slots.assign((size_t)total_cells * e->ccap, 0);
@@ -334,9 +488,15 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
     e->vir.assign(VIR * RN, 0.0);
     e->dmax2.assign(RN, 0.0);
     e->bad.assign(RN, 0ull);
-    e->pending.assign((size_t)R * R_STRIDE, 0.0);
-    e->off_next.assign(R, 0.0);
-    e->rebuild.assign(R, 0);
+    e->lists.resize(R);
+    for (Lists<T>& L : e->lists) {
+        L.K = needs_pairs ? 32 : 1;
+        L.nbr.assign((size_t)N * L.K, 0);
+        for (std::vector<int>* v : {&L.count, &L.found, &L.split, &L.start}) v->assign(N, 0);
+        L.lower.assign((size_t)N * L.K, 0);
+        L.pairs.resize(1);
+    }
+    e->prog.resize(R);
     e->builds = 0;
     return e;
 }
@@ -361,8 +521,10 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
     extern "C" void fpe_lists_##S(void* e, int* nbr, int* ncount, int cap) {                                                                  \
         const fp::Engine<T>* x = static_cast<fp::Engine<T>*>(e);                                                                              \
         for (long long g = 0; g < x->RN(); ++g) {                                                                                             \
-            ncount[g] = x->ncount[g];                                                                                                         \
-            for (int k = 0; k < std::min(cap, x->ncount[g]); ++k) nbr[g * cap + k] = x->nbr[g * x->K + k];                                  \
+            const fp::Lists<T>& L = x->lists[g / x->N];                                                                                       \
+            const int n = (int)(g % x->N);                                                                                                    \
+            ncount[g] = L.count[n];                                                                                                           \
+            for (int k = 0; k < std::min(cap, L.count[n]); ++k) nbr[g * cap + k] = L.nbr[(size_t)n * L.K + k];                              \
         }                                                                                                                                      \
     }
 

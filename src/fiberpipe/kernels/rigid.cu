@@ -299,6 +299,39 @@ FP_HD int fibre_list(int n, int N, long long base, const double* prm, const doub
     return count;
 }
 
+// One listed pair in its canonical orientation i < j (RigidModel.interactions): s = r_j - r_i (minimum image), h,
+// whether it is active (h < cutoff), the force on i from j and the contact torques on i and j (before the factor).
+template <typename T> struct PairLoad {
+    V3<T> s, Fi, Ti, Tj;
+    T h;
+    bool active;
+};
+
+template <typename T>
+FP_HD PairLoad<T> pair_load(const V3<T>& xi, const V3<T>& pi, const V3<T>& xj, const V3<T>& pj, T Lx, T Ly, T Lz, T off, T l, T cutoff,
+                            T f_rep, T a_rep, T f_att, T a_att) {
+    PairLoad<T> o;
+    o.s = minimum_image<T>(sub(xj, xi), Lx, Ly, Lz, off);
+    const Contact<T> c = segment_contact<T>(o.s, pi, pj, l);
+    o.h = c.g - T(2);
+    o.active = o.h < cutoff;
+    const T f = o.active ? normal_force_magnitude<T>(o.h, f_rep, a_rep, f_att, a_att) : T(0);
+    o.Fi = v3<T>((-f) * c.n.x, (-f) * c.n.y, (-f) * c.n.z);
+    o.Ti = cross(scale(c.u, pi), o.Fi);
+    o.Tj = cross(scale(c.t, pj), neg(o.Fi));
+    return o;
+}
+
+// The record terms of a pair, added to its i's sums: virial s F_i (9), active count, smallest h
+template <typename T> FP_HD void pair_virial(const PairLoad<T>& pl, double vir[10], double& min_gap) {
+    const double sd[3] = {(double)pl.s.x, (double)pl.s.y, (double)pl.s.z};
+    const double fd[3] = {(double)pl.Fi.x, (double)pl.Fi.y, (double)pl.Fi.z};
+    for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) vir[3 * a + b] += sd[a] * fd[b];
+    vir[9] += pl.active ? 1.0 : 0.0;
+    min_gap = fmin(min_gap, (double)pl.h);
+}
+
 // Forces and torques on fibre n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
 // sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
 // Returns the blow-up bits: 1 non-finite position or quaternion, 2 some h < -max_overlap.
@@ -326,31 +359,17 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
             const V3<T> xm = Store<T>::ld3(pos, base + m);
             const V3<T> pm = Store<T>::ld3(pax, base + m);
             const bool n_is_i = m > n;
-            const V3<T> pi = n_is_i ? pn : pm;
-            const V3<T> pj = n_is_i ? pm : pn;
-            const V3<T> s = minimum_image<T>(n_is_i ? sub(xm, xn) : sub(xn, xm), Lx, Ly, Lz, off);
-            const Contact<T> c = segment_contact<T>(s, pi, pj, l);
-            const T h = c.g - T(2);
-            const bool active = h < cutoff;
-            const T f = active ? normal_force_magnitude<T>(h, f_rep, a_rep, f_att, a_att) : T(0);
-            const V3<T> Fi = v3<T>((-f) * c.n.x, (-f) * c.n.y, (-f) * c.n.z);  // force on i from j
+            const PairLoad<T> pl = n_is_i ? pair_load<T>(xn, pn, xm, pm, Lx, Ly, Lz, off, l, cutoff, f_rep, a_rep, f_att, a_att)
+                                          : pair_load<T>(xm, pm, xn, pn, Lx, Ly, Lz, off, l, cutoff, f_rep, a_rep, f_att, a_att);
             if (n_is_i) {
-                F = add(F, Fi);
-                Tq = add(Tq, cross(scale(c.u, pi), Fi));
-                if (record) {
-                    const double sd[3] = {(double)s.x, (double)s.y, (double)s.z};
-                    const double fd[3] = {(double)Fi.x, (double)Fi.y, (double)Fi.z};
-                    for (int a = 0; a < 3; ++a)
-                        for (int b = 0; b < 3; ++b) vir[3 * a + b] += sd[a] * fd[b];
-                    vir[9] += active ? 1.0 : 0.0;
-                    min_gap = fmin(min_gap, (double)h);
-                }
+                F = add(F, pl.Fi);
+                Tq = add(Tq, pl.Ti);
+                if (record) pair_virial(pl, vir, min_gap);
             } else {
-                const V3<T> Fj = neg(Fi);
-                F = add(F, Fj);
-                Tq = add(Tq, cross(scale(c.t, pj), Fj));
+                F = add(F, neg(pl.Fi));
+                Tq = add(Tq, pl.Tj);
             }
-            if (h < limit) bad |= 2ull;
+            if (pl.h < limit) bad |= 2ull;
         }
     }
     const Q4<T> q = Store<T>::ld4(quat, g);
