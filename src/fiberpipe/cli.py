@@ -211,13 +211,14 @@ def build_parser() -> argparse.ArgumentParser:
     spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
-    bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy", "cpu", "auto"])
+    bench.add_argument("--backend", default="numpy", help="numpy, cpu, auto or cupy; comma-separated to compare back to back")
     bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fibre numbers")
     bench.add_argument("--steps", type=int, default=200)
     bench.add_argument("--volume-fraction", type=float, default=0.05)
     bench.add_argument("--aspect-ratio", type=float, default=10.0)
     bench.add_argument("--init", default="random", choices=["random", "lattice"])
     bench.add_argument("--replicas", type=int, default=1)
+    bench.add_argument("--min-seconds", type=float, default=0.0, help="repeat the timed steps until this much wall time")
     bench.add_argument("--append", metavar="MD", help="append the table to this markdown file (docs/benchmarks.md)")
     bench.set_defaults(func=_bench)
     return parser

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import backend_for, get_backend
+from .backends import backend_for
 from .engine.errors import BlowUp
 from .engine.state import State
 from .physics import quaternion
@@ -60,7 +60,7 @@ def jeffery_scene(dt: float, backend_name: str = "numpy", precision: str = "floa
     period = sc.resistance.jeffery_period
     p0 = np.array([[0.4, 0.5, 0.6]]) / np.linalg.norm([0.4, 0.5, 0.6])
     st = State.fresh(np.zeros((1, 1, 3)), quaternion.from_axis(p0)[None], np.array([sc.box]))
-    b = get_backend(backend_name)(sc, st)
+    b = backend_for(sc, st)
     n = int(math.ceil(2.3 * period / dt))
     ps = np.empty((n, 3))
     t0 = time.perf_counter()

@@ -23,7 +23,8 @@
 // per-block warp-shuffle trees, then the last block of a replica adds the per-block partials in block order.
 //
 // The per-fibre bodies (fibre_integrate, fibre_list, fibre_forces) are host-callable, so a CPU harness
-// (host_harness.cu, tests/test_gpu_emulated.py) runs them fibre by fibre against the NumPy backend.
+// (host_harness.cu, tests/test_gpu_emulated.py) runs them fibre by fibre against the NumPy backend, and the CPU
+// backend (host_engine.cpp, g++ with FP_HOST_ENGINE: no device-only code) runs them with pair_load as its engine.
 #include "philox.cuh"
 #include "physics.cuh"
 
@@ -359,8 +360,8 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
             const V3<T> xm = Store<T>::ld3(pos, base + m);
             const V3<T> pm = Store<T>::ld3(pax, base + m);
             const bool n_is_i = m > n;
-            const PairLoad<T> pl = n_is_i ? pair_load<T>(xn, pn, xm, pm, Lx, Ly, Lz, off, l, cutoff, f_rep, a_rep, f_att, a_att)
-                                          : pair_load<T>(xm, pm, xn, pn, Lx, Ly, Lz, off, l, cutoff, f_rep, a_rep, f_att, a_att);
+            const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
+                                                f_rep, a_rep, f_att, a_att);
             if (n_is_i) {
                 F = add(F, pl.Fi);
                 Tq = add(Tq, pl.Ti);
