@@ -46,7 +46,6 @@ enum EngineRep { E_OFF = 0, E_STRAIN, E_ELAPSED, E_STRIDE = 4 };
 // what fpe_advance reports
 enum Result { X_STEPS = 0, X_BAD, X_BAD_STEP, X_BUILDS, X_RECORDS, X_STRIDE = 8 };
 constexpr int ACC = 12;  // record terms of fibre_integrate: stresslet bracket (6), pp (6)
-constexpr int VIR = 11;  // record terms of the pairs: virial (9), active pairs, min gap
 
 // One replica's Verlet rows (full rows, sorted: fibre_list) and the half list derived from them: each pair is
 // evaluated once, by its i, into ``pairs`` (the entries above n of row n, from start[n]); the entries below n
@@ -55,6 +54,7 @@ template <typename T> struct Lists {
     int K = 32;
     std::vector<int> nbr, count, found, split, start, lower;
     std::vector<PairLoad<T>> pairs;
+    int n_pairs = 0;
 };
 
 // Where one replica stands inside an advance call
@@ -77,7 +77,7 @@ template <typename T> struct Engine {
     std::vector<T> force, torque, drift;
     std::vector<int> cell_count, cell_slots;
     int ccap;
-    std::vector<double> acc, vir, dmax2;
+    std::vector<double> acc, dmax2;
     std::vector<unsigned long long> bad;
     std::vector<Lists<T>> lists;
     std::vector<Progress> prog;
@@ -190,6 +190,7 @@ template <typename T> struct Engine {
             L.start[n] = total;
             total += L.count[n] - L.split[n];
         }
+        L.n_pairs = needs_pairs ? total : 0;
         L.pairs.resize(std::max(total, 1));
         for (int n = 0; n < N; ++n) {
             const int* row = L.nbr.data() + (size_t)n * L.K;
@@ -203,8 +204,8 @@ template <typename T> struct Engine {
         return true;
     }
 
-    // each pair once, by its i (RigidModel.interactions); the record terms per fibre; bit 2 for runaway overlap
-    void pairs_of(int r, int n0, int n1, bool record) {
+    // each pair once, by its i (RigidModel.interactions), in pair order (i, then j); bit 2 for runaway overlap
+    void pairs_of(int r, int n0, int n1) {
         Lists<T>& L = lists[r];
         const double* q = rp(r);
         const T Lx = (T)q[RP_LX], Ly = (T)q[RP_LY], Lz = (T)q[RP_LZ], o = (T)off(r);
@@ -212,11 +213,6 @@ template <typename T> struct Engine {
         const T f_rep = (T)prm[P_FREP], a_rep = (T)prm[P_AREP], f_att = (T)prm[P_FATT], a_att = (T)prm[P_AATT];
         for (int n = n0; n < n1; ++n) {
             const long long g = (long long)r * N + n;
-            double* v = vir.data() + VIR * g;
-            if (record) {
-                for (int k = 0; k < VIR - 1; ++k) v[k] = 0.0;
-                v[VIR - 1] = INFINITY;
-            }
             const V3<T> xn = Store<T>::ld3(pos, g), pn = Store<T>::ld3(pax, g);
             const int* row = L.nbr.data() + (size_t)n * L.K;
             for (int k = L.split[n]; k < L.count[n]; ++k) {
@@ -224,7 +220,6 @@ template <typename T> struct Engine {
                 const PairLoad<T> pl = pair_load<T>(xn, pn, Store<T>::ld3(pos, gm), Store<T>::ld3(pax, gm), Lx, Ly, Lz, o, l, cutoff, f_rep,
                                                     a_rep, f_att, a_att);
                 L.pairs[L.start[n] + k - L.split[n]] = pl;
-                if (record) pair_virial(pl, v, v[VIR - 1]);
                 if (pl.h < limit) bad[g] |= 2ull;
             }
         }
@@ -266,17 +261,15 @@ template <typename T> struct Engine {
         for (int n = 0; n < N; ++n) pr.bad |= bad[(size_t)r * N + n];
     }
 
-    // the virial half of a record row (R_VIRIAL, R_CONTACTS, R_MINGAP, R_STEP_F), summed in fibre order
+    // the virial half of a record row (R_VIRIAL, R_CONTACTS, R_MINGAP, R_STEP_F), summed in pair order as
+    // stress.pair_virial does
     void virial_row(int r, long long step, double* row) const {
-        double s[VIR - 1] = {0};
+        double v[10] = {0};
         double mn = INFINITY;
-        for (int n = 0; n < N; ++n) {
-            const double* v = vir.data() + VIR * ((long long)r * N + n);
-            for (int k = 0; k < VIR - 1; ++k) s[k] += v[k];
-            mn = fmin(mn, v[VIR - 1]);
-        }
-        for (int k = 0; k < 9; ++k) row[R_VIRIAL + k] = s[k];
-        row[R_CONTACTS] = s[9];
+        const Lists<T>& L = lists[r];
+        for (int p = 0; p < L.n_pairs; ++p) pair_virial(L.pairs[p], v, mn);
+        for (int k = 0; k < 9; ++k) row[R_VIRIAL + k] = v[k];
+        row[R_CONTACTS] = v[9];
         row[R_MINGAP] = mn;
         row[R_STEP_F] = (double)step;
     }
@@ -294,7 +287,7 @@ template <typename T> struct Engine {
 
     // ---- one replica on one thread: a whole call without synchronisation ---------------------------------------------
     void forces_serial(int r, long long k_new, bool record) {
-        if (needs_pairs || record) pairs_of(r, 0, N, record);  // without pairs: zero record terms
+        if (needs_pairs) pairs_of(r, 0, N);
         gather(r, 0, N);
         finish_step(r, k_new, record);
     }
@@ -354,9 +347,9 @@ template <typename T> struct Engine {
                     }
                     if (!regrow) break;
                 }
-                if (needs_pairs || record_next) {
+                if (needs_pairs) {
 #pragma omp for schedule(static)
-                    for (long long g = 0; g < RNn; ++g) pairs_of((int)(g / N), (int)(g % N), (int)(g % N) + 1, record_next);
+                    for (long long g = 0; g < RNn; ++g) pairs_of((int)(g / N), (int)(g % N), (int)(g % N) + 1);
                 }
 #pragma omp for schedule(static)
                 for (long long g = 0; g < RNn; ++g) gather((int)(g / N), (int)(g % N), (int)(g % N) + 1);
@@ -485,7 +478,6 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
     e->cell_count.assign(total_cells, 0);
     e->cell_slots.assign((size_t)total_cells * e->ccap, 0);
     e->acc.assign(ACC * RN, 0.0);
-    e->vir.assign(VIR * RN, 0.0);
     e->dmax2.assign(RN, 0.0);
     e->bad.assign(RN, 0ull);
     e->lists.resize(R);
