@@ -114,15 +114,17 @@ def test_dense_lattice_all_pairs_and_euler_start(cpu):
     _compare_states(ref.state, eng.state, 1e-12)
 
 
-def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path):
+@pytest.mark.parametrize("replicas", [1, 2])  # fibres shared by the threads; a thread a replica
+def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas):
     """Sums over fibres are done in fibre order by one thread: 1 and 2 threads give the same bits."""
     script = (
         "import numpy as np, sys\n"
         "from fiberpipe.scene import build_scene\n"
         "from fiberpipe.engine.initial import initial_state\n"
         "from fiberpipe.backends.cpu_backend import CpuBackend\n"
-        "sc = build_scene(dict(aspect_ratio=5.0, n_fibers=400, volume_fraction=0.05, peclet=[1.0, 3.0], replicas=2, dt=2e-5,"
-        " t_end=1e-2, output=dict(every=1e-3, series_every=10), seed=3, backend='cpu', init='lattice'))\n"
+        f"sc = build_scene(dict(aspect_ratio=5.0, n_fibers=400, volume_fraction=0.05, peclet=[1.0, 3.0][:{replicas}],"
+        f" replicas={replicas}, dt=2e-5, t_end=1e-2, output=dict(every=1e-3, series_every=10), seed=3, backend='cpu',"
+        " init='lattice'))\n"
         "b = CpuBackend(sc, initial_state(sc))\n"
         "rec = b.advance(60)\n"
         "np.save(sys.argv[1], np.concatenate([b.state.position.ravel(), b.state.quaternion.ravel(),"
@@ -160,9 +162,11 @@ def test_float32_close_to_numpy(cpu):
         assert abs(x.order_S - y.order_S) < 1e-4
 
 
-def test_blowup_last_good_matches_numpy(cpu):
-    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0, peclet=1.0,
-                             output=dict(every=5e-3, series_every=10), seed=3, backend="cpu"))
+@pytest.mark.parametrize("replicas", [1, 2])  # fibres shared by the threads; a thread a replica
+def test_blowup_last_good_matches_numpy(cpu, replicas):
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0,
+                             peclet=[1.0, 2.0][:replicas], replicas=replicas, output=dict(every=5e-3, series_every=10), seed=3,
+                             backend="cpu"))
     state = initial_state(scene)
     ref, eng = NumpyBackend(scene, state), cpu(scene, state)
     with pytest.raises(BlowUp) as e_ref:
@@ -237,3 +241,13 @@ def test_compile_failure_falls_back_to_numpy(monkeypatch, tmp_path):
         backend = backend_for(build_scene({**SMALL, "backend": "auto"}))
     assert len(notes) == 1 and backend.name == "numpy"
     assert not list(tmp_path.glob("*.so")) and not list(tmp_path.glob("*.tmp"))
+
+
+def test_unwritable_cache_falls_back_to_numpy(monkeypatch, tmp_path):
+    monkeypatch.setattr(cpu_build, "_LOADED", {})
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    monkeypatch.setenv("FIBERPIPE_CACHE", str(blocker / "cache"))  # below a file: cannot be created
+    with pytest.warns(UserWarning, match="cannot write to the cache") as notes:
+        backend = backend_for(build_scene(SMALL))
+    assert len(notes) == 1 and backend.name == "numpy"

@@ -103,7 +103,7 @@ class CpuBackend:
 
     def _reset(self) -> int:
         """Fresh lists and the forces of the current state; returns the blow-up bits (NaN 1, overlap 2)."""
-        return int(self._fn["reset"](self._engine, self.step))
+        return int(self._fn["reset"](self._engine))
 
     @property
     def state(self) -> State:

@@ -69,8 +69,11 @@ def _digest(compiler: str, flags) -> str:
 
 def _compile(compiler: str, flags, target: Path) -> str:
     """Compile into ``target`` (atomically); returns the compiler's error text, empty on success."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=target.stem + ".", suffix=".tmp", dir=target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=target.stem + ".", suffix=".tmp", dir=target.parent)
+    except OSError as exc:
+        return f"cannot write to the cache {target.parent} ({exc}); set FIBERPIPE_CACHE"
     os.close(fd)
     cmd = [compiler, *flags, str(_kernels() / "host_engine.cpp"), "-o", tmp]
     try:
@@ -109,7 +112,7 @@ def _declare(lib, s: str) -> None:
     getattr(lib, f"fpe_create_{s}").restype = p
     getattr(lib, f"fpe_destroy_{s}").argtypes = [p]
     getattr(lib, f"fpe_destroy_{s}").restype = None
-    getattr(lib, f"fpe_reset_{s}").argtypes = [p, ll]
+    getattr(lib, f"fpe_reset_{s}").argtypes = [p]
     getattr(lib, f"fpe_reset_{s}").restype = ull
     getattr(lib, f"fpe_observe_{s}").argtypes = [p, ll, i, p]
     getattr(lib, f"fpe_observe_{s}").restype = None

@@ -1,20 +1,22 @@
 // The CPU backend (backends/cpu_backend.py): the per-fibre bodies of rigid.cu (fibre_integrate, fibre_list,
 // fibre_forces over physics.cuh and philox.cuh) compiled for the host with g++ -O3 -fopenmp, one evaluator for
 // CPU and GPU. The GPU's launches, atomics and block reductions are replaced by a C++ step loop that advances
-// many steps per call (all replicas in the same loop): OpenMP splits the fibres of all replicas over the cores,
-// and every sum over fibres is done afterwards by one thread in fibre order, so results do not depend on the
-// number of threads. Per step:
+// many steps per call (all replicas in the same loop). With at least as many replicas as threads each thread
+// advances whole replicas; otherwise OpenMP splits the fibres of every phase over the threads, and every sum over
+// fibres or pairs is done afterwards by one thread in fibre (pair) order, so results do not depend on the number
+// of threads. A step k -> k+1:
 //
-//   integrate  every fibre (parallel): rates from the cached forces, record terms, noise, AB2, wrap, drift;
-//   bookkeep   one thread, per replica: the record's stresslet / <pp> sums, Lees-Edwards offset and strain, the
-//              Verlet rebuild decision (VerletList.needs_rebuild) and, where it fired, the cell binning;
-//   lists      the sorted rows of the replicas that rebuild (parallel; rows grow when they overflow);
-//   forces     every fibre (parallel) from its row; then one thread sums the virial of record steps and
-//              stops the loop at the first step with NaN, runaway overlap or an orientation jump.
+//   integrate  every fibre: rates from its force, record terms, noise, AB2, wrap, drift (fibre_integrate);
+//   bookkeep   one thread a replica: stop at a bad state, offset and strain, the record row of step k (virial of
+//              state k's pairs, stresslet sums of this integration), the Verlet rebuild decision
+//              (VerletList.needs_rebuild) and, where it fired, the cell binning;
+//   lists      the sorted rows of the replicas that rebuild (fibre_list; rows grow when they overflow), and the
+//              half list of each pair once;
+//   pairs      each listed pair once, by its i (pair_load);
+//   gather     each fibre's force and torque in fibre_forces's order, fused with the next integration.
 //
-// The state arrays belong to the caller (numpy arrays, 4-wide padded rows as on the GPU); forces, lists, cells
-// and the pending half of a record (the virial of the current step, computed at the end of the previous one)
-// live here. C interface at the end (fpe_*_d for float64, fpe_*_f for float32).
+// The state arrays belong to the caller (numpy arrays, 4-wide padded rows as on the GPU); forces, lists, cells and
+// the current pairs live here. C interface at the end (fpe_*_d for float64, fpe_*_f for float32).
 #include <math.h>
 
 #include <algorithm>
@@ -59,11 +61,10 @@ template <typename T> struct Lists {
 
 // Where one replica stands inside an advance call
 struct Progress {
-    long long done = 0, n_rec = 0, builds = 0;
+    long long n_rec = 0, builds = 0, bad_step = -1;
     unsigned long long bad = 0;
     bool rebuild = false;
-    double off_next = 0.0;
-    double pending[R_STRIDE] = {0};  // the virial half of the record of the current step
+    double off_next = 0.0;  // the offset of the state after the next integration
 };
 
 template <typename T> struct Engine {
@@ -78,7 +79,8 @@ template <typename T> struct Engine {
     std::vector<int> cell_count, cell_slots;
     int ccap;
     std::vector<double> acc, dmax2;
-    std::vector<unsigned long long> bad;
+    std::vector<unsigned long long> bad_jump, bad_force;  // per fibre: orientation jump of the last integration;
+                                                           // NaN (1) or runaway overlap (2) of the current forces
     std::vector<Lists<T>> lists;
     std::vector<Progress> prog;
     long long builds;
@@ -108,26 +110,39 @@ template <typename T> struct Engine {
             fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
                                record ? acc.data() + ACC * g : scratch, d2, wr, turned);
             dmax2[g] = d2;
-            bad[g] = turned ? 4ull : 0ull;
+            bad_jump[g] = turned ? 4ull : 0ull;
         }
     }
 
-    // after integrate (one thread a replica): the record row of step k, offset, strain, the rebuild decision and
-    // the binning for it
-    void bookkeep(int r, long long k, bool record, double* records, long long max_records) {
+    // One thread a replica, after integrate(k): stop if state k's forces were bad; else the offset and strain of
+    // state k+1, the record row of step k (the virial of state k's pairs, the stresslet sums of integrate(k)); stop
+    // if an axis jumped; else the rebuild decision for state k+1 and its binning. Returns false to stop.
+    bool bookkeep(int r, long long k, bool record, double* records, long long max_records) {
         Progress& pr = prog[r];
-        if (record && pr.n_rec < max_records) {
-            double* row = records + ((size_t)pr.n_rec * R + r) * R_STRIDE;
-            std::memcpy(row, pr.pending, sizeof(pr.pending));
-            stresslet_row(r, k, row);
+        if (unsigned long long b = any_bad(bad_force, r)) {
+            pr.bad = b;
+            pr.bad_step = k;
+            return false;
         }
-        if (record) ++pr.n_rec;
         double* rr = rep + r * E_STRIDE;
         rr[E_OFF] = pr.off_next;
         rr[E_STRAIN] = rr[E_STRAIN] + rp(r)[RP_SHEAR] * prm[P_DT];
         pr.off_next = advance_offset(rr[E_OFF], rp(r)[RP_SHEAR], rp(r)[RP_LX], rp(r)[RP_LZ], prm[P_DT]);
+        if (record) {
+            if (pr.n_rec < max_records) {
+                double* row = records + ((size_t)pr.n_rec * R + r) * R_STRIDE;
+                virial_row(r, k, row);
+                stresslet_row(r, k, row);
+            }
+            ++pr.n_rec;
+        }
+        if (unsigned long long b = any_bad(bad_jump, r)) {
+            pr.bad = b;
+            pr.bad_step = k + 1;
+            return false;
+        }
         pr.rebuild = false;
-        if (!needs_pairs) return;
+        if (!needs_pairs) return true;
         rr[E_ELAPSED] = rr[E_ELAPSED] + prm[P_DT];
         double dm = 0.0;
         for (int n = 0; n < N; ++n) dm = fmax(dm, dmax2[(size_t)r * N + n]);
@@ -137,6 +152,13 @@ template <typename T> struct Engine {
             ++pr.builds;
             bin_replica(r);
         }
+        return true;
+    }
+
+    unsigned long long any_bad(const std::vector<unsigned long long>& bits, int r) const {
+        unsigned long long b = 0;
+        for (int n = 0; n < N; ++n) b |= bits[(size_t)r * N + n];
+        return b;
     }
 
     void bin_replica(int r) {
@@ -215,12 +237,13 @@ template <typename T> struct Engine {
             const long long g = (long long)r * N + n;
             const V3<T> xn = Store<T>::ld3(pos, g), pn = Store<T>::ld3(pax, g);
             const int* row = L.nbr.data() + (size_t)n * L.K;
+            bad_force[g] = 0ull;
             for (int k = L.split[n]; k < L.count[n]; ++k) {
                 const long long gm = (long long)r * N + row[k];
                 const PairLoad<T> pl = pair_load<T>(xn, pn, Store<T>::ld3(pos, gm), Store<T>::ld3(pax, gm), Lx, Ly, Lz, o, l, cutoff, f_rep,
                                                     a_rep, f_att, a_att);
                 L.pairs[L.start[n] + k - L.split[n]] = pl;
-                if (pl.h < limit) bad[g] |= 2ull;
+                if (pl.h < limit) bad_force[g] |= 2ull;
             }
         }
     }
@@ -246,23 +269,16 @@ template <typename T> struct Engine {
             }
             const V3<T> x = Store<T>::ld3(pos, g);
             const Q4<T> qq = Store<T>::ld4(quat, g);
-            if (!(f_isfinite(x.x) && f_isfinite(x.y) && f_isfinite(x.z) && f_isfinite(qq.w) && f_isfinite(qq.x) && f_isfinite(qq.y) &&
-                  f_isfinite(qq.z)))
-                bad[g] |= 1ull;
+            const bool finite = f_isfinite(x.x) && f_isfinite(x.y) && f_isfinite(x.z) && f_isfinite(qq.w) && f_isfinite(qq.x) &&
+                                f_isfinite(qq.y) && f_isfinite(qq.z);
+            bad_force[g] = (needs_pairs ? bad_force[g] : 0ull) | (finite ? 0ull : 1ull);
             Store<T>::st3(force.data(), g, F);
             Store<T>::st3(torque.data(), g, scale(tf, Tq));
         }
     }
 
-    // after gather (one thread a replica): the virial half of the next record, the blow-up bits of the step
-    void finish_step(int r, long long k_new, bool record) {
-        Progress& pr = prog[r];
-        if (record) virial_row(r, k_new, pr.pending);
-        for (int n = 0; n < N; ++n) pr.bad |= bad[(size_t)r * N + n];
-    }
-
-    // the virial half of a record row (R_VIRIAL, R_CONTACTS, R_MINGAP, R_STEP_F), summed in pair order as
-    // stress.pair_virial does
+    // the virial half of a record row (R_VIRIAL, R_CONTACTS, R_MINGAP, R_STEP_F) from the current pairs, summed in
+    // pair order as stress.pair_virial does
     void virial_row(int r, long long step, double* row) const {
         double v[10] = {0};
         double mn = INFINITY;
@@ -286,10 +302,11 @@ template <typename T> struct Engine {
     }
 
     // ---- one replica on one thread: a whole call without synchronisation ---------------------------------------------
-    void forces_serial(int r, long long k_new, bool record) {
+    // A step is integrate(k), bookkeep(k), [lists], the pairs and forces of state k+1; state k's forces are there
+    // when a call starts (reset, or the previous call).
+    void forces_serial(int r) {
         if (needs_pairs) pairs_of(r, 0, N);
         gather(r, 0, N);
-        finish_step(r, k_new, record);
     }
 
     void lists_serial(int r) {
@@ -297,44 +314,51 @@ template <typename T> struct Engine {
         while (!finish_lists(r));
     }
 
-    void advance_replica(int r, long long step, bool hist, long long n_steps, double* records, long long max_records) {
+    void finish(int r, long long k_end) {
         Progress& pr = prog[r];
-        for (long long s = 0; s < n_steps; ++s) {
-            const long long k = step + s;
-            const bool record = k % every == 0;
-            integrate(r, 0, N, k, hist || s > 0, record);
-            bool rebuild;
-#pragma omp critical(fp_cells)  // the cell buffer (and its capacity) is shared by the replicas
-            {
-                bookkeep(r, k, record, records, max_records);
-                rebuild = pr.rebuild;
-                if (rebuild) lists_serial(r);
-            }
-            forces_serial(r, k + 1, (k + 1) % every == 0);
-            pr.done = s + 1;
-            if (pr.bad) return;
+        if (pr.bad) return;
+        if (unsigned long long b = any_bad(bad_force, r)) {
+            pr.bad = b;
+            pr.bad_step = k_end;
         }
     }
 
-    // ---- all replicas, fibres shared by the threads (fewer replicas than threads) --------------------------------------
+    void advance_replica(int r, long long step, bool hist, long long n_steps, double* records, long long max_records) {
+        for (long long s = 0; s < n_steps; ++s) {
+            const long long k = step + s;
+            integrate(r, 0, N, k, hist || s > 0, k % every == 0);
+            bool go;
+#pragma omp critical(fp_cells)  // the cell buffer (and its capacity) is shared by the replicas
+            {
+                go = bookkeep(r, k, k % every == 0, records, max_records);
+                if (go && prog[r].rebuild) lists_serial(r);
+            }
+            if (!go) return;
+            forces_serial(r);
+        }
+        finish(r, step + n_steps);
+    }
+
+    // ---- all replicas, fibres shared by the threads (fewer replicas than threads): 3 barriers a step -----------------
     void advance_shared(long long step, bool hist, long long n_steps, double* records, long long max_records) {
         const long long RNn = RN();
         bool any_rebuild = false, regrow = false, stop = false;
 #pragma omp parallel
         {
-            for (long long s = 0; s < n_steps && !stop; ++s) {
-                const long long k = step + s;
-                const bool record = k % every == 0, record_next = (k + 1) % every == 0;
 #pragma omp for schedule(static)
-                for (long long g = 0; g < RNn; ++g) integrate((int)(g / N), (int)(g % N), (int)(g % N) + 1, k, hist || s > 0, record);
+            for (long long g = 0; g < RNn; ++g) integrate((int)(g / N), (int)(g % N), (int)(g % N) + 1, step, hist, step % every == 0);
+            for (long long s = 0; s < n_steps; ++s) {
+                const long long k = step + s;
 #pragma omp single
                 {
                     any_rebuild = false;
                     for (int r = 0; r < R; ++r) {
-                        bookkeep(r, k, record, records, max_records);
+                        if (!bookkeep(r, k, k % every == 0, records, max_records)) stop = true;
                         any_rebuild = any_rebuild || prog[r].rebuild;
                     }
+                    any_rebuild = any_rebuild && !stop;
                 }
+                if (stop) break;
                 while (any_rebuild) {
 #pragma omp for schedule(dynamic, 32)
                     for (long long g = 0; g < RNn; ++g)
@@ -351,27 +375,28 @@ template <typename T> struct Engine {
 #pragma omp for schedule(static)
                     for (long long g = 0; g < RNn; ++g) pairs_of((int)(g / N), (int)(g % N), (int)(g % N) + 1);
                 }
+                const bool more = s + 1 < n_steps;
 #pragma omp for schedule(static)
-                for (long long g = 0; g < RNn; ++g) gather((int)(g / N), (int)(g % N), (int)(g % N) + 1);
-#pragma omp single
-                {
-                    for (int r = 0; r < R; ++r) {
-                        finish_step(r, k + 1, record_next);
-                        prog[r].done = s + 1;
-                        stop = stop || prog[r].bad != 0;
-                    }
+                for (long long g = 0; g < RNn; ++g) {  // a fibre's force is all its next integration needs
+                    const int r = (int)(g / N), n = (int)(g % N);
+                    gather(r, n, n + 1);
+                    if (more) integrate(r, n, n + 1, k + 1, true, (k + 1) % every == 0);
                 }
             }
         }
+        if (!stop)
+            for (int r = 0; r < R; ++r) finish(r, step + n_steps);
     }
 
     // Advance n_steps from ``step``; records of steps k % every == 0 into records[j, R, R_STRIDE]; a replica stops
-    // after its first step whose new state is bad (result[X_BAD] the bits, result[X_BAD_STEP] the first such step).
+    // at its first bad state (result[X_BAD] the bits, result[X_BAD_STEP] the first bad step, the arrays then hold
+    // anything: the caller replays).
     void advance(long long step, bool hist, long long n_steps, double* records, long long max_records, long long* result) {
         for (int r = 0; r < R; ++r) {
             Progress& pr = prog[r];
-            pr.done = pr.n_rec = pr.builds = 0;
+            pr.n_rec = pr.builds = 0;
             pr.bad = 0;
+            pr.bad_step = -1;
             pr.off_next = advance_offset(off(r), rp(r)[RP_SHEAR], rp(r)[RP_LX], rp(r)[RP_LZ], prm[P_DT]);
         }
 #ifdef _OPENMP
@@ -379,54 +404,50 @@ template <typename T> struct Engine {
 #else
         const bool by_replica = false;
 #endif
-        if (by_replica) {
+        if (n_steps <= 0) {
+        } else if (by_replica) {
 #pragma omp parallel for schedule(dynamic, 1)
             for (int r = 0; r < R; ++r) advance_replica(r, step, hist, n_steps, records, max_records);
         } else {
             advance_shared(step, hist, n_steps, records, max_records);
         }
         unsigned long long bits = 0;
-        long long first_bad = -1, done = n_steps, n_rec = 0;
+        long long first_bad = -1, done = step + n_steps, n_rec = 0;
         for (int r = 0; r < R; ++r) {
             const Progress& pr = prog[r];
             bits |= pr.bad;
             builds += pr.builds;
-            if (pr.bad && (first_bad < 0 || step + pr.done < first_bad)) first_bad = step + pr.done;
-            done = std::min(done, pr.done);
+            if (pr.bad && (first_bad < 0 || pr.bad_step < first_bad)) first_bad = pr.bad_step;
+            done = std::min(done, pr.bad ? pr.bad_step : step + n_steps);
             n_rec = std::max(n_rec, pr.n_rec);
         }
-        result[X_STEPS] = done;
+        result[X_STEPS] = done - step;
         result[X_BAD] = (long long)bits;
         result[X_BAD_STEP] = first_bad;
         result[X_BUILDS] = builds;
         result[X_RECORDS] = n_rec;
     }
 
-    // Rebuild every list, compute the forces of the current state and the virial half of its record; returns the
-    // blow-up bits (1 non-finite, 2 runaway overlap).
-    unsigned long long reset(long long step) {
+    // Rebuild every list and compute the forces of the current state; returns the blow-up bits (1 non-finite,
+    // 2 runaway overlap).
+    unsigned long long reset() {
         std::fill(drift.begin(), drift.end(), T(0));
         unsigned long long bits = 0;
         for (int r = 0; r < R; ++r) {
             rep[r * E_STRIDE + E_ELAPSED] = 0.0;
-            prog[r].bad = 0;
-            for (int n = 0; n < N; ++n) bad[(size_t)r * N + n] = 0;
             if (needs_pairs) {
                 bin_replica(r);
                 lists_serial(r);
             }
-            forces_serial(r, step, true);
-            bits |= prog[r].bad;
-            prog[r].bad = 0;
+            forces_serial(r);
+            bits |= any_bad(bad_force, r);
         }
         return bits;
     }
 
-    // The record row of the current state into out[R, R_STRIDE] (forces again, then the rates, as the GPU's observe)
+    // The record row of the current state into out[R, R_STRIDE]: its pairs' virial, the stresslet sums of its rates
     void observe(long long step, bool hist, double* out) {
         for (int r = 0; r < R; ++r) {
-            forces_serial(r, step, true);
-            prog[r].bad = 0;
             virial_row(r, step, out + (size_t)r * R_STRIDE);
             StepInfo si;
             si.step = step;
@@ -479,7 +500,8 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
     e->cell_slots.assign((size_t)total_cells * e->ccap, 0);
     e->acc.assign(ACC * RN, 0.0);
     e->dmax2.assign(RN, 0.0);
-    e->bad.assign(RN, 0ull);
+    e->bad_jump.assign(RN, 0ull);
+    e->bad_force.assign(RN, 0ull);
     e->lists.resize(R);
     for (Lists<T>& L : e->lists) {
         L.K = needs_pairs ? 32 : 1;
@@ -502,7 +524,7 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
         return fp::create<T>(R, N, prm, rprm, rint, total_cells, every, brownian, needs_pairs, seed, pos, pax, quat, vprev, qprev, shift, rep); \
     }                                                                                                                                          \
     extern "C" void fpe_destroy_##S(void* e) { delete static_cast<fp::Engine<T>*>(e); }                                                        \
-    extern "C" unsigned long long fpe_reset_##S(void* e, long long step) { return static_cast<fp::Engine<T>*>(e)->reset(step); }             \
+    extern "C" unsigned long long fpe_reset_##S(void* e) { return static_cast<fp::Engine<T>*>(e)->reset(); }                                 \
     extern "C" void fpe_observe_##S(void* e, long long step, int hist, double* out) {                                                         \
         static_cast<fp::Engine<T>*>(e)->observe(step, hist != 0, out);                                                                       \
     }                                                                                                                                          \
