@@ -57,7 +57,8 @@ def _simulate(args) -> int:
         progress.close()
     print(
         f"fiberpipe: {summary.steps} steps of {scene.n_fibers} fibres x {scene.replicas} replica(s) in {summary.wall_seconds:.1f} s"
-        f" ({summary.fiber_steps_per_second:,.0f} fibre-steps/s, {summary.pair_builds} neighbour-list builds) -> "
+        f" ({summary.fiber_steps_per_second:,.0f} fibre-steps/s, {summary.pair_builds} neighbour-list builds, backend"
+        f" {summary.backend}) -> "
         + ", ".join(str(p) for p in summary.outputs)
     )
     return 0

@@ -28,6 +28,7 @@ class RunSummary:
     wall_seconds: float
     pair_builds: int
     outputs: list[Path]
+    backend: str = ""  # the backend that ran (``auto`` resolved)
 
     @property
     def fiber_steps_per_second(self) -> float:
@@ -102,4 +103,5 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
         w.finalize()
     checkpoint_file.unlink(missing_ok=True)
     steps = n_steps - start_step
-    return RunSummary(steps, steps * scene.n_fibers * scene.replicas, wall, getattr(backend, "pair_builds", 0), paths)
+    return RunSummary(steps, steps * scene.n_fibers * scene.replicas, wall, getattr(backend, "pair_builds", 0), paths,
+                      getattr(backend, "name", scene.backend))
