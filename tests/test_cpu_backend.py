@@ -10,6 +10,8 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +23,7 @@ from fiberpipe.engine.initial import initial_state, random_sequential_addition
 from fiberpipe.engine.simulation import run
 from fiberpipe.engine.state import State
 from fiberpipe.physics import quaternion
-from fiberpipe.scene import ConfigError, build_scene
+from fiberpipe.scene import ConfigError, build_scene, load_scene
 
 STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain")
 
@@ -180,6 +182,21 @@ def test_blowup_last_good_matches_numpy(cpu, replicas):
     _compare_states(ref.state, eng.state, 1e-12)  # both left at the last good state
 
 
+def test_orientation_jump_same_diagnosis_as_numpy(cpu):
+    """Rotational noise far too large for dt (D_R* dt = 0.15 at rest, no pairs): the same fibre, step and text."""
+    scene = build_scene(dict(n_fibers=40, replicas=2, peclet=0.0, dt=0.15, t_end=100.0, allow_small_box=True, box=[300, 300, 300],
+                             output=dict(every=1.5, series_every=10), seed=4, backend="cpu"))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    with pytest.raises(BlowUp) as e_ref:
+        ref.advance(200)
+    with pytest.raises(BlowUp) as e_cpu:
+        eng.advance(200)
+    assert e_ref.value.reason == "orientation"
+    assert str(e_cpu.value) == str(e_ref.value) and e_cpu.value.fibers == e_ref.value.fibers
+    _compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
+
+
 SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-5, t_end=0.003,
              output=dict(every=0.001, series_every=50), seed=11, backend="cpu")
 
@@ -218,6 +235,10 @@ def test_auto_and_cpu_resolve(cpu):
         build_scene({**SMALL, "mass": 1e-3})
     with pytest.raises(ConfigError, match="precision"):
         build_scene({**SMALL, "backend": "auto", "precision": "float32"})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # its small box
+        flexible = load_scene(Path(__file__).parents[1] / "config/scenes/flexible_example.yaml", overrides={"backend": "auto"})
+    assert resolve(flexible) == "numpy"  # no CPU engine for linked fibres
 
 
 def test_no_compiler_falls_back_to_numpy_with_one_notice(monkeypatch, tmp_path):
