@@ -94,6 +94,22 @@ def test_float64_matches_numpy_with_cells_shear_offsets_and_rebuilds(cpu):
     _compare_records(ref.observe(), eng.observe(), 1e-12)
 
 
+def test_a_batch_of_seeds_is_each_seed_alone(cpu):
+    """Replicas of a seed list (issue 16's batches) are keyed (seed_r, 0): replica r equals the one-replica run."""
+    batch = _cells_scene(seed=[21, 8], n_fibers=300)
+    state = initial_state(batch)
+    eng = cpu(batch, state)
+    eng.advance(30)
+    for r, seed in enumerate((21, 8)):
+        alone = _cells_scene(seed=seed, n_fibers=300, replicas=1, peclet=batch.peclet[r])
+        single = initial_state(alone)
+        assert np.array_equal(single.position[0], state.position[r])
+        one = cpu(alone, single)
+        one.advance(30)
+        assert np.array_equal(one.state.position[0], eng.state.position[r])
+        assert np.array_equal(one.state.quaternion[0], eng.state.quaternion[r])
+
+
 def test_verlet_rows_equal_the_numpy_list(cpu):
     scene = _cells_scene(replicas=1, peclet=1.0)
     state = _sheared_start(scene, [7.1])

@@ -65,7 +65,7 @@ class CpuBackend:
         c = self.constants
         self._engine = self._fn["create"](
             self.R, self.N, _ptr(c.prm), _ptr(c.rprm), _ptr(c.rint), c.total_cells, self.every, int(scene.brownian),
-            int(self.needs_pairs), scene.seed & 0xFFFFFFFF, *(_ptr(a[k]) for k in ("pos", "pax", "quat", "vprev", "qprev", "shift", "rep")))
+            int(self.needs_pairs), *(_ptr(a[k]) for k in ("pos", "pax", "quat", "vprev", "qprev", "shift", "rep")))
         self._result = np.zeros(X_STRIDE, dtype=np.int64)
         self.pair_builds = 0
         self._builds_base = 0  # pair_builds minus the engine's count (which also counts the builds of replays)

@@ -107,8 +107,8 @@ def library_path(compiler: str | None = None) -> Path:
 
 
 def _declare(lib, s: str) -> None:
-    p, i, ll, u, ull = ctypes.c_void_p, ctypes.c_int, ctypes.c_longlong, ctypes.c_uint, ctypes.c_ulonglong
-    getattr(lib, f"fpe_create_{s}").argtypes = [i, i, p, p, p, i, i, i, i, u, p, p, p, p, p, p, p]
+    p, i, ll, ull = ctypes.c_void_p, ctypes.c_int, ctypes.c_longlong, ctypes.c_ulonglong
+    getattr(lib, f"fpe_create_{s}").argtypes = [i, i, p, p, p, i, i, i, i, p, p, p, p, p, p, p]
     getattr(lib, f"fpe_create_{s}").restype = p
     getattr(lib, f"fpe_destroy_{s}").argtypes = [p]
     getattr(lib, f"fpe_destroy_{s}").restype = None

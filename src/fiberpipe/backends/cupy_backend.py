@@ -212,7 +212,7 @@ class CupyBackend:
             self.qprev, self.force, self.torque, self.drift, self.shift, self.cell_count, self.cell_slots,
             self.partial_a, self.records, self.flags, _i32(self.N), _i32(self.every), _i32(self.rec_cap),
             _i32(self.ccap), _i32(self.total_cells), _i32(int(self.scene.brownian)), _i32(int(self.needs_pairs)),
-            np.uint32(self.scene.seed & 0xFFFFFFFF), _i32(observe)))
+            _i32(observe)))
 
     def _k_bin(self) -> None:
         grid, block = self._grid()

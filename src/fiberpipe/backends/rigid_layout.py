@@ -23,7 +23,7 @@ P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_
            "list_cutoff", "max_rot_cos")
 RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ = range(9)
 RP_STRIDE = 10
-RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE = range(5)
+RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM = range(7)  # RI_SEED/STREAM: Scene.noise_key, uint32 bits
 RI_STRIDE = 8
 R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
 MAX_ROTATION_COS = _reference.MAX_ROTATION_COS  # the NumPy backend's orientation-jump check
@@ -78,6 +78,7 @@ def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:
         rint[r, RI_NX:RI_NZ + 1] = n_cells
         rint[r, RI_BASE] = base
         rint[r, RI_BRUTE] = int(brute)
+        rint[r, RI_SEED:RI_STREAM + 1] = np.array(scene.noise_key(r), dtype=np.uint32).view(np.int32)
         geometry.append((tuple(int(v) for v in n_cells), brute))
         if not brute:
             base += int(np.prod(n_cells))

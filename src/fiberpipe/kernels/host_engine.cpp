@@ -69,7 +69,6 @@ struct Progress {
 
 template <typename T> struct Engine {
     int R, N, every, brownian, needs_pairs;
-    unsigned int seed;
     int total_cells;
     std::vector<double> prm, rprm;
     std::vector<int> rint;
@@ -100,7 +99,8 @@ template <typename T> struct Engine {
         si.observe = false;
         si.brownian = brownian != 0;
         si.needs_pairs = needs_pairs != 0;
-        si.seed = seed;
+        si.seed = (unsigned int)ri(r)[RI_SEED];
+        si.stream = (unsigned int)ri(r)[RI_STREAM];
         for (int n = n0; n < n1; ++n) {
             const long long g = (long long)r * N + n;
             double scratch[ACC];
@@ -456,7 +456,8 @@ template <typename T> struct Engine {
             si.record = si.observe = true;
             si.brownian = brownian != 0;
             si.needs_pairs = needs_pairs != 0;
-            si.seed = seed;
+            si.seed = (unsigned int)ri(r)[RI_SEED];
+        si.stream = (unsigned int)ri(r)[RI_STREAM];
             for (int n = 0; n < N; ++n) {
                 const long long g = (long long)r * N + n;
                 double d2 = 0.0;
@@ -472,14 +473,13 @@ template <typename T> struct Engine {
 
 template <typename T>
 Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int* rint, int total_cells, int every, int brownian,
-                  int needs_pairs, unsigned int seed, T* pos, T* pax, T* quat, T* vprev, T* qprev, double* shift, double* rep) {
+                  int needs_pairs, T* pos, T* pax, T* quat, T* vprev, T* qprev, double* shift, double* rep) {
     Engine<T>* e = new Engine<T>();
     e->R = R;
     e->N = N;
     e->every = every;
     e->brownian = brownian;
     e->needs_pairs = needs_pairs;
-    e->seed = seed;
     e->total_cells = total_cells;
     e->prm.assign(prm, prm + P_COUNT);
     e->rprm.assign(rprm, rprm + (size_t)R * RP_STRIDE);
@@ -519,9 +519,9 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
 
 #define FP_ENGINE_EXPORT(T, S)                                                                                                                 \
     extern "C" void* fpe_create_##S(int R, int N, const double* prm, const double* rprm, const int* rint, int total_cells, int every,          \
-                                    int brownian, int needs_pairs, unsigned int seed, T* pos, T* pax, T* quat, T* vprev, T* qprev,           \
+                                    int brownian, int needs_pairs, T* pos, T* pax, T* quat, T* vprev, T* qprev,                              \
                                     double* shift, double* rep) {                                                                            \
-        return fp::create<T>(R, N, prm, rprm, rint, total_cells, every, brownian, needs_pairs, seed, pos, pax, quat, vprev, qprev, shift, rep); \
+        return fp::create<T>(R, N, prm, rprm, rint, total_cells, every, brownian, needs_pairs, pos, pax, quat, vprev, qprev, shift, rep);       \
     }                                                                                                                                          \
     extern "C" void fpe_destroy_##S(void* e) { delete static_cast<fp::Engine<T>*>(e); }                                                        \
     extern "C" unsigned long long fpe_reset_##S(void* e) { return static_cast<fp::Engine<T>*>(e)->reset(); }                                 \
