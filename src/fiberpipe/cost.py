@@ -46,12 +46,15 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
         1.1e-3, 6.9e5, 4.0e5, "docs/benchmarks.md, numpy backend (2026-12-12): 1.49 ms at N 250, 23.3 ms at 16000"),
     ("numpy", "CPU-2core", "rigid", "float64", True): StepCost(
         1.1e-3, 6.9e5, 4.0e5, "the NumPy backend loops over replicas: a batch costs its members' sum"),
+    ("cpu", "CPU-2core", "rigid", "float64", False): StepCost(
+        2e-5, 3.0e6, 1.5e6, "docs/benchmarks.md, compiled CPU backend (2026-12-17, shared machine): 2.0e6 (phi 0.05) and"
+        " 1.0e6 (phi 0.5 lattice) fibre-steps per CPU-second, x 2 cores x 0.75; 3 barriers a step"),
     ("numpy", "CPU-2core", "flexible", "float64", False): StepCost(
         6.0e-3, 6.0e5, 6.0e5, "docs/benchmarks.md, flexible on numpy: 16.8-20.2 ms a step at 1280 x 5 segments"),
 }
 """Measured step costs. Cards not listed are refused by ``step_cost`` with the list of those that are."""
 
-CARD_OF_BACKEND = {"cupy": "H100", "numpy": "CPU-2core"}
+CARD_OF_BACKEND = {"cupy": "H100", "numpy": "CPU-2core", "cpu": "CPU-2core"}
 """The card an estimate assumes for each backend unless one is named."""
 
 RUNTIME_MARGIN = 2.0
@@ -59,7 +62,10 @@ RUNTIME_MARGIN = 2.0
 
 
 def step_cost(backend: str, model: str, precision: str, batched: bool, card: str | None = None) -> StepCost:
+    if backend == "auto":  # backends.resolve where the engine builds: cpu for the rigid model, numpy for linked fibres
+        backend = "cpu" if model == "rigid" else "numpy"
     card = card or CARD_OF_BACKEND.get(backend, "")
+    # the cpu engine advances a batch in one call (a thread a replica): like one system of all their fibres
     key = (backend, card, model, precision if backend == "cupy" else "float64", batched and backend == "cupy")
     if backend == "numpy" and batched:
         key = (backend, card, model, "float64", False)
@@ -79,6 +85,6 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
     cost = step_cost(backend, model, precision, replicas > 1, card)
     phi = float(scene.get("volume_fraction", 0.05))
-    if backend == "numpy":  # replicas are a Python loop: each pays the fixed cost
+    if backend == "numpy" or (backend == "auto" and model != "rigid"):  # replicas are a Python loop: each pays the fixed cost
         return steps * replicas * cost.seconds_per_step(n, phi)
     return steps * cost.seconds_per_step(n * replicas, phi)
