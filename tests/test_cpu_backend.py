@@ -19,14 +19,10 @@ import pytest
 from fiberpipe.backends import backend_for, cpu_build, resolve
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.errors import BlowUp
-from fiberpipe.engine.initial import initial_state, random_sequential_addition
+from fiberpipe.engine.initial import initial_state
 from fiberpipe.engine.simulation import run
-from fiberpipe.engine.state import State
-from fiberpipe.physics import quaternion
 from fiberpipe.scene import ConfigError, build_scene, load_scene
-
-STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain")
-
+from parity import compare_records, compare_states, rel, sheared_start
 
 @pytest.fixture(scope="module")
 def cpu():
@@ -39,41 +35,6 @@ def cpu():
     return CpuBackend
 
 
-def _rel(a, b):
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
-
-
-def _compare_states(a, b, tol):
-    assert a.step == b.step and a.has_history == b.has_history
-    for name in STATE_FIELDS:
-        assert _rel(getattr(b, name), getattr(a, name)) <= tol, name
-
-
-def _compare_records(ra, rb, tol):
-    assert [(r.step, r.replica) for r in ra] == [(r.step, r.replica) for r in rb]
-    for x, y in zip(ra, rb):
-        for f in ("stress", "stress_virial", "stress_stresslet", "stress_brownian"):
-            assert _rel(getattr(y, f), getattr(x, f)) <= tol, (f, x.step)
-        assert abs(x.order_S - y.order_S) <= tol
-        assert abs(x.max_overlap - y.max_overlap) <= tol * max(1.0, x.max_overlap)
-        assert x.contacts == y.contacts
-
-
-def _sheared_start(scene, offsets):
-    """A random start valid for any Lees-Edwards offset (no fibre interacts across the z faces), with offsets."""
-    box = np.asarray(scene.box, dtype=float)
-    inner = box.copy()
-    inner[2] -= 2.0 * scene.half_length + 2.0 + scene.interaction.cutoff + 1.0
-    pos, quat = [], []
-    for r in range(scene.replicas):
-        p, axes = random_sequential_addition(scene.n_fibers, inner, scene.half_length, np.random.default_rng([scene.seed, r]), min_gap=0.2)
-        pos.append(p)
-        quat.append(quaternion.from_axis(axes))
-    st = State.fresh(np.stack(pos), np.stack(quat), np.tile(box, (scene.replicas, 1)))
-    st.le_offset[:] = offsets
-    return st
-
-
 def _cells_scene(**kw):
     """Two sheared replicas (Pe 1 and 3) in boxes of 3+ cells a side: the cell-list path with Lees-Edwards."""
     base = dict(aspect_ratio=5.0, n_fibers=400, volume_fraction=0.05, peclet=[1.0, 3.0], replicas=2, dt=2e-5, t_end=1e-2,
@@ -84,14 +45,14 @@ def _cells_scene(**kw):
 
 def test_float64_matches_numpy_with_cells_shear_offsets_and_rebuilds(cpu):
     scene = _cells_scene()
-    state = _sheared_start(scene, [17.3, -31.9])
+    state = sheared_start(scene, [17.3, -31.9])
     ref, eng = NumpyBackend(scene, state), cpu(scene, state)
     assert [geo[1] for geo in eng.constants.cell_geometry] == [False, False]  # cells, not all pairs
     for target in (23, 51, 70):  # calls that end between records
-        _compare_records(ref.advance(target), eng.advance(target), 1e-12)
-    _compare_states(ref.state, eng.state, 1e-12)
+        compare_records(ref.advance(target), eng.advance(target), 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
     assert eng.pair_builds == ref.pair_builds > 0
-    _compare_records(ref.observe(), eng.observe(), 1e-12)
+    compare_records(ref.observe(), eng.observe(), 1e-12)
 
 
 def test_a_batch_of_seeds_is_each_seed_alone(cpu):
@@ -112,7 +73,7 @@ def test_a_batch_of_seeds_is_each_seed_alone(cpu):
 
 def test_verlet_rows_equal_the_numpy_list(cpu):
     scene = _cells_scene(replicas=1, peclet=1.0)
-    state = _sheared_start(scene, [7.1])
+    state = sheared_start(scene, [7.1])
     ref, eng = NumpyBackend(scene, state), cpu(scene, state)
     vl = ref.lists[0]
     expected = [[] for _ in range(scene.n_fibers)]
@@ -128,8 +89,8 @@ def test_dense_lattice_all_pairs_and_euler_start(cpu):
     state = initial_state(scene)
     ref, eng = NumpyBackend(scene, state), cpu(scene, state)
     assert eng.constants.cell_geometry[0][1]  # all pairs
-    _compare_records(ref.advance(53), eng.advance(53), 1e-12)
-    _compare_states(ref.state, eng.state, 1e-12)
+    compare_records(ref.advance(53), eng.advance(53), 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
 
 
 @pytest.mark.parametrize("replicas", [1, 2])  # fibres shared by the threads; a thread a replica
@@ -163,19 +124,19 @@ def test_single_fibre_replicas_without_pairs(cpu):
                              output=dict(every=1e-2, series_every=25), seed=2, backend="cpu"))
     state = initial_state(scene)
     ref, eng = NumpyBackend(scene, state), cpu(scene, state)
-    _compare_records(ref.advance(60), eng.advance(60), 1e-12)
-    _compare_states(ref.state, eng.state, 1e-12)
+    compare_records(ref.advance(60), eng.advance(60), 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
 
 
 def test_float32_close_to_numpy(cpu):
     scene = _cells_scene(precision="float32")
-    state = _sheared_start(scene, [5.0, -2.5])
+    state = sheared_start(scene, [5.0, -2.5])
     ref = NumpyBackend(build_scene({**scene.config, "precision": "float64", "backend": "numpy"}), state)
     eng = cpu(scene, state)
     assert eng.dtype == np.float32
     ra, rb = ref.advance(40), eng.advance(40)
-    assert _rel(eng.state.position, ref.state.position) < 1e-5
-    assert _rel(eng.state.quaternion, ref.state.quaternion) < 1e-4
+    assert rel(eng.state.position, ref.state.position) < 1e-5
+    assert rel(eng.state.quaternion, ref.state.quaternion) < 1e-4
     for x, y in zip(ra, rb):
         assert abs(x.order_S - y.order_S) < 1e-4
 
@@ -194,8 +155,8 @@ def test_blowup_last_good_matches_numpy(cpu, replicas):
     assert str(e_cpu.value) == str(e_ref.value)
     assert (e_cpu.value.step, e_cpu.value.reason, e_cpu.value.fibers) == (e_ref.value.step, e_ref.value.reason, e_ref.value.fibers)
     assert e_cpu.value.last_good.step == e_ref.value.step - 1
-    _compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
-    _compare_states(ref.state, eng.state, 1e-12)  # both left at the last good state
+    compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)  # both left at the last good state
 
 
 def test_orientation_jump_same_diagnosis_as_numpy(cpu):
@@ -210,7 +171,7 @@ def test_orientation_jump_same_diagnosis_as_numpy(cpu):
         eng.advance(200)
     assert e_ref.value.reason == "orientation"
     assert str(e_cpu.value) == str(e_ref.value) and e_cpu.value.fibers == e_ref.value.fibers
-    _compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
+    compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
 
 
 SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-5, t_end=0.003,
@@ -241,7 +202,7 @@ def test_resume_is_exact_and_equals_numpy(cpu, tmp_path):
     with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
         for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S"):
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
-            assert _rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
 
 
 def test_auto_and_cpu_resolve(cpu):

@@ -23,10 +23,9 @@ import pytest
 import fiberpipe
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.errors import BlowUp
-from fiberpipe.engine.initial import initial_state, random_sequential_addition
-from fiberpipe.engine.state import State
-from fiberpipe.physics import quaternion
+from fiberpipe.engine.initial import initial_state
 from fiberpipe.scene import build_scene
+from parity import compare_records, compare_states, rel, sheared_start
 
 pytestmark = pytest.mark.slow
 
@@ -155,58 +154,19 @@ def _scene(**kw):
     return build_scene(base)
 
 
-def _with_offsets(scene, offsets):
-    """A random start that stays valid for any Lees-Edwards offset: no fibre interacts across the z faces."""
-    box = np.asarray(scene.box, dtype=float)
-    inner = box.copy()
-    inner[2] -= 2.0 * scene.half_length + 2.0 + scene.interaction.cutoff + 1.0
-    pos, quat = [], []
-    for r in range(scene.replicas):
-        p, axes = random_sequential_addition(scene.n_fibers, inner, scene.half_length, np.random.default_rng([scene.seed, r]), min_gap=0.2)
-        pos.append(p)
-        quat.append(quaternion.from_axis(axes))
-    st = State.fresh(np.stack(pos), np.stack(quat), np.tile(box, (scene.replicas, 1)))
-    st.le_offset[:] = offsets
-    return st
-
-
-def _rel(a, b):
-    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
-
-
-def _compare(ref, gpu, tol):
-    a, b = ref.state, gpu.state
-    assert a.step == b.step and a.has_history == b.has_history
-    out = {}
-    for name in ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain"):
-        out[name] = _rel(getattr(b, name), getattr(a, name))
-        assert out[name] <= tol, (name, out)
-    return out
-
-
-def _compare_records(ra, rb, tol):
-    assert [(r.step, r.replica) for r in ra] == [(r.step, r.replica) for r in rb]
-    for x, y in zip(ra, rb):
-        for f in ("stress", "stress_virial", "stress_stresslet", "stress_brownian"):
-            assert _rel(getattr(y, f), getattr(x, f)) <= tol, (f, x.step, getattr(x, f), getattr(y, f))
-        assert abs(x.order_S - y.order_S) <= tol
-        assert abs(x.max_overlap - y.max_overlap) <= tol * max(1.0, x.max_overlap)
-        assert x.contacts == y.contacts
-
-
 @pytest.mark.parametrize("merged", [True, False])
 def test_float64_matches_numpy_with_cells_shear_and_offset(cupy_backend, merged):
     scene = _scene()
-    state = _with_offsets(scene, [17.3, -31.9])
+    state = sheared_start(scene, [17.3, -31.9])
     ref = NumpyBackend(scene, state)
     gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=32, merged=merged)
     assert [geo[1] for geo in gpu.cell_geometry] == [False, False]  # the cell-list path, not all pairs
     for target in (40, 100, 200):
         ra, rb = ref.advance(target), gpu.advance(target)
-        _compare_records(ra, rb, 1e-12)
-    diffs = _compare(ref, gpu, 1e-12)
+        compare_records(ra, rb, 1e-12)
+    diffs = compare_states(ref.state, gpu.state, 1e-12)
     assert gpu.pair_builds == ref.pair_builds and ref.pair_builds > 0, (gpu.pair_builds, ref.pair_builds, diffs)
-    _compare_records(ref.observe(), gpu.observe(), 1e-12)
+    compare_records(ref.observe(), gpu.observe(), 1e-12)
     assert gpu.timings["graph_launches"] > 0
     print(diffs)
 
@@ -222,8 +182,8 @@ def test_a_batch_of_independent_seeds_matches_each_run_alone(cupy_backend):
         alone = _scene(seed=seed, peclet=pe, replicas=1)
         ref = NumpyBackend(alone, initial_state(alone))
         ref.advance(60)
-        assert _rel(gpu.state.position[r], ref.state.position[0]) <= 1e-12
-        assert _rel(gpu.state.quaternion[r], ref.state.quaternion[0]) <= 1e-12
+        assert rel(gpu.state.position[r], ref.state.position[0]) <= 1e-12
+        assert rel(gpu.state.quaternion[r], ref.state.quaternion[0]) <= 1e-12
 
 
 def test_float64_dense_lattice_all_pairs_euler_history(cupy_backend):
@@ -233,20 +193,20 @@ def test_float64_dense_lattice_all_pairs_euler_history(cupy_backend):
     ref = NumpyBackend(scene, state)
     gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=5, check_every=20)
     assert gpu.cell_geometry[0][1]  # brute force: the box holds fewer than 3 cells a side
-    _compare_records(ref.advance(53), gpu.advance(53), 1e-12)
-    _compare(ref, gpu, 1e-12)
+    compare_records(ref.advance(53), gpu.advance(53), 1e-12)
+    compare_states(ref.state, gpu.state, 1e-12)
 
 
 def test_float32_close_to_numpy(cupy_backend):
     scene = _scene(precision="float32", backend="cupy")
-    state = _with_offsets(scene, [5.0, -2.5])
+    state = sheared_start(scene, [5.0, -2.5])
     ref = NumpyBackend(build_scene({**scene.config, "precision": "float64", "backend": "numpy"}), state)
     gpu = cupy_backend.CupyBackend(scene, state)
     assert gpu.dtype == np.float32
     ra, rb = ref.advance(60), gpu.advance(60)
     a, b = ref.state, gpu.state
-    assert _rel(b.position, a.position) < 1e-5
-    assert _rel(b.quaternion, a.quaternion) < 1e-4
+    assert rel(b.position, a.position) < 1e-5
+    assert rel(b.quaternion, a.quaternion) < 1e-4
     for x, y in zip(ra, rb):
         assert abs(x.order_S - y.order_S) < 1e-4
         assert abs(x.stress[2] - y.stress[2]) < 1e-3 * max(1.0, np.max(np.abs(x.stress)))
@@ -266,9 +226,9 @@ def test_list_overflow_is_replayed_exactly(cupy_backend, merged):
     gpu._allocate_lists()
     gpu.repu[:, cupy_backend.RU_FORCE_REBUILD] = 1
     gpu.repu[:, cupy_backend.RU_REBUILD] = 0  # so that the next integrate step keeps the request
-    _compare_records(ref.advance(40), gpu.advance(40), 1e-12)
+    compare_records(ref.advance(40), gpu.advance(40), 1e-12)
     assert gpu.timings["replays"] >= 1 and gpu.K > 1
-    _compare(ref, gpu, 1e-12)
+    compare_states(ref.state, gpu.state, 1e-12)
 
 
 @pytest.mark.parametrize("merged", [True, False])
@@ -284,7 +244,7 @@ def test_blowup_last_good_matches_numpy(cupy_backend, merged):
         gpu.advance(1000)
     assert e_gpu.value.step == e_ref.value.step
     assert e_gpu.value.last_good.step == e_ref.value.last_good.step == e_ref.value.step - 1
-    assert _rel(e_gpu.value.last_good.position, e_ref.value.last_good.position) < 1e-12
+    assert rel(e_gpu.value.last_good.position, e_ref.value.last_good.position) < 1e-12
     assert gpu.state.step == ref.state.step
 
 
@@ -294,5 +254,5 @@ def test_single_fibre_replicas(cupy_backend):
     state = initial_state(scene)
     ref = NumpyBackend(scene, state)
     gpu = cupy_backend.CupyBackend(scene, state, precision="float64")
-    _compare_records(ref.advance(120), gpu.advance(120), 1e-12)
-    _compare(ref, gpu, 1e-12)
+    compare_records(ref.advance(120), gpu.advance(120), 1e-12)
+    compare_states(ref.state, gpu.state, 1e-12)

@@ -1,0 +1,53 @@
+"""Helpers of the parity tests of the compiled backends against the NumPy reference (test_cpu_backend.py,
+test_gpu_emulated.py): relative differences, state and record comparisons, a start valid for any LE offset."""
+from __future__ import annotations
+
+import numpy as np
+
+from fiberpipe.engine.initial import random_sequential_addition
+from fiberpipe.engine.state import State
+from fiberpipe.physics import quaternion
+
+STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain")
+
+
+def rel(a, b) -> float:
+    """max |a - b| / max |b|."""
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))) / max(np.max(np.abs(b)), 1e-300))
+
+
+def compare_states(ref, other, tol) -> dict:
+    """Assert that ``other`` (a State) follows ``ref`` to ``tol`` in every field; returns the differences."""
+    assert ref.step == other.step and ref.has_history == other.has_history
+    out = {}
+    for name in STATE_FIELDS:
+        out[name] = rel(getattr(other, name), getattr(ref, name))
+        assert out[name] <= tol, (name, out)
+    return out
+
+
+def compare_records(ra, rb, tol) -> None:
+    """Series records of the same steps and replicas, stresses to ``tol``, equal contact counts."""
+    assert [(r.step, r.replica) for r in ra] == [(r.step, r.replica) for r in rb]
+    for x, y in zip(ra, rb):
+        for f in ("stress", "stress_virial", "stress_stresslet", "stress_brownian"):
+            assert rel(getattr(y, f), getattr(x, f)) <= tol, (f, x.step, getattr(x, f), getattr(y, f))
+        assert abs(x.order_S - y.order_S) <= tol
+        assert abs(x.max_overlap - y.max_overlap) <= tol * max(1.0, x.max_overlap)
+        assert x.contacts == y.contacts
+
+
+def sheared_start(scene, offsets) -> State:
+    """A random start that stays valid for any Lees-Edwards offset (no fibre interacts across the z faces), with
+    the given offsets."""
+    box = np.asarray(scene.box, dtype=float)
+    inner = box.copy()
+    inner[2] -= 2.0 * scene.half_length + 2.0 + scene.interaction.cutoff + 1.0
+    pos, quat = [], []
+    for r in range(scene.replicas):
+        p, axes = random_sequential_addition(scene.n_fibers, inner, scene.half_length, np.random.default_rng([scene.seed, r]), min_gap=0.2)
+        pos.append(p)
+        quat.append(quaternion.from_axis(axes))
+    st = State.fresh(np.stack(pos), np.stack(quat), np.tile(box, (scene.replicas, 1)))
+    st.le_offset[:] = offsets
+    return st
