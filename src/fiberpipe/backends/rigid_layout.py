@@ -16,6 +16,7 @@ from ..engine.errors import BlowUp
 from ..engine.neighbours import VerletList
 from ..engine.series import SeriesRecord
 from ..physics import stress as stress_mod
+from ..physics.order import order_parameter
 
 # ---- layouts (keep in sync with kernels/rigid.cu) ----------------------------------------------------------------
 P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
@@ -105,11 +106,11 @@ def record_from_row(scene, model, box, n_fibers: int, r: int, step: int, row: np
     else:
         Q = pp - n_fibers * np.eye(3) / 3.0
         br = stress_mod.to_components(24.0 * math.pi * rp**3 * scene.resistance.Y_C * d_r / volume * Q)
-    order = pp / n_fibers - np.eye(3) / 3.0
+    order = pp / n_fibers - np.eye(3) / 3.0  # Q from the summed pp (physics.order.q_tensor)
     min_gap = float(row[R_MINGAP])
     return SeriesRecord(
         replica=r, step=step, time=step * scene.dt, stress=v + sl + br, stress_virial=v, stress_stresslet=sl,
-        stress_brownian=br, order_S=float(1.5 * np.linalg.eigvalsh(order)[-1]),
+        stress_brownian=br, order_S=float(order_parameter(np.linalg.eigvalsh(order)[-1])),
         max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0, contacts=int(round(row[R_CONTACTS])))
 
 
