@@ -69,7 +69,8 @@ def _simulate(args) -> int:
         progress.close()
     print(
         f"fiberpipe: {summary.steps} steps of {scene.n_fibers} fibres x {scene.replicas} replica(s) in {summary.wall_seconds:.1f} s"
-        f" ({summary.fiber_steps_per_second:,.0f} fibre-steps/s, {summary.pair_builds} neighbour-list builds) -> "
+        f" ({summary.fiber_steps_per_second:,.0f} fibre-steps/s, {summary.pair_builds} neighbour-list builds, backend"
+        f" {summary.backend}) -> "
         + ", ".join(str(p) for p in summary.outputs)
     )
     return 0
@@ -184,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="run a scene (YAML) and write its trajectory")
     sim.add_argument("scene", help="scene YAML file")
     sim.add_argument("-o", "--output", required=True, help="trajectory file (.nc)")
-    sim.add_argument("--backend", choices=["numpy", "cupy"], help="override the scene's backend")
+    sim.add_argument("--backend", choices=["numpy", "cupy", "cpu", "auto"], help="override the scene's backend")
     sim.add_argument("--resume", action="store_true",
                      help="continue from the last checkpoint (a complete output: say so and exit 0)")
     sim.add_argument("--overwrite", action="store_true",
@@ -225,18 +226,19 @@ def build_parser() -> argparse.ArgumentParser:
     spa.add_argument("scene", help="jeffery | diffusion | rheology_pe1 | rheology_pe1000 | solid | flexible")
     spa.add_argument("-o", "--output", required=True)
     spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
-    spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
+    spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy", "cpu", "auto"])
     spa.add_argument("--precision", default="float64", choices=["float64", "float32"])
     spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
-    bench.add_argument("--backend", default="numpy", choices=["numpy", "cupy"])
+    bench.add_argument("--backend", default="numpy", help="numpy, cpu, auto or cupy; comma-separated to compare back to back")
     bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fibre numbers")
     bench.add_argument("--steps", type=int, default=200)
     bench.add_argument("--volume-fraction", type=float, default=0.05)
     bench.add_argument("--aspect-ratio", type=float, default=10.0)
     bench.add_argument("--init", default="random", choices=["random", "lattice"])
     bench.add_argument("--replicas", type=int, default=1)
+    bench.add_argument("--min-seconds", type=float, default=0.0, help="repeat the timed steps until this much wall time")
     bench.add_argument("--append", metavar="MD", help="append the table to this markdown file (docs/benchmarks.md)")
     bench.set_defaults(func=_bench)
     return parser
