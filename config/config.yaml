@@ -4,7 +4,7 @@
 # Checked against workflow/schemas/config.schema.yaml when the workflow starts.
 
 label: default
-backend: numpy            # numpy | cupy (cupy: SLURM jobs of the simulate rule ask for one GPU)
+backend: auto             # auto (the compiled CPU engine where it applies, else numpy) | numpy | cpu | cupy (SLURM jobs ask for a GPU)
 precision: float64
 gpu_model: ""             # optional SLURM gpu_model for simulate jobs (cupy only), e.g. "a100"
 seeds: [1]                # one simulation per seed and point; error bars then come from block averages

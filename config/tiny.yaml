@@ -1,7 +1,7 @@
 # fiberpipe workflow: a TINY configuration for tests and the SLURM check (every figure, a few minutes on
 # 2 CPU cores). Numbers are not meaningful beyond the checks in tests/test_workflow.py; see config/README.md.
 label: tiny
-backend: numpy
+backend: auto
 precision: float64
 gpu_model: ""
 seeds: [1]

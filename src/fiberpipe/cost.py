@@ -80,11 +80,13 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     ``replicas`` systems of its size in one launch set (a batch)."""
     model = scene.get("model", "rigid")
     backend = scene.get("backend", "numpy")
+    if backend == "auto" and (model != "rigid" or float(scene.get("mass", 0.0)) > 0):
+        backend = "numpy"  # what auto resolves to for linked fibres and the inertial model (backends.resolve)
     precision = scene.get("precision", "float64")
     n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
     cost = step_cost(backend, model, precision, replicas > 1, card)
     phi = float(scene.get("volume_fraction", 0.05))
-    if backend == "numpy" or (backend == "auto" and model != "rigid"):  # replicas are a Python loop: each pays the fixed cost
+    if backend == "numpy":  # replicas are a Python loop: each pays the fixed cost
         return steps * replicas * cost.seconds_per_step(n, phi)
     return steps * cost.seconds_per_step(n * replicas, phi)

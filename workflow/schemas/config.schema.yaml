@@ -85,7 +85,7 @@ $defs:
 properties:
   label: {type: string, minLength: 1, description: "name of the scale, printed on every figure"}
   results: {type: string, minLength: 1, description: "output folder (default results)"}
-  backend: {type: string, enum: [numpy, cupy]}
+  backend: {type: string, enum: [numpy, cpu, auto, cupy], description: "auto: the compiled CPU engine where a scene allows it (rigid, no inertia) and it builds, else numpy (docs/cpu.md)"}
   card: {type: string, description: "card of the cost calibration (fiberpipe.cost); default H100 for cupy"}
   batch:
     type: object
@@ -269,7 +269,7 @@ properties:
         required: [scene, dt, time_scale, friction, attraction, seeds, protocol, never_dried, windows, frame_every,
                    series_every, block, major_fraction, transient_friction, snapshots]
         properties:
-          backend: {type: string, enum: [numpy, cupy], description: "backend of these runs (default: the config's)"}
+          backend: {type: string, enum: [numpy, auto, cupy], description: "backend of these runs (default: the config's)"}
           scene:
             type: object
             description: "keys merged into every chapter-4 scene (docs/flexible.md)"

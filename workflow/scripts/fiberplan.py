@@ -295,7 +295,7 @@ class Plan:
         if mass:
             scene["mass"] = sig(mass)
             tag += f"_m{fmt(sig(mass))}"
-            if scene["backend"] != "numpy":
+            if scene["backend"] not in ("numpy", "auto"):
                 self.warnings.append("the inertial model (appendix A) runs on the numpy backend only: its simulations "
                                      "use backend numpy, float64")
                 scene.update(backend="numpy", precision="float64")
