@@ -76,6 +76,7 @@ figures:
     aspect_ratio: 4
     volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]
     peclet: [1, 10, 100]
+  fig3_7_spheroid: {}     # the twin of fig3_7 with stress: spheroid (its spec)
   fig3_8:                 # thesis: r_p = 14, phi = 0.044, Pe = 1e5, strain 100 (Jeffery period 62)
     aspect_ratio: 4       # Jeffery period 2 pi (r_e + 1/r_e) = 19.8 at r_p = 4
     volume_fraction: 0.044

@@ -553,3 +553,14 @@ def test_fuzzed_configs_are_rejected_by_the_schema_or_the_plan_or_planned():
             pass
 
     check()
+
+
+def test_the_fig3_7_twin_plots_its_points_with_both_stress_models():
+    """fig3_7_spheroid: every point of fig3_7 (the same simulations) and a stress: spheroid twin of each."""
+    plan = fiberplan.build(load("tiny.yaml"))
+    forms = plan.figures["fig3_7_spheroid"]["forms"]
+    thesis = {r["point"] for c in forms["thesis"] for r in c["points"]}
+    assert thesis == {r["point"] for c in plan.figures["fig3_7"]["curves"] for r in c["points"]}
+    spheroid = {r["point"] for c in forms["spheroid"] for r in c["points"]}
+    assert len(spheroid) == len(thesis) and not spheroid & thesis
+    assert all(plan.point_meta[p]["stress"] == "spheroid" for p in spheroid)

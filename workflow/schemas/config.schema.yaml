@@ -206,6 +206,11 @@ properties:
         type: object
         additionalProperties: false
         properties: {}
+      fig3_7_spheroid:
+        # the twin of Fig. 3.7: its points again with stress: spheroid (docs/simulator.md); takes fig3_7's spec
+        type: object
+        additionalProperties: false
+        properties: {}
       fig3_7:
         type: object
         additionalProperties: false

@@ -456,6 +456,14 @@ def fig3_7(plan: Plan, spec: dict) -> dict:
     return {"title": f"Fig. 3.7: eta_r and <S> vs phi (r_p = {fmt(rp)})", "curves": curves, "scale": plan.scale_note(allp)}
 
 
+def fig3_7_spheroid(plan: Plan, spec: dict) -> dict:
+    """The twin of Fig. 3.7: the same points with the thesis's stress model and with the spheroid's (``stress``)."""
+    forms = {form: fig3_7(plan, {**spec, "stress": form})["curves"] for form in ("thesis", "spheroid")}
+    pts = [r["point"] for curves in forms.values() for c in curves for r in c["points"]]
+    return {"title": "Fig. 3.7 twin: eta_r vs phi, stress: thesis and stress: spheroid", "forms": forms,
+            "scale": plan.scale_note(pts)}
+
+
 def fig3_8(plan: Plan, spec: dict) -> dict:
     p = plan.add_point(spec, spec["aspect_ratio"], spec["volume_fraction"], spec["peclet"])
     row = _rows(plan, [p], ["stress"])[0]
@@ -548,6 +556,7 @@ def figA_2(plan: Plan, spec: dict) -> dict:
 FIGURES = {
     "fig3_2": fig3_2, "fig3_3": fig3_3, "fig3_4": fig3_4, "fig3_5": fig3_5, "fig3_6": fig3_6,
     "fig3_6_spheroid": fig3_6_spheroid, "fig3_7": fig3_7,
+    "fig3_7_spheroid": fig3_7_spheroid,
     "fig3_8": fig3_8, "fig3_9": fig3_9, "fig3_10": fig3_10, "fig3_11": fig3_11, "fig3_12": fig3_12,
     "figA_1": figA_1, "figA_2": figA_2,
 }
@@ -560,7 +569,7 @@ FIGURES.update(CHAPTER4_FIGURES)  # Figs. 4.3-4.10 share ``chapter4``
 
 def expand_config(config: dict) -> dict:
     """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12, ``figures.phases`` onto fig3_3/3_4,
-    ``figures.fig3_6`` onto its twin fig3_6_spheroid and ``figures.chapter4`` onto fig4_3 ... fig4_10."""
+    ``figures.fig3_6`` / ``fig3_7`` onto their twins fig3_6_spheroid / fig3_7_spheroid and ``figures.chapter4`` onto fig4_3 ... fig4_10."""
     cfg = copy.deepcopy(config)
     figs = cfg.setdefault("figures", {})
     if "nematic" in figs:
@@ -571,8 +580,9 @@ def expand_config(config: dict) -> dict:
         ph = figs.pop("phases")
         for f in ("fig3_3", "fig3_4"):
             figs.setdefault(f, ph)
-    if "fig3_6_spheroid" in figs and "fig3_6" in figs:  # the twin plots fig3_6's points (and their spheroid twins)
-        figs["fig3_6_spheroid"] = {**figs["fig3_6"], **figs["fig3_6_spheroid"]}
+    for twin in ("fig3_6", "fig3_7"):  # a twin plots its figure's points (and their spheroid twins)
+        if f"{twin}_spheroid" in figs and twin in figs:
+            figs[f"{twin}_spheroid"] = {**figs[twin], **figs[f"{twin}_spheroid"]}
     if "chapter4" in figs:
         ch4 = figs.pop("chapter4")
         for f in CHAPTER4_FIGURES:
