@@ -18,7 +18,7 @@ echo "git HEAD there: $(git rev-parse --short HEAD) $(git status --porcelain | g
 fp=(python3 -m fiberpipe.cli)
 timeout "$(left 170)" python3 -m pytest -q -m gpu tests/test_gpu_flexible.py tests/test_gpu_backend.py tests/test_hardening.py -p no:cacheprovider > "$work/pytest.txt" 2>&1
 echo "== pytest rc=$?"; tail -25 "$work/pytest.txt"
-timeout "$(left 120)" python3 -m fiberpipe.backends.gpu_flexible_validation > "$work/flexible_validation.txt" 2>&1
+timeout "$(left 120)" python3 validation/gpu_flexible_validation.py > "$work/flexible_validation.txt" 2>&1
 echo "== flexible validation rc=$?"; tail -25 "$work/flexible_validation.txt"
 timeout "$(left 30)" "${fp[@]}" simulate config/scenes/flexible_example.yaml --backend cupy -o "$work/flexible_example.nc" 2>&1 | tail -2
 for p in float64 float32; do

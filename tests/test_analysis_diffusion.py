@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fiberpipe.analysis import synthetic as syn
+import synthetic as syn
 from fiberpipe.analysis.diffusion import DiffusionAccumulator, diffusivities, finish, short_time_diffusivities
 from fiberpipe.physics.resistance import resistance_functions
 

@@ -5,7 +5,7 @@ import pytest
 import xarray as xr
 
 from fiberpipe.analysis.runner import run as analyze
-from fiberpipe.analysis.synthetic import write_trajectory
+from synthetic import write_trajectory
 
 HALF_LENGTH = 3.0
 SIDES = np.array([40.0, 34.0, 28.0, 24.0])  # the box shrinks affinely, as while drying

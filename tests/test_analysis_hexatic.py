@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fiberpipe.analysis import synthetic as syn
+import synthetic as syn
 from fiberpipe.analysis.hexatic import hexatic_order
 
 

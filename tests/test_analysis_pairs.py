@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from fiberpipe.analysis import AnalysisError
-from fiberpipe.analysis import synthetic as syn
+import synthetic as syn
 from fiberpipe.analysis.pairs import pair_distributions
 
 

@@ -10,7 +10,7 @@ import yaml
 
 from fiberpipe import __version__
 from fiberpipe.analysis import AnalysisError
-from fiberpipe.analysis import synthetic as syn
+import synthetic as syn
 from fiberpipe.analysis.runner import KINDS, UnknownKindError, add_cli, parse_rest, run
 from fiberpipe.io.reader import TrajectoryError
 

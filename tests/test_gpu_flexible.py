@@ -21,14 +21,17 @@ import numpy as np
 import pytest
 from conftest import require_cuda
 
-from fiberpipe.backends.gpu_flexible_validation import PARITY_SCENE, relative
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
 from fiberpipe.physics import flexible as fx
 from fiberpipe.scene import load_scene
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "validation"))
+from gpu_flexible_validation import PARITY_SCENE, relative  # noqa: E402  (validation/: the device-side validation program)
+
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
+
 
 def _fake_cupy():
     """numpy in cupy's clothes; RawModule compiles the source for the host and calls its loops through ctypes."""

@@ -712,7 +712,7 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
 }
 
 // =====================================================================================================================
-// Parity and roofline helpers (tests/test_gpu_backend.py, backends/gpu_validation.py)
+// Parity and roofline helpers (tests/test_gpu_backend.py, validation/gpu_validation.py)
 // =====================================================================================================================
 template <typename T>
 __global__ void k_test_contact(const double* s, const double* pi, const double* pj, double l, int P, double* out) {

@@ -1,4 +1,4 @@
-"""Validate and time the flexible model's CuPy backend on one GPU: ``python -m fiberpipe.backends.gpu_flexible_validation``.
+"""Validate and time the flexible model's CuPy backend on one GPU: ``python3 validation/gpu_flexible_validation.py``.
 
 1. parity: the sheared, attracting, frictional scene PARITY_SCENE (also tests/test_gpu_flexible.py's) (60 fibres x 5 segments, 2
    replicas, 200 steps) on both backends; largest relative differences of positions, quaternions, joint forces,
@@ -34,10 +34,10 @@ def relative(a, b) -> float:
 
 
 def parity() -> dict:
-    from ..engine.flexible import initial_flexible_state
-    from ..scene import load_scene
-    from .cupy_flexible import CupyFlexibleBackend
-    from .numpy_flexible import NumpyFlexibleBackend
+    from fiberpipe.engine.flexible import initial_flexible_state
+    from fiberpipe.scene import load_scene
+    from fiberpipe.backends.cupy_flexible import CupyFlexibleBackend
+    from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 
     sc = load_scene(PARITY_SCENE)
     st = initial_flexible_state(sc)
@@ -57,8 +57,8 @@ def parity() -> dict:
 def _ch4(n_fibers: int, phi: float, backend: str):
     """The Ch. 4 scene at n_fibers and phi with its random start (cached: random addition of 1280 fibres takes
     a while, and backends do not modify the state they start from)."""
-    from ..engine.flexible import initial_flexible_state
-    from ..scene import load_scene
+    from fiberpipe.engine.flexible import initial_flexible_state
+    from fiberpipe.scene import load_scene
 
     sc = load_scene(str(CH4), overrides={"n_fibers": n_fibers, "volume_fraction": phi, "t_end": 1.0, "backend": backend, "allow_small_box": True,
                                          "output": {"every": 0.1, "series_every": 100}})  # fmt: skip
@@ -66,7 +66,7 @@ def _ch4(n_fibers: int, phi: float, backend: str):
 
 
 def speed(n_fibers: int, phi: float, numpy_steps: int = 100, cupy_steps: int = 300, warm: int = 20) -> dict:
-    from . import get_backend
+    from fiberpipe.backends import get_backend
 
     sc, st = _ch4(n_fibers, phi, "numpy")
     row = {"n_fibers": n_fibers, "phi": phi}
@@ -124,9 +124,9 @@ def _time_us(fn, reps: int) -> float:
 def joint_solve_comparison(n_fibers: int = 1280) -> dict:
     import cupy as cp
 
-    from ..engine.flexible import FlexibleModel
-    from ..physics import flexible as fx
-    from .cupy_flexible import DeviceEvaluation
+    from fiberpipe.engine.flexible import FlexibleModel
+    from fiberpipe.physics import flexible as fx
+    from fiberpipe.backends.cupy_flexible import DeviceEvaluation
 
     sc, st = _ch4(n_fibers, 0.003, "numpy")
     m = FlexibleModel(sc)
@@ -171,8 +171,8 @@ def friction_solve_comparison(n_fibers: int = 1280, phi: float = 0.012, warm: in
     import cupyx.scipy.sparse as csp
     import cupyx.scipy.sparse.linalg as csl
 
-    from . import cupy_flexible
-    from ..engine import friction
+    from fiberpipe.backends import cupy_flexible
+    from fiberpipe.engine import friction
 
     sc, st = _ch4(n_fibers, phi, "numpy")
     captured = []

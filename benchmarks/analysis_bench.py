@@ -1,4 +1,4 @@
-"""Time each analysis on a synthetic set (default 10^4 fibres x 100 frames): ``python -m fiberpipe.analysis.bench``.
+"""Time each analysis on a synthetic set (default 10^4 fibres x 100 frames): ``python3 benchmarks/analysis_bench.py``.
 
 The set is a smectic-like stack of layers (r_p = 5, Phi ~ 0.3, layer spacing L + D) whose fibres random-walk
 between frames, with a sheared (Lees-Edwards) box; every analysis runs with its default parameters.
@@ -7,22 +7,26 @@ between frames, with a sheared (Lees-Edwards) box; every analysis runs with its 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from .. import space
-from ..physics import quaternion as quat
-from . import synthetic as syn
-from .clusters import find_clusters
-from .diffusion import diffusivities
-from .elastic import contact_separations
-from .hexatic import hexatic_order
-from .order import order_parameters
-from .pairs import pair_distributions
-from .phase import classify_phase
-from .segregation import intensity_of_segregation
-from .stress import stress_analysis
+from fiberpipe import space
+from fiberpipe.physics import quaternion as quat
+from fiberpipe.analysis.clusters import find_clusters
+from fiberpipe.analysis.diffusion import diffusivities
+from fiberpipe.analysis.elastic import contact_separations
+from fiberpipe.analysis.hexatic import hexatic_order
+from fiberpipe.analysis.order import order_parameters
+from fiberpipe.analysis.pairs import pair_distributions
+from fiberpipe.analysis.phase import classify_phase
+from fiberpipe.analysis.segregation import intensity_of_segregation
+from fiberpipe.analysis.stress import stress_analysis
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import synthetic as syn  # noqa: E402  (the synthetic sets of the tests)
 
 
 def make_set(n_fibres: int, n_frames: int, aspect_ratio: float, phi: float, seed: int = 0):

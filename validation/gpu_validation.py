@@ -1,4 +1,4 @@
-"""Validate and benchmark the CuPy backend on one GPU in one go: ``python -m fiberpipe.backends.gpu_validation``.
+"""Validate and benchmark the CuPy backend on one GPU in one go: ``python3 validation/gpu_validation.py``.
 
 Parts (each guarded, so one failure leaves the others; a short table is printed last):
 
@@ -40,7 +40,7 @@ def log(msg: str = "") -> None:
 
 # ---- helpers ----------------------------------------------------------------------------------------------------------
 def _scene(**kw):
-    from ..scene import build_scene
+    from fiberpipe.scene import build_scene
 
     base = dict(peclet=1.0, dt=1e-6, t_end=1.0, output=dict(every=1e-3, series_every=100), seed=1)
     base.update(kw)
@@ -49,7 +49,7 @@ def _scene(**kw):
 
 def _rsa_state(n: int, phi: float, seed: int = 1):
     """A random start (the engine's random sequential addition) of one replica."""
-    from ..engine.initial import initial_state
+    from fiberpipe.engine.initial import initial_state
 
     sc = _scene(n_fibers=n, volume_fraction=phi, init="random", seed=seed)
     return sc, initial_state(sc)
@@ -57,7 +57,7 @@ def _rsa_state(n: int, phi: float, seed: int = 1):
 
 def _tile(state, box, factors):
     """Periodic copies of a one-replica state (at zero Lees-Edwards offset): a larger valid random start."""
-    from ..engine.state import State
+    from fiberpipe.engine.state import State
 
     kx, ky, kz = factors
     pos, quat = state.position[0], state.quaternion[0]
@@ -70,14 +70,14 @@ def _tile(state, box, factors):
 
 
 def _replicate(state, R):
-    from ..engine.state import State
+    from fiberpipe.engine.state import State
 
     return State.fresh(np.repeat(state.position, R, axis=0), np.repeat(state.quaternion, R, axis=0), np.repeat(state.box, R, axis=0))
 
 
 def _min_image_rel(a, b):
     """max |minimum-image(a - b)| / (L/2) over fibres and replicas (positions)."""
-    from .. import space
+    from fiberpipe import space
 
     worst = 0.0
     for r in range(a.n_replicas):
@@ -118,7 +118,7 @@ def _state_diffs(a, b):
 def part_env(res, args):
     import cupy as cp
 
-    from . import cupy_backend as cb
+    from fiberpipe.backends import cupy_backend as cb
 
     rt = cp.cuda.runtime
     props = rt.getDeviceProperties(0)
@@ -193,10 +193,10 @@ def _cpu_name():
 def part_formulas(res, args):
     import cupy as cp
 
-    from .. import space
-    from ..physics import forces, noise
-    from ..physics.geometry import segment_contact
-    from . import cupy_backend as cb
+    from fiberpipe import space
+    from fiberpipe.physics import forces, noise
+    from fiberpipe.physics.geometry import segment_contact
+    from fiberpipe.backends import cupy_backend as cb
 
     rng = np.random.default_rng(1)
     n = 200_000
@@ -246,9 +246,9 @@ def part_formulas(res, args):
 
 
 def part_a(res, args):
-    from ..backends.numpy_backend import NumpyBackend
-    from ..engine.initial import initial_state
-    from . import cupy_backend as cb
+    from fiberpipe.backends.numpy_backend import NumpyBackend
+    from fiberpipe.engine.initial import initial_state
+    from fiberpipe.backends import cupy_backend as cb
 
     steps = 300 if args.quick else 1000
     out = {}
@@ -291,9 +291,9 @@ def part_a(res, args):
 
 
 def part_b(res, args):
-    from ..engine.state import State
-    from ..physics import quaternion
-    from . import cupy_backend as cb
+    from fiberpipe.engine.state import State
+    from fiberpipe.physics import quaternion
+    from fiberpipe.backends import cupy_backend as cb
 
     out = {}
     R = 4000 if args.quick else 20000
@@ -387,8 +387,8 @@ def part_b(res, args):
 
 
 def part_c(res, args):
-    from ..backends.numpy_backend import NumpyBackend
-    from . import cupy_backend as cb
+    from fiberpipe.backends.numpy_backend import NumpyBackend
+    from fiberpipe.backends import cupy_backend as cb
 
     _, base = args.base3200
     steps = 1000 if args.quick else 3000
@@ -431,7 +431,7 @@ def part_c(res, args):
 
 
 def _bench_gpu(scene, state, precision, seconds, **kw):
-    from . import cupy_backend as cb
+    from fiberpipe.backends import cupy_backend as cb
 
     dev = cb.CupyBackend(scene, state, precision=precision, **kw)
     warm = dev.check_every
@@ -460,7 +460,7 @@ def _kernel_breakdown(scene_small, st_small, scene_large, st_large):
     """
     import cupy as cp
 
-    from . import cupy_backend as cb
+    from fiberpipe.backends import cupy_backend as cb
 
     out = {}
     for label, scene, st in (("N3200", scene_small, st_small), ("N204800", scene_large, st_large)):
@@ -496,8 +496,8 @@ def _kernel_breakdown(scene_small, st_small, scene_large, st_large):
 
 
 def part_d(res, args):
-    from ..backends.numpy_backend import NumpyBackend
-    from ..engine.initial import initial_state
+    from fiberpipe.backends.numpy_backend import NumpyBackend
+    from fiberpipe.engine.initial import initial_state
 
     out = {"runs": []}
     res["d"] = out
@@ -684,7 +684,7 @@ def main(argv=None) -> int:
         res["git"] = "?"
     t_start = time.perf_counter()
     try:
-        from . import cupy_backend  # noqa: F401
+        from fiberpipe.backends import cupy_backend  # noqa: F401
     except ImportError as exc:
         log(f"cupy backend unavailable: {exc}")
         return 2

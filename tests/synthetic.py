@@ -10,8 +10,8 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from .. import space
-from ..physics import quaternion as quat
+from fiberpipe import space
+from fiberpipe.physics import quaternion as quat
 
 
 def unit_vectors(rng, n: int) -> np.ndarray:
