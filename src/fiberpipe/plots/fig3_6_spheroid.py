@@ -31,6 +31,8 @@ def plot_twin(args, spec, x: str, xlabel: str, group_label, title) -> None:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(xlabel)
+        if x == "peclet":  # the time unit changes here (Eq. 2.60)
+            ax.axvline(1e-2, color="0.8", lw=0.6, ls=":")
     axes[0, 0].set_ylabel(r"$\eta_r - 1$")
     axes[0, 0].legend(frameon=False, fontsize=7)
     c.finish(fig, args, rows, spec, "same points, two stress models (docs/simulator.md); bars: 95% CI of block averages")
