@@ -52,8 +52,9 @@ def plot_against_attraction(ax, rows: list[dict], column: str, ylabel: str, titl
     ax.legend(fontsize=7, frameon=False)
 
 
-def nd_dr_delta_figure(argv, doc: str, kind: str, name: str, symbol: str, note: str = "") -> int:
-    """Figs. 4.4, 4.6, 4.7: (a) ND, (b) DR, (c) Delta = DR - ND of one block-averaged quantity against A_N."""
+def nd_dr_delta_figure(argv, doc: str, kind: str, name: str, symbol: str, note: str = "", *, figure: str) -> int:
+    """Figs. 4.4, 4.6, 4.7 (``figure``): (a) ND, (b) DR, (c) Delta = DR - ND of one block-averaged quantity against
+    A_N."""
     args = c.parse_args(doc, argv)
     spec = c.load_spec(args.spec)
     rows = table(spec, kind, name)
@@ -62,12 +63,12 @@ def nd_dr_delta_figure(argv, doc: str, kind: str, name: str, symbol: str, note: 
     plot_against_attraction(axes[1], rows, f"{name}_DR", rf"$\langle {symbol} \rangle_{{DR}}$", "(b) dried and rehydrated")
     plot_against_attraction(axes[2], rows, f"delta_{name}", rf"$\Delta {symbol}$", "(c) DR - ND", zero_line=True)
     fig.suptitle(spec["title"], fontsize=10)
-    finish(fig, args, rows, spec, note)
+    finish(fig, args, rows, spec, note, thesis=figure)
     return 0
 
 
-def finish(fig, args, rows: list[dict], spec: dict, note: str = "") -> None:
-    """Footer with the scale, the averaging and ``note``; PNG, PDF, CSV."""
+def finish(fig, args, rows: list[dict], spec: dict, note: str = "", *, thesis: str) -> None:
+    """Footer with the scale, the averaging and ``note``; PNG, PDF, CSV with the comparison of figure ``thesis``."""
     delta = any(k.startswith("delta_") for r in rows for k in r)
     c.finish(fig, args, rows, spec, "bars: 95% CI (over seeds with several, else over blocks of the window)"
-                                    + ("; Delta bars: sqrt(ci_ND^2 + ci_DR^2)" if delta else "") + (f"; {note}" if note else ""))  # fmt: skip
+                                    + ("; Delta bars: sqrt(ci_ND^2 + ci_DR^2)" if delta else "") + (f"; {note}" if note else ""), thesis=thesis)  # fmt: skip

@@ -79,11 +79,11 @@ def footer_text(spec: dict, extra: str = "") -> str:
     return f"{text}\n{extra}" if text and extra else text or extra
 
 
-def finish(fig, args, rows: list[dict], spec: dict, extra: str = "") -> None:
+def finish(fig, args, rows: list[dict], spec: dict, extra: str = "", *, thesis: str | None = None) -> None:
     """Lay out (one figure legend, error bars clipped to the view and marked, the scale footer with ``extra``) and
-    save PNG, PDF and CSV."""
+    save PNG, PDF and CSV (with the comparison table of figure ``thesis``, :func:`save`)."""
     layout(fig, footer_text(spec, extra))
-    save(fig, args, rows, spec)
+    save(fig, args, rows, spec, thesis=thesis)
 
 
 CLIPPED_GID = "clipped error bar end"
@@ -220,18 +220,22 @@ def clip_error_bars(ax, bounds: tuple[float, float] | None = None) -> int:
     return cut
 
 
-def save(fig, args, rows: list[dict], spec: dict | None = None) -> None:
-    """PNG (150 dpi) + PDF with metadata, and the plotted numbers as CSV."""
+def save(fig, args, rows: list[dict], spec: dict | None = None, *, thesis: str | None = None) -> None:
+    """PNG (150 dpi) + PDF with metadata, and the plotted numbers as CSV; with ``thesis`` (a figure id of
+    plots/thesis_values.py) the CSV starts with that figure's comparison with the thesis (:func:`thesis_comparison`)."""
     meta = {"Title": (spec or {}).get("title", ""), "Subject": (spec or {}).get("scale", ""), "Creator": "fiberpipe"}
     for path in (args.png, args.pdf):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.png, dpi=150, metadata={k: v for k, v in meta.items() if k in ("Title", "Creator")})
     fig.savefig(args.pdf, metadata=meta)
     plt.close(fig)
-    write_csv(args.csv, rows, spec)
+    table = thesis_comparison(thesis, csv_rows(rows), spec) if thesis else None
+    write_csv(args.csv, rows, spec, thesis=table)
 
 
-def write_csv(path: str, rows: list[dict], spec: dict | None = None) -> None:
+def write_csv(path: str, rows: list[dict], spec: dict | None = None, *, thesis: list[dict] | None = None) -> None:
+    """The rows as CSV after ``#`` lines: the title and scale of ``spec`` and the ``thesis`` table
+    (:func:`thesis_lines`)."""
     keys: list[str] = []
     for r in rows:
         for k in r:
@@ -240,6 +244,8 @@ def write_csv(path: str, rows: list[dict], spec: dict | None = None) -> None:
     with open(path, "w", newline="") as fh:
         if spec:
             fh.write(f"# {spec.get('title', '')}\n# {spec.get('scale', '')}\n")
+        if thesis:
+            fh.write("".join(line + "\n" for line in thesis_lines(thesis)))
         w = csv.DictWriter(fh, fieldnames=keys)
         w.writeheader()
         for r in rows:
@@ -343,3 +349,229 @@ def diffusion_row(point: dict) -> dict:
 def csv_rows(rows: list[dict]) -> list[dict]:
     """The rows without their non-scalar entries (for the CSV)."""
     return [{k: v for k, v in r.items() if not isinstance(v, (dict, list, np.ndarray))} for r in rows]
+
+
+# ---- the thesis's stated values beside the project's (plots/thesis_values.py) --------------------------------
+def _matches(value, wanted) -> bool:
+    if isinstance(wanted, tuple):
+        return _number(value) is not None and wanted[0] <= float(value) <= wanted[1]
+    if isinstance(wanted, (int, float)) and not isinstance(wanted, bool):
+        v = _number(value)
+        return v is not None and math.isclose(v, wanted, rel_tol=1e-6, abs_tol=1e-12)
+    return value == wanted
+
+
+def _number(value):
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def select_rows(rows: list[dict], select: dict, column: str | None = None) -> list[dict]:
+    """The rows whose columns match ``select`` (a value, a (lo, hi) range, or "min"/"max": the extreme value of
+    that column among the rows left) and, with ``column``, carry a finite value of it."""
+    out = [r for r in rows if column is None or _number(r.get(column)) is not None]
+    for key, wanted in select.items():
+        if wanted in ("min", "max"):
+            vals = [_number(r.get(key)) for r in out if _number(r.get(key)) is not None]
+            if not vals:
+                return []
+            wanted = (min if wanted == "min" else max)(vals)
+        out = [r for r in out if _matches(r.get(key), wanted)]
+    return out
+
+
+def _pooled(rows: list[dict], column: str) -> tuple[float, float]:
+    """One row (or rows repeating one estimate, as the per-r rows of Fig. 3.4): its value and ``column_ci95``;
+    several estimates (a series): their mean and Student-t half-width."""
+    if len({(r[column], r.get(f"{column}_ci95")) for r in rows}) == 1:
+        r = rows[0]
+        return float(r[column]), float(_number(r.get(f"{column}_ci95")) or float("nan"))
+    from ..analysis.statistics import t_interval
+
+    m, half, _ = t_interval(np.array([float(r[column]) for r in rows]))
+    return float(m), float(half)
+
+
+def _judge(value: float, ci: float, target: float, op: str, tol: float) -> bool:
+    """Whether ``value`` with its 95 % half-width ``ci`` (``tol`` where there is none) agrees with the thesis:
+    "=" the target lies inside; "<=", ">=" the interval reaches the allowed side of the bound (consistent);
+    "<", ">" the whole interval lies on that side (a resolved sign)."""
+    half = ci if math.isfinite(ci) else tol
+    if op == "=":
+        return abs(value - target) <= half
+    if op == "<=":
+        return value - half <= target
+    if op == ">=":
+        return value + half >= target
+    if op == "<":
+        return value + half < target
+    return value - half > target
+
+
+def _pm(value: float, ci: float) -> str:
+    return f"{value:.3g} +- {ci:.2g}" if math.isfinite(ci) else f"{value:.3g} (no interval)"
+
+
+def _spec_values(spec: dict, key: str) -> list:
+    """``key`` of the spec's points (``points``, ``point``, the panels' and curves' points)."""
+    pts = list(spec.get("points", [])) + ([spec["point"]] if isinstance(spec.get("point"), dict) else [])
+    for group in spec.get("panels", []) + spec.get("curves", []):
+        pts += group.get("points", []) if isinstance(group, dict) else []
+    return [p.get(key) for p in pts if isinstance(p, dict)]
+
+
+def _not_comparable_at_scale(rows: list[dict], requires: dict, spec: dict | None = None) -> str:
+    """Why the rows (or, where they lack the column, the spec's points) differ from the thesis's conditions."""
+    off = []
+    for key, wanted in requires.items():
+        values = [r.get(key) for r in rows] if any(key in r for r in rows) else _spec_values(spec or {}, key)
+        have = sorted({_number(v) for v in values if _number(v) is not None})
+        if not have or any(not math.isclose(h, wanted, rel_tol=1e-6) for h in have):
+            off.append(f"{key} = {', '.join(f'{h:g}' for h in have) or '?'} here (thesis {wanted:g})")
+    return "not comparable at this scale: " + "; ".join(off) if off else ""
+
+
+def _evaluate_value(rule, rows, spec):
+    sel = select_rows(rows, rule.select, rule.column)
+    if not sel:
+        return "no such row", "not comparable at this scale: these runs have no point " + _describe(rule.select)
+    groups = [[r] for r in sel] if rule.each else [sel]
+    texts, ok = [], []
+    for g in groups:
+        v, ci = _pooled(g, rule.column)
+        target = float(g[0][rule.target]) if isinstance(rule.target, str) else float(rule.target)
+        ok.append(_judge(v, ci, target, rule.op, rule.tol))
+        texts.append(_pm(v, ci) + (f" (vs {rule.target} {target:.3g})" if isinstance(rule.target, str) else ""))
+    distinct = len({(r[rule.column], r.get(f"{rule.column}_ci95")) for r in sel})
+    project = "; ".join(texts) + (f" [{distinct} values pooled]" if not rule.each and distinct > 1 else "")
+    scale = _not_comparable_at_scale(sel, rule.requires, spec)
+    return project, scale or ("agrees" if all(ok) else "differs")
+
+
+def _describe(select: dict) -> str:
+    return ", ".join(f"{k} {v[0]:g}..{v[1]:g}" if isinstance(v, tuple) else f"{k} = {v}" for k, v in select.items())
+
+
+def _evaluate_ratio(rule, rows, spec):
+    parts = []
+    for which in (rule.numerator, rule.denominator):
+        sel = select_rows(rows, which, rule.column)
+        if not sel:
+            return "no such row", "not comparable at this scale: these runs have no point " + _describe(which)
+        parts.append((*_pooled(sel, rule.column), sel))
+    (a, ca, sa), (b, cb, sb) = parts
+    ratio = a / b if b else float("nan")
+    rel = math.hypot(ca / a if a else float("nan"), cb / b if b else float("nan"))
+    ci = abs(ratio) * rel
+    scale = _not_comparable_at_scale(sa + sb, rule.requires, spec)
+    return _pm(ratio, ci), scale or ("agrees" if _judge(ratio, ci, rule.target, "=", rule.tol_rel * rule.target) else "differs")
+
+
+def _points(rows, x, y):
+    """(x, y, ci) per distinct x, several rows at one x pooled (:func:`_pooled`)."""
+    xs = sorted({float(r[x]) for r in rows})
+    return [(xv, *_pooled([r for r in rows if float(r[x]) == xv], y)) for xv in xs]
+
+
+def _groups(rule, rows):
+    sel = [r for r in select_rows(rows, rule.select, rule.y) if _number(r.get(rule.x)) is not None]
+    keys = sorted({r[rule.by] for r in sel}, key=str) if rule.by else [None]
+    return [(k, _points([r for r in sel if rule.by is None or r[rule.by] == k], rule.x, rule.y)) for k in keys]
+
+
+def _evaluate_trend(rule, rows):
+    texts, verdicts = [], []
+    for key, pts in _groups(rule, rows):
+        name = f"{rule.by} = {key}: " if rule.by else ""
+        if len(pts) < 2:
+            texts.append(f"{name}{len(pts)} value(s) of {rule.x}")
+            continue
+        (x0, y0, c0), (x1, y1, c1) = pts[0], pts[-1]
+        d = y1 - y0
+        ci = math.hypot(*(c if math.isfinite(c) else 0.0 for c in (c0, c1)))
+        texts.append(f"{name}{y0:.3g} at {x0:g} -> {y1:.3g} at {x1:g} (change {d:+.3g} +- {ci:.2g})")
+        if rule.direction == "constant":
+            verdicts.append("agrees" if abs(d) <= ci else "differs")
+        elif abs(d) <= ci:
+            verdicts.append("not resolved")
+        else:
+            verdicts.append("agrees" if (d > 0) == (rule.direction == "increases") else "differs")
+    if not verdicts:
+        return "; ".join(texts) or "no rows", f"not comparable at this scale: fewer than two values of {rule.x}"
+    verdict = "differs" if "differs" in verdicts else "not resolved" if "not resolved" in verdicts else "agrees"
+    return "; ".join(texts), f"trend {verdict}"
+
+
+def _evaluate_peak(rule, rows):
+    texts, verdicts = [], []
+    for key, pts in _groups(rule, rows):
+        name = f"{rule.by} = {key}: " if rule.by else ""
+        if len(pts) < 3:
+            texts.append(f"{name}{len(pts)} values of {rule.x}")
+            continue
+        k = int(np.argmax([p[1] for p in pts]))
+        texts.append(f"{name}largest at {rule.x} = {pts[k][0]:g}")
+        inside = 0 < k < len(pts) - 1 and pts[k - 1][0] < rule.target < pts[k + 1][0]
+        verdicts.append("agrees" if inside else "differs")
+    if not verdicts:
+        return "; ".join(texts) or "no rows", f"not comparable at this scale: a peak needs three or more values of {rule.x}"
+    return "; ".join(texts), "trend " + ("agrees" if all(v == "agrees" for v in verdicts) else "differs")
+
+
+def _evaluate_measure(rule, rows, spec):
+    from .thesis_values import Missing, NotComparable
+
+    try:
+        value, ci, note = rule.function(rows, spec)
+    except NotComparable as e:
+        return "-", f"not comparable at this scale: {e}"
+    except Missing as e:
+        return str(e), "trend differs" if rule.trend else "differs"
+    project = _pm(value, ci) + (f" ({note})" if note else "")
+    scale = _not_comparable_at_scale(rows, rule.requires, spec)
+    if scale:
+        return project, scale
+    if rule.bracket is not None:
+        lo, hi = rule.bracket
+        half = ci if math.isfinite(ci) else rule.tol
+        return project + f"; thesis phi* {lo:.3g}..{hi:.3g}", "agrees" if value + half >= lo and value - half <= hi else "differs"
+    ok = _judge(value, ci, rule.target, rule.op, rule.tol)
+    return project, ("trend " if rule.trend else "") + ("agrees" if ok else "differs")
+
+
+def thesis_comparison(figure: str, rows: list[dict], spec: dict | None = None) -> list[dict]:
+    """The figure's entries of plots/thesis_values.py evaluated on its (CSV) ``rows``: per entry the quantity,
+    condition, thesis value, where stated, the project's value (with its 95 % interval where the rows have one)
+    and a verdict (agrees / differs / trend agrees / trend differs / trend not resolved / not comparable ...)."""
+    from . import thesis_values as tv
+
+    out = []
+    for e in tv.ENTRIES[figure]:
+        r = e.rule
+        if isinstance(r, tv.Words):
+            project, verdict = "-", f"not comparable: {r.reason}"
+        elif isinstance(r, tv.Value):
+            project, verdict = _evaluate_value(r, rows, spec or {})
+        elif isinstance(r, tv.Ratio):
+            project, verdict = _evaluate_ratio(r, rows, spec or {})
+        elif isinstance(r, tv.Trend):
+            project, verdict = _evaluate_trend(r, rows)
+        elif isinstance(r, tv.Peak):
+            project, verdict = _evaluate_peak(r, rows)
+        else:
+            project, verdict = _evaluate_measure(r, rows, spec or {})
+        out.append({"quantity": e.quantity, "condition": e.condition, "thesis": e.thesis, "where": e.where,
+                    "project": project, "verdict": verdict})
+    return out
+
+
+def thesis_lines(table: list[dict]) -> list[str]:
+    """The comparison table as ``# thesis:`` lines (one per entry, fields separated by ' | ')."""
+    from .thesis_values import HEADER
+
+    head = HEADER + "quantity | condition | thesis (where stated) | here (95 % interval) | verdict"
+    return [head] + [HEADER + " | ".join([t["quantity"], t["condition"], f"thesis: {t['thesis']} ({t['where']})",
+                                         f"here: {t['project']}", t["verdict"]]).replace("\n", " ") for t in table]

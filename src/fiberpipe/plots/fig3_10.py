@@ -1,5 +1,10 @@
 """Fig. 3.10: snapshots of a nematic-at-rest suspension sheared at several Pe (see snapshots_shear)."""
-from .snapshots_shear import main
+from . import snapshots_shear
+
+
+def main(argv=None) -> int:
+    return snapshots_shear.main(argv, figure="fig3_10")
+
 
 if __name__ == "__main__":
     raise SystemExit(main())

@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     axes[0, 0].legend(frameon=False, fontsize=7)
     for ax in axes.ravel():
         ax.axhline(0, color="0.85", lw=0.5)
-    c.finish(fig, args, rows, spec, "N/(eta0 D_R) = N* Pe for t_s = 1/shear rate")
+    c.finish(fig, args, rows, spec, "N/(eta0 D_R) = N* Pe for t_s = 1/shear rate", thesis="fig3_12")
     return 0
 
 

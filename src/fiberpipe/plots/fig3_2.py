@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     ax.axhline(1.0, color="0.7", lw=0.6, ls=":")
     ax.legend(frameon=False, fontsize=7)
     ax.set_title(f"$r_p = {rows[0]['aspect_ratio']:g}$ (error bars: 95% CI)", fontsize=9)
-    c.finish(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, thesis="fig3_2")
     return 0
 
 

@@ -22,7 +22,7 @@ def main(argv=None) -> int:
                                      f"classified here: {found}, $t^* = {frame['time']:.3g}$")
         rows.append({**c.snapshot_row(frame, f"({chr(97 + k)})"), "phase_label": name, "phase_classified": found,
                      "volume_fraction": pt["volume_fraction"], "aspect_ratio": pt["aspect_ratio"], "init": pt["init"]})
-    c.finish(fig, args, rows, spec, "colour: red = flow x, green = vorticity y, blue = gradient z component of p")
+    c.finish(fig, args, rows, spec, "colour: red = flow x, green = vorticity y, blue = gradient z component of p", thesis="fig3_3")
     return 0
 
 

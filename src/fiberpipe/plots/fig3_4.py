@@ -48,7 +48,7 @@ def main(argv=None) -> int:
     axes[2].set_xlim(0, 180)
     for t in (60, 120):
         axes[2].axvline(t, color="0.7", lw=0.6, ls=":")
-    c.finish(fig, args, rows, spec, f"dotted: r/D = L/D + 1 = {rp + 1:g} (one layer spacing); 60 and 120 degrees (triangular lattice)")
+    c.finish(fig, args, rows, spec, f"dotted: r/D = L/D + 1 = {rp + 1:g} (one layer spacing); 60 and 120 degrees (triangular lattice)", thesis="fig3_4")
     return 0
 
 

@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     bx.set_title("(b) boundaries (bars: half the phi* spacing)", loc="left", fontsize=9)
     if bnd:
         bx.legend(frameon=False, fontsize=8)
-    c.finish(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, thesis="fig3_5")
     return 0
 
 

@@ -47,7 +47,7 @@ def main(argv=None) -> int:
         bx.set_ylabel(r"$\langle S \rangle$")
         for a in (ax, bx):
             a.axvline(1e-2, color="0.8", lw=0.6, ls=":")
-    c.finish(fig, args, rows, spec, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages")
+    c.finish(fig, args, rows, spec, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages", thesis="fig3_6")
     return 0
 
 

@@ -30,7 +30,7 @@ def main(argv=None) -> int:
     rp = spec["curves"][0]["points"][0]["aspect_ratio"]
     ax.set_title(f"(a) $r_p = {rp:g}$", loc="left", fontsize=9)
     bx.set_title(f"(b) $r_p = {rp:g}$", loc="left", fontsize=9)
-    c.finish(fig, args, rows, spec, "bars: 95% CI of block averages")
+    c.finish(fig, args, rows, spec, "bars: 95% CI of block averages", thesis="fig3_7")
     return 0
 
 

@@ -36,7 +36,7 @@ def main(argv=None) -> int:
         ax.axvline(frame["strain"], color="0.7", lw=0.6, ls=":")
         ax.text(frame["strain"], 0.97, lab, fontsize=7, ha="center", va="top")
         rows.append(c.snapshot_row(frame, lab))
-    c.finish(fig, args, rows, spec, "flow U = shear rate z e_x; rods coloured by |p_x| (red), |p_y| (green), |p_z| (blue)")
+    c.finish(fig, args, rows, spec, "flow U = shear rate z e_x; rods coloured by |p_x| (red), |p_y| (green), |p_z| (blue)", thesis="fig3_8")
     return 0
 
 

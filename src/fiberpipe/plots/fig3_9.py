@@ -18,7 +18,7 @@ def main(argv=None) -> int:
                                      f"{pt['reduced_volume_fraction']:.2f}$), $\\langle S \\rangle = {S:.2f}$")
         rows.append({**c.snapshot_row(frame, f"({chr(97 + k)})"), "volume_fraction": pt["volume_fraction"],
                      "phi_star": pt["reduced_volume_fraction"], "S": S, "S_ci95": S_ci})
-    c.finish(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, thesis="fig3_9")
     return 0
 
 

@@ -47,7 +47,7 @@ def main(argv=None) -> int:
     ax.set_title(f"(c) DR, $A_N = {a_max:g}$", fontsize=9, loc="left")
     ax.legend(fontsize=7, frameon=False)
     fig.suptitle(spec["title"], fontsize=10)
-    chapter4.finish(fig, args, rows, spec, "h_eq: no point for A_N = 0 (pure repulsion)")
+    chapter4.finish(fig, args, rows, spec, "h_eq: no point for A_N = 0 (pure repulsion)", thesis="fig4_10")
     return 0
 
 

@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     ax.set_title(spec["title"], fontsize=9, loc="left")
     ax.legend(fontsize=7, frameon=False, ncol=2)
     c.finish(fig, args, rows, spec, "points: DR block averages of eta_r minus the ND mean; bars: 95% CI over DR seeds "
-                                    "(none with one seed)")  # fmt: skip
+                                    "(none with one seed)", thesis="fig4_3")  # fmt: skip
     return 0
 
 

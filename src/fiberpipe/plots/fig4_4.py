@@ -7,7 +7,7 @@ from . import chapter4
 
 def main(argv=None) -> int:
     return chapter4.nd_dr_delta_figure(argv, __doc__, "stress", "eta_r", r"\eta_r",
-                                       "eta_r = 1 + sigma_xz / shear rate (Sec. 4.2.4) while sheared")
+                                       "eta_r = 1 + sigma_xz / shear rate (Sec. 4.2.4) while sheared", figure="fig4_4")
 
 
 if __name__ == "__main__":

@@ -25,7 +25,7 @@ def main(argv=None) -> int:
                          "attraction": case["attraction"], "protocol": case[which]["protocol"],
                          "box_side": float(frame["box"][0])})  # fmt: skip
     fig.suptitle(spec["title"], fontsize=10)
-    c.finish(fig, args, rows, spec)
+    c.finish(fig, args, rows, spec, thesis="fig4_5")
     return 0
 
 

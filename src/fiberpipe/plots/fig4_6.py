@@ -7,7 +7,7 @@ from . import chapter4
 
 def main(argv=None) -> int:
     return chapter4.nd_dr_delta_figure(argv, __doc__, "elastic", "elastic_energy", r"E^{elas}",
-                                       "E_elas averaged over fibres, 1900-2000 (ND) and t6 - 100 to t6 (DR)")
+                                       "E_elas averaged over fibres, 1900-2000 (ND) and t6 - 100 to t6 (DR)", figure="fig4_6")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ from . import chapter4
 
 def main(argv=None) -> int:
     return chapter4.nd_dr_delta_figure(argv, __doc__, "segregation", "intensity", "I",
-                                       "bins of side r_ps b in each frame's box")
+                                       "bins of side r_ps b in each frame's box", figure="fig4_7")
 
 
 if __name__ == "__main__":

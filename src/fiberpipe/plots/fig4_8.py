@@ -15,7 +15,7 @@ def main(argv=None) -> int:
         chapter4.plot_against_attraction(ax, rows, f"largest_fraction_{w}", rf"$\langle S_{{{w}}} \rangle / N_{{fib}}$", title)
         ax.set_ylim(0, 1.05)
     fig.suptitle(spec["title"], fontsize=10)
-    chapter4.finish(fig, args, rows, spec, "S: fibres of the largest cluster in each frame")
+    chapter4.finish(fig, args, rows, spec, "S: fibres of the largest cluster in each frame", thesis="fig4_8")
     return 0
 
 

@@ -17,7 +17,7 @@ def main(argv=None) -> int:
     chapter4.plot_against_attraction(axes[0], rows, "rg_major_DR", r"$\langle R_{g,DR} \rangle / L_{box}$", "(a) radius of gyration")
     chapter4.plot_against_attraction(axes[1], rows, "volume_major_DR", r"$\langle V_{DR} \rangle / L_{box}^3$", "(b) cluster volume")
     fig.suptitle(spec["title"], fontsize=10)
-    chapter4.finish(fig, args, rows, spec, f"clusters of >= {spec['major_fraction']:g} N_fib only")
+    chapter4.finish(fig, args, rows, spec, f"clusters of >= {spec['major_fraction']:g} N_fib only", thesis="fig4_9")
     return 0
 
 

@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     extra = (f"Inertia may be neglected (D_T*, D_R* biased < 1 % / 2 %) for m* <= {limits[0.01]:.2g} / {limits[0.02]:.2g} "
              f"with these fit windows (MSD lags {window['fit_start']:g}-{window['fit_end']:g}, D_R up to Tr R = {window['trace_threshold']:g}).")
     c.layout(fig, c.footer_text(spec, extra))
-    c.save(fig, args, out, {**spec, "scale": f"{spec.get('scale', '')}; {extra}"})
+    c.save(fig, args, out, {**spec, "scale": f"{spec.get('scale', '')}; {extra}"}, thesis="figA_1")
     return 0
 
 

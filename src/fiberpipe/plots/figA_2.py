@@ -45,7 +45,7 @@ def main(argv=None) -> int:
         ax.set_title(f"{panel} $r_p = {first['aspect_ratio']:g}$ (error bars: 95% CI)", fontsize=9)
     axes[0].legend(frameon=False, fontsize=6.5, loc="lower left")
     out = [{"model": name, **r} for name, rows in series.items() for r in c.csv_rows(rows)]
-    c.finish(fig, args, out, spec)
+    c.finish(fig, args, out, spec, thesis="figA_2")
     return 0
 
 

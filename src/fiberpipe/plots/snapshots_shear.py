@@ -6,7 +6,8 @@ import numpy as np
 from . import common as c
 
 
-def main(argv=None) -> int:
+def main(argv=None, *, figure: str) -> int:
+    """Figure ``figure`` (fig3_10 or fig3_11: its entries of plots/thesis_values.py)."""
     args = c.parse_args(__doc__, argv)
     spec = c.load_spec(args.spec)
     pts = sorted(spec["points"], key=lambda p: p["peclet"])
@@ -21,5 +22,6 @@ def main(argv=None) -> int:
             c.draw_rods(ax, frame, title=f"{lab} Pe = {pt['peclet']:g}, $\\gamma = {frame['strain']:.2g}$", linewidth=0.7)
             rows.append({**c.snapshot_row(frame, lab), "peclet": pt["peclet"], "volume_fraction": pt["volume_fraction"]})
             k += 1
-    c.finish(fig, args, rows, spec, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)")
+    c.finish(fig, args, rows, spec, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)",
+             thesis=figure)
     return 0
