@@ -17,6 +17,11 @@ rule figure_spec:
         "../scripts/write_text.py"
 
 
+# the comparison with the thesis in each caption: the '# thesis:' lines of the figure's CSV (plots/thesis_values.py);
+# an object of fixed repr, so that Snakemake sees no changed parameter
+from fiberpipe.plots.thesis_values import Caption as ThesisCaption  # noqa: E402
+
+
 # report category of a figure, by the prefix of its id (fig3_2 -> fig3)
 REPORT_CATEGORIES = {"fig3": "Chapter 3", "fig4": "Chapter 4", "figA": "Appendix A"}
 
@@ -43,6 +48,7 @@ for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report 
             f"{RESULTS}/logs/figures/{_fig}.log",
         params:
             module=f"fiberpipe.plots.{_fig}",
+            thesis=ThesisCaption(_fig),  # the caption's table of the thesis's values (plots/thesis_values.py)
         threads: 1
         conda:
             "../envs/fiberpipe.yaml"

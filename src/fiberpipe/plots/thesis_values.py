@@ -250,7 +250,7 @@ def models_equivalent(column: str):
                 z.append(abs(r[column] - o[column]) / ci if ci > 0 else INF)
         if not z:
             raise NotComparable("no nL^3 with both models")
-        return max(z), float("nan"), f"max over {len(z)} nL^3 of |difference| / (its 95 % half-width)"
+        return max(z), float("nan"), f"largest over {len(z)} nL^3 of abs(difference) / its 95 % half-width"
 
     return measure
 
