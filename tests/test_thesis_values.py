@@ -148,3 +148,10 @@ def test_caption_object_has_a_fixed_repr():
     """Snakemake ignores parameters it cannot represent; a fixed repr keeps re-runs from being triggered either way."""
     assert repr(tv.Caption("fig3_8")) == "Caption('fig3_8')"
     assert isinstance(tv.Caption("fig3_8").text(None), str)
+
+
+def test_docs_list_the_same_entries():
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis_comparison.md").read_text()
+    assert tv.markdown() in doc, "regenerate the tables of docs/thesis_comparison.md from thesis_values.markdown()"

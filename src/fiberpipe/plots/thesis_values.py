@@ -136,14 +136,14 @@ def _period(strain: np.ndarray, y: np.ndarray) -> float:
 
 
 def oscillation_period(rows, spec):
-    """Period of <S>(strain) of Fig. 3.8(a), +- one block of strain."""
+    """the period of <S>(strain) of Fig. 3.8(a) from its autocorrelation, +- one block of strain"""
     s = _series(rows, "S", panel="(a)")
     g = np.array([r["strain"] for r in s])
     return _period(g, np.array([r["S"] for r in s])), float(g[1] - g[0]), "from the autocorrelation of <S>(strain)"
 
 
 def period_over_jeffery(rows, spec):
-    """The period of Fig. 3.8(a) over the Jeffery period 2 pi (r_e + 1/r_e) at the run's r_p (r_e = 0.7 r_p)."""
+    """the period of Fig. 3.8(a) over the Jeffery period 2 pi (r_e + 1/r_e) at the run's r_p (r_e = 0.7 r_p)"""
     from ..physics.resistance import resistance_functions
 
     T, dT, _ = oscillation_period(rows, spec)
@@ -152,14 +152,14 @@ def period_over_jeffery(rows, spec):
 
 
 def jeffery_period_rp14(rows, spec):
-    """The project's Jeffery period (physics.resistance) at the thesis's r_p = 14 (no interval: a formula)."""
+    """the project's Jeffery period (physics.resistance) at the thesis's r_p = 14 (a formula: no interval)"""
     from ..physics.resistance import resistance_functions
 
     return resistance_functions(14.0).jeffery_period, float("nan"), "physics.resistance at r_p = 14"
 
 
 def anticorrelation(rows, spec):
-    """Pearson correlation of <S> and eta_r over the blocks of Fig. 3.8(a), 95 % interval from Fisher's z."""
+    """the Pearson correlation of <S> and eta_r over the blocks of Fig. 3.8(a), 95 % interval from Fisher's z"""
     s = _series(rows, "S", panel="(a)")
     x, y = np.array([r["S"] for r in s]), np.array([r["eta_r"] for r in s], dtype=float)
     if len(x) < 5:
@@ -181,8 +181,10 @@ def isotropic_S_floor(n: int, samples: int = 400) -> float:
 
 
 def isotropic_S(rows, spec):
-    """<S> of the isotropic phase (Fig. 3.4 rows); not comparable where the thesis's 0.015 lies below the
-    finite-N floor of N random axes at the run's N (the thesis: N >= 3610)."""
+    """<S> of the isotropic panel (not comparable below the finite-N floor of random axes)
+
+    Not comparable where the thesis's 0.015 lies below the mean <S> of N random axes at the run's N by more than
+    the interval (the thesis: N >= 3610)."""
     iso = [r for r in rows if r.get("phase_label") == "isotropic" and _finite(r.get("S"))]
     if not iso:
         raise NotComparable("no isotropic panel")
@@ -202,6 +204,7 @@ def boundary(transition: str, lo_phi: float, hi_phi: float, aspect_ratio: float 
     cp = close_packing(aspect_ratio)
 
     def measure(rows, spec):
+        """the phi* (+- half the spacing) of the boundary rows"""
         states = [r for r in rows if r.get("kind") == "state" and r.get("aspect_ratio") == aspect_ratio]
         if not states:
             raise NotComparable(f"no runs at r_p = {aspect_ratio:g}")
@@ -219,6 +222,7 @@ def boundary(transition: str, lo_phi: float, hi_phi: float, aspect_ratio: float 
 def classified(label: str):
     """A measure: 1 when the Fig. 3.3 panel the thesis calls ``label`` is classified so here, else 0."""
     def measure(rows, spec):
+        """1 where the panel is classified as the thesis labels it (analysis.phase), else 0"""
         r = next((r for r in rows if r.get("phase_label") == label), None)
         if r is None:
             raise NotComparable(f"no {label} panel")
@@ -230,6 +234,7 @@ def classified(label: str):
 def strain_at_least(required: float, then: Callable):
     """A measure that is not comparable when the runs' strain is shorter than ``required``."""
     def measure(rows, spec):
+        """not comparable below the strain the thesis's quantity needs"""
         reach = max((float(r["strain"]) for r in rows if _finite(r.get("strain"))), default=0.0)
         if reach < required:
             raise NotComparable(f"the runs reach strain {reach:.3g} < {required:g}")
@@ -241,6 +246,7 @@ def strain_at_least(required: float, then: Callable):
 def models_equivalent(column: str):
     """A measure for Fig. A.2: the largest |inertial - inertialess| over nL^3 in units of its 95 % interval."""
     def measure(rows, spec):
+        """the largest abs(inertial - inertialess) over nL^3 in units of its 95 % half-width"""
         by = {(r["model"], r["nL3"]): r for r in rows}
         z = []
         for (model, nl3), r in by.items():
@@ -496,6 +502,8 @@ class Caption:
 def caption(figure: str, csv_path: str | None = None) -> str:
     """An rst bullet list: per entry, the thesis's statement and (where the figure's CSV has been written) the
     project's value and the verdict."""
+    if figure not in ENTRIES:
+        return "- the thesis states no values for this figure"
     lines = []
     if csv_path and Path(csv_path).exists():
         lines = [ln[len(HEADER):].strip() for ln in Path(csv_path).read_text().splitlines() if ln.startswith(HEADER)]
@@ -504,3 +512,47 @@ def caption(figure: str, csv_path: str | None = None) -> str:
         lines = [f"{e.quantity} | {e.condition} | thesis: {e.thesis} ({e.where}) | here: not yet computed"
                  for e in ENTRIES[figure]]
     return "\n".join(f"- {ln}" for ln in lines)
+
+
+# ---- the table of docs/thesis_comparison.md ------------------------------------------------------------------
+def _where(select: dict) -> str:
+    parts = [f"{k} {v[0]:g}..{v[1]:g}" if isinstance(v, tuple) else f"{k} = {v}" for k, v in select.items()]
+    return f" at {', '.join(parts)}" if parts else ""
+
+
+def describe(rule) -> str:
+    """How the project's value is read from the figure's rows and judged, in words."""
+    ops = {"=": "", "<=": "<= ", ">=": ">= ", "<": "< ", ">": "> "}
+    if isinstance(rule, Value):
+        what = "each row's" if rule.each else "the"
+        tol = f", else within {rule.tol:g}" if rule.tol else ""
+        need = f"; needs {_where(rule.requires)[4:]}" if rule.requires else ""
+        return f"{what} `{rule.column}`{_where(rule.select)} vs {ops[rule.op]}{rule.target} (95 % interval{tol}){need}"
+    if isinstance(rule, Ratio):
+        need = f"; needs {_where(rule.requires)[4:]}" if rule.requires else ""
+        return (f"`{rule.column}`{_where(rule.numerator)} / `{rule.column}`{_where(rule.denominator)} vs {rule.target:g} "
+                f"(interval, else +-{100 * rule.tol_rel:g} %){need}")
+    if isinstance(rule, Trend):
+        by = f" per `{rule.by}`" if rule.by else ""
+        return f"`{rule.y}` from the smallest to the largest `{rule.x}`{_where(rule.select)}{by}: {rule.direction} beyond its 95 % interval"
+    if isinstance(rule, Peak):
+        by = f" per `{rule.by}`" if rule.by else ""
+        return f"`{rule.x}` of the largest `{rule.y}`{_where(rule.select)}{by} vs {rule.target:g} (3+ values of `{rule.x}`)"
+    if isinstance(rule, Measure):
+        doc = (rule.function.__doc__ or rule.function.__qualname__).strip().split("\n")[0]
+        if rule.bracket is not None:
+            return f"{doc} phi* vs the bracket {rule.bracket[0]:.3g}..{rule.bracket[1]:.3g} (overlap)"
+        return f"{doc} vs {ops[rule.op]}{rule.target:g}" + (f" (+-{rule.tol:g} without an interval)" if rule.tol else "")
+    return rule.reason
+
+
+def markdown() -> str:
+    """The entries as one markdown table per figure (docs/thesis_comparison.md holds this text)."""
+    out = []
+    for figure, entries in ENTRIES.items():
+        out += [f"### {figure}", "", "| quantity | condition | thesis | where stated | the project's value, judged |",
+                "|---|---|---|---|---|"]
+        out += [f"| {e.quantity} | {e.condition} | {e.thesis} | {e.where} | {describe(e.rule)} |".replace("<", "&lt;")
+                for e in entries]
+        out.append("")
+    return "\n".join(out)
