@@ -165,9 +165,9 @@ def anticorrelation(rows, spec):
     if len(x) < 5:
         raise NotComparable(f"{len(x)} blocks")
     rho = float(np.corrcoef(x, y)[0, 1])
-    half = 1.96 / math.sqrt(len(x) - 3)
-    lo, hi = math.tanh(math.atanh(max(min(rho, 0.999999), -0.999999)) - half), math.tanh(math.atanh(max(min(rho, 0.999999), -0.999999)) + half)
-    return rho, 0.5 * (hi - lo), f"correlation of {len(x)} blocks"
+    z, half = math.atanh(float(np.clip(rho, -0.999999, 0.999999))), 1.96 / math.sqrt(len(x) - 3)
+    reach = max(math.tanh(z + half) - rho, rho - math.tanh(z - half))  # the wider side of the asymmetric interval
+    return rho, reach, f"correlation of {len(x)} blocks"
 
 
 def isotropic_S_floor(n: int, samples: int = 400) -> float:
@@ -409,8 +409,8 @@ ENTRIES: dict[str, list[Entry]] = {
               Words("the thesis describes the snapshots in words only (Figs. 4.7-4.9 measure the structure)")),
     ],
     "fig4_6": [
-        Entry("E_elas ND and DR", "mu = 0, every A_N", "0", "Sec. 4.4, on Fig. 4.6",
-              Value("elastic_energy_ND", 0.0, {"friction": 0}, tol=1e-3, each=True)),
+        *(Entry(f"E_elas,{w}", "mu = 0, every A_N", "0", "Sec. 4.4, on Fig. 4.6",
+                Value(f"elastic_energy_{w}", 0.0, {"friction": 0}, tol=1e-3, each=True)) for w in ("ND", "DR")),
         Entry("E_elas,ND", "mu >= 5", "increases with A_N", "Sec. 4.4, on Fig. 4.6a",
               Trend("attraction", "elastic_energy_ND", "increases", _MU5, by="friction")),
         Entry("E_elas,DR", "mu >= 5", "maximum at A_N about 30", "Sec. 4.4, on Fig. 4.6b",
