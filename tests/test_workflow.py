@@ -326,6 +326,14 @@ def test_tiny_end_to_end_figure_data(tiny_run):
     for fig in plan.figures:
         for ext in ("png", "pdf", "csv"):
             assert (figs / f"{fig}.{ext}").stat().st_size > 0, f"{fig}.{ext}"
+    from fiberpipe.plots.thesis_values import ENTRIES, HEADER
+
+    for fig in plan.figures:  # the comparison with the thesis heads every CSV: one line per entry and a header
+        if fig in ENTRIES:
+            table = [ln for ln in (figs / f"{fig}.csv").read_text().splitlines() if ln.startswith(HEADER)]
+            assert len(table) == len(ENTRIES[fig]) + 1, fig
+            assert all(ln.rsplit(" | ", 1)[1].startswith(("agrees", "differs", "trend", "not comparable"))
+                       for ln in table[1:]), fig
     logs = list((tiny_run / "results" / "logs" / "simulate").glob("*.log"))
     assert len(logs) == len(plan.sims) and all("step " in p.read_text() for p in logs)  # progress lines
 
