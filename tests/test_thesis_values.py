@@ -155,3 +155,24 @@ def test_docs_list_the_same_entries():
 
     doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis_comparison.md").read_text()
     assert tv.markdown() in doc, "regenerate the tables of docs/thesis_comparison.md from thesis_values.markdown()"
+
+
+def test_peak_needs_three_points_and_lies_between_its_neighbours():
+    rows = [{"a": a, "E": e, "E_ci95": 0.01} for a, e in ((0, 0.1), (20, 0.2), (40, 0.5), (50, 0.3))]
+    assert verdict(tv.Peak("a", "E", 30.0), rows) == "trend agrees"  # largest at 40, neighbours 20 and 50
+    assert verdict(tv.Peak("a", "E", 10.0), rows) == "trend differs"
+    assert verdict(tv.Peak("a", "E", 30.0), rows[:2]).startswith("not comparable")
+
+
+def test_phase_boundary_against_the_thesis_bracket():
+    from fiberpipe.physics.geometry import close_packing
+
+    cp = close_packing(5.0)
+    states = [{"kind": "state", "aspect_ratio": 5, "volume_fraction": phi, "phase": lab}
+              for phi, lab in ((0.15, "isotropic"), (0.3, "isotropic"), (0.45, "nematic"))]
+    inside = [*states, {"kind": "boundary", "aspect_ratio": 5, "transition": "I-N", "phi_star": 0.375 / cp,
+                        "uncertainty": 0.075 / cp}]
+    rule = tv.ENTRIES["fig3_5"][0].rule  # I-N between phi = 0.15 and 0.45
+    assert verdict(rule, inside) == "agrees"
+    assert verdict(rule, states) == "differs"  # the thesis's I-N transition is missing
+    assert verdict(rule, [{**s, "aspect_ratio": 3} for s in states]).startswith("not comparable at this scale")
