@@ -396,10 +396,11 @@ def _pooled(rows: list[dict], column: str) -> tuple[float, float]:
 
 
 def _judge(value: float, ci: float, target: float, op: str, tol: float) -> bool:
-    """Whether ``value`` with its 95 % half-width ``ci`` (``tol`` where there is none) agrees with the thesis:
-    "=" the target lies inside; "<=", ">=" the interval reaches the allowed side of the bound (consistent);
-    "<", ">" the whole interval lies on that side (a resolved sign)."""
-    half = ci if math.isfinite(ci) else tol
+    """Whether ``value`` agrees with the thesis, within its 95 % half-width ``ci`` (0 where there is none) widened
+    by ``tol``, the precision the thesis states its value with ("about 0.8": 0.05): "=" the target lies inside;
+    "<=", ">=" the interval reaches the allowed side of the bound (consistent); "<", ">" the whole interval lies on
+    that side (a resolved sign)."""
+    half = (ci if math.isfinite(ci) else 0.0) + tol
     if op == "=":
         return abs(value - target) <= half
     if op == "<=":

@@ -10,7 +10,8 @@ Rules (frozen dataclasses, no logic here except the figure-specific measures at 
 
 - :class:`Value`: one number (``column`` of the selected rows; several rows are pooled with a Student-t interval,
   or with ``each`` every row is judged) against ``target`` (a number, or another column of the same row) with
-  ``op``; agrees when the 95 % interval reaches the thesis value (or its side of a bound), else within ``tol``.
+  ``op``; agrees when the 95 % interval, widened by ``tol`` (the precision of the thesis's "about 0.8"), reaches
+  the thesis value (or its side of a bound).
 - :class:`Ratio`: ``column`` of two selections divided, relative errors added in quadrature.
 - :class:`Trend`: ``y`` from the smallest to the largest ``x`` (per ``by`` group): increases / decreases /
   constant, resolved when the change exceeds its 95 % interval.
@@ -343,7 +344,7 @@ ENTRIES: dict[str, list[Entry]] = {
         Entry("Jeffery period (strain)", "r_p = 14 (r_e = 0.7 r_p)", "62", "Sec. 3.3.4",
               Measure(jeffery_period_rp14, 62.0, tol=0.5)),
         Entry("oscillation period / Jeffery period", "Pe = 1e5, phi = 0.044", "40 / 62: a little over one half",
-              "Sec. 3.3.4, on Fig. 3.8a", Measure(period_over_jeffery, 40.0 / 62.0, tol=0.1)),
+              "Sec. 3.3.4, on Fig. 3.8a", Measure(period_over_jeffery, 40.0 / 62.0, tol=3.0 / 62.0)),  # "40": +- 3
         Entry("oscillation period (strain)", "r_p = 14, Pe = 1e5", "about 40", "Sec. 3.3.4, on Fig. 3.8a",
               Measure(oscillation_period, 40.0, tol=5.0, requires={"aspect_ratio": 14})),
         Entry("correlation of <S> and eta_r", "Pe = 1e5", "anti-correlated oscillations", "Sec. 3.3.4, on Fig. 3.8a",
@@ -525,13 +526,13 @@ def describe(rule) -> str:
     ops = {"=": "", "<=": "<= ", ">=": ">= ", "<": "< ", ">": "> "}
     if isinstance(rule, Value):
         what = "each row's" if rule.each else "the"
-        tol = f", else within {rule.tol:g}" if rule.tol else ""
+        tol = f" widened by {rule.tol:g}" if rule.tol else ""
         need = f"; needs {_where(rule.requires)[4:]}" if rule.requires else ""
         return f"{what} `{rule.column}`{_where(rule.select)} vs {ops[rule.op]}{rule.target} (95 % interval{tol}){need}"
     if isinstance(rule, Ratio):
         need = f"; needs {_where(rule.requires)[4:]}" if rule.requires else ""
         return (f"`{rule.column}`{_where(rule.numerator)} / `{rule.column}`{_where(rule.denominator)} vs {rule.target:g} "
-                f"(interval, else +-{100 * rule.tol_rel:g} %){need}")
+                f"(interval widened by {100 * rule.tol_rel:g} %){need}")
     if isinstance(rule, Trend):
         by = f" per `{rule.by}`" if rule.by else ""
         return f"`{rule.y}` from the smallest to the largest `{rule.x}`{_where(rule.select)}{by}: {rule.direction} beyond its 95 % interval"
@@ -542,7 +543,7 @@ def describe(rule) -> str:
         doc = (rule.function.__doc__ or rule.function.__qualname__).strip().split("\n")[0]
         if rule.bracket is not None:
             return f"{doc} phi* vs the bracket {rule.bracket[0]:.3g}..{rule.bracket[1]:.3g} (overlap)"
-        return f"{doc} vs {ops[rule.op]}{rule.target:g}" + (f" (+-{rule.tol:g} without an interval)" if rule.tol else "")
+        return f"{doc} vs {ops[rule.op]}{rule.target:.3g}" + (f" (interval widened by {rule.tol:.2g})" if rule.tol else "")
     return rule.reason
 
 
