@@ -20,6 +20,7 @@ def test_rigid_jeffery_period_error_falls_fourfold_per_halving():
         assert coarse / fine == pytest.approx(4.0, rel=0.15)
 
 
+@pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
 @pytest.mark.filterwarnings("ignore:the smallest box side")
 def test_linked_fibre_in_shear_converges_at_second_order():
     """A twisted, bent 5-segment fibre alone in shear (hydrodynamic, joint and elastic terms, regrowth, no contacts),

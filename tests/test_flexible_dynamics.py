@@ -162,6 +162,7 @@ def test_a_straight_fibre_is_stable_just_below_the_predicted_limit_and_unstable_
     assert perturbed_energy_gain(0.0, 1.03, segments, aspect_ratio) > 1.0
 
 
+@pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
 def test_a_bent_fibre_needs_the_margin_and_is_stable_with_it():
     """A bent shape couples bending and twisting and lowers the limit (0.86 of the straight one at bend 0.9, N_seg
     = 4): unstable at the straight-chain limit, stable at BENT_SHAPE_MARGIN of it, the limit the scene enforces."""
@@ -287,6 +288,7 @@ def test_attraction_gives_the_mechanical_equilibrium_separation_of_eq_4_4():
     assert h_eq == pytest.approx((20 - math.sqrt(400 - 4 * 35 * math.log(150 / 20))) / 70)
 
 
+@pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
 def test_an_attractive_contact_holds_h_eq_within_its_limit_and_oscillates_silently_beyond():
     """contact_stability_limit: at that dt the pair settles at h_eq of Eq. 4.4; at 2.5x it keeps oscillating about
     it without any overlap the run checks could catch (why the suggestion computes this limit instead of probing)."""

@@ -55,6 +55,7 @@ def test_ballistic_short_time_msd():
     assert msd == pytest.approx(3 * kT(sc)[0] / sc.mass * t**2, rel=0.05)
 
 
+@pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
 def test_small_mass_recovers_inertialess_diffusivities():
     sc = free_inertial(mass=1e-6, dt=1e-4, n=2000)
     b = NumpyBackend(sc, initial_state(sc))

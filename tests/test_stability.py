@@ -70,6 +70,7 @@ def test_suggested_dt_meets_its_tolerance_in_a_measured_error():
     assert err <= 0.01 + 2 * sem, (out["dt"], err, sem)
 
 
+@pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
 def test_stability_map_chart_and_table(tmp_path):
     """A one-cell map drawn by plots.stability_map: the CSV holds the cell's limit and how the next dt failed."""
     from fiberpipe.plots.stability_map import plot
