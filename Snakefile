@@ -1,7 +1,7 @@
 # fiberpipe: the figures of Chen (2020) from simulations of Brownian rigid spherocylinders (chapter 3) and of
 # non-Brownian linked spherocylinders, never dried or dried and rehydrated (chapter 4).
 #
-#   snakemake --cores 2                                  # default config (config/config.yaml), ~22 min on 2 cores
+#   snakemake --cores 2                                  # default config (config/config.yaml); cost: workflow/scripts/plan_cost.py
 #   snakemake --cores 2 --configfile config/tiny.yaml    # a few minutes (tests, SLURM check)
 #   snakemake --configfile config/thesis.yaml --workflow-profile workflow/profiles/slurm   # thesis scale, GPU
 #   snakemake --report results/report.html               # HTML report with every figure
