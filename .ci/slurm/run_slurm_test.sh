@@ -113,10 +113,19 @@ sinfo -h -o %t | grep -qE '^(idle|mix|alloc)' || { log "the node did not come up
 
 # ---- the workflow through SLURM ------------------------------------------------------------------------
 cd "$WORK"
-log "running config/tiny.yaml through workflow/profiles/slurm in $WORK (timeout ${TIMEOUT} s)"
+# a subset of tiny.yaml's figures (every kind of job, ~40 of them): the whole tiny set is ~140 jobs, over 20 min of
+# SLURM round trips on this machine; SLURM_TEST_FIGURES names the figure entries to keep
+python - "$REPO/config/tiny.yaml" "$WORK/slurm.yaml" ${SLURM_TEST_FIGURES:-fig3_2 fig3_6 fig3_8 figA_1} <<'PY'
+import sys, yaml
+cfg = yaml.safe_load(open(sys.argv[1]))
+cfg["figures"] = {k: v for k, v in cfg["figures"].items() if k in sys.argv[3:]}
+cfg["label"] = "tiny-slurm"
+yaml.safe_dump(cfg, open(sys.argv[2], "w"), sort_keys=False)
+PY
+log "running config/tiny.yaml (figures: ${SLURM_TEST_FIGURES:-fig3_2 fig3_6 fig3_8 figA_1}) through workflow/profiles/slurm in $WORK (timeout ${TIMEOUT} s)"
 T0=$(date +%s)
 set +e
-timeout -s KILL "$TIMEOUT" snakemake -s "$REPO/Snakefile" --configfile "$REPO/config/tiny.yaml" \
+timeout -s KILL "$TIMEOUT" snakemake -s "$REPO/Snakefile" --configfile "$WORK/slurm.yaml" \
   --workflow-profile "$REPO/workflow/profiles/slurm" --jobs 2 \
   --default-resources slurm_partition=debug runtime=10 mem_mb=1000 cpus_per_task=1 \
   --slurm-status-command squeue --slurm-no-account --slurm-keep-successful-logs \
@@ -135,7 +144,7 @@ import glob, os, sys
 work, repo = sys.argv[1], sys.argv[2]
 sys.path.insert(0, os.path.join(repo, "workflow", "scripts"))
 import yaml, fiberplan
-plan = fiberplan.build(yaml.safe_load(open(os.path.join(repo, "config", "tiny.yaml"))))
+plan = fiberplan.build(yaml.safe_load(open(os.path.join(work, "slurm.yaml"))))
 missing = [f"results/figures/{f}.{e}" for f in plan.figures for e in ("png", "pdf", "csv")
            if not os.path.getsize(os.path.join(work, "results", "figures", f"{f}.{e}"))]
 trajs = [os.path.join(work, plan.traj(s)) for s in plan.sims]
