@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
 import fiberplan  # noqa: E402
 
-from fiberpipe.backends import get_backend  # noqa: E402
+from fiberpipe.models import RIGID  # noqa: E402
 from fiberpipe.cost import simulation_seconds  # noqa: E402
 from fiberpipe.engine.initial import initial_state  # noqa: E402
 from fiberpipe.engine.state import State  # noqa: E402
@@ -55,7 +55,7 @@ def measure(cfg: dict, steps: int, backend_name: str = "cupy", start_seeds=None)
     run_cfg = {**cfg, "t_end": cfg["dt"] * (steps + 400), "output": {"every": cfg["dt"] * (steps + 400), "series_every": 100}}
     scene = load_scene({k: v for k, v in run_cfg.items() if k != "init"} | {"init": "random"})
     state = batch_state(run_cfg, start_seeds) if R > 1 else start_of(run_cfg, int(run_cfg["seed"]))
-    backend = get_backend(backend_name, "rigid")(scene, state)
+    backend = RIGID.backend(backend_name)(scene, state)
     warm = 200 if backend_name == "cupy" else 2
     backend.advance(warm)  # compile, graph capture, first rebuilds
     t0 = time.perf_counter()

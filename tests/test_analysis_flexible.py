@@ -3,7 +3,7 @@ import numpy as np
 import xarray as xr
 
 from fiberpipe.analysis.runner import run as analyze
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.scene import load_scene
 
 

@@ -114,7 +114,7 @@ def test_cost_report_counts_each_simulation_once_in_the_total(tmp_path):
 def test_the_cpu_estimate_is_within_a_factor_of_three_of_a_measured_run(tmp_path):
     """fiberpipe.cost against a short NumPy run on this machine (a planning figure: a factor of three)."""
     from fiberpipe.cost import simulation_seconds
-    from fiberpipe.engine.simulation import run
+    from fiberpipe.simulation import run
 
     cfg = {"aspect_ratio": 10.0, "n_fibers": 1000, "volume_fraction": 0.05, "peclet": 1.0, "dt": 1e-6, "t_end": 3e-4,
            "init": "random", "output": {"every": 1e-4, "series_every": 50}, "seed": 1, "backend": "numpy"}

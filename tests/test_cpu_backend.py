@@ -16,11 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fiberpipe.backends import backend_for, cpu_build, resolve
+from fiberpipe.backends import cpu_build
+from fiberpipe.models import backend_for, resolve
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.scene import ConfigError, build_scene, load_scene
 from parity import compare_records, compare_states, rel, sheared_start
 

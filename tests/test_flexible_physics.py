@@ -130,7 +130,7 @@ def test_normal_force_eq_4_4_is_continuous_and_constant_attraction_below_contact
     assert f[1] == pytest.approx(f[2]) and f[3] == pytest.approx(f[2], rel=1e-9)
     assert f[4] == pytest.approx(150 * math.exp(-2.0) - 50 * math.exp(-0.35))
     h = fx.equilibrium_separation(150.0, 20.0, 50.0, 35.0)
-    assert h == pytest.approx(0.0616, abs=5e-5)  # appendix_c_notes 3.6.1
+    assert h == pytest.approx(0.0616, abs=5e-5)  # docs/thesis_code.md, Sec. 3.6.1
     assert fx.normal_force_magnitude(h, 150.0, 20.0, 50.0, 35.0) == pytest.approx(0.0, abs=1e-10)
     assert fx.normal_force_magnitude(h - 1e-3, 150.0, 20.0, 50.0, 35.0) > 0 > fx.normal_force_magnitude(h + 1e-3, 150.0, 20.0, 50.0, 35.0)
     assert math.isnan(fx.equilibrium_separation(150.0, 20.0, 0.0, 35.0))

@@ -8,7 +8,7 @@ import xarray as xr
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.flexible import initial_flexible_state
 from fiberpipe.engine.protocol import Protocol
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.io.trajectory import series
 from fiberpipe.physics import flexible as fx
 from fiberpipe.scene import load_scene

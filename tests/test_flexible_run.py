@@ -11,7 +11,7 @@ from fiberpipe.analysis.contacts import segment_contacts
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.io.trajectory import series
 from fiberpipe.physics import flexible as fx
 from fiberpipe.scene import load_scene

@@ -58,9 +58,9 @@ def test_derived_constants_of_the_chapter_4_scene():
     sc = load_scene({"model": "flexible"})  # the defaults are Ch. 4's: 1280 fibres, r_p = 75, 5 segments, Phi = 0.003
     assert isinstance(sc, FlexibleScene) and sc.model == "flexible" and not sc.brownian
     assert sc.segment_aspect_ratio == 15.0 and sc.n_segments == 6400
-    assert sc.bending_constant == pytest.approx(9.947, abs=1e-3)  # appendix_c_notes 1.1: k_b* = 9.95
+    assert sc.bending_constant == pytest.approx(9.947, abs=1e-3)  # docs/thesis_code.md, Sec. 1.1: k_b* = 9.95
     assert sc.twisting_constant == pytest.approx(0.67 * sc.bending_constant)
-    assert sc.resistance.X_A == pytest.approx(0.259853, abs=1e-6)  # of a segment, r_e = 10.5 (appendix_c_notes 1.6)
+    assert sc.resistance.X_A == pytest.approx(0.259853, abs=1e-6)  # of a segment, r_e = 10.5 (docs/thesis_code.md, Sec. 1.6)
     assert sc.resistance.Y_C == pytest.approx(0.131105, abs=1e-6)
     assert sc.volume_fraction == pytest.approx(0.003)
     assert sc.box[0] == pytest.approx((1280 * (2 * math.pi * 75 + 4 * math.pi / 3) / 0.003) ** (1 / 3))

@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from fiberpipe.analysis.runner import KINDS
 from fiberpipe.cli import main as cli_main
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.scene import DEFAULTS, FLEXIBLE_DEFAULTS, ConfigError, load_scene
 
 BASE = {"aspect_ratio": 5.0, "n_fibers": 8, "volume_fraction": 0.008, "dt": 1e-4, "t_end": 0.001,

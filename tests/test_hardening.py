@@ -18,7 +18,8 @@ import yaml
 from fiberpipe.cli import main as cli_main
 from fiberpipe.config_yaml import parse_text, YamlInputError
 from fiberpipe.engine.errors import RunStopped
-from fiberpipe.engine.simulation import run
+from fiberpipe.engine.state import State
+from fiberpipe.simulation import run
 from fiberpipe.io import checkpoint as ckpt
 from fiberpipe.io.reader import TrajectoryError, open_trajectory
 from fiberpipe.scene import load_scene
@@ -308,7 +309,7 @@ def test_sigterm_writes_a_final_checkpoint_and_resume_completes(tmp_path, capsys
         run(scene, out, progress=stop)
     assert signal.getsignal(signal.SIGTERM) == handler  # restored
     assert not out.exists() and ckpt.checkpoint_path(out).exists()
-    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out))
+    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out), State)
     assert state.step == 10  # the final checkpoint: the step the run stopped at, with its frame written
     with pytest.warns(UserWarning, match="using 3 of its 3 frames, up to step 10"):
         open_trajectory(ckpt.part_path(out), allow_partial=True).close()
@@ -322,7 +323,7 @@ def test_sigterm_writes_a_final_checkpoint_and_resume_completes(tmp_path, capsys
 
 def test_a_signal_between_frames_checkpoints_mid_frame(tmp_path, monkeypatch):
     """A stop inside a long frame interval: the final checkpoint is of the current step, not the last frame's."""
-    import fiberpipe.engine.simulation as sim
+    import fiberpipe.simulation as sim
 
     scene = load_scene({**TINY, "output": {"every": 0.002, "series_every": 5}})  # one frame interval of 20 steps
     monkeypatch.setattr(sim, "POLL_SECONDS", 1e-9)  # advance one step at a time
@@ -338,7 +339,7 @@ def test_a_signal_between_frames_checkpoints_mid_frame(tmp_path, monkeypatch):
     out = tmp_path / "t.nc"
     with pytest.raises(RunStopped, match="stopped by SIGINT"):
         run(scene, out)
-    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out))
+    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out), State)
     assert state.step == 6  # the record of step 5 comes with the step 5 -> 6; the run stops right there
     monkeypatch.setattr(sim, "_write_series", real_write)
     run(scene, out, resume=True)
@@ -354,7 +355,7 @@ def test_a_signal_between_frames_checkpoints_mid_frame(tmp_path, monkeypatch):
 def test_disk_full_stops_with_one_line_and_keeps_the_checkpoint(tmp_path, capsys, monkeypatch):
     scene = write_scene(tmp_path / "s.yaml", TINY)
     out = tmp_path / "t.nc"
-    import fiberpipe.engine.simulation as sim
+    import fiberpipe.simulation as sim
 
     real = sim._write_frame
 
@@ -373,7 +374,7 @@ def test_disk_full_stops_with_one_line_and_keeps_the_checkpoint(tmp_path, capsys
 
 
 def test_an_earlier_failure_file_is_kept(tmp_path):
-    from fiberpipe.engine.simulation import _unused
+    from fiberpipe.simulation import _unused
 
     first = tmp_path / "t.failed.nc"
     assert _unused(first) == first
@@ -409,13 +410,13 @@ def test_sigterm_to_a_real_process_keeps_the_checkpoint(tmp_path):
     out = tmp_path / "t.nc"
     proc = _fiberpipe("simulate", scene, "-o", out)
     deadline = time.time() + 120
-    while not ckpt.checkpoint_path(out).exists() or ckpt.load_checkpoint(ckpt.checkpoint_path(out))[0].step < 100:
+    while not ckpt.checkpoint_path(out).exists() or ckpt.load_checkpoint(ckpt.checkpoint_path(out), State)[0].step < 100:
         assert time.time() < deadline and proc.poll() is None
         time.sleep(0.2)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 3 and "stopped by SIGTERM" in err and "Traceback" not in err, err
-    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out))
+    state, *_ = ckpt.load_checkpoint(ckpt.checkpoint_path(out), State)
     with pytest.warns(UserWarning, match="using"):
         with open_trajectory(ckpt.part_path(out), allow_partial=True) as t:
             assert int(t.frame_values("step")[-1]) <= state.step
@@ -438,7 +439,7 @@ def test_gpu_runs_in_pieces_and_resumed_are_bit_identical(tmp_path, monkeypatch,
     from conftest import require_cuda
 
     require_cuda()
-    import fiberpipe.engine.simulation as sim
+    import fiberpipe.simulation as sim
 
     if model == "rigid":
         cfg = {**TINY, "n_fibers": 200, "volume_fraction": 0.05, "dt": 1e-5, "t_end": 0.004, "backend": "cupy",

@@ -171,7 +171,7 @@ def test_checkpoint_round_trip(tmp_path, scene):
     save_checkpoint(path, state, frame_index=3, series_index=7, extra={"wall_time": 1.5, "note": "x", "v": np.arange(3)})
     save_checkpoint(path, state, frame_index=3, series_index=7, extra={"wall_time": 1.5, "note": "x", "v": np.arange(3)})
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.nc.ckpt.npz"]
-    loaded, frame_index, series_index, extra = load_checkpoint(path)
+    loaded, frame_index, series_index, extra = load_checkpoint(path, State)
     assert (frame_index, series_index) == (3, 7)
     assert extra["wall_time"] == 1.5 and extra["note"] == "x"
     np.testing.assert_array_equal(extra["v"], np.arange(3))

@@ -9,7 +9,7 @@ from fiberpipe.physics.resistance import (
     transversely_isotropic,
 )
 
-# double-precision values from appendix_c_notes Sec. 1.6 (r_e = 0.7 r_p)
+# double-precision values from docs/thesis_code.md, Sec. 1.6 (r_e = 0.7 r_p)
 REFERENCE = {
     14: (0.266776, 0.383356, 0.00708989, 0.134777, 0.131999),
     15: (0.259853, 0.375933, 0.00616285, 0.131105, 0.128748),

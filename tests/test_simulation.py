@@ -8,7 +8,7 @@ import xarray as xr
 
 from fiberpipe.cli import main as cli_main
 from fiberpipe.engine.errors import BlowUp
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.io.trajectory import series
 from fiberpipe.scene import load_scene
 

@@ -4,7 +4,7 @@ import pytest
 import xarray as xr
 
 from fiberpipe.engine.errors import BlowUp
-from fiberpipe.engine.simulation import run
+from fiberpipe.simulation import run
 from fiberpipe.scene import load_scene
 from fiberpipe.stability import largest_stable_dt, probe
 

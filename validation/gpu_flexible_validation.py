@@ -66,12 +66,12 @@ def _ch4(n_fibers: int, phi: float, backend: str):
 
 
 def speed(n_fibers: int, phi: float, numpy_steps: int = 100, cupy_steps: int = 300, warm: int = 20) -> dict:
-    from fiberpipe.backends import get_backend
+    from fiberpipe.models import FLEXIBLE
 
     sc, st = _ch4(n_fibers, phi, "numpy")
     row = {"n_fibers": n_fibers, "phi": phi}
     for name, steps in (("numpy", numpy_steps), ("cupy", cupy_steps)):
-        b = get_backend(name, "flexible")(sc, st)
+        b = FLEXIBLE.backend(name)(sc, st)
         b.advance(warm)
         t0 = time.perf_counter()
         b.advance(warm + steps)
@@ -81,7 +81,7 @@ def speed(n_fibers: int, phi: float, numpy_steps: int = 100, cupy_steps: int = 3
         ev = b._eval[0]
         row["contacts"], row["friction"] = ev.contacts, ev.friction_candidates
     # where a cupy step's time goes
-    b = get_backend("cupy", "flexible")(sc, st)
+    b = FLEXIBLE.backend("cupy")(sc, st)
     b.advance(warm)
     dev = b.device
     dev.profile, dev.timings = True, {}

@@ -15,7 +15,7 @@ import time
 import warnings
 from pathlib import Path
 
-from .backends import backend_for
+from .models import backend_for
 from .scene import load_scene
 
 BENCH_BACKENDS = ("numpy", "cpu", "auto", "cupy")

@@ -43,8 +43,8 @@ class Progress:
 
 
 def _simulate(args) -> int:
-    from .engine.plan import model_plan
-    from .engine.simulation import run
+    from .models import model_of
+    from .simulation import run
     from .preflight import check_memory, simulation_outputs_state
     from .scene import load_scene
 
@@ -54,12 +54,11 @@ def _simulate(args) -> int:
     if state == "complete":
         print(f"fiberpipe: {args.output} is already a complete run of this scene; nothing to do (--overwrite runs it again)")
         return 0
-    for line in model_plan(scene):
+    model = model_of(scene)
+    for line in model.run_log(scene):
         print(f"fiberpipe: {line}", file=sys.stderr)
     if args.dry_run:
-        from .backends import get_backend
-
-        get_backend(scene.backend, getattr(scene, "model", "rigid"))  # its module loads (cupy present, ...)
+        model.backend(model.resolve(scene))  # its module loads (cupy present, ...)
         print(f"fiberpipe: dry run: {args.scene} is valid and {args.output} can be written; nothing simulated")
         return 0
     progress = Progress()

@@ -26,6 +26,9 @@ from pathlib import Path
 from typing import Any
 
 from . import config_yaml
+from .physics import flexible as flexible_physics
+from .physics.forces import CONTACT_CUTOFF
+from .physics.geometry import CYLINDER_CLOSE_PACKING
 from .physics.langevin import moments_of_inertia
 from .engine.integrator import NOISE_SCHEMES
 from .physics.resistance import ResistanceFunctions, resistance_functions
@@ -65,7 +68,7 @@ DEFAULTS: dict[str, Any] = {
     "seed": 1,
     "replicas": 1,
     "init": "random",
-    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66},
+    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": CONTACT_CUTOFF},
     "neighbour": {"skin": 2.0},
     "max_overlap": 0.6,
     "mass": 0.0,
@@ -239,6 +242,8 @@ class Scene(_SceneGeometry):
     stress: str = "thesis"  # physics.stress.STRESS_FORMS: the thesis's slender-body form or the spheroid's own
     noise: str = "ab2"  # engine.integrator.NOISE_SCHEMES: AB2 on the noise too (thesis) or Euler-Maruyama
 
+    model = "rigid"  # its Model: fiberpipe.models.MODELS["rigid"]
+
     # ---- derived quantities -------------------------------------------------------------------------
     @property
     def hydrodynamic_volume_fraction(self) -> float:
@@ -367,24 +372,28 @@ def _box(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float, flo
         if "volume_fraction" in user:
             raise ConfigError("volume_fraction", "give either 'volume_fraction' or 'box', not both")
         return tuple(_number({"box": v}, "box", low=0.0, low_open=True) for v in box_raw)
-    phi = _number(cfg, "volume_fraction", low=0.0, low_open=True, high=0.9069)
+    phi = _number(cfg, "volume_fraction", low=0.0, low_open=True, high=CYLINDER_CLOSE_PACKING)
     side = (n * v_fib / phi) ** (1.0 / 3.0)
     return (side, side, side)
 
 
-def build_scene(user: dict) -> Scene:
+def build_scene(user: dict):
+    """Validate a scene mapping with the schema of its ``model`` key (SCHEMAS; default 'rigid')."""
     if not isinstance(user, dict):
         raise ConfigError("scene", f"must be a mapping of keys to values, got {user!r:.60}")
     _check_keys(user)
-    if user.get("model") == "flexible":
-        return build_flexible_scene(user)
+    model = user.get("model", "rigid")
+    if not isinstance(model, str) or model not in SCHEMAS:
+        raise ConfigError("model", f"must be one of {', '.join(repr(m) for m in SCHEMAS)}, got {model!r}")
+    return SCHEMAS[model](user)
+
+
+def build_rigid_scene(user: dict) -> Scene:
+    """Validate a ``model: rigid`` scene (keys in docs/simulator.md). Raises ConfigError on the first bad key."""
     unknown = set(user) - KNOWN_TOP
     if unknown:
         raise ConfigError(_first_unknown(unknown), f"unknown key; allowed: {sorted(KNOWN_TOP)}")
     cfg = _merge(DEFAULTS, user)
-
-    if cfg["model"] != "rigid":
-        raise ConfigError("model", f"must be 'rigid' or 'flexible', got {cfg['model']!r}")
     rp = _number(cfg, "aspect_ratio", low=1.0 / 0.7, low_open=True, high=MAX_ASPECT_RATIO)
     if rp <= 1.5:
         raise ConfigError("aspect_ratio", f"must be > 1.5 so that r_e = 0.7 r_p > 1, got {rp}")
@@ -457,8 +466,8 @@ def build_scene(user: dict) -> Scene:
             f"every side must exceed 2 (L + 2 + cutoff + skin) = {2 * reach:.3f} b so that each pair has one nearest image,"
             f" got {tuple(round(b, 3) for b in box)}",
         )
-    if n * v_fib / (box[0] * box[1] * box[2]) > 0.9069:
-        raise ConfigError("volume_fraction", "exceeds close packing of spherocylinders (0.9069)")
+    if n * v_fib / (box[0] * box[1] * box[2]) > CYLINDER_CLOSE_PACKING:
+        raise ConfigError("volume_fraction", f"exceeds close packing of spherocylinders ({CYLINDER_CLOSE_PACKING:.4f})")
 
     return Scene(
         config=cfg,
@@ -498,7 +507,7 @@ FLEXIBLE_DEFAULTS: dict[str, Any] = {
     "friction": 0.0,
     "friction_iterations": 1,
     "attraction": 0.0,
-    "cutoffs": {"friction": 0.33, "normal": 0.66},
+    "cutoffs": {"friction": 0.33, "normal": CONTACT_CUTOFF},
     "interaction": {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0},
     "protocol": {"kind": "none"},
     "n_fibers": 1280,
@@ -572,7 +581,7 @@ class FlexibleScene(_SceneGeometry):
     resistance: ResistanceFunctions = field(repr=False)  # of one segment (r_e = 0.7 r_ps)
     replica_seeds: tuple[int, ...] = ()  # a list of seeds: each replica an independent run (noise_key)
 
-    model = "flexible"
+    model = "flexible"  # its Model: fiberpipe.models.MODELS["flexible"]
     brownian = False
     mass = 0.0  # inertialess (read by code shared with the rigid model)
 
@@ -599,28 +608,26 @@ class FlexibleScene(_SceneGeometry):
     # ---- constants -------------------------------------------------------------------------------------------
     @property
     def bending_constant(self) -> float:
-        """k_b* = N_seg^4 S_eff / pi (Eq. 2.64), T_s per radian."""
-        return self.segments**4 * self.stiffness / math.pi
+        """k_b* of Eq. 2.64 (physics.flexible.bending_constant), T_s per radian."""
+        return flexible_physics.bending_constant(self.stiffness, self.segments)
 
     @property
     def twisting_constant(self) -> float:
-        """k_t* = 0.67 k_b* (Sec. 2.11)."""
-        return 0.67 * self.bending_constant
+        """k_t* of Sec. 2.11 (physics.flexible.twisting_constant)."""
+        return flexible_physics.twisting_constant(self.stiffness, self.segments)
 
     @property
     def elastic_dt_limit(self) -> float:
         """Largest stable dt* of the bending and twisting modes (physics.flexible.elastic_stability_limit)."""
-        from .physics.flexible import elastic_stability_limit
 
-        return elastic_stability_limit(self.stiffness, self.segments, self.bend_angle, self.resistance)
+        return flexible_physics.elastic_stability_limit(self.stiffness, self.segments, self.bend_angle, self.resistance)
 
     @property
     def contact_dt_limit(self) -> float:
         """Largest dt* that holds an attractive contact at h_eq (physics.flexible.contact_stability_limit; inf
         without attraction)."""
-        from .physics.flexible import contact_stability_limit
 
-        return contact_stability_limit(self.f_rep, self.a_rep, self.attraction, self.a_att, self.resistance)
+        return flexible_physics.contact_stability_limit(self.f_rep, self.a_rep, self.attraction, self.a_att, self.resistance)
 
     @property
     def contact_gap(self) -> float:
@@ -771,17 +778,16 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     if not isinstance(init, str) or not (init == "random" or init.endswith(".nc")):
         raise ConfigError("init", f"must be 'random' or a path to a flexible trajectory .nc file, got {init!r}")
     protocol = _protocol(cfg, dt, t_end)
-    from .physics.flexible import elastic_stability_limit, self_overlap
 
     res = resistance_functions(rp / segments)
-    dt_elastic = elastic_stability_limit(stiffness, segments, bend, res)
+    dt_elastic = flexible_physics.elastic_stability_limit(stiffness, segments, bend, res)
     if dt > dt_elastic:
         raise ConfigError("dt", f"must be below {dt_elastic:.4g}, the stability limit of the explicit step for the"
                                 f" bending and twisting modes (stiffness {stiffness}, {segments} segments of r_ps ="
                                 f" {rp / segments:g}; physics.flexible.elastic_stability_limit), got {dt}; beyond it"
                                 f" the fibres' deviations grow without a NaN, so the run would be wrong, not stopped")
 
-    h_self, s_i, s_j = self_overlap(bend, twist, segments, rp / segments)
+    h_self, s_i, s_j = flexible_physics.self_overlap(bend, twist, segments, rp / segments)
     if h_self < 0.0:
         raise ConfigError("bend_angle", f"with twist_angle {twist} and {segments} segments the equilibrium shape overlaps"
                                         f" itself (segments {s_i} and {s_j}, h = {h_self:.3f} b); use a smaller bend_angle")
@@ -801,8 +807,9 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         raise ConfigError("box", f"every side must exceed 2 (2 l + 2 + cutoffs.normal + skin) = {2 * reach:.3f} b at all"
                                  f" times so that each segment pair has one nearest image, got {smallest:.3f} b")
     densest = n * v_fib / (box[0] * box[1] * box[2]) * (protocol.ratio if protocol.drying else 1.0)
-    if densest > 0.9069:
-        raise ConfigError("volume_fraction", f"exceeds close packing of spherocylinders (0.9069) at Phi = {densest:.4f}")
+    if densest > CYLINDER_CLOSE_PACKING:
+        raise ConfigError("volume_fraction", f"exceeds close packing of spherocylinders ({CYLINDER_CLOSE_PACKING:.4f})"
+                                             f" at Phi = {densest:.4f}")
     if not isinstance(cfg.get("title", ""), str):
         raise ConfigError("title", f"must be text, got {cfg['title']!r}")
 
@@ -814,3 +821,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         skin=skin, max_overlap=max_overlap, backend=cfg["backend"], precision="float64",
         resistance=res, replica_seeds=_replica_seeds(cfg, replicas),
     )  # fmt: skip
+
+
+SCHEMAS = {"rigid": build_rigid_scene, "flexible": build_flexible_scene}
+"""A scene's ``model`` key -> its schema (the models' registry, fiberpipe.models, holds the same functions)."""

@@ -15,10 +15,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .backends import backend_for
+from .models import backend_for
 from .engine.errors import BlowUp
 from .engine.state import State
 from .physics import quaternion
+from .physics.forces import CONTACT_CUTOFF
 from .scene import load_scene
 
 
@@ -142,7 +143,7 @@ def difference_sem(series, reference_series, sem: float, reference_sem: float) -
     return math.hypot(sem, reference_sem)
 
 
-THESIS_LAW = {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66}
+THESIS_LAW = {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": CONTACT_CUTOFF}
 
 SCENES = {
     # name: (description, kind, config, dts, t_run, t_skip)

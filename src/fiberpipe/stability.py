@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .analysis.diffusion import short_time_diffusivities
-from .backends import backend_for
+from .models import backend_for
 from .engine.errors import BlowUp
 from .scene import ConfigError, load_scene
 
@@ -198,7 +198,13 @@ def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, t
 
 
 def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict:
-    """A time step and precision for ``config``: safely inside the stability limit and inside the accuracy target.
+    """A time step (and precision) for ``config``, by its model: SUGGEST_DT."""
+    scene = load_scene(config)
+    return SUGGEST_DT[scene.model](config, scene, tolerance, steps)
+
+
+def suggest_rigid_dt(config: dict, scene, tolerance: float = 0.01, steps: int = 1500) -> dict:
+    """A time step and precision for a rigid ``config``: safely inside the stability limit and inside the accuracy target.
 
     Stability: half the largest stable dt found by probing the scene itself (at most 400 fibres of it).
     Accuracy: the Brownian step must resolve the repulsion range (Eq. 2.28); the error of contact statistics is
@@ -210,9 +216,6 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     positions to ~1e-7 of the box, ample unless the tolerance is below 1e-4.
     """
     probe_cfg = dict(config)
-    scene = load_scene(probe_cfg)
-    if getattr(scene, "model", "rigid") == "flexible":
-        return suggest_flexible_dt(config, scene, steps)
     if scene.n_fibers > 400:
         # keep the density: shrink the fibre count, the box follows from volume_fraction
         probe_cfg = {**probe_cfg, "n_fibers": 400, "volume_fraction": scene.volume_fraction}
@@ -338,3 +341,11 @@ def check_flexible_accuracy(config: dict, scene, dt: float, tolerance: float, ha
             return dt, checks
         dt = round_down_one_digit(0.5 * dt)
     return None, checks
+
+
+SUGGEST_DT = {
+    "rigid": suggest_rigid_dt,
+    "flexible": lambda config, scene, tolerance, steps: suggest_flexible_dt(config, scene, steps),  # accuracy measured
+}
+"""A scene's model -> how its time step is chosen (the linked fibres' accuracy is measured by
+check_flexible_accuracy, not set by a tolerance)."""

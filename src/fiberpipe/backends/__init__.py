@@ -1,8 +1,8 @@
 """Array backends behind one interface: ``numpy`` (reference, float64), ``cupy`` (CUDA RawKernels) and ``cpu``
 (the same kernels' per-fibre bodies compiled for the host, rigid model only), for the rigid model (numpy_backend,
-cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible). ``auto`` is ``cpu`` where the
-scene is one it runs (rigid, no inertia) and its engine builds, else ``numpy``; ``cpu`` where the engine cannot
-build falls back to ``numpy`` with a one-line notice.
+cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible). Which backend a scene runs on,
+``auto`` included, is its model's decision (fiberpipe.models: ``Model.backend``, ``Model.resolve``,
+``backend_for``); this package never imports the models.
 
 A backend is built from a Scene and an initial State and offers:
 
@@ -12,57 +12,3 @@ A backend is built from a Scene and an initial State and offers:
 * ``state`` -> the current State on the host;
 * it raises ``fiberpipe.engine.errors.BlowUp`` (carrying the last good State) on NaN or runaway overlap.
 """
-from __future__ import annotations
-
-import importlib
-import warnings
-
-BACKENDS = {
-    ("rigid", "numpy"): ("numpy_backend", "NumpyBackend"),
-    ("rigid", "cupy"): ("cupy_backend", "CupyBackend"),
-    ("rigid", "cpu"): ("cpu_backend", "CpuBackend"),
-    ("flexible", "numpy"): ("numpy_flexible", "NumpyFlexibleBackend"),
-    ("flexible", "cupy"): ("cupy_flexible", "CupyFlexibleBackend"),
-}
-"""(model, backend name) -> (module of this package, class)."""
-
-
-def get_backend(name: str, model: str = "rigid"):
-    """The backend class for a scene's ``backend`` key (and ``model``: 'rigid' or 'flexible')."""
-    if (model, name) not in BACKENDS:
-        allowed = ", ".join(repr(b) for m, b in BACKENDS if m == model)
-        raise ValueError(f"unknown backend {name!r} for model {model!r}; allowed: {allowed}")
-    module, cls = BACKENDS[(model, name)]
-    try:
-        return getattr(importlib.import_module(f"{__name__}.{module}"), cls)
-    except ImportError as exc:  # cupy missing or no GPU
-        if name == "numpy":
-            raise
-        raise RuntimeError(f"backend {name!r} is unavailable here: {exc}") from exc
-
-
-def resolve(scene) -> str:
-    """The backend a scene runs on: its ``backend`` key with ``auto`` and an unbuildable ``cpu`` resolved."""
-    name = scene.backend
-    if name not in ("cpu", "auto"):
-        return name
-    if name == "auto" and (getattr(scene, "model", "rigid") != "rigid" or scene.mass > 0):
-        return "numpy"  # the cpu engine runs the rigid model without inertia only
-    from .cpu_build import EngineUnavailable, load_engine
-
-    try:
-        load_engine()
-    except EngineUnavailable as exc:
-        warnings.warn(f"backend {name!r}: {exc}; running on the NumPy backend instead")
-        return "numpy"
-    return "cpu"
-
-
-def backend_for(scene, state=None):
-    """The backend a scene asks for (its ``backend`` and ``model`` keys), started from ``state`` (default: the
-    scene's initial state, engine/initial.py)."""
-    if state is None:
-        from ..engine.initial import initial_state
-
-        state = initial_state(scene)
-    return get_backend(resolve(scene), getattr(scene, "model", "rigid"))(scene, state)

@@ -38,8 +38,6 @@ class CpuBackend:
     name = "cpu"
 
     def __init__(self, scene, state: State, *, precision: str | None = None):
-        if getattr(scene, "model", "rigid") != "rigid":
-            raise ValueError(f"the cpu backend runs the rigid model only, got model {scene.model!r}")
         if scene.mass > 0.0:
             raise NotImplementedError("the cpu backend has no inertial model (mass > 0); use backend: numpy")
         self.scene = scene

@@ -15,7 +15,7 @@ Design (docs/gpu.md has the full account):
   order): on a full neighbour or cell list the chunk is redone from its snapshot with larger lists; on NaN or
   runaway overlap the chunk is replayed to the step before the failure, which becomes ``BlowUp.last_good``.
 
-Importing this module raises ImportError when cupy or a CUDA device is missing (get_backend reports it).
+Importing this module raises ImportError when cupy or a CUDA device is missing (Model.backend reports it).
 """
 from __future__ import annotations
 
@@ -80,9 +80,7 @@ class CupyBackend:
     def __init__(self, scene, state: State, *, precision: str | None = None, graph_steps: int | None = None,
                  check_every: int | None = None, use_graph: bool = True, block: int | None = None, extra_options=(),
                  list_capacity: int | None = None, merged: bool = True):
-        if getattr(scene, "model", "rigid") != "rigid":
-            raise ValueError(f"the cupy backend runs the rigid model only, got model {scene.model!r}")
-        if getattr(scene, "mass", 0.0) > 0.0:
+        if scene.mass > 0.0:
             raise NotImplementedError("the cupy backend has no inertial model (mass > 0) yet; use backend: numpy")
         self.scene = scene
         self.model = RigidModel(scene)

@@ -20,7 +20,7 @@ A step then integrates the segment quaternions and the fibre centres of mass (me
 (Eqs. 2.83-2.84, 2.123), wraps the centres of mass with Lees-Edwards boundaries and regrows the segments, which
 keeps every joint closed to round-off (backends/numpy_flexible.py).
 
-Corrections to the thesis's code (appendix_c_notes Sec. 4) made here: D3 (E_13 = shear/2, so the segments feel the
+Corrections to the thesis's code (docs/thesis_code.md, Sec. 4) made here: D3 (E_13 = shear/2, so the segments feel the
 Jeffery strain torque), D4 (the LE offset grows by shear_rate L_z dt, and not at all at rest), D5 (the LE-aware cell
 list of engine/neighbours.py), D6 (the relative ambient velocity across a sheared z face is the image's:
 u_b - round((z_b - z_a)/L_z) shear_rate L_z e_x), D23 (the AB2 history of a centre of mass that re-enters through
@@ -76,12 +76,6 @@ class FlexibleState(ArrayState):
     @property
     def segments(self) -> int:
         return self.position.shape[1] // self.center_of_mass.shape[1]
-
-    @classmethod
-    def from_checkpoint(cls, path) -> FlexibleState:
-        """The state saved by io.checkpoint.save_checkpoint (which stores every field of ``to_arrays``)."""
-        with np.load(path, allow_pickle=False) as data:
-            return cls.from_arrays(data)
 
     @classmethod
     def fresh(cls, center_of_mass: np.ndarray, quat: np.ndarray, box: np.ndarray, half_length: float) -> FlexibleState:

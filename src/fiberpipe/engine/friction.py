@@ -20,7 +20,7 @@ connected group of contacts only the largest such |F_c| is broken per pass, and 
 contact violates the rule. Groups are the connected components of the segment graph of the active contacts
 (scipy.sparse.csgraph), recomputed after each pass, since breaking can split a group.
 
-Corrections to the thesis's code (appendix_c_notes Sec. 4): D7, every off-diagonal block uses the lever arms of
+Corrections to the thesis's code (docs/thesis_code.md, Sec. 4): D7, every off-diagonal block uses the lever arms of
 the shared segment in the two contacts; D10, the tangent basis starts from the coordinate axis least aligned
 with n (the code's e_x fails for n || e_x); D11, the Coulomb test uses the same normal force (Eq. 4.4) as the
 dynamics; D6, the Lees-Edwards image velocity is part of du0 (see engine/flexible.py).
@@ -67,7 +67,7 @@ def contact_groups(a: np.ndarray, b: np.ndarray, n_segments: int) -> np.ndarray:
 
 def drop_joint_duplicates(a: np.ndarray, b: np.ndarray, h: np.ndarray, segments: int) -> np.ndarray:
     """Mask of the contacts to keep: a segment touching two adjacent segments of one fibre (at their joint) makes
-    one frictional contact, the closer one (appendix_c_notes 3.6.6, the code's ``group`` rule)."""
+    one frictional contact, the closer one (docs/thesis_code.md, Sec. 3.6.6, the code's ``group`` rule)."""
     keep = np.ones(a.size, dtype=bool)
     if a.size < 2:
         return keep

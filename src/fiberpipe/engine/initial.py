@@ -219,11 +219,8 @@ def from_trajectory(path: str, n: int, box):
 
 
 def initial_state(scene) -> State:
-    """The scene's initial State (every replica gets its own configuration from its own seed)."""
-    if getattr(scene, "model", "rigid") == "flexible":
-        from .flexible import initial_flexible_state
-
-        return initial_flexible_state(scene)
+    """A rigid scene's initial State (every replica gets its own configuration from its own seed); the flexible
+    model's is engine.flexible.initial_flexible_state (fiberpipe.models picks by model)."""
     R, n, box = scene.replicas, scene.n_fibers, np.asarray(scene.box)
     positions, quats = [], []
     for r in range(R):

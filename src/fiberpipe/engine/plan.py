@@ -3,11 +3,8 @@ from __future__ import annotations
 
 
 def model_plan(scene) -> list[str]:
-    """One line per modelling decision, each with its reason."""
-    if getattr(scene, "model", "rigid") == "flexible":
-        from .flexible import model_plan as flexible_plan
-
-        return flexible_plan(scene)
+    """A rigid scene's modelling decisions, one line each with its reason (the flexible model's:
+    engine.flexible.model_plan; fiberpipe.models picks by model)."""
     it = scene.interaction
     lines = []
     if scene.time_scale == "rotational_diffusion":

@@ -12,8 +12,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..engine.state import State
-
 _EXTRA_PREFIX = "extra."
 
 
@@ -49,8 +47,8 @@ def atomic_write_bytes(path, data: bytes) -> None:
         fh.write(data)
 
 
-def save_checkpoint(path, state: State, *, frame_index: int, series_index: int, extra: dict | None = None) -> None:
-    """Save the full engine state with the next frame and series indices, atomically, as ``.npz``.
+def save_checkpoint(path, state, *, frame_index: int, series_index: int, extra: dict | None = None) -> None:
+    """Save the full engine state (any state with ``to_arrays``) with the next frame and series indices, atomically, as ``.npz``.
 
     ``extra`` maps names to numbers, strings or arrays (no pickled objects); they come back from
     ``load_checkpoint`` as Python scalars (0-d values) or numpy arrays.
@@ -64,10 +62,11 @@ def save_checkpoint(path, state: State, *, frame_index: int, series_index: int, 
         np.savez(fh, **arrays)
 
 
-def load_checkpoint(path) -> tuple[State, int, int, dict]:
-    """Read a checkpoint written by ``save_checkpoint``: (state, frame_index, series_index, extra)."""
+def load_checkpoint(path, state_class) -> tuple[object, int, int, dict]:
+    """Read a checkpoint written by ``save_checkpoint``: (state, frame_index, series_index, extra), the state an
+    instance of ``state_class`` (its model's: fiberpipe.models.Model.load_state)."""
     with np.load(path, allow_pickle=False) as data:
-        state = State.from_arrays(data)
+        state = state_class.from_arrays(data)
         extra = {}
         for key in data.files:
             if key.startswith(_EXTRA_PREFIX):

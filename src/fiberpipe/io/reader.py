@@ -29,6 +29,8 @@ import numpy as np
 import xarray as xr
 import yaml
 
+from ..physics.forces import CONTACT_CUTOFF
+
 REQUIRED_VARIABLES = ("time", "center", "orientation", "box")
 """What every fiberpipe trajectory (also the oldest and the synthetic ones) has; analyses ask for more by name."""
 
@@ -200,7 +202,7 @@ def _interaction_cutoff(attrs, cfg: dict, flexible: bool) -> float:
     if "interaction_cutoff" in attrs:
         return _float(attrs["interaction_cutoff"])
     section = (cfg.get("cutoffs") or {}).get("normal") if flexible else (cfg.get("interaction") or {}).get("cutoff")
-    return _float(section, 0.66)  # 0.66: the default of every version of the scene
+    return _float(section, CONTACT_CUTOFF)  # the default of every version of the scene
 
 
 def _optional_int(attrs, key: str) -> int | None:

@@ -93,7 +93,7 @@ class TrajectoryWriter:
     def __init__(self, path, scene, replica: int, resume: bool = False):
         self.path = Path(path)
         self.part = part_path(path)
-        self.flexible = getattr(scene, "model", "rigid") == "flexible"
+        self.flexible = scene.model == "flexible"  # the file layout of docs/trajectory.md, "Flexible fibres"
         self.segments = int(getattr(scene, "segments", 1))  # the fiber dimension holds n_fibers x segments rows
         self.half_length = getattr(scene, "segment_half_length", scene.half_length)
         self.n_fibers = scene.n_fibers * self.segments

@@ -10,7 +10,7 @@ Units: lengths in b, forces in F_s = 6 pi eta0 b l / t_s, torques in T_s = 8 pi 
 half-length. A force X applied at +-l p gives the torque l p x X, i.e. (3 / (4 r_ps)) p x X in T_s (C0), and a
 contact force at lever arm G (in b) gives (3 / (4 r_ps^2)) G x F (C1).
 
-Corrections to the thesis (appendix_c_notes Sec. 4):
+Corrections to the thesis (docs/thesis_code.md, Sec. 4):
 
 * D17: the torque of the joint forces on segment i is l p_i x (X_{i+1} + X_i) (the thesis writes X_{i+1} - X_i):
   X_{i+1} acts at +l p_i and -X_i at -l p_i.
@@ -140,7 +140,7 @@ def contact_stability_limit(f_rep: float, a_rep: float, f_att: float, a_att: flo
 
 # ---- frames ----------------------------------------------------------------------------------------------------
 def equilibrium_rotation(bend_angle: float, twist_angle: float) -> np.ndarray:
-    """R_eq: body frame of segment i-1 -> equilibrium frame of segment i (Sec. 2.9, appendix_c_notes 3.6.2).
+    """R_eq: body frame of segment i-1 -> equilibrium frame of segment i (Sec. 2.9, docs/thesis_code.md, Sec. 3.6.2).
 
     Rows: x_eq = (cos t cos f, cos t sin f, -sin t), y_eq = (-sin f, cos f, 0), p_eq = (sin t cos f, sin t sin f, cos t)
     in the basis (x_{i-1}, y_{i-1}, p_{i-1}): a rotation by the twist angle f about p_{i-1}, then by the bend

@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import numpy as np
 
+CONTACT_CUTOFF = 0.66
+"""h_cut of Eq. 2.28 in b: the thesis's contact cut-off (the scenes' default, the analyses' contact distance)."""
+
 
 def normal_force_magnitude(h: np.ndarray, f_rep: float, a_rep: float, f_att: float = 0.0, a_att: float = 0.0) -> np.ndarray:
     """f(h) = F_rep exp(-a_rep h) - F_att exp(-a_att h^2) (> 0 repulsive), Eq. 2.28."""

@@ -112,6 +112,11 @@ def segment_contact(s: np.ndarray, p_i: np.ndarray, p_j: np.ndarray, half_length
     return SegmentContact(u=u, t=t, separation=d, gap=g, normal=n)
 
 
+CYLINDER_CLOSE_PACKING = math.pi / (2.0 * math.sqrt(3.0))
+"""0.9069: close packing of infinitely long cylinders, the limit r_p -> inf of ``close_packing`` and its upper
+bound at every aspect ratio (no spherocylinder suspension can be denser)."""
+
+
 def close_packing(aspect_ratio: float) -> float:
     """Close-packing volume fraction of spherocylinders with L/D = r_p (Eq. 3.25, Bolhuis and Frenkel 1997)."""
     rp = aspect_ratio

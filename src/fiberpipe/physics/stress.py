@@ -13,7 +13,7 @@ Two forms of the hydrodynamic part (scene key ``stress``; docs/simulator.md deri
   4 pi r_p^3 / (3 ln(2 r_p) V*) sum_i [ G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p) ], with
   G_ab = dU_b/dx_a the velocity-gradient tensor, so (G^T.pp)_ab = G_ka p_k p_b = ((p.nabla)U)_a p_b.
 * Brownian stress. The thesis's code picks it up implicitly through p_dot = omega_n x p_(n+1), which depends on
-  the order of operations and on dt (appendix_c_notes D26). Here the deterministic rotation rate enters the
+  the order of operations and on dt (docs/thesis_code.md, D26). Here the deterministic rotation rate enters the
   stresslet and the Brownian (entropic) part is the exact Kirkwood form sigma_B = 3 n k_B T (<pp> - delta/3).
   With k_B T t_s / eta0 = 8 pi l^3 Y^C D_R* (Eq. 2.62) this is 24 pi r_p^3 Y^C D_R* / V* sum_i (pp - delta/3).
   (The exact Brownian stress of a spheroid has a factor lambda = Y^H/Y^C: the ``thesis`` form omits it.)

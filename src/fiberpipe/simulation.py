@@ -17,14 +17,13 @@ from pathlib import Path
 from typing import Callable
 
 
-from ..backends import backend_for
-from ..io import checkpoint as ckpt
-from ..io.reader import TrajectoryError, open_trajectory
-from ..io.trajectory import TrajectoryWriter, replica_paths
-from ..physics import quaternion
-from .errors import BlowUp, RunStopped
-from .initial import initial_state
-from .state import State
+from .engine.errors import BlowUp, RunStopped
+from .engine.state import ArrayState
+from .io import checkpoint as ckpt
+from .io.reader import TrajectoryError, open_trajectory
+from .io.trajectory import TrajectoryWriter, replica_paths
+from .models import backend_for, initial_state, model_of
+from .physics import quaternion
 
 
 @dataclass
@@ -41,7 +40,7 @@ class RunSummary:
         return self.fiber_steps / max(self.wall_seconds, 1e-12)
 
 
-def _write_frame(writers, state: State, index: int, dt: float) -> None:
+def _write_frame(writers, state: ArrayState, index: int, dt: float) -> None:
     p = quaternion.axis(state.quaternion)
     for r, w in enumerate(writers):
         w.write_frame(
@@ -59,11 +58,7 @@ def _resume_state(scene, paths, checkpoint_file):
     """The checkpointed state, after checking the checkpoint and that every ``.part`` holds the frames up to it
     (io/reader.py); a damaged one is refused with what to do instead (ValueError: an input error)."""
     try:
-        state, frame_index, series_index, _ = ckpt.load_checkpoint(checkpoint_file)
-        if getattr(scene, "model", "rigid") == "flexible":  # linked fibres keep more state (engine/flexible.py)
-            from .flexible import FlexibleState
-
-            state = FlexibleState.from_checkpoint(checkpoint_file)
+        state, frame_index, series_index, _ = model_of(scene).load_state(checkpoint_file)
     except Exception as exc:  # a torn or foreign .npz fails in zipfile, numpy or the state's own checks
         raise ValueError(f"checkpoint {checkpoint_file} is damaged ({type(exc).__name__}: {exc}); --overwrite starts"
                          f" the run again") from None  # fmt: skip
