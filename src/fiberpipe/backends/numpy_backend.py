@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import space
-from ..engine.errors import BlowUp
+from ..engine.errors import BlowUp, check_replica
 from ..engine.inertial import InertialUpdate
 from ..engine.integrator import advance_replica
 from ..engine.neighbours import VerletList
@@ -59,21 +59,8 @@ class NumpyBackend:
         return self.model.interactions(st.position[r], p, st.box[r], st.le_offset[r], vl.i, vl.j)
 
     def _check(self, state: State, inter: list[Interactions], last_good) -> None:
-        limit = -self.scene.max_overlap
         for r, it in enumerate(inter):
-            if not np.all(np.isfinite(state.position[r])) or not np.all(np.isfinite(state.quaternion[r])):
-                bad = np.nonzero(~np.all(np.isfinite(state.position[r]), axis=1) | ~np.all(np.isfinite(state.quaternion[r]), axis=1))[0]
-                raise BlowUp(
-                    f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
-                    f" the time step dt = {self.scene.dt} is probably too large",
-                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
-            if it.min_gap < limit:
-                what = "the initial configuration" if last_good is None else f"step {state.step}"
-                raise BlowUp(
-                    f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
-                    f" beyond max_overlap = {self.scene.max_overlap} b; the time step dt = {self.scene.dt} is probably"
-                    f" too large for the repulsion (f_rep = {self.scene.interaction.f_rep}, a_rep = {self.scene.interaction.a_rep})",
-                    step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
+            check_replica(self.scene, state, r, it.min_gap, it.worst_pair, last_good, initial=last_good is None)
 
     def _check_rotation(self, p_old: np.ndarray, p_new: np.ndarray, state: State, last_good) -> None:
         """An axis turning by more than its replica's model.max_turn in one step means the step is far too large."""

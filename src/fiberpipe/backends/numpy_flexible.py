@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import space
-from ..engine.errors import BlowUp
+from ..engine.errors import BlowUp, check_replica
 from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState
 from ..engine.integrator import advance_replica
 from ..engine.neighbours import VerletList
@@ -83,25 +83,9 @@ class NumpyFlexibleBackend:
                                    self.shear_rate(st.step), vl.i, vl.j)  # fmt: skip
 
     def _check(self, state: FlexibleState, evals: list[Evaluation], last_good) -> None:
-        limit = -self.scene.max_overlap
-        N = self.scene.segments
         for r, ev in enumerate(evals):
-            finite = np.all(np.isfinite(state.position[r]), axis=1) & np.all(np.isfinite(state.quaternion[r]), axis=1)
-            if not np.all(finite) or not np.all(np.isfinite(ev.u)):
-                bad = np.unique(np.nonzero(~finite | ~np.all(np.isfinite(ev.u), axis=1))[0] // N)
-                raise BlowUp(
-                    f"non-finite positions, orientations or velocities at step {state.step} (replica {r}, fibres"
-                    f" {tuple(bad[:10].tolist())}); the time step dt = {self.scene.dt} is probably too large",
-                    step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
-            if ev.min_gap < limit:
-                what = "the initial configuration" if last_good is None else f"step {state.step}"
-                pair = tuple(int(k) // N for k in ev.worst_pair)
-                raise BlowUp(
-                    f"runaway overlap at {what} (replica {r}): segments {ev.worst_pair} (fibres {pair}) overlap by"
-                    f" {-ev.min_gap:.3f} b, beyond max_overlap = {self.scene.max_overlap} b; the time step"
-                    f" dt = {self.scene.dt} is probably too large for the repulsion (f_rep = {self.scene.f_rep},"
-                    f" a_rep = {self.scene.a_rep})", step=state.step, replica=r, fibers=pair, last_good=last_good,
-                    reason="overlap")
+            check_replica(self.scene, state, r, ev.min_gap, ev.worst_pair, last_good, initial=last_good is None,
+                          rates=ev.u, segments=self.scene.segments)
 
     def _record(self, r: int) -> FlexibleSeriesRecord:
         st, ev, sc = self.state, self._eval[r], self.scene

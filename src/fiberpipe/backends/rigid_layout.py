@@ -6,12 +6,14 @@ the host, kernels/host_engine.cpp). Imports neither cupy nor a compiler.
 """
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import numpy_backend as _reference
-from ..engine.errors import BlowUp
+from ..engine.errors import BlowUp, check_replica
 from ..engine.integrator import NOISE_SCHEME_CODES
 from ..engine.neighbours import VerletList
 from ..engine.series import SeriesRecord
@@ -115,26 +117,13 @@ def record_from_row(scene, model, box, n_fibers: int, r: int, step: int, row: np
 def raise_blowup(scene, model, state, last_good, *, initial: bool = False, unexplained: str = "") -> None:
     """Raise the BlowUp NumpyBackend._check / _check_rotation would raise for ``state`` (same order, same text);
     ``unexplained`` is the message when the host check finds nothing (a flag raised by rounding near a threshold)."""
-    limit = -scene.max_overlap
     p = state.orientation
     for r in range(state.n_replicas):
-        finite = np.all(np.isfinite(state.position[r]), axis=1) & np.all(np.isfinite(state.quaternion[r]), axis=1)
-        if not np.all(finite):
-            bad = np.nonzero(~finite)[0]
-            raise BlowUp(
-                f"non-finite positions or orientations at step {state.step} (replica {r}, fibres {tuple(bad[:10].tolist())});"
-                f" the time step dt = {scene.dt} is probably too large",
-                step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
+        check_replica(scene, state, r, math.inf, (), last_good, initial=initial)  # non-finite rows, before a pair search
         vl = VerletList(scene.half_length, scene.contact_gap, scene.skin)
         vl.build(state.position[r], p[r], state.box[r], state.le_offset[r])
         it = model.interactions(state.position[r], p[r], state.box[r], state.le_offset[r], vl.i, vl.j)
-        if it.min_gap < limit:
-            what = "the initial configuration" if initial else f"step {state.step}"
-            raise BlowUp(
-                f"runaway overlap at {what} (replica {r}): fibres {it.worst_pair} overlap by {-it.min_gap:.3f} b,"
-                f" beyond max_overlap = {scene.max_overlap} b; the time step dt = {scene.dt} is probably"
-                f" too large for the repulsion (f_rep = {scene.interaction.f_rep}, a_rep = {scene.interaction.a_rep})",
-                step=state.step, replica=r, fibers=it.worst_pair, last_good=last_good, reason="overlap")
+        check_replica(scene, state, r, it.min_gap, it.worst_pair, last_good, initial=initial)
     if last_good is not None:
         _reference.check_orientation_jump(model, scene.dt, np.sum(last_good.orientation * p, axis=-1), state.step, last_good)
     raise BlowUp(unexplained or f"a blow-up was flagged at step {state.step} that the host check does not reproduce",
