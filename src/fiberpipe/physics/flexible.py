@@ -81,7 +81,7 @@ def elastic_stability_limit(stiffness: float, segments: int, bend_angle: float, 
     AB2 (y_(n+1) = y_n + dt (3/2 f_n - 1/2 f_(n-1))) on y' = -lambda y is stable for lambda dt < 1, hence
     dt_max = 1 / (chain_mode_factor max(k_t / X^C, k_b / Y^C)), times BENT_SHAPE_MARGIN for a bent shape. Beyond
     it the deviations do not run away to NaN: they grow until the angles wrap and then stay large, so a run would
-    write wrong fibres without failing; the scene therefore rejects such a dt (scene.build_flexible_scene).
+    write wrong fibres without failing; the scene therefore rejects such a dt (flexible_scene.build_flexible_scene).
     """
     k_b = bending_constant(stiffness, segments)
     rate = chain_mode_factor(segments) * max(TWIST_TO_BEND * k_b / res.X_C, k_b / res.Y_C)
