@@ -30,7 +30,8 @@ import numpy as np
 import xarray as xr
 
 from .. import space
-from .contacts import AnalysisError, segment_contacts
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive
+from .contacts import segment_contacts
 
 BOX_VOLUME_FACTOR = 12.0**1.5
 
@@ -213,3 +214,26 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+class Clusters(FrameAnalysis):
+    """Kind ``clusters``: ``find_clusters`` of every frame, by fibre (the file's ``fiber_of_segment``)."""
+
+    name = "clusters"
+    description = "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)"
+    parameters = FRAME_PARAMETERS + (
+        positive("h_cut", None, "contact if h < h_cut (b); default the scene's cutoff", type="float?"),
+        count("min_size", 2, "smallest cluster listed in the table"),
+        Parameter("major_fraction", "float", 0.8,
+                  "rg_major, volume_major: largest clusters of at least this fraction of the fibres",
+                  low=0.0, high=1.0, low_open=True),
+    )  # fmt: skip
+    summary = ("n_clusters", "largest_size", "largest_fraction", "mean_size", "weight_average_size", "rg_largest",
+               "n_contacts", "rg_major", "volume_major")  # fmt: skip
+
+    def _frames(self, traj, arrays, frame, time, box):
+        p, meta = self.values, traj.meta
+        return find_clusters(arrays["center"], arrays["orientation"], box, arrays["le_offset"],
+                             half_length=meta.aspect_ratio, h_cut=default_cutoff(meta, p["h_cut"]),
+                             fibre=meta.fibre_of_segment, min_size=p["min_size"], major_fraction=p["major_fraction"],
+                             time=time)  # fmt: skip

@@ -14,14 +14,7 @@ import numpy as np
 from .. import space
 from ..engine.neighbours import candidate_pairs
 from ..physics.geometry import segment_contact
-
-
-class AnalysisError(ValueError):
-    """A bad input or parameter of an analysis; the message names the key and what is allowed."""
-
-    def __init__(self, key: str, message: str):
-        self.key = key
-        super().__init__(f"analysis parameter '{key}': {message}")
+from .base import AnalysisError
 
 
 def check_range(key: str, value: float, box, extra: float = 0.0) -> None:

@@ -28,7 +28,9 @@ import xarray as xr
 from ..physics.langevin import ballistic_time, relaxation_times
 from ..physics.quaternion import rotation_matrix
 from ..physics.resistance import resistance_functions
-from .contacts import AnalysisError
+from . import statistics
+from .base import CHUNK, ROTATIONAL_DIFFUSIVITY, Analysis, AnalysisError, Parameter, count, \
+    effective_rotational_diffusivity, positive
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 
@@ -339,3 +341,54 @@ def diffusivities(unwrapped_center, orientation, time, quaternion=None, *, max_l
         aspect_ratio=aspect_ratio,
         rotational_diffusivity=rotational_diffusivity,
     )
+
+
+class Diffusion(Analysis):
+    """Kind ``diffusion``: a ``DiffusionAccumulator`` fed the whole trajectory, ``chunk`` frames at a time;
+    over several runs the mean and Student-t 95% half-width of every scalar result."""
+
+    name = "diffusion"
+    description = "MSD, aftereffect operator, D_T, D_R (Eqs. 3.19-3.21)"
+    parameters = (
+        CHUNK,
+        Parameter("start", "float", 0.0, "first time origin (t_s)", low=0.0),
+        positive("max_lag", None, "longest lag (t_s); default half the span after start", type="float?"),
+        positive("origin_every", None, "spacing of time origins (t_s); default every frame", type="float?"),
+        Parameter("fit_start", "float", 0.0, "start of the MSD fit window (t_s)", low=0.0),
+        positive("fit_end", None, "end of the MSD fit window (t_s, > fit_start); default max_lag", type="float?"),
+        Parameter("trace_threshold", "float", 0.3, "D_R is fitted until Tr<R> first falls to this value",
+                  low=0.0, high=1.0, low_open=True),
+        Parameter("directions", "str", "xyz", "components of the MSD ('y' under shear)", letters="xyz"),
+        count("groups", 10, "fibre groups for the standard errors", low=2),
+        ROTATIONAL_DIFFUSIVITY,
+    )  # fmt: skip
+    ordered = (("fit_start", "fit_end", True),)
+    needs = ("time", "unwrapped_center", "orientation")
+
+    def _compute(self, traj):
+        ds, meta, p = traj.ds, traj.meta, self.values
+        time = traj.frame_values("time")
+        dt = frame_spacing(time)
+        start_frame = int(np.searchsorted(time, p["start"] - 1e-9 * dt))
+        span = time.size - 1 - start_frame
+        if span < 2:
+            raise AnalysisError("start", f"leaves {span + 1} frames (the trajectory ends at t = {time[-1]:g})")
+        acc = DiffusionAccumulator(ds.sizes["fiber"], to_frames("max_lag", p["max_lag"], dt, max(span // 2, 1)),
+                                   to_frames("origin_every", p["origin_every"], dt, 1), start_frame, p["directions"],
+                                   p["groups"])  # fmt: skip
+        variables = ["unwrapped_center", "orientation"] + (["quaternion"] if "quaternion" in ds else [])
+        for _, arrays, _ in traj.frames(variables, 1, p["chunk"]):
+            acc.add(arrays["unwrapped_center"], arrays["orientation"], arrays.get("quaternion"))
+        d_r = effective_rotational_diffusivity(meta, p["rotational_diffusivity"])
+        return finish(acc, dt, fit_start=p["fit_start"], fit_end=p["fit_end"], trace_threshold=p["trace_threshold"],
+                      aspect_ratio=meta.aspect_ratio, rotational_diffusivity=d_r if np.isfinite(d_r) else None)  # fmt: skip
+
+    def _conclude(self, stacked):
+        """Mean and Student-t 95% half-width over runs of every scalar result (diffusivities)."""
+        out = {}
+        for name, var in stacked.data_vars.items():
+            if var.dims == ("run",) and np.issubdtype(var.dtype, np.floating) and not name.endswith("_sem"):
+                mean, half = statistics.over_runs(var.values)
+                out[f"{name}_mean"] = ((), float(mean), var.attrs)
+                out[f"{name}_ci95"] = ((), float(half), {**var.attrs, "estimate": "95% Student-t half-width over runs"})
+        return xr.Dataset(out)

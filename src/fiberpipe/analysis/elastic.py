@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from .contacts import AnalysisError, segment_contacts
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive
+from .contacts import segment_contacts
 
 
 def elastic_energy(theta, phi, *, k_b: float, k_t: float, theta_eq=0.0, phi_eq=0.0) -> xr.Dataset:
@@ -114,3 +115,37 @@ def contact_separations(center, orientation, box, le_offset, *, half_length: flo
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+class Elastic(FrameAnalysis):
+    """Kind ``elastic``: ``contact_separations`` of every frame and the in-run Eq. 4.11 energy of linked fibres
+    at each frame's step (``series_elastic_energy``; 0 for rigid fibres)."""
+
+    name = "elastic"
+    description = "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)"
+    parameters = FRAME_PARAMETERS + (
+        positive("h_max", None, "largest separation counted (b); default the scene's cutoff", type="float?"),
+        Parameter("h_min", "float", -1.0, "smallest separation bin edge (b, < h_max)", low=-2.0),
+        count("bins", 50, "histogram bins"),
+    )  # fmt: skip
+    ordered = FrameAnalysis.ordered + (("h_min", "h_max", True),)
+    summary = ("h_histogram", "n_close_pairs", "mean_h", "elastic_energy")
+
+    def _frames(self, traj, arrays, frame, time, box):
+        p, meta, ds = self.values, traj.meta, traj.ds
+        out = contact_separations(arrays["center"], arrays["orientation"], box, arrays["le_offset"],
+                                  half_length=meta.aspect_ratio, h_max=default_cutoff(meta, p["h_max"]),
+                                  bins=p["bins"], h_min=p["h_min"], fibre=meta.fibre_of_segment, time=time)  # fmt: skip
+        if "series_elastic_energy" in ds:
+            # linked fibres: the in-run Eq. 4.11 energy at the series entry of each frame's step
+            steps = ds["series_step"].values
+            energy = ds["series_elastic_energy"].values
+            at = np.searchsorted(steps, ds["step"].values[frame])
+            value = np.where(at < steps.size, energy[np.minimum(at, steps.size - 1)], np.nan)
+            note = "in-run stored elastic energy of the linked fibres (series_elastic_energy, Eq. 4.11)"
+        else:
+            value = np.zeros(len(frame))
+            note = "rigid fibres have no joints: E_elas = 0 (Eq. 4.11)"
+        attrs = {"units": "k_b* units (T_s)", "long_name": "<E_elas> over fibres", "note": note}
+        out["elastic_energy"] = ("frame", value, attrs)
+        return out

@@ -25,7 +25,9 @@ import numpy as np
 import xarray as xr
 
 from . import order
-from .contacts import AnalysisError, check_range, pairs_within, plane_basis
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, count, positive
+from .contacts import check_range, pairs_within, plane_basis
+from .pairs import SLAB_THICKNESS
 
 N_NEIGHBOURS = 6
 
@@ -117,3 +119,28 @@ def hexatic_order(center, box, le_offset, *, aspect_ratio: float, orientation=No
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+PARAMETERS = (
+    positive("r_search", 8.0, "largest in-plane distance of a hexatic neighbour (b)"),
+    count("theta_bins", 180, "bins of f(theta) on [0, 180] degrees"),
+)
+"""The hexatic parameters besides ``slab_thickness`` (kinds ``hexatic`` and ``phase``)."""
+
+
+def hexatic_options(values: dict) -> dict:
+    """The keyword arguments of ``hexatic_order`` among an analysis's parameter values."""
+    return {p.name: values[p.name] for p in (SLAB_THICKNESS, *PARAMETERS)}
+
+
+class Hexatic(FrameAnalysis):
+    """Kind ``hexatic``: ``hexatic_order`` of every frame, the director from all its fibres."""
+
+    name = "hexatic"
+    description = "psi_6 in layers and f(theta) (Eqs. 3.23-3.24)"
+    parameters = FRAME_PARAMETERS + (SLAB_THICKNESS, *PARAMETERS)
+    summary = ("psi6", "psi6_local", "f_theta")
+
+    def _frames(self, traj, arrays, frame, time, box):
+        return hexatic_order(arrays["center"], box, arrays["le_offset"], aspect_ratio=traj.meta.aspect_ratio,
+                             orientation=arrays["orientation"], time=time, **hexatic_options(self.values))  # fmt: skip

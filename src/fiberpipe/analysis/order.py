@@ -19,6 +19,7 @@ import numpy as np
 import xarray as xr
 
 from ..physics.order import order_parameter, q_tensor
+from .base import FrameAnalysis
 
 
 def _canonical_sign(v: np.ndarray) -> np.ndarray:
@@ -82,3 +83,16 @@ def order_parameters(orientation, time=None) -> xr.Dataset:
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+class Order(FrameAnalysis):
+    """Kind ``order``: ``order_parameters`` of every frame."""
+
+    name = "order"
+    description = "Q tensor, S, director, biaxiality per frame (Eq. 3.22)"
+    summary = ("S", "biaxiality")
+    needs = ("time", "orientation")
+    variables = ("orientation",)
+
+    def _frames(self, traj, arrays, frame, time, box):
+        return order_parameters(arrays["orientation"], time)

@@ -28,7 +28,8 @@ import numpy as np
 import xarray as xr
 
 from . import order
-from .contacts import AnalysisError, check_range, pairs_within
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, positive
+from .contacts import check_range, pairs_within
 
 DEFAULT_MAX_FIBRES = 2000
 """Fibres per frame used for the pair functions unless told otherwise (None: all)."""
@@ -123,3 +124,36 @@ def pair_distributions(center, box, le_offset, *, aspect_ratio: float, orientati
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+SLAB_THICKNESS = positive("slab_thickness", None, "length of the g_perp shells and the hexatic layer slab (b); default r_p",
+                          type="float?")  # fmt: skip
+PARAMETERS = (
+    positive("r_max", None, "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box", type="float?"),
+    positive("dr", 0.2, "bin width (b)"),
+    positive("disc_radius", None, "radius of the g_par discs (b); default r_p", type="float?"),
+    SLAB_THICKNESS,
+    count("max_fibers", DEFAULT_MAX_FIBRES, "random subset of fibres per frame for the pair functions (null: all)",
+          type="int?"),
+    Parameter("seed", "int", 0, "seed of that subset", low=0, high=2**32 - 1),
+)  # fmt: skip
+"""The pair-function parameters (kinds ``pairs`` and ``phase``)."""
+
+
+def pair_options(values: dict) -> dict:
+    """The keyword arguments of ``pair_distributions`` among an analysis's parameter values."""
+    return {p.name: values[p.name] for p in PARAMETERS}
+
+
+class Pairs(FrameAnalysis):
+    """Kind ``pairs``: ``pair_distributions`` of every frame, the director from all its fibres."""
+
+    name = "pairs"
+    description = "g(r), g_par(r), g_perp(r) per frame"
+    parameters = FRAME_PARAMETERS + PARAMETERS
+    summary = ("g", "g_par", "g_perp")
+
+    def _frames(self, traj, arrays, frame, time, box):
+        return pair_distributions(arrays["center"], box, arrays["le_offset"], aspect_ratio=traj.meta.aspect_ratio,
+                                  orientation=arrays["orientation"], time=time, frame_index=frame,
+                                  **pair_options(self.values))  # fmt: skip

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from .contacts import AnalysisError
+from . import hexatic, order, pairs
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter
 
 THRESHOLDS = {
     "S_isotropic_max": 0.22,
@@ -140,3 +141,50 @@ def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, *, psi6
             **{f"threshold_{k}": float(v) for k, v in th.items()},
         },
     )
+
+
+def _threshold(name: str, doc: str, low: float, high: float | None, low_open: bool = False) -> Parameter:
+    return Parameter(name, "float", THRESHOLDS[name], doc, low=low, high=high, low_open=low_open)
+
+
+THRESHOLD_PARAMETERS = (
+    _threshold("S_isotropic_max", "isotropic if <S> is at most this", -0.5, 1.0),
+    _threshold("S_nematic_min", "orientationally ordered if <S> is at least this", -0.5, 1.0),
+    _threshold("psi6_solid_min", "layered and <psi6> = <|psi_j|> at least this: solid", 0.0, 1.0),
+    _threshold("psi6_smectic_low", "lower end of the smectic <psi6> the thesis observed (flag outside)", 0.0, 1.0),
+    _threshold("psi6_smectic_high", "upper end of the smectic <psi6> the thesis observed (flag outside)", 0.0, 1.0),
+    _threshold("zero_level", "g_par 'goes to zero' between the layers: its minimum is at most this", 0.0, None),
+    _threshold("peak_contrast", "g_par has peaks: peak / minimum at least this", 0.0, None, low_open=True),
+    _threshold("spacing_tolerance", "the g_par peak is searched within this fraction of L + D", 0.0, 1.0,
+               low_open=True),
+)  # fmt: skip
+"""The classification thresholds (Sec. 3.3.2) as parameters of kind ``phase``."""
+
+
+class Phase(FrameAnalysis):
+    """Kind ``phase``: order, pairs and hexatic on every frame, block averaged, then ``classify_phase``."""
+
+    name = "phase"
+    description = "isotropic / nematic / smectic / solid from S, g_par and psi6 (Sec. 3.3.2)"
+    parameters = FRAME_PARAMETERS + pairs.PARAMETERS + hexatic.PARAMETERS + THRESHOLD_PARAMETERS
+    ordered = FrameAnalysis.ordered + (("S_isotropic_max", "S_nematic_min", False),
+                                       ("psi6_smectic_low", "psi6_smectic_high", False),
+                                       ("psi6_smectic_high", "psi6_solid_min", False))  # fmt: skip
+    summary = ("S", "psi6", "psi6_local", "g", "g_par", "g_perp", "f_theta")
+
+    def _frames(self, traj, arrays, frame, time, box):
+        rp = traj.meta.aspect_ratio
+        o = order.order_parameters(arrays["orientation"], time)
+        n = o["director"].values
+        g = pairs.pair_distributions(arrays["center"], box, arrays["le_offset"], aspect_ratio=rp, director=n,
+                                     time=time, frame_index=frame, **pairs.pair_options(self.values))  # fmt: skip
+        h = hexatic.hexatic_order(arrays["center"], box, arrays["le_offset"], aspect_ratio=rp, director=n,
+                                  **hexatic.hexatic_options(self.values))  # fmt: skip
+        return xr.merge([o[["S", "biaxiality", "director", "time"]], g[["g", "g_par", "g_perp"]],
+                         h[["psi6", "psi6_local", "f_theta"]]], combine_attrs="drop")  # fmt: skip
+
+    def _conclude(self, stacked):
+        rp = float(stacked["aspect_ratio"].values.ravel()[0])
+        th = {k: self.values[k] for k in THRESHOLDS}
+        return classify_phase(float(stacked["S_mean"]), stacked["r"].values, stacked["g_par_mean"].values,
+                              float(stacked["psi6_local_mean"]), rp, psi6_global=float(stacked["psi6_mean"]), **th)  # fmt: skip

@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 
 from ..scene import fiber_volume
-from .contacts import AnalysisError
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, positive
 
 
 def bin_counts(box, bin_side: float) -> np.ndarray:
@@ -85,3 +85,28 @@ def intensity_of_segregation(center, box, *, bin_side: float, segment_volume=Non
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+class Segregation(FrameAnalysis):
+    """Kind ``segregation``: ``intensity_of_segregation`` of every frame."""
+
+    name = "segregation"
+    description = "intensity of segregation (Eqs. 2.142-2.143)"
+    parameters = FRAME_PARAMETERS + (
+        positive("bin_side", None, "bin side (b); default 1.5 r_p", type="float?"),
+        positive("segment_volume", None,
+                 "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)",
+                 type="float?"),
+    )  # fmt: skip
+    summary = ("intensity",)
+    needs = ("time", "center")
+    variables = ("center",)
+
+    def _frames(self, traj, arrays, frame, time, box):
+        p, meta = self.values, traj.meta
+        side = 1.5 * meta.aspect_ratio if p["bin_side"] is None else p["bin_side"]
+        volume = p["segment_volume"]
+        if volume is None and meta.fibre_of_segment is not None:  # linked: Phi = N_fib (2 pi r_p + 4 pi/3) / V
+            volume = fiber_volume(meta.fiber_aspect_ratio) / meta.segments
+        return intensity_of_segregation(arrays["center"], box, bin_side=side, segment_volume=volume,
+                                        aspect_ratio=meta.aspect_ratio, time=time)  # fmt: skip

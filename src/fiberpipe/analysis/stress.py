@@ -19,6 +19,8 @@ import xarray as xr
 
 from ..physics.stress import COMPONENTS, normal_stress_differences, relative_viscosity
 from . import statistics
+from .base import BLOCK, END, ROTATIONAL_DIFFUSIVITY, START, WINDOW, Analysis, AnalysisError, count, \
+    effective_rotational_diffusivity
 
 SUMMARY = ("eta_r", "N1", "N2", "N1_per_DR", "N2_per_DR", "S", "sigma", "eta_r_virial", "eta_r_stresslet",
            "eta_r_brownian")  # fmt: skip
@@ -82,3 +84,36 @@ def stress_analysis(time, stress, shear_rate: float, *, parts=None, order_S=None
     return ds.merge(
         statistics.summarise(ds, names, dim="series", time="time", block=block, start=start).squeeze("run", drop=True)
     )
+
+
+SERIES_PARTS = {"virial": "series_stress_virial", "stresslet": "series_stress_stresslet",
+                "brownian": "series_stress_brownian"}  # fmt: skip
+"""The stress parts of a trajectory's in-run series, by name."""
+
+
+class Stress(Analysis):
+    """Kind ``stress``: ``stress_series`` of the written entries (``series_step >= 0``) of the in-run series."""
+
+    name = "stress"
+    description = "eta_r, N1, N2, S from the in-run stress series, block averaged (Eqs. 3.17-3.18)"
+    parameters = (count("chunk", 100_000, "series entries read at a time"), BLOCK, START, END, ROTATIONAL_DIFFUSIVITY)
+    ordered = WINDOW
+    summary = SUMMARY
+    time_dim = "series"
+    needs = ("series_step", "series_time", "series_stress")
+
+    def _compute(self, traj):
+        ds, meta, p = traj.ds, traj.meta, self.values
+        written = np.flatnonzero(np.asarray(ds["series_step"].values) >= 0)
+        if written.size == 0:
+            raise AnalysisError("trajectory", f"{meta.path} has no written series entries")
+        d_r = effective_rotational_diffusivity(meta, p["rotational_diffusivity"])
+        pieces = []
+        for begin in range(0, written.size, p["chunk"]):
+            sub = ds.isel(series=written[begin : begin + p["chunk"]])
+            parts = {k: sub[v].values for k, v in SERIES_PARTS.items() if v in sub}
+            order_S = sub["series_order_S"].values if "series_order_S" in sub else None
+            pieces.append(stress_series(sub["series_time"].values, sub["series_stress"].values, meta.shear_rate,
+                                        parts=parts, order_S=order_S, rotational_diffusivity=d_r))  # fmt: skip
+        out = xr.concat(pieces, dim="series", data_vars="minimal", coords="minimal", compat="override")
+        return out.assign_coords(series=np.arange(out.sizes["series"]))
