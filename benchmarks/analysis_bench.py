@@ -56,8 +56,8 @@ def analyses(d):
     series = np.random.default_rng(1).normal(size=(n_series, 6))
     return {
         "order": lambda: order_parameters(p, t),
-        "pairs": lambda: pair_distributions(x, box, off, aspect_ratio=rp, orientation=p),
-        "hexatic": lambda: hexatic_order(x, box, off, aspect_ratio=rp, orientation=p),
+        "pairs": lambda: pair_distributions(x, box, off, half_length=rp, orientation=p),
+        "hexatic": lambda: hexatic_order(x, box, off, half_length=rp, orientation=p),
         "clusters": lambda: find_clusters(x, p, box, off, half_length=rp),
         "segregation": lambda: intensity_of_segregation(x, box, bin_side=1.5 * rp, aspect_ratio=rp),
         "elastic (h histogram)": lambda: contact_separations(x, p, box, off, half_length=rp),
@@ -70,8 +70,8 @@ def analyses(d):
 def _phase(d):
     rp, box, x, p, off = d["aspect_ratio"], d["box"], d["center"], d["orientation"], d["offset"]
     n = order_parameters(p).director.values
-    g = pair_distributions(x, box, off, aspect_ratio=rp, director=n)
-    h = hexatic_order(x, box, off, aspect_ratio=rp, director=n)
+    g = pair_distributions(x, box, off, half_length=rp, director=n)
+    h = hexatic_order(x, box, off, half_length=rp, director=n)
     return classify_phase(float(np.mean(order_parameters(p).S)), g.r.values, g.g_par.values.mean(axis=0),
                           float(h.psi6_local.mean()), rp)  # fmt: skip
 

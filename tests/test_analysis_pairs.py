@@ -26,7 +26,7 @@ def test_ideal_gas_gives_one_within_statistical_error(rng, offset):
     n, frames = 1500, 6
     x = np.stack([syn.uniform_positions(rng, n, box) for _ in range(frames)])
     p = syn.unit_vectors(rng, frames * n).reshape(frames, n, 3)
-    ds = pair_distributions(x, box, offset, aspect_ratio=4.0, orientation=p, r_max=15.0, dr=0.5)
+    ds = pair_distributions(x, box, offset, half_length=4.0, orientation=p, r_max=15.0, dr=0.5)
     counts = expected_pairs_per_bin(ds, n, np.prod(box), frames)
     for name in ("g", "g_par", "g_perp"):
         g = ds[name].values.mean(axis=0)
@@ -38,7 +38,7 @@ def test_ideal_gas_gives_one_within_statistical_error(rng, offset):
 def test_subsample_is_unbiased(rng):
     box = np.array([40.0, 40.0, 40.0])
     x = np.stack([syn.uniform_positions(rng, 3000, box) for _ in range(4)])
-    ds = pair_distributions(x, box, 0.0, aspect_ratio=4.0, r_max=12.0, dr=1.0, max_fibers=1000)
+    ds = pair_distributions(x, box, 0.0, half_length=4.0, r_max=12.0, dr=1.0, max_fibers=1000)
     counts = expected_pairs_per_bin(ds, 1000, np.prod(box), 4)["g"]
     z = (ds.g.values.mean(axis=0) - 1.0) * np.sqrt(counts)
     assert np.all(np.abs(z) < 4.5) and ds.attrs["fibres_per_frame"] == 1000
@@ -48,7 +48,7 @@ def test_smectic_layers_give_g_par_peaks_one_spacing_apart(rng):
     rp = 4.0
     spacing = 2 * rp + 2.0  # L + D
     x, p, box = syn.layered(rng, n_layers=6, per_layer=400, spacing=spacing, width=50.0, jitter=0.4)
-    ds = pair_distributions(x, box, 0.0, aspect_ratio=rp, orientation=p, r_max=2.2 * spacing, dr=0.25)
+    ds = pair_distributions(x, box, 0.0, half_length=rp, orientation=p, r_max=2.2 * spacing, dr=0.25)
     r, g = ds.r.values, ds.g_par.values[0]
     first = np.argmax(np.where((r > 0.5 * spacing) & (r < 1.5 * spacing), g, -1))
     second = np.argmax(np.where((r > 1.5 * spacing) & (r < 2.2 * spacing), g, -1))
@@ -65,4 +65,4 @@ def test_range_beyond_half_box_is_refused(rng):
     box = np.array([30.0, 30.0, 30.0])
     x = syn.uniform_positions(rng, 100, box)
     with pytest.raises(AnalysisError, match="r_max"):
-        pair_distributions(x, box, 0.0, aspect_ratio=3.0, r_max=14.9)  # hypot(14.9, r_p) > 15
+        pair_distributions(x, box, 0.0, half_length=3.0, r_max=14.9)  # hypot(14.9, r_p) > 15

@@ -55,7 +55,7 @@ def structure(rng, kind):
 def test_synthetic_structures_are_recognised(rng, kind):
     x, p, box = structure(rng, kind)
     o = order_parameters(p)
-    g = pair_distributions(x, box, 0.0, aspect_ratio=RP, director=o.director.values, r_max=1.5 * SPACING)
-    h = hexatic_order(x, box, 0.0, aspect_ratio=RP, director=o.director.values)
+    g = pair_distributions(x, box, 0.0, half_length=RP, director=o.director.values, r_max=1.5 * SPACING)
+    h = hexatic_order(x, box, 0.0, half_length=RP, director=o.director.values)
     ds = classify_phase(float(o.S[0]), g.r.values, g.g_par.values[0], float(h.psi6_local[0]), RP)
     assert str(ds.phase.values) == kind, ds.attrs["reasons"]

@@ -49,11 +49,11 @@ def test_hexagonal_layers_have_six_fold_bond_order():
     a = 2.4
     box = np.array([2 * (2 * RP + 2 + LATTICE_GAP) + 0.01, 8 * a, 10 * a * np.sqrt(3) / 2])
     pos, axes = aligned_lattice(2 * 8 * 10, box, RP, kind="hexagonal")
-    h = hexatic_order(pos, box, 0.0, aspect_ratio=RP, director=[1.0, 0.0, 0.0])
+    h = hexatic_order(pos, box, 0.0, half_length=RP, director=[1.0, 0.0, 0.0])
     assert float(h.psi6_local[0]) == pytest.approx(1.0, abs=1e-12)
     assert float(h.psi6[0]) == pytest.approx(1.0, abs=1e-12)
     rect, _ = aligned_lattice(2 * 8 * 10, box, RP, kind="rectangular")
-    assert float(hexatic_order(rect, box, 0.0, aspect_ratio=RP, director=[1.0, 0.0, 0.0]).psi6_local[0]) < 0.9
+    assert float(hexatic_order(rect, box, 0.0, half_length=RP, director=[1.0, 0.0, 0.0]).psi6_local[0]) < 0.9
 
 
 def test_scene_init_hexagonal_and_bad_values():

@@ -137,7 +137,8 @@ BLOCK = positive("block", statistics.DEFAULT_BLOCK, "block length for averages (
 START = Parameter("start", "float", statistics.DEFAULT_START, "first time of the block averages (t_s)")
 END = Parameter("end", "float?", None, "last time of the block averages (t_s, > start); default the end of the run")
 ROTATIONAL_DIFFUSIVITY = Parameter("rotational_diffusivity", "float?", None,
-                                   "D_R* = D_R t_s (for N/(eta0 D_R) and D_R0); default from the file", low=0.0)  # fmt: skip
+                                   "D_R* = D_R t_s (for N/(eta0 D_R) and D_R0); default from the file",
+                                   low=0.0)  # fmt: skip
 FRAME_PARAMETERS = (EVERY, CHUNK, BLOCK, START, END)
 WINDOW = (("start", "end", True),)
 
@@ -203,9 +204,8 @@ class Analysis:
                 with open_trajectory(source, allow_partial=allow_partial, purpose=f"analysis '{self.name}'") as traj:
                     res, meta = self._compute_checked(traj), traj.meta
                 inputs.append(str(source))
-            for key, value in (("aspect_ratio", meta.aspect_ratio), ("shear_rate", meta.shear_rate),
-                               ("peclet", meta.peclet), ("rotational_diffusivity", meta.rotational_diffusivity)):  # fmt: skip
-                res[key] = ((), value)
+            for key in ("aspect_ratio", "shear_rate", "peclet", "rotational_diffusivity"):
+                res[key] = ((), getattr(meta, key))
             res["input"] = ((), inputs[-1])
             per_file.append(res)
         self.dataset = self._combine(per_file, inputs)
@@ -295,6 +295,13 @@ class FrameAnalysis(Analysis):
         if not pieces:
             raise AnalysisError("trajectory", "the file has no frames")
         return xr.concat(pieces, dim="frame", data_vars="minimal", coords="minimal", compat="override", join="outer")
+
+
+def row_half_length(meta: TrajectoryMeta) -> float:
+    """The half-length l (in b) of one row of a trajectory: its aspect ratio r_p (r_ps for the segments of linked
+    fibres), lengths being in the fibre radius b. Functions that need a length take ``half_length``; those that
+    need the dimensionless shape (resistance functions, the fibre volume) take ``aspect_ratio``."""
+    return meta.aspect_ratio
 
 
 def default_cutoff(meta: TrajectoryMeta, value: float | None) -> float:

@@ -30,7 +30,9 @@ import numpy as np
 import xarray as xr
 
 from .. import space
-from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive
+from .base import (
+    FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive, row_half_length,
+)
 from .contacts import segment_contacts
 
 BOX_VOLUME_FACTOR = 12.0**1.5
@@ -234,6 +236,6 @@ class Clusters(FrameAnalysis):
     def _frames(self, traj, arrays, frame, time, box):
         p, meta = self.values, traj.meta
         return find_clusters(arrays["center"], arrays["orientation"], box, arrays["le_offset"],
-                             half_length=meta.aspect_ratio, h_cut=default_cutoff(meta, p["h_cut"]),
+                             half_length=row_half_length(meta), h_cut=default_cutoff(meta, p["h_cut"]),
                              fibre=meta.fibre_of_segment, min_size=p["min_size"], major_fraction=p["major_fraction"],
                              time=time)  # fmt: skip

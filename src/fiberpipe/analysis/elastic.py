@@ -18,7 +18,9 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive
+from .base import (
+    FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive, row_half_length,
+)
 from .contacts import segment_contacts
 
 
@@ -134,7 +136,7 @@ class Elastic(FrameAnalysis):
     def _frames(self, traj, arrays, frame, time, box):
         p, meta, ds = self.values, traj.meta, traj.ds
         out = contact_separations(arrays["center"], arrays["orientation"], box, arrays["le_offset"],
-                                  half_length=meta.aspect_ratio, h_max=default_cutoff(meta, p["h_max"]),
+                                  half_length=row_half_length(meta), h_max=default_cutoff(meta, p["h_max"]),
                                   bins=p["bins"], h_min=p["h_min"], fibre=meta.fibre_of_segment, time=time)  # fmt: skip
         if "series_elastic_energy" in ds:
             # linked fibres: the in-run Eq. 4.11 energy at the series entry of each frame's step

@@ -25,7 +25,7 @@ import numpy as np
 import xarray as xr
 
 from . import order
-from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, count, positive
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, count, positive, row_half_length
 from .contacts import check_range, pairs_within, plane_basis
 from .pairs import SLAB_THICKNESS
 
@@ -48,7 +48,7 @@ def _nearest_in_layer(pos, box, offset, n, e1, e2, r_search, half_slab):
     return src[srt], a[srt], b[srt]
 
 
-def hexatic_order(center, box, le_offset, *, aspect_ratio: float, orientation=None, director=None,
+def hexatic_order(center, box, le_offset, *, half_length: float, orientation=None, director=None,
                   r_search: float = 8.0, slab_thickness=None, theta_bins: int = 180, time=None) -> xr.Dataset:  # fmt: skip
     """Per-frame psi_6 (per fibre and averaged) and f(theta) for centres (frames, N, 3) and offsets (frames,).
 
@@ -60,7 +60,7 @@ def hexatic_order(center, box, le_offset, *, aspect_ratio: float, orientation=No
     n_frames, n_fib = x.shape[:2]
     box = np.asarray(box, dtype=float)
     offsets = np.broadcast_to(np.asarray(le_offset, dtype=float), (n_frames,))
-    T = float(aspect_ratio) if slab_thickness is None else float(slab_thickness)
+    T = float(half_length) if slab_thickness is None else float(slab_thickness)
     for key, value in (("r_search", r_search), ("slab_thickness", T), ("theta_bins", theta_bins)):
         if not value > 0:
             raise AnalysisError(key, f"must be positive, got {value}")
@@ -142,5 +142,5 @@ class Hexatic(FrameAnalysis):
     summary = ("psi6", "psi6_local", "f_theta")
 
     def _frames(self, traj, arrays, frame, time, box):
-        return hexatic_order(arrays["center"], box, arrays["le_offset"], aspect_ratio=traj.meta.aspect_ratio,
+        return hexatic_order(arrays["center"], box, arrays["le_offset"], half_length=row_half_length(traj.meta),
                              orientation=arrays["orientation"], time=time, **hexatic_options(self.values))  # fmt: skip

@@ -28,16 +28,17 @@ import numpy as np
 import xarray as xr
 
 from . import order
-from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, positive
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, positive, row_half_length
 from .contacts import check_range, pairs_within
 
 DEFAULT_MAX_FIBRES = 2000
 """Fibres per frame used for the pair functions unless told otherwise (None: all)."""
 
 
-def default_ranges(aspect_ratio: float, box, r_max=None, disc_radius=None, slab_thickness=None):
-    """Fill in r_max, disc radius R and slab thickness T (all in b) and check that they fit the box."""
-    rp = float(aspect_ratio)
+def default_ranges(half_length: float, box, r_max=None, disc_radius=None, slab_thickness=None):
+    """Fill in r_max, disc radius R and slab thickness T (all in b; defaults from the fibre half-length l) and
+    check that they fit the box."""
+    rp = float(half_length)
     R = rp if disc_radius is None else float(disc_radius)
     T = rp if slab_thickness is None else float(slab_thickness)
     pad = max(R, 0.5 * T)
@@ -51,7 +52,7 @@ def default_ranges(aspect_ratio: float, box, r_max=None, disc_radius=None, slab_
     return float(r_max), R, T
 
 
-def pair_distributions(center, box, le_offset, *, aspect_ratio: float, orientation=None, director=None,
+def pair_distributions(center, box, le_offset, *, half_length: float, orientation=None, director=None,
                        r_max=None, dr: float = 0.2, disc_radius=None, slab_thickness=None, max_fibers=DEFAULT_MAX_FIBRES,
                        seed: int = 0, time=None, frame_index=None) -> xr.Dataset:  # fmt: skip
     """Per-frame g(r), g_par(r), g_perp(r) for centres (frames, N, 3) (wrapped) and LE offsets (frames,).
@@ -68,7 +69,7 @@ def pair_distributions(center, box, le_offset, *, aspect_ratio: float, orientati
     offsets = np.broadcast_to(np.asarray(le_offset, dtype=float), (n_frames,))
     if not dr > 0:
         raise AnalysisError("dr", f"must be positive, got {dr}")
-    r_max, R, T = default_ranges(aspect_ratio, box, r_max, disc_radius, slab_thickness)
+    r_max, R, T = default_ranges(half_length, box, r_max, disc_radius, slab_thickness)
     if director is not None:
         nvec = np.broadcast_to(np.asarray(director, dtype=float), (n_frames, 3))
     elif orientation is not None:
@@ -154,6 +155,6 @@ class Pairs(FrameAnalysis):
     summary = ("g", "g_par", "g_perp")
 
     def _frames(self, traj, arrays, frame, time, box):
-        return pair_distributions(arrays["center"], box, arrays["le_offset"], aspect_ratio=traj.meta.aspect_ratio,
+        return pair_distributions(arrays["center"], box, arrays["le_offset"], half_length=row_half_length(traj.meta),
                                   orientation=arrays["orientation"], time=time, frame_index=frame,
                                   **pair_options(self.values))  # fmt: skip

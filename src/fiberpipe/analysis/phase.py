@@ -25,7 +25,7 @@ import numpy as np
 import xarray as xr
 
 from . import hexatic, order, pairs
-from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, row_half_length
 
 THRESHOLDS = {
     "S_isotropic_max": 0.22,
@@ -65,7 +65,7 @@ def layering(r, g_par, spacing: float, *, zero_level: float = 0.1, peak_contrast
             "minimum_value": g_min, "reason": ""}  # fmt: skip
 
 
-def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, *, psi6_global: float = float("nan"),
+def classify_phase(S: float, r, g_par, psi6: float, half_length: float, *, psi6_global: float = float("nan"),
                    **thresholds) -> xr.Dataset:
     """Label a state from its averaged <S>, g_par(r) (r in b) and <psi6> = <|psi_j|>; the evidence comes with
     the label (``psi6_global`` = |<psi_j>|, reported only)."""
@@ -73,7 +73,7 @@ def classify_phase(S: float, r, g_par, psi6: float, aspect_ratio: float, *, psi6
     if unknown:
         raise AnalysisError(min(unknown), f"unknown threshold; allowed: {sorted(THRESHOLDS)}")
     th = {**THRESHOLDS, **thresholds}
-    spacing = 2.0 * (float(aspect_ratio) + 1.0)
+    spacing = 2.0 * (float(half_length) + 1.0)  # L + D = 2 l + 2 b
     lay = layering(r, g_par, spacing, zero_level=th["zero_level"], peak_contrast=th["peak_contrast"],
                    spacing_tolerance=th["spacing_tolerance"])  # fmt: skip
     reasons, coexistence, outside = [], False, False
@@ -173,18 +173,18 @@ class Phase(FrameAnalysis):
     summary = ("S", "psi6", "psi6_local", "g", "g_par", "g_perp", "f_theta")
 
     def _frames(self, traj, arrays, frame, time, box):
-        rp = traj.meta.aspect_ratio
+        length = row_half_length(traj.meta)
         o = order.order_parameters(arrays["orientation"], time)
         n = o["director"].values
-        g = pairs.pair_distributions(arrays["center"], box, arrays["le_offset"], aspect_ratio=rp, director=n,
+        g = pairs.pair_distributions(arrays["center"], box, arrays["le_offset"], half_length=length, director=n,
                                      time=time, frame_index=frame, **pairs.pair_options(self.values))  # fmt: skip
-        h = hexatic.hexatic_order(arrays["center"], box, arrays["le_offset"], aspect_ratio=rp, director=n,
+        h = hexatic.hexatic_order(arrays["center"], box, arrays["le_offset"], half_length=length, director=n,
                                   **hexatic.hexatic_options(self.values))  # fmt: skip
         return xr.merge([o[["S", "biaxiality", "director", "time"]], g[["g", "g_par", "g_perp"]],
                          h[["psi6", "psi6_local", "f_theta"]]], combine_attrs="drop")  # fmt: skip
 
     def _conclude(self, stacked):
-        rp = float(stacked["aspect_ratio"].values.ravel()[0])
+        length = float(stacked["aspect_ratio"].values.ravel()[0])  # l = r_p b, lengths in b
         th = {k: self.values[k] for k in THRESHOLDS}
         return classify_phase(float(stacked["S_mean"]), stacked["r"].values, stacked["g_par_mean"].values,
-                              float(stacked["psi6_local_mean"]), rp, psi6_global=float(stacked["psi6_mean"]), **th)  # fmt: skip
+                              float(stacked["psi6_local_mean"]), length, psi6_global=float(stacked["psi6_mean"]), **th)  # fmt: skip

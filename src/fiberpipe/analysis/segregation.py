@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 
 from ..scene import fiber_volume
-from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, positive
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, positive, row_half_length
 
 
 def bin_counts(box, bin_side: float) -> np.ndarray:
@@ -104,7 +104,7 @@ class Segregation(FrameAnalysis):
 
     def _frames(self, traj, arrays, frame, time, box):
         p, meta = self.values, traj.meta
-        side = 1.5 * meta.aspect_ratio if p["bin_side"] is None else p["bin_side"]
+        side = 1.5 * row_half_length(meta) if p["bin_side"] is None else p["bin_side"]
         volume = p["segment_volume"]
         if volume is None and meta.fibre_of_segment is not None:  # linked: Phi = N_fib (2 pi r_p + 4 pi/3) / V
             volume = fiber_volume(meta.fiber_aspect_ratio) / meta.segments
