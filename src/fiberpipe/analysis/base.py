@@ -62,7 +62,7 @@ class Parameter:
     letters: str | None = None
 
     def range_text(self) -> str:
-        """The allowed values as text: '[1, 2147483647]', '(0, inf]', "letters of 'xyz'", 'true or false'."""
+        """The allowed values as text: '[1, 2147483647]', '(0, inf]', 'finite', "letters of 'xyz'"."""
         if self.letters is not None:
             return f"letters of {self.letters!r}"
         base = self.type.rstrip("?")
@@ -70,6 +70,9 @@ class Parameter:
             return "true or false"
         if base == "str":
             return "any string"
+
+        if self.low is None and self.high is None:
+            return "finite"
 
         def text(v, missing):
             return missing if v is None else (str(int(v)) if float(v).is_integer() else f"{v:g}")
