@@ -29,8 +29,9 @@ from ..physics.langevin import ballistic_time, relaxation_times
 from ..physics.quaternion import rotation_matrix
 from ..physics.resistance import resistance_functions
 from . import statistics
-from .base import CHUNK, ROTATIONAL_DIFFUSIVITY, Analysis, AnalysisError, Parameter, count, \
-    effective_rotational_diffusivity, positive
+from .base import (
+    CHUNK, ROTATIONAL_DIFFUSIVITY, Analysis, AnalysisError, Parameter, count, effective_rotational_diffusivity, positive,
+)
 
 _AXES = {"x": 0, "y": 1, "z": 2}
 

@@ -187,4 +187,5 @@ class Phase(FrameAnalysis):
         length = float(stacked["aspect_ratio"].values.ravel()[0])  # l = r_p b, lengths in b
         th = {k: self.values[k] for k in THRESHOLDS}
         return classify_phase(float(stacked["S_mean"]), stacked["r"].values, stacked["g_par_mean"].values,
-                              float(stacked["psi6_local_mean"]), length, psi6_global=float(stacked["psi6_mean"]), **th)  # fmt: skip
+                              float(stacked["psi6_local_mean"]), length, psi6_global=float(stacked["psi6_mean"]),
+                              **th)  # fmt: skip

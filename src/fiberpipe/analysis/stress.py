@@ -19,8 +19,9 @@ import xarray as xr
 
 from ..physics.stress import COMPONENTS, normal_stress_differences, relative_viscosity
 from . import statistics
-from .base import BLOCK, END, ROTATIONAL_DIFFUSIVITY, START, WINDOW, Analysis, AnalysisError, count, \
-    effective_rotational_diffusivity
+from .base import (
+    BLOCK, END, ROTATIONAL_DIFFUSIVITY, START, WINDOW, Analysis, AnalysisError, count, effective_rotational_diffusivity,
+)
 
 SUMMARY = ("eta_r", "N1", "N2", "N1_per_DR", "N2_per_DR", "S", "sigma", "eta_r_virial", "eta_r_stresslet",
            "eta_r_brownian")  # fmt: skip
