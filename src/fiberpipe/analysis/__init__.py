@@ -6,9 +6,9 @@ analysis/base.py: declared parameters, computed on files or arrays). ``catalogue
 ``runner`` writes their results (``fiberpipe analyze``). See docs/analysis.md.
 """
 
-from .clusters import Clusters, find_clusters
 from .base import Analysis, AnalysisError, FrameAnalysis, Parameter, trajectory_from_arrays
 from .catalogue import KINDS
+from .clusters import Clusters, find_clusters
 from .diffusion import Diffusion, diffusivities, short_time_diffusivities
 from .elastic import Elastic, contact_separations, elastic_energy
 from .hexatic import Hexatic, hexatic_order
