@@ -1,14 +1,17 @@
 """Helpers of the parity tests of the compiled backends against the NumPy reference (test_cpu_backend.py,
-test_gpu_emulated.py): relative differences, state and record comparisons, a start valid for any LE offset."""
+test_gpu_emulated.py, test_gpu_backend.py): relative differences, state and record comparisons, a start valid for
+any LE offset, the inertial parity scene."""
 from __future__ import annotations
 
 import numpy as np
 
-from fiberpipe.engine.initial import random_sequential_addition
+from fiberpipe.engine.initial import random_sequential_addition, thermal_velocities
 from fiberpipe.engine.state import State
 from fiberpipe.physics import quaternion
+from fiberpipe.scene import build_scene
 
-STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain")
+STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "le_offset", "strain",
+                "angular_velocity")
 
 
 def rel(a, b) -> float:
@@ -39,7 +42,7 @@ def compare_records(ra, rb, tol) -> None:
 
 def sheared_start(scene, offsets) -> State:
     """A random start that stays valid for any Lees-Edwards offset (no fibre interacts across the z faces), with
-    the given offsets."""
+    the given offsets (and thermal velocities for the inertial model)."""
     box = np.asarray(scene.box, dtype=float)
     inner = box.copy()
     inner[2] -= 2.0 * scene.half_length + 2.0 + scene.interaction.cutoff + 1.0
@@ -50,4 +53,15 @@ def sheared_start(scene, offsets) -> State:
         quat.append(quaternion.from_axis(axes))
     st = State.fresh(np.stack(pos), np.stack(quat), np.tile(box, (scene.replicas, 1)))
     st.le_offset[:] = offsets
+    if scene.mass > 0:
+        thermal_velocities(scene, st)
     return st
+
+
+def inertial_scene(**kw):
+    """The inertial parity scene (appendix A, m* = 1e-2): two sheared replicas (Pe 1 and 3) of 200 fibres at phi 0.08
+    in boxes of 3+ cells a side, with contacts, Verlet rebuilds within 200 steps and LE offsets (sheared_start)."""
+    base = dict(aspect_ratio=5.0, n_fibers=200, volume_fraction=0.08, peclet=[1.0, 3.0], replicas=2, dt=1e-4, t_end=0.1,
+                init="random", output=dict(every=1e-2, series_every=10), seed=11, mass=1e-2)
+    base.update(kw)
+    return build_scene(base)

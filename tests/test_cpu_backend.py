@@ -22,7 +22,7 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.engine.simulation import run
 from fiberpipe.scene import ConfigError, build_scene, load_scene
-from parity import compare_records, compare_states, rel, sheared_start
+from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
 
 @pytest.fixture(scope="module")
 def cpu():
@@ -174,6 +174,38 @@ def test_orientation_jump_same_diagnosis_as_numpy(cpu):
     compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
 
 
+def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
+    """The inertial model (appendix A): the exact OU update of velocities and angular velocities, same noise (blocks
+    0-2 of each fibre's counter), over 200 steps of two sheared replicas with contacts, LE offsets and rebuilds."""
+    scene = inertial_scene(backend="cpu")
+    state = sheared_start(scene, [17.3, -31.9])
+    assert np.any(state.angular_velocity != 0)  # thermal start
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    assert eng.inertial
+    for target in (23, 120, 200):  # calls that end between records
+        compare_records(ref.advance(target), eng.advance(target), 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
+    assert eng.pair_builds == ref.pair_builds > 0
+    assert min(r.contacts for r in ref.observe()) > 0
+    assert np.any(ref.state.unwrap_shift != 0)  # fibres crossed the periodic faces
+    compare_records(ref.observe(), eng.observe(), 1e-12)
+
+
+def test_inertial_blowup_same_diagnosis_as_numpy(cpu):
+    """A dense lattice with inertia and a step far too large for the repulsion: same BlowUp and last good state."""
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-4, t_end=1.0, peclet=1.0,
+                             output=dict(every=5e-2, series_every=10), seed=3, backend="cpu", mass=1e-3))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    with pytest.raises(BlowUp) as e_ref:
+        ref.advance(1000)
+    with pytest.raises(BlowUp) as e_cpu:
+        eng.advance(1000)
+    assert str(e_cpu.value) == str(e_ref.value)
+    compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
+
+
 SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-5, t_end=0.003,
              output=dict(every=0.001, series_every=50), seed=11, backend="cpu")
 
@@ -207,15 +239,36 @@ def test_resume_is_exact_and_equals_numpy(cpu, tmp_path):
 
 def test_auto_and_cpu_resolve(cpu):
     assert resolve(build_scene({**SMALL, "backend": "auto"})) == "cpu"
-    assert resolve(build_scene({**SMALL, "backend": "auto", "mass": 1e-3})) == "numpy"  # no inertial model
-    with pytest.raises(ConfigError, match="backend"):
-        build_scene({**SMALL, "mass": 1e-3})
+    assert resolve(build_scene({**SMALL, "backend": "auto", "mass": 1e-3})) == "cpu"  # the inertial model too
     with pytest.raises(ConfigError, match="precision"):
         build_scene({**SMALL, "backend": "auto", "precision": "float32"})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # its small box
         flexible = load_scene(Path(__file__).parents[1] / "config/scenes/flexible_example.yaml", overrides={"backend": "auto"})
     assert resolve(flexible) == "numpy"  # no CPU engine for linked fibres
+
+
+def test_inertial_resume_is_exact_and_equals_numpy(cpu, tmp_path):
+    """Velocities and angular velocities are checkpointed: a crashed and resumed inertial run is bit-identical."""
+    import netCDF4
+
+    config = {**SMALL, "mass": 1e-2}
+    scene = build_scene(config)
+    ref, out, reference = tmp_path / "ref.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
+    run(scene, ref)
+
+    def crash_after_two_frames(step, total):
+        if step >= 200:
+            raise Crash
+
+    with pytest.raises(Crash):
+        run(scene, out, progress=crash_after_two_frames)
+    run(scene, out, resume=True)
+    run(build_scene({**config, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
+        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S"):
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
 
 
 def test_no_compiler_falls_back_to_numpy_with_one_notice(monkeypatch, tmp_path):

@@ -1,18 +1,20 @@
-"""The layouts of kernels/rigid.cu's parameter vectors equal the Python tuples that fill them
-(backends/rigid_layout.py, used by the cupy and the cpu backends): an index that drifted would feed one parameter
-into another's slot without any error."""
+"""The layouts of kernels/rigid.cu's parameter vectors (and of kernels/inertial.cuh's coefficient rows) equal the
+Python tuples that fill them (backends/rigid_layout.py, used by the cupy and the cpu backends): an index that drifted
+would feed one parameter into another's slot without any error."""
 import re
 from pathlib import Path
 
 import fiberpipe
 from fiberpipe.backends import rigid_layout as L
 
-RIGID_CU = (Path(fiberpipe.__file__).parent / "kernels" / "rigid.cu").read_text()
+KERNELS = Path(fiberpipe.__file__).parent / "kernels"
+RIGID_CU = (KERNELS / "rigid.cu").read_text()
+INERTIAL_CUH = (KERNELS / "inertial.cuh").read_text()
 
 
-def enum(name: str) -> dict[str, int]:
+def enum(name: str, source: str = RIGID_CU) -> dict[str, int]:
     """Entries of ``enum name { A = 0, B, C = 5, ... }`` with their values."""
-    body = re.search(r"enum\s+" + name + r"\s*\{(.*?)\};", RIGID_CU, re.S).group(1)
+    body = re.search(r"enum\s+" + name + r"\s*\{(.*?)\};", source, re.S).group(1)
     body = re.sub(r"//[^\n]*", "", body)
     out, value = {}, -1
     for item in (x.strip() for x in body.split(",")):
@@ -37,3 +39,33 @@ def test_per_replica_and_record_layouts_match():
         for key, value in enum(cname).items():
             assert getattr(L, key) == value, (cname, key)
         assert any(k.startswith(prefix) for k in enum(cname))
+
+
+def test_inertial_row_layout_matches():
+    """kernels/inertial.cuh's coefficient row = rigid_layout's IN_* (and its blocks in ou_coefficients' order)."""
+    inr = enum("Inr", INERTIAL_CUH)
+    assert inr == {k: getattr(L, k) for k in inr}
+    assert L.OU_BLOCKS == (L.IN_C, L.IN_DRIFT, L.IN_SIGMA_V, L.IN_A, L.IN_B)
+    assert L.IN_ROT == 5 * 3 and L.IN_GYRO == 2 * L.IN_ROT < L.IN_STRIDE
+
+
+def test_inertial_rows_hold_the_numpy_coefficients():
+    """Row r holds InertialUpdate's per-axis OU coefficients of replica r (translation, rotation) and 1 - I_par/I_perp."""
+    import numpy as np
+
+    from fiberpipe.engine.inertial import InertialUpdate
+    from fiberpipe.engine.rigid import RigidModel
+    from fiberpipe.scene import build_scene
+
+    config = dict(n_fibers=10, peclet=[1.0, 2.0], replicas=2, dt=1e-3, t_end=1.0, mass=0.05, allow_small_box=True,
+                  box=[100, 100, 100], output=dict(every=0.1))
+    scene = build_scene(config)
+    model = RigidModel(scene)
+    rows, update = L.inertial_rows(scene, model), InertialUpdate(scene, model)
+    assert not np.array_equal(rows[0], rows[1])  # D_R* differs between the replicas
+    for r in range(2):
+        for m, block in enumerate(L.OU_BLOCKS):
+            assert np.array_equal(rows[r, block:block + 3], update.trans[r][m])
+            assert np.array_equal(rows[r, L.IN_ROT + block:L.IN_ROT + block + 3], [update.rot[r][k][m] for k in range(3)])
+        assert rows[r, L.IN_GYRO] == 1.0 - update.inertia[2] / update.inertia[0]
+    assert not np.any(L.inertial_rows(build_scene({**config, "mass": 0.0}), model))

@@ -422,8 +422,6 @@ def build_scene(user: dict) -> Scene:
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
     if cfg["backend"] not in ("numpy", "cupy", "cpu", "auto"):
         raise ConfigError("backend", f"must be 'numpy', 'cupy', 'cpu' or 'auto', got {cfg['backend']!r}")
-    if cfg["backend"] == "cpu" and mass > 0:
-        raise ConfigError("backend", "the cpu backend has no inertial model (mass > 0); use 'numpy' or 'auto'")
     if cfg["precision"] not in ("float64", "float32"):
         raise ConfigError("precision", f"must be 'float64' or 'float32', got {cfg['precision']!r}")
     if cfg["backend"] in ("numpy", "auto") and cfg["precision"] != "float64":

@@ -1,7 +1,7 @@
 """Array backends behind one interface: ``numpy`` (reference, float64), ``cupy`` (CUDA RawKernels) and ``cpu``
 (the same kernels' per-fibre bodies compiled for the host, rigid model only), for the rigid model (numpy_backend,
 cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible). ``auto`` is ``cpu`` where the
-scene is one it runs (rigid, no inertia) and its engine builds, else ``numpy``; ``cpu`` where the engine cannot
+scene is one it runs (rigid, with or without inertia) and its engine builds, else ``numpy``; ``cpu`` where the engine cannot
 build falls back to ``numpy`` with a one-line notice.
 
 A backend is built from a Scene and an initial State and offers:
@@ -46,8 +46,8 @@ def resolve(scene) -> str:
     name = scene.backend
     if name not in ("cpu", "auto"):
         return name
-    if name == "auto" and (getattr(scene, "model", "rigid") != "rigid" or scene.mass > 0):
-        return "numpy"  # the cpu engine runs the rigid model without inertia only
+    if name == "auto" and getattr(scene, "model", "rigid") != "rigid":
+        return "numpy"  # the cpu engine runs the rigid model only (with or without inertia)
     from .cpu_build import EngineUnavailable, load_engine
 
     try:

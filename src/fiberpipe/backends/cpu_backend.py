@@ -7,6 +7,8 @@ host (kernels/host_engine.cpp, built once by cpu_build and loaded with ctypes), 
   and a restore is a copy back; forces, lists and cells live in the engine;
 * float64 follows the NumPy reference to rounding (same operation order, no contraction; sums in fibre order
   by one thread, so the bits do not depend on the number of threads), noise is the same counter-based stream;
+* the inertial model (``mass > 0``, appendix A) advances the velocities (``velocity_prev``, ``angular_velocity``)
+  by the exact per-axis OU update of kernels/inertial.cuh instead of AB2;
 * on NaN, runaway overlap or an orientation jump the engine stops at the failing step; the call is then replayed
   from its start to the step before, exactly (counter-based noise, lists that only add zeros), and that state
   becomes ``BlowUp.last_good`` with the NumPy backend's diagnosis (rigid_layout.raise_blowup).
@@ -18,7 +20,7 @@ import ctypes
 import numpy as np
 
 from .cpu_build import REAL_SUFFIX, load_engine
-from .rigid_layout import R_STRIDE, kernel_constants, raise_blowup, record_from_row
+from .rigid_layout import R_STRIDE, inertial_rows, kernel_constants, raise_blowup, record_from_row
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
 from ..engine.state import State
@@ -33,15 +35,13 @@ def _ptr(a: np.ndarray) -> ctypes.c_void_p:
 
 
 class CpuBackend:
-    """The backend interface of fiberpipe.backends, compiled for the host (rigid model, no inertia)."""
+    """The backend interface of fiberpipe.backends, compiled for the host (rigid model, with or without inertia)."""
 
     name = "cpu"
 
     def __init__(self, scene, state: State, *, precision: str | None = None):
         if getattr(scene, "model", "rigid") != "rigid":
             raise ValueError(f"the cpu backend runs the rigid model only, got model {scene.model!r}")
-        if scene.mass > 0.0:
-            raise NotImplementedError("the cpu backend has no inertial model (mass > 0); use backend: numpy")
         self.scene = scene
         self.model = RigidModel(scene)
         self.precision = precision or scene.precision
@@ -50,7 +50,7 @@ class CpuBackend:
         self.dtype = np.dtype(np.float32 if self.precision == "float32" else np.float64)
         self._lib = load_engine()
         self._fn = {k: getattr(self._lib, f"fpe_{k}_{REAL_SUFFIX[self.precision]}")
-                    for k in ("create", "destroy", "reset", "observe", "advance", "lists")}
+                    for k in ("create", "destroy", "reset", "observe", "advance", "lists", "inertial")}
         self.R, self.N = state.n_replicas, state.n_fibers
         it = scene.interaction  # as NumpyBackend: no pair search when no pair can interact
         self.needs_pairs = scene.n_fibers > 1 and (it.f_rep > 0 or it.f_att > 0)
@@ -58,7 +58,8 @@ class CpuBackend:
         self.constants = kernel_constants(scene, self.model, state.box, self.N)
         self.threads = int(self._lib.fpe_threads())
         RN = self.R * self.N
-        self._arrays = {k: np.zeros((RN, 4), dtype=self.dtype) for k in ("pos", "pax", "quat", "vprev", "qprev")}
+        self.inertial = scene.mass > 0.0
+        self._arrays = {k: np.zeros((RN, 4), dtype=self.dtype) for k in ("pos", "pax", "quat", "vprev", "qprev", "omega")}
         self._arrays["shift"] = np.zeros((RN, 4))
         self._arrays["rep"] = np.zeros((self.R, E_STRIDE))
         a = self._arrays
@@ -66,6 +67,9 @@ class CpuBackend:
         self._engine = self._fn["create"](
             self.R, self.N, _ptr(c.prm), _ptr(c.rprm), _ptr(c.rint), c.total_cells, self.every, int(scene.brownian),
             int(self.needs_pairs), *(_ptr(a[k]) for k in ("pos", "pax", "quat", "vprev", "qprev", "shift", "rep")))
+        if self.inertial:
+            self._inertial_rows = inertial_rows(scene, self.model)
+            self._fn["inertial"](self._engine, _ptr(self._inertial_rows), _ptr(a["omega"]))
         self._result = np.zeros(X_STRIDE, dtype=np.int64)
         self.pair_builds = 0
         self._builds_base = 0  # pair_builds minus the engine's count (which also counts the builds of replays)
@@ -94,6 +98,7 @@ class CpuBackend:
         put("pax", quaternion.axis(np.asarray(state.quaternion, dtype=self.dtype).astype(np.float64)))
         put("vprev", state.velocity_prev)
         put("qprev", state.quaternion_rate_prev)
+        put("omega", state.angular_velocity)
         put("shift", state.unwrap_shift)
         a["rep"][...] = 0
         a["rep"][:, E_OFF] = np.asarray(state.le_offset, dtype=np.float64)
@@ -111,7 +116,8 @@ class CpuBackend:
         f = lambda name, w: np.array(a[name][:, :w], dtype=np.float64).reshape(R, N, w)  # noqa: E731
         return State(position=f("pos", 3), quaternion=f("quat", 4), velocity_prev=f("vprev", 3), quaternion_rate_prev=f("qprev", 4),
                      unwrap_shift=f("shift", 3), box=self.constants.box.copy(), le_offset=a["rep"][:, E_OFF].copy(),
-                     strain=a["rep"][:, E_STRAIN].copy(), step=self.step, has_history=self.has_history)
+                     strain=a["rep"][:, E_STRAIN].copy(), step=self.step, has_history=self.has_history,
+                     angular_velocity=f("omega", 3))
 
     def neighbour_rows(self) -> list[list[int]]:
         """The engine's Verlet rows (for tests): the sorted neighbours of each fibre g = r N + n."""

@@ -1,4 +1,4 @@
-"""Build the CPU engine (kernels/host_engine.cpp with rigid.cu, physics.cuh, philox.cuh) once and cache it.
+"""Build the CPU engine (kernels/host_engine.cpp with rigid.cu, physics.cuh, philox.cuh, inertial.cuh) once and cache it.
 
 The shared library is compiled with the host's C++ compiler (``$CXX``, else g++, c++ or clang++) with OpenMP
 (without it, serially, if the compiler has none) and kept in ``$FIBERPIPE_CACHE``, else
@@ -25,7 +25,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-SOURCES = ("host_engine.cpp", "rigid.cu", "physics.cuh", "philox.cuh")
+SOURCES = ("host_engine.cpp", "rigid.cu", "physics.cuh", "philox.cuh", "inertial.cuh")
 BASE_FLAGS = ("-std=c++17", "-O3", "-ffp-contract=off", "-fno-strict-aliasing", "-fPIC", "-shared")
 OPENMP_FLAGS = ("-fopenmp",)
 REAL_SUFFIX = {"float64": "d", "float32": "f"}
@@ -120,6 +120,8 @@ def _declare(lib, s: str) -> None:
     getattr(lib, f"fpe_advance_{s}").restype = None
     getattr(lib, f"fpe_lists_{s}").argtypes = [p, p, p, i]
     getattr(lib, f"fpe_lists_{s}").restype = None
+    getattr(lib, f"fpe_inertial_{s}").argtypes = [p, p, p]
+    getattr(lib, f"fpe_inertial_{s}").restype = None
 
 
 def load_engine() -> ctypes.CDLL:

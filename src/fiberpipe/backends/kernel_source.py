@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 
-KERNEL_FILES = ("philox.cuh", "physics.cuh", "rigid.cu")
+KERNEL_FILES = ("philox.cuh", "physics.cuh", "inertial.cuh", "rigid.cu")
 TEMPLATED = ("k_bin", "k_build_list", "k_test_contact", "k_test_force", "k_test_minimum_image", "k_flops")
 TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
 PLAIN = ("k_test_philox", "k_test_normals")

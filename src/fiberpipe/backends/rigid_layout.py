@@ -27,6 +27,10 @@ RP_STRIDE = 10
 RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM = range(7)  # RI_SEED/STREAM: Scene.noise_key, uint32 bits
 RI_STRIDE = 8
 R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
+# the inertial model's coefficient row of a replica (kernels/inertial.cuh Inr): translation at 0, rotation at IN_ROT
+IN_C, IN_DRIFT, IN_SIGMA_V, IN_A, IN_B, IN_ROT, IN_GYRO, IN_STRIDE = 0, 3, 6, 9, 12, 15, 30, 32
+OU_BLOCKS = (IN_C, IN_DRIFT, IN_SIGMA_V, IN_A, IN_B)
+"""Offsets of the five per-axis blocks, in the order of physics.langevin.ou_coefficients' results."""
 
 
 @dataclass
@@ -88,6 +92,27 @@ def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:
     occupancy = max((n_fibers / np.prod(nc) for nc, brute in geometry if not brute), default=1.0)
     return KernelConstants(np.array([prm[k] for k in P_NAMES], dtype=np.float64), rprm, rint, box, geometry, max(1, base),
                            float(occupancy))
+
+
+def inertial_rows(scene, model) -> np.ndarray:
+    """(R, IN_STRIDE) float64: per replica the OU coefficients of engine.inertial.InertialUpdate (the NumPy backend's
+    own numbers, physics.langevin.ou_coefficients) per body axis, translation then rotation, and 1 - I_par/I_perp of
+    the gyroscopic turn; zeros without inertia (scene.mass == 0)."""
+    from ..engine.inertial import InertialUpdate
+
+    rows = np.zeros((scene.replicas, IN_STRIDE))
+    if scene.mass <= 0.0:
+        return rows
+    update = InertialUpdate(scene, model)
+    i_perp, _, i_par = update.inertia
+    for r in range(scene.replicas):
+        for block, trans in zip(OU_BLOCKS, update.trans[r]):
+            rows[r, block:block + 3] = trans
+        for k, axis in enumerate(update.rot[r]):
+            for block, value in zip(OU_BLOCKS, axis):
+                rows[r, IN_ROT + block + k] = value
+        rows[r, IN_GYRO] = 1.0 - i_par / i_perp
+    return rows
 
 
 def record_from_row(scene, model, box, n_fibers: int, r: int, step: int, row: np.ndarray) -> SeriesRecord:

@@ -6,7 +6,8 @@
 // fibres or pairs is done afterwards by one thread in fibre (pair) order, so results do not depend on the number
 // of threads. A step k -> k+1:
 //
-//   integrate  every fibre: rates from its force, record terms, noise, AB2, wrap, drift (fibre_integrate);
+//   integrate  every fibre: rates from its force, record terms, noise, AB2, wrap, drift (fibre_integrate; the
+//              inertial model's exact velocity update instead of AB2 after fpe_inertial: fibre_integrate_inertial);
 //   bookkeep   one thread a replica: stop at a bad state, offset and strain, the record row of step k (virial of
 //              state k's pairs, stresslet sums of this integration), the Verlet rebuild decision
 //              (VerletList.needs_rebuild) and, where it fired, the cell binning;
@@ -83,6 +84,9 @@ template <typename T> struct Engine {
     std::vector<Lists<T>> lists;
     std::vector<Progress> prog;
     long long builds;
+    // the inertial model (fpe_inertial_*): its coefficient rows (R, IN_STRIDE) and the caller's angular velocities
+    std::vector<double> inertial_rows;
+    T* omega = nullptr;
 
     const double* rp(int r) const { return rprm.data() + r * RP_STRIDE; }
     const int* ri(int r) const { return rint.data() + r * RI_STRIDE; }
@@ -107,8 +111,13 @@ template <typename T> struct Engine {
             double d2 = 0.0;
             bool turned = false;
             V3<T> wr;
-            fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
-                               record ? acc.data() + ACC * g : scratch, d2, wr, turned);
+            double* a = record ? acc.data() + ACC * g : scratch;
+            if (omega)
+                fibre_integrate_inertial<T>(g, n, r, si, prm.data(), rp(r), inertial_rows.data() + (size_t)r * IN_STRIDE, pos, pax, quat, vprev,
+                                            omega, qprev, force.data(), torque.data(), drift.data(), shift, a, d2, wr, turned);
+            else
+                fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
+                                   a, d2, wr, turned);
             dmax2[g] = d2;
             bad_jump[g] = turned ? 4ull : 0ull;
         }
@@ -544,6 +553,18 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
 
 FP_ENGINE_EXPORT(double, d)
 FP_ENGINE_EXPORT(float, f)
+
+// Switch an engine to the inertial model (appendix A): rows (R, IN_STRIDE) of inertial.cuh's coefficients (copied) and
+// the caller's angular velocities omega (R N, 4), advanced in place with the translational ones in vprev.
+#define FP_INERTIAL_EXPORT(T, S)                                                                                                               \
+    extern "C" void fpe_inertial_##S(void* e, const double* rows, T* omega) {                                                               \
+        fp::Engine<T>* x = static_cast<fp::Engine<T>*>(e);                                                                                    \
+        x->inertial_rows.assign(rows, rows + (size_t)x->R * fp::IN_STRIDE);                                                                    \
+        x->omega = omega;                                                                                                                      \
+    }
+
+FP_INERTIAL_EXPORT(double, d)
+FP_INERTIAL_EXPORT(float, f)
 
 extern "C" int fpe_threads() {
 #ifdef _OPENMP

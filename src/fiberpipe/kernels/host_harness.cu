@@ -16,7 +16,7 @@ template <typename T, bool MERGED>
 void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, double* rep, unsigned long long* repu,
                  T* pos, T* pax, T* quat, T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, int* cell_count,
                  int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap, int ccap,
-                 int total_cells, int brownian, int needs_pairs, int observe) {
+                 int total_cells, int brownian, int needs_pairs, int observe, const double* inertial_rows, T* omega, int inertial) {
     const long long step0 = ctr[C_STEP];
     const int nxt = MERGED ? (int)((step0 + 1) & 1) : 0;
     const int now = MERGED ? (int)(step0 & 1) : 0;
@@ -41,8 +41,11 @@ void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, cons
             double dmax2 = 0.0;
             V3<T> wr;
             bool turned = false;
-            const bool moved = fibre_integrate<T>((long long)r * N + n, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift,
-                                                  shift, acc, dmax2, wr, turned);
+            const long long g = (long long)r * N + n;
+            const bool moved = inertial ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
+                                                                      omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
+                                        : fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift,
+                                                             acc, dmax2, wr, turned);
             if (moved && cells)
                 bin_fibre<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
             if (turned) {
@@ -216,10 +219,11 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                              double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,             \
                                              const T* force, const T* torque, T* drift, double* shift, int* cell_count, int* cell_slots,     \
                                              double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap,     \
-                                             int ccap, int total_cells, int brownian, int needs_pairs, int observe) {                         \
+                                             int ccap, int total_cells, int brownian, int needs_pairs, int observe,                           \
+                                             const double* inertial_rows, T* omega, int inertial) {                                           \
         fp::h_integrate<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, vprev, qprev, force, torque, drift, shift,        \
                               cell_count, cell_slots, partial, records, flags, N, every, rec_cap, ccap, total_cells, brownian, needs_pairs,   \
-                              observe);                                                                                                      \
+                              observe, inertial_rows, omega, inertial);                                                                      \
     }                                                                                                                                            \
     extern "C" void h_k_forces_##S##_##MS(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint,      \
                                           double* rep, unsigned long long* repu, const T* pos, const T* pax, const T* quat, T* force,          \

@@ -71,4 +71,15 @@ FP_HD void brownian_six(unsigned int seed, unsigned int replica, long long step,
     box_muller_pair(b.w0, b.w1, out[4], out[5]);
 }
 
+// All 4 * blocks normals of brownian_normals(seed, replica, step, ., n_blocks=blocks)[fibre] (the inertial model: 3)
+FP_HD void brownian_blocks(unsigned int seed, unsigned int replica, long long step, unsigned int fibre, int blocks, double* out) {
+    const unsigned int lo = (unsigned int)((unsigned long long)step & 0xFFFFFFFFull);
+    const unsigned int hi = (unsigned int)(((unsigned long long)step >> 32) & 0xFFFFFFFFull);
+    for (int k = 0; k < blocks; ++k) {
+        const Words4 w = philox4x32_10(fibre, lo, hi, (unsigned int)k, seed, replica);
+        box_muller_pair(w.w0, w.w1, out[4 * k], out[4 * k + 1]);
+        box_muller_pair(w.w2, w.w3, out[4 * k + 2], out[4 * k + 3]);
+    }
+}
+
 }  // namespace fp

@@ -8,7 +8,8 @@
 //                 on the first step), Lees-Edwards offset and wrap, AB2-history correction on z crossings,
 //                 unwrap shift, non-affine end-point drift (block max -> one atomicMax per block and replica),
 //                 the orientation-jump check and the binning of the new centre into its cell (atomic slot;
-//                 the order inside a cell is fixed later by sorting each neighbour row);
+//                 the order inside a cell is fixed later by sorting each neighbour row); with ``inertial`` the
+//                 inertial model's exact velocity update (fibre_integrate_inertial, inertial.cuh) instead of AB2;
 //   k_forces      per fibre: if the replica's drift criterion (VerletList.needs_rebuild) fired, this fibre's
 //                 full (i and j) Verlet row over the Lees-Edwards cell stencil of neighbours.candidate_pairs,
 //                 sorted by neighbour index (a row is read only by its own thread); then a gather over the row
@@ -27,6 +28,7 @@
 // backend (host_engine.cpp, g++ with FP_HOST_ENGINE: no device-only code) runs them with pair_load as its engine.
 #include "philox.cuh"
 #include "physics.cuh"
+#include "inertial.cuh"
 
 namespace fp {
 
@@ -150,6 +152,49 @@ FP_HD void stresslet_bracket(const double* prm, double shear_d, const double P[3
         thesis_stresslet_bracket(shear_d, P, D, out);
 }
 
+// The end of every model's step for fibre g, from the old centre x and axis p to the unwrapped centre un and
+// orientation qn: space.wrap with the new offset, the stored velocity hv shifted by the z crossings (the images
+// removed; integrator.advance_replica), centre, quaternion, velocity and new axis stored, the unwrap shift, the
+// end-point drift of the Verlet criterion and the orientation-jump check.
+template <typename T>
+FP_HD void fibre_move(long long g, const StepInfo& info, const double* prm, const double* rp, const V3<T>& x, const V3<T>& p, const V3<T>& un,
+                      const Q4<T>& qn, V3<T> hv, T* pos, T* pax, T* quat, T* vprev, T* drift, double* shift, double& dmax2, V3<T>& wrapped,
+                      bool& turned) {
+    const double shear_d = rp[RP_SHEAR];
+    const T shear = (T)shear_d, dt = (T)prm[P_DT], l = (T)prm[P_L];
+    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
+    const T cz = f_rint(un.z / Lz);
+    const V3<T> wr = minimum_image<T>(un, Lx, Ly, Lz, (T)info.off_new);
+    if (shear_d != 0.0) hv.x -= cz * shear * Lz;
+    const V3<T> pn = quat_axis<T>(qn);
+    turned = (double)((p.x * pn.x + p.y * pn.y) + p.z * pn.z) < rp[RP_MAX_TURN_COS];
+    Store<T>::st3(pos, g, wr);
+    Store<T>::st4(quat, g, qn);
+    Store<T>::st3(vprev, g, hv);
+    Store<T>::st3(pax, g, pn);
+    const V3<T> sh = sub(wr, un);
+    if (sizeof(T) == 8 || sh.x != T(0) || sh.y != T(0) || sh.z != T(0)) {
+        double* s = shift + 4 * g;
+        s[0] += (double)sh.x;
+        s[1] += (double)sh.y;
+        s[2] += (double)sh.z;
+    }
+    if (info.needs_pairs) {
+        // VerletList.record_motion: end-point displacement minus the affine flow at the old end
+        for (int e = 0; e < 2; ++e) {
+            const T sl = (e == 0 ? T(-1) : T(1)) * l;
+            const V3<T> oe = add(x, scale(sl, p));
+            const V3<T> ne = add(un, scale(sl, pn));
+            V3<T> d = sub(ne, oe);
+            d.x -= shear * oe.z * dt;
+            const V3<T> a = add(Store<T>::ld3(drift, 2 * g + e), d);
+            Store<T>::st3(drift, 2 * g + e, a);
+            dmax2 = fmax(dmax2, (double)dot_np(a, a));
+        }
+    }
+    wrapped = wr;
+}
+
 // Rates, record terms, noise, AB2 (with the Brownian increment per P_NOISE_SCHEME), wrap, drift for fibre
 // g = r * N + n. acc[0:6] stresslet bracket, acc[6:12] pp (only when info.record); dmax2 the largest squared end
 // drift; turned: the axis rotated by more than its replica's limit (p_old . p_new < RP_MAX_TURN_COS); returns
@@ -159,8 +204,7 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
                            T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, double acc[12], double& dmax2,
                            V3<T>& wrapped, bool& turned) {
     const double shear_d = rp[RP_SHEAR];
-    const T shear = (T)shear_d, dt = (T)prm[P_DT], l = (T)prm[P_L];
-    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
+    const T shear = (T)shear_d, dt = (T)prm[P_DT];
     const V3<T> x = Store<T>::ld3(pos, g);
     const V3<T> p = Store<T>::ld3(pax, g);
     const V3<T> F = Store<T>::ld3(force, g);
@@ -216,39 +260,47 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
     }
     const V3<T> un = v3<T>(x.x + dx.x, x.y + dx.y, x.z + dx.z);
     const Q4<T> qn = quat_normalise<T>(Q4<T>{q.w + dq.w, q.x + dq.x, q.y + dq.y, q.z + dq.z});
-    // space.wrap with the new offset; crossings = the z images removed (integrator.advance_replica)
-    const T cz = f_rint(un.z / Lz);
-    const V3<T> wr = minimum_image<T>(un, Lx, Ly, Lz, (T)info.off_new);
-    V3<T> hv = u;
-    if (shear_d != 0.0) hv.x -= cz * shear * Lz;
-    const V3<T> pn = quat_axis<T>(qn);
-    turned = (double)((p.x * pn.x + p.y * pn.y) + p.z * pn.z) < rp[RP_MAX_TURN_COS];
-    Store<T>::st3(pos, g, wr);
-    Store<T>::st4(quat, g, qn);
-    Store<T>::st3(vprev, g, hv);
     Store<T>::st4(qprev, g, qr);
-    Store<T>::st3(pax, g, pn);
-    const V3<T> sh = sub(wr, un);
-    if (sizeof(T) == 8 || sh.x != T(0) || sh.y != T(0) || sh.z != T(0)) {
-        double* s = shift + 4 * g;
-        s[0] += (double)sh.x;
-        s[1] += (double)sh.y;
-        s[2] += (double)sh.z;
+    fibre_move<T>(g, info, prm, rp, x, p, un, qn, u, pos, pax, quat, vprev, drift, shift, dmax2, wrapped, turned);
+    return true;
+}
+
+// RigidModel.deterministic_rates: u = U + A*^-1 F_c, omega = Omega - lambda (E.p) x p + C*^-1 T_c (Eqs. 2.66-2.67)
+template <typename T>
+FP_HD void deterministic_rates(const double* prm, const double* rp, const V3<T>& x, const V3<T>& p, const V3<T>& F, const V3<T>& Tq, V3<T>& u,
+                               V3<T>& om) {
+    const T shear = (T)rp[RP_SHEAR];
+    const V3<T> mob = apply_ti<T>((T)prm[P_TM_PERP], (T)prm[P_TM_DIFF], p, F);
+    u = v3<T>(shear * x.z + mob.x, T(0) + mob.y, T(0) + mob.z);
+    om = add(jeffery_angular_velocity<T>(p, shear, (T)prm[P_SHAPE]), apply_ti<T>((T)prm[P_RM_PERP], (T)prm[P_RM_DIFF], p, Tq));
+}
+
+// The inertial model's step for fibre g = r * N + n (appendix A; NumpyBackend._step with InertialUpdate): vel (the
+// vprev slot) and omega hold the translational and angular velocities, advanced by the exact per-axis OU update
+// (inertial.cuh, coefficient row ``co``) towards the inertialess rates of the cached forces, with the twelve normals
+// of blocks 0-2 of the fibre's counter; the quaternion-rate history (qprev) is left as it is. The record terms
+// (from the inertialess rates, as NumPy records) and the rest of the step are fibre_integrate's.
+template <typename T>
+FP_HD bool fibre_integrate_inertial(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, const double* co,
+                                    T* pos, T* pax, T* quat, T* vel, T* omega, T* qprev, const T* force, const T* torque, T* drift,
+                                    double* shift, double acc[12], double& dmax2, V3<T>& wrapped, bool& turned) {
+    if (info.record) {
+        StepInfo terms = info;
+        terms.observe = true;
+        fibre_integrate<T>(g, n, r, terms, prm, rp, pos, pax, quat, vel, qprev, force, torque, drift, shift, acc, dmax2, wrapped, turned);
     }
-    if (info.needs_pairs) {
-        // VerletList.record_motion: end-point displacement minus the affine flow at the old end
-        for (int e = 0; e < 2; ++e) {
-            const T sl = (e == 0 ? T(-1) : T(1)) * l;
-            const V3<T> oe = add(x, scale(sl, p));
-            const V3<T> ne = add(un, scale(sl, pn));
-            V3<T> d = sub(ne, oe);
-            d.x -= shear * oe.z * dt;
-            const V3<T> a = add(Store<T>::ld3(drift, 2 * g + e), d);
-            Store<T>::st3(drift, 2 * g + e, a);
-            dmax2 = fmax(dmax2, (double)dot_np(a, a));
-        }
-    }
-    wrapped = wr;
+    if (info.observe) return false;
+    const V3<T> x = Store<T>::ld3(pos, g);
+    const V3<T> p = Store<T>::ld3(pax, g);
+    const Q4<T> q = Store<T>::ld4(quat, g);
+    V3<T> u, om;
+    deterministic_rates<T>(prm, rp, x, p, Store<T>::ld3(force, g), Store<T>::ld3(torque, g), u, om);
+    double z[12];
+    brownian_blocks(info.seed, info.stream, info.step, (unsigned int)n, 3, z);
+    const InertialMove<T> m = inertial_step<T>(q, Store<T>::ld3(vel, g), Store<T>::ld3(omega, g), u, om, co, z, (T)prm[P_DT]);
+    Store<T>::st3(omega, g, m.w);
+    fibre_move<T>(g, info, prm, rp, x, p, v3<T>(x.x + m.dx.x, x.y + m.dx.y, x.z + m.dx.z), m.q, m.v, pos, pax, quat, vel, drift, shift, dmax2,
+                  wrapped, turned);
     return true;
 }
 
@@ -475,7 +527,8 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
                             double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,
                             const T* __restrict__ force, const T* __restrict__ torque, T* drift, double* shift, int* cell_count,
                             int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every,
-                            int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, int observe) {
+                            int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, int observe,
+                            const double* __restrict__ inertial_rows, T* omega, int inertial) {
     __shared__ double red12[MAX_WARPS][12];
     __shared__ double redmax[MAX_WARPS];
     const int r = blockIdx.y;
@@ -505,8 +558,10 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     if (n < N) {
         V3<T> wr;
         bool turned = false;
-        const bool moved = fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc, dmax2, wr,
-                                              turned);
+        const bool moved = inertial ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
+                                                                  omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
+                                    : fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc,
+                                                         dmax2, wr, turned);
         if (moved && cells)
             bin_fibre<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
         if (turned) {
