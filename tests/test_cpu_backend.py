@@ -189,6 +189,10 @@ def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
     assert min(r.contacts for r in ref.observe()) > 0
     assert np.any(ref.state.unwrap_shift != 0)  # fibres crossed the periodic faces
     compare_records(ref.observe(), eng.observe(), 1e-12)
+    single = cpu(inertial_scene(backend="cpu", precision="float32"), state)  # float32: close (1e-6 .. 3e-5 measured)
+    single.advance(200)
+    for name, tol in (("position", 1e-5), ("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):
+        assert rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
 
 
 def test_inertial_blowup_same_diagnosis_as_numpy(cpu):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import require_cuda
+from parity import compare_states, inertial_scene, sheared_start
 
 from fiberpipe import space
 from fiberpipe.backends.numpy_backend import NumpyBackend
@@ -198,3 +199,25 @@ def test_a_batch_of_independent_seeds_matches_each_run_alone(gpu):
         scale = np.max(np.abs(ref.state.position[0]))
         assert np.max(np.abs(dev.state.position[r] - ref.state.position[0])) <= 1e-10 * scale
         assert np.max(np.abs(dev.state.quaternion[r] - ref.state.quaternion[0])) <= 1e-10
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_inertial_model_float64(gpu, merged):
+    """The inertial model (appendix A) on the card: 200 steps of two sheared replicas with contacts and rebuilds
+    follow NumPy (tolerance as above: libdevice's log/sin/cos differ from NumPy's in the last bits), and a
+    float32 run stays close."""
+    scene = inertial_scene(backend="cupy")
+    state = sheared_start(scene, [17.3, -31.9])
+    ref = NumpyBackend(scene, state)
+    dev = gpu.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=64, merged=merged)
+    ra, rb = ref.advance(200), dev.advance(200)
+    compare_states(ref.state, dev.state, 1e-10)
+    assert dev.pair_builds == ref.pair_builds > 0
+    for x, y in zip(ra, rb):
+        assert (x.step, x.replica, x.contacts) == (y.step, y.replica, y.contacts)
+        assert _rel(y.stress, x.stress) <= 1e-10
+    single = gpu.CupyBackend(inertial_scene(backend="cupy", precision="float32"), state)
+    single.advance(200)
+    assert _rel(single.state.position, ref.state.position) < 1e-5
+    for name, tol in (("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):  # as the CPU engine's
+        assert _rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name

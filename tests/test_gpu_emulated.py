@@ -26,7 +26,7 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.scene import build_scene
 from fiberpipe.backends.rigid_layout import RP_MAX_TURN_COS
-from parity import compare_records, compare_states, rel, sheared_start
+from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
 
 pytestmark = pytest.mark.slow
 
@@ -285,3 +285,66 @@ def test_orientation_jump_limit_is_per_replica(cupy_backend):
     assert np.allclose(gpu.rprm[:, RP_MAX_TURN_COS], ref.model.max_turn_cos)
     compare_records(ref.advance(30), gpu.advance(30), 1e-12)
     compare_states(ref.state, gpu.state, 1e-12)
+
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_inertial_float64_matches_numpy(cupy_backend, merged):
+    """The inertial model (appendix A) in k_integrate (fibre_integrate_inertial): 200 steps of two sheared replicas
+    with contacts, rebuilds and LE offsets, graph chunks and records between calls = NumPy to 1e-12."""
+    scene = inertial_scene(backend="cupy")
+    state = sheared_start(scene, [17.3, -31.9])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=32, merged=merged)
+    for target in (23, 120, 200):
+        compare_records(ref.advance(target), gpu.advance(target), 1e-12)
+    compare_states(ref.state, gpu.state, 1e-12)
+    assert gpu.pair_builds == ref.pair_builds > 0
+    assert gpu.timings["graph_launches"] > 0
+    compare_records(ref.observe(), gpu.observe(), 1e-12)
+
+
+def test_inertial_list_overflow_replay_keeps_the_velocities(cupy_backend):
+    """A chunk redone after a list overflow restores the angular velocities from the snapshot too."""
+    scene = inertial_scene(backend="cupy")
+    state = sheared_start(scene, [3.0, -5.0])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    ref.advance(10)
+    gpu.advance(10)
+    gpu.K = 1
+    gpu._allocate_lists()
+    gpu.repu[:, cupy_backend.RU_FORCE_REBUILD] = 1
+    gpu.repu[:, cupy_backend.RU_REBUILD] = 0
+    compare_records(ref.advance(40), gpu.advance(40), 1e-12)
+    assert gpu.timings["replays"] >= 1
+    compare_states(ref.state, gpu.state, 1e-12)
+
+
+def test_inertial_resume_is_exact(cupy_backend, tmp_path):
+    """Through engine.simulation.run on the (emulated) cupy backend: a crashed and resumed inertial run equals the
+    uninterrupted one bit for bit (velocities and angular velocities are in the checkpoint) and NumPy to 1e-12."""
+    import netCDF4
+
+    from fiberpipe.engine.simulation import run
+
+    class Crash(Exception):
+        pass
+
+    config = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-4, t_end=0.03, mass=1e-2,
+                  output=dict(every=0.01, series_every=50), seed=11, backend="cupy", precision="float64")
+    scene = build_scene(config)
+    ref, out, reference = tmp_path / "ref.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
+    run(scene, ref)
+
+    def crash_after_two_frames(step, total):
+        if step >= 200:
+            raise Crash
+
+    with pytest.raises(Crash):
+        run(scene, out, progress=crash_after_two_frames)
+    run(scene, out, resume=True)
+    run(build_scene({**config, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
+        for name in ("center", "quaternion", "unwrapped_center", "series_stress"):
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name

@@ -118,7 +118,7 @@ def test_thesis_config_has_the_thesis_parameters():
 
 def test_inertial_figures_reach_the_scene_and_share_runs():
     """Figs. A.1-A.2: m* reaches the scene (key `mass`) and the point name, the inertialess reference of A.1 is a
-    point of A.2, nL^3 gives phi by Eq. 2.122, and the thesis's cupy config runs the inertial model on numpy."""
+    point of A.2, nL^3 gives phi by Eq. 2.122, and the thesis's cupy config runs the inertial model on cupy."""
     plan = fiberplan.build(load("config.yaml"))
     a1, a2 = plan.figures["figA_1"], plan.figures["figA_2"]
     spec = load("config.yaml")["figures"]["figA_1"]
@@ -132,7 +132,7 @@ def test_inertial_figures_reach_the_scene_and_share_runs():
     assert [r["nL3"] for r in a2["inertial"]] == load("config.yaml")["figures"]["figA_2"]["nL3"]
     thesis = fiberplan.build(load("thesis.yaml"))
     inertial = [s for s in thesis.sims.values() if s.scene.get("mass")]
-    assert inertial and {s.scene["backend"] for s in inertial} == {"numpy"} and thesis.warnings
+    assert inertial and {s.scene["backend"] for s in inertial} == {"cupy"}
     assert {s.scene["n_fibers"] for s in inertial} == {3200}
 
 

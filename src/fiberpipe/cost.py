@@ -80,8 +80,8 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     ``replicas`` systems of its size in one launch set (a batch)."""
     model = scene.get("model", "rigid")
     backend = scene.get("backend", "numpy")
-    if backend == "auto" and (model != "rigid" or float(scene.get("mass", 0.0)) > 0):
-        backend = "numpy"  # what auto resolves to for linked fibres and the inertial model (backends.resolve)
+    if backend == "auto" and model != "rigid":
+        backend = "numpy"  # what auto resolves to for linked fibres (backends.resolve)
     precision = scene.get("precision", "float64")
     n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
     steps = round(float(scene["t_end"]) / float(scene["dt"]))

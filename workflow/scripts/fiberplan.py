@@ -294,11 +294,7 @@ class Plan:
             tag += f"_{spec['stress']}"
         if mass:
             scene["mass"] = sig(mass)
-            tag += f"_m{fmt(sig(mass))}"
-            if scene["backend"] not in ("numpy", "auto"):
-                self.warnings.append("the inertial model (appendix A) runs on the numpy backend only: its simulations "
-                                     "use backend numpy, float64")
-                scene.update(backend="numpy", precision="float64")
+            tag += f"_m{fmt(sig(mass))}"  # every rigid backend runs the inertial model (docs/simulator.md)
         key = {k: v for k, v in scene.items() if k not in ("backend", "precision")}
         key["init"] = init
         init_word = "from" if parent_point else init

@@ -9,6 +9,9 @@ Design (docs/gpu.md has the full account):
   where its replica's drift criterion fired; ``merged=False`` gives the earlier three launches) with every
   changing scalar in device memory, so runs of ``graph_steps`` steps are captured once in a CUDA graph and
   replayed; the host reads one flag word every ``check_every`` steps;
+* the inertial model (``mass > 0``, appendix A): k_integrate advances the velocities (``velocity_prev`` in the
+  vprev slot, ``angular_velocity``) by the exact per-axis OU update of kernels/inertial.cuh instead of AB2, with
+  the coefficient rows of rigid_layout.inertial_rows;
 * the state is kept in the scene's precision (``float32`` or ``float64``); the Lees-Edwards offset, strain,
   unwrap shifts, the Box-Muller transform and every stress / virial accumulator are float64 in both;
 * failures are found after the fact and replayed exactly (noise is counter-based and all sums have a fixed
@@ -37,7 +40,7 @@ except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
     raise ImportError(f"no usable CUDA device ({exc})") from exc
 
 from .kernel_source import PLAIN, compile_options, kernel_source, rigid_name_expressions
-from .rigid_layout import R_STEP_F, R_STEP_I, R_STRIDE, kernel_constants, raise_blowup, record_from_row
+from .rigid_layout import R_STEP_F, R_STEP_I, R_STRIDE, inertial_rows, kernel_constants, raise_blowup, record_from_row
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
 from ..engine.state import State
@@ -82,8 +85,6 @@ class CupyBackend:
                  list_capacity: int | None = None, merged: bool = True):
         if getattr(scene, "model", "rigid") != "rigid":
             raise ValueError(f"the cupy backend runs the rigid model only, got model {scene.model!r}")
-        if getattr(scene, "mass", 0.0) > 0.0:
-            raise NotImplementedError("the cupy backend has no inertial model (mass > 0) yet; use backend: numpy")
         self.scene = scene
         self.model = RigidModel(scene)
         self.precision = precision or scene.precision
@@ -91,6 +92,7 @@ class CupyBackend:
             raise ValueError(f"precision must be 'float32' or 'float64', got {self.precision!r}")
         self.dtype = np.dtype(np.float32 if self.precision == "float32" else np.float64)
         self.fns = load_module(self.dtype, extra_options)
+        self.inertial = scene.mass > 0.0
         self.merged = bool(merged)  # rebuild inside k_forces (2 launches a step) or in k_build_list (3)
         self._kint = self.fns["k_integrate_merged" if self.merged else "k_integrate_split"]
         self._kfor = self.fns["k_forces_merged" if self.merged else "k_forces_split"]
@@ -143,6 +145,9 @@ class CupyBackend:
         z = lambda *shape, dtype=T: cp.zeros(shape, dtype=dtype)  # noqa: E731
         self.pos, self.pax, self.quat = z(RN, 4), z(RN, 4), z(RN, 4)
         self.vprev, self.qprev = z(RN, 4), z(RN, 4)
+        # the inertial model's angular velocities and coefficient rows (one placeholder row without inertia)
+        self.omega = z(RN if self.inertial else 1, 4)
+        self.inertial_rows = cp.asarray(inertial_rows(self.scene, self.model))
         self.force, self.torque = z(RN, 4), z(RN, 4)
         self.drift = z(RN, 2, 4)
         self.shift = z(RN, 4, dtype=np.float64)
@@ -185,6 +190,8 @@ class CupyBackend:
         self.pax[...] = pad(quaternion.axis(np.asarray(state.quaternion, dtype=T).astype(np.float64)))
         self.vprev[...] = pad(state.velocity_prev)
         self.qprev[...] = pad(state.quaternion_rate_prev)
+        if self.inertial:
+            self.omega[...] = pad(state.angular_velocity)
         self.shift[...] = pad(state.unwrap_shift, dtype=np.float64)
         self.drift.fill(0)
         self.force.fill(0)
@@ -212,7 +219,7 @@ class CupyBackend:
             self.qprev, self.force, self.torque, self.drift, self.shift, self.cell_count, self.cell_slots,
             self.partial_a, self.records, self.flags, _i32(self.N), _i32(self.every), _i32(self.rec_cap),
             _i32(self.ccap), _i32(self.total_cells), _i32(int(self.scene.brownian)), _i32(int(self.needs_pairs)),
-            _i32(observe)))
+            _i32(observe), self.inertial_rows, self.omega, _i32(int(self.inertial))))
 
     def _k_bin(self) -> None:
         grid, block = self._grid()
@@ -279,7 +286,7 @@ class CupyBackend:
 
     # ---- snapshots -----------------------------------------------------------------------------------------------------
     def _snapshot_arrays(self):
-        return (self.pos, self.pax, self.quat, self.vprev, self.qprev, self.shift, self.ctr, self.rep)
+        return (self.pos, self.pax, self.quat, self.vprev, self.qprev, self.omega, self.shift, self.ctr, self.rep)
 
     def _snapshot(self) -> None:
         arrays = self._snapshot_arrays()
@@ -387,11 +394,13 @@ class CupyBackend:
         with self.stream:
             get = lambda a: cp.asnumpy(a, stream=self.stream)  # noqa: E731
             pos, quat, vp, qp, sh, rep = get(self.pos), get(self.quat), get(self.vprev), get(self.qprev), get(self.shift), get(self.rep)
+            om = get(self.omega) if self.inertial else None
         self.stream.synchronize()
         f = lambda a, w: np.array(a[:, :w], dtype=np.float64).reshape(R, N, w)  # noqa: E731
         return State(position=f(pos, 3), quaternion=f(quat, 4), velocity_prev=f(vp, 3), quaternion_rate_prev=f(qp, 4),
                      unwrap_shift=f(sh, 3), box=self._box.copy(), le_offset=rep[:, REP_OFF_A].copy(),
-                     strain=rep[:, REP_STRAIN].copy(), step=self.step, has_history=self.has_history)
+                     strain=rep[:, REP_STRAIN].copy(), step=self.step, has_history=self.has_history,
+                     angular_velocity=None if om is None else f(om, 3))
 
     # ---- blow-ups --------------------------------------------------------------------------------------------------------
     def _blowup(self, bad_step: int) -> None:
