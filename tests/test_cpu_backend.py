@@ -189,10 +189,30 @@ def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
     assert min(r.contacts for r in ref.observe()) > 0
     assert np.any(ref.state.unwrap_shift != 0)  # fibres crossed the periodic faces
     compare_records(ref.observe(), eng.observe(), 1e-12)
-    single = cpu(inertial_scene(backend="cpu", precision="float32"), state)  # float32: close (1e-6 .. 3e-5 measured)
+    single = cpu(inertial_scene(backend="cpu", precision="float32"), state)  # float32: close (1e-6 .. 9e-6 measured)
     single.advance(200)
     for name, tol in (("position", 1e-5), ("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):
         assert rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
+
+
+def test_inertial_float32_keeps_the_friction_of_heavy_fibres(cpu):
+    """m* = 100 at dt* = 1e-5 (gamma dt ~ 1e-7): in float32, c = exp(-gamma dt) has almost no digits of 1 - c and the
+    lab-body round trips of a float32 frame change |v| by ~1e-7 a step; the engine does the step in float64, so a
+    float32 run follows the float64 one far closer than the relaxation it must resolve (measured 9e-6 vs 1.8e-4; a
+    float32 step gave 1.7e-4, all of it)."""
+    config = dict(aspect_ratio=5.0, n_fibers=50, peclet=0.0, dt=1e-5, t_end=1.0, mass=100.0, allow_small_box=True,
+                  box=[200, 200, 200], interaction=dict(f_rep=0.0), output=dict(every=0.1), seed=3, backend="cpu")
+    double, single = build_scene(config), build_scene({**config, "precision": "float32"})
+    state = initial_state(double)
+    state.velocity_prev *= 100  # far from equilibrium: the friction dominates the noise
+    state.angular_velocity *= 100
+    a, b = cpu(double, state), cpu(single, state)
+    a.advance(2000)
+    b.advance(2000)
+    relaxed = rel(a.state.velocity_prev, state.velocity_prev)
+    assert relaxed > 1e-4
+    assert rel(b.state.velocity_prev, a.state.velocity_prev) < 0.2 * relaxed
+    assert rel(b.state.angular_velocity, a.state.angular_velocity) < 0.2 * rel(a.state.angular_velocity, state.angular_velocity)
 
 
 def test_inertial_blowup_same_diagnosis_as_numpy(cpu):

@@ -301,6 +301,10 @@ def test_inertial_float64_matches_numpy(cupy_backend, merged):
     assert gpu.pair_builds == ref.pair_builds > 0
     assert gpu.timings["graph_launches"] > 0
     compare_records(ref.observe(), gpu.observe(), 1e-12)
+    single = cupy_backend.CupyBackend(inertial_scene(backend="cupy", precision="float32"), state, merged=merged)
+    single.advance(200)
+    for name, tol in (("position", 1e-5), ("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):
+        assert rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
 
 
 def test_inertial_list_overflow_replay_keeps_the_velocities(cupy_backend):

@@ -2,7 +2,8 @@
 // Ornstein-Uhlenbeck update of physics/langevin.py, for the compiled rigid backends (rigid.cu's
 // fibre_integrate_inertial; the CuPy kernels and the CPU engine). Templated on the real type and host-callable, as
 // physics.cuh. The per-axis coefficients (c, drift, sigma_v, a, b of langevin.ou_coefficients, per replica) are
-// computed once on the host (backends/rigid_layout.py, inertial_rows) in the Inr layout below.
+// computed once on the host (backends/rigid_layout.py, inertial_rows) in the Inr layout below. rigid.cu runs the step in
+// float64 for float32 states too (see fibre_integrate_inertial).
 //
 // For float64 every expression keeps the operation order of the NumPy code: np.einsum("nij,nj->ni", R, v) adds the
 // products (0 + 2) + 1 (as dot_np), np.einsum("nji,nj->ni", R, v) and np.sum over an axis of 3 add left to right
@@ -87,6 +88,11 @@ template <typename T> FP_HD Q4<T> rotate_exact(const Q4<T>& q, const V3<T>& angl
     const Q4<T> r = quat_rate<T>(q, angle);
     return quat_normalise<T>(Q4<T>{c * q.w + factor * r.w, c * q.x + factor * r.x, c * q.y + factor * r.y, c * q.z + factor * r.z});
 }
+
+// float64 copies of a float32 state's vectors (the compiled backends do the inertial step in float64 for both)
+template <typename T> FP_HD V3<double> widen(const V3<T>& v) { return v3<double>(v.x, v.y, v.z); }
+template <typename T> FP_HD Q4<double> widen(const Q4<T>& q) { return Q4<double>{q.w, q.x, q.y, q.z}; }
+template <typename T> FP_HD V3<T> narrow(const V3<double>& v) { return v3<T>((T)v.x, (T)v.y, (T)v.z); }
 
 template <typename T> struct InertialMove {
     V3<T> dx, v, w;  // displacement, new translational and angular velocity (lab frame)

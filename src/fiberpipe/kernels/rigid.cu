@@ -297,10 +297,14 @@ FP_HD bool fibre_integrate_inertial(long long g, int n, int r, const StepInfo& i
     deterministic_rates<T>(prm, rp, x, p, Store<T>::ld3(force, g), Store<T>::ld3(torque, g), u, om);
     double z[12];
     brownian_blocks(info.seed, info.stream, info.step, (unsigned int)n, 3, z);
-    const InertialMove<T> m = inertial_step<T>(q, Store<T>::ld3(vel, g), Store<T>::ld3(omega, g), u, om, co, z, (T)prm[P_DT]);
-    Store<T>::st3(omega, g, m.w);
-    fibre_move<T>(g, info, prm, rp, x, p, v3<T>(x.x + m.dx.x, x.y + m.dx.y, x.z + m.dx.z), m.q, m.v, pos, pax, quat, vel, drift, shift, dmax2,
-                  wrapped, turned);
+    // in float64 for a float32 state too: in float32, c = exp(-gamma dt) rounds to 1 (no friction) for gamma dt < 6e-8,
+    // and the lab-body round trips of a float32 frame change |v| by ~1e-7 a step, the friction of m* ~ 1 at dt* = 1e-6
+    const InertialMove<double> m = inertial_step<double>(widen(q), widen(Store<T>::ld3(vel, g)), widen(Store<T>::ld3(omega, g)), widen(u),
+                                                         widen(om), co, z, prm[P_DT]);
+    const V3<T> dx = narrow<T>(m.dx);
+    Store<T>::st3(omega, g, narrow<T>(m.w));
+    fibre_move<T>(g, info, prm, rp, x, p, v3<T>(x.x + dx.x, x.y + dx.y, x.z + dx.z), Q4<T>{(T)m.q.w, (T)m.q.x, (T)m.q.y, (T)m.q.z},
+                  narrow<T>(m.v), pos, pax, quat, vel, drift, shift, dmax2, wrapped, turned);
     return true;
 }
 
