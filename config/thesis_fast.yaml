@@ -81,8 +81,8 @@ figures:
     shear_frames: 500
     snapshots: 5
     block_strain: 1.0
-  # Appendix A: random starts, N = 3200, t* = 20 (Sec. A.3). The inertial model runs on the numpy backend only
-  # (the plan switches these scenes to it). The appendix's law also had attraction (F_att = 100, a_att = 35),
+  # Appendix A: random starts, N = 3200, t* = 20 (Sec. A.3). The inertial model runs on the cupy backend like
+  # any rigid scene (its kernels have not run on a card yet: docs/gpu.md). The appendix's law also had attraction (F_att = 100, a_att = 35),
   # which the shared `scene` above does not; its dt grew with m* (1e-7 ... 1e-2), here one dt (the exact
   # per-axis update has no inertial stability limit).
   figA_1:                 # box 500 b: nL^3 = 0.205 with L = 2 r_p b (the text's 0.27 counts the caps, L + 2 b)

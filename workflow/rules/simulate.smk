@@ -31,7 +31,7 @@ rule simulate:
     log:
         f"{RESULTS}/logs/simulate/{{sim}}.log",
     params:
-        backend=lambda wildcards: PLAN.sims[wildcards.sim].scene["backend"],  # numpy for the inertial model
+        backend=lambda wildcards: PLAN.sims[wildcards.sim].scene["backend"],
     threads: 1
     conda:
         "../envs/fiberpipe.yaml"
