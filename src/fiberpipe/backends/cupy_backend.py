@@ -94,7 +94,7 @@ class CupyBackend:
         self.fns = load_module(self.dtype, extra_options)
         self.inertial = scene.mass > 0.0
         self.merged = bool(merged)  # rebuild inside k_forces (2 launches a step) or in k_build_list (3)
-        self._kint = self.fns["k_integrate_merged" if self.merged else "k_integrate_split"]
+        self._kint = self.fns[("k_integrate_merged" if self.merged else "k_integrate_split") + ("_inertial" if self.inertial else "")]
         self._kfor = self.fns["k_forces_merged" if self.merged else "k_forces_split"]
         self.R, self.N = state.n_replicas, state.n_fibers
         if self.R > 65535:
@@ -219,7 +219,7 @@ class CupyBackend:
             self.qprev, self.force, self.torque, self.drift, self.shift, self.cell_count, self.cell_slots,
             self.partial_a, self.records, self.flags, _i32(self.N), _i32(self.every), _i32(self.rec_cap),
             _i32(self.ccap), _i32(self.total_cells), _i32(int(self.scene.brownian)), _i32(int(self.needs_pairs)),
-            _i32(observe), self.inertial_rows, self.omega, _i32(int(self.inertial))))
+            _i32(observe), self.inertial_rows, self.omega))
 
     def _k_bin(self) -> None:
         grid, block = self._grid()

@@ -42,10 +42,13 @@ def compile_options(dtype, extra=()) -> tuple[str, ...]:
 
 def rigid_name_expressions(dtype) -> dict[str, str]:
     """Key -> C++ name expression of each templated kernel of rigid.cu for one real type (the keys the backend
-    calls them by: k_integrate_merged / k_integrate_split for the two step layouts)."""
+    calls them by: k_integrate_merged / k_integrate_split for the two step layouts, with _inertial for the inertial
+    model's)."""
     ctype = "double" if np.dtype(dtype) == np.float64 else "float"
     names = {k: f"fp::{k}<{ctype}>" for k in TEMPLATED}
     for k in TEMPLATED_MERGED:
         names[f"{k}_merged"] = f"fp::{k}<{ctype}, true>"
         names[f"{k}_split"] = f"fp::{k}<{ctype}, false>"
+    for layout, merged in (("merged", "true"), ("split", "false")):  # the inertial model's step (appendix A)
+        names[f"k_integrate_{layout}_inertial"] = f"fp::k_integrate<{ctype}, {merged}, true>"
     return names

@@ -12,11 +12,11 @@
 
 namespace fp {
 
-template <typename T, bool MERGED>
+template <typename T, bool MERGED, bool INERTIAL>
 void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, double* rep, unsigned long long* repu,
                  T* pos, T* pax, T* quat, T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, int* cell_count,
                  int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap, int ccap,
-                 int total_cells, int brownian, int needs_pairs, int observe, const double* inertial_rows, T* omega, int inertial) {
+                 int total_cells, int brownian, int needs_pairs, int observe, const double* inertial_rows, T* omega) {
     const long long step0 = ctr[C_STEP];
     const int nxt = MERGED ? (int)((step0 + 1) & 1) : 0;
     const int now = MERGED ? (int)(step0 & 1) : 0;
@@ -42,7 +42,7 @@ void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, cons
             V3<T> wr;
             bool turned = false;
             const long long g = (long long)r * N + n;
-            const bool moved = inertial ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
+            const bool moved = INERTIAL ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
                                                                       omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
                                         : fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift,
                                                              acc, dmax2, wr, turned);
@@ -214,17 +214,21 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
 
 }  // namespace fp
 
-#define FP_EXPORT_M(T, S, M, MS)                                                                                                                 \
-    extern "C" void h_k_integrate_##S##_##MS(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint,   \
+#define FP_EXPORT_I(T, S, M, I, NAME)                                                                                                          \
+    extern "C" void NAME(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint,   \
                                              double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,             \
                                              const T* force, const T* torque, T* drift, double* shift, int* cell_count, int* cell_slots,     \
                                              double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap,     \
                                              int ccap, int total_cells, int brownian, int needs_pairs, int observe,                           \
-                                             const double* inertial_rows, T* omega, int inertial) {                                           \
-        fp::h_integrate<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, vprev, qprev, force, torque, drift, shift,        \
-                              cell_count, cell_slots, partial, records, flags, N, every, rec_cap, ccap, total_cells, brownian, needs_pairs,   \
-                              observe, inertial_rows, omega, inertial);                                                                      \
-    }                                                                                                                                            \
+                                             const double* inertial_rows, T* omega) {                                                        \
+        fp::h_integrate<T, M, I>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, vprev, qprev, force, torque, drift, shift,     \
+                                 cell_count, cell_slots, partial, records, flags, N, every, rec_cap, ccap, total_cells, brownian, needs_pairs,\
+                                 observe, inertial_rows, omega);                                                                             \
+    }
+
+#define FP_EXPORT_M(T, S, M, MS)                                                                                                                 \
+    FP_EXPORT_I(T, S, M, false, h_k_integrate_##S##_##MS)                                                                                        \
+    FP_EXPORT_I(T, S, M, true, h_k_integrate_##S##_##MS##_true)                                                                                  \
     extern "C" void h_k_forces_##S##_##MS(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint,      \
                                           double* rep, unsigned long long* repu, const T* pos, const T* pax, const T* quat, T* force,          \
                                           T* torque, int* nbr, int* ncount, int* cell_count, const int* cell_slots, T* drift, double* partial, \

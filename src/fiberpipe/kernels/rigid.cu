@@ -8,8 +8,9 @@
 //                 on the first step), Lees-Edwards offset and wrap, AB2-history correction on z crossings,
 //                 unwrap shift, non-affine end-point drift (block max -> one atomicMax per block and replica),
 //                 the orientation-jump check and the binning of the new centre into its cell (atomic slot;
-//                 the order inside a cell is fixed later by sorting each neighbour row); with ``inertial`` the
-//                 inertial model's exact velocity update (fibre_integrate_inertial, inertial.cuh) instead of AB2;
+//                 the order inside a cell is fixed later by sorting each neighbour row); INERTIAL = true: the
+//                 inertial model's exact velocity update (fibre_integrate_inertial, inertial.cuh) instead of AB2
+//                 (its own instantiation: the inertialess one keeps its registers);
 //   k_forces      per fibre: if the replica's drift criterion (VerletList.needs_rebuild) fired, this fibre's
 //                 full (i and j) Verlet row over the Lees-Edwards cell stencil of neighbours.candidate_pairs,
 //                 sorted by neighbour index (a row is read only by its own thread); then a gather over the row
@@ -526,13 +527,13 @@ __device__ __forceinline__ bool last_block(unsigned long long* ticket) {
 // the drift maximum and the cell lists then alternate between two slots by step parity, and the per-step resets
 // move to k_integrate. MERGED = false: the three-launch path (k_integrate, k_build_list, k_forces).
 // =====================================================================================================================
-template <typename T, bool MERGED>
+template <typename T, bool MERGED, bool INERTIAL = false>
 __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
                             double* rep, unsigned long long* repu, T* pos, T* pax, T* quat, T* vprev, T* qprev,
                             const T* __restrict__ force, const T* __restrict__ torque, T* drift, double* shift, int* cell_count,
                             int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every,
                             int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, int observe,
-                            const double* __restrict__ inertial_rows, T* omega, int inertial) {
+                            const double* __restrict__ inertial_rows, T* omega) {
     __shared__ double red12[MAX_WARPS][12];
     __shared__ double redmax[MAX_WARPS];
     const int r = blockIdx.y;
@@ -562,7 +563,7 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     if (n < N) {
         V3<T> wr;
         bool turned = false;
-        const bool moved = inertial ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
+        const bool moved = INERTIAL ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
                                                                   omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
                                     : fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc,
                                                          dmax2, wr, turned);
