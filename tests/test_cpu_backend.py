@@ -23,7 +23,7 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.simulation import run
 from fiberpipe.scene import ConfigError, build_scene, load_scene
-from parity import compare_records, compare_states, rel, sheared_start
+from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
 
 @pytest.fixture(scope="module")
 def cpu():
@@ -175,6 +175,62 @@ def test_orientation_jump_same_diagnosis_as_numpy(cpu):
     compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
 
 
+def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
+    """The inertial model (appendix A): the exact OU update of velocities and angular velocities, same noise (blocks
+    0-2 of each fibre's counter), over 200 steps of two sheared replicas with contacts, LE offsets and rebuilds."""
+    scene = inertial_scene(backend="cpu")
+    state = sheared_start(scene, [17.3, -31.9])
+    assert np.any(state.angular_velocity != 0)  # thermal start
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    assert eng.inertial
+    for target in (23, 120, 200):  # calls that end between records
+        compare_records(ref.advance(target), eng.advance(target), 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
+    assert eng.pair_builds == ref.pair_builds > 0
+    assert min(r.contacts for r in ref.observe()) > 0
+    assert np.any(ref.state.unwrap_shift != 0)  # fibres crossed the periodic faces
+    compare_records(ref.observe(), eng.observe(), 1e-12)
+    single = cpu(inertial_scene(backend="cpu", precision="float32"), state)  # float32: close (1e-6 .. 9e-6 measured)
+    single.advance(200)
+    for name, tol in (("position", 1e-5), ("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):
+        assert rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
+
+
+def test_inertial_float32_keeps_the_friction_of_heavy_fibres(cpu):
+    """m* = 100 at dt* = 1e-5 (gamma dt ~ 1e-7): in float32, c = exp(-gamma dt) has almost no digits of 1 - c and the
+    lab-body round trips of a float32 frame change |v| by ~1e-7 a step; the engine does the step in float64, so a
+    float32 run follows the float64 one far closer than the relaxation it must resolve (measured 9e-6 vs 1.8e-4; a
+    float32 step gave 1.7e-4, all of it)."""
+    config = dict(aspect_ratio=5.0, n_fibers=50, peclet=0.0, dt=1e-5, t_end=1.0, mass=100.0, allow_small_box=True,
+                  box=[200, 200, 200], interaction=dict(f_rep=0.0), output=dict(every=0.1), seed=3, backend="cpu")
+    double, single = build_scene(config), build_scene({**config, "precision": "float32"})
+    state = initial_state(double)
+    state.velocity_prev *= 100  # far from equilibrium: the friction dominates the noise
+    state.angular_velocity *= 100
+    a, b = cpu(double, state), cpu(single, state)
+    a.advance(2000)
+    b.advance(2000)
+    relaxed = rel(a.state.velocity_prev, state.velocity_prev)
+    assert relaxed > 1e-4
+    assert rel(b.state.velocity_prev, a.state.velocity_prev) < 0.2 * relaxed
+    assert rel(b.state.angular_velocity, a.state.angular_velocity) < 0.2 * rel(a.state.angular_velocity, state.angular_velocity)
+
+
+def test_inertial_blowup_same_diagnosis_as_numpy(cpu):
+    """A dense lattice with inertia and a step far too large for the repulsion: same BlowUp and last good state."""
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-4, t_end=1.0, peclet=1.0,
+                             output=dict(every=5e-2, series_every=10), seed=3, backend="cpu", mass=1e-3))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    with pytest.raises(BlowUp) as e_ref:
+        ref.advance(1000)
+    with pytest.raises(BlowUp) as e_cpu:
+        eng.advance(1000)
+    assert str(e_cpu.value) == str(e_ref.value)
+    compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
+    compare_states(ref.state, eng.state, 1e-12)
+
+
 SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-5, t_end=0.003,
              output=dict(every=0.001, series_every=50), seed=11, backend="cpu")
 
@@ -208,15 +264,36 @@ def test_resume_is_exact_and_equals_numpy(cpu, tmp_path):
 
 def test_auto_and_cpu_resolve(cpu):
     assert resolve(build_scene({**SMALL, "backend": "auto"})) == "cpu"
-    assert resolve(build_scene({**SMALL, "backend": "auto", "mass": 1e-3})) == "numpy"  # no inertial model
-    with pytest.raises(ConfigError, match="backend"):
-        build_scene({**SMALL, "mass": 1e-3})
+    assert resolve(build_scene({**SMALL, "backend": "auto", "mass": 1e-3})) == "cpu"  # the inertial model too
     with pytest.raises(ConfigError, match="precision"):
         build_scene({**SMALL, "backend": "auto", "precision": "float32"})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # its small box
         flexible = load_scene(Path(__file__).parents[1] / "config/scenes/flexible_example.yaml", overrides={"backend": "auto"})
     assert resolve(flexible) == "numpy"  # no CPU engine for linked fibres
+
+
+def test_inertial_resume_is_exact_and_equals_numpy(cpu, tmp_path):
+    """Velocities and angular velocities are checkpointed: a crashed and resumed inertial run is bit-identical."""
+    import netCDF4
+
+    config = {**SMALL, "mass": 1e-2}
+    scene = build_scene(config)
+    ref, out, reference = tmp_path / "ref.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
+    run(scene, ref)
+
+    def crash_after_two_frames(step, total):
+        if step >= 200:
+            raise Crash
+
+    with pytest.raises(Crash):
+        run(scene, out, progress=crash_after_two_frames)
+    run(scene, out, resume=True)
+    run(build_scene({**config, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
+        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S"):
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
 
 
 def test_no_compiler_falls_back_to_numpy_with_one_notice(monkeypatch, tmp_path):

@@ -155,8 +155,6 @@ def test_model_backends_and_auto():
         models.FLEXIBLE.backend("gpu")
     flexible = scene.build_scene({"model": "flexible", "backend": "auto"})
     assert models.resolve(flexible) == "numpy"  # no compiled CPU engine for linked fibres
-    inertial = scene.build_scene(dict(SMALL, backend="auto", mass=1e-3))
-    assert models.resolve(inertial) == "numpy"
 
 
 @pytest.mark.filterwarnings("ignore:the smallest box side")

@@ -79,7 +79,7 @@ RIGID = Model(
     run_log=rigid_plan.model_plan,
     backends={"numpy": ("numpy_backend", "NumpyBackend"), "cupy": ("cupy_backend", "CupyBackend"),
               "cpu": ("cpu_backend", "CpuBackend")},
-    compiled_cpu=lambda scene: scene.mass == 0.0,  # the cpu engine has no inertial model
+    compiled_cpu=lambda scene: True,  # with or without inertia (kernels/inertial.cuh)
 )
 FLEXIBLE = Model(
     name="flexible", schema=scene_schemas.SCHEMAS["flexible"], state_class=flexible_engine.FlexibleState,
