@@ -25,7 +25,7 @@ from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.scene import build_scene
-from fiberpipe.backends.rigid_layout import RP_MAX_TURN_COS
+from fiberpipe.backends.rigid_layout import RP_FORCE_UNIT, RP_MAX_TURN_COS
 from parity import compare_records, compare_states, rel, sheared_start
 
 pytestmark = pytest.mark.slow
@@ -284,4 +284,19 @@ def test_orientation_jump_limit_is_per_replica(cupy_backend):
     gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=5, check_every=10)
     assert np.allclose(gpu.rprm[:, RP_MAX_TURN_COS], ref.model.max_turn_cos)
     compare_records(ref.advance(30), gpu.advance(30), 1e-12)
+    compare_states(ref.state, gpu.state, 1e-12)
+
+
+def test_per_replica_force_units_of_the_thermal_law(cupy_backend):
+    """interaction.units: thermal with a list of Pe: each replica's f_rep, f_att in F_s differ (RP_FORCE_UNIT, the
+    replica's k_B T / b); the kernels follow NumPy with contacts in both replicas."""
+    scene = _scene(peclet=[0.05, 0.4], n_fibers=300, volume_fraction=0.08, neighbour=dict(skin=1.5), max_overlap=1.5,
+                   interaction=dict(f_rep=0.5, a_rep=3.0, f_att=0.05, cutoff=1.0, units="thermal"))
+    state = sheared_start(scene, [3.1, -7.7])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    assert np.array_equal(gpu.rprm[:, RP_FORCE_UNIT], scene.force_unit_factors())
+    for target in (20, 40):
+        compare_records(ref.advance(target), gpu.advance(target), 1e-12)
+    assert min(r.contacts for r in ref.observe()) > 0
     compare_states(ref.state, gpu.state, 1e-12)

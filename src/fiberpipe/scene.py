@@ -65,7 +65,7 @@ DEFAULTS: dict[str, Any] = {
     "seed": 1,
     "replicas": 1,
     "init": "random",
-    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66},
+    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": 0.66, "units": "thesis"},
     "neighbour": {"skin": 2.0},
     "max_overlap": 0.6,
     "mass": 0.0,
@@ -80,9 +80,12 @@ DEFAULTS: dict[str, Any] = {
 KNOWN_TOP = set(DEFAULTS)
 KNOWN_SUB = {
     "output": {"every", "series_every"},
-    "interaction": {"f_rep", "a_rep", "f_att", "a_att", "cutoff"},
+    "interaction": {"f_rep", "a_rep", "f_att", "a_att", "cutoff", "units"},
     "neighbour": {"skin"},
 }
+INTERACTION_UNITS = ("thesis", "thermal")
+"""``interaction.units``: f_rep, f_att in the scene's force unit F_s (the thesis's law as printed, Eq. 3.7) or in
+k_B T / b, held fixed whatever the time unit (thermal_force_unit converts)."""
 
 
 def _number(cfg: dict, key: str, *, low=None, high=None, low_open=False, integer=False, path=None) -> float:
@@ -142,13 +145,24 @@ def _merge(defaults: dict, user: dict) -> dict:
 
 @dataclass(frozen=True)
 class Interaction:
-    """Normal-force law of Eq. 2.28 (dimensionless: F in F_s, a_rep in 1/b, a_att in 1/b^2, cutoff h in b)."""
+    """Normal-force law of Eq. 2.28 as configured: a_rep in 1/b, a_att in 1/b^2, cutoff h in b, and F in F_s
+    (``units: thesis``) or in k_B T / b (``units: thermal``; Scene.force_unit_factors gives F_s per unit)."""
 
     f_rep: float
     a_rep: float
     f_att: float
     a_att: float
     cutoff: float
+    units: str = "thesis"
+
+
+def thermal_force_unit(aspect_ratio: float, Y_C: float, rotational_diffusivity: float) -> float:
+    """k_B T / b in the force unit F_s = 6 pi eta0 b l / t_s (Eq. 2.59) of a scene whose isolated fibre has the
+    dimensionless rotational diffusivity D_R* = D_R t_s (1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate, Eq. 2.60).
+
+    With k_B T = 8 pi eta0 l^3 Y^C D_R (Eq. 2.62): (k_B T / b) / F_s = (4/3) (l/b)^2 Y^C D_R t_s = (4/3) r_p^2 Y^C D_R*.
+    """
+    return 4.0 / 3.0 * aspect_ratio * aspect_ratio * Y_C * rotational_diffusivity
 
 
 class _SceneGeometry:
@@ -290,6 +304,20 @@ class Scene(_SceneGeometry):
         """Centre-line distance g below which two fibres interact: 2 + h_cut."""
         return 2.0 + self.interaction.cutoff
 
+    def force_unit_factors(self) -> tuple[float, ...]:
+        """F_s per unit of the configured f_rep, f_att, per replica: 1 (``units: thesis``) or the replica's k_B T / b
+        in F_s (``units: thermal``, thermal_force_unit; it changes with the replica's Pe and time regime)."""
+        if self.interaction.units == "thesis":
+            return tuple(1.0 for _ in self.peclet)
+        rp, yc = self.aspect_ratio, self.resistance.Y_C
+        return tuple(thermal_force_unit(rp, yc, d) for d in self.rotational_diffusivities)
+
+    def normal_force_laws(self) -> tuple[tuple[float, float, float, float], ...]:
+        """(f_rep, a_rep, f_att, a_att) of Eq. 2.28 per replica with the forces in F_s (kernels: prm f_rep, f_att
+        times the replica's RP_FORCE_UNIT, the same product)."""
+        it = self.interaction
+        return tuple((it.f_rep * k, it.a_rep, it.f_att * k, it.a_att) for k in self.force_unit_factors())
+
     def units(self) -> dict[str, str]:
         """The mapping to physical units, written into every output file."""
         ts = "1/D_R (rotational diffusivity of an isolated fibre)" if self.time_scale == "rotational_diffusion" else "1/shear_rate"
@@ -299,6 +327,7 @@ class Scene(_SceneGeometry):
             "force_unit": "F_s = 6 pi eta0 b l / t_s",
             "torque_unit": "T_s = 8 pi eta0 l^3 / t_s",
             "stress_unit": "eta0 / t_s",
+            "interaction_force_unit": "F_s" if self.interaction.units == "thesis" else "k_B T / b (interaction.units: thermal)",
         }
 
 
@@ -372,6 +401,18 @@ def _box(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float, flo
     return (side, side, side)
 
 
+def _interaction_units(it: dict, brownian: bool) -> str:
+    """``interaction.units``, validated: thermal units need k_B T, i.e. a Brownian scene."""
+    units = it["units"]
+    if not isinstance(units, str) or units not in INTERACTION_UNITS:
+        raise ConfigError("interaction.units", f"must be one of {list(INTERACTION_UNITS)} (f_rep, f_att in the force unit"
+                                               f" F_s as the thesis prints them, or in k_B T / b), got {units!r}")
+    if units == "thermal" and brownian is not True:
+        raise ConfigError("interaction.units", "'thermal' (f_rep, f_att in k_B T / b) needs brownian: true; a"
+                                               " non-Brownian scene has no k_B T")
+    return units
+
+
 def build_scene(user: dict) -> Scene:
     if not isinstance(user, dict):
         raise ConfigError("scene", f"must be a mapping of keys to values, got {user!r:.60}")
@@ -412,6 +453,7 @@ def build_scene(user: dict) -> Scene:
         f_att=_number(it, "f_att", low=0.0, path="interaction.f_att"),
         a_att=_number(it, "a_att", low=0.0, path="interaction.a_att"),
         cutoff=_number(it, "cutoff", low=0.0, low_open=True, high=20.0, path="interaction.cutoff"),
+        units=_interaction_units(it, cfg["brownian"]),
     )
     skin = _number(cfg["neighbour"], "skin", low=0.0, low_open=True, high=50.0, path="neighbour.skin")
     max_overlap = _number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)

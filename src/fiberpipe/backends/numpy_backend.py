@@ -56,7 +56,7 @@ class NumpyBackend:
     # ------------------------------------------------------------------------------------------------
     def _interactions(self, r: int, p: np.ndarray) -> Interactions:
         st, vl = self.state, self.lists[r]
-        return self.model.interactions(st.position[r], p, st.box[r], st.le_offset[r], vl.i, vl.j)
+        return self.model.interactions(st.position[r], p, st.box[r], st.le_offset[r], vl.i, vl.j, r)
 
     def _check(self, state: State, inter: list[Interactions], last_good) -> None:
         limit = -self.scene.max_overlap

@@ -22,8 +22,8 @@ from ..physics.order import order_parameter
 P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
            "tm_perp", "tm_diff", "rm_perp", "rm_diff", "tn_perp", "tn_diff", "rn_perp", "rn_diff", "skin", "max_overlap",
            "list_cutoff", "stress_form", "XM", "YM", "ZM", "YH", "noise_scheme")
-RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS = range(10)
-RP_STRIDE = 10
+RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS, RP_FORCE_UNIT = range(11)
+RP_STRIDE = 11
 RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM = range(7)  # RI_SEED/STREAM: Scene.noise_key, uint32 bits
 RI_STRIDE = 8
 R_VIRIAL, R_MINGAP, R_CONTACTS, R_STEP_F, R_STRESSLET, R_PP, R_STEP_I, R_STRIDE = 0, 9, 10, 11, 12, 18, 24, 32
@@ -46,6 +46,7 @@ class KernelConstants:
 
 def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:
     it = scene.interaction
+    force_units = scene.force_unit_factors()
     list_gap = scene.contact_gap + scene.skin
     prm = {
         "dt": scene.dt, "l": scene.half_length, "contact_gap": scene.contact_gap, "list_gap": list_gap, "cutoff": it.cutoff,
@@ -78,6 +79,7 @@ def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:
         rprm[r, RP_LX:RP_LZ + 1] = box[r]
         rprm[r, RP_WX:RP_WZ + 1] = box[r] / n_cells
         rprm[r, RP_MAX_TURN_COS] = model.max_turn_cos[r]  # 0.5 rad + the replica's Brownian tail
+        rprm[r, RP_FORCE_UNIT] = force_units[r]  # F_s per unit of prm f_rep, f_att (interaction.units)
         rint[r, RI_NX:RI_NZ + 1] = n_cells
         rint[r, RI_BASE] = base
         rint[r, RI_BRUTE] = int(brute)
@@ -127,7 +129,7 @@ def raise_blowup(scene, model, state, last_good, *, initial: bool = False, unexp
                 step=state.step, replica=r, fibers=tuple(bad[:10].tolist()), last_good=last_good, reason="nan")
         vl = VerletList(scene.half_length, scene.contact_gap, scene.skin)
         vl.build(state.position[r], p[r], state.box[r], state.le_offset[r])
-        it = model.interactions(state.position[r], p[r], state.box[r], state.le_offset[r], vl.i, vl.j)
+        it = model.interactions(state.position[r], p[r], state.box[r], state.le_offset[r], vl.i, vl.j, r)
         if it.min_gap < limit:
             what = "the initial configuration" if initial else f"step {state.step}"
             raise BlowUp(

@@ -46,9 +46,8 @@ class RigidModel:
         self.torque_noise = scene.torque_noise_amplitudes()
         self.shear_rates = scene.shear_rates
         self.rotational_diffusivities = scene.rotational_diffusivities
-        it = scene.interaction
-        self.law = (it.f_rep, it.a_rep, it.f_att, it.a_att)
-        self.cutoff = it.cutoff
+        self.laws = scene.normal_force_laws()  # per replica, forces in F_s (interaction.units converted)
+        self.cutoff = scene.interaction.cutoff
         self.stress_form = scene.stress
         self.brownian_coefficient = stress.brownian_coefficient(scene.stress, res)
         self.integrator = Integrator(scene.noise)
@@ -57,8 +56,8 @@ class RigidModel:
         self.max_turn_cos = tuple(orientation_jump_cos(t) for t in self.max_turn)
 
     # ---- interactions -------------------------------------------------------------------------------
-    def interactions(self, position, p, box, offset, i, j) -> Interactions:
-        """Normal forces and torques over the listed pairs (i, j) (Eqs. 2.24, 2.28).
+    def interactions(self, position, p, box, offset, i, j, replica: int = 0) -> Interactions:
+        """Normal forces and torques over the listed pairs (i, j) of replica ``replica`` (Eqs. 2.24, 2.28).
 
         Contributions are summed with bincount in pair order, so any superset list sorted by (i, j) gives
         bitwise the same sums (pairs beyond the cutoff add exact zeros): resume stays exact.
@@ -71,7 +70,7 @@ class RigidModel:
         c = segment_contact(s, p[i], p[j], self.half_length)
         h = c.gap - 2.0
         active = h < self.cutoff
-        f = np.where(active, forces.normal_force_magnitude(h, *self.law), 0.0)
+        f = np.where(active, forces.normal_force_magnitude(h, *self.laws[replica]), 0.0)
         F_i = -f[:, None] * c.normal  # force on i from j
         T_i = np.cross(c.u[:, None] * p[i], F_i)
         T_j = np.cross(c.t[:, None] * p[j], -F_i)

@@ -232,7 +232,8 @@ template <typename T> struct Engine {
         const double* q = rp(r);
         const T Lx = (T)q[RP_LX], Ly = (T)q[RP_LY], Lz = (T)q[RP_LZ], o = (T)off(r);
         const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
-        const T f_rep = (T)prm[P_FREP], a_rep = (T)prm[P_AREP], f_att = (T)prm[P_FATT], a_att = (T)prm[P_AATT];
+        const T f_rep = (T)(prm[P_FREP] * q[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * q[RP_FORCE_UNIT]),
+                a_att = (T)prm[P_AATT];
         for (int n = n0; n < n1; ++n) {
             const long long g = (long long)r * N + n;
             const V3<T> xn = Store<T>::ld3(pos, g), pn = Store<T>::ld3(pax, g);

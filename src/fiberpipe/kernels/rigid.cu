@@ -44,7 +44,8 @@ enum Prm {
 enum StressForm { STRESS_THESIS = 0, STRESS_SPHEROID = 1 };
 enum NoiseScheme { NOISE_AB2 = 0, NOISE_EULER = 1 };
 // RP_MAX_TURN_COS: cos of RigidModel.max_turn (0.5 rad + the 1e-9 Brownian tail of the replica's D_R* dt)
-enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS, RP_STRIDE = 10 };
+// RP_FORCE_UNIT: F_s per unit of P_FREP, P_FATT for the replica (1, or k_B T / b in F_s: Scene.force_unit_factors)
+enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS, RP_FORCE_UNIT, RP_STRIDE = 11 };
 enum RInt { RI_NX = 0, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM, RI_STRIDE = 8 };  // RI_SEED/STREAM: the noise key (Scene.noise_key), as uint32 bits
 enum Rep { REP_OFF_A = 0, REP_OFF_B, REP_STRAIN, REP_ELAPSED, REP_STRIDE = 4 };
 enum RepU { RU_DMAX2 = 0, RU_REBUILD, RU_FORCE_REBUILD, RU_TICKET_A, RU_TICKET_B, RU_DMAX2_B, RU_STRIDE = 8 };
@@ -375,7 +376,8 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
         const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
         const T off = (T)off_d;
         const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
-        const T f_rep = (T)prm[P_FREP], a_rep = (T)prm[P_AREP], f_att = (T)prm[P_FATT], a_att = (T)prm[P_AATT];
+        const T f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]),
+                a_att = (T)prm[P_AATT];
         int split = 0;  // first neighbour above n (the row is sorted)
         while (split < cnt && row[split] < n) ++split;
         for (int kk = 0; kk < cnt; ++kk) {
