@@ -76,6 +76,34 @@ def test_per_fibre_stress_formulas_reproduce_the_moment_form(peclet):
     np.testing.assert_allclose(sl + br, expected, atol=1e-13)
 
 
+@pytest.mark.parametrize("form", stress.STRESS_FORMS)
+@pytest.mark.parametrize("rp", [4.0, 14.0, 50.0])
+def test_zero_shear_intrinsic_viscosity_is_the_weak_flow_limit_of_the_per_fibre_stress(form, rp):
+    """k_0 of stress.zero_shear_intrinsic_viscosity against the simulator's per-fibre stresslet (Jeffery p_dot) and
+    Brownian stress averaged over the Galerkin Fokker-Planck distribution at Pe = 1e-3 (t_s = 1/D_R, shear rate Pe):
+    equal up to the O(Pe^2) correction."""
+    pe = 1e-3
+    res = resistance_functions(rp)
+    lam = res.jeffery_shape_factor
+    fp = steady_state(lam, pe, 8)
+    p = fp.axes.reshape(3, -1).T
+    w = (fp.psi * fp.weights).ravel()
+    G = pe * SHEAR
+    E = 0.5 * (G + G.T)
+    Ep = p @ E
+    p_dot = p @ (0.5 * (G - G.T)) + lam * (Ep - np.sum(p * Ep, axis=1, keepdims=True) * p)
+    volume = rp**3  # prefactor x sum = stress per n l^3
+    total = 0.0
+    for k in range(len(w)):
+        total += w[k] * (stress.stresslet_stress(p[k:k + 1], p_dot[k:k + 1], G, rp, volume, form, res)
+                         + stress.brownian_stress(p[k:k + 1], rp, stress.brownian_coefficient(form, res), 1.0, volume))[0, 2]
+    k_0 = stress.zero_shear_intrinsic_viscosity(form, rp, res)
+    assert total / pe == pytest.approx(k_0, rel=1e-5)
+    phi = 0.01
+    n_l3 = phi * rp**3 / (2 * np.pi * rp + 4 * np.pi / 3)
+    assert stress.dilute_zero_shear_viscosity(form, rp, phi, res) == pytest.approx(1.0 + k_0 * n_l3, rel=1e-15)
+
+
 def test_the_thesis_form_is_the_slender_body_leading_order():
     """For lambda = 1 and p_dot the Jeffery rate the thesis bracket is pp (p.E.p), Batchelor's leading order; the
     spheroid's X^M term tends to the same with ln(2 r_p) -> ln(2 r_e) - 3/2 (Kim-Karrila Table 3.4)."""

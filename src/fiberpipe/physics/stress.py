@@ -179,6 +179,37 @@ def torque_free_spheroid_stress(m2: np.ndarray, m4: np.ndarray, velocity_gradien
     return hydro + 6.0 * lam * res.Y_C * rotational_diffusivity * (m2 - eye / 3.0)
 
 
+def zero_shear_intrinsic_viscosity(form: str, aspect_ratio: float, res) -> float:
+    """k_0 = lim_{Pe -> 0} (eta_r - 1) / (n l^3) of dilute torque-free Brownian spheroids with stress form ``form``.
+
+    At first order in Pe the orientations are isotropic in every term linear in E (<pppp> = (dd + dd + dd)/15,
+    so <pppp>:E = 2E/15) and <pp> = I/3 + lambda E/(15 D_R) in the Brownian term (tests/test_dilute_theory.py
+    checks <p_x p_z> = lambda Pe/30). With the Jeffery rate p_dot = W.p + lambda (E.p - pp.E.p):
+
+    * ``thesis`` (Eq. 2.131 with 3 n kT (<pp> - I/3)): the bracket averages to (4/15 - lambda/5) times the shear
+      rate, the Brownian stress to n kT lambda/(10 D_R), i.e. with kT = 8 pi eta0 l^3 Y^C D_R (Eq. 2.62)
+          k_0 = 4 pi (4/15 - lambda/5) / (3 ln(2 r_p)) + (4 pi/5) lambda Y^C;
+    * ``spheroid``: the rotation term -lambda Y^H (2/5) E and the Brownian 3 n kT lambda lambda E/(15 D_R) cancel,
+          k_0 = (2 pi/3) (X^M + 2 Y^M + 2 Z^M),
+      Simha's [eta] = k_0 r_e^2 (3/(4 pi)) per spheroid volume fraction.
+
+    eta_r = 1 + k_0 n l^3 to first order in the concentration (dilute_zero_shear_viscosity).
+    """
+    lam = res.Y_H / res.Y_C
+    if form == "thesis":
+        return 4.0 * math.pi * (4.0 / 15.0 - lam / 5.0) / (3.0 * math.log(2.0 * aspect_ratio)) + 0.8 * math.pi * lam * res.Y_C
+    if form == "spheroid":
+        return 2.0 * math.pi / 3.0 * (res.X_M + 2.0 * res.Y_M + 2.0 * res.Z_M)
+    raise ValueError(f"stress form must be one of {STRESS_FORMS}, got {form!r}")
+
+
+def dilute_zero_shear_viscosity(form: str, aspect_ratio: float, volume_fraction: float, res) -> float:
+    """eta_r = 1 + k_0 n l^3 at Pe -> 0, first order in concentration: n l^3 = Phi r_p^3 / v_fib with Phi the
+    spherocylinders' volume fraction and v_fib = 2 pi r_p + 4 pi/3 (b^3) as in the scene (Eq. 2.121)."""
+    n_l3 = volume_fraction * aspect_ratio**3 / (2.0 * math.pi * aspect_ratio + 4.0 * math.pi / 3.0)
+    return 1.0 + zero_shear_intrinsic_viscosity(form, aspect_ratio, res) * n_l3
+
+
 def relative_viscosity(stress_xz, shear_rate: float):
     """eta_r = 1 + sigma_p,xz / (eta0 shear rate) with sigma in eta0/t_s and shear_rate in 1/t_s."""
     return 1.0 + np.asarray(stress_xz) / shear_rate
