@@ -72,6 +72,8 @@ figures:
       - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
       - {label: "(b)", aspect_ratio: 4, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
   fig3_6_spheroid: {}     # the twin of fig3_6 with stress: spheroid (its spec; docs/simulator.md "Particle stress")
+  fig3_6_thermal:         # its twin with interaction.units: thermal beside the thesis's law (docs/thesis_comparison.md, Region I)
+    thermal_peclet: [1.0e-3, 3.0e-3, 1.0e-2, 0.1, 1]   # 1e-2 <= Pe < 1: where the thesis's law runs away here
   fig3_7:                 # thesis: r_p = 14, 3e-4 <= phi <= 0.093, Pe = 1, 10, 100
     aspect_ratio: 4
     volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]

@@ -59,6 +59,8 @@ figures:
     panels:
       - {label: "(a)", aspect_ratio: 50, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
       - {label: "(b)", aspect_ratio: 14, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
+  fig3_6_thermal:         # the twin with interaction.units: thermal (1e-4 <= Pe <= 1; Pe < 1e-2 and 1: fig3_6's runs)
+    thermal_peclet: [1.0e-4, 1.0e-3, 1.0e-2, 0.1, 1]
   fig3_7:                 # 3200 fibres, random start, Pe = 1, 10, 100, 3e-4 <= phi <= 0.093
     init: random
     sizing: {box_min_L: 3, n_fibers: 3200}

@@ -33,6 +33,7 @@ figures:
     panels:
       - {label: "(a)", aspect_ratio: 3, volume_fraction: 0.05, thesis: "r_p = 50, phi = 0.031"}
   fig3_6_spheroid: {}       # its twin with stress: spheroid (the same points, the spheroid's stress model)
+  fig3_6_thermal: {thermal_peclet: [1.0e-3, 0.1]}   # its twin with interaction.units: thermal
   fig3_7: {aspect_ratio: 3, volume_fraction: [0.01, 0.05], peclet: [100]}
   fig3_7_spheroid: {}       # its twin with stress: spheroid
   fig3_8:

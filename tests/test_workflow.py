@@ -247,6 +247,33 @@ def test_scenes_shared_between_figures_run_once():
         assert sim.name.startswith(f"rp{rp:g}_phi{phi:g}_pe")
 
 
+def test_units_twin_shares_the_runs_where_the_laws_agree_and_holds_the_repulsion_in_kT():
+    """fig3_6_thermal: the thesis's law is fig3_6's points; the thermal curve reuses them where t_s = 1/D_R makes the
+    two laws one (Pe < 1e-2, Pe = 1) and elsewhere runs f_rep in k_B T / b, so that its force in F_s (t_s = 1/shear
+    rate) is the thesis law's value at Pe = 1 divided by Pe."""
+    cfg = load("config.yaml")
+    plan = fiberplan.build(cfg)
+    twin = plan.figures["fig3_6_thermal"]["forms"]
+    assert [r["point"] for p in twin["thesis"] for r in p["points"]] == [r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]]
+    shared = {r["point"] for p in twin["thesis"] for r in p["points"]}
+    f_thesis = cfg["scene"]["interaction"]["f_rep"]
+    own = 0
+    for panel in twin["thermal"]:
+        assert [r["peclet"] for r in panel["points"]] == cfg["figures"]["fig3_6_thermal"]["thermal_peclet"]
+        for row in panel["points"]:
+            pe = row["peclet"]
+            if pe < 1e-2 or pe == 1.0:
+                assert row["point"] in shared
+                continue
+            own += 1
+            assert "_thermal-" in row["point"] and row["point"] not in shared
+            for sim in plan.points[row["point"]]:
+                scene = load_scene(plan.sims[sim].scene)
+                assert scene.interaction.units == "thermal" and scene.time_scale == "shear"
+                assert scene.normal_force_laws()[0][0] == pytest.approx(f_thesis / pe, rel=1e-8)
+    assert own == 4  # Pe = 1e-2 and 0.1 in both panels
+
+
 def test_stress_twin_reuses_the_thesis_runs_and_adds_spheroid_ones():
     """fig3_6_spheroid plots fig3_6's points (the same simulations) and a twin of each with stress: spheroid."""
     plan = fiberplan.build(load("tiny.yaml"))

@@ -144,7 +144,7 @@ def figure_inputs_for(fig):
 
 PLOTS_DIR = os.path.join(workflow.basedir, "src", "fiberpipe", "plots")
 PLOT_MODULES = {"fig3_10": "snapshots_shear", "fig3_11": "snapshots_shear", "fig3_8": "transient", "fig3_12": "transient",
-                "fig3_7": "fig3_6", "fig3_6_spheroid": "fig3_6", "fig3_7_spheroid": "fig3_6_spheroid", "figA_2": "figA_1"}
+                "fig3_7": "fig3_6", "fig3_6_spheroid": "fig3_6", "fig3_6_thermal": "fig3_6_spheroid", "fig3_7_spheroid": "fig3_6_spheroid", "figA_2": "figA_1"}
 
 
 def figure_code(fig):

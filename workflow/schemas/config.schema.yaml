@@ -206,6 +206,13 @@ properties:
         type: object
         additionalProperties: false
         properties: {}
+      fig3_6_thermal:
+        # the twin of Fig. 3.6 with interaction.units: thermal beside the thesis's law (docs/simulator.md); takes
+        # fig3_6's spec; thermal_peclet: the Pe of the thermal curve (default fig3_6's peclet)
+        type: object
+        additionalProperties: false
+        properties:
+          thermal_peclet: {$ref: "#/$defs/peclet_list"}
       fig3_7_spheroid:
         # the twin of Fig. 3.7: its points again with stress: spheroid (docs/simulator.md); takes fig3_7's spec
         type: object

@@ -25,7 +25,8 @@ from dataclasses import dataclass, field
 
 from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_gap
 from fiberpipe.physics.geometry import close_packing
-from fiberpipe.scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
+from fiberpipe.physics.resistance import resistance_functions
+from fiberpipe.scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume, thermal_force_unit
 from fiberpipe.stability import planned_dt, round_down_one_digit, stability_law
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
@@ -292,6 +293,8 @@ class Plan:
         if spec.get("stress", "thesis") != "thesis":  # the stress model (scene key `stress`); in the name and hash
             scene["stress"] = spec["stress"]
             tag += f"_{spec['stress']}"
+        if base["interaction"].get("units", "thesis") != "thesis":  # interaction.units: thermal, in the name too
+            tag += f"_{base['interaction']['units']}"
         if mass:
             scene["mass"] = sig(mass)
             tag += f"_m{fmt(sig(mass))}"
@@ -447,6 +450,29 @@ def fig3_6_spheroid(plan: Plan, spec: dict) -> dict:
             "scale": plan.scale_note(pts)}
 
 
+def fig3_6_thermal(plan: Plan, spec: dict) -> dict:
+    """The twin of Fig. 3.6 with the repulsion held fixed in k_B T / b (``interaction.units: thermal``) beside the
+    thesis's law (fig3_6's points). Per panel the law's f_rep, f_att at t_s = 1/D_R, where the two laws are the same
+    (Pe < 1e-2 and Pe = 1: those points are fig3_6's simulations), in k_B T / b (fiberpipe.scene.thermal_force_unit),
+    at the Pe of ``thermal_peclet`` (default fig3_6's)."""
+    thesis = fig3_6(plan, spec)["panels"]
+    law = plan.interaction(spec)
+    thermal = []
+    for panel in spec["panels"]:
+        rp = float(panel["aspect_ratio"])
+        unit = thermal_force_unit(rp, resistance_functions(rp).Y_C, 1.0)
+        held = {**spec.get("interaction", {}), "units": "thermal", "f_rep": sig(float(law["f_rep"]) / unit, 9),
+                "f_att": sig(float(law.get("f_att", 0.0)) / unit, 9)}
+        same = lambda pe: pe < LOW_PECLET or pe == 1.0  # noqa: E731  (t_s = 1/D_R: the same law in both units)
+        pes = [float(pe) for pe in spec.get("thermal_peclet", spec["peclet"])]
+        pts = [plan.add_point(spec if same(pe) else {**spec, "interaction": held}, rp, panel["volume_fraction"], pe) for pe in pes]
+        thermal.append({**{k: panel.get(k, "") for k in ("label", "thesis")}, "aspect_ratio": rp,
+                        "volume_fraction": panel["volume_fraction"], "f_rep_thermal": held["f_rep"], "points": _rows(plan, pts, ["stress"])})
+    pts = [r["point"] for panels in (thesis, thermal) for panel in panels for r in panel["points"]]
+    return {"title": "Fig. 3.6 twin: eta_r and <S> vs Pe, interaction.units: thesis and thermal",
+            "forms": {"thesis": thesis, "thermal": thermal}, "scale": plan.scale_note(pts)}
+
+
 def fig3_7(plan: Plan, spec: dict) -> dict:
     rp, curves, allp = spec["aspect_ratio"], [], []
     for pe in spec["peclet"]:
@@ -555,7 +581,7 @@ def figA_2(plan: Plan, spec: dict) -> dict:
 
 FIGURES = {
     "fig3_2": fig3_2, "fig3_3": fig3_3, "fig3_4": fig3_4, "fig3_5": fig3_5, "fig3_6": fig3_6,
-    "fig3_6_spheroid": fig3_6_spheroid, "fig3_7": fig3_7,
+    "fig3_6_spheroid": fig3_6_spheroid, "fig3_6_thermal": fig3_6_thermal, "fig3_7": fig3_7,
     "fig3_7_spheroid": fig3_7_spheroid,
     "fig3_8": fig3_8, "fig3_9": fig3_9, "fig3_10": fig3_10, "fig3_11": fig3_11, "fig3_12": fig3_12,
     "figA_1": figA_1, "figA_2": figA_2,
@@ -569,7 +595,7 @@ FIGURES.update(CHAPTER4_FIGURES)  # Figs. 4.3-4.10 share ``chapter4``
 
 def expand_config(config: dict) -> dict:
     """Copy the shared ``figures.nematic`` entry onto fig3_9 ... fig3_12, ``figures.phases`` onto fig3_3/3_4,
-    ``figures.fig3_6`` / ``fig3_7`` onto their twins fig3_6_spheroid / fig3_7_spheroid and ``figures.chapter4`` onto fig4_3 ... fig4_10."""
+    ``figures.fig3_6`` / ``fig3_7`` onto their twins fig3_6_spheroid, fig3_6_thermal / fig3_7_spheroid and ``figures.chapter4`` onto fig4_3 ... fig4_10."""
     cfg = copy.deepcopy(config)
     figs = cfg.setdefault("figures", {})
     if "nematic" in figs:
@@ -583,6 +609,8 @@ def expand_config(config: dict) -> dict:
     for twin in ("fig3_6", "fig3_7"):  # a twin plots its figure's points (and their spheroid twins)
         if f"{twin}_spheroid" in figs and twin in figs:
             figs[f"{twin}_spheroid"] = {**figs[twin], **figs[f"{twin}_spheroid"]}
+    if "fig3_6_thermal" in figs and "fig3_6" in figs:  # the units twin plots fig3_6's points too
+        figs["fig3_6_thermal"] = {**figs["fig3_6"], **figs["fig3_6_thermal"]}
     if "chapter4" in figs:
         ch4 = figs.pop("chapter4")
         for f in CHAPTER4_FIGURES:
