@@ -50,6 +50,9 @@ def scenes() -> dict[str, dict]:
             out[f"{units}_pe{pe:g}"] = {**base, "interaction": it, "peclet": pe, "dt": float(f"{DT_DR * pe:.6g}"),
                                         "t_end": float(f"{T_RUN * pe:.6g}"),
                                         "output": {"every": float(f"{0.05 * pe:.6g}"), "series_every": 10}}
+    # the thesis's law at Pe = 1e-2 with a 10x smaller step: does it still run away (the law, not the step)?
+    out["thesis_pe0.01_dt1e-07"] = {**out["thesis_pe0.01"], "dt": 1e-7, "t_end": 1e-3,
+                                    "output": {"every": 1e-4, "series_every": 10}}
     return out
 
 
