@@ -33,7 +33,8 @@ def main(argv=None) -> int:
               lambda j, p: f"{p['label']} $r_p = {p['aspect_ratio']:g}$, $\\phi = {p['volume_fraction']:g}$",
               styles=UNITS, column="units", order=True, reference=draw_dilute_limit,
               note="same seeds; Pe < 1e-2 and Pe = 1: one run (the laws agree there); dashed: dilute Brownian spheroids"
-                   " at Pe -> 0 (same stress form, physics.stress); bars: 95% CI of block averages")
+                   " at Pe -> 0 (same stress form, physics.stress); eta_r - 1 <= 0 is off the log axis (in the CSV);"
+                   " bars: 95% CI of block averages")
     return 0
 
 
