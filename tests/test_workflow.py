@@ -27,7 +27,8 @@ sys.path.insert(0, str(REPO / "workflow" / "scripts"))
 import fiberplan
 import fiberplan_flexible
 
-from fiberpipe.scene import load_scene
+from fiberpipe.physics.resistance import resistance_functions
+from fiberpipe.scene import load_scene, thermal_force_unit
 
 pytestmark = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 
@@ -109,7 +110,10 @@ def test_thesis_config_has_the_thesis_parameters():
     assert any("beyond the AB2" in w for w in plan.warnings)
     ends = {round(s.scene["t_end"], 6) for s in plan.sims.values() if not s.parent}
     assert ends == {100.0}  # t* = 100 (strain 100 under shear)
-    assert all(s.scene["interaction"]["f_rep"] == 150 and s.scene["interaction"]["a_rep"] == 20 for s in plan.sims.values())
+    for s in plan.sims.values():  # the thesis's law; the units twin's in k_B T / b is 150 F_s at t_s = 1/D_R
+        it, rp = s.scene["interaction"], s.scene["aspect_ratio"]
+        unit = thermal_force_unit(rp, resistance_functions(rp).Y_C, 1.0) if it.get("units") == "thermal" else 1.0
+        assert it["f_rep"] * unit == pytest.approx(150, rel=1e-8) and it["a_rep"] == 20, s.name
     rheo = [s for s in plan.sims.values() if s.point in {r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]}]
     assert {s.scene["n_fibers"] for s in rheo} == {3200}
     # Fig. 3.8 is the Pe = 1e5 run of Fig. 3.6(b): one simulation serves both
