@@ -131,3 +131,12 @@ def test_cpu_backend_reads_each_replicas_force_unit(cpu):
         compare_records(ref.advance(target), eng.advance(target), 1e-12)
     assert min(r.contacts for r in ref.observe()) > 0  # both replicas have contacts: their force units are used
     compare_states(ref.state, eng.state, 1e-12)
+
+
+def test_the_run_log_states_the_units_and_each_replicas_force():
+    from fiberpipe.engine.plan import model_plan
+
+    sc = _scene(peclet=[0.02, 0.2], replicas=2)
+    line = next(x for x in model_plan(sc) if x.startswith("repulsion units"))
+    assert "2 k_B T / b" in line and all(f"{law[0]:.4g}" in line for law in sc.normal_force_laws())
+    assert not any(x.startswith("repulsion units") for x in model_plan(_scene("thesis", peclet=0.02)))

@@ -21,6 +21,9 @@ def model_plan(scene) -> list[str]:
     else:
         lines.append(f"pair search: Lees-Edwards cell list -> Verlet list (skin {scene.skin:g} b), rebuilt on displacement;"
                      f" normal force of Eq. 2.28 for h < {it.cutoff:g} b" + (" with attraction" if it.f_att else ", repulsion only"))
+        if it.units == "thermal":
+            lines.append(f"repulsion units: f_rep = {it.f_rep:g} k_B T / b held fixed (interaction.units: thermal), i.e. f_rep ="
+                         f" {', '.join(f'{law[0]:.4g}' for law in scene.normal_force_laws())} F_s per replica")
     if scene.brownian:
         lines.append("Brownian force and torque: on, Philox noise keyed by (seed, replica, step, fibre)"
                      f" (D_R* = {', '.join(f'{d:g}' for d in scene.rotational_diffusivities)})")
