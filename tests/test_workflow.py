@@ -27,7 +27,8 @@ sys.path.insert(0, str(REPO / "workflow" / "scripts"))
 import fiberplan
 import fiberplan_flexible
 
-from fiberpipe.scene import load_scene
+from fiberpipe.physics.resistance import resistance_functions
+from fiberpipe.scene import load_scene, thermal_force_unit
 
 pytestmark = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 
@@ -109,7 +110,10 @@ def test_thesis_config_has_the_thesis_parameters():
     assert any("beyond the AB2" in w for w in plan.warnings)
     ends = {round(s.scene["t_end"], 6) for s in plan.sims.values() if not s.parent}
     assert ends == {100.0}  # t* = 100 (strain 100 under shear)
-    assert all(s.scene["interaction"]["f_rep"] == 150 and s.scene["interaction"]["a_rep"] == 20 for s in plan.sims.values())
+    for s in plan.sims.values():  # the thesis's law; the units twin's in k_B T / b is 150 F_s at t_s = 1/D_R
+        it, rp = s.scene["interaction"], s.scene["aspect_ratio"]
+        unit = thermal_force_unit(rp, resistance_functions(rp).Y_C, 1.0) if it.get("units") == "thermal" else 1.0
+        assert it["f_rep"] * unit == pytest.approx(150, rel=1e-8) and it["a_rep"] == 20, s.name
     rheo = [s for s in plan.sims.values() if s.point in {r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]}]
     assert {s.scene["n_fibers"] for s in rheo} == {3200}
     # Fig. 3.8 is the Pe = 1e5 run of Fig. 3.6(b): one simulation serves both
@@ -245,6 +249,33 @@ def test_scenes_shared_between_figures_run_once():
     for sim in rigid_sims(plan):  # readable names: the parameters are in the path (chapter 4: flex_...)
         rp, phi = sim.scene["aspect_ratio"], sim.scene["volume_fraction"]
         assert sim.name.startswith(f"rp{rp:g}_phi{phi:g}_pe")
+
+
+def test_units_twin_shares_the_runs_where_the_laws_agree_and_holds_the_repulsion_in_kT():
+    """fig3_6_thermal: the thesis's law is fig3_6's points; the thermal curve reuses them where t_s = 1/D_R makes the
+    two laws one (Pe < 1e-2, Pe = 1) and elsewhere runs f_rep in k_B T / b, so that its force in F_s (t_s = 1/shear
+    rate) is the thesis law's value at Pe = 1 divided by Pe."""
+    cfg = load("config.yaml")
+    plan = fiberplan.build(cfg)
+    twin = plan.figures["fig3_6_thermal"]["forms"]
+    assert [r["point"] for p in twin["thesis"] for r in p["points"]] == [r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]]
+    shared = {r["point"] for p in twin["thesis"] for r in p["points"]}
+    f_thesis = cfg["scene"]["interaction"]["f_rep"]
+    own = 0
+    for panel in twin["thermal"]:
+        assert [r["peclet"] for r in panel["points"]] == cfg["figures"]["fig3_6_thermal"]["thermal_peclet"]
+        for row in panel["points"]:
+            pe = row["peclet"]
+            if pe < 1e-2 or pe == 1.0:
+                assert row["point"] in shared
+                continue
+            own += 1
+            assert "_thermal-" in row["point"] and row["point"] not in shared
+            for sim in plan.points[row["point"]]:
+                scene = load_scene(plan.sims[sim].scene)
+                assert scene.interaction.units == "thermal" and scene.time_scale == "shear"
+                assert scene.normal_force_laws()[0][0] == pytest.approx(f_thesis / pe, rel=1e-8)
+    assert own == 4  # Pe = 1e-2 and 0.1 in both panels
 
 
 def test_stress_twin_reuses_the_thesis_runs_and_adds_spheroid_ones():

@@ -35,10 +35,11 @@ from .physics.resistance import ResistanceFunctions, resistance_functions
 from .physics.stress import STRESS_FORMS
 from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, ConfigError,
                            Interaction, SceneGeometry, box_sides, check_keys, fiber_volume, first_unknown,
-                           merge_config, number, replica_seeds, run_length)
+                           merge_config, number, replica_seeds, run_length,
+                           thermal_force_unit)
 
 __all__ = ["DEFAULTS", "FLEXIBLE_DEFAULTS", "ROTATIONAL_TIME_SCALE_BELOW_PECLET", "SCHEMAS", "ConfigError",
-           "FlexibleScene", "Interaction", "Scene", "build_scene", "fiber_volume", "load_scene"]
+           "FlexibleScene", "Interaction", "Scene", "build_scene", "fiber_volume", "load_scene", "thermal_force_unit"]
 
 DEFAULTS: dict[str, Any] = {
     "model": "rigid",
@@ -54,7 +55,7 @@ DEFAULTS: dict[str, Any] = {
     "seed": 1,
     "replicas": 1,
     "init": "random",
-    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": CONTACT_CUTOFF},
+    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutoff": CONTACT_CUTOFF, "units": "thesis"},
     "neighbour": {"skin": 2.0},
     "max_overlap": 0.6,
     "mass": 0.0,
@@ -69,9 +70,12 @@ DEFAULTS: dict[str, Any] = {
 KNOWN_TOP = set(DEFAULTS)
 KNOWN_SUB = {
     "output": {"every", "series_every"},
-    "interaction": {"f_rep", "a_rep", "f_att", "a_att", "cutoff"},
+    "interaction": {"f_rep", "a_rep", "f_att", "a_att", "cutoff", "units"},
     "neighbour": {"skin"},
 }
+INTERACTION_UNITS = ("thesis", "thermal")
+"""``interaction.units``: f_rep, f_att in the scene's force unit F_s (the thesis's law as printed, Eq. 3.7) or in
+k_B T / b, held fixed whatever the time unit (thermal_force_unit converts)."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +159,20 @@ class Scene(SceneGeometry):
         """Centre-line distance g below which two fibres interact: 2 + h_cut."""
         return 2.0 + self.interaction.cutoff
 
+    def force_unit_factors(self) -> tuple[float, ...]:
+        """F_s per unit of the configured f_rep, f_att, per replica: 1 (``units: thesis``) or the replica's k_B T / b
+        in F_s (``units: thermal``, thermal_force_unit; it changes with the replica's Pe and time regime)."""
+        if self.interaction.units == "thesis":
+            return tuple(1.0 for _ in self.peclet)
+        rp, yc = self.aspect_ratio, self.resistance.Y_C
+        return tuple(thermal_force_unit(rp, yc, d) for d in self.rotational_diffusivities)
+
+    def normal_force_laws(self) -> tuple[tuple[float, float, float, float], ...]:
+        """(f_rep, a_rep, f_att, a_att) of Eq. 2.28 per replica with the forces in F_s (kernels: prm f_rep, f_att
+        times the replica's RP_FORCE_UNIT, the same product)."""
+        it = self.interaction
+        return tuple((it.f_rep * k, it.a_rep, it.f_att * k, it.a_att) for k in self.force_unit_factors())
+
     def units(self) -> dict[str, str]:
         """The mapping to physical units, written into every output file."""
         ts = "1/D_R (rotational diffusivity of an isolated fibre)" if self.time_scale == "rotational_diffusion" else "1/shear_rate"
@@ -164,6 +182,7 @@ class Scene(SceneGeometry):
             "force_unit": "F_s = 6 pi eta0 b l / t_s",
             "torque_unit": "T_s = 8 pi eta0 l^3 / t_s",
             "stress_unit": "eta0 / t_s",
+            "interaction_force_unit": "F_s" if self.interaction.units == "thesis" else "k_B T / b (interaction.units: thermal)",
         }
 
 
@@ -190,6 +209,18 @@ def load_scene(source: str | Path | dict, overrides: dict | None = None) -> Scen
     except ConfigError as exc:
         exc.source = where
         raise
+
+
+def _interaction_units(it: dict, brownian: bool) -> str:
+    """``interaction.units``, validated: thermal units need k_B T, i.e. a Brownian scene."""
+    units = it["units"]
+    if not isinstance(units, str) or units not in INTERACTION_UNITS:
+        raise ConfigError("interaction.units", f"must be one of {list(INTERACTION_UNITS)} (f_rep, f_att in the force unit"
+                                               f" F_s as the thesis prints them, or in k_B T / b), got {units!r}")
+    if units == "thermal" and brownian is not True:
+        raise ConfigError("interaction.units", "'thermal' (f_rep, f_att in k_B T / b) needs brownian: true; a"
+                                               " non-Brownian scene has no k_B T")
+    return units
 
 
 def build_scene(user: dict):
@@ -236,6 +267,7 @@ def build_rigid_scene(user: dict) -> Scene:
         f_att=number(it, "f_att", low=0.0, path="interaction.f_att"),
         a_att=number(it, "a_att", low=0.0, path="interaction.a_att"),
         cutoff=number(it, "cutoff", low=0.0, low_open=True, high=20.0, path="interaction.cutoff"),
+        units=_interaction_units(it, cfg["brownian"]),
     )
     skin = number(cfg["neighbour"], "skin", low=0.0, low_open=True, high=50.0, path="neighbour.skin")
     max_overlap = number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)

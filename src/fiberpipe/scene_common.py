@@ -93,13 +93,24 @@ def merge_config(defaults: dict, sections: dict, user: dict, whole: dict | None 
 
 @dataclass(frozen=True)
 class Interaction:
-    """Normal-force law of Eq. 2.28 (dimensionless: F in F_s, a_rep in 1/b, a_att in 1/b^2, cutoff h in b)."""
+    """Normal-force law of Eq. 2.28 as configured: a_rep in 1/b, a_att in 1/b^2, cutoff h in b, and F in F_s
+    (``units: thesis``) or in k_B T / b (``units: thermal``; Scene.force_unit_factors gives F_s per unit)."""
 
     f_rep: float
     a_rep: float
     f_att: float
     a_att: float
     cutoff: float
+    units: str = "thesis"
+
+
+def thermal_force_unit(aspect_ratio: float, Y_C: float, rotational_diffusivity: float) -> float:
+    """k_B T / b in the force unit F_s = 6 pi eta0 b l / t_s (Eq. 2.59) of a scene whose isolated fibre has the
+    dimensionless rotational diffusivity D_R* = D_R t_s (1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate, Eq. 2.60).
+
+    With k_B T = 8 pi eta0 l^3 Y^C D_R (Eq. 2.62): (k_B T / b) / F_s = (4/3) (l/b)^2 Y^C D_R t_s = (4/3) r_p^2 Y^C D_R*.
+    """
+    return 4.0 / 3.0 * aspect_ratio * aspect_ratio * Y_C * rotational_diffusivity
 
 
 class SceneGeometry:
