@@ -55,9 +55,9 @@ def _kernels() -> Path:
     return Path(str(importlib.resources.files("fiberpipe").joinpath("kernels")))
 
 
-def _digest(compiler: str, flags) -> str:
+def _digest(compiler: str, flags, sources=SOURCES) -> str:
     h = hashlib.sha256()
-    for name in SOURCES:
+    for name in sources:
         h.update((_kernels() / name).read_bytes())
     h.update(" ".join(flags).encode())
     try:
@@ -67,7 +67,7 @@ def _digest(compiler: str, flags) -> str:
     return h.hexdigest()[:16]
 
 
-def _compile(compiler: str, flags, target: Path) -> str:
+def _compile(compiler: str, flags, target: Path, main: str = SOURCES[0]) -> str:
     """Compile into ``target`` (atomically); returns the compiler's error text, empty on success."""
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -75,7 +75,7 @@ def _compile(compiler: str, flags, target: Path) -> str:
     except OSError as exc:
         return f"cannot write to the cache {target.parent} ({exc}); set FIBERPIPE_CACHE"
     os.close(fd)
-    cmd = [compiler, *flags, str(_kernels() / "host_engine.cpp"), "-o", tmp]
+    cmd = [compiler, *flags, str(_kernels() / main), "-o", tmp]
     try:
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     except (OSError, subprocess.SubprocessError) as exc:
@@ -88,18 +88,19 @@ def _compile(compiler: str, flags, target: Path) -> str:
     return ""
 
 
-def library_path(compiler: str | None = None) -> Path:
-    """The cached engine library, built first if it is missing. Raises EngineUnavailable."""
+def library_path(compiler: str | None = None, sources=SOURCES, stem: str = "fiberpipe_cpu") -> Path:
+    """The cached engine library of ``sources`` (the first is compiled, the rest are what it includes), built
+    first if it is missing. Raises EngineUnavailable."""
     compiler = compiler or find_compiler()
     if compiler is None:
         raise EngineUnavailable("no C++ compiler found ($CXX, g++, c++, clang++)")
     errors = []
     extra = tuple(shlex.split(os.environ.get("FIBERPIPE_CXXFLAGS", "")))
     for flags in (BASE_FLAGS + OPENMP_FLAGS + extra, BASE_FLAGS + extra):  # without OpenMP the engine runs on one core
-        target = cache_dir() / f"fiberpipe_cpu_{_digest(compiler, flags)}.so"
+        target = cache_dir() / f"{stem}_{_digest(compiler, flags, sources)}.so"
         if target.exists():
             return target
-        err = _compile(compiler, flags, target)
+        err = _compile(compiler, flags, target, sources[0])
         if not err:
             return target
         errors.append(err.splitlines()[-1] if err else "")
@@ -122,16 +123,23 @@ def _declare(lib, s: str) -> None:
     getattr(lib, f"fpe_lists_{s}").restype = None
 
 
-def load_engine() -> ctypes.CDLL:
-    """The engine library (built and cached on first use, loaded once per process). Raises EngineUnavailable."""
-    if "lib" not in _LOADED:
-        path = library_path()
+def load_library(sources=SOURCES, stem: str = "fiberpipe_cpu") -> ctypes.CDLL:
+    """The library of ``sources`` (built and cached on first use, loaded once per process). Raises EngineUnavailable."""
+    if stem not in _LOADED:
+        path = library_path(sources=sources, stem=stem)
         if "OMP_WAIT_POLICY" not in os.environ and "GOMP_SPINCOUNT" not in os.environ:
             os.environ["OMP_WAIT_POLICY"] = "passive"  # read by the OpenMP runtime when the library loads
         try:
-            lib = ctypes.CDLL(str(path))
+            _LOADED[stem] = ctypes.CDLL(str(path))
         except OSError as exc:
             raise EngineUnavailable(f"the CPU engine {path} does not load ({exc})") from exc
+    return _LOADED[stem]
+
+
+def load_engine() -> ctypes.CDLL:
+    """The rigid engine library (built and cached on first use, loaded once per process). Raises EngineUnavailable."""
+    if "lib" not in _LOADED:
+        lib = load_library()
         for s in REAL_SUFFIX.values():
             _declare(lib, s)
         lib.fpe_threads.restype = ctypes.c_int

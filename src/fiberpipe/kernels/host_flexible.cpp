@@ -1,0 +1,832 @@
+// The CPU engine of the linked-fibre model (backends/cpu_flexible.py): the per-segment bodies of flexible.cu (over
+// physics.cuh) compiled for the host with g++, driven by a C++ step loop that advances many steps per call, with
+// the parts the GPU backend keeps on the host written here in the NumPy backend's operation order:
+//
+//   list      Verlet pairs of segments with a centre-line gap below contact_gap + skin (engine/neighbours.py's
+//             VerletList: the same pairs, sorted by (i, j), and its end-point drift rebuild rule), from an
+//             LE-aware cell list;
+//   evaluate  FlexibleModel.evaluate (engine/flexible.py): k_frames, k_pairs + k_gather (np.bincount's order),
+//             k_joints, k_rates; static friction (engine/friction.py: joint rule, FrictionSystem, Coulomb passes
+//             with one break per connected group); k_joint_solve; the final velocities; the virial in pair order;
+//   step      NumpyFlexibleBackend._step: AB2 of centres of mass (mean segment velocity) and quaternions,
+//             Lees-Edwards offset and wrap (history shifted on a z re-entry), regrowth, the protocol's box change
+//             (targets from Python), the rebuild decision, the next evaluation, the NaN / overlap check.
+//
+// The replicas are independent (one OpenMP thread a replica, no shared writes), so the bits do not depend on the
+// number of threads. The state and the current evaluation live in the caller's numpy arrays; the lists and their
+// drift live in the engine handle. The series records are made in Python between calls (the backend stops at
+// every record step), from the evaluation arrays this engine fills.
+#include <math.h>
+
+#include <algorithm>
+#include <cstring>
+#include <limits>
+#include <vector>
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#define FP_HD inline __attribute__((always_inline))
+#define FP_HOST_EMULATION
+#include "flexible.cu"
+
+namespace fpf {
+using fp::R8;
+typedef fp::V3<R8> V;
+
+// the parameter vector of backends/cpu_flexible.py (keep in sync)
+enum Param {
+    P_N = 0, P_F, P_L, P_KB, P_KT, P_REQ, P_FREP = P_REQ + 9, P_AREP, P_FATT, P_AATT, P_HNOR, P_HFRIC, P_MU, P_FITER,
+    P_C1, P_C0, P_SHAPE, P_TM_PERP, P_TM_DIFF, P_RM_PERP, P_RM_DIFF, P_C2, P_INV_YA, P_INV_XA, P_DT, P_CONTACT_GAP,
+    P_SKIN, P_MAX_OVERLAP, P_NEEDS_PAIRS, P_BOX_STEPS, P_TM_PAR, P_RM_PAR, P_COUNT
+};
+// per-replica results of an evaluation (info row)
+enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_SINGULAR, I_STRIDE = 8 };
+// per-replica outcome of fpf_advance
+enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
+enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2 };
+
+struct Params {
+    int N, F, M, J;
+    R8 l, k_b, k_t, r_eq[9], f_rep, a_rep, f_att, a_att, h_nor, h_fric, mu, c1, c0, shape, tm_perp, tm_diff, rm_perp,
+        rm_diff, tm_par, rm_par, c2, inv_ya, inv_xa, dt, contact_gap, skin, max_overlap;
+    int iterations, box_steps;
+    bool needs_pairs;
+    explicit Params(const double* p) {
+        N = (int)p[P_N];
+        F = (int)p[P_F];
+        M = N * F;
+        J = N - 1;
+        l = p[P_L];
+        k_b = p[P_KB];
+        k_t = p[P_KT];
+        for (int k = 0; k < 9; ++k) r_eq[k] = p[P_REQ + k];
+        f_rep = p[P_FREP];
+        a_rep = p[P_AREP];
+        f_att = p[P_FATT];
+        a_att = p[P_AATT];
+        h_nor = p[P_HNOR];
+        h_fric = p[P_HFRIC];
+        mu = p[P_MU];
+        iterations = (int)p[P_FITER];
+        c1 = p[P_C1];
+        c0 = p[P_C0];
+        shape = p[P_SHAPE];
+        tm_perp = p[P_TM_PERP];
+        tm_diff = p[P_TM_DIFF];
+        rm_perp = p[P_RM_PERP];
+        rm_diff = p[P_RM_DIFF];
+        tm_par = p[P_TM_PAR];
+        rm_par = p[P_RM_PAR];
+        c2 = p[P_C2];
+        inv_ya = p[P_INV_YA];
+        inv_xa = p[P_INV_XA];
+        dt = p[P_DT];
+        contact_gap = p[P_CONTACT_GAP];
+        skin = p[P_SKIN];
+        max_overlap = p[P_MAX_OVERLAP];
+        needs_pairs = p[P_NEEDS_PAIRS] != 0.0;
+        box_steps = (int)p[P_BOX_STEPS];
+    }
+};
+
+inline V ld(const R8* a, long long k) { return fp::v3<R8>(a[3 * k], a[3 * k + 1], a[3 * k + 2]); }
+inline void st(R8* a, long long k, const V& v) {
+    a[3 * k] = v.x;
+    a[3 * k + 1] = v.y;
+    a[3 * k + 2] = v.z;
+}
+inline R8 comp(const V& v, int k) { return k == 0 ? v.x : (k == 1 ? v.y : v.z); }
+
+// One replica's view of the caller's arrays (state and current evaluation).
+struct Rep {
+    R8 *pos, *q, *vprev, *qrprev, *shift, *box, *off, *strain, *com, *X;  // FlexibleState fields
+    R8 *u, *w, *Xn, *Y, *theta, *phi, *fn, *ff, *vir, *info;            // Evaluation fields
+};
+
+// 3 x 3 row-major helpers in NumPy's order (transversely_isotropic, matmul, skew)
+struct M3 {
+    R8 a[9];
+};
+inline M3 ti(R8 perp, R8 par, const V& p) {  // perp delta + (par - perp) p_i p_j (resistance.transversely_isotropic)
+    const R8 d = par - perp, q[3] = {p.x, p.y, p.z};
+    M3 m;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) m.a[3 * r + c] = (r == c ? perp : 0.0) + d * q[r] * q[c];
+    return m;
+}
+inline M3 mul(const M3& x, const M3& y) {
+    M3 m;
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) m.a[3 * r + c] = (x.a[3 * r] * y.a[c] + x.a[3 * r + 1] * y.a[3 + c]) + x.a[3 * r + 2] * y.a[6 + c];
+    return m;
+}
+inline M3 skew(const V& v) {  // friction.skew
+    M3 m;
+    m.a[0] = 0.0, m.a[1] = -v.z, m.a[2] = v.y;
+    m.a[3] = v.z, m.a[4] = 0.0, m.a[5] = -v.x;
+    m.a[6] = -v.y, m.a[7] = v.x, m.a[8] = 0.0;
+    return m;
+}
+
+// ---- dense solves of the friction groups ---------------------------------------------------------------------------
+// LU with partial pivoting (the first largest pivot, as LAPACK's getf2); false if a pivot is exactly zero.
+bool lu_solve(std::vector<R8>& A, std::vector<R8>& b, int n) {
+    for (int k = 0; k < n; ++k) {
+        int piv = k;
+        R8 best = fabs(A[(size_t)k * n + k]);
+        for (int r = k + 1; r < n; ++r)
+            if (fabs(A[(size_t)r * n + k]) > best) best = fabs(A[(size_t)r * n + k]), piv = r;
+        if (best == 0.0) {  // singular, unless the column holds NaN (which then propagates, as in LAPACK)
+            bool nan = false;
+            for (int r = k; r < n; ++r) nan |= A[(size_t)r * n + k] != A[(size_t)r * n + k];
+            if (!nan) return false;
+        }
+        if (piv != k) {
+            for (int c = 0; c < n; ++c) std::swap(A[(size_t)k * n + c], A[(size_t)piv * n + c]);
+            std::swap(b[k], b[piv]);
+        }
+        const R8 inv = 1.0 / A[(size_t)k * n + k];
+        for (int r = k + 1; r < n; ++r) {
+            const R8 f = A[(size_t)r * n + k] * inv;
+            if (f == 0.0) continue;
+            A[(size_t)r * n + k] = f;
+            for (int c = k + 1; c < n; ++c) A[(size_t)r * n + c] -= f * A[(size_t)k * n + c];
+            b[r] -= f * b[k];
+        }
+    }
+    for (int r = n - 1; r >= 0; --r) {
+        R8 s = b[r];
+        for (int c = r + 1; c < n; ++c) s -= A[(size_t)r * n + c] * b[c];
+        b[r] = s / A[(size_t)r * n + r];
+    }
+    return true;
+}
+
+// Minimum-norm least squares of a symmetric system (numpy.linalg.lstsq with rcond = eps max(n, n)): cyclic Jacobi
+// eigen-decomposition, singular values |lambda| below rcond * max |lambda| dropped.
+void min_norm_solve(const std::vector<R8>& K, std::vector<R8>& b, int n) {
+    std::vector<R8> A(K), V((size_t)n * n, 0.0);
+    for (int k = 0; k < n; ++k) V[(size_t)k * n + k] = 1.0;
+    for (int sweep = 0; sweep < 100; ++sweep) {
+        R8 off = 0.0, diag = 0.0;
+        for (int r = 0; r < n; ++r)
+            for (int c = 0; c < n; ++c) (r == c ? diag : off) += A[(size_t)r * n + c] * A[(size_t)r * n + c];
+        if (off <= 1e-30 * diag) break;
+        for (int p = 0; p < n; ++p)
+            for (int q = p + 1; q < n; ++q) {
+                const R8 apq = A[(size_t)p * n + q];
+                if (apq == 0.0) continue;
+                const R8 tau = (A[(size_t)q * n + q] - A[(size_t)p * n + p]) / (2.0 * apq);
+                const R8 t = (tau >= 0.0 ? 1.0 : -1.0) / (fabs(tau) + sqrt(1.0 + tau * tau));
+                const R8 c = 1.0 / sqrt(1.0 + t * t), s = t * c;
+                for (int k = 0; k < n; ++k) {  // A <- A G (columns p, q)
+                    const R8 akp = A[(size_t)k * n + p], akq = A[(size_t)k * n + q];
+                    A[(size_t)k * n + p] = c * akp - s * akq;
+                    A[(size_t)k * n + q] = s * akp + c * akq;
+                }
+                for (int k = 0; k < n; ++k) {  // A <- G^T A (rows p, q)
+                    const R8 apk = A[(size_t)p * n + k], aqk = A[(size_t)q * n + k];
+                    A[(size_t)p * n + k] = c * apk - s * aqk;
+                    A[(size_t)q * n + k] = s * apk + c * aqk;
+                }
+                for (int k = 0; k < n; ++k) {
+                    const R8 vkp = V[(size_t)k * n + p], vkq = V[(size_t)k * n + q];
+                    V[(size_t)k * n + p] = c * vkp - s * vkq;
+                    V[(size_t)k * n + q] = s * vkp + c * vkq;
+                }
+            }
+    }
+    R8 top = 0.0;
+    for (int k = 0; k < n; ++k) top = std::max(top, fabs(A[(size_t)k * n + k]));
+    const R8 cut = std::numeric_limits<R8>::epsilon() * n * top;
+    std::vector<R8> x(n, 0.0);
+    for (int k = 0; k < n; ++k) {
+        const R8 lam = A[(size_t)k * n + k];
+        if (fabs(lam) <= cut) continue;
+        R8 proj = 0.0;
+        for (int r = 0; r < n; ++r) proj += V[(size_t)r * n + k] * b[r];
+        for (int r = 0; r < n; ++r) x[r] += V[(size_t)r * n + k] * (proj / lam);
+    }
+    b = x;
+}
+
+// ---- per-replica engine state -----------------------------------------------------------------------------------
+struct Work {
+    // Verlet list (VerletList): pairs sorted by (i, j), end-point drift since the build
+    std::vector<long long> li, lj;
+    std::vector<R8> drift;  // (M, 2, 3)
+    R8 elapsed = 0.0, shear = 0.0;
+    bool built = false;
+    long long builds = 0;
+    // the listed non-adjacent pairs and their incidences per segment in np.bincount's order (k_gather)
+    std::vector<long long> pi, pj, ptr, entry;
+    // cell list scratch
+    std::vector<long long> cell_head, cell_next, stamp;
+    std::vector<R8> wrapped;
+    // evaluation scratch
+    std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
+};
+
+// ---- Verlet list -------------------------------------------------------------------------------------------------
+// VerletList.build: pairs with a centre-line gap below contact_gap + skin, candidates from cells of side >= 2 l +
+// contact_gap + skin on the wrapped centres; across a z face the x cells are those of x -+ offset (Lees-Edwards).
+void build_list(const Params& P, Work& W, const Rep& R) {
+    const int M = P.M;
+    const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
+    const R8 gap = P.contact_gap + P.skin, reach = 2.0 * P.l + gap;
+    W.li.clear();
+    W.lj.clear();
+    W.wrapped.resize(3 * (size_t)M);
+    for (int n = 0; n < M; ++n) st(W.wrapped.data(), n, fp::minimum_image(ld(R.pos, n), Lx, Ly, Lz, off));
+    int nc[3];
+    const R8 L[3] = {Lx, Ly, Lz};
+    for (int d = 0; d < 3; ++d) nc[d] = std::max(1, (int)floor(L[d] / reach));
+    const long long ncell = (long long)nc[0] * nc[1] * nc[2];
+    W.cell_head.assign(ncell, -1);
+    W.cell_next.assign(M, -1);
+    W.stamp.assign(M, -1);
+    auto cell_of = [&](R8 x, int d) {
+        long long c = (long long)floor((x / L[d] + 0.5) * nc[d]);
+        c %= nc[d];
+        if (c < 0) c += nc[d];
+        return (int)c;
+    };
+    for (int n = M - 1; n >= 0; --n) {
+        const R8* r = &W.wrapped[3 * (size_t)n];
+        const long long c = ((long long)cell_of(r[2], 2) * nc[1] + cell_of(r[1], 1)) * nc[0] + cell_of(r[0], 0);
+        W.cell_next[n] = W.cell_head[c];
+        W.cell_head[c] = n;
+    }
+    std::vector<long long> found;
+    // z layers to search: cz - 1 .. cz + 1 (the partner's image across a z face moves with the offset), or every
+    // layer when there are fewer than three, and then every x cell as well
+    const bool all_z = nc[2] < 3, all_x = all_z || nc[0] < 3, all_y = nc[1] < 3;
+    for (int i = 0; i < M; ++i) {
+        const R8* r = &W.wrapped[3 * (size_t)i];
+        const int cz = cell_of(r[2], 2), cy = cell_of(r[1], 1);
+        found.clear();
+        const int z_lo = all_z ? 0 : cz - 1, z_hi = all_z ? nc[2] - 1 : cz + 1;
+        for (int zz = z_lo; zz <= z_hi; ++zz) {
+            R8 xs = r[0];
+            if (zz >= nc[2]) xs = r[0] - off;  // partner in the bottom layer, seen through the top face
+            if (zz < 0) xs = r[0] + off;       // partner in the top layer, seen through the bottom face
+            const int z = ((zz % nc[2]) + nc[2]) % nc[2];
+            const int cx = cell_of(xs, 0);
+            const int x_lo = all_x ? 0 : cx - 1, x_hi = all_x ? nc[0] - 1 : cx + 1;
+            const int y_lo = all_y ? 0 : cy - 1, y_hi = all_y ? nc[1] - 1 : cy + 1;
+            for (int yy = y_lo; yy <= y_hi; ++yy) {
+                const int y = ((yy % nc[1]) + nc[1]) % nc[1];
+                for (int xx = x_lo; xx <= x_hi; ++xx) {
+                    const int x = ((xx % nc[0]) + nc[0]) % nc[0];
+                    for (long long j = W.cell_head[((long long)z * nc[1] + y) * nc[0] + x]; j >= 0; j = W.cell_next[j])
+                        if (j > i && W.stamp[j] != i) {
+                            W.stamp[j] = i;
+                            found.push_back(j);
+                        }
+                }
+            }
+        }
+        std::sort(found.begin(), found.end());
+        for (long long j : found) {
+            const V s = fp::minimum_image(fp::sub(ld(W.wrapped.data(), j), ld(W.wrapped.data(), i)), Lx, Ly, Lz, off);
+            if (fp::dot(s, s) >= reach * reach) continue;
+            const fp::Contact<R8> c = fp::segment_contact(s, ld(W.p.data(), i), ld(W.p.data(), j), P.l);
+            if (c.g < gap) {
+                W.li.push_back(i);
+                W.lj.push_back(j);
+            }
+        }
+    }
+    // the non-adjacent pairs and their incidence lists (np.bincount over concatenate([i, j]))
+    W.pi.clear();
+    W.pj.clear();
+    for (size_t k = 0; k < W.li.size(); ++k)
+        if (!(W.lj[k] == W.li[k] + 1 && W.li[k] / P.N == W.lj[k] / P.N)) {
+            W.pi.push_back(W.li[k]);
+            W.pj.push_back(W.lj[k]);
+        }
+    const long long np_ = (long long)W.pi.size();
+    W.ptr.assign(M + 1, 0);
+    for (long long k = 0; k < np_; ++k) ++W.ptr[W.pi[k] + 1], ++W.ptr[W.pj[k] + 1];
+    for (int n = 0; n < M; ++n) W.ptr[n + 1] += W.ptr[n];
+    W.entry.resize(2 * np_);
+    std::vector<long long> fill(W.ptr.begin(), W.ptr.end() - 1);
+    for (long long k = 0; k < np_; ++k) W.entry[fill[W.pi[k]]++] = k;
+    for (long long k = 0; k < np_; ++k) W.entry[fill[W.pj[k]]++] = np_ + k;
+    W.drift.assign(6 * (size_t)M, 0.0);
+    W.elapsed = 0.0;
+    W.built = true;
+    ++W.builds;
+}
+
+// VerletList.needs_rebuild
+bool needs_rebuild(const Params& P, const Work& W, R8 shear) {
+    if (!W.built) return true;
+    R8 m = -1.0;
+    for (size_t e = 0; e < W.drift.size() / 3; ++e) m = std::max(m, fp::dot_np(ld(W.drift.data(), e), ld(W.drift.data(), e)));
+    const R8 d_max = W.drift.empty() ? 0.0 : sqrt(m);
+    const R8 affine = fabs(shear) * W.elapsed * (P.contact_gap + 2.0 * d_max);
+    return 2.0 * d_max + affine >= P.skin;
+}
+
+// ---- static friction (engine/friction.py) ----------------------------------------------------------------------
+struct Contacts {
+    int C = 0;
+    std::vector<long long> a, b, k;  // segments and pair record
+    std::vector<R8> Ga, Gb, E, fn, image, F, mag, rhs, Kd;  // Kd: dense (2C)^2 system
+    std::vector<char> active;
+};
+
+long long find_root(std::vector<long long>& parent, long long x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+}
+
+// Group labels (a representative segment) of the active contacts: connected components of the segment graph.
+void groups(const Contacts& S, std::vector<long long>& label, std::vector<long long>& parent) {
+    for (int c = 0; c < S.C; ++c) parent[S.a[c]] = S.a[c], parent[S.b[c]] = S.b[c];
+    for (int c = 0; c < S.C; ++c)
+        if (S.active[c]) {
+            const long long ra = find_root(parent, S.a[c]), rb = find_root(parent, S.b[c]);
+            if (ra != rb) parent[std::max(ra, rb)] = std::min(ra, rb);
+        }
+    for (int c = 0; c < S.C; ++c) label[c] = S.active[c] ? find_root(parent, S.a[c]) : -1;
+}
+
+// FrictionSystem.solve for the active contacts, group by group (each group's block of E^T B E is independent).
+bool solve_active(Contacts& S, std::vector<long long>& label, std::vector<long long>& parent) {
+    groups(S, label, parent);
+    std::fill(S.F.begin(), S.F.end(), 0.0);
+    bool singular = false;
+    std::vector<char> done(S.C, 0);
+    std::vector<int> members;
+    std::vector<R8> A, y;
+    const int D = 2 * S.C;
+    for (int c0 = 0; c0 < S.C; ++c0) {
+        if (!S.active[c0] || done[c0]) continue;
+        members.clear();
+        for (int c = c0; c < S.C; ++c)
+            if (S.active[c] && label[c] == label[c0]) members.push_back(c), done[c] = 1;
+        const int n = 2 * (int)members.size();
+        A.assign((size_t)n * n, 0.0);
+        y.assign(n, 0.0);
+        for (int r = 0; r < n; ++r) {
+            const int dr = 2 * members[r / 2] + r % 2;
+            y[r] = S.rhs[dr];
+            for (int c = 0; c < n; ++c) A[(size_t)r * n + c] = S.Kd[(size_t)dr * D + 2 * members[c / 2] + c % 2];
+        }
+        std::vector<R8> K0(A);
+        std::vector<R8> y0(y);
+        if (!lu_solve(A, y, n)) {
+            singular = true;
+            y = y0;
+            min_norm_solve(K0, y, n);
+        }
+        for (size_t m = 0; m < members.size(); ++m) {
+            const int c = members[m];
+            const R8* E = &S.E[6 * (size_t)c];  // rows k, columns (e1, e2)
+            for (int i = 0; i < 3; ++i) S.F[3 * c + i] = E[2 * i] * y[2 * m] + E[2 * i + 1] * y[2 * m + 1];
+        }
+    }
+    return singular;
+}
+
+// ---- one evaluation (FlexibleModel.evaluate) ------------------------------------------------------------------------
+void evaluate(const Params& P, Work& W, const Rep& R, R8 shear) {
+    const int M = P.M, N = P.N, F = P.F, J = P.J;
+    const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
+    k_frames(M, R.q, W.frame.data(), W.p.data());
+    const long long np_ = (long long)W.pi.size();
+    std::memset(R.fn, 0, sizeof(R8) * 3 * M);
+    std::fill(W.tn.begin(), W.tn.end(), 0.0);
+    for (int k = 0; k < 9; ++k) R.vir[k] = 0.0;
+    R8 min_gap = INFINITY;
+    long long worst = -1, contacts = 0;
+    const R8* rec = nullptr;
+    if (np_) {
+        W.pairs.resize((size_t)PAIR_STRIDE * np_);
+        k_pairs(np_, W.pi.data(), W.pj.data(), R.pos, W.p.data(), Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_nor,
+                W.pairs.data());
+        k_gather(M, np_, W.ptr.data(), W.entry.data(), W.pairs.data(), R.fn, W.tn.data());
+        rec = W.pairs.data();
+        for (long long k = 0; k < np_; ++k) {  // stress.pair_virial: each component summed in pair order
+            const R8* o = rec + PAIR_STRIDE * k;
+            for (int x = 0; x < 3; ++x)
+                for (int y = 0; y < 3; ++y) R.vir[3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
+            const R8 h = o[PAIR_H];
+            if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;  // np.argmin
+            contacts += h < P.h_nor;
+        }
+    }
+    k_joints(F, N, W.frame.data(), P.r_eq, P.k_b, P.k_t, R.Y, R.theta, R.phi);
+    k_rates(M, N, R.pos, W.p.data(), R.fn, W.tn.data(), R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff,
+            W.a.data(), W.b.data());
+
+    // static friction on the candidates with h < h_fric, after the joint rule (drop_joint_duplicates)
+    Contacts S;
+    std::vector<long long> cand;
+    if (np_ && P.mu > 0.0)
+        for (long long k = 0; k < np_; ++k)
+            if (rec[PAIR_STRIDE * k + PAIR_H] < P.h_fric) cand.push_back(k);
+    if (!cand.empty()) {
+        const int C0 = (int)cand.size();
+        std::vector<char> keep(C0, 1);
+        if (C0 >= 2) {
+            struct Inc {
+                long long own, other;
+                int cid;
+            };
+            std::vector<Inc> inc;
+            inc.reserve(2 * C0);
+            for (int c = 0; c < C0; ++c) inc.push_back({W.pi[cand[c]], W.pj[cand[c]], c});
+            for (int c = 0; c < C0; ++c) inc.push_back({W.pj[cand[c]], W.pi[cand[c]], c});
+            std::stable_sort(inc.begin(), inc.end(), [](const Inc& x, const Inc& y) { return x.own != y.own ? x.own < y.own : x.other < y.other; });
+            for (int e = 0; e + 1 < 2 * C0; ++e)
+                if (inc[e + 1].own == inc[e].own && inc[e + 1].other == inc[e].other + 1 && inc[e + 1].other / N == inc[e].other / N) {
+                    const int c1 = inc[e].cid, c2 = inc[e + 1].cid;
+                    const R8 h1 = rec[PAIR_STRIDE * cand[c1] + PAIR_H], h2 = rec[PAIR_STRIDE * cand[c2] + PAIR_H];
+                    keep[h2 > h1 ? c2 : c1] = 0;
+                }
+        }
+        for (int c = 0; c < C0; ++c)
+            if (keep[c]) S.k.push_back(cand[c]);
+    }
+    S.C = (int)S.k.size();
+    const int C = S.C, D = 2 * C;
+    std::vector<long long> label(C), parent(M);
+    if (C) {
+        S.a.resize(C), S.b.resize(C), S.Ga.resize(3 * C), S.Gb.resize(3 * C), S.E.resize(6 * C), S.fn.resize(C), S.image.resize(C);
+        S.F.assign(3 * C, 0.0), S.mag.resize(C), S.rhs.resize(D), S.active.assign(C, 1);
+        for (int c = 0; c < C; ++c) {
+            const R8* o = rec + PAIR_STRIDE * S.k[c];
+            S.a[c] = W.pi[S.k[c]];
+            S.b[c] = W.pj[S.k[c]];
+            const V n = ld(o + PAIR_N, 0), pa = ld(W.p.data(), S.a[c]), pb = ld(W.p.data(), S.b[c]);
+            const R8 half_g = 0.5 * o[PAIR_G];
+            st(S.Ga.data(), c, fp::add(fp::scale(o[PAIR_U], pa), fp::scale(half_g, n)));  // Eqs. 2.117-2.118
+            st(S.Gb.data(), c, fp::sub(fp::scale(o[PAIR_T], pb), fp::scale(half_g, n)));
+            S.fn[c] = fp::normal_force_eq44(o[PAIR_H], P.f_rep, P.a_rep, P.f_att, P.a_att);
+            S.image[c] = o[PAIR_CZ] * shear * Lz;  // the partner's image moves with its LE box (D6)
+            // tangent_basis (D10): the coordinate axis least aligned with n, made normal to n
+            const R8 an[3] = {fabs(n.x), fabs(n.y), fabs(n.z)};
+            const int ax = (an[1] < an[0]) ? ((an[2] < an[1]) ? 2 : 1) : ((an[2] < an[0]) ? 2 : 0);
+            const R8 nk = comp(n, ax);
+            V e1 = fp::v3<R8>((ax == 0 ? 1.0 : 0.0) - nk * n.x, (ax == 1 ? 1.0 : 0.0) - nk * n.y, (ax == 2 ? 1.0 : 0.0) - nk * n.z);
+            const R8 en = fp::norm3(e1);
+            e1 = fp::v3<R8>(e1.x / en, e1.y / en, e1.z / en);
+            const V e2 = fp::cross(n, e1);
+            R8* E = &S.E[6 * (size_t)c];
+            E[0] = e1.x, E[1] = e2.x, E[2] = e1.y, E[3] = e2.y, E[4] = e1.z, E[5] = e2.z;
+        }
+        // the dense system E^T B E: every ordered pair of incidences on one segment, segments ascending, incidences
+        // in the order of concatenate([a, b]) (np.add.at in FrictionSystem's order)
+        S.Kd.assign((size_t)D * D, 0.0);
+        std::vector<long long> start(M + 1, 0), inc(2 * C);
+        for (int e = 0; e < 2 * C; ++e) ++start[(e < C ? S.a[e] : S.b[e - C]) + 1];
+        for (int n = 0; n < M; ++n) start[n + 1] += start[n];
+        std::vector<long long> fill(start.begin(), start.end() - 1);
+        for (int e = 0; e < 2 * C; ++e) inc[fill[e < C ? S.a[e] : S.b[e - C]]++] = e;
+        for (int s = 0; s < M; ++s) {
+            if (start[s + 1] == start[s]) continue;
+            const V ps = ld(W.p.data(), s);
+            const M3 Ai = ti(P.tm_perp, P.tm_par, ps), Ci = ti(P.rm_perp, P.rm_par, ps);
+            for (long long x = start[s]; x < start[s + 1]; ++x)
+                for (long long y = start[s]; y < start[s + 1]; ++y) {
+                    const long long e1 = inc[x], e2 = inc[y];
+                    const int c1 = (int)(e1 % C), c2 = (int)(e2 % C);
+                    const R8 sg = (e1 < C ? 1.0 : -1.0) * (e2 < C ? 1.0 : -1.0);
+                    M3 G1 = skew(e1 < C ? ld(S.Ga.data(), c1) : ld(S.Gb.data(), c1));
+                    for (int k = 0; k < 9; ++k) G1.a[k] = P.c1 * G1.a[k];
+                    const M3 G2 = skew(e2 < C ? ld(S.Ga.data(), c2) : ld(S.Gb.data(), c2));
+                    const M3 T = mul(mul(G1, Ci), G2);
+                    M3 K;
+                    for (int k = 0; k < 9; ++k) K.a[k] = (Ai.a[k] - T.a[k]) * sg;
+                    const R8 *E1 = &S.E[6 * (size_t)c1], *E2 = &S.E[6 * (size_t)c2];
+                    for (int i = 0; i < 2; ++i)
+                        for (int j = 0; j < 2; ++j) {
+                            R8 v = 0.0;
+                            for (int k = 0; k < 3; ++k)
+                                for (int l = 0; l < 3; ++l) v += E1[2 * k + i] * K.a[3 * k + l] * E2[2 * l + j];
+                            S.Kd[(size_t)(2 * c1 + i) * D + 2 * c2 + j] += v;
+                        }
+                }
+        }
+    }
+    R8* Xcur = R.X;  // Switzer's two-step approximation: friction with the previous step's joint forces
+    int passes = 0, held = 0, iters = C ? P.iterations : 1;
+    bool singular = false;
+    std::fill(W.tf.begin(), W.tf.end(), 0.0);
+    std::memset(R.ff, 0, sizeof(R8) * 3 * M);
+    for (int it = 0; it < iters; ++it) {
+        if (C) {
+            k_joint_velocity(M, N, W.p.data(), Xcur, W.a.data(), W.b.data(), P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff,
+                             W.a1.data(), W.b1.data());
+            for (int c = 0; c < C; ++c) {  // FlexibleModel.contact_velocity, then FrictionSystem.rhs
+                const V Ga = ld(S.Ga.data(), c), Gb = ld(S.Gb.data(), c);
+                V ub = ld(W.a1.data(), S.b[c]);
+                ub.x -= S.image[c];
+                const V du = fp::sub(fp::sub(fp::add(ld(W.a1.data(), S.a[c]), fp::cross(ld(W.b1.data(), S.a[c]), Ga)), ub),
+                                     fp::cross(ld(W.b1.data(), S.b[c]), Gb));
+                const R8* E = &S.E[6 * (size_t)c];
+                for (int i = 0; i < 2; ++i) S.rhs[2 * c + i] = -((E[i] * du.x + E[2 + i] * du.y) + E[4 + i] * du.z);
+            }
+            // static_friction: solve, then break the largest violator of each group, until none violates
+            std::fill(S.active.begin(), S.active.end(), 1);
+            passes = 0;
+            while (true) {
+                singular |= solve_active(S, label, parent);
+                ++passes;
+                bool any = false;
+                for (int c = 0; c < C; ++c) {
+                    S.mag[c] = fp::norm3(ld(S.F.data(), c));
+                    any |= S.active[c] && S.mag[c] > P.mu * fabs(S.fn[c]);
+                }
+                if (!any) break;
+                groups(S, label, parent);
+                std::vector<int> worst_of(M, -1);
+                for (int c = 0; c < C; ++c)
+                    if (S.active[c] && S.mag[c] > P.mu * fabs(S.fn[c])) {
+                        int& wc = worst_of[label[c]];
+                        if (wc < 0 || S.mag[c] > S.mag[wc]) wc = c;
+                    }
+                for (int c = 0; c < C; ++c)
+                    if (S.active[c] && worst_of[label[c]] == c) S.active[c] = 0;
+            }
+            held = 0;
+            for (int c = 0; c < C; ++c) {
+                if (!S.active[c]) S.F[3 * c] = S.F[3 * c + 1] = S.F[3 * c + 2] = 0.0;
+                held += S.active[c];
+            }
+            // contact_loads in np.bincount's order: every contact's a side, then every b side
+            std::memset(R.ff, 0, sizeof(R8) * 3 * M);
+            std::fill(W.tf.begin(), W.tf.end(), 0.0);
+            for (int c = 0; c < C; ++c) {
+                const V Fc = ld(S.F.data(), c);
+                st(R.ff, S.a[c], fp::add(ld(R.ff, S.a[c]), Fc));
+                st(W.tf.data(), S.a[c], fp::add(ld(W.tf.data(), S.a[c]), fp::cross(ld(S.Ga.data(), c), Fc)));
+            }
+            for (int c = 0; c < C; ++c) {
+                const V Fc = fp::neg(ld(S.F.data(), c));
+                st(R.ff, S.b[c], fp::add(ld(R.ff, S.b[c]), Fc));
+                st(W.tf.data(), S.b[c], fp::add(ld(W.tf.data(), S.b[c]), fp::cross(ld(S.Gb.data(), c), Fc)));
+            }
+            k_add_loads(M, W.p.data(), W.a.data(), W.b.data(), R.ff, W.tf.data(), P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff,
+                        W.u0.data(), W.w0.data());
+        } else {
+            std::memcpy(W.u0.data(), W.a.data(), sizeof(R8) * 3 * M);
+            std::memcpy(W.w0.data(), W.b.data(), sizeof(R8) * 3 * M);
+        }
+        k_joint_solve(F, N, W.u0.data(), W.w0.data(), W.p.data(), P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv.data(), W.ybuf.data(), W.Xtmp.data());
+        std::memcpy(R.Xn, W.Xtmp.data(), sizeof(R8) * 3 * F * J);
+        Xcur = R.Xn;
+    }
+    if (C) {  // + stress.pair_virial of the friction forces, summed on its own first
+        R8 fv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+        for (int c = 0; c < C; ++c) {
+            const R8* o = rec + PAIR_STRIDE * S.k[c];
+            for (int x = 0; x < 3; ++x)
+                for (int y = 0; y < 3; ++y) fv[3 * x + y] += o[PAIR_S + x] * S.F[3 * c + y];
+        }
+        for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + fv[k];
+    }
+    k_joint_velocity(M, N, W.p.data(), R.Xn, W.u0.data(), W.w0.data(), P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
+    R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // joint_virial: sum (r_k - r_(k-1)) X_k
+    for (int f = 0; f < F; ++f)
+        for (int k = 0; k < J; ++k) {
+            const V d = fp::scale(P.l, fp::add(ld(W.p.data(), (long long)f * N + k), ld(W.p.data(), (long long)f * N + k + 1)));
+            const V x = ld(R.Xn, (long long)f * J + k);
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
+        }
+    for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + jv[k];
+    R.info[I_MIN_GAP] = min_gap;
+    R.info[I_WORST_I] = worst >= 0 ? (R8)W.pi[worst] : -1.0;
+    R.info[I_WORST_J] = worst >= 0 ? (R8)W.pj[worst] : -1.0;
+    R.info[I_CONTACTS] = (R8)contacts;
+    R.info[I_CANDIDATES] = (R8)C;
+    R.info[I_HELD] = (R8)held;
+    R.info[I_PASSES] = (R8)passes;
+    R.info[I_SINGULAR] = singular ? 1.0 : 0.0;
+}
+
+// The NaN / overlap check of NumpyFlexibleBackend._check (the message is made in Python).
+int check(const Params& P, const Rep& R) {
+    for (int n = 0; n < P.M; ++n) {
+        bool ok = true;
+        for (int k = 0; k < 3; ++k) ok &= std::isfinite(R.pos[3 * n + k]) && std::isfinite(R.u[3 * n + k]);
+        for (int k = 0; k < 4; ++k) ok &= std::isfinite(R.q[4 * n + k]);
+        if (!ok) return BAD_NAN;
+    }
+    return R.info[I_MIN_GAP] < -P.max_overlap ? BAD_OVERLAP : BAD_NONE;
+}
+
+void prepare(const Params& P, Work& W) {
+    const size_t M = P.M, FJ = (size_t)P.F * P.J;
+    W.frame.resize(9 * M), W.p.resize(3 * M), W.tn.resize(3 * M), W.a.resize(3 * M), W.b.resize(3 * M);
+    W.u0.resize(3 * M), W.w0.resize(3 * M), W.a1.resize(3 * M), W.b1.resize(3 * M), W.tf.resize(3 * M);
+    W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
+}
+
+// regrow (Eqs. 2.123-2.126): centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
+void regrow(const Params& P, const R8* com, const R8* p, R8* out, std::vector<R8>& d) {
+    const int N = P.N;
+    d.resize(3 * (size_t)N);
+    for (int f = 0; f < P.F; ++f) {
+        const long long s0 = (long long)f * N;
+        d[0] = d[1] = d[2] = 0.0;
+        for (int i = 1; i < N; ++i)
+            for (int k = 0; k < 3; ++k) d[3 * i + k] = d[3 * (i - 1) + k] + P.l * (p[3 * (s0 + i - 1) + k] + p[3 * (s0 + i) + k]);
+        for (int k = 0; k < 3; ++k) {
+            R8 m = d[k];
+            for (int i = 1; i < N; ++i) m += d[3 * i + k];
+            m = m / N;
+            for (int i = 0; i < N; ++i) out[3 * (s0 + i) + k] = com[3 * f + k] + (d[3 * i + k] - m);
+        }
+    }
+}
+
+// Steps of one replica (NumpyFlexibleBackend._step); returns the number done and sets *bad on a failed check.
+long long advance(const Params& P, Work& W, const Rep& R, long long step0, long long n_steps, bool history, const R8* rates,
+                  const R8* box_targets, int* bad) {
+    const int M = P.M, N = P.N, F = P.F;
+    const R8 dt = P.dt;
+    std::vector<R8> ucm(3 * F), qrate(4 * (size_t)M), unwrapped(3 * F), seg(3 * (size_t)M), pnew(3 * (size_t)M), sh(3 * F), d;
+    *bad = BAD_NONE;
+    for (long long s = 0; s < n_steps; ++s) {
+        const R8 rate = rates[s], next_rate = rates[s + 1];
+        const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2];
+        for (int f = 0; f < F; ++f) {  // Eq. 2.124: the mean segment velocity
+            for (int k = 0; k < 3; ++k) {
+                R8 m = R.u[3 * ((long long)f * N) + k];
+                for (int i = 1; i < N; ++i) m += R.u[3 * ((long long)f * N + i) + k];
+                ucm[3 * f + k] = m / N;
+            }
+        }
+        for (int n = 0; n < M; ++n) {  // quaternion.rate
+            const R8 q0 = R.q[4 * n], q1 = R.q[4 * n + 1], q2 = R.q[4 * n + 2], q3 = R.q[4 * n + 3];
+            const R8 wx = R.w[3 * n], wy = R.w[3 * n + 1], wz = R.w[3 * n + 2];
+            qrate[4 * n] = 0.5 * ((-q1 * wx - q2 * wy) - q3 * wz);
+            qrate[4 * n + 1] = 0.5 * ((q0 * wx + q3 * wy) - q2 * wz);
+            qrate[4 * n + 2] = 0.5 * ((-q3 * wx + q0 * wy) + q1 * wz);
+            qrate[4 * n + 3] = 0.5 * ((q2 * wx - q1 * wy) + q0 * wz);
+        }
+        // advance_replica: AB2, normalise, offset, wrap, history
+        for (int k = 0; k < 3 * F; ++k) {
+            const R8 dx = history ? dt * (1.5 * ucm[k] - 0.5 * R.vprev[k]) : dt * ucm[k];
+            unwrapped[k] = R.com[k] + dx;
+        }
+        for (int n = 0; n < M; ++n) {
+            R8 qn[4];
+            for (int k = 0; k < 4; ++k) {
+                const R8 dq = history ? dt * (1.5 * qrate[4 * n + k] - 0.5 * R.qrprev[4 * n + k]) : dt * qrate[4 * n + k];
+                qn[k] = R.q[4 * n + k] + dq;
+            }
+            const R8 nrm = sqrt(((qn[0] * qn[0] + qn[1] * qn[1]) + qn[2] * qn[2]) + qn[3] * qn[3]);
+            for (int k = 0; k < 4; ++k) qn[k] = qn[k] / nrm;
+            for (int k = 0; k < 4; ++k) R.q[4 * n + k] = qn[k];
+        }
+        k_frames(M, R.q, W.frame.data(), pnew.data());  // quaternion.axis of the new quaternions
+        const R8 off_new = fp::advance_offset(*R.off, rate, Lx, Lz, dt);
+        for (int f = 0; f < F; ++f) {
+            const V r = ld(unwrapped.data(), f);
+            const V wr = fp::minimum_image(r, Lx, Ly, Lz, off_new);
+            const R8 crossings = rint(r.z / Lz);
+            st(sh.data(), f, fp::sub(wr, r));
+            st(R.com, f, wr);
+            for (int k = 0; k < 3; ++k) R.vprev[3 * f + k] = ucm[3 * f + k];
+            if (rate != 0.0) R.vprev[3 * f] -= crossings * rate * Lz;
+        }
+        regrow(P, unwrapped.data(), pnew.data(), seg.data(), d);
+        if (P.needs_pairs)  // VerletList.record_motion with the old centres and axes
+            for (int n = 0; n < M; ++n)
+                for (int e = 0; e < 2; ++e) {
+                    const R8 sg = e == 0 ? -1.0 : 1.0;
+                    const R8 old_z = R.pos[3 * n + 2] + sg * P.l * W.p[3 * n + 2];
+                    for (int k = 0; k < 3; ++k) {
+                        const R8 old_end = R.pos[3 * n + k] + sg * P.l * W.p[3 * n + k];
+                        const R8 new_end = seg[3 * n + k] + sg * P.l * pnew[3 * n + k];
+                        W.drift[6 * n + 3 * e + k] += k == 0 ? (new_end - old_end) - rate * old_z * dt : new_end - old_end;
+                    }
+                }
+        if (P.needs_pairs) W.elapsed += dt;
+        for (int n = 0; n < M; ++n)
+            for (int k = 0; k < 3; ++k) {
+                const R8 s_ = sh[3 * (n / N) + k];
+                R.pos[3 * n + k] = seg[3 * n + k] + s_;
+                R.shift[3 * n + k] = R.shift[3 * n + k] + s_;
+            }
+        std::memcpy(R.qrprev, qrate.data(), sizeof(R8) * 4 * M);
+        *R.off = off_new;
+        *R.strain = *R.strain + rate * dt;
+        std::memcpy(R.X, R.Xn, sizeof(R8) * 3 * F * P.J);
+        history = true;
+        const long long step = step0 + s + 1;
+        // the protocol's box (NumpyFlexibleBackend._change_box); NaN targets: no change at this step
+        bool boxed = false;
+        const R8* target = box_targets + 3 * s;
+        if (P.box_steps && step % P.box_steps == 0 && target[0] == target[0]) {
+            bool close = true, shrink = true;
+            R8 factor[3];
+            for (int k = 0; k < 3; ++k) {
+                close &= fabs(target[k] - R.box[k]) <= 1e-14 * fabs(R.box[k]);
+                factor[k] = target[k] / R.box[k];
+                shrink &= factor[k] < 1.0;
+            }
+            if (!close) {
+                if (shrink) {  // drying: the fibres move with the box
+                    for (int f = 0; f < F; ++f)
+                        for (int k = 0; k < 3; ++k) R.com[3 * f + k] *= factor[k];
+                    for (int n = 0; n < M; ++n)
+                        for (int k = 0; k < 3; ++k) R.shift[3 * n + k] *= factor[k];
+                    *R.off *= factor[0];
+                    regrow(P, R.com, pnew.data(), R.pos, d);
+                }
+                for (int k = 0; k < 3; ++k) R.box[k] = target[k];
+                boxed = true;
+            }
+        }
+        std::memcpy(W.p.data(), pnew.data(), sizeof(R8) * 3 * M);  // the list is built on the new axes
+        if (P.needs_pairs && (boxed || next_rate != W.shear || needs_rebuild(P, W, next_rate))) build_list(P, W, R);
+        W.shear = next_rate;
+        evaluate(P, W, R, next_rate);
+        *bad = check(P, R);
+        if (*bad) return s + 1;
+    }
+    return n_steps;
+}
+
+struct Engine {
+    Params P;
+    int R;
+    std::vector<Work> work;
+    Engine(const double* p, int replicas) : P(p), R(replicas), work(replicas) {
+        for (auto& w : work) prepare(P, w);
+    }
+};
+
+// the caller's arrays, replica r
+Rep view(const Engine& E, R8* const* a, int r) {
+    const long long M = E.P.M, F = E.P.F, FJ = (long long)E.P.F * E.P.J;
+    Rep v;
+    v.pos = a[0] + 3 * M * r, v.q = a[1] + 4 * M * r, v.vprev = a[2] + 3 * F * r, v.qrprev = a[3] + 4 * M * r;
+    v.shift = a[4] + 3 * M * r, v.box = a[5] + 3 * r, v.off = a[6] + r, v.strain = a[7] + r, v.com = a[8] + 3 * F * r;
+    v.X = a[9] + 3 * FJ * r;
+    v.u = a[10] + 3 * M * r, v.w = a[11] + 3 * M * r, v.Xn = a[12] + 3 * FJ * r, v.Y = a[13] + 3 * FJ * r;
+    v.theta = a[14] + FJ * r, v.phi = a[15] + FJ * r, v.fn = a[16] + 3 * M * r, v.ff = a[17] + 3 * M * r;
+    v.vir = a[18] + 9 * r, v.info = a[19] + I_STRIDE * r;
+    return v;
+}
+}  // namespace fpf
+
+using namespace fpf;
+
+extern "C" {
+// arrays (20 pointers): position, quaternion, velocity_prev, quaternion_rate_prev, unwrap_shift, box, le_offset,
+// strain, center_of_mass, joint_force (the FlexibleState), then u, omega, X, Y, theta, phi, normal_force,
+// friction_force, virial (R, 9), info (R, I_STRIDE) (the Evaluation)
+void* fpf_create(const double* params, int replicas) { return new Engine(params, replicas); }
+void fpf_destroy(void* h) { delete static_cast<Engine*>(h); }
+int fpf_param_count() { return P_COUNT; }
+int fpf_threads() {
+#ifdef _OPENMP
+    return omp_get_max_threads();
+#else
+    return 1;
+#endif
+}
+
+// Forget the lists (the state was replaced) and evaluate every replica's current state at the shear rate
+// ``rate``; the lists are built first where pairs can interact.
+void fpf_evaluate(void* h, double** arrays, double rate) {
+    Engine& E = *static_cast<Engine*>(h);
+    for (int r = 0; r < E.R; ++r) {
+        Rep v = view(E, arrays, r);
+        Work& W = E.work[r];
+        W.built = false;
+        k_frames(E.P.M, v.q, W.frame.data(), W.p.data());
+        if (E.P.needs_pairs) build_list(E.P, W, v);
+        W.shear = rate;
+        evaluate(E.P, W, v, rate);
+    }
+}
+
+// Advance every replica by n_steps from step0: rates (n_steps + 1) are the shear rates of steps step0 .. step0 +
+// n_steps, box_targets (n_steps, 3) the protocol's box after each step (NaN: none). outcome (R, O_STRIDE): steps
+// done, the failed check (Bad), list builds.
+void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, int history, const double* rates,
+                 const double* box_targets, long long* outcome) {
+    Engine& E = *static_cast<Engine*>(h);
+#pragma omp parallel for schedule(dynamic, 1) if (E.R > 1)
+    for (int r = 0; r < E.R; ++r) {
+        Rep v = view(E, arrays, r);
+        Work& W = E.work[r];
+        const long long b0 = W.builds;
+        int bad = 0;
+        outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, &bad);
+        outcome[O_STRIDE * r + O_BAD] = bad;
+        outcome[O_STRIDE * r + O_BUILDS] = W.builds - b0;
+    }
+}
+}
