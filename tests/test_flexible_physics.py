@@ -226,6 +226,15 @@ def test_a_contact_at_a_joint_counts_once():
     assert drop_joint_duplicates(np.array([9, 9]), np.array([14, 15]), np.array([0.1, 0.2]), 5).tolist() == [True, True]
 
 
+def test_a_tie_at_a_joint_does_not_depend_on_round_off():
+    """Closest points at the shared joint give gaps equal up to round-off: the upper segment's contact is kept
+    whichever of the two is larger in the last bits, the closer one beyond JOINT_TIE."""
+    a, b = np.array([0, 0]), np.array([6, 7])
+    for h in ([0.2, 0.2 + 3e-16], [0.2 + 3e-16, 0.2], [0.2, 0.2]):
+        assert drop_joint_duplicates(a, b, np.array(h), segments=5).tolist() == [False, True]
+    assert drop_joint_duplicates(a, b, np.array([0.2, 0.2 + 1e-8]), segments=5).tolist() == [True, False]
+
+
 def test_joint_forces_exert_no_net_torque_on_a_fibre_only_with_the_plus_sign(rng):
     """Correction D17: with X_(i+1) at r_i + l p_i and -X_i at r_i - l p_i, sum_i [r_i x F_i + l p_i x (X_(i+1) + X_i)]
     vanishes for any X (the joint points coincide); the thesis's l p_i x (X_(i+1) - X_i) does not."""

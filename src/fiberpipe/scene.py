@@ -762,9 +762,9 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     max_overlap = _number(cfg, "max_overlap", low=0.0, low_open=True, high=2.0)
     if not isinstance(cfg["allow_small_box"], bool):
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
-    if cfg["backend"] not in ("numpy", "cupy", "auto"):
-        raise ConfigError("backend", f"must be 'numpy', 'cupy' (backends/cupy_flexible.py) or 'auto' (numpy: the cpu backend"
-                                     f" has no linked fibres yet), got {cfg['backend']!r}")
+    if cfg["backend"] not in ("numpy", "cupy", "cpu", "auto"):
+        raise ConfigError("backend", f"must be 'numpy', 'cupy' (backends/cupy_flexible.py), 'cpu' (backends/cpu_flexible.py)"
+                                     f" or 'auto' (cpu where it builds), got {cfg['backend']!r}")
     if cfg["precision"] != "float64":
         raise ConfigError("precision", f"the flexible model runs in 'float64' only (both backends), got {cfg['precision']!r}")
     init = cfg["init"]

@@ -1,7 +1,7 @@
 """Array backends behind one interface: ``numpy`` (reference, float64), ``cupy`` (CUDA RawKernels) and ``cpu``
-(the same kernels' per-fibre bodies compiled for the host, rigid model only), for the rigid model (numpy_backend,
-cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible). ``auto`` is ``cpu`` where the
-scene is one it runs (rigid, no inertia) and its engine builds, else ``numpy``; ``cpu`` where the engine cannot
+(the same kernels' per-fibre / per-segment bodies compiled for the host), for the rigid model (numpy_backend,
+cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible, cpu_flexible). ``auto`` is ``cpu``
+where the scene is one it runs (linked fibres, or rigid without inertia) and its engine builds, else ``numpy``; ``cpu`` where the engine cannot
 build falls back to ``numpy`` with a one-line notice.
 
 A backend is built from a Scene and an initial State and offers:
@@ -23,6 +23,7 @@ BACKENDS = {
     ("rigid", "cpu"): ("cpu_backend", "CpuBackend"),
     ("flexible", "numpy"): ("numpy_flexible", "NumpyFlexibleBackend"),
     ("flexible", "cupy"): ("cupy_flexible", "CupyFlexibleBackend"),
+    ("flexible", "cpu"): ("cpu_flexible", "CpuFlexibleBackend"),
 }
 """(model, backend name) -> (module of this package, class)."""
 
@@ -46,12 +47,14 @@ def resolve(scene) -> str:
     name = scene.backend
     if name not in ("cpu", "auto"):
         return name
-    if name == "auto" and (getattr(scene, "model", "rigid") != "rigid" or scene.mass > 0):
-        return "numpy"  # the cpu engine runs the rigid model without inertia only
+    flexible = getattr(scene, "model", "rigid") == "flexible"
+    if name == "auto" and not flexible and scene.mass > 0:
+        return "numpy"  # the rigid cpu engine has no inertia
     from .cpu_build import EngineUnavailable, load_engine
+    from .cpu_flexible import load_flexible_engine
 
     try:
-        load_engine()
+        load_flexible_engine() if flexible else load_engine()
     except EngineUnavailable as exc:
         warnings.warn(f"backend {name!r}: {exc}; running on the NumPy backend instead")
         return "numpy"

@@ -37,6 +37,12 @@ from scipy.sparse.linalg import spsolve
 DENSE_LIMIT = 64
 """Systems with at most this many unknowns are solved densely."""
 
+JOINT_TIE = 1e-9
+"""b: two contacts of one segment with the adjacent segments of a fibre whose gaps differ by less than this are a tie
+(their closest points are the shared joint, so the gaps are equal up to round-off); the joint rule then keeps the
+upper segment's contact. Without it the choice was decided by the last bits of h, so two backends that agree to
+round-off took different contacts and different friction forces (measured: every seed of a drying test scene)."""
+
 
 def skew(v: np.ndarray) -> np.ndarray:
     """The cross-product matrix v~ with v~ . w = v x w (Eq. 2.68), for v (..., 3)."""
@@ -67,7 +73,8 @@ def contact_groups(a: np.ndarray, b: np.ndarray, n_segments: int) -> np.ndarray:
 
 def drop_joint_duplicates(a: np.ndarray, b: np.ndarray, h: np.ndarray, segments: int) -> np.ndarray:
     """Mask of the contacts to keep: a segment touching two adjacent segments of one fibre (at their joint) makes
-    one frictional contact, the closer one (appendix_c_notes 3.6.6, the code's ``group`` rule)."""
+    one frictional contact, the closer one (appendix_c_notes 3.6.6, the code's ``group`` rule); within JOINT_TIE
+    the upper segment's."""
     keep = np.ones(a.size, dtype=bool)
     if a.size < 2:
         return keep
@@ -79,7 +86,7 @@ def drop_joint_duplicates(a: np.ndarray, b: np.ndarray, h: np.ndarray, segments:
     dup = (own[1:] == own[:-1]) & (other[1:] == other[:-1] + 1) & (other[1:] // segments == other[:-1] // segments)
     for k in np.flatnonzero(dup):
         c1, c2 = cid[k], cid[k + 1]
-        keep[c2 if h[c2] > h[c1] else c1] = False
+        keep[c2 if h[c2] > h[c1] + JOINT_TIE else c1] = False
     return keep
 
 

@@ -46,6 +46,7 @@ enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HEL
 // per-replica outcome of fpf_advance
 enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
 enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2 };
+constexpr R8 JOINT_TIE = 1e-9;  // engine/friction.py JOINT_TIE
 
 struct Params {
     int N, F, M, J;
@@ -447,7 +448,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear) {
                 if (inc[e + 1].own == inc[e].own && inc[e + 1].other == inc[e].other + 1 && inc[e + 1].other / N == inc[e].other / N) {
                     const int c1 = inc[e].cid, c2 = inc[e + 1].cid;
                     const R8 h1 = rec[PAIR_STRIDE * cand[c1] + PAIR_H], h2 = rec[PAIR_STRIDE * cand[c2] + PAIR_H];
-                    keep[h2 > h1 ? c2 : c1] = 0;
+                    keep[h2 > h1 + JOINT_TIE ? c2 : c1] = 0;
                 }
         }
         for (int c = 0; c < C0; ++c)
