@@ -215,7 +215,7 @@ def test_auto_and_cpu_resolve(cpu):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # its small box
         flexible = load_scene(Path(__file__).parents[1] / "config/scenes/flexible_example.yaml", overrides={"backend": "auto"})
-    assert resolve(flexible) == "numpy"  # no CPU engine for linked fibres
+    assert resolve(flexible) == "cpu"  # the linked-fibre engine (backends/cpu_flexible.py)
 
 
 def test_no_compiler_falls_back_to_numpy_with_one_notice(monkeypatch, tmp_path):

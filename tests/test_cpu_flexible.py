@@ -1,0 +1,205 @@
+"""The compiled CPU backend of the linked-fibre model (backends/cpu_flexible.py over kernels/host_flexible.cpp)
+against the NumPy reference (backends/numpy_flexible.py).
+
+The engine keeps NumPy's operation order except in the dense solves (joint forces by block elimination, friction
+groups by LU, where NumPy calls LAPACK) and a few libm calls, so one evaluation agrees to ~1e-15 and a trajectory
+to round-off for as long as no marginal discrete decision (a contact crossing h_fric, a Coulomb break, the
+joint rule) is resolved differently; the scenes below are long enough to exercise every part of the step and
+short enough that none is (checked: equal contact, candidate and held counts at every record).
+"""
+from __future__ import annotations
+
+import warnings
+
+import netCDF4
+import numpy as np
+import pytest
+
+from fiberpipe.backends import backend_for, cpu_build, resolve
+from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
+from fiberpipe.engine.errors import BlowUp
+from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
+from fiberpipe.engine.simulation import run
+from fiberpipe.physics import flexible as fx
+from fiberpipe.scene import load_scene
+from parity import rel
+
+pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
+
+# the default workflow's chapter-4 fibres (48 x 4 segments, r_p 20, the stretched Eq. 4.4 lengths, mu 15, A_N 50)
+# dried to 1.5 Phi_min in 90 steps, held, rehydrated, then at rest from step 200 (box changes every 8 steps)
+DRYING = {"model": "flexible", "aspect_ratio": 20, "segments": 4, "bend_angle": 0.6, "n_fibers": 48, "volume_fraction": 0.02,
+          "cutoffs": {"friction": 1.32, "normal": 2.64}, "interaction": {"f_rep": 150, "a_rep": 5, "a_att": 2.1875},
+          "allow_small_box": True, "friction": 15.0, "attraction": 50.0, "dt": 2e-4, "t_end": 0.044, "seed": 2,
+          "output": {"every": 0.01, "series_every": 10}, "backend": "cpu",
+          "protocol": {"kind": "dry_rehydrate", "t": [0.0, 0.018, 0.022, 0.04, 0.04, 0.044], "alpha": 0.1, "beta": 0.1,
+                       "ratio": 1.5, "box_every": 0.0016}}  # fmt: skip
+# sheared, attracting, frictional, 2 replicas: LE crossings, Coulomb breaks, 7 Verlet rebuilds in 200 steps
+# (validation/gpu_flexible_validation.PARITY_SCENE)
+SHEARED = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 60, "box": [60.0] * 3, "allow_small_box": True,
+           "friction": 15.0, "attraction": 50.0, "dt": 2e-4, "t_end": 1.0, "seed": 3, "replicas": 2, "neighbour": {"skin": 0.4},
+           "output": {"every": 0.1, "series_every": 10}, "backend": "cpu"}  # fmt: skip
+POSITIONS = ("position", "quaternion", "center_of_mass", "unwrap_shift", "box", "le_offset", "strain")
+RATES = ("velocity_prev", "quaternion_rate_prev", "joint_force")
+
+
+@pytest.fixture(scope="module")
+def cpu():
+    try:
+        from fiberpipe.backends.cpu_flexible import CpuFlexibleBackend, load_flexible_engine
+
+        load_flexible_engine()
+    except cpu_build.EngineUnavailable as exc:
+        pytest.skip(f"the CPU engine does not build here: {exc}")
+    return CpuFlexibleBackend
+
+
+def counts(ev) -> tuple[int, int, int]:
+    return ev.contacts, ev.friction_candidates, ev.friction_contacts
+
+
+def follow(ref, eng, steps: int, chunk: int = 10, tol: float = 1e-12):
+    """Advance both in chunks; assert equal counts after every chunk; returns the counts and NumPy's records."""
+    seq, records = [], []
+    for target in range(chunk, steps + 1, chunk):
+        ra, rb = ref.advance(target), eng.advance(target)
+        assert [counts(e) for e in ref._eval] == [counts(e) for e in eng._eval], target
+        assert [(r.contacts, r.friction_contacts) for r in ra] == [(r.contacts, r.friction_contacts) for r in rb]
+        for x, y in zip(ra, rb):
+            assert rel(y.stress, x.stress) <= tol and abs(y.elastic_energy - x.elastic_energy) <= tol * x.elastic_energy + 1e-20
+            assert (y.volume_fraction, y.shear_rate, y.step) == (x.volume_fraction, x.shear_rate, x.step)
+        seq += [counts(e) for e in ref._eval]
+        records += ra
+    return seq, records
+
+
+def compare(a: FlexibleState, b: FlexibleState, tol_rates: float = 1e-12) -> None:
+    assert a.step == b.step and a.has_history == b.has_history
+    for name in POSITIONS:
+        assert rel(getattr(a, name), getattr(b, name)) <= 1e-12, name
+    for name in RATES:
+        assert rel(getattr(a, name), getattr(b, name)) <= tol_rates, name
+
+
+def test_a_drying_rehydrating_frictional_attracting_run_follows_numpy(cpu):
+    sc = load_scene({**DRYING, "n_fibers": 32})
+    st = initial_flexible_state(sc)
+    ref, eng = NumpyFlexibleBackend(sc, st), cpu(sc, st)
+    seq, records = follow(ref, eng, 220)
+    compare(ref.state, eng.state)
+    assert max(c[2] for c in seq) > 10  # held contacts
+    assert max(r.volume_fraction for r in records) > 1.4 * sc.volume_fraction  # dried
+    assert eng.pair_builds == ref.pair_builds > 5
+    assert [r.shear_rate for r in eng.observe()] == [0.0]  # at rest after t5
+
+
+@pytest.mark.slow
+def test_sheared_replicas_with_coulomb_breaks_follow_numpy(cpu):
+    sc = load_scene(SHEARED)
+    st = initial_flexible_state(sc)
+    ref, eng = NumpyFlexibleBackend(sc, st), cpu(sc, st)
+    seq, _ = follow(ref, eng, 200, chunk=25, tol=1e-11)
+    compare(ref.state, eng.state, tol_rates=1e-11)  # rates and stress carry 1e-12 of the two dense solves here
+    assert any(c[2] < c[1] for c in seq) and all(c[1] > 5 and c[0] > 20 for c in seq)
+    assert eng.pair_builds == ref.pair_builds > 0 and np.any(ref.state.unwrap_shift != 0.0)
+
+
+def test_a_new_backend_from_a_state_continues_bit_for_bit(cpu):
+    """What a resume does: the lists are rebuilt, pairs beyond the cut-offs add exact zeros."""
+    sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03})
+    st = initial_flexible_state(sc)
+    whole = cpu(sc, st)
+    whole.advance(120)
+    first = cpu(sc, st)
+    first.advance(47)
+    second = cpu(sc, first.state)
+    second.advance(120)
+    a, b = whole.state, second.state
+    for name in POSITIONS + RATES:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def test_resume_through_run_is_exact_and_follows_numpy(cpu, tmp_path):
+    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.024, "output": {"every": 0.004, "series_every": 10}}
+    sc = load_scene(cfg)
+    ref = tmp_path / "ref.nc"
+    run(sc, ref)
+
+    class Crash(Exception):
+        pass
+
+    def crash(step, total):
+        if step >= 40:
+            raise Crash
+
+    out = tmp_path / "crash.nc"
+    with pytest.raises(Crash):
+        run(sc, out, progress=crash)
+    run(sc, out, resume=True)
+    reference = tmp_path / "numpy.nc"
+    run(load_scene({**cfg, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
+        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
+                     "series_friction_contacts", "series_volume_fraction"):  # fmt: skip
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+
+
+def test_replicas_are_each_their_own_run(cpu):
+    sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "replicas": 2})
+    st = initial_flexible_state(sc)
+    both = cpu(sc, st)
+    both.advance(60)
+    one = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03})
+    for r in range(2):
+        alone = cpu(one, FlexibleState(**{k: (v[r:r + 1] if isinstance(v, np.ndarray) else v) for k, v in vars(st).items()}))
+        alone.advance(60)
+        for name in POSITIONS + RATES:
+            assert np.array_equal(getattr(alone.state, name)[0], getattr(both.state, name)[r]), (r, name)
+
+
+def test_equilibrium_shape_is_kept_at_rest(cpu):
+    sc = load_scene({"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "box": [200.0] * 3, "allow_small_box": True,
+                     "n_fibers": 1, "bend_angle": 0.6, "twist_angle": 0.3, "shear_rate": 0.0, "dt": 1e-3, "t_end": 1.0})  # fmt: skip
+    p = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    x = np.cross([0.0, 1.0, 0.0], p)
+    x /= np.linalg.norm(x)
+    frames = fx.chain_frames(np.stack([x, np.cross(p, x), p])[None], fx.equilibrium_rotation(0.6, 0.3), 5)
+    q = fx.quaternion_from_matrix(frames).reshape(1, -1, 4)
+    st = FlexibleState.fresh(np.array([[[3.0, -2.0, 1.0]]]), q, np.array([sc.box]), sc.segment_half_length)
+    eng = cpu(sc, st)
+    eng.advance(500)
+    assert np.max(np.abs(eng.state.position - st.position)) < 1e-12
+    assert np.max(np.abs(eng.state.quaternion - st.quaternion)) < 1e-12
+
+
+def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(cpu):
+    # a repulsion far too stiff for dt across a long range (h_nor = 5 b): a runaway overlap within a few steps
+    cfg = {**SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
+           "interaction": {"f_rep": 4e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}
+    sc = load_scene(cfg)
+    st = initial_flexible_state(sc)
+    ref = NumpyFlexibleBackend(sc, st)
+    with pytest.raises(BlowUp) as want:
+        ref.advance(100)
+    eng = cpu(sc, st)
+    with pytest.raises(BlowUp) as got:
+        eng.advance(100)
+    assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
+    assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
+    assert got.value.last_good.step == got.value.step - 1 == eng.state.step
+    compare(want.value.last_good, got.value.last_good)
+    compare(ref.state, eng.state)  # both left at the last good state
+
+
+def test_auto_resolves_to_the_engine_and_cpu_falls_back_without_a_compiler(cpu, monkeypatch, tmp_path):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert resolve(load_scene({**DRYING, "backend": "auto"})) == "cpu"
+    monkeypatch.setattr(cpu_build, "_LOADED", {})
+    monkeypatch.setenv("FIBERPIPE_CACHE", str(tmp_path))
+    monkeypatch.setattr(cpu_build, "find_compiler", lambda: None)
+    sc = load_scene(DRYING)
+    with pytest.warns(UserWarning, match="no C\\+\\+ compiler") as notes:
+        backend = backend_for(sc)
+    assert len([n for n in notes if "compiler" in str(n.message)]) == 1 and backend.name == "numpy"
