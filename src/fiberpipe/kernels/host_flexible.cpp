@@ -395,13 +395,16 @@ bool solve_active(Contacts& S, std::vector<long long>& label, std::vector<long l
 }
 
 // ---- one evaluation (FlexibleModel.evaluate) ------------------------------------------------------------------------
-void evaluate(const Params& P, Work& W, const Rep& R, R8 shear) {
+// ``frames_ready``: W.frame and W.p already hold the frames of R.q (the step computed them).
+void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_ready) {
     const int M = P.M, N = P.N, F = P.F, J = P.J;
     const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
-    k_frames(M, R.q, W.frame.data(), W.p.data());
+    if (!frames_ready) k_frames(M, R.q, W.frame.data(), W.p.data());
     const long long np_ = (long long)W.pi.size();
-    std::memset(R.fn, 0, sizeof(R8) * 3 * M);
-    std::fill(W.tn.begin(), W.tn.end(), 0.0);
+    if (!np_) {  // else k_gather writes every segment
+        std::memset(R.fn, 0, sizeof(R8) * 3 * M);
+        std::fill(W.tn.begin(), W.tn.end(), 0.0);
+    }
     for (int k = 0; k < 9; ++k) R.vir[k] = 0.0;
     R8 min_gap = INFINITY;
     long long worst = -1, contacts = 0;
@@ -456,8 +459,14 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear) {
     }
     S.C = (int)S.k.size();
     const int C = S.C, D = 2 * C;
-    std::vector<long long> label(C), parent(M);
+    std::vector<long long> label(C), parent(M), touched;  // touched: the fibres of the contacts' segments
     if (C) {
+        std::vector<char> mark(F, 0);
+        for (int c = 0; c < C; ++c)
+            for (long long s : {W.pi[S.k[c]], W.pj[S.k[c]]})
+                mark[s / N] = 1;
+        for (int f = 0; f < F; ++f)
+            if (mark[f]) touched.push_back(f);
         S.a.resize(C), S.b.resize(C), S.Ga.resize(3 * C), S.Gb.resize(3 * C), S.E.resize(6 * C), S.fn.resize(C), S.image.resize(C);
         S.F.assign(3 * C, 0.0), S.mag.resize(C), S.rhs.resize(D), S.active.assign(C, 1);
         for (int c = 0; c < C; ++c) {
@@ -518,12 +527,14 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear) {
     R8* Xcur = R.X;  // Switzer's two-step approximation: friction with the previous step's joint forces
     int passes = 0, held = 0, iters = C ? P.iterations : 1;
     bool singular = false;
-    std::fill(W.tf.begin(), W.tf.end(), 0.0);
-    std::memset(R.ff, 0, sizeof(R8) * 3 * M);
+    if (!C) std::memset(R.ff, 0, sizeof(R8) * 3 * M);
     for (int it = 0; it < iters; ++it) {
         if (C) {
-            k_joint_velocity(M, N, W.p.data(), Xcur, W.a.data(), W.b.data(), P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff,
-                             W.a1.data(), W.b1.data());
+            for (long long f : touched) {  // a + the velocities of X, on the fibres the contacts need
+                const long long s0 = 3 * f * N, x0 = 3 * f * J;
+                k_joint_velocity(N, N, W.p.data() + s0, Xcur + x0, W.a.data() + s0, W.b.data() + s0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp,
+                                 P.rm_diff, W.a1.data() + s0, W.b1.data() + s0);
+            }
             for (int c = 0; c < C; ++c) {  // FlexibleModel.contact_velocity, then FrictionSystem.rhs
                 const V Ga = ld(S.Ga.data(), c), Gb = ld(S.Gb.data(), c);
                 V ub = ld(W.a1.data(), S.b[c]);
@@ -751,7 +762,7 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
         std::memcpy(W.p.data(), pnew.data(), sizeof(R8) * 3 * M);  // the list is built on the new axes
         if (P.needs_pairs && (boxed || next_rate != W.shear || needs_rebuild(P, W, next_rate))) build_list(P, W, R);
         W.shear = next_rate;
-        evaluate(P, W, R, next_rate);
+        evaluate(P, W, R, next_rate, true);
         *bad = check(P, R);
         if (*bad) return s + 1;
     }
@@ -809,7 +820,7 @@ void fpf_evaluate(void* h, double** arrays, double rate) {
         k_frames(E.P.M, v.q, W.frame.data(), W.p.data());
         if (E.P.needs_pairs) build_list(E.P, W, v);
         W.shear = rate;
-        evaluate(E.P, W, v, rate);
+        evaluate(E.P, W, v, rate, true);
     }
 }
 
