@@ -49,6 +49,9 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
     ("cpu", "CPU-2core", "rigid", "float64", False): StepCost(
         2e-5, 3.0e6, 1.5e6, "docs/benchmarks.md, compiled CPU backend (2026-12-17, shared machine): 2.0e6 (phi 0.05) and"
         " 1.0e6 (phi 0.5 lattice) fibre-steps per CPU-second, x 2 cores x 0.75; 3 barriers a step"),
+    ("cpu", "CPU-2core", "flexible", "float64", False): StepCost(
+        1.5e-4, 2.5e6, 2.5e6, "docs/benchmarks.md, flexible on the cpu backend (2026-12-17, shared machine): 2.5 ms of CPU a step"
+        " at 1280 x 5 segments, 0.2 ms at 48 x 4 with a record every 10 steps"),
     ("numpy", "CPU-2core", "flexible", "float64", False): StepCost(
         6.0e-3, 6.0e5, 6.0e5, "docs/benchmarks.md, flexible on numpy: 16.8-20.2 ms a step at 1280 x 5 segments"),
 }
@@ -62,8 +65,8 @@ RUNTIME_MARGIN = 2.0
 
 
 def step_cost(backend: str, model: str, precision: str, batched: bool, card: str | None = None) -> StepCost:
-    if backend == "auto":  # backends.resolve where the engine builds: cpu for the rigid model, numpy for linked fibres
-        backend = "cpu" if model == "rigid" else "numpy"
+    if backend == "auto":  # backends.resolve where the engines build
+        backend = "cpu"
     card = card or CARD_OF_BACKEND.get(backend, "")
     # the cpu engine advances a batch in one call (a thread a replica): like one system of all their fibres
     key = (backend, card, model, precision if backend == "cupy" else "float64", batched and backend == "cupy")
@@ -80,8 +83,8 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     ``replicas`` systems of its size in one launch set (a batch)."""
     model = scene.get("model", "rigid")
     backend = scene.get("backend", "numpy")
-    if backend == "auto" and (model != "rigid" or float(scene.get("mass", 0.0)) > 0):
-        backend = "numpy"  # what auto resolves to for linked fibres and the inertial model (backends.resolve)
+    if backend == "auto" and model == "rigid" and float(scene.get("mass", 0.0)) > 0:
+        backend = "numpy"  # what auto resolves to for the inertial model (backends.resolve)
     precision = scene.get("precision", "float64")
     n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
