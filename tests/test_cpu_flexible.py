@@ -9,6 +9,9 @@ short enough that none is (checked: equal contact, candidate and held counts at 
 """
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import warnings
 
 import netCDF4
@@ -203,3 +206,29 @@ def test_auto_resolves_to_the_engine_and_cpu_falls_back_without_a_compiler(cpu, 
     with pytest.warns(UserWarning, match="no C\\+\\+ compiler") as notes:
         backend = backend_for(sc)
     assert len([n for n in notes if "compiler" in str(n.message)]) == 1 and backend.name == "numpy"
+
+
+@pytest.mark.slow  # the random start of 400 fibres takes ~8 s here
+@pytest.mark.parametrize("replicas", [1, 2])  # a lone large replica splits its fibres; replicas take a thread each
+def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas):
+    script = (
+        "import numpy as np, sys, warnings\n"
+        "warnings.simplefilter('ignore')\n"
+        "from fiberpipe.scene import load_scene\n"
+        "from fiberpipe.engine.flexible import initial_flexible_state\n"
+        "from fiberpipe.backends.cpu_flexible import CpuFlexibleBackend\n"
+        f"sc = load_scene({{**{SHEARED!r}, 'n_fibers': 400, 'box': [140.0] * 3, 'replicas': {replicas}}})\n"
+        "b = CpuFlexibleBackend(sc, initial_flexible_state(sc))\n"
+        "rec = b.advance(60)\n"
+        "s = b.state\n"
+        "np.save(sys.argv[1], np.concatenate([s.position.ravel(), s.quaternion.ravel(), s.joint_force.ravel(),"
+        " np.ravel([r.stress for r in rec])]))\n"
+        "print(b.threads, sum(e.friction_contacts for e in b._eval))\n")
+    out = {}
+    for threads in (1, 2):
+        env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+        res = subprocess.run([sys.executable, "-c", script, str(tmp_path / f"t{threads}.npy")], capture_output=True, text=True, env=env)
+        assert res.returncode == 0, res.stderr
+        assert int(res.stdout.split()[-2]) == threads and int(res.stdout.split()[-1]) > 0
+        out[threads] = np.load(tmp_path / f"t{threads}.npy")
+    assert np.array_equal(out[1], out[2])

@@ -214,7 +214,10 @@ void min_norm_solve(const std::vector<R8>& K, std::vector<R8>& b, int n) {
 }
 
 // ---- per-replica engine state -----------------------------------------------------------------------------------
+constexpr int THREAD_MIN_SEGMENTS = 2000;  // a lone replica this large splits its fibres over the threads
+
 struct Work {
+    int threads = 1;  // threads that share this replica's per-fibre work (1 when replicas run side by side)
     // Verlet list (VerletList): pairs sorted by (i, j), end-point drift since the build
     std::vector<long long> li, lj;
     std::vector<R8> drift;  // (M, 2, 3)
@@ -229,6 +232,21 @@ struct Work {
     // evaluation scratch
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
 };
+
+// body(first, count) over [0, n) in one chunk a thread (W.threads chunks; one call when 1): the per-fibre and
+// per-pair bodies write disjoint items, so the result does not depend on the split.
+template <class Body> void over_range(const Work& W, long long n, Body body) {
+    if (W.threads <= 1 || n < 2 * W.threads) {
+        body(0LL, n);
+        return;
+    }
+    const int T = W.threads;
+#pragma omp parallel for num_threads(T) schedule(static)
+    for (int t = 0; t < T; ++t) {
+        const long long a = n * t / T, b = n * (t + 1) / T;
+        if (b > a) body(a, b - a);
+    }
+}
 
 // ---- Verlet list -------------------------------------------------------------------------------------------------
 // VerletList.build: pairs with a centre-line gap below contact_gap + skin, candidates from cells of side >= 2 l +
@@ -399,7 +417,8 @@ bool solve_active(Contacts& S, std::vector<long long>& label, std::vector<long l
 void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_ready) {
     const int M = P.M, N = P.N, F = P.F, J = P.J;
     const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
-    if (!frames_ready) k_frames(M, R.q, W.frame.data(), W.p.data());
+    if (!frames_ready)
+        over_range(W, F, [&](long long f0, long long nf) { k_frames(nf * N, R.q + 4 * f0 * N, W.frame.data() + 9 * f0 * N, W.p.data() + 3 * f0 * N); });
     const long long np_ = (long long)W.pi.size();
     if (!np_) {  // else k_gather writes every segment
         std::memset(R.fn, 0, sizeof(R8) * 3 * M);
@@ -411,9 +430,14 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
     const R8* rec = nullptr;
     if (np_) {
         W.pairs.resize((size_t)PAIR_STRIDE * np_);
-        k_pairs(np_, W.pi.data(), W.pj.data(), R.pos, W.p.data(), Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_nor,
-                W.pairs.data());
-        k_gather(M, np_, W.ptr.data(), W.entry.data(), W.pairs.data(), R.fn, W.tn.data());
+        over_range(W, np_, [&](long long k0, long long nk) {
+            k_pairs(nk, W.pi.data() + k0, W.pj.data() + k0, R.pos, W.p.data(), Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att,
+                    P.h_nor, W.pairs.data() + PAIR_STRIDE * k0);
+        });
+        over_range(W, F, [&](long long f0, long long nf) {
+            const long long s0 = f0 * N;
+            k_gather(nf * N, np_, W.ptr.data() + s0, W.entry.data(), W.pairs.data(), R.fn + 3 * s0, W.tn.data() + 3 * s0);
+        });
         rec = W.pairs.data();
         for (long long k = 0; k < np_; ++k) {  // stress.pair_virial: each component summed in pair order
             const R8* o = rec + PAIR_STRIDE * k;
@@ -424,9 +448,12 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
             contacts += h < P.h_nor;
         }
     }
-    k_joints(F, N, W.frame.data(), P.r_eq, P.k_b, P.k_t, R.Y, R.theta, R.phi);
-    k_rates(M, N, R.pos, W.p.data(), R.fn, W.tn.data(), R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff,
-            W.a.data(), W.b.data());
+    over_range(W, F, [&](long long f0, long long nf) {
+        const long long s0 = f0 * N, j0 = f0 * J;
+        k_joints(nf, N, W.frame.data() + 9 * s0, P.r_eq, P.k_b, P.k_t, R.Y + 3 * j0, R.theta + j0, R.phi + j0);
+        k_rates(nf * N, N, R.pos + 3 * s0, W.p.data() + 3 * s0, R.fn + 3 * s0, W.tn.data() + 3 * s0, R.Y + 3 * j0, shear, P.shape, P.c1,
+                P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a.data() + 3 * s0, W.b.data() + 3 * s0);
+    });
 
     // static friction on the candidates with h < h_fric, after the joint rule (drop_joint_duplicates)
     Contacts S;
@@ -584,13 +611,20 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
                 st(R.ff, S.b[c], fp::add(ld(R.ff, S.b[c]), Fc));
                 st(W.tf.data(), S.b[c], fp::add(ld(W.tf.data(), S.b[c]), fp::cross(ld(S.Gb.data(), c), Fc)));
             }
-            k_add_loads(M, W.p.data(), W.a.data(), W.b.data(), R.ff, W.tf.data(), P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff,
-                        W.u0.data(), W.w0.data());
+            over_range(W, F, [&](long long f0, long long nf) {
+                const long long s0 = 3 * f0 * N;
+                k_add_loads(nf * N, W.p.data() + s0, W.a.data() + s0, W.b.data() + s0, R.ff + s0, W.tf.data() + s0, P.c1, P.tm_perp,
+                            P.tm_diff, P.rm_perp, P.rm_diff, W.u0.data() + s0, W.w0.data() + s0);
+            });
         } else {
             std::memcpy(W.u0.data(), W.a.data(), sizeof(R8) * 3 * M);
             std::memcpy(W.w0.data(), W.b.data(), sizeof(R8) * 3 * M);
         }
-        k_joint_solve(F, N, W.u0.data(), W.w0.data(), W.p.data(), P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv.data(), W.ybuf.data(), W.Xtmp.data());
+        over_range(W, F, [&](long long f0, long long nf) {
+            const long long s0 = 3 * f0 * N, j0 = f0 * J;
+            k_joint_solve(nf, N, W.u0.data() + s0, W.w0.data() + s0, W.p.data() + s0, P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv.data() + 9 * j0,
+                          W.ybuf.data() + 3 * j0, W.Xtmp.data() + 3 * j0);
+        });
         std::memcpy(R.Xn, W.Xtmp.data(), sizeof(R8) * 3 * F * J);
         Xcur = R.Xn;
     }
@@ -603,7 +637,11 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         }
         for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + fv[k];
     }
-    k_joint_velocity(M, N, W.p.data(), R.Xn, W.u0.data(), W.w0.data(), P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
+    over_range(W, F, [&](long long f0, long long nf) {
+        const long long s0 = 3 * f0 * N;
+        k_joint_velocity(nf * N, N, W.p.data() + s0, R.Xn + 3 * f0 * J, W.u0.data() + s0, W.w0.data() + s0, P.c0, P.tm_perp, P.tm_diff,
+                         P.rm_perp, P.rm_diff, R.u + s0, R.w + s0);
+    });
     R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // joint_virial: sum (r_k - r_(k-1)) X_k
     for (int f = 0; f < F; ++f)
         for (int k = 0; k < J; ++k) {
@@ -641,21 +679,18 @@ void prepare(const Params& P, Work& W) {
     W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
 }
 
-// regrow (Eqs. 2.123-2.126): centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
-void regrow(const Params& P, const R8* com, const R8* p, R8* out, std::vector<R8>& d) {
+// regrow (Eqs. 2.123-2.126) of fibre f: centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
+void regrow_fibre(const Params& P, long long f, const R8* com, const R8* p, R8* out, R8* d) {
     const int N = P.N;
-    d.resize(3 * (size_t)N);
-    for (int f = 0; f < P.F; ++f) {
-        const long long s0 = (long long)f * N;
-        d[0] = d[1] = d[2] = 0.0;
-        for (int i = 1; i < N; ++i)
-            for (int k = 0; k < 3; ++k) d[3 * i + k] = d[3 * (i - 1) + k] + P.l * (p[3 * (s0 + i - 1) + k] + p[3 * (s0 + i) + k]);
-        for (int k = 0; k < 3; ++k) {
-            R8 m = d[k];
-            for (int i = 1; i < N; ++i) m += d[3 * i + k];
-            m = m / N;
-            for (int i = 0; i < N; ++i) out[3 * (s0 + i) + k] = com[3 * f + k] + (d[3 * i + k] - m);
-        }
+    const long long s0 = f * N;
+    d[0] = d[1] = d[2] = 0.0;
+    for (int i = 1; i < N; ++i)
+        for (int k = 0; k < 3; ++k) d[3 * i + k] = d[3 * (i - 1) + k] + P.l * (p[3 * (s0 + i - 1) + k] + p[3 * (s0 + i) + k]);
+    for (int k = 0; k < 3; ++k) {
+        R8 m = d[k];
+        for (int i = 1; i < N; ++i) m += d[3 * i + k];
+        m = m / N;
+        for (int i = 0; i < N; ++i) out[3 * (s0 + i) + k] = com[3 * f + k] + (d[3 * i + k] - m);
     }
 }
 
@@ -663,73 +698,76 @@ void regrow(const Params& P, const R8* com, const R8* p, R8* out, std::vector<R8
 long long advance(const Params& P, Work& W, const Rep& R, long long step0, long long n_steps, bool history, const R8* rates,
                   const R8* box_targets, int* bad) {
     const int M = P.M, N = P.N, F = P.F;
-    const R8 dt = P.dt;
-    std::vector<R8> ucm(3 * F), qrate(4 * (size_t)M), unwrapped(3 * F), seg(3 * (size_t)M), pnew(3 * (size_t)M), sh(3 * F), d;
+    const R8 dt = P.dt, l = P.l;
+    std::vector<R8> qrate(4 * (size_t)M), pnew(3 * (size_t)M);
     *bad = BAD_NONE;
     for (long long s = 0; s < n_steps; ++s) {
         const R8 rate = rates[s], next_rate = rates[s + 1];
         const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2];
-        for (int f = 0; f < F; ++f) {  // Eq. 2.124: the mean segment velocity
-            for (int k = 0; k < 3; ++k) {
-                R8 m = R.u[3 * ((long long)f * N) + k];
-                for (int i = 1; i < N; ++i) m += R.u[3 * ((long long)f * N + i) + k];
-                ucm[3 * f + k] = m / N;
-            }
-        }
-        for (int n = 0; n < M; ++n) {  // quaternion.rate
-            const R8 q0 = R.q[4 * n], q1 = R.q[4 * n + 1], q2 = R.q[4 * n + 2], q3 = R.q[4 * n + 3];
-            const R8 wx = R.w[3 * n], wy = R.w[3 * n + 1], wz = R.w[3 * n + 2];
-            qrate[4 * n] = 0.5 * ((-q1 * wx - q2 * wy) - q3 * wz);
-            qrate[4 * n + 1] = 0.5 * ((q0 * wx + q3 * wy) - q2 * wz);
-            qrate[4 * n + 2] = 0.5 * ((-q3 * wx + q0 * wy) + q1 * wz);
-            qrate[4 * n + 3] = 0.5 * ((q2 * wx - q1 * wy) + q0 * wz);
-        }
-        // advance_replica: AB2, normalise, offset, wrap, history
-        for (int k = 0; k < 3 * F; ++k) {
-            const R8 dx = history ? dt * (1.5 * ucm[k] - 0.5 * R.vprev[k]) : dt * ucm[k];
-            unwrapped[k] = R.com[k] + dx;
-        }
-        for (int n = 0; n < M; ++n) {
-            R8 qn[4];
-            for (int k = 0; k < 4; ++k) {
-                const R8 dq = history ? dt * (1.5 * qrate[4 * n + k] - 0.5 * R.qrprev[4 * n + k]) : dt * qrate[4 * n + k];
-                qn[k] = R.q[4 * n + k] + dq;
-            }
-            const R8 nrm = sqrt(((qn[0] * qn[0] + qn[1] * qn[1]) + qn[2] * qn[2]) + qn[3] * qn[3]);
-            for (int k = 0; k < 4; ++k) qn[k] = qn[k] / nrm;
-            for (int k = 0; k < 4; ++k) R.q[4 * n + k] = qn[k];
-        }
-        k_frames(M, R.q, W.frame.data(), pnew.data());  // quaternion.axis of the new quaternions
         const R8 off_new = fp::advance_offset(*R.off, rate, Lx, Lz, dt);
-        for (int f = 0; f < F; ++f) {
-            const V r = ld(unwrapped.data(), f);
-            const V wr = fp::minimum_image(r, Lx, Ly, Lz, off_new);
-            const R8 crossings = rint(r.z / Lz);
-            st(sh.data(), f, fp::sub(wr, r));
-            st(R.com, f, wr);
-            for (int k = 0; k < 3; ++k) R.vprev[3 * f + k] = ucm[3 * f + k];
-            if (rate != 0.0) R.vprev[3 * f] -= crossings * rate * Lz;
-        }
-        regrow(P, unwrapped.data(), pnew.data(), seg.data(), d);
-        if (P.needs_pairs)  // VerletList.record_motion with the old centres and axes
-            for (int n = 0; n < M; ++n)
-                for (int e = 0; e < 2; ++e) {
-                    const R8 sg = e == 0 ? -1.0 : 1.0;
-                    const R8 old_z = R.pos[3 * n + 2] + sg * P.l * W.p[3 * n + 2];
+        // every fibre on its own: AB2 of its centre of mass (mean segment velocity, Eq. 2.124) and of its segments'
+        // quaternions (advance_replica), the new axes, the wrap with the new offset and the history shift, regrowth,
+        // the Verlet drift (VerletList.record_motion with the old centres and axes), the new centres and shifts
+        over_range(W, F, [&](long long f0, long long nf) {
+            std::vector<R8> d(3 * (size_t)N), seg(3 * (size_t)N);
+            for (long long f = f0; f < f0 + nf; ++f) {
+                const long long s0 = f * N;
+                R8 ucm[3], unw[3];
+                for (int k = 0; k < 3; ++k) {
+                    R8 m = R.u[3 * s0 + k];
+                    for (int i = 1; i < N; ++i) m += R.u[3 * (s0 + i) + k];
+                    ucm[k] = m / N;
+                    const R8 dx = history ? dt * (1.5 * ucm[k] - 0.5 * R.vprev[3 * f + k]) : dt * ucm[k];
+                    unw[k] = R.com[3 * f + k] + dx;
+                }
+                for (long long n = s0; n < s0 + N; ++n) {  // quaternion.rate, AB2, normalise
+                    const R8 q0 = R.q[4 * n], q1 = R.q[4 * n + 1], q2 = R.q[4 * n + 2], q3 = R.q[4 * n + 3];
+                    const R8 wx = R.w[3 * n], wy = R.w[3 * n + 1], wz = R.w[3 * n + 2];
+                    R8* qr = &qrate[4 * n];
+                    qr[0] = 0.5 * ((-q1 * wx - q2 * wy) - q3 * wz);
+                    qr[1] = 0.5 * ((q0 * wx + q3 * wy) - q2 * wz);
+                    qr[2] = 0.5 * ((-q3 * wx + q0 * wy) + q1 * wz);
+                    qr[3] = 0.5 * ((q2 * wx - q1 * wy) + q0 * wz);
+                    R8 qn[4];
+                    for (int k = 0; k < 4; ++k) {
+                        const R8 dq = history ? dt * (1.5 * qr[k] - 0.5 * R.qrprev[4 * n + k]) : dt * qr[k];
+                        qn[k] = R.q[4 * n + k] + dq;
+                    }
+                    const R8 nrm = sqrt(((qn[0] * qn[0] + qn[1] * qn[1]) + qn[2] * qn[2]) + qn[3] * qn[3]);
+                    for (int k = 0; k < 4; ++k) R.q[4 * n + k] = qn[k] / nrm;
+                    std::memcpy(R.qrprev + 4 * n, qr, sizeof(R8) * 4);
+                }
+                k_frames(N, R.q + 4 * s0, W.frame.data() + 9 * s0, pnew.data() + 3 * s0);  // quaternion.axis
+                const V r = fp::v3<R8>(unw[0], unw[1], unw[2]);
+                const V wr = fp::minimum_image(r, Lx, Ly, Lz, off_new);
+                const R8 crossings = rint(r.z / Lz);
+                const V sh = fp::sub(wr, r);
+                st(R.com, f, wr);
+                for (int k = 0; k < 3; ++k) R.vprev[3 * f + k] = ucm[k];
+                if (rate != 0.0) R.vprev[3 * f] -= crossings * rate * Lz;
+                R8 com_unw[3] = {unw[0], unw[1], unw[2]};
+                regrow_fibre(P, 0, com_unw, pnew.data() + 3 * s0, seg.data(), d.data());
+                for (int i = 0; i < N; ++i) {
+                    const long long n = s0 + i;
+                    if (P.needs_pairs)
+                        for (int e = 0; e < 2; ++e) {
+                            const R8 sg = e == 0 ? -1.0 : 1.0;
+                            const R8 old_z = R.pos[3 * n + 2] + sg * l * W.p[3 * n + 2];
+                            for (int k = 0; k < 3; ++k) {
+                                const R8 old_end = R.pos[3 * n + k] + sg * l * W.p[3 * n + k];
+                                const R8 new_end = seg[3 * i + k] + sg * l * pnew[3 * n + k];
+                                W.drift[6 * n + 3 * e + k] += k == 0 ? (new_end - old_end) - rate * old_z * dt : new_end - old_end;
+                            }
+                        }
                     for (int k = 0; k < 3; ++k) {
-                        const R8 old_end = R.pos[3 * n + k] + sg * P.l * W.p[3 * n + k];
-                        const R8 new_end = seg[3 * n + k] + sg * P.l * pnew[3 * n + k];
-                        W.drift[6 * n + 3 * e + k] += k == 0 ? (new_end - old_end) - rate * old_z * dt : new_end - old_end;
+                        const R8 s_ = comp(sh, k);
+                        R.pos[3 * n + k] = seg[3 * i + k] + s_;
+                        R.shift[3 * n + k] = R.shift[3 * n + k] + s_;
                     }
                 }
-        if (P.needs_pairs) W.elapsed += dt;
-        for (int n = 0; n < M; ++n)
-            for (int k = 0; k < 3; ++k) {
-                const R8 s_ = sh[3 * (n / N) + k];
-                R.pos[3 * n + k] = seg[3 * n + k] + s_;
-                R.shift[3 * n + k] = R.shift[3 * n + k] + s_;
             }
-        std::memcpy(R.qrprev, qrate.data(), sizeof(R8) * 4 * M);
+        });
+        if (P.needs_pairs) W.elapsed += dt;
         *R.off = off_new;
         *R.strain = *R.strain + rate * dt;
         std::memcpy(R.X, R.Xn, sizeof(R8) * 3 * F * P.J);
@@ -753,7 +791,8 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
                     for (int n = 0; n < M; ++n)
                         for (int k = 0; k < 3; ++k) R.shift[3 * n + k] *= factor[k];
                     *R.off *= factor[0];
-                    regrow(P, R.com, pnew.data(), R.pos, d);
+                    std::vector<R8> d(3 * (size_t)N);
+                    for (int f = 0; f < F; ++f) regrow_fibre(P, f, R.com, pnew.data(), R.pos, d.data());
                 }
                 for (int k = 0; k < 3; ++k) R.box[k] = target[k];
                 boxed = true;
@@ -774,7 +813,14 @@ struct Engine {
     int R;
     std::vector<Work> work;
     Engine(const double* p, int replicas) : P(p), R(replicas), work(replicas) {
-        for (auto& w : work) prepare(P, w);
+        int threads = 1;
+#ifdef _OPENMP
+        threads = omp_get_max_threads();
+#endif
+        for (auto& w : work) {
+            prepare(P, w);
+            w.threads = (replicas == 1 && P.M >= THREAD_MIN_SEGMENTS) ? threads : 1;
+        }
     }
 };
 
@@ -830,8 +876,7 @@ void fpf_evaluate(void* h, double** arrays, double rate) {
 void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, int history, const double* rates,
                  const double* box_targets, long long* outcome) {
     Engine& E = *static_cast<Engine*>(h);
-#pragma omp parallel for schedule(dynamic, 1) if (E.R > 1)
-    for (int r = 0; r < E.R; ++r) {
+    auto one = [&](int r) {
         Rep v = view(E, arrays, r);
         Work& W = E.work[r];
         const long long b0 = W.builds;
@@ -839,6 +884,12 @@ void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, i
         outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, &bad);
         outcome[O_STRIDE * r + O_BAD] = bad;
         outcome[O_STRIDE * r + O_BUILDS] = W.builds - b0;
+    };
+    if (E.R == 1) {  // a lone replica may split its fibres over the threads (Work.threads)
+        one(0);
+        return;
     }
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int r = 0; r < E.R; ++r) one(r);
 }
 }
