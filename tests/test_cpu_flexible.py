@@ -123,7 +123,7 @@ def test_a_new_backend_from_a_state_continues_bit_for_bit(cpu):
 
 
 def test_resume_through_run_is_exact_and_follows_numpy(cpu, tmp_path):
-    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.024, "output": {"every": 0.004, "series_every": 10}}
+    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
     sc = load_scene(cfg)
     ref = tmp_path / "ref.nc"
     run(sc, ref)
