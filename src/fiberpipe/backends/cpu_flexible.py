@@ -128,18 +128,26 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
 
     @property
     def _eval(self) -> list[Evaluation]:
-        """The current evaluation of each replica as NumPy's Evaluation (``friction`` holds no contact details)."""
+        """The current evaluation of each replica as NumPy's Evaluation (copies; ``friction`` holds no contact details)."""
+        return self._evaluations(copy=True)
+
+    def _evaluations(self, copy: bool) -> list[Evaluation]:
         ev, out = self._ev, []
+        take = (lambda a: a.copy()) if copy else (lambda a: a)
         for r in range(self._st.n_replicas):
             info = ev["info"][r]
             worst = None if info[I_WORST_I] < 0 else (int(info[I_WORST_I]), int(info[I_WORST_J]))
             out.append(Evaluation(
-                u=ev["u"][r].copy(), omega=ev["omega"][r].copy(), X=ev["X"][r].copy(), Y=ev["Y"][r].copy(),
-                theta=ev["theta"][r].copy(), phi=ev["phi"][r].copy(), normal_force=ev["normal_force"][r].copy(),
-                friction_force=ev["friction_force"][r].copy(), virial=ev["virial"][r].copy(), min_gap=float(info[I_MIN_GAP]),
-                worst_pair=worst, contacts=int(info[I_CONTACTS]), friction_candidates=int(info[I_CANDIDATES]),
-                friction_contacts=int(info[I_HELD]), friction_passes=int(info[I_PASSES]), friction=FrictionContacts.empty()))  # fmt: skip
+                u=take(ev["u"][r]), omega=take(ev["omega"][r]), X=take(ev["X"][r]), Y=take(ev["Y"][r]), theta=take(ev["theta"][r]),
+                phi=take(ev["phi"][r]), normal_force=take(ev["normal_force"][r]), friction_force=take(ev["friction_force"][r]),
+                virial=take(ev["virial"][r]), min_gap=float(info[I_MIN_GAP]), worst_pair=worst, contacts=int(info[I_CONTACTS]),
+                friction_candidates=int(info[I_CANDIDATES]), friction_contacts=int(info[I_HELD]), friction_passes=int(info[I_PASSES]),
+                friction=FrictionContacts.empty()))  # fmt: skip
         return out
+
+    def observe(self):
+        """The records of the current state (made from the engine's arrays in place, before the next call)."""
+        return [self._record(r, self._st, ev) for r, ev in enumerate(self._evaluations(copy=False))]
 
     # ---- stepping -------------------------------------------------------------------------------------------------
     def advance(self, target_step: int):

@@ -103,8 +103,9 @@ class NumpyFlexibleBackend:
                     f" a_rep = {self.scene.a_rep})", step=state.step, replica=r, fibers=pair, last_good=last_good,
                     reason="overlap")
 
-    def _record(self, r: int) -> FlexibleSeriesRecord:
-        st, ev, sc = self.state, self._eval[r], self.scene
+    def _record(self, r: int, st: FlexibleState, ev: Evaluation) -> FlexibleSeriesRecord:
+        """The record of replica r of state ``st`` with its evaluation ``ev``."""
+        sc = self.scene
         p = st.orientation[r]
         volume = float(np.prod(st.box[r]))
         rate = self.shear_rate(st.step)
@@ -119,7 +120,7 @@ class NumpyFlexibleBackend:
 
     # ------------------------------------------------------------------------------------------------
     def observe(self) -> list[FlexibleSeriesRecord]:
-        return [self._record(r) for r in range(self.state.n_replicas)]
+        return [self._record(r, self.state, ev) for r, ev in enumerate(self._eval)]
 
     def advance(self, target_step: int) -> list[FlexibleSeriesRecord]:
         records: list[FlexibleSeriesRecord] = []
@@ -149,7 +150,7 @@ class NumpyFlexibleBackend:
         sc, st, m = self.scene, self.state, self.model
         dt, N, F = sc.dt, sc.segments, sc.n_fibers
         new = st.copy()
-        records = [self._record(r) for r in range(st.n_replicas)] if record else []
+        records = [self._record(r, st, self._eval[r]) for r in range(st.n_replicas)] if record else []
         rate = self.shear_rate(st.step)
         p_all = st.orientation
         for r in range(st.n_replicas):
