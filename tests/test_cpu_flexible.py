@@ -96,6 +96,16 @@ def test_a_drying_rehydrating_frictional_attracting_run_follows_numpy(cpu):
     assert [r.shear_rate for r in eng.observe()] == [0.0]  # at rest after t5
 
 
+def test_friction_and_joint_force_passes_follow_numpy(cpu):
+    """friction_iterations > 1: friction from the latest joint forces, the joint solve repeated (engine/flexible.py)."""
+    sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "friction_iterations": 3})
+    st = initial_flexible_state(sc)
+    ref, eng = NumpyFlexibleBackend(sc, st), cpu(sc, st)
+    seq, _ = follow(ref, eng, 100, chunk=20)
+    compare(ref.state, eng.state)
+    assert seq[-1][2] > 10
+
+
 @pytest.mark.slow
 def test_sheared_replicas_with_coulomb_breaks_follow_numpy(cpu):
     sc = load_scene(SHEARED)
