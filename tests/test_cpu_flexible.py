@@ -96,6 +96,17 @@ def test_a_drying_rehydrating_frictional_attracting_run_follows_numpy(cpu):
     assert [r.shear_rate for r in eng.observe()] == [0.0]  # at rest after t5
 
 
+@pytest.mark.slow
+def test_many_contacts_sparse_in_numpy_dense_groups_here_follow_numpy(cpu):
+    """The 48 fibres of the default: > 32 candidates, where NumPy's friction solve goes sparse (SuperLU)."""
+    sc = load_scene(DRYING)
+    st = initial_flexible_state(sc)
+    ref, eng = NumpyFlexibleBackend(sc, st), cpu(sc, st)
+    seq, _ = follow(ref, eng, 220)
+    compare(ref.state, eng.state)
+    assert max(c[1] for c in seq) > 32
+
+
 def test_friction_and_joint_force_passes_follow_numpy(cpu):
     """friction_iterations > 1: friction from the latest joint forces, the joint solve repeated (engine/flexible.py)."""
     sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "friction_iterations": 3})
