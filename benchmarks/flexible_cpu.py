@@ -27,8 +27,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
 import fiberplan  # noqa: E402
 
-from fiberpipe.backends import get_backend  # noqa: E402
 from fiberpipe.engine.flexible import initial_flexible_state  # noqa: E402
+from fiberpipe.models import FLEXIBLE  # noqa: E402
 from fiberpipe.scene import load_scene  # noqa: E402
 
 
@@ -44,7 +44,7 @@ def chapter4_scene(config: Path, mu: float, a_n: float) -> dict:
 
 
 def time_backend(name: str, scene, state, steps: int, warm: int) -> dict:
-    backend = get_backend(name, "flexible")(scene, state)
+    backend = FLEXIBLE.backend(name)(scene, state)
     backend.advance(state.step + warm)
     start = backend.state.step
     w0, c0 = time.perf_counter(), time.process_time()
@@ -85,7 +85,7 @@ def main(argv=None) -> None:
     sc = load_scene({**sc_dict, "backend": "cpu"})
     st = initial_flexible_state(sc)
     t1, t2 = sc_dict["protocol"]["t"][:2]
-    prefix = get_backend("cpu", "flexible")(sc, st)
+    prefix = FLEXIBLE.backend("cpu")(sc, st)
     prefix.advance(round((t1 + 0.1 * (t2 - t1)) / sc.dt))
     rows += compare(f"default chapter-4 DR point (mu {args.mu:g}, A_N {args.attraction:g}), from t = {prefix.state.step * sc.dt:g}",
                     sc, prefix.state, args.steps, max(50, args.steps // 10), warm=10)  # fmt: skip

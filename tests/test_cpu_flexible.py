@@ -18,11 +18,12 @@ import netCDF4
 import numpy as np
 import pytest
 
-from fiberpipe.backends import backend_for, cpu_build, resolve
+from fiberpipe.backends import cpu_build
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
-from fiberpipe.engine.simulation import run
+from fiberpipe.models import backend_for, resolve
+from fiberpipe.simulation import run
 from fiberpipe.physics import flexible as fx
 from fiberpipe.scene import load_scene
 from parity import rel

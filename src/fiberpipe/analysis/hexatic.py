@@ -25,7 +25,9 @@ import numpy as np
 import xarray as xr
 
 from . import order
-from .contacts import AnalysisError, check_range, pairs_within, plane_basis
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, count, positive, row_half_length
+from .contacts import check_range, pairs_within, plane_basis
+from .pairs import SLAB_THICKNESS
 
 N_NEIGHBOURS = 6
 
@@ -46,7 +48,7 @@ def _nearest_in_layer(pos, box, offset, n, e1, e2, r_search, half_slab):
     return src[srt], a[srt], b[srt]
 
 
-def hexatic_order(center, box, le_offset, *, aspect_ratio: float, orientation=None, director=None,
+def hexatic_order(center, box, le_offset, *, half_length: float, orientation=None, director=None,
                   r_search: float = 8.0, slab_thickness=None, theta_bins: int = 180, time=None) -> xr.Dataset:  # fmt: skip
     """Per-frame psi_6 (per fibre and averaged) and f(theta) for centres (frames, N, 3) and offsets (frames,).
 
@@ -58,7 +60,7 @@ def hexatic_order(center, box, le_offset, *, aspect_ratio: float, orientation=No
     n_frames, n_fib = x.shape[:2]
     box = np.asarray(box, dtype=float)
     offsets = np.broadcast_to(np.asarray(le_offset, dtype=float), (n_frames,))
-    T = float(aspect_ratio) if slab_thickness is None else float(slab_thickness)
+    T = float(half_length) if slab_thickness is None else float(slab_thickness)
     for key, value in (("r_search", r_search), ("slab_thickness", T), ("theta_bins", theta_bins)):
         if not value > 0:
             raise AnalysisError(key, f"must be positive, got {value}")
@@ -117,3 +119,28 @@ def hexatic_order(center, box, le_offset, *, aspect_ratio: float, orientation=No
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+PARAMETERS = (
+    positive("r_search", 8.0, "largest in-plane distance of a hexatic neighbour (b)"),
+    count("theta_bins", 180, "bins of f(theta) on [0, 180] degrees"),
+)
+"""The hexatic parameters besides ``slab_thickness`` (kinds ``hexatic`` and ``phase``)."""
+
+
+def hexatic_options(values: dict) -> dict:
+    """The keyword arguments of ``hexatic_order`` among an analysis's parameter values."""
+    return {p.name: values[p.name] for p in (SLAB_THICKNESS, *PARAMETERS)}
+
+
+class Hexatic(FrameAnalysis):
+    """Kind ``hexatic``: ``hexatic_order`` of every frame, the director from all its fibres."""
+
+    name = "hexatic"
+    description = "psi_6 in layers and f(theta) (Eqs. 3.23-3.24)"
+    parameters = FRAME_PARAMETERS + (SLAB_THICKNESS, *PARAMETERS)
+    summary = ("psi6", "psi6_local", "f_theta")
+
+    def _frames(self, traj, arrays, frame, time, box):
+        return hexatic_order(arrays["center"], box, arrays["le_offset"], half_length=row_half_length(traj.meta),
+                             orientation=arrays["orientation"], time=time, **hexatic_options(self.values))  # fmt: skip

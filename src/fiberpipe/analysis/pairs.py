@@ -28,15 +28,17 @@ import numpy as np
 import xarray as xr
 
 from . import order
-from .contacts import AnalysisError, check_range, pairs_within
+from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, positive, row_half_length
+from .contacts import check_range, pairs_within
 
 DEFAULT_MAX_FIBRES = 2000
 """Fibres per frame used for the pair functions unless told otherwise (None: all)."""
 
 
-def default_ranges(aspect_ratio: float, box, r_max=None, disc_radius=None, slab_thickness=None):
-    """Fill in r_max, disc radius R and slab thickness T (all in b) and check that they fit the box."""
-    rp = float(aspect_ratio)
+def default_ranges(half_length: float, box, r_max=None, disc_radius=None, slab_thickness=None):
+    """Fill in r_max, disc radius R and slab thickness T (all in b; defaults from the fibre half-length l) and
+    check that they fit the box."""
+    rp = float(half_length)
     R = rp if disc_radius is None else float(disc_radius)
     T = rp if slab_thickness is None else float(slab_thickness)
     pad = max(R, 0.5 * T)
@@ -50,7 +52,7 @@ def default_ranges(aspect_ratio: float, box, r_max=None, disc_radius=None, slab_
     return float(r_max), R, T
 
 
-def pair_distributions(center, box, le_offset, *, aspect_ratio: float, orientation=None, director=None,
+def pair_distributions(center, box, le_offset, *, half_length: float, orientation=None, director=None,
                        r_max=None, dr: float = 0.2, disc_radius=None, slab_thickness=None, max_fibers=DEFAULT_MAX_FIBRES,
                        seed: int = 0, time=None, frame_index=None) -> xr.Dataset:  # fmt: skip
     """Per-frame g(r), g_par(r), g_perp(r) for centres (frames, N, 3) (wrapped) and LE offsets (frames,).
@@ -67,7 +69,7 @@ def pair_distributions(center, box, le_offset, *, aspect_ratio: float, orientati
     offsets = np.broadcast_to(np.asarray(le_offset, dtype=float), (n_frames,))
     if not dr > 0:
         raise AnalysisError("dr", f"must be positive, got {dr}")
-    r_max, R, T = default_ranges(aspect_ratio, box, r_max, disc_radius, slab_thickness)
+    r_max, R, T = default_ranges(half_length, box, r_max, disc_radius, slab_thickness)
     if director is not None:
         nvec = np.broadcast_to(np.asarray(director, dtype=float), (n_frames, 3))
     elif orientation is not None:
@@ -123,3 +125,36 @@ def pair_distributions(center, box, le_offset, *, aspect_ratio: float, orientati
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
     return ds
+
+
+SLAB_THICKNESS = positive("slab_thickness", None, "length of the g_perp shells and the hexatic layer slab (b); default r_p",
+                          type="float?")  # fmt: skip
+PARAMETERS = (
+    positive("r_max", None, "range of g, g_par, g_perp (b); default 2 (L + D), limited by the box", type="float?"),
+    positive("dr", 0.2, "bin width (b)"),
+    positive("disc_radius", None, "radius of the g_par discs (b); default r_p", type="float?"),
+    SLAB_THICKNESS,
+    count("max_fibers", DEFAULT_MAX_FIBRES, "random subset of fibres per frame for the pair functions (null: all)",
+          type="int?"),
+    Parameter("seed", "int", 0, "seed of that subset", low=0, high=2**32 - 1),
+)  # fmt: skip
+"""The pair-function parameters (kinds ``pairs`` and ``phase``)."""
+
+
+def pair_options(values: dict) -> dict:
+    """The keyword arguments of ``pair_distributions`` among an analysis's parameter values."""
+    return {p.name: values[p.name] for p in PARAMETERS}
+
+
+class Pairs(FrameAnalysis):
+    """Kind ``pairs``: ``pair_distributions`` of every frame, the director from all its fibres."""
+
+    name = "pairs"
+    description = "g(r), g_par(r), g_perp(r) per frame"
+    parameters = FRAME_PARAMETERS + PARAMETERS
+    summary = ("g", "g_par", "g_perp")
+
+    def _frames(self, traj, arrays, frame, time, box):
+        return pair_distributions(arrays["center"], box, arrays["le_offset"], half_length=row_half_length(traj.meta),
+                                  orientation=arrays["orientation"], time=time, frame_index=frame,
+                                  **pair_options(self.values))  # fmt: skip
