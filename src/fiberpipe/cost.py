@@ -65,7 +65,7 @@ RUNTIME_MARGIN = 2.0
 
 
 def step_cost(backend: str, model: str, precision: str, batched: bool, card: str | None = None) -> StepCost:
-    if backend == "auto":  # backends.resolve where the engines build
+    if backend == "auto":  # Model.resolve where the engines build (fiberpipe.models)
         backend = "cpu"
     card = card or CARD_OF_BACKEND.get(backend, "")
     # the cpu engine advances a batch in one call (a thread a replica): like one system of all their fibres
@@ -84,7 +84,7 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     model = scene.get("model", "rigid")
     backend = scene.get("backend", "numpy")
     if backend == "auto" and model == "rigid" and float(scene.get("mass", 0.0)) > 0:
-        backend = "numpy"  # what auto resolves to for the inertial model (backends.resolve)
+        backend = "numpy"  # what auto resolves to for the inertial model (Model.resolve)
     precision = scene.get("precision", "float64")
     n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
