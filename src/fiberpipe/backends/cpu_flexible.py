@@ -33,7 +33,8 @@ PARAMS = ("N", "F", "l", "k_b", "k_t", *(f"r_eq{k}" for k in range(9)), "f_rep",
           "mu", "iterations", "c1", "c0", "shape", "tm_perp", "tm_diff", "rm_perp", "rm_diff", "c2", "inv_ya", "inv_xa", "dt",
           "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par")  # fmt: skip
 """The engine's parameter vector, in the order of host_flexible.cpp's Param."""
-I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_SINGULAR, I_STRIDE = range(9)
+I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES = range(7)
+I_STRIDE = 8
 O_STEPS, O_BAD, O_BUILDS, O_STRIDE = 0, 1, 2, 4
 STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "box", "le_offset", "strain",
                 "center_of_mass", "joint_force")  # fmt: skip

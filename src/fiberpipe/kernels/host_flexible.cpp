@@ -42,7 +42,7 @@ enum Param {
     P_SKIN, P_MAX_OVERLAP, P_NEEDS_PAIRS, P_BOX_STEPS, P_TM_PAR, P_RM_PAR, P_COUNT
 };
 // per-replica results of an evaluation (info row)
-enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_SINGULAR, I_STRIDE = 8 };
+enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_STRIDE = 8 };
 // per-replica outcome of fpf_advance
 enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
 enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2 };
@@ -351,10 +351,16 @@ bool needs_rebuild(const Params& P, const Work& W, R8 shear) {
 }
 
 // ---- static friction (engine/friction.py) ----------------------------------------------------------------------
+struct Block {  // one 2 x 2 block E_c1^T K E_c2 of the system, in FrictionSystem's np.add.at order
+    int c1, c2;
+    R8 v[4];
+};
+
 struct Contacts {
     int C = 0;
     std::vector<long long> a, b, k;  // segments and pair record
-    std::vector<R8> Ga, Gb, E, fn, image, F, mag, rhs, Kd;  // Kd: dense (2C)^2 system
+    std::vector<R8> Ga, Gb, E, fn, image, F, mag, rhs;
+    std::vector<Block> blocks;
     std::vector<char> active;
 };
 
@@ -374,42 +380,47 @@ void groups(const Contacts& S, std::vector<long long>& label, std::vector<long l
     for (int c = 0; c < S.C; ++c) label[c] = S.active[c] ? find_root(parent, S.a[c]) : -1;
 }
 
-// FrictionSystem.solve for the active contacts, group by group (each group's block of E^T B E is independent).
-bool solve_active(Contacts& S, std::vector<long long>& label, std::vector<long long>& parent) {
+// FrictionSystem.solve for the active contacts, group by group: each connected group's part of E^T B E is an
+// independent block, assembled from the blocks in their order (the entries get NumPy's sums) and solved densely.
+void solve_active(Contacts& S, std::vector<long long>& label, std::vector<long long>& parent) {
     groups(S, label, parent);
     std::fill(S.F.begin(), S.F.end(), 0.0);
-    bool singular = false;
-    std::vector<char> done(S.C, 0);
-    std::vector<int> members;
-    std::vector<R8> A, y;
-    const int D = 2 * S.C;
-    for (int c0 = 0; c0 < S.C; ++c0) {
-        if (!S.active[c0] || done[c0]) continue;
-        members.clear();
-        for (int c = c0; c < S.C; ++c)
-            if (S.active[c] && label[c] == label[c0]) members.push_back(c), done[c] = 1;
-        const int n = 2 * (int)members.size();
-        A.assign((size_t)n * n, 0.0);
-        y.assign(n, 0.0);
-        for (int r = 0; r < n; ++r) {
-            const int dr = 2 * members[r / 2] + r % 2;
-            y[r] = S.rhs[dr];
-            for (int c = 0; c < n; ++c) A[(size_t)r * n + c] = S.Kd[(size_t)dr * D + 2 * members[c / 2] + c % 2];
-        }
-        std::vector<R8> K0(A);
-        std::vector<R8> y0(y);
-        if (!lu_solve(A, y, n)) {
-            singular = true;
+    std::vector<int> order;  // active contacts by group, ascending within a group
+    for (int c = 0; c < S.C; ++c)
+        if (S.active[c]) order.push_back(c);
+    std::stable_sort(order.begin(), order.end(), [&](int x, int y) { return label[x] < label[y]; });
+    std::vector<int> group_of(S.C, -1), pos(S.C, -1), start;
+    for (size_t m = 0; m < order.size(); ++m) {
+        if (m == 0 || label[order[m]] != label[order[m - 1]]) start.push_back((int)m);
+        group_of[order[m]] = (int)start.size() - 1;
+        pos[order[m]] = (int)m - start.back();
+    }
+    start.push_back((int)order.size());
+    const int G = (int)start.size() - 1;
+    std::vector<std::vector<R8>> A(G);
+    for (int g = 0; g < G; ++g) A[g].assign((size_t)4 * (start[g + 1] - start[g]) * (start[g + 1] - start[g]), 0.0);
+    for (const Block& bl : S.blocks) {
+        if (!S.active[bl.c1] || !S.active[bl.c2]) continue;
+        const int g = group_of[bl.c1], n = 2 * (start[g + 1] - start[g]);  // c1 and c2 share a segment: one group
+        for (int i = 0; i < 2; ++i)
+            for (int j = 0; j < 2; ++j) A[g][(size_t)(2 * pos[bl.c1] + i) * n + 2 * pos[bl.c2] + j] += bl.v[2 * i + j];
+    }
+    std::vector<R8> y;
+    for (int g = 0; g < G; ++g) {
+        const int n = 2 * (start[g + 1] - start[g]);
+        y.resize(n);
+        for (int r = 0; r < n; ++r) y[r] = S.rhs[2 * order[start[g] + r / 2] + r % 2];
+        const std::vector<R8> K0(A[g]), y0(y);
+        if (!lu_solve(A[g], y, n)) {  // redundant constraints: the minimum-norm friction (as numpy.linalg.lstsq)
             y = y0;
             min_norm_solve(K0, y, n);
         }
-        for (size_t m = 0; m < members.size(); ++m) {
-            const int c = members[m];
+        for (int m = 0; m < n / 2; ++m) {
+            const int c = order[start[g] + m];
             const R8* E = &S.E[6 * (size_t)c];  // rows k, columns (e1, e2)
             for (int i = 0; i < 3; ++i) S.F[3 * c + i] = E[2 * i] * y[2 * m] + E[2 * i + 1] * y[2 * m + 1];
         }
     }
-    return singular;
 }
 
 // ---- one evaluation (FlexibleModel.evaluate) ------------------------------------------------------------------------
@@ -517,9 +528,9 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
             R8* E = &S.E[6 * (size_t)c];
             E[0] = e1.x, E[1] = e2.x, E[2] = e1.y, E[3] = e2.y, E[4] = e1.z, E[5] = e2.z;
         }
-        // the dense system E^T B E: every ordered pair of incidences on one segment, segments ascending, incidences
+        // the blocks of E^T B E: every ordered pair of incidences on one segment, segments ascending, incidences
         // in the order of concatenate([a, b]) (np.add.at in FrictionSystem's order)
-        S.Kd.assign((size_t)D * D, 0.0);
+        S.blocks.clear();
         std::vector<long long> start(M + 1, 0), inc(2 * C);
         for (int e = 0; e < 2 * C; ++e) ++start[(e < C ? S.a[e] : S.b[e - C]) + 1];
         for (int n = 0; n < M; ++n) start[n + 1] += start[n];
@@ -541,19 +552,17 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
                     M3 K;
                     for (int k = 0; k < 9; ++k) K.a[k] = (Ai.a[k] - T.a[k]) * sg;
                     const R8 *E1 = &S.E[6 * (size_t)c1], *E2 = &S.E[6 * (size_t)c2];
+                    Block bl{c1, c2, {0.0, 0.0, 0.0, 0.0}};
                     for (int i = 0; i < 2; ++i)
-                        for (int j = 0; j < 2; ++j) {
-                            R8 v = 0.0;
+                        for (int j = 0; j < 2; ++j)
                             for (int k = 0; k < 3; ++k)
-                                for (int l = 0; l < 3; ++l) v += E1[2 * k + i] * K.a[3 * k + l] * E2[2 * l + j];
-                            S.Kd[(size_t)(2 * c1 + i) * D + 2 * c2 + j] += v;
-                        }
+                                for (int l = 0; l < 3; ++l) bl.v[2 * i + j] += E1[2 * k + i] * K.a[3 * k + l] * E2[2 * l + j];
+                    S.blocks.push_back(bl);
                 }
         }
     }
     R8* Xcur = R.X;  // Switzer's two-step approximation: friction with the previous step's joint forces
     int passes = 0, held = 0, iters = C ? P.iterations : 1;
-    bool singular = false;
     if (!C) std::memset(R.ff, 0, sizeof(R8) * 3 * M);
     for (int it = 0; it < iters; ++it) {
         if (C) {
@@ -575,7 +584,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
             std::fill(S.active.begin(), S.active.end(), 1);
             passes = 0;
             while (true) {
-                singular |= solve_active(S, label, parent);
+                solve_active(S, label, parent);
                 ++passes;
                 bool any = false;
                 for (int c = 0; c < C; ++c) {
@@ -658,7 +667,6 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
     R.info[I_CANDIDATES] = (R8)C;
     R.info[I_HELD] = (R8)held;
     R.info[I_PASSES] = (R8)passes;
-    R.info[I_SINGULAR] = singular ? 1.0 : 0.0;
 }
 
 // The NaN / overlap check of NumpyFlexibleBackend._check (the message is made in Python).
