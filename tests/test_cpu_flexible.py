@@ -254,3 +254,28 @@ def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas)
         assert int(res.stdout.split()[-2]) == threads and int(res.stdout.split()[-1]) > 0
         out[threads] = np.load(tmp_path / f"t{threads}.npy")
     assert np.array_equal(out[1], out[2])
+
+
+def test_a_non_finite_state_has_the_numpy_diagnosis(cpu):
+    """A NaN in one fibre's AB2 history: the first step makes it non-finite; the same step, reason and last good
+    state as NumPy. The fibres named differ: NumPy solves all friction groups in one dense system, whose
+    elimination carries the NaN (0 x NaN) into every group, while here each group is solved alone, so only the
+    fibres the NaN reaches through forces are named (a subset of NumPy's)."""
+    sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03})
+    st = initial_flexible_state(sc)
+    ref = NumpyFlexibleBackend(sc, st)
+    ref.advance(5)
+    bad = ref.state
+    bad.velocity_prev[0, 7, 1] = np.nan
+    results = []
+    for backend in (NumpyFlexibleBackend(sc, bad), cpu(sc, bad)):
+        with pytest.raises(BlowUp) as info:
+            backend.advance(20)
+        results.append(info.value)
+    want, got = results
+    assert want.reason == got.reason == "nan" and (got.step, got.replica) == (want.step, want.replica) == (6, 0)
+    assert 7 in got.fibers and set(got.fibers) <= set(want.fibers)
+    assert str(got).split("fibres")[0] == str(want).split("fibres")[0]
+    assert got.last_good.step == want.last_good.step == 5
+    for name in POSITIONS + RATES:  # the injected NaN included
+        assert np.array_equal(getattr(got.last_good, name), getattr(want.last_good, name), equal_nan=True), name
