@@ -155,8 +155,6 @@ def test_model_backends_and_auto():
         models.FLEXIBLE.backend("gpu")
     flexible = scene.build_scene({"model": "flexible", "backend": "auto"})
     assert models.resolve(flexible) == "cpu"  # the compiled linked-fibre engine (its fallback: tests/test_cpu_flexible.py)
-    inertial = scene.build_scene(dict(SMALL, backend="auto", mass=1e-3))
-    assert models.resolve(inertial) == "numpy"
 
 
 @pytest.mark.filterwarnings("ignore:the smallest box side")

@@ -80,7 +80,7 @@ RIGID = Model(
     run_log=rigid_plan.model_plan,
     backends={"numpy": ("numpy_backend", "NumpyBackend"), "cupy": ("cupy_backend", "CupyBackend"),
               "cpu": ("cpu_backend", "CpuBackend")},
-    compiled_cpu=lambda scene: scene.mass == 0.0,  # the cpu engine has no inertial model
+    compiled_cpu=lambda scene: True,  # with or without inertia (kernels/inertial.cuh)
     cpu_engine=lambda: importlib.import_module("fiberpipe.backends.cpu_build").load_engine(),
 )
 FLEXIBLE = Model(
