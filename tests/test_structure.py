@@ -151,10 +151,10 @@ def test_model_backends_and_auto():
     rigid = scene.build_scene(dict(SMALL, backend="numpy"))
     assert models.model_of(rigid) is models.RIGID
     assert models.RIGID.backend("numpy").__name__ == "NumpyBackend"
-    with pytest.raises(ValueError, match="unknown backend 'gpu' for model 'flexible'; allowed: 'numpy', 'cupy'"):
+    with pytest.raises(ValueError, match="unknown backend 'gpu' for model 'flexible'; allowed: 'numpy', 'cupy', 'cpu'"):
         models.FLEXIBLE.backend("gpu")
     flexible = scene.build_scene({"model": "flexible", "backend": "auto"})
-    assert models.resolve(flexible) == "numpy"  # no compiled CPU engine for linked fibres
+    assert models.resolve(flexible) == "cpu"  # the compiled linked-fibre engine (its fallback: tests/test_cpu_flexible.py)
 
 
 @pytest.mark.filterwarnings("ignore:the smallest box side")

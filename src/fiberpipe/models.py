@@ -37,6 +37,7 @@ class Model:
     run_log: Callable  # scene -> list of lines, one per modelling decision with its reason
     backends: dict  # backend name -> (module of fiberpipe.backends, class name)
     compiled_cpu: Callable  # scene -> whether the compiled CPU engine runs it (what ``auto`` prefers)
+    cpu_engine: Callable  # () -> the compiled CPU engine, built and loaded (raises cpu_build.EngineUnavailable)
 
     def backend(self, name: str):
         """The backend class called ``name`` for this model (ValueError naming the allowed ones; RuntimeError where
@@ -60,10 +61,10 @@ class Model:
             return name
         if "cpu" not in self.backends or not self.compiled_cpu(scene):
             return "numpy"
-        from .backends.cpu_build import EngineUnavailable, load_engine
+        from .backends.cpu_build import EngineUnavailable
 
         try:
-            load_engine()
+            self.cpu_engine()
         except EngineUnavailable as exc:
             warnings.warn(f"backend {name!r}: {exc}; running on the NumPy backend instead")
             return "numpy"
@@ -80,12 +81,15 @@ RIGID = Model(
     backends={"numpy": ("numpy_backend", "NumpyBackend"), "cupy": ("cupy_backend", "CupyBackend"),
               "cpu": ("cpu_backend", "CpuBackend")},
     compiled_cpu=lambda scene: True,  # with or without inertia (kernels/inertial.cuh)
+    cpu_engine=lambda: importlib.import_module("fiberpipe.backends.cpu_build").load_engine(),
 )
 FLEXIBLE = Model(
     name="flexible", schema=scene_schemas.SCHEMAS["flexible"], state_class=flexible_engine.FlexibleState,
     initial_state=flexible_engine.initial_flexible_state, run_log=flexible_engine.model_plan,
-    backends={"numpy": ("numpy_flexible", "NumpyFlexibleBackend"), "cupy": ("cupy_flexible", "CupyFlexibleBackend")},
-    compiled_cpu=lambda scene: False,  # no compiled CPU engine for linked fibres yet
+    backends={"numpy": ("numpy_flexible", "NumpyFlexibleBackend"), "cupy": ("cupy_flexible", "CupyFlexibleBackend"),
+              "cpu": ("cpu_flexible", "CpuFlexibleBackend")},
+    compiled_cpu=lambda scene: True,  # kernels/host_flexible.cpp runs every linked-fibre scene
+    cpu_engine=lambda: importlib.import_module("fiberpipe.backends.cpu_flexible").load_flexible_engine(),
 )
 MODELS = {m.name: m for m in (RIGID, FLEXIBLE)}
 """The registry: a scene's ``model`` key -> its Model."""

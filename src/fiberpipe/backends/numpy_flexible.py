@@ -87,8 +87,9 @@ class NumpyFlexibleBackend:
             check_replica(self.scene, state, r, ev.min_gap, ev.worst_pair, last_good, initial=last_good is None,
                           rates=ev.u, segments=self.scene.segments)
 
-    def _record(self, r: int) -> FlexibleSeriesRecord:
-        st, ev, sc = self.state, self._eval[r], self.scene
+    def _record(self, r: int, st: FlexibleState, ev: Evaluation) -> FlexibleSeriesRecord:
+        """The record of replica r of state ``st`` with its evaluation ``ev``."""
+        sc = self.scene
         p = st.orientation[r]
         volume = float(np.prod(st.box[r]))
         rate = self.shear_rate(st.step)
@@ -103,7 +104,7 @@ class NumpyFlexibleBackend:
 
     # ------------------------------------------------------------------------------------------------
     def observe(self) -> list[FlexibleSeriesRecord]:
-        return [self._record(r) for r in range(self.state.n_replicas)]
+        return [self._record(r, self.state, ev) for r, ev in enumerate(self._eval)]
 
     def advance(self, target_step: int) -> list[FlexibleSeriesRecord]:
         records: list[FlexibleSeriesRecord] = []
@@ -133,7 +134,7 @@ class NumpyFlexibleBackend:
         sc, st, m = self.scene, self.state, self.model
         dt, N, F = sc.dt, sc.segments, sc.n_fibers
         new = st.copy()
-        records = [self._record(r) for r in range(st.n_replicas)] if record else []
+        records = [self._record(r, st, self._eval[r]) for r in range(st.n_replicas)] if record else []
         rate = self.shear_rate(st.step)
         p_all = st.orientation
         for r in range(st.n_replicas):
