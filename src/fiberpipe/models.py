@@ -36,8 +36,8 @@ class Model:
     initial_state: Callable  # scene -> its initial state (every replica from its own seed)
     run_log: Callable  # scene -> list of lines, one per modelling decision with its reason
     backends: dict  # backend name -> (module of fiberpipe.backends, class name)
-    compiled_cpu: Callable  # scene -> whether the compiled CPU engine runs it (what ``auto`` prefers)
-    cpu_engine: Callable  # () -> the compiled CPU engine, built and loaded (raises cpu_build.EngineUnavailable)
+    cpu_engine: tuple  # (module of fiberpipe.backends, function): builds and loads the compiled CPU engine
+    # (raises cpu_build.EngineUnavailable); ``auto`` prefers the engine wherever it builds
 
     def backend(self, name: str):
         """The backend class called ``name`` for this model (ValueError naming the allowed ones; RuntimeError where
@@ -55,16 +55,15 @@ class Model:
 
     def resolve(self, scene) -> str:
         """The backend ``scene`` runs on: its ``backend`` key with ``auto`` and an unbuildable ``cpu`` resolved
-        (``cpu`` where the compiled engine runs the scene and builds here, else ``numpy`` with a one-line notice)."""
+        (``cpu`` where the compiled engine builds here, else ``numpy`` with a one-line notice)."""
         name = scene.backend
         if name not in ("cpu", "auto"):
             return name
-        if "cpu" not in self.backends or not self.compiled_cpu(scene):
-            return "numpy"
         from .backends.cpu_build import EngineUnavailable
 
+        module, function = self.cpu_engine
         try:
-            self.cpu_engine()
+            getattr(importlib.import_module(f"fiberpipe.backends.{module}"), function)()
         except EngineUnavailable as exc:
             warnings.warn(f"backend {name!r}: {exc}; running on the NumPy backend instead")
             return "numpy"
@@ -80,16 +79,14 @@ RIGID = Model(
     run_log=rigid_plan.model_plan,
     backends={"numpy": ("numpy_backend", "NumpyBackend"), "cupy": ("cupy_backend", "CupyBackend"),
               "cpu": ("cpu_backend", "CpuBackend")},
-    compiled_cpu=lambda scene: True,  # with or without inertia (kernels/inertial.cuh)
-    cpu_engine=lambda: importlib.import_module("fiberpipe.backends.cpu_build").load_engine(),
+    cpu_engine=("cpu_build", "load_engine"),  # kernels/host_engine.cpp, with or without inertia
 )
 FLEXIBLE = Model(
     name="flexible", schema=scene_schemas.SCHEMAS["flexible"], state_class=flexible_engine.FlexibleState,
     initial_state=flexible_engine.initial_flexible_state, run_log=flexible_engine.model_plan,
     backends={"numpy": ("numpy_flexible", "NumpyFlexibleBackend"), "cupy": ("cupy_flexible", "CupyFlexibleBackend"),
               "cpu": ("cpu_flexible", "CpuFlexibleBackend")},
-    compiled_cpu=lambda scene: True,  # kernels/host_flexible.cpp runs every linked-fibre scene
-    cpu_engine=lambda: importlib.import_module("fiberpipe.backends.cpu_flexible").load_flexible_engine(),
+    cpu_engine=("cpu_flexible", "load_flexible_engine"),  # kernels/host_flexible.cpp
 )
 MODELS = {m.name: m for m in (RIGID, FLEXIBLE)}
 """The registry: a scene's ``model`` key -> its Model."""
