@@ -11,7 +11,7 @@ from .physics import flexible as flexible_physics
 from .physics.forces import CONTACT_CUTOFF
 from .physics.geometry import CYLINDER_CLOSE_PACKING
 from .physics.resistance import ResistanceFunctions, resistance_functions
-from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ConfigError, Interaction, SceneGeometry,
+from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ConfigError, Interaction, SceneRun,
                            box_sides, fiber_volume, first_unknown, merge_config, number, replica_seeds, run_length)
 
 FLEXIBLE_DEFAULTS: dict[str, Any] = {
@@ -58,7 +58,7 @@ FLEXIBLE_MIN_BOX_FIBRE_LENGTHS = 2.3
 
 
 @dataclass(frozen=True)
-class FlexibleScene(SceneGeometry):
+class FlexibleScene(SceneRun):
     """A validated linked-spherocylinder scene (non-Brownian, t_s = 1/shear rate) with its derived constants.
 
     ``aspect_ratio`` is the whole fibre's r_p = L/D; each of the ``segments`` segments has r_ps = r_p / segments
@@ -66,8 +66,6 @@ class FlexibleScene(SceneGeometry):
     with the *segment* half-length l (Sec. 2.12). ``box`` is the initial box (Phi_min for dry-rehydrate runs).
     """
 
-    config: dict
-    aspect_ratio: float
     segments: int
     bend_angle: float
     twist_angle: float
@@ -81,20 +79,7 @@ class FlexibleScene(SceneGeometry):
     a_rep: float
     a_att: float
     protocol: Any  # engine.protocol.Protocol
-    n_fibers: int
-    box: tuple[float, float, float]
     shear_rate: float
-    dt: float
-    t_end: float
-    frame_every_steps: int
-    series_every_steps: int
-    seed: int
-    replicas: int
-    init: str
-    skin: float
-    max_overlap: float
-    backend: str
-    precision: str
     resistance: ResistanceFunctions = field(repr=False)  # of one segment (r_e = 0.7 r_ps)
     replica_seeds: tuple[int, ...] = ()  # a list of seeds: each replica an independent run (noise_key)
 

@@ -34,7 +34,7 @@ from .physics.langevin import moments_of_inertia
 from .physics.resistance import ResistanceFunctions, resistance_functions
 from .physics.stress import STRESS_FORMS
 from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, ConfigError,
-                           Interaction, SceneGeometry, box_sides, check_keys, fiber_volume, first_unknown,
+                           Interaction, SceneRun, box_sides, check_keys, fiber_volume, first_unknown,
                            merge_config, number, replica_seeds, run_length,
                            thermal_force_unit)
 
@@ -79,28 +79,13 @@ k_B T / b, held fixed whatever the time unit (thermal_force_unit converts)."""
 
 
 @dataclass(frozen=True)
-class Scene(SceneGeometry):
+class Scene(SceneRun):
     """A validated rigid-fibre scene with every derived dimensionless constant."""
 
-    config: dict
-    aspect_ratio: float
-    n_fibers: int
-    box: tuple[float, float, float]
     peclet: tuple[float, ...]
     brownian: bool
-    dt: float
-    t_end: float
-    frame_every_steps: int
-    series_every_steps: int
-    seed: int
-    replicas: int
-    init: str
     interaction: Interaction
-    skin: float
-    max_overlap: float
     mass: float
-    backend: str
-    precision: str
     resistance: ResistanceFunctions = field(repr=False)
     replica_seeds: tuple[int, ...] = ()  # a list of seeds: each replica an independent run (noise_key)
     stress: str = "thesis"  # physics.stress.STRESS_FORMS: the thesis's slender-body form or the spheroid's own

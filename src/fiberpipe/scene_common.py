@@ -173,6 +173,29 @@ class SceneGeometry:
         return cfg
 
 
+@dataclass(frozen=True)
+class SceneRun(SceneGeometry):
+    """The fields every model's scene has (its own fields follow): the config it was built from, the fibres'
+    r_p, count and box, the run length and output intervals, seeds, start, neighbour skin, overlap limit,
+    backend and precision."""
+
+    config: dict
+    aspect_ratio: float
+    n_fibers: int
+    box: tuple[float, float, float]
+    dt: float
+    t_end: float
+    frame_every_steps: int
+    series_every_steps: int
+    seed: int
+    replicas: int
+    init: str
+    skin: float
+    max_overlap: float
+    backend: str
+    precision: str
+
+
 def fiber_volume(aspect_ratio: float) -> float:
     return 2.0 * math.pi * aspect_ratio + 4.0 * math.pi / 3.0
 
