@@ -7,9 +7,6 @@ diagnosis; results that do not depend on the number of threads; the fallback to 
 """
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -23,17 +20,8 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.simulation import run
 from fiberpipe.scene import ConfigError, build_scene, load_scene
+from conftest import run_with_threads
 from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
-
-@pytest.fixture(scope="module")
-def cpu():
-    try:
-        cpu_build.load_engine()
-    except cpu_build.EngineUnavailable as exc:
-        pytest.skip(f"the CPU engine does not build here: {exc}")
-    from fiberpipe.backends.cpu_backend import CpuBackend
-
-    return CpuBackend
 
 
 def _cells_scene(**kw):
@@ -110,14 +98,9 @@ def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas)
         "np.save(sys.argv[1], np.concatenate([b.state.position.ravel(), b.state.quaternion.ravel(),"
         " np.ravel([r.stress for r in rec])]))\n"
         "print(b.threads)\n")
-    out = {}
-    for threads in (1, 2):
-        env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
-        res = subprocess.run([sys.executable, "-c", script, str(tmp_path / f"t{threads}.npy")], capture_output=True, text=True, env=env)
-        assert res.returncode == 0, res.stderr
-        assert int(res.stdout.split()[-1]) == threads
-        out[threads] = np.load(tmp_path / f"t{threads}.npy")
-    assert np.array_equal(out[1], out[2])
+    out = run_with_threads(script, tmp_path)
+    assert [int(words[-1]) for _, words in out.values()] == [1, 2]
+    assert np.array_equal(out[1][0], out[2][0])
 
 
 def test_single_fibre_replicas_without_pairs(cpu):

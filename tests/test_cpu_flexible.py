@@ -9,14 +9,13 @@ short enough that none is (checked: equal contact, candidate and held counts at 
 """
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 import warnings
 
 import netCDF4
 import numpy as np
 import pytest
+
+from conftest import run_with_threads
 
 from fiberpipe.backends import cpu_build
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
@@ -246,14 +245,9 @@ def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas)
         "np.save(sys.argv[1], np.concatenate([s.position.ravel(), s.quaternion.ravel(), s.joint_force.ravel(),"
         " np.ravel([r.stress for r in rec])]))\n"
         "print(b.threads, sum(e.friction_contacts for e in b._eval))\n")
-    out = {}
-    for threads in (1, 2):
-        env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
-        res = subprocess.run([sys.executable, "-c", script, str(tmp_path / f"t{threads}.npy")], capture_output=True, text=True, env=env)
-        assert res.returncode == 0, res.stderr
-        assert int(res.stdout.split()[-2]) == threads and int(res.stdout.split()[-1]) > 0
-        out[threads] = np.load(tmp_path / f"t{threads}.npy")
-    assert np.array_equal(out[1], out[2])
+    out = run_with_threads(script, tmp_path)
+    assert [int(words[-2]) for _, words in out.values()] == [1, 2] and all(int(w[-1]) > 0 for _, w in out.values())
+    assert np.array_equal(out[1][0], out[2][0])
 
 
 def test_a_non_finite_state_has_the_numpy_diagnosis(cpu):

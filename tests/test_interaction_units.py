@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from fiberpipe.backends import cpu_build
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.rigid import RigidModel
 from fiberpipe.physics.resistance import resistance_functions
@@ -109,16 +108,6 @@ def _parity_scene(**kw):
     base.update(kw)
     return build_scene(base)
 
-
-@pytest.fixture(scope="module")
-def cpu():
-    try:
-        cpu_build.load_engine()
-    except cpu_build.EngineUnavailable as exc:
-        pytest.skip(f"the CPU engine does not build here: {exc}")
-    from fiberpipe.backends.cpu_backend import CpuBackend
-
-    return CpuBackend
 
 
 @pytest.mark.slow  # ~6 s on 2 cores: 2 x 250 fibres, 50 steps on both backends
