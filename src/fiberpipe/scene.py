@@ -27,7 +27,7 @@ from typing import Any
 
 from . import config_yaml
 from .physics.langevin import moments_of_inertia
-from .engine.integrator import NOISE_SCHEMES
+from .engine.integrator import INTEGRATORS, NOISE_SCHEMES
 from .physics.resistance import ResistanceFunctions, resistance_functions
 from .physics.stress import STRESS_FORMS
 
@@ -75,6 +75,7 @@ DEFAULTS: dict[str, Any] = {
     "title": "",
     "stress": "thesis",
     "noise": "ab2",
+    "integrator": "ab2",
 }
 
 KNOWN_TOP = set(DEFAULTS)
@@ -238,6 +239,7 @@ class Scene(_SceneGeometry):
     replica_seeds: tuple[int, ...] = ()  # a list of seeds: each replica an independent run (noise_key)
     stress: str = "thesis"  # physics.stress.STRESS_FORMS: the thesis's slender-body form or the spheroid's own
     noise: str = "ab2"  # engine.integrator.NOISE_SCHEMES: AB2 on the noise too (thesis) or Euler-Maruyama
+    integrator: str = "ab2"  # engine.integrator.INTEGRATORS: AB2 on the contacts too (thesis) or the stiff-contact split
 
     # ---- derived quantities -------------------------------------------------------------------------
     @property
@@ -436,6 +438,7 @@ def build_scene(user: dict) -> Scene:
     if cfg["noise"] not in NOISE_SCHEMES:
         raise ConfigError("noise", f"must be one of {list(NOISE_SCHEMES)} (AB2 on the whole velocity, the thesis's, or"
                                    f" AB2 deterministic + Euler-Maruyama Brownian increment), got {cfg['noise']!r}")
+    noise = _integrator_noise(cfg, user, mass)
     init = cfg["init"]
     if not isinstance(init, str) or not (init in ("random", "lattice", "hexagonal") or init.endswith(".nc")):
         raise ConfigError("init", "must be 'random', 'lattice' (rectangular, the thesis's), 'hexagonal' or a path to a"
@@ -483,8 +486,26 @@ def build_scene(user: dict) -> Scene:
         resistance=resistance_functions(rp),
         replica_seeds=_replica_seeds(cfg, replicas),
         stress=cfg["stress"],
-        noise=cfg["noise"],
+        noise=noise,
+        integrator=cfg["integrator"],
     )
+
+
+def _integrator_noise(cfg: dict, user: dict, mass: float) -> str:
+    """Check the key ``integrator``; the noise scheme it runs with (``split`` takes ``euler``, the default there)."""
+    if cfg["integrator"] not in INTEGRATORS:
+        raise ConfigError("integrator", f"must be one of {list(INTEGRATORS)} (AB2 on the contact forces too, the thesis's, or"
+                                        f" the stiff-contact split: each pair's exact relaxation under the repulsion, AB2 flow,"
+                                        f" Euler-Maruyama noise), got {cfg['integrator']!r}")
+    if cfg["integrator"] != "split":
+        return cfg["noise"]
+    if mass > 0:
+        raise ConfigError("integrator", "'split' is an integrator of the inertialess model; the inertial model (mass > 0)"
+                                        " has its own update: use integrator 'ab2' or mass 0")
+    if "noise" in user and cfg["noise"] != "euler":
+        raise ConfigError("noise", f"integrator 'split' takes the Euler-Maruyama Brownian increment: noise must be 'euler'"
+                                   f" (or left out), got {cfg['noise']!r}")
+    return "euler"
 
 
 # ---- the flexible (linked-spherocylinder) model, thesis Secs. 2.3, 2.14-2.15 and Ch. 4 -----------------------------

@@ -112,9 +112,9 @@ class NumpyBackend:
         records = []
         for r in range(st.n_replicas):
             p = p_all[r]
-            u, omega = model.deterministic_rates(st.position[r], p, self._inter[r], r)
+            u_flow, omega_flow, u_contact, omega_contact = model.rate_parts(st.position[r], p, self._inter[r], r)
             if record:
-                records.append(self._record(r, p, omega))
+                records.append(self._record(r, p, omega_flow + omega_contact))
             if self.inertial is not None:
                 normals = brownian_normals(*sc.noise_key(r), st.step, sc.n_fibers, n_blocks=3)
                 displacement, q_new, velocity, new.angular_velocity[r] = self.inertial.step(
@@ -129,8 +129,8 @@ class NumpyBackend:
                 if sc.brownian:
                     normals = brownian_normals(*sc.noise_key(r), st.step, sc.n_fibers)
                     u_b, w_b = model.brownian_rates(p, normals, r)
-                u, u_euler = model.integrator.split(u, u_b)
-                omega, w_euler = model.integrator.split(omega, w_b)
+                u, u_euler = model.integrator.split(u_flow, u_contact, u_b)
+                omega, w_euler = model.integrator.split(omega_flow, omega_contact, w_b)
                 q_rate = quaternion.rate(st.quaternion[r], omega)
                 q_euler = None if w_euler is None else quaternion.rate(st.quaternion[r], w_euler)
                 unwrapped, wrapped, q_new, off_new, shift, velocity = advance_replica(

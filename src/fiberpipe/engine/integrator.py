@@ -12,8 +12,18 @@ An ``Integrator`` turns the rates of one step into increments and says which rat
   per step, kept out of the history: weakly first-order consistent (Ito; the quaternion renormalisation supplies
   the drift of rotational diffusion on the sphere), the deterministic part stays second order.
 
-A further scheme (e.g. a stiff-contact one) is a new entry of NOISE_SCHEMES / ``Integrator.split`` here and of the
-kernels' ``NoiseScheme`` branch in fibre_integrate (kernels/rigid.cu).
+Integrators (scene key ``integrator``, INTEGRATORS):
+
+* ``ab2``: the contact forces are deterministic rates like the flow's, in the AB2 history (the thesis's); the
+  repulsion's stiffness then sets the step (dt < ~0.036/(a_rep^2 D_perp*), docs/speed_accuracy.md).
+* ``split``: an operator split for stiff contacts (docs/simulator.md, "Stiff contacts"). The flow and Jeffery
+  rates advance by AB2; the Brownian increment is Euler-Maruyama (noise ``euler``, required); the contact forces
+  are those of RigidModel.interactions with the repulsion replaced by its mean over one step of each pair's exact
+  normal relaxation (physics.forces.step_mean_repulsion, at a Jacobi-safe mobility), applied as dt x rate outside
+  the history. Weak order 1; the contact part deterministic order 1, the flow part 2.
+
+A further scheme is a new entry of NOISE_SCHEMES / INTEGRATORS here and of the kernels' branch in fibre_integrate
+(kernels/rigid.cu).
 """
 from __future__ import annotations
 
@@ -27,6 +37,9 @@ from ..physics import quaternion
 NOISE_SCHEMES = ("ab2", "euler")
 NOISE_SCHEME_CODES = {name: k for k, name in enumerate(NOISE_SCHEMES)}
 """Codes of the schemes in the kernels' parameter block (kernels/rigid.cu P_NOISE_SCHEME)."""
+INTEGRATORS = ("ab2", "split")
+INTEGRATOR_CODES = {name: k for k, name in enumerate(INTEGRATORS)}
+"""Codes of the integrators in the kernels' parameter block (kernels/rigid.cu P_INTEGRATOR)."""
 
 AB2_NOISE_VARIANCE_FACTOR = 1.5**2 + 0.5**2
 """Variance of one AB2 Brownian increment dt (1.5 xi_n - 0.5 xi_(n-1)) over the Euler one dt xi_n (2.5)."""
@@ -41,25 +54,40 @@ def ab2_increment(rate: np.ndarray, previous: np.ndarray, dt: float, has_history
 
 @dataclass(frozen=True)
 class Integrator:
-    """The step rule for rates split into a deterministic and a Brownian part (NOISE_SCHEMES)."""
+    """The step rule: the integrator (INTEGRATORS) and the Brownian increment (NOISE_SCHEMES)."""
 
     noise: str = "ab2"
+    scheme: str = "ab2"
 
     def __post_init__(self):
         if self.noise not in NOISE_SCHEMES:
             raise ValueError(f"noise scheme must be one of {NOISE_SCHEMES}, got {self.noise!r}")
+        if self.scheme not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {self.scheme!r}")
+        if self.scheme == "split" and self.noise != "euler":
+            raise ValueError("the split integrator takes the Euler-Maruyama Brownian increment (noise 'euler')")
+
+    @property
+    def relaxes_contacts(self) -> bool:
+        """Contact forces are step means of the pair flows, applied outside the AB2 history (``split``)."""
+        return self.scheme == "split"
 
     @property
     def brownian_variance_factor(self) -> float:
         """Variance of one step's Brownian increment relative to 2 D dt (2.5 for ab2 after the first step, 1 for euler)."""
         return AB2_NOISE_VARIANCE_FACTOR if self.noise == "ab2" else 1.0
 
-    def split(self, deterministic, brownian):
+    def split(self, flow, contact, brownian):
         """(rate integrated by AB2 and kept as its history, rate added as dt x rate outside the history or None).
 
-        ab2: (deterministic + brownian, None); euler: (deterministic, brownian); no noise (brownian None): (deterministic, None).
+        ``ab2`` integrator: the deterministic rate flow + contact, then by the noise scheme: ab2 (deterministic +
+        brownian, None), euler (deterministic, brownian), no noise (brownian None) (deterministic, None).
+        ``split``: (flow, contact + brownian), or (flow, contact) without noise.
         Backends apply it to velocities and to angular velocities (before the quaternion rate, which is linear in them).
         """
+        if self.relaxes_contacts:
+            return flow, (contact if brownian is None else contact + brownian)
+        deterministic = flow + contact
         if brownian is None:
             return deterministic, None
         if self.noise == "ab2":

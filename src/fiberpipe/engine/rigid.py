@@ -51,7 +51,8 @@ class RigidModel:
         self.cutoff = it.cutoff
         self.stress_form = scene.stress
         self.brownian_coefficient = stress.brownian_coefficient(scene.stress, res)
-        self.integrator = Integrator(scene.noise)
+        self.integrator = Integrator(scene.noise, scene.integrator)
+        self.dt = scene.dt
         # per replica: the largest believable turn of an axis in one step and its cosine (integrator.orientation_jump_limit)
         self.max_turn = tuple(orientation_jump_limit(d, scene.dt, self.integrator) for d in self.rotational_diffusivities)
         self.max_turn_cos = tuple(orientation_jump_cos(t) for t in self.max_turn)
@@ -71,7 +72,10 @@ class RigidModel:
         c = segment_contact(s, p[i], p[j], self.half_length)
         h = c.gap - 2.0
         active = h < self.cutoff
-        f = np.where(active, forces.normal_force_magnitude(h, *self.law), 0.0)
+        if self.integrator.relaxes_contacts:
+            f = np.where(active, self.relaxed_force(p, i, j, c, active, n), 0.0)
+        else:
+            f = np.where(active, forces.normal_force_magnitude(h, *self.law), 0.0)
         F_i = -f[:, None] * c.normal  # force on i from j
         T_i = np.cross(c.u[:, None] * p[i], F_i)
         T_j = np.cross(c.t[:, None] * p[j], -F_i)
@@ -91,13 +95,33 @@ class RigidModel:
             contacts=int(np.count_nonzero(active)),
         )
 
+    def relaxed_force(self, p, i, j, c, active, n):
+        """Magnitudes of the pair forces of the ``split`` integrator: the repulsion's mean over one step of each
+        pair's exact normal relaxation (forces.relaxed_force_magnitude) at the Jacobi-safe mobility
+        M = c_i m_i + c_j m_j, m the normal mobility of each fibre's contact point (forces.contact_normal_mobility),
+        c its number of active pairs (h < cutoff). With M the linearised step of the gaps, I - A M^-1 x/(1 + x), has
+        its eigenvalues in (-1, 1] for any dt (Gershgorin on the pair-mobility matrix A, docs/simulator.md); an
+        isolated pair (c_i = c_j = 1) relaxes by its exact flow."""
+        count = np.bincount(np.concatenate([i, j]), weights=np.concatenate([active, active]).astype(float), minlength=n)
+        m_i = forces.contact_normal_mobility(p[i], c.u, c.normal, self.trans_mobility, self.rot_mobility, self.torque_factor)
+        m_j = forces.contact_normal_mobility(p[j], c.t, c.normal, self.trans_mobility, self.rot_mobility, self.torque_factor)
+        mobility = count[i] * m_i + count[j] * m_j
+        return forces.relaxed_force_magnitude(c.gap - 2.0, *self.law, mobility, self.dt)
+
     # ---- rates --------------------------------------------------------------------------------------
+    def rate_parts(self, position, p, inter: Interactions, replica: int):
+        """(U, Omega - lambda (E.p) x p) of the flow and (A*^-1 F_c, C*^-1 T_c) of the contacts (Eqs. 2.66-2.67)."""
+        rate = self.shear_rates[replica]
+        u_flow = flow.ambient_velocity(position, rate)
+        omega_flow = flow.jeffery_angular_velocity(p, rate, self.shape_factor)
+        u_contact = apply_transversely_isotropic(*self.trans_mobility, p, inter.force)
+        omega_contact = apply_transversely_isotropic(*self.rot_mobility, p, inter.torque)
+        return u_flow, omega_flow, u_contact, omega_contact
+
     def deterministic_rates(self, position, p, inter: Interactions, replica: int):
         """u = U + A*^-1 F_c and omega = Omega - lambda (E.p) x p + C*^-1 T_c (Eqs. 2.66-2.67 without noise)."""
-        rate = self.shear_rates[replica]
-        u = flow.ambient_velocity(position, rate) + apply_transversely_isotropic(*self.trans_mobility, p, inter.force)
-        omega = flow.jeffery_angular_velocity(p, rate, self.shape_factor) + apply_transversely_isotropic(*self.rot_mobility, p, inter.torque)
-        return u, omega
+        u_flow, omega_flow, u_contact, omega_contact = self.rate_parts(position, p, inter, replica)
+        return u_flow + u_contact, omega_flow + omega_contact
 
     def brownian_rates(self, p, normals, replica: int):
         """Velocities from the Brownian force and torque: A*^-1 F_Br = a_F A*^-1/2 sigma_F (Eqs. 2.74-2.80)."""

@@ -155,7 +155,7 @@ class TrajectoryWriter:
             ds.setncatts({
                 "volume_fraction": np.float64(scene.volume_fraction),
                 "volume_fraction_spheroid": np.float64(scene.hydrodynamic_volume_fraction),
-                "stress_form": scene.stress, "noise_scheme": scene.noise,
+                "stress_form": scene.stress, "noise_scheme": scene.noise, "integrator": scene.integrator,
             })  # fmt: skip
         if self.flexible:  # docs/trajectory.md, "Flexible fibres"
             ds["fiber_of_segment"][:] = np.repeat(np.arange(scene.n_fibers, dtype=np.int32), self.segments)
