@@ -19,7 +19,7 @@ Integrators (scene key ``integrator``, INTEGRATORS):
 * ``split``: an operator split for stiff contacts (docs/simulator.md, "Stiff contacts"). The flow and Jeffery
   rates advance by AB2; the Brownian increment is Euler-Maruyama (noise ``euler``, required); the contact forces
   are those of RigidModel.interactions with the repulsion replaced by its mean over one step of each pair's exact
-  normal relaxation (physics.forces.step_mean_repulsion, at a Jacobi-safe mobility), applied as dt x rate outside
+  normal relaxation (physics.forces.step_mean_repulsion, at a mobility shared among stiff pairs), applied as dt x rate outside
   the history. Weak order 1; the contact part deterministic order 1, the flow part 2.
 
 A further scheme is a new entry of NOISE_SCHEMES / INTEGRATORS here and of the kernels' branch in fibre_integrate

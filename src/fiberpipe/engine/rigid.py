@@ -97,16 +97,21 @@ class RigidModel:
 
     def relaxed_force(self, p, i, j, c, active, n):
         """Magnitudes of the pair forces of the ``split`` integrator: the repulsion's mean over one step of each
-        pair's exact normal relaxation (forces.relaxed_force_magnitude) at the Jacobi-safe mobility
-        M = c_i m_i + c_j m_j, m the normal mobility of each fibre's contact point (forces.contact_normal_mobility),
-        c its number of active pairs (h < cutoff). With M the linearised step of the gaps, I - A M^-1 x/(1 + x), has
-        its eigenvalues in (-1, 1] for any dt (Gershgorin on the pair-mobility matrix A, docs/simulator.md); an
-        isolated pair (c_i = c_j = 1) relaxes by its exact flow."""
-        count = np.bincount(np.concatenate([i, j]), weights=np.concatenate([active, active]).astype(float), minlength=n)
+        pair's exact normal relaxation (forces.relaxed_force_magnitude) at the shared mobility M = c_i m_i + c_j m_j.
+
+        m: the normal mobility of each fibre's contact point (forces.contact_normal_mobility); c: the fibre's number
+        of contacts that are stiff on the step's scale, max(1, sum of w = x/(1 + x) over its active pairs), x the
+        pair's stiffness number at its own mobility m_i + m_j (forces.stiffness_fraction). A fibre pushed by k
+        stiff pairs at once moves k times as far as each pair alone would move it; sharing its mobility among them
+        keeps the Jacobi step of the gaps from overshooting (docs/simulator.md), while soft pairs (w -> 0) and an
+        isolated pair (c_i = c_j = 1: its exact flow) are left as they are.
+        """
+        h = c.gap - 2.0
         m_i = forces.contact_normal_mobility(p[i], c.u, c.normal, self.trans_mobility, self.rot_mobility, self.torque_factor)
         m_j = forces.contact_normal_mobility(p[j], c.t, c.normal, self.trans_mobility, self.rot_mobility, self.torque_factor)
-        mobility = count[i] * m_i + count[j] * m_j
-        return forces.relaxed_force_magnitude(c.gap - 2.0, *self.law, mobility, self.dt)
+        w = np.where(active, forces.stiffness_fraction(h, self.law[0], self.law[1], m_i + m_j, self.dt), 0.0)
+        share = np.maximum(1.0, np.bincount(np.concatenate([i, j]), weights=np.concatenate([w, w]), minlength=n))
+        return forces.relaxed_force_magnitude(h, *self.law, share[i] * m_i + share[j] * m_j, self.dt)
 
     # ---- rates --------------------------------------------------------------------------------------
     def rate_parts(self, position, p, inter: Interactions, replica: int):

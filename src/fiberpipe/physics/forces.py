@@ -54,6 +54,13 @@ def step_mean_repulsion(h: np.ndarray, f_rep: float, a_rep: float, mobility: np.
     return f * ratio
 
 
+def stiffness_fraction(h: np.ndarray, f_rep: float, a_rep: float, mobility: np.ndarray, dt: float) -> np.ndarray:
+    """x/(1 + x), x = a M dt f e^(-a h) (step_mean_repulsion): 0 for a contact soft on the step's scale, -> 1 for a
+    stiff one (the fraction of the gap's deviation that one step of the exact flow removes)."""
+    x = a_rep * mobility * dt * (f_rep * np.exp(-a_rep * h))
+    return x / (1.0 + x)
+
+
 def relaxed_force_magnitude(h: np.ndarray, f_rep: float, a_rep: float, f_att: float, a_att: float, mobility: np.ndarray,
                             dt: float) -> np.ndarray:
     """normal_force_magnitude with the repulsion replaced by its step mean (step_mean_repulsion); the attraction,
