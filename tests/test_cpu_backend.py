@@ -93,6 +93,29 @@ def test_dense_lattice_all_pairs_and_euler_start(cpu):
     compare_states(ref.state, eng.state, 1e-12)
 
 
+def test_split_integrator_float64_matches_numpy_sheared_cells(cpu):
+    """integrator: split at a step where the contacts are stiff (dt = 1e-4, 5x the AB2 limit), two sheared replicas
+    with Lees-Edwards offsets on the cell path: states and records to 1e-10 (the limit allows for log1p's last bits)."""
+    scene = _cells_scene(integrator="split", dt=1e-4, n_fibers=200, volume_fraction=0.06)
+    state = sheared_start(scene, [17.3, -31.9])
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    for target in (23, 40):
+        compare_records(ref.advance(target), eng.advance(target), 1e-10)
+    compare_states(ref.state, eng.state, 1e-10)
+    assert max(r.contacts for r in ref.advance(41)) > 0
+
+
+def test_split_integrator_float64_matches_numpy_dense_lattice_threads_shared(cpu):
+    """The phi = 0.3 lattice at rest on the all-pairs path, one replica (fibres shared by the threads: the share and
+    relax passes between barriers) at dt = 2e-5, 4x the AB2 limit of a solid."""
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=2e-5, t_end=1e-2, peclet=0.0,
+                             output=dict(every=1e-4, series_every=7), seed=5, backend="cpu", integrator="split"))
+    state = initial_state(scene)
+    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
+    compare_records(ref.advance(60), eng.advance(60), 1e-10)
+    compare_states(ref.state, eng.state, 1e-10)
+
+
 @pytest.mark.parametrize("replicas", [1, 2])  # fibres shared by the threads; a thread a replica
 def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas):
     """Sums over fibres are done in fibre order by one thread: 1 and 2 threads give the same bits."""

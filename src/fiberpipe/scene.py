@@ -502,6 +502,9 @@ def _integrator_noise(cfg: dict, user: dict, mass: float) -> str:
     if mass > 0:
         raise ConfigError("integrator", "'split' is an integrator of the inertialess model; the inertial model (mass > 0)"
                                         " has its own update: use integrator 'ab2' or mass 0")
+    if cfg["backend"] == "cupy":
+        raise ConfigError("integrator", "'split' has no cupy kernel path yet (its contact pass needs every neighbour's"
+                                        " stiff-pair share first); use backend 'cpu', 'auto' or 'numpy'")
     if "noise" in user and cfg["noise"] != "euler":
         raise ConfigError("noise", f"integrator 'split' takes the Euler-Maruyama Brownian increment: noise must be 'euler'"
                                    f" (or left out), got {cfg['noise']!r}")

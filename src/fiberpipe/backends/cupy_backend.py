@@ -84,6 +84,8 @@ class CupyBackend:
             raise ValueError(f"the cupy backend runs the rigid model only, got model {scene.model!r}")
         if getattr(scene, "mass", 0.0) > 0.0:
             raise NotImplementedError("the cupy backend has no inertial model (mass > 0) yet; use backend: numpy")
+        if getattr(scene, "integrator", "ab2") == "split":
+            raise NotImplementedError("the cupy backend has no split integrator yet; use backend: cpu or numpy")
         self.scene = scene
         self.model = RigidModel(scene)
         self.precision = precision or scene.precision

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import numpy_backend as _reference
 from ..engine.errors import BlowUp
-from ..engine.integrator import NOISE_SCHEME_CODES
+from ..engine.integrator import INTEGRATOR_CODES, NOISE_SCHEME_CODES
 from ..engine.neighbours import VerletList
 from ..engine.series import SeriesRecord
 from ..physics import stress as stress_mod
@@ -21,7 +21,8 @@ from ..physics.order import order_parameter
 # ---- layouts (keep in sync with kernels/rigid.cu) ----------------------------------------------------------------
 P_NAMES = ("dt", "l", "contact_gap", "list_gap", "cutoff", "f_rep", "a_rep", "f_att", "a_att", "torque_factor", "shape",
            "tm_perp", "tm_diff", "rm_perp", "rm_diff", "tn_perp", "tn_diff", "rn_perp", "rn_diff", "skin", "max_overlap",
-           "list_cutoff", "stress_form", "XM", "YM", "ZM", "YH", "noise_scheme")
+           "list_cutoff", "stress_form", "XM", "YM", "ZM", "YH", "noise_scheme",
+           "integrator")
 RP_SHEAR, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS = range(10)
 RP_STRIDE = 10
 RI_NX, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM = range(7)  # RI_SEED/STREAM: Scene.noise_key, uint32 bits
@@ -59,6 +60,7 @@ def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:
         "stress_form": float(stress_mod.STRESS_FORMS.index(model.stress_form)),
         "XM": scene.resistance.X_M, "YM": scene.resistance.Y_M, "ZM": scene.resistance.Z_M, "YH": scene.resistance.Y_H,
         "noise_scheme": float(NOISE_SCHEME_CODES[model.integrator.noise]),
+        "integrator": float(INTEGRATOR_CODES[model.integrator.scheme]),
     }
     box = np.asarray(box, dtype=np.float64).reshape(-1, 3)
     R = box.shape[0]

@@ -56,6 +56,7 @@ template <typename T> struct Lists {
     int K = 32;
     std::vector<int> nbr, count, found, split, start, lower;
     std::vector<PairLoad<T>> pairs;
+    std::vector<PairStiff<T>> stiff;  // the split integrator's pair mobilities and stiffness fractions
     int n_pairs = 0;
 };
 
@@ -75,6 +76,8 @@ template <typename T> struct Engine {
     T *pos, *pax, *quat, *vprev, *qprev;  // caller's state, (R N, 4)
     double *shift, *rep;                  // (R N, 4) float64, (R, E_STRIDE)
     std::vector<T> force, torque, drift;
+    bool split;           // prm[P_INTEGRATOR]: contacts relaxed by their pair flows (relax_pair)
+    std::vector<T> share;  // per fibre: max(1, sum of its pairs' stiffness fractions) (split only)
     std::vector<int> cell_count, cell_slots;
     int ccap;
     std::vector<double> acc, dmax2;
@@ -214,6 +217,7 @@ template <typename T> struct Engine {
         }
         L.n_pairs = needs_pairs ? total : 0;
         L.pairs.resize(std::max(total, 1));
+        if (split) L.stiff.resize(std::max(total, 1));
         for (int n = 0; n < N; ++n) {
             const int* row = L.nbr.data() + (size_t)n * L.K;
             for (int k = 0; k < L.split[n]; ++k) {
@@ -243,7 +247,34 @@ template <typename T> struct Engine {
                 const PairLoad<T> pl = pair_load<T>(xn, pn, Store<T>::ld3(pos, gm), Store<T>::ld3(pax, gm), Lx, Ly, Lz, o, l, cutoff, f_rep,
                                                     a_rep, f_att, a_att);
                 L.pairs[L.start[n] + k - L.split[n]] = pl;
+                if (split) L.stiff[L.start[n] + k - L.split[n]] = pair_stiffness<T>(pl, pn, Store<T>::ld3(pax, gm), prm.data());
                 if (pl.h < limit) bad_force[g] |= 2ull;
+            }
+        }
+    }
+
+    // split integrator, after pairs_of: each fibre's share of its stiff pairs (w summed in gather's order, that of
+    // the NumPy bincount), then each pair's force at the shared mobility (relax_pair)
+    void share_of(int r, int n0, int n1) {
+        const Lists<T>& L = lists[r];
+        for (int n = n0; n < n1; ++n) {
+            T w = T(0);
+            for (int k = L.split[n]; k < L.count[n]; ++k) w = w + L.stiff[L.start[n] + k - L.split[n]].w;
+            for (int k = 0; k < L.split[n]; ++k) w = w + L.stiff[L.lower[(size_t)n * L.K + k]].w;
+            share[(size_t)r * N + n] = stiff_share<T>(w);
+        }
+    }
+
+    void relax_of(int r, int n0, int n1) {
+        Lists<T>& L = lists[r];
+        for (int n = n0; n < n1; ++n) {
+            const long long g = (long long)r * N + n;
+            const V3<T> pn = Store<T>::ld3(pax, g);
+            const int* row = L.nbr.data() + (size_t)n * L.K;
+            for (int k = L.split[n]; k < L.count[n]; ++k) {
+                const long long gm = (long long)r * N + row[k];
+                const int at = L.start[n] + k - L.split[n];
+                relax_pair<T>(L.pairs[at], L.stiff[at], pn, Store<T>::ld3(pax, gm), share[g], share[gm], prm.data());
             }
         }
     }
@@ -306,6 +337,10 @@ template <typename T> struct Engine {
     // when a call starts (reset, or the previous call).
     void forces_serial(int r) {
         if (needs_pairs) pairs_of(r, 0, N);
+        if (needs_pairs && split) {
+            share_of(r, 0, N);
+            relax_of(r, 0, N);
+        }
         gather(r, 0, N);
     }
 
@@ -374,6 +409,12 @@ template <typename T> struct Engine {
                 if (needs_pairs) {
 #pragma omp for schedule(static)
                     for (long long g = 0; g < RNn; ++g) pairs_of((int)(g / N), (int)(g % N), (int)(g % N) + 1);
+                }
+                if (needs_pairs && split) {
+#pragma omp for schedule(static)
+                    for (long long g = 0; g < RNn; ++g) share_of((int)(g / N), (int)(g % N), (int)(g % N) + 1);
+#pragma omp for schedule(static)
+                    for (long long g = 0; g < RNn; ++g) relax_of((int)(g / N), (int)(g % N), (int)(g % N) + 1);
                 }
                 const bool more = s + 1 < n_steps;
 #pragma omp for schedule(static)
@@ -493,6 +534,8 @@ Engine<T>* create(int R, int N, const double* prm, const double* rprm, const int
     e->rep = rep;
     const size_t RN = (size_t)R * N;
     e->force.assign(4 * RN, T(0));
+    e->split = prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT;
+    e->share.assign(RN, T(1));
     e->torque.assign(4 * RN, T(0));
     e->drift.assign(8 * RN, T(0));
     e->ccap = 16;

@@ -175,6 +175,21 @@ template <typename T> FP_HD T normal_force_magnitude(T h, T f_rep, T a_rep, T f_
     return f;
 }
 
+// ---- physics/forces.py: the split integrator's step mean of the repulsion (same operations, same order) ----------
+FP_HD float f_log1p(float x) { return log1pf(x); }
+FP_HD double f_log1p(double x) { return log1p(x); }
+template <typename T> FP_HD T stiffness_fraction(T h, T f_rep, T a_rep, T mobility, T dt) {
+    const T x = a_rep * mobility * dt * (f_rep * f_exp(-a_rep * h));
+    return x / (T(1) + x);
+}
+template <typename T> FP_HD T relaxed_force_magnitude(T h, T f_rep, T a_rep, T f_att, T a_att, T mobility, T dt) {
+    const T e = f_rep * f_exp(-a_rep * h);
+    const T x = a_rep * mobility * dt * e;
+    T f = e * (x > T(0) ? f_log1p(x) / x : T(1));
+    if (f_att != T(0)) f = f - f_att * f_exp(-a_att * h * h);
+    return f;
+}
+
 // ---- physics/flexible.py: normal_force_magnitude (Eq. 4.4) -----------------------------------------------------
 // The ch. 4 law: as above for h > 0, but the attraction is the constant F_att for overlapping surfaces (h <= 0).
 template <typename T> FP_HD T normal_force_eq44(T h, T f_rep, T a_rep, T f_att, T a_att) {

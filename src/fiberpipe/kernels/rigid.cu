@@ -38,11 +38,13 @@ enum Prm {
     P_STRESS_FORM,  // StressForm
     P_XM, P_YM, P_ZM, P_YH,  // resistance functions of the spheroid stresslet (STRESS_SPHEROID)
     P_NOISE_SCHEME,  // NoiseScheme
+    P_INTEGRATOR,  // IntegratorCode
     P_COUNT
 };
 // physics/stress.py STRESS_FORMS and engine/integrator.py NOISE_SCHEMES, in their order
 enum StressForm { STRESS_THESIS = 0, STRESS_SPHEROID = 1 };
 enum NoiseScheme { NOISE_AB2 = 0, NOISE_EULER = 1 };
+enum IntegratorCode { INTEGRATOR_AB2 = 0, INTEGRATOR_SPLIT = 1 };  // engine/integrator.py INTEGRATORS
 // RP_MAX_TURN_COS: cos of RigidModel.max_turn (0.5 rad + the 1e-9 Brownian tail of the replica's D_R* dt)
 enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS, RP_STRIDE = 10 };
 enum RInt { RI_NX = 0, RI_NY, RI_NZ, RI_BASE, RI_BRUTE, RI_SEED, RI_STREAM, RI_STRIDE = 8 };  // RI_SEED/STREAM: the noise key (Scene.noise_key), as uint32 bits
@@ -142,6 +144,32 @@ struct StepInfo {
     unsigned int seed, stream;  // the replica's Philox key (Scene.noise_key)
 };
 
+// ---- the split integrator (engine/integrator.py, engine/rigid.py RigidModel.relaxed_force) ------------------------
+// Integrator.split for the split integrator: AB2 on the flow's rates (u = U, om = Jeffery), the contact rates
+// (mob, rmob) as dt x rate outside the history (ue, we; the Brownian rates are added to them).
+template <typename T>
+FP_HD void split_contact_rates(T u_flow_x, const V3<T>& mob, const V3<T>& rmob, const V3<T>& wj, V3<T>& u, V3<T>& om, V3<T>& ue, V3<T>& we) {
+    u = v3<T>(u_flow_x, T(0), T(0));
+    om = wj;
+    ue = mob;
+    we = rmob;
+}
+
+// Normal velocity of a fibre's contact point per unit normal force there (physics/forces.py contact_normal_mobility)
+template <typename T> FP_HD T contact_normal_mobility(const V3<T>& p, T lever, const V3<T>& n, const double* prm) {
+    const V3<T> w = cross(scale(lever, p), n);
+    const V3<T> an = apply_ti<T>((T)prm[P_TM_PERP], (T)prm[P_TM_DIFF], p, n);
+    const V3<T> aw = apply_ti<T>((T)prm[P_RM_PERP], (T)prm[P_RM_DIFF], p, w);
+    const T trans = (n.x * an.x + n.y * an.y) + n.z * an.z;
+    const T rot = (w.x * aw.x + w.y * aw.y) + w.z * aw.z;
+    return trans + (T)prm[P_TORQUE_FACTOR] * rot;
+}
+
+// The two contact-point mobilities of a pair and its stiffness fraction w (0 when inactive)
+template <typename T> struct PairStiff {
+    T mi, mj, w;
+};
+
 // The per-fibre stresslet bracket of the scene's stress form (physics.cuh), float64, for axis P and rotation rate D.
 FP_HD void stresslet_bracket(const double* prm, double shear_d, const double P[3], const double D[3], double out[6]) {
     if (prm[P_STRESS_FORM] == (double)STRESS_SPHEROID)
@@ -184,9 +212,12 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
     }
     if (info.observe) return false;
     const Q4<T> q = Store<T>::ld4(quat, g);
-    // Integrator.split: ab2 adds the Brownian rates to the AB2 rates; euler adds dt x them outside the history
-    const bool euler = info.brownian && prm[P_NOISE_SCHEME] == (double)NOISE_EULER;
+    // Integrator.split: ab2 adds the Brownian rates to the AB2 rates; euler adds dt x them outside the history;
+    // the split integrator takes the contact rates out of the history too (u, om: the flow's alone)
+    const bool split = prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT;
+    const bool euler = split || (info.brownian && prm[P_NOISE_SCHEME] == (double)NOISE_EULER);
     V3<T> ue = v3<T>(T(0), T(0), T(0)), we = v3<T>(T(0), T(0), T(0));
+    if (split) split_contact_rates<T>(shear * x.z, mob, rmob, wj, u, om, ue, we);
     if (info.brownian) {
         double z[6];
         brownian_six(info.seed, info.stream, info.step, (unsigned int)n, z);
@@ -194,7 +225,10 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
         const V3<T> st = v3<T>((T)z[3], (T)z[4], (T)z[5]);
         const V3<T> ub = scale((T)rp[RP_FNOISE], apply_ti<T>((T)prm[P_TN_PERP], (T)prm[P_TN_DIFF], p, sf));
         const V3<T> wb = scale((T)rp[RP_TNOISE], apply_ti<T>((T)prm[P_RN_PERP], (T)prm[P_RN_DIFF], p, st));
-        if (euler) {
+        if (split) {
+            ue = add(ue, ub);
+            we = add(we, wb);
+        } else if (euler) {
             ue = ub;
             we = wb;
         } else {
@@ -331,6 +365,7 @@ template <typename T> struct PairLoad {
     V3<T> s, Fi, Ti, Tj;
     T h;
     bool active;
+    Contact<T> c;  // the closest approach (the split integrator's relax_pair)
 };
 
 template <typename T>
@@ -345,6 +380,7 @@ FP_HD PairLoad<T> pair_load(const V3<T>& xi, const V3<T>& pi, const V3<T>& xj, c
     o.Fi = v3<T>((-f) * c.n.x, (-f) * c.n.y, (-f) * c.n.z);
     o.Ti = cross(scale(c.u, pi), o.Fi);
     o.Tj = cross(scale(c.t, pj), neg(o.Fi));
+    o.c = c;
     return o;
 }
 
@@ -357,6 +393,29 @@ template <typename T> FP_HD void pair_virial(const PairLoad<T>& pl, double vir[1
     vir[9] += pl.active ? 1.0 : 0.0;
     min_gap = fmin(min_gap, (double)pl.h);
 }
+
+// The split integrator's two passes over a pair in its canonical orientation (pl from pair_load): its mobilities
+// and stiffness fraction; then, with each fibre's share = max(1, sum of w over its pairs in bincount order), the
+// force and torques at the shared mobility share_i m_i + share_j m_j (forces.relaxed_force_magnitude).
+template <typename T> FP_HD PairStiff<T> pair_stiffness(const PairLoad<T>& pl, const V3<T>& pi, const V3<T>& pj, const double* prm) {
+    PairStiff<T> o;
+    o.mi = contact_normal_mobility<T>(pi, pl.c.u, pl.c.n, prm);
+    o.mj = contact_normal_mobility<T>(pj, pl.c.t, pl.c.n, prm);
+    o.w = pl.active ? stiffness_fraction<T>(pl.h, (T)prm[P_FREP], (T)prm[P_AREP], o.mi + o.mj, (T)prm[P_DT]) : T(0);
+    return o;
+}
+
+template <typename T>
+FP_HD void relax_pair(PairLoad<T>& pl, const PairStiff<T>& ps, const V3<T>& pi, const V3<T>& pj, T share_i, T share_j, const double* prm) {
+    const T f = pl.active ? relaxed_force_magnitude<T>(pl.h, (T)prm[P_FREP], (T)prm[P_AREP], (T)prm[P_FATT], (T)prm[P_AATT],
+                                                       share_i * ps.mi + share_j * ps.mj, (T)prm[P_DT])
+                          : T(0);
+    pl.Fi = v3<T>((-f) * pl.c.n.x, (-f) * pl.c.n.y, (-f) * pl.c.n.z);
+    pl.Ti = cross(scale(pl.c.u, pi), pl.Fi);
+    pl.Tj = cross(scale(pl.c.t, pj), neg(pl.Fi));
+}
+
+template <typename T> FP_HD T stiff_share(T sum) { return sum > T(1) ? sum : T(1); }
 
 // Forces and torques on fibre n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
 // sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
