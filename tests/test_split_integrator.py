@@ -173,3 +173,44 @@ def test_step_mean_repulsion_limits():
     for dt in (1e-6, 1.0, 1e6):
         opened = 0.1 * dt * forces.step_mean_repulsion(h, 150.0, 20.0, np.full(3, 0.1), dt)
         np.testing.assert_allclose(h + opened, forces.exact_gap_flow(h, dt, 150.0, 20.0, 0.1), rtol=1e-13, atol=1e-14)
+
+
+@pytest.mark.slow  # ~1-2 min on the shared 2-core machine (the AB2 reference at 2e-6 and two random starts)
+def test_contact_statistics_at_ten_times_the_ab2_limit_agree_with_ab2():
+    """r_p = 5, phi = 0.15 at rest, the thesis's law (scene (b) of docs/speed_accuracy.md with 150 fibres), one fixed
+    seed: the contact pressure P_c and the short-time D_T*, D_R* of split at dt = 1e-4 (10x AB2's limit there,
+    1e-5) within 3 standard errors of AB2 at 2e-6; the largest overlap is larger (it measures the Brownian step)."""
+    from fiberpipe.backends import cpu_build
+    from fiberpipe.speed_accuracy import SCENES, suspension_scene
+
+    try:
+        cpu_build.load_engine()
+        backend = "cpu"
+    except cpu_build.EngineUnavailable:
+        backend = "numpy"
+    cfg = {**SCENES["diffusion"][2], "n_fibers": 150, "backend": backend}
+    ref = suspension_scene(cfg, 2e-6, 0.03, 0.002)
+    new = suspension_scene({**cfg, "integrator": "split"}, 1e-4, 0.03, 0.002)
+    assert ref.failure is None and new.failure is None
+    for name in ("P_c", "D_T_norm", "D_R_norm"):
+        se = np.hypot(ref.errors[name], new.errors[name])
+        assert abs(new.values[name] - ref.values[name]) < 3.0 * se, (name, new.values[name], ref.values[name], se)
+    assert new.values["max_overlap"] > ref.values["max_overlap"]
+
+
+def test_planned_split_step_is_half_its_measured_law_and_the_run_log_warns_beyond_it():
+    from fiberpipe.engine.plan import model_plan
+    from fiberpipe.stability import SPLIT_STABILITY_C_BROWNIAN, planned_dt, split_range_warning
+
+    # the law's constant is the phi = 0.6 solid's measured limit (stable 5e-5, failed 1e-4 at D_perp* = 14.3)
+    plan = planned_dt(5.0, 0.0, 20.0, 150.0, integrator="split")
+    assert plan.binding == "split Brownian stability" and plan.dt <= 0.5 * 5e-5
+    assert plan.dt >= 10 * planned_dt(5.0, 0.0, 20.0, 150.0).dt
+    assert SPLIT_STABILITY_C_BROWNIAN / 14.3 < 1e-4
+    base = {"aspect_ratio": 5.0, "n_fibers": 100, "volume_fraction": 0.1, "peclet": 0.0, "t_end": 1e-2, "integrator": "split"}
+    assert split_range_warning(load_scene({**base, "dt": 2e-5})) is None
+    beyond = load_scene({**base, "dt": 2e-4})
+    assert "exceeds its measured stability limit" in split_range_warning(beyond)
+    assert any(line.startswith("warning: integrator split") for line in model_plan(beyond))
+    assert "outside the regimes" in split_range_warning(load_scene({**base, "dt": 1e-5, "peclet": 1000.0}))
+    assert split_range_warning(load_scene({**base, "dt": 2e-4, "integrator": "ab2"})) is None

@@ -108,6 +108,8 @@ def _suggest_dt(args) -> int:
             return 0
         return _check_flexible_accuracy(config, out["dt"], tolerance, args.check_strain)
     print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
+    if out["accuracy_note"]:
+        print(out["accuracy_note"])
     print(f"suggested: dt = {out['dt']:.1e}, precision = {out['precision']}  (Brownian step / repulsion range = {out['delta']:.3f})")
     return 0
 
@@ -159,7 +161,8 @@ def _speed_accuracy(args) -> int:
     from .preflight import check_output
 
     check_output(args.output, overwrite=True)
-    ds = sweep(args.scene, _floats(args.dts) if args.dts else None, backend=args.backend, precision=args.precision)
+    ds = sweep(args.scene, _floats(args.dts) if args.dts else None, backend=args.backend, precision=args.precision,
+               integrator=args.integrator)
     part = args.output + ".part"  # through a file: any netCDF engine (netCDF4 or scipy) can write it
     ds.to_netcdf(part)
     os.replace(part, args.output)
@@ -228,6 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
     spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy", "cpu", "auto"])
     spa.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    spa.add_argument("--integrator", default="ab2", choices=["ab2", "split"], help="scene key integrator (rigid scenes)")
     spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")

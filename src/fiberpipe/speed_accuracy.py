@@ -200,9 +200,9 @@ def machine(backend: str) -> str:
     return f"CPU ({os.cpu_count()} cores)"
 
 
-def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64"):
-    """Run one reference scene over its dt ladder on ``backend`` in ``precision``; returns an xarray Dataset
-    (dims: dt). The reference of the errors is the smallest completed dt of the same sweep, so a float32 or GPU
+def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64", integrator: str = "ab2"):
+    """Run one reference scene over its dt ladder on ``backend`` in ``precision`` with ``integrator`` (scene key, the
+    rigid scenes: ab2 or split); returns an xarray Dataset (dims: dt). The reference of the errors is the smallest completed dt of the same sweep, so a float32 or GPU
     sweep is compared with itself; compare sweeps with each other through their reference values."""
     import xarray as xr
 
@@ -213,7 +213,8 @@ def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64
         if kind == "jeffery":
             results.append(jeffery_scene(dt, backend, precision, aspect_ratio=config["aspect_ratio"]))
         else:
-            results.append(suspension_scene({**config, "backend": backend, "precision": precision}, dt, t_run, t_skip))
+            extra = {} if integrator == "ab2" else {"integrator": integrator}
+            results.append(suspension_scene({**config, "backend": backend, "precision": precision, **extra}, dt, t_run, t_skip))
     names = [k for k in OBSERVABLES[name] if any(k in m.values for m in results)]
     data = {
         "wall_s": ("dt", [m.wall_s for m in results], {"units": "s", "long_name": "wall time of the run"}),
@@ -257,5 +258,5 @@ def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64
                       attrs={"scene": name, "description": description, "reference": reference_note,
                              "thesis_dt": THESIS_DT_FLEXIBLE if config.get("model") == "flexible" else THESIS_DT,
                              "config": repr(config), "t_run": str(t_run), "t_skip": str(t_skip),
-                             "backend": backend, "precision": precision, "machine": machine(backend),
+                             "backend": backend, "precision": precision, "machine": machine(backend), "integrator": integrator,
                              "paired_errors": "yes" if paired else "no"})

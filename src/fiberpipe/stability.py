@@ -148,6 +148,14 @@ Pe = 1e3, thesis law) is stable at a_rep gamma* L dt = 0.56 and fails at 1.7. Va
 ones fail earlier under shear through the f_rep-dependent contact stiffness (the map's a_rep <= 5 and f_rep = 1000
 rows at Pe = 100), which the plan does not model; use ``timestep.dt`` there."""
 PLANNED_STIFF_A_REP = 10.0
+SPLIT_STABILITY_C_BROWNIAN = 7e-4
+"""dt_max D_perp* of the ``split`` integrator (engine/integrator.py) where Brownian steps drive the contacts: its
+contacts cannot run away, but a Brownian step sqrt(2 D dt) is stopped only after an overlap of several times its
+size, so the largest overlap grows with dt until it reaches max_overlap; the bound does not depend on a_rep.
+Measured (docs/speed_accuracy.md, "The split integrator"): the r_p = 5, phi = 0.6 solid at rest is stable at 5e-5
+and fails at 1e-4 (D_perp* = 14.3: 7e-4); the phi = 0.15 suspension is stable at 5e-4 and beyond."""
+SPLIT_MEASURED_RANGE = "r_p = 5 (phi 0.15 and the phi = 0.6 solid) at rest and r_p = 14, phi = 0.044 at Pe = 1"
+"""Where the split integrator was measured against AB2 (docs/speed_accuracy.md); the run log names it."""
 
 
 @dataclass
@@ -174,8 +182,38 @@ def stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float
     return out
 
 
+def split_stability_law(aspect_ratio: float, peclet: float, brownian: bool = True) -> dict[str, float]:
+    """The measured stability limit of the ``split`` integrator by mechanism (SPLIT_STABILITY_C_BROWNIAN); {} without
+    noise. The flow's approach under strong shear was not measured with it: planned_dt keeps AB2's shear law there."""
+    from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
+
+    low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
+    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
+    return {"split Brownian stability": SPLIT_STABILITY_C_BROWNIAN / d_perp} if d_perp > 0 else {}
+
+
+def split_range_warning(scene) -> str | None:
+    """A warning for the run log when a scene runs the split integrator beyond its measured limit or outside the
+    regimes where it was measured against AB2; None where it is inside."""
+    if getattr(scene, "integrator", "ab2") != "split" or scene.interaction.f_rep <= 0:
+        return None
+    pe = max(scene.peclet)
+    law = split_stability_law(scene.aspect_ratio, pe, scene.brownian)
+    limit = law.get("split Brownian stability")
+    notes = []
+    if limit is not None and scene.dt > limit:
+        notes.append(f"dt = {scene.dt:g} exceeds its measured stability limit {limit:.1e} (SPLIT_STABILITY_C_BROWNIAN"
+                     f" {SPLIT_STABILITY_C_BROWNIAN:g} / D_perp*): expect runaway overlaps")
+    if pe > 1.0 or not scene.brownian:
+        notes.append(f"Pe = {pe:g}{'' if scene.brownian else ', non-Brownian'} is outside the regimes where it was measured"
+                     f" against AB2 ({SPLIT_MEASURED_RANGE})")
+    if not notes:
+        return None
+    return "warning: integrator split: " + "; ".join(notes) + " (docs/speed_accuracy.md, 'The split integrator')"
+
+
 def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, tolerance: float | None = 0.01,
-               dt_max: float = 1e-2, brownian: bool = True) -> PlannedStep:
+               dt_max: float = 1e-2, brownian: bool = True, integrator: str = "ab2") -> PlannedStep:
     """The time step of a rigid scene without probing it: half the measured AB2 stability law and within the
     accuracy bound of suggest_dt, rounded down to one digit.
 
@@ -184,10 +222,20 @@ def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, t
     Accuracy: tolerance / (K a_rep^2 D_perp*) with K of suggest_dt (ACCURACY_K_BROWNIAN, or ACCURACY_K_SHEAR for
     Pe >= SHEAR_DOMINATED_PECLET). D_perp* of an isolated fibre in the scene's time unit (1/D_R below Pe = 1e-2,
     1/shear rate above: D_R* = 1/Pe there; Eq. 2.60). Without repulsion (f_rep = 0) no contact limit applies.
+
+    ``integrator = "split"``: half the split integrator's Brownian law (split_stability_law) in place of AB2's,
+    AB2's shear law kept (not measured with split), and no accuracy bound: the K above is AB2's calibration; the
+    split runs were measured within 2 standard errors (3-6 %) of AB2 at its converged dt, not to 1 %
+    (docs/speed_accuracy.md), so ``tolerance`` is not enforced there.
     """
     from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
 
-    limits = {"cap": dt_max, **{k: 0.5 * v for k, v in stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian).items()}}
+    law = stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian)
+    if integrator == "split" and f_rep > 0:
+        law.pop("Brownian stability", None)
+        law.update(split_stability_law(aspect_ratio, peclet, brownian))
+        tolerance = None
+    limits = {"cap": dt_max, **{k: 0.5 * v for k, v in law.items()}}
     low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
     d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
     if f_rep > 0 and d_perp > 0 and tolerance is not None:
@@ -222,12 +270,16 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
     a = contact_range_inverse(scene.interaction)
     sheared = scene.time_scale == "shear" and min(scene.peclet) >= SHEAR_DOMINATED_PECLET
     k = ACCURACY_K_SHEAR if sheared else ACCURACY_K_BROWNIAN
-    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 and a > 0 else math.inf
+    # AB2's calibration; the split integrator's errors were resolved to 2 s.e. only (planned_dt): its probed limit alone
+    split = scene.integrator == "split"
+    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 and a > 0 and not split else math.inf
     dt_stable = 0.5 * limit if limit else LADDER[0]
     dt = min(dt_stable, dt_accuracy)
     dt = round_down_one_digit(dt)
     return {"dt": dt, "dt_stability_limit": limit, "dt_accuracy": dt_accuracy, "precision": "float32" if tolerance >= 1e-4 else "float64",
-            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k}
+            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k,
+            "accuracy_note": ("integrator split: no calibrated accuracy bound (measured within 2 standard errors of AB2,"
+                              " 3-6 %, docs/speed_accuracy.md); half the probed limit" if split else None)}
 
 
 def flexible_probe_config(config: dict, scene) -> dict:

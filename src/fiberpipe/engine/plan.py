@@ -33,6 +33,14 @@ def model_plan(scene) -> list[str]:
         lines.append("shear: off (Pe = 0): no flow, no Lees-Edwards offset")
     if scene.mass > 0:
         lines.append(f"integrator: exact Ornstein-Uhlenbeck update per body axis (inertial model, m* = {scene.mass:g})")
+    elif scene.integrator == "split":
+        from ..stability import split_range_warning
+
+        lines.append("integrator: split for stiff contacts: AB2 on the flow, Euler-Maruyama noise, each contact's repulsion"
+                     " as its mean over the step of the pair's exact relaxation (docs/simulator.md, 'Stiff contacts')")
+        warning = split_range_warning(scene)
+        if warning:
+            lines.append(warning)
     else:
         lines.append("integrator: Adams-Bashforth 2 with a forward-Euler first step (inertialess, Eqs. 2.83-2.84)")
     lines.append(f"backend: {scene.backend} ({scene.precision})")
