@@ -198,3 +198,24 @@ def test_a_batch_of_independent_seeds_matches_each_run_alone(gpu):
         scale = np.max(np.abs(ref.state.position[0]))
         assert np.max(np.abs(dev.state.position[r] - ref.state.position[0])) <= 1e-10 * scale
         assert np.max(np.abs(dev.state.quaternion[r] - ref.state.quaternion[0])) <= 1e-10
+
+
+@pytest.mark.parametrize("precision,tol", [("float64", 1e-10), ("float32", None)])
+def test_split_integrator_on_the_card(gpu, precision, tol):
+    """integrator: split (k_stiff_share + relax_pair in k_forces, three-launch step) against NumPy at a step where the
+    contacts are stiff (r_p = 10, dt = 1e-5: 5x the AB2 limit): float64 to 1e-10, float32 positions within 1e-4."""
+    scene = _small_scene(integrator="split", dt=1e-5, peclet=[1.0, 3.0])
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    dev = gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=64)
+    assert not dev.merged
+    ra, rb = ref.advance(100), dev.advance(100)
+    assert max(r.contacts for r in ra) > 0
+    if tol is None:
+        assert _rel(dev.state.position, ref.state.position) <= 1e-4
+        return
+    for name in ("position", "quaternion", "velocity_prev", "quaternion_rate_prev"):
+        assert _rel(getattr(dev.state, name), getattr(ref.state, name)) <= tol, name
+    for x, y in zip(ra, rb):
+        for f in ("stress", "stress_virial", "stress_stresslet"):
+            assert _rel(getattr(y, f), getattr(x, f)) <= tol, f

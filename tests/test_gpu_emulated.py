@@ -285,3 +285,29 @@ def test_orientation_jump_limit_is_per_replica(cupy_backend):
     assert np.allclose(gpu.rprm[:, RP_MAX_TURN_COS], ref.model.max_turn_cos)
     compare_records(ref.advance(30), gpu.advance(30), 1e-12)
     compare_states(ref.state, gpu.state, 1e-12)
+
+
+def test_split_integrator_float64_matches_numpy(cupy_backend):
+    """integrator: split in the kernels (k_stiff_share, then relax_pair inside k_forces; the three-launch step) =
+    NumPy, with stiff contacts (dt = 1e-4, 5x the AB2 limit), shear, Lees-Edwards offsets, graph replays and a
+    replay from a snapshot (check_every)."""
+    scene = _scene(integrator="split", dt=1e-4, peclet=[1.0, 3.0], n_fibers=200, volume_fraction=0.06)
+    state = sheared_start(scene, [3.1, -7.7])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    assert not gpu.merged
+    for target in (20, 40):
+        compare_records(ref.advance(target), gpu.advance(target), 1e-10)
+    assert max(r.contacts for r in ref.observe()) > 0
+    compare_states(ref.state, gpu.state, 1e-10)
+    compare_records(ref.observe(), gpu.observe(), 1e-10)
+
+
+def test_split_integrator_dense_lattice_all_pairs(cupy_backend):
+    scene = build_scene(dict(n_fibers=300, aspect_ratio=5.0, volume_fraction=0.3, init="lattice", dt=2e-5, t_end=1e-2, peclet=0.0,
+                             output=dict(every=1e-4, series_every=7), seed=5, integrator="split"))
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=5, check_every=20)
+    compare_records(ref.advance(60), gpu.advance(60), 1e-10)
+    compare_states(ref.state, gpu.state, 1e-10)

@@ -214,3 +214,10 @@ def test_planned_split_step_is_half_its_measured_law_and_the_run_log_warns_beyon
     assert any(line.startswith("warning: integrator split") for line in model_plan(beyond))
     assert "outside the regimes" in split_range_warning(load_scene({**base, "dt": 1e-5, "peclet": 1000.0}))
     assert split_range_warning(load_scene({**base, "dt": 2e-4, "integrator": "ab2"})) is None
+
+
+def test_a_split_scene_rebuilds_from_its_config():
+    from fiberpipe.scene import build_scene
+
+    sc = pair_scene()
+    assert build_scene({**sc.config, "precision": "float64"}).noise == "euler"

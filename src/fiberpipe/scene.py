@@ -438,7 +438,7 @@ def build_scene(user: dict) -> Scene:
     if cfg["noise"] not in NOISE_SCHEMES:
         raise ConfigError("noise", f"must be one of {list(NOISE_SCHEMES)} (AB2 on the whole velocity, the thesis's, or"
                                    f" AB2 deterministic + Euler-Maruyama Brownian increment), got {cfg['noise']!r}")
-    noise = _integrator_noise(cfg, user, mass)
+    noise = cfg["noise"] = _integrator_noise(cfg, user, mass)  # the resolved scheme, so that Scene.config rebuilds it
     init = cfg["init"]
     if not isinstance(init, str) or not (init in ("random", "lattice", "hexagonal") or init.endswith(".nc")):
         raise ConfigError("init", "must be 'random', 'lattice' (rectangular, the thesis's), 'hexagonal' or a path to a"
@@ -502,9 +502,6 @@ def _integrator_noise(cfg: dict, user: dict, mass: float) -> str:
     if mass > 0:
         raise ConfigError("integrator", "'split' is an integrator of the inertialess model; the inertial model (mass > 0)"
                                         " has its own update: use integrator 'ab2' or mass 0")
-    if cfg["backend"] == "cupy":
-        raise ConfigError("integrator", "'split' has no cupy kernel path yet (its contact pass needs every neighbour's"
-                                        " stiff-pair share first); use backend 'cpu', 'auto' or 'numpy'")
     if "noise" in user and cfg["noise"] != "euler":
         raise ConfigError("noise", f"integrator 'split' takes the Euler-Maruyama Brownian increment: noise must be 'euler'"
                                    f" (or left out), got {cfg['noise']!r}")

@@ -84,8 +84,6 @@ class CupyBackend:
             raise ValueError(f"the cupy backend runs the rigid model only, got model {scene.model!r}")
         if getattr(scene, "mass", 0.0) > 0.0:
             raise NotImplementedError("the cupy backend has no inertial model (mass > 0) yet; use backend: numpy")
-        if getattr(scene, "integrator", "ab2") == "split":
-            raise NotImplementedError("the cupy backend has no split integrator yet; use backend: cpu or numpy")
         self.scene = scene
         self.model = RigidModel(scene)
         self.precision = precision or scene.precision
@@ -93,7 +91,9 @@ class CupyBackend:
             raise ValueError(f"precision must be 'float32' or 'float64', got {self.precision!r}")
         self.dtype = np.dtype(np.float32 if self.precision == "float32" else np.float64)
         self.fns = load_module(self.dtype, extra_options)
-        self.merged = bool(merged)  # rebuild inside k_forces (2 launches a step) or in k_build_list (3)
+        # split integrator: k_forces needs every neighbour's share (k_stiff_share) first, so the rows are built before it
+        self.relax = self.model.integrator.relaxes_contacts
+        self.merged = bool(merged) and not self.relax  # rebuild inside k_forces (2 launches a step) or in k_build_list (3)
         self._kint = self.fns["k_integrate_merged" if self.merged else "k_integrate_split"]
         self._kfor = self.fns["k_forces_merged" if self.merged else "k_forces_split"]
         self.R, self.N = state.n_replicas, state.n_fibers
@@ -147,6 +147,7 @@ class CupyBackend:
         self.vprev, self.qprev = z(RN, 4), z(RN, 4)
         self.force, self.torque = z(RN, 4), z(RN, 4)
         self.drift = z(RN, 2, 4)
+        self.share = z(RN if self.relax else 1)  # split integrator: each fibre's share of its stiff pairs (k_stiff_share)
         self.shift = z(RN, 4, dtype=np.float64)
         self.ctr = z(8, dtype=np.int64)
         self.rep = z(R, REP_STRIDE, dtype=np.float64)
@@ -234,12 +235,19 @@ class CupyBackend:
             self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.quat, self.force,
             self.torque, self.nbr, self.ncount, self.cell_count, self.cell_slots, self.drift, self.partial_b, self.records,
             self.flags, _i32(self.N), _i32(self.K), _i32(self.every), _i32(self.rec_cap), _i32(self.ccap),
-            _i32(self.total_cells), _i32(int(self.needs_pairs)), _i32(mode)))
+            _i32(self.total_cells), _i32(int(self.needs_pairs)), _i32(mode), self.share))
+
+    def _k_stiff_share(self) -> None:
+        grid, block = self._grid()
+        self.fns["k_stiff_share"](grid, block, (self.prm, self.rprm, self.rep, self.pos, self.pax, self.nbr, self.ncount, self.share,
+                                                _i32(self.N), _i32(self.K)))
 
     def _launch_step(self) -> None:
         self._k_integrate(0)
         if self.needs_pairs and not self.merged:
             self._k_build_list()
+        if self.needs_pairs and self.relax:
+            self._k_stiff_share()
         self._k_forces(1)
 
     def _initial_pass(self) -> None:
@@ -254,6 +262,8 @@ class CupyBackend:
                 self._k_bin()
                 if not self.merged:
                     self._k_build_list()
+                if self.relax:
+                    self._k_stiff_share()
             self._k_forces(1)
             flags = self._read_flags()
             if self._grow(flags):

@@ -132,7 +132,7 @@ template <typename T, bool MERGED>
 void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, double* rep, unsigned long long* repu,
               const T* pos, const T* pax, const T* quat, T* force, T* torque, int* nbr, int* ncount, int* cell_count, const int* cell_slots, T* drift,
               double* partial, double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap, int total_cells,
-              int needs_pairs, int mode) {
+              int needs_pairs, int mode, const T* share) {
     const long long step = ctr[C_STEP_NEXT];
     const bool observe = (mode & 2) != 0;
     const bool record = observe || (step % every) == 0;
@@ -172,7 +172,8 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
             double vir[10] = {0};
             double min_gap = INFINITY;
             const unsigned long long bad = fibre_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
-                                                           quat, nbr + g * K, ncount[g], force, torque, vir, min_gap);
+                                                           quat, nbr + g * K, ncount[g], force, torque, vir, min_gap,
+                                                           prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
             if (bad && !observe) {
                 flags[F_BAD] |= bad;
                 if ((unsigned long long)step < flags[F_BAD_STEP]) flags[F_BAD_STEP] = (unsigned long long)step;
@@ -225,9 +226,9 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                           double* rep, unsigned long long* repu, const T* pos, const T* pax, const T* quat, T* force,          \
                                           T* torque, int* nbr, int* ncount, int* cell_count, const int* cell_slots, T* drift, double* partial, \
                                           double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap,          \
-                                          int total_cells, int needs_pairs, int mode) {                                                        \
+                                          int total_cells, int needs_pairs, int mode, const T* share) {                                        \
         fp::h_forces<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, force, torque, nbr, ncount, cell_count, cell_slots,   \
-                           drift, partial, records, flags, N, K, every, rec_cap, ccap, total_cells, needs_pairs, mode);                        \
+                           drift, partial, records, flags, N, K, every, rec_cap, ccap, total_cells, needs_pairs, mode, share);                 \
     }
 
 #define FP_EXPORT(T, S)                                                                                                                          \
@@ -243,6 +244,14 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                        int K, int ccap) {                                                                                      \
         fp::h_build_list<T>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount, flags, N, K,   \
                             ccap);                                                                                                              \
+    }                                                                                                                                            \
+    extern "C" void h_k_stiff_share_##S(int gx, int gy, int bx, const double* prm, const double* rprm, const double* rep, const T* pos,        \
+                                        const T* pax, const int* nbr, const int* ncount, T* share, int N, int K) {                             \
+        for (int r = 0; r < gy; ++r)                                                                                                             \
+            for (int n = 0; n < N; ++n)                                                                                                          \
+                share[(long long)r * N + n] = fp::fibre_share<T>(n, (long long)r * N, prm, rprm + r * fp::RP_STRIDE,                           \
+                                                                 rep[r * fp::REP_STRIDE + fp::REP_OFF_B], pos, pax,                              \
+                                                                 nbr + ((long long)r * N + n) * K, ncount[(long long)r * N + n]);               \
     }
 
 FP_EXPORT(float, f)

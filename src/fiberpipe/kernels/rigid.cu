@@ -417,13 +417,47 @@ FP_HD void relax_pair(PairLoad<T>& pl, const PairStiff<T>& ps, const V3<T>& pi, 
 
 template <typename T> FP_HD T stiff_share(T sum) { return sum > T(1) ? sum : T(1); }
 
+// relax_pair of the pair (n, m) in its canonical orientation, with the shares of both fibres (GPU path: fibre_forces)
+template <typename T>
+FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, long long base, const V3<T>& pn, const V3<T>& pm, const T* share, const double* prm) {
+    const bool n_is_i = m > n;
+    const V3<T>& pi = n_is_i ? pn : pm;
+    const V3<T>& pj = n_is_i ? pm : pn;
+    relax_pair<T>(pl, pair_stiffness<T>(pl, pi, pj, prm), pi, pj, share[base + (n_is_i ? n : m)], share[base + (n_is_i ? m : n)], prm);
+}
+
+// The share of fibre n over its sorted row (GPU path, k_stiff_share): w of each pair in fibre_forces's order
+template <typename T>
+FP_HD T fibre_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt) {
+    const V3<T> xn = Store<T>::ld3(pos, base + n);
+    const V3<T> pn = Store<T>::ld3(pax, base + n);
+    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ], off = (T)off_d;
+    const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF];
+    const T f_rep = (T)prm[P_FREP], a_rep = (T)prm[P_AREP], f_att = (T)prm[P_FATT], a_att = (T)prm[P_AATT];
+    int split = 0;
+    while (split < cnt && row[split] < n) ++split;
+    T w = T(0);
+    for (int kk = 0; kk < cnt; ++kk) {
+        int k = split + kk;
+        if (k >= cnt) k -= cnt;
+        const int m = row[k];
+        const V3<T> xm = Store<T>::ld3(pos, base + m);
+        const V3<T> pm = Store<T>::ld3(pax, base + m);
+        const bool n_is_i = m > n;
+        const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
+                                            f_rep, a_rep, f_att, a_att);
+        w = w + pair_stiffness<T>(pl, n_is_i ? pn : pm, n_is_i ? pm : pn, prm).w;
+    }
+    return stiff_share<T>(w);
+}
+
 // Forces and torques on fibre n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
 // sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
 // Returns the blow-up bits: 1 non-finite position or quaternion, 2 some h < -max_overlap.
 template <typename T>
 FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool needs_pairs, const double* prm, const double* rp, double off_d,
                                       const T* pos, const T* pax, const T* quat, const int* row, int cnt, T* force, T* torque, double vir[10],
-                                      double& min_gap) {
+                                      double& min_gap, const T* share) {
     const long long g = base + n;
     const V3<T> xn = Store<T>::ld3(pos, g);
     const V3<T> pn = Store<T>::ld3(pax, g);
@@ -444,8 +478,9 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
             const V3<T> xm = Store<T>::ld3(pos, base + m);
             const V3<T> pm = Store<T>::ld3(pax, base + m);
             const bool n_is_i = m > n;
-            const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
-                                                f_rep, a_rep, f_att, a_att);
+            PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
+                                          f_rep, a_rep, f_att, a_att);
+            if (share != nullptr) relax_canonical<T>(pl, n, m, base, pn, pm, share, prm);
             if (n_is_i) {
                 F = add(F, pl.Fi);
                 Tq = add(Tq, pl.Ti);
@@ -666,6 +701,18 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
     Store<T>::st3(drift, 2 * g + 1, zero);
 }
 
+// k_stiff_share (split integrator, three-launch path: after k_build_list, before k_forces): each fibre's share of its
+// stiff pairs, which k_forces's relax_pair needs for both fibres of a pair
+template <typename T>
+__global__ void k_stiff_share(const double* __restrict__ prm, const double* __restrict__ rprm, const double* __restrict__ rep, const T* __restrict__ pos,
+                              const T* __restrict__ pax, const int* __restrict__ nbr, const int* __restrict__ ncount, T* share, int N, int K) {
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    if (n >= N) return;
+    const long long base = (long long)r * N;
+    share[base + n] = fibre_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n]);
+}
+
 // k_forces: (MERGED: the rebuild decision and this fibre's new row first) forces and torques of the new state,
 // record parts, blow-up flag, step bookkeeping. mode bit 0: end-of-step bookkeeping; bit 1: observe (record into
 // the extra slot, no flags, no rebuild)
@@ -674,7 +721,7 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
                          double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, const T* __restrict__ quat,
                          T* force, T* torque, int* nbr, int* ncount, int* cell_count, const int* __restrict__ cell_slots, T* drift,
                          double* partial, double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap,
-                         int total_cells, int needs_pairs, int mode) {
+                         int total_cells, int needs_pairs, int mode, const T* share) {
     __shared__ double red10[MAX_WARPS][10];
     __shared__ double redmin[MAX_WARPS];
     const int r = blockIdx.y;
@@ -715,7 +762,8 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
     double min_gap = __longlong_as_double(0x7ff0000000000000LL);  // +inf
     if (n < N) {
         const unsigned long long bad = fibre_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
-                                                       nbr + g * K, ncount[g], force, torque, vir, min_gap);
+                                                       nbr + g * K, ncount[g], force, torque, vir, min_gap,
+                                                       prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
         if (bad && !observe) {
             atomicOr(flags + F_BAD, bad);
             atomicMin(flags + F_BAD_STEP, (unsigned long long)step);
