@@ -219,5 +219,5 @@ def test_planned_split_step_is_half_its_measured_law_and_the_run_log_warns_beyon
 def test_a_split_scene_rebuilds_from_its_config():
     from fiberpipe.scene import build_scene
 
-    sc = pair_scene()
+    sc = build_scene({"aspect_ratio": 5.0, "n_fibers": 100, "volume_fraction": 0.1, "dt": 1e-5, "t_end": 1e-3, "integrator": "split"})
     assert build_scene({**sc.config, "precision": "float64"}).noise == "euler"
