@@ -142,7 +142,9 @@ def _stability_map(args) -> int:
 
     check_output(args.output, overwrite=True)  # a directory, device or unwritable place is refused before the work
     base = {"aspect_ratio": args.aspect_ratio, "n_fibers": args.n_fibers, "volume_fraction": args.volume_fraction,
-            "max_overlap": args.max_overlap}
+            "max_overlap": args.max_overlap, "backend": args.backend}
+    if args.integrator != "ab2":
+        base["integrator"] = args.integrator
     ds = stability_map(base, a_rep=_floats(args.a_rep), f_rep=_floats(args.f_rep), peclet=_floats(args.peclet), steps=args.steps)
     atomic_write_bytes(args.output, ds.to_netcdf())
     print(ds.to_dataframe().to_string())
@@ -222,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     smap.add_argument("--volume-fraction", type=float, default=0.15)
     smap.add_argument("--max-overlap", type=float, default=1.0)
     smap.add_argument("--steps", type=int, default=1000)
+    smap.add_argument("--backend", default="numpy", choices=["numpy", "cpu", "auto"])
+    smap.add_argument("--integrator", default="ab2", choices=["ab2", "split"], help="scene key integrator")
     smap.add_argument("--png", help="also draw the chart (python -m fiberpipe.plots.stability_map) and its CSV")
     smap.set_defaults(func=_stability_map)
 
