@@ -237,3 +237,24 @@ def test_inertial_model_float64(gpu, merged):
     assert _rel(single.state.position, ref.state.position) < 1e-5
     for name, tol in (("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):  # as the CPU engine's
         assert _rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
+
+
+@pytest.mark.parametrize("precision,tol", [("float64", 1e-10), ("float32", None)])
+def test_split_integrator_on_the_card(gpu, precision, tol):
+    """integrator: split (k_stiff_share + relax_pair in k_forces, three-launch step) against NumPy at a step where the
+    contacts are stiff (r_p = 10, dt = 1e-5: 5x the AB2 limit): float64 to 1e-10, float32 positions within 1e-4."""
+    scene = _small_scene(integrator="split", dt=1e-5, peclet=[1.0, 3.0])
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    dev = gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=64)
+    assert not dev.merged
+    ra, rb = ref.advance(100), dev.advance(100)
+    assert max(r.contacts for r in ra) > 0
+    if tol is None:
+        assert _rel(dev.state.position, ref.state.position) <= 1e-4
+        return
+    for name in ("position", "quaternion", "velocity_prev", "quaternion_rate_prev"):
+        assert _rel(getattr(dev.state, name), getattr(ref.state, name)) <= tol, name
+    for x, y in zip(ra, rb):
+        for f in ("stress", "stress_virial", "stress_stresslet"):
+            assert _rel(getattr(y, f), getattr(x, f)) <= tol, f

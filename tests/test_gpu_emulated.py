@@ -287,5 +287,111 @@ def test_orientation_jump_limit_is_per_replica(cupy_backend):
     compare_states(ref.state, gpu.state, 1e-12)
 
 
-from fiberpipe.backends.rigid_layout import RP_FORCE_UNIT, RP_MAX_TURN_COS
-from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
+
+@pytest.mark.parametrize("merged", [True, False])
+def test_inertial_float64_matches_numpy(cupy_backend, merged):
+    """The inertial model (appendix A) in k_integrate (fibre_integrate_inertial): 200 steps of two sheared replicas
+    with contacts, rebuilds and LE offsets, graph chunks and records between calls = NumPy to 1e-12."""
+    scene = inertial_scene(backend="cupy")
+    state = sheared_start(scene, [17.3, -31.9])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=32, merged=merged)
+    for target in (23, 120, 200):
+        compare_records(ref.advance(target), gpu.advance(target), 1e-12)
+    compare_states(ref.state, gpu.state, 1e-12)
+    assert gpu.pair_builds == ref.pair_builds > 0
+    assert gpu.timings["graph_launches"] > 0
+    compare_records(ref.observe(), gpu.observe(), 1e-12)
+    single = cupy_backend.CupyBackend(inertial_scene(backend="cupy", precision="float32"), state, merged=merged)
+    single.advance(200)
+    for name, tol in (("position", 1e-5), ("quaternion", 1e-4), ("velocity_prev", 1e-3), ("angular_velocity", 1e-3)):
+        assert rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
+
+
+def test_inertial_list_overflow_replay_keeps_the_velocities(cupy_backend):
+    """A chunk redone after a list overflow restores the angular velocities from the snapshot too."""
+    scene = inertial_scene(backend="cupy")
+    state = sheared_start(scene, [3.0, -5.0])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    ref.advance(10)
+    gpu.advance(10)
+    gpu.K = 1
+    gpu._allocate_lists()
+    gpu.repu[:, cupy_backend.RU_FORCE_REBUILD] = 1
+    gpu.repu[:, cupy_backend.RU_REBUILD] = 0
+    compare_records(ref.advance(40), gpu.advance(40), 1e-12)
+    assert gpu.timings["replays"] >= 1
+    compare_states(ref.state, gpu.state, 1e-12)
+
+
+def test_inertial_resume_is_exact(cupy_backend, tmp_path):
+    """Through simulation.run on the (emulated) cupy backend: a crashed and resumed inertial run equals the
+    uninterrupted one bit for bit (velocities and angular velocities are in the checkpoint) and NumPy to 1e-12."""
+    import netCDF4
+
+    from fiberpipe.simulation import run
+
+    class Crash(Exception):
+        pass
+
+    config = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-4, t_end=0.03, mass=1e-2,
+                  output=dict(every=0.01, series_every=50), seed=11, backend="cupy", precision="float64")
+    scene = build_scene(config)
+    ref, out, reference = tmp_path / "ref.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
+    run(scene, ref)
+
+    def crash_after_two_frames(step, total):
+        if step >= 200:
+            raise Crash
+
+    with pytest.raises(Crash):
+        run(scene, out, progress=crash_after_two_frames)
+    run(scene, out, resume=True)
+    run(build_scene({**config, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
+        for name in ("center", "quaternion", "unwrapped_center", "series_stress"):
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+
+
+def test_per_replica_force_units_of_the_thermal_law(cupy_backend):
+    """interaction.units: thermal with a list of Pe: each replica's f_rep, f_att in F_s differ (RP_FORCE_UNIT, the
+    replica's k_B T / b); the kernels follow NumPy with contacts in both replicas."""
+    scene = _scene(peclet=[0.05, 0.4], n_fibers=300, volume_fraction=0.08, neighbour=dict(skin=1.5), max_overlap=1.5,
+                   interaction=dict(f_rep=0.5, a_rep=3.0, f_att=0.05, cutoff=1.0, units="thermal"))
+    state = sheared_start(scene, [3.1, -7.7])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    assert np.array_equal(gpu.rprm[:, RP_FORCE_UNIT], scene.force_unit_factors())
+    for target in (20, 40):
+        compare_records(ref.advance(target), gpu.advance(target), 1e-12)
+    assert min(r.contacts for r in ref.observe()) > 0
+    compare_states(ref.state, gpu.state, 1e-12)
+
+
+
+def test_split_integrator_float64_matches_numpy(cupy_backend):
+    """integrator: split in the kernels (k_stiff_share, then relax_pair inside k_forces; the three-launch step) =
+    NumPy, with stiff contacts (dt = 1e-4, 5x the AB2 limit), shear, Lees-Edwards offsets, graph replays and a
+    replay from a snapshot (check_every)."""
+    scene = _scene(integrator="split", dt=1e-4, peclet=[1.0, 3.0], n_fibers=200, volume_fraction=0.06)
+    state = sheared_start(scene, [3.1, -7.7])
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
+    assert not gpu.merged
+    for target in (20, 40):
+        compare_records(ref.advance(target), gpu.advance(target), 1e-10)
+    assert max(r.contacts for r in ref.observe()) > 0
+    compare_states(ref.state, gpu.state, 1e-10)
+    compare_records(ref.observe(), gpu.observe(), 1e-10)
+
+
+def test_split_integrator_dense_lattice_all_pairs(cupy_backend):
+    scene = build_scene(dict(n_fibers=300, aspect_ratio=5.0, volume_fraction=0.3, init="lattice", dt=2e-5, t_end=1e-2, peclet=0.0,
+                             output=dict(every=1e-4, series_every=7), seed=5, integrator="split"))
+    state = initial_state(scene)
+    ref = NumpyBackend(scene, state)
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=5, check_every=20)
+    compare_records(ref.advance(60), gpu.advance(60), 1e-10)
+    compare_states(ref.state, gpu.state, 1e-10)

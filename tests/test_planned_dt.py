@@ -1,5 +1,5 @@
 """The time step of each point without probing: the measured AB2 stability law, half of it in the plan, and the
-accuracy bound (fiberpipe.stability.planned_dt), held against the measured stability map."""
+accuracy bound (fiberpipe.step_laws.planned_dt), held against the measured stability map."""
 import csv
 import sys
 from pathlib import Path
@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fiberpipe.stability import planned_dt, stability_law
+from fiberpipe.step_laws import planned_dt, stability_law
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow" / "scripts"))

@@ -43,7 +43,7 @@ def test_orientation_blow_up_is_detected():
 def test_no_contact_force_sets_no_contact_range_bound():
     """suggest-dt's accuracy bound resolves the range of the contact law that acts; with f_rep = f_att = 0 there is
     none (it suggested 2e-7 from the unused a_rep before)."""
-    from fiberpipe.stability import contact_range_inverse
+    from fiberpipe.step_laws import contact_range_inverse
 
     it = load_scene({**SOFT, "interaction": {"f_rep": 0.0, "a_rep": 20.0}}).interaction
     assert contact_range_inverse(it) == 0.0
@@ -57,7 +57,8 @@ def test_suggested_dt_meets_its_tolerance_in_a_measured_error():
     """suggest-dt's step for 1 % at Pe = 1e3 (its shear-dominated accuracy bound, far above the Brownian bound's
     ~1e-4) reproduces eta_r of a run at dt = 2e-4 within 1 % plus two combined standard errors (~25 s)."""
     from fiberpipe.speed_accuracy import SCENES, suspension_scene
-    from fiberpipe.stability import ACCURACY_K_BROWNIAN, suggest_dt
+    from fiberpipe.stability import suggest_dt
+    from fiberpipe.step_laws import ACCURACY_K_BROWNIAN
 
     config = SCENES["rheology_pe1000"][2]
     out = suggest_dt(config, tolerance=0.01, steps=300)
@@ -134,7 +135,7 @@ def test_rigid_suggestion_still_takes_the_brownian_route():
 
 
 def test_suggestions_round_down():
-    from fiberpipe.stability import round_down_one_digit
+    from fiberpipe.step_laws import round_down_one_digit
 
     assert [round_down_one_digit(x) for x in (9.9e-4, 1.02e-4, 1e-4, 8.74e-7, 3e-3)] == [9e-4, 1e-4, 1e-4, 8e-7, 3e-3]
 

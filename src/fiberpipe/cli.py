@@ -107,6 +107,8 @@ def _suggest_dt(args) -> int:
             return 0
         return _check_flexible_accuracy(config, out["dt"], tolerance, args.check_strain)
     print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
+    if out["accuracy_note"]:
+        print(out["accuracy_note"])
     print(f"suggested: dt = {out['dt']:.1e}, precision = {out['precision']}  (Brownian step / repulsion range = {out['delta']:.3f})")
     return 0
 
@@ -139,7 +141,9 @@ def _stability_map(args) -> int:
 
     check_output(args.output, overwrite=True)  # a directory, device or unwritable place is refused before the work
     base = {"aspect_ratio": args.aspect_ratio, "n_fibers": args.n_fibers, "volume_fraction": args.volume_fraction,
-            "max_overlap": args.max_overlap}
+            "max_overlap": args.max_overlap, "backend": args.backend}
+    if args.integrator != "ab2":
+        base["integrator"] = args.integrator
     ds = stability_map(base, a_rep=_floats(args.a_rep), f_rep=_floats(args.f_rep), peclet=_floats(args.peclet), steps=args.steps)
     atomic_write_bytes(args.output, ds.to_netcdf())
     print(ds.to_dataframe().to_string())
@@ -158,7 +162,8 @@ def _speed_accuracy(args) -> int:
     from .preflight import check_output
 
     check_output(args.output, overwrite=True)
-    ds = sweep(args.scene, _floats(args.dts) if args.dts else None, backend=args.backend, precision=args.precision)
+    ds = sweep(args.scene, _floats(args.dts) if args.dts else None, backend=args.backend, precision=args.precision,
+               integrator=args.integrator)
     part = args.output + ".part"  # through a file: any netCDF engine (netCDF4 or scipy) can write it
     ds.to_netcdf(part)
     os.replace(part, args.output)
@@ -218,6 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
     smap.add_argument("--volume-fraction", type=float, default=0.15)
     smap.add_argument("--max-overlap", type=float, default=1.0)
     smap.add_argument("--steps", type=int, default=1000)
+    smap.add_argument("--backend", default="numpy", choices=["numpy", "cpu", "auto"])
+    smap.add_argument("--integrator", default="ab2", choices=["ab2", "split"], help="scene key integrator")
     smap.add_argument("--png", help="also draw the chart (python -m fiberpipe.plots.stability_map) and its CSV")
     smap.set_defaults(func=_stability_map)
 
@@ -227,6 +234,7 @@ def build_parser() -> argparse.ArgumentParser:
     spa.add_argument("--dts", help="comma-separated time steps (default: the scene's ladder)")
     spa.add_argument("--backend", default="numpy", choices=["numpy", "cupy", "cpu", "auto"])
     spa.add_argument("--precision", default="float64", choices=["float64", "float32"])
+    spa.add_argument("--integrator", default="ab2", choices=["ab2", "split"], help="scene key integrator (rigid scenes)")
     spa.set_defaults(func=_speed_accuracy)
 
     bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")

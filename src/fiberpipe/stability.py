@@ -24,10 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis.diffusion import short_time_diffusivities
+from .physics.resistance import short_time_diffusivities
 from .models import backend_for
 from .engine.errors import BlowUp
 from .scene import ConfigError, load_scene
+from .step_laws import ACCURACY_K_BROWNIAN, ACCURACY_K_SHEAR, SHEAR_DOMINATED_PECLET, contact_range_inverse, round_down_one_digit
 
 LADDER = tuple(float(f"{m}e{e}") for e in range(-7, -1) for m in (1, 2, 5))
 """Time steps tried, 1e-7 ... 5e-2."""
@@ -108,95 +109,6 @@ def stability_map(base: dict, a_rep=(5.0, 10.0, 20.0, 40.0), f_rep=(10.0, 150.0,
     )
 
 
-def round_down_one_digit(x: float) -> float:
-    """x rounded down to one significant digit (9.9e-4 -> 9e-4), so that a suggestion never exceeds its bounds."""
-    exponent = math.floor(math.log10(x))
-    return float(f"{math.floor(x / 10.0**exponent * (1.0 + 1e-12))}e{exponent}")
-
-
-ACCURACY_K_BROWNIAN = 2.0
-"""Relative error of contact statistics per unit a_rep^2 D_perp* dt where Brownian steps drive the contacts (at rest,
-or Pe < 1e2). Measured at rest (docs/speed_accuracy.md): K = 1.2 +- 1.2 (contact pressure) and 0.2 +- 1.0 (D_T*)
-with the thesis law at dt = 1e-5; 0.5 +- 0.7 (contact pressure, dt = 2e-4) and 1.9 +- 4.6 (D_T*, dt = 1e-4) with the
-default law; only D_T* at the default law's stability limit (2e-4) is larger, K ~ 6 +- 3, where half that limit
-binds instead. 2 keeps the bound on the safe side of these."""
-ACCURACY_K_SHEAR = 0.35
-"""The same for Pe >= SHEAR_DOMINATED_PECLET (t_s = 1/shear rate): at Pe = 1e3 (r_p = 14, phi = 0.044, thesis law)
-eta_r is within 0.16 % +- 0.55 % of its dt = 1e-4 value at dt = 1e-3, where K = 2 predicts 7 %: K <= 0.35 (95 %)."""
-SHEAR_DOMINATED_PECLET = 100.0
-
-
-def contact_range_inverse(interaction) -> float:
-    """1/range of the contact law that acts: a_rep with the repulsion on, else sqrt(a_att) for the Gaussian attraction
-    alone (exp(-a_att h^2), Eq. 2.28), else 0 (no contact force: nothing for the Brownian step to resolve)."""
-    if interaction.f_rep > 0:
-        return interaction.a_rep
-    if interaction.f_att > 0:
-        return math.sqrt(interaction.a_att)
-    return 0.0
-
-
-STABILITY_C_BROWNIAN = 0.036
-"""dt_max a_rep^2 D_perp* where Brownian steps set the limit (the law of the module docstring): 0.026 - 0.071 over
-the stability map's rows with Brownian binding (docs/stability_map.csv: a_rep 3 - 40 at rest and Pe 1, a_rep >= 20
-at Pe 100; the ladder quantises each limit down by up to 2.5x), 0.074 for scene (c) of docs/speed_accuracy.md
-(r_p = 14, Pe = 1, stable at 2e-6). The plan takes half of it, so its steps stay below every measured limit."""
-STABILITY_C_SHEAR = 0.5
-"""dt_max a_rep gamma_dot* L where the flow drives pairs into contact: scene (c) of docs/speed_accuracy.md (r_p = 14,
-Pe = 1e3, thesis law) is stable at a_rep gamma* L dt = 0.56 and fails at 1.7. Valid for laws like the thesis's
-(a_rep >= 10, f_rep <= 150; tests/test_planned_dt.py against every such row of the map): softer or much stronger
-ones fail earlier under shear through the f_rep-dependent contact stiffness (the map's a_rep <= 5 and f_rep = 1000
-rows at Pe = 100), which the plan does not model; use ``timestep.dt`` there."""
-PLANNED_STIFF_A_REP = 10.0
-
-
-@dataclass
-class PlannedStep:
-    dt: float
-    binding: str  # "Brownian stability", "shear stability", "accuracy" or "cap"
-    limits: dict[str, float]
-
-
-def stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, brownian: bool = True) -> dict[str, float]:
-    """The measured AB2 stability limits of a rigid scene (the laws above), by mechanism; {} without repulsion."""
-    from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
-
-    if f_rep <= 0:
-        return {}
-    low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
-    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
-    shear = (peclet if low else 1.0) if peclet > 0 else 0.0
-    out = {}
-    if d_perp > 0:
-        out["Brownian stability"] = STABILITY_C_BROWNIAN / (a_rep * a_rep * d_perp)
-    if shear > 0:
-        out["shear stability"] = STABILITY_C_SHEAR / (a_rep * shear * 2.0 * aspect_ratio)
-    return out
-
-
-def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, tolerance: float | None = 0.01,
-               dt_max: float = 1e-2, brownian: bool = True) -> PlannedStep:
-    """The time step of a rigid scene without probing it: half the measured AB2 stability law and within the
-    accuracy bound of suggest_dt, rounded down to one digit.
-
-    Stability: dt < STABILITY_C_BROWNIAN / (a_rep^2 D_perp*) (Brownian steps into the repulsion range) and
-    dt < STABILITY_C_SHEAR / (a_rep gamma* L) (the flow's approach, L = 2 r_p); the plan takes half the smaller.
-    Accuracy: tolerance / (K a_rep^2 D_perp*) with K of suggest_dt (ACCURACY_K_BROWNIAN, or ACCURACY_K_SHEAR for
-    Pe >= SHEAR_DOMINATED_PECLET). D_perp* of an isolated fibre in the scene's time unit (1/D_R below Pe = 1e-2,
-    1/shear rate above: D_R* = 1/Pe there; Eq. 2.60). Without repulsion (f_rep = 0) no contact limit applies.
-    """
-    from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
-
-    limits = {"cap": dt_max, **{k: 0.5 * v for k, v in stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian).items()}}
-    low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
-    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
-    if f_rep > 0 and d_perp > 0 and tolerance is not None:
-        k = ACCURACY_K_SHEAR if (not low and peclet >= SHEAR_DOMINATED_PECLET) else ACCURACY_K_BROWNIAN
-        limits["accuracy"] = tolerance / (k * a_rep * a_rep * d_perp)
-    binding = min(limits, key=limits.get)
-    return PlannedStep(round_down_one_digit(limits[binding]), binding, limits)
-
-
 def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict:
     """A time step (and precision) for ``config``, by its model: SUGGEST_DT."""
     scene = load_scene(config)
@@ -225,12 +137,16 @@ def suggest_rigid_dt(config: dict, scene, tolerance: float = 0.01, steps: int = 
     a = contact_range_inverse(scene.interaction)
     sheared = scene.time_scale == "shear" and min(scene.peclet) >= SHEAR_DOMINATED_PECLET
     k = ACCURACY_K_SHEAR if sheared else ACCURACY_K_BROWNIAN
-    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 and a > 0 else math.inf
+    # AB2's calibration; the split integrator's errors were resolved to 2 s.e. only (planned_dt): its probed limit alone
+    split = scene.integrator == "split"
+    dt_accuracy = tolerance / (k * a * a * d_perp) if d_perp > 0 and a > 0 and not split else math.inf
     dt_stable = 0.5 * limit if limit else LADDER[0]
     dt = min(dt_stable, dt_accuracy)
     dt = round_down_one_digit(dt)
     return {"dt": dt, "dt_stability_limit": limit, "dt_accuracy": dt_accuracy, "precision": "float32" if tolerance >= 1e-4 else "float64",
-            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k}
+            "probes": probes, "delta": a * math.sqrt(2 * d_perp * dt) if d_perp > 0 else 0.0, "accuracy_k": k,
+            "accuracy_note": ("integrator split: no calibrated accuracy bound (measured within 2 standard errors of AB2,"
+                              " 3-6 %, docs/speed_accuracy.md); half the probed limit" if split else None)}
 
 
 def flexible_probe_config(config: dict, scene) -> dict:

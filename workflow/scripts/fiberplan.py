@@ -27,7 +27,7 @@ from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationE
 from fiberpipe.physics.geometry import close_packing
 from fiberpipe.physics.resistance import resistance_functions
 from fiberpipe.scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume, thermal_force_unit
-from fiberpipe.stability import planned_dt, round_down_one_digit, stability_law
+from fiberpipe.step_laws import planned_dt, round_down_one_digit, stability_law
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
@@ -168,7 +168,7 @@ class Plan:
         return {**self.config["scene"]["interaction"], **spec.get("interaction", {})}
 
     def timestep(self, spec: dict, rp: float, pe: float, mass: float = 0.0) -> float:
-        """dt of a point: ``rule: auto`` (fiberpipe.stability.planned_dt: half the measured stability law, within the
+        """dt of a point: ``rule: auto`` (fiberpipe.step_laws.planned_dt: half the measured stability law, within the
         accuracy ``tolerance``), a fixed ``dt`` (kept where it is inside the stability law; where it is not, half
         the law, named in the plan's warnings), or the Courant-type rule of the module docstring."""
         ts = {**self.config["timestep"], **spec.get("timestep", {})}
@@ -186,7 +186,7 @@ class Plan:
                 why = min(limits, key=limits.get)
                 safe = round_down_one_digit(0.5 * limits[why])
                 self.warnings.append(f"r_p = {fmt(rp)}, Pe = {fmt(pe)}: dt* = {fmt(dt)} is beyond the AB2 {why} limit"
-                                     f" {limits[why]:.2g} (fiberpipe.stability.stability_law); its points use dt* = {fmt(safe)}")
+                                     f" {limits[why]:.2g} (fiberpipe.step_laws.stability_law); its points use dt* = {fmt(safe)}")
                 return safe
             return dt
         dt = float(ts["courant"]) / (a * a * rp * rp * rotational_diffusivity(pe))

@@ -27,27 +27,13 @@ import xarray as xr
 
 from ..physics.langevin import ballistic_time, relaxation_times
 from ..physics.quaternion import rotation_matrix
-from ..physics.resistance import resistance_functions
+from ..physics.resistance import short_time_diffusivities  # noqa: F401 (part of the analysis API)
 from . import statistics
 from .base import (
     CHUNK, ROTATIONAL_DIFFUSIVITY, Analysis, AnalysisError, Parameter, count, effective_rotational_diffusivity, positive,
 )
 
 _AXES = {"x": 0, "y": 1, "z": 2}
-
-
-def short_time_diffusivities(aspect_ratio: float, rotational_diffusivity: float = 1.0) -> dict[str, float]:
-    """Isolated-fibre D_par0, D_perp0, D_T0 (b^2/t_s) and D_R0 (1/t_s) for D_R* = D_R t_s (module docstring)."""
-    rf = resistance_functions(aspect_ratio)
-    rp2 = float(aspect_ratio) ** 2
-    d_par = 4.0 / 3.0 * rp2 * rf.Y_C / rf.X_A * rotational_diffusivity
-    d_perp = 4.0 / 3.0 * rp2 * rf.Y_C / rf.Y_A * rotational_diffusivity
-    return {
-        "D_par0": d_par,
-        "D_perp0": d_perp,
-        "D_T0": (d_par + 2.0 * d_perp) / 3.0,
-        "D_R0": float(rotational_diffusivity),
-    }
 
 
 class DiffusionAccumulator:

@@ -41,11 +41,13 @@ enum Prm {
     P_STRESS_FORM,  // StressForm
     P_XM, P_YM, P_ZM, P_YH,  // resistance functions of the spheroid stresslet (STRESS_SPHEROID)
     P_NOISE_SCHEME,  // NoiseScheme
+    P_INTEGRATOR,  // IntegratorCode
     P_COUNT
 };
 // physics/stress.py STRESS_FORMS and engine/integrator.py NOISE_SCHEMES, in their order
 enum StressForm { STRESS_THESIS = 0, STRESS_SPHEROID = 1 };
 enum NoiseScheme { NOISE_AB2 = 0, NOISE_EULER = 1 };
+enum IntegratorCode { INTEGRATOR_AB2 = 0, INTEGRATOR_SPLIT = 1 };  // engine/integrator.py INTEGRATORS
 // RP_MAX_TURN_COS: cos of RigidModel.max_turn (0.5 rad + the 1e-9 Brownian tail of the replica's D_R* dt)
 // RP_FORCE_UNIT: F_s per unit of P_FREP, P_FATT for the replica (1, or k_B T / b in F_s: Scene.force_unit_factors)
 enum RPrm { RP_SHEAR = 0, RP_FNOISE, RP_TNOISE, RP_LX, RP_LY, RP_LZ, RP_WX, RP_WY, RP_WZ, RP_MAX_TURN_COS, RP_FORCE_UNIT, RP_STRIDE = 11 };
@@ -146,6 +148,32 @@ struct StepInfo {
     unsigned int seed, stream;  // the replica's Philox key (Scene.noise_key)
 };
 
+// ---- the split integrator (engine/integrator.py, engine/rigid.py RigidModel.relaxed_force) ------------------------
+// Integrator.split for the split integrator: AB2 on the flow's rates (u = U, om = Jeffery), the contact rates
+// (mob, rmob) as dt x rate outside the history (ue, we; the Brownian rates are added to them).
+template <typename T>
+FP_HD void split_contact_rates(T u_flow_x, const V3<T>& mob, const V3<T>& rmob, const V3<T>& wj, V3<T>& u, V3<T>& om, V3<T>& ue, V3<T>& we) {
+    u = v3<T>(u_flow_x, T(0), T(0));
+    om = wj;
+    ue = mob;
+    we = rmob;
+}
+
+// Normal velocity of a fibre's contact point per unit normal force there (physics/forces.py contact_normal_mobility)
+template <typename T> FP_HD T contact_normal_mobility(const V3<T>& p, T lever, const V3<T>& n, const double* prm) {
+    const V3<T> w = cross(scale(lever, p), n);
+    const V3<T> an = apply_ti<T>((T)prm[P_TM_PERP], (T)prm[P_TM_DIFF], p, n);
+    const V3<T> aw = apply_ti<T>((T)prm[P_RM_PERP], (T)prm[P_RM_DIFF], p, w);
+    const T trans = (n.x * an.x + n.y * an.y) + n.z * an.z;
+    const T rot = (w.x * aw.x + w.y * aw.y) + w.z * aw.z;
+    return trans + (T)prm[P_TORQUE_FACTOR] * rot;
+}
+
+// The two contact-point mobilities of a pair and its stiffness fraction w (0 when inactive)
+template <typename T> struct PairStiff {
+    T mi, mj, w;
+};
+
 // The per-fibre stresslet bracket of the scene's stress form (physics.cuh), float64, for axis P and rotation rate D.
 FP_HD void stresslet_bracket(const double* prm, double shear_d, const double P[3], const double D[3], double out[6]) {
     if (prm[P_STRESS_FORM] == (double)STRESS_SPHEROID)
@@ -230,9 +258,12 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
     }
     if (info.observe) return false;
     const Q4<T> q = Store<T>::ld4(quat, g);
-    // Integrator.split: ab2 adds the Brownian rates to the AB2 rates; euler adds dt x them outside the history
-    const bool euler = info.brownian && prm[P_NOISE_SCHEME] == (double)NOISE_EULER;
+    // Integrator.split: ab2 adds the Brownian rates to the AB2 rates; euler adds dt x them outside the history;
+    // the split integrator takes the contact rates out of the history too (u, om: the flow's alone)
+    const bool split = prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT;
+    const bool euler = split || (info.brownian && prm[P_NOISE_SCHEME] == (double)NOISE_EULER);
     V3<T> ue = v3<T>(T(0), T(0), T(0)), we = v3<T>(T(0), T(0), T(0));
+    if (split) split_contact_rates<T>(shear * x.z, mob, rmob, wj, u, om, ue, we);
     if (info.brownian) {
         double z[6];
         brownian_six(info.seed, info.stream, info.step, (unsigned int)n, z);
@@ -240,7 +271,10 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
         const V3<T> st = v3<T>((T)z[3], (T)z[4], (T)z[5]);
         const V3<T> ub = scale((T)rp[RP_FNOISE], apply_ti<T>((T)prm[P_TN_PERP], (T)prm[P_TN_DIFF], p, sf));
         const V3<T> wb = scale((T)rp[RP_TNOISE], apply_ti<T>((T)prm[P_RN_PERP], (T)prm[P_RN_DIFF], p, st));
-        if (euler) {
+        if (split) {
+            ue = add(ue, ub);
+            we = add(we, wb);
+        } else if (euler) {
             ue = ub;
             we = wb;
         } else {
@@ -389,6 +423,8 @@ template <typename T> struct PairLoad {
     V3<T> s, Fi, Ti, Tj;
     T h;
     bool active;
+    Contact<T> c;  // the closest approach (the split integrator's relax_pair)
+    T f_rep, f_att;  // the replica's law in F_s, as applied (RP_FORCE_UNIT included)
 };
 
 template <typename T>
@@ -403,6 +439,9 @@ FP_HD PairLoad<T> pair_load(const V3<T>& xi, const V3<T>& pi, const V3<T>& xj, c
     o.Fi = v3<T>((-f) * c.n.x, (-f) * c.n.y, (-f) * c.n.z);
     o.Ti = cross(scale(c.u, pi), o.Fi);
     o.Tj = cross(scale(c.t, pj), neg(o.Fi));
+    o.c = c;
+    o.f_rep = f_rep;
+    o.f_att = f_att;
     return o;
 }
 
@@ -416,13 +455,71 @@ template <typename T> FP_HD void pair_virial(const PairLoad<T>& pl, double vir[1
     min_gap = fmin(min_gap, (double)pl.h);
 }
 
+// The split integrator's two passes over a pair in its canonical orientation (pl from pair_load): its mobilities
+// and stiffness fraction; then, with each fibre's share = max(1, sum of w over its pairs in bincount order), the
+// force and torques at the shared mobility share_i m_i + share_j m_j (forces.relaxed_force_magnitude).
+template <typename T> FP_HD PairStiff<T> pair_stiffness(const PairLoad<T>& pl, const V3<T>& pi, const V3<T>& pj, const double* prm) {
+    PairStiff<T> o;
+    o.mi = contact_normal_mobility<T>(pi, pl.c.u, pl.c.n, prm);
+    o.mj = contact_normal_mobility<T>(pj, pl.c.t, pl.c.n, prm);
+    o.w = pl.active ? stiffness_fraction<T>(pl.h, pl.f_rep, (T)prm[P_AREP], o.mi + o.mj, (T)prm[P_DT]) : T(0);
+    return o;
+}
+
+template <typename T>
+FP_HD void relax_pair(PairLoad<T>& pl, const PairStiff<T>& ps, const V3<T>& pi, const V3<T>& pj, T share_i, T share_j, const double* prm) {
+    const T f = pl.active ? relaxed_force_magnitude<T>(pl.h, pl.f_rep, (T)prm[P_AREP], pl.f_att, (T)prm[P_AATT],
+                                                       share_i * ps.mi + share_j * ps.mj, (T)prm[P_DT])
+                          : T(0);
+    pl.Fi = v3<T>((-f) * pl.c.n.x, (-f) * pl.c.n.y, (-f) * pl.c.n.z);
+    pl.Ti = cross(scale(pl.c.u, pi), pl.Fi);
+    pl.Tj = cross(scale(pl.c.t, pj), neg(pl.Fi));
+}
+
+template <typename T> FP_HD T stiff_share(T sum) { return sum > T(1) ? sum : T(1); }
+
+// relax_pair of the pair (n, m) in its canonical orientation, with the shares of both fibres (GPU path: fibre_forces)
+template <typename T>
+FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, long long base, const V3<T>& pn, const V3<T>& pm, const T* share, const double* prm) {
+    const bool n_is_i = m > n;
+    const V3<T>& pi = n_is_i ? pn : pm;
+    const V3<T>& pj = n_is_i ? pm : pn;
+    relax_pair<T>(pl, pair_stiffness<T>(pl, pi, pj, prm), pi, pj, share[base + (n_is_i ? n : m)], share[base + (n_is_i ? m : n)], prm);
+}
+
+// The share of fibre n over its sorted row (GPU path, k_stiff_share): w of each pair in fibre_forces's order
+template <typename T>
+FP_HD T fibre_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt) {
+    const V3<T> xn = Store<T>::ld3(pos, base + n);
+    const V3<T> pn = Store<T>::ld3(pax, base + n);
+    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ], off = (T)off_d;
+    const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF];
+    const T f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]),
+            a_att = (T)prm[P_AATT];
+    int split = 0;
+    while (split < cnt && row[split] < n) ++split;
+    T w = T(0);
+    for (int kk = 0; kk < cnt; ++kk) {
+        int k = split + kk;
+        if (k >= cnt) k -= cnt;
+        const int m = row[k];
+        const V3<T> xm = Store<T>::ld3(pos, base + m);
+        const V3<T> pm = Store<T>::ld3(pax, base + m);
+        const bool n_is_i = m > n;
+        const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
+                                            f_rep, a_rep, f_att, a_att);
+        w = w + pair_stiffness<T>(pl, n_is_i ? pn : pm, n_is_i ? pm : pn, prm).w;
+    }
+    return stiff_share<T>(w);
+}
+
 // Forces and torques on fibre n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
 // sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
 // Returns the blow-up bits: 1 non-finite position or quaternion, 2 some h < -max_overlap.
 template <typename T>
 FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool needs_pairs, const double* prm, const double* rp, double off_d,
                                       const T* pos, const T* pax, const T* quat, const int* row, int cnt, T* force, T* torque, double vir[10],
-                                      double& min_gap) {
+                                      double& min_gap, const T* share) {
     const long long g = base + n;
     const V3<T> xn = Store<T>::ld3(pos, g);
     const V3<T> pn = Store<T>::ld3(pax, g);
@@ -444,8 +541,9 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
             const V3<T> xm = Store<T>::ld3(pos, base + m);
             const V3<T> pm = Store<T>::ld3(pax, base + m);
             const bool n_is_i = m > n;
-            const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
-                                                f_rep, a_rep, f_att, a_att);
+            PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
+                                          f_rep, a_rep, f_att, a_att);
+            if (share != nullptr) relax_canonical<T>(pl, n, m, base, pn, pm, share, prm);
             if (n_is_i) {
                 F = add(F, pl.Fi);
                 Tq = add(Tq, pl.Ti);
@@ -669,6 +767,18 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
     Store<T>::st3(drift, 2 * g + 1, zero);
 }
 
+// k_stiff_share (split integrator, three-launch path: after k_build_list, before k_forces): each fibre's share of its
+// stiff pairs, which k_forces's relax_pair needs for both fibres of a pair
+template <typename T>
+__global__ void k_stiff_share(const double* __restrict__ prm, const double* __restrict__ rprm, const double* __restrict__ rep, const T* __restrict__ pos,
+                              const T* __restrict__ pax, const int* __restrict__ nbr, const int* __restrict__ ncount, T* share, int N, int K) {
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    if (n >= N) return;
+    const long long base = (long long)r * N;
+    share[base + n] = fibre_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n]);
+}
+
 // k_forces: (MERGED: the rebuild decision and this fibre's new row first) forces and torques of the new state,
 // record parts, blow-up flag, step bookkeeping. mode bit 0: end-of-step bookkeeping; bit 1: observe (record into
 // the extra slot, no flags, no rebuild)
@@ -677,7 +787,7 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
                          double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, const T* __restrict__ quat,
                          T* force, T* torque, int* nbr, int* ncount, int* cell_count, const int* __restrict__ cell_slots, T* drift,
                          double* partial, double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap,
-                         int total_cells, int needs_pairs, int mode) {
+                         int total_cells, int needs_pairs, int mode, const T* share) {
     __shared__ double red10[MAX_WARPS][10];
     __shared__ double redmin[MAX_WARPS];
     const int r = blockIdx.y;
@@ -718,7 +828,8 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
     double min_gap = __longlong_as_double(0x7ff0000000000000LL);  // +inf
     if (n < N) {
         const unsigned long long bad = fibre_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
-                                                       nbr + g * K, ncount[g], force, torque, vir, min_gap);
+                                                       nbr + g * K, ncount[g], force, torque, vir, min_gap,
+                                                       prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
         if (bad && !observe) {
             atomicOr(flags + F_BAD, bad);
             atomicMin(flags + F_BAD_STEP, (unsigned long long)step);

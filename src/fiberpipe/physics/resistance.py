@@ -88,3 +88,18 @@ def apply_transversely_isotropic(perpendicular: float, parallel: float, p: np.nd
     """(a delta + (b - a) pp) . v without forming the matrix (Eq. 2.38 applied to a vector)."""
     pv = np.sum(p * v, axis=-1, keepdims=True)
     return perpendicular * v + (parallel - perpendicular) * pv * p
+
+
+def short_time_diffusivities(aspect_ratio: float, rotational_diffusivity: float = 1.0) -> dict[str, float]:
+    """Isolated-fibre D_par0, D_perp0, D_T0 (b^2/t_s) and D_R0 (1/t_s) for D_R* = D_R t_s: Stokes-Einstein with the
+    resistance functions, D = k_B T / resistance, and k_B T t_s / (8 pi eta0 l^3) = Y^C D_R* (Eq. 2.62)."""
+    rf = resistance_functions(aspect_ratio)
+    rp2 = float(aspect_ratio) ** 2
+    d_par = 4.0 / 3.0 * rp2 * rf.Y_C / rf.X_A * rotational_diffusivity
+    d_perp = 4.0 / 3.0 * rp2 * rf.Y_C / rf.Y_A * rotational_diffusivity
+    return {
+        "D_par0": d_par,
+        "D_perp0": d_perp,
+        "D_T0": (d_par + 2.0 * d_perp) / 3.0,
+        "D_R0": float(rotational_diffusivity),
+    }

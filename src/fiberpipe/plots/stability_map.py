@@ -19,7 +19,7 @@ import matplotlib.ticker
 import numpy as np
 import xarray as xr
 
-from ..analysis.diffusion import short_time_diffusivities
+from ..physics.resistance import short_time_diffusivities
 from .common import COLOURS, layout, write_csv
 
 FAILURE_MARKERS = {"overlap": ("x", "runaway overlap"), "orientation": ("^", "orientation jump"), "nan": ("s", "NaN")}
