@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import require_cuda
+from gpu_probes import load_probes
 
 from fiberpipe import space
 from fiberpipe.backends.numpy_backend import NumpyBackend
@@ -56,12 +57,12 @@ def _pairs(rng, n):
 
 
 @pytest.mark.parametrize("dtype", ["double", "float"])
-def test_segment_contact(cp, gpu, dtype):
+def test_segment_contact(cp, dtype):
     rng = np.random.default_rng(1)
     n = 100_000
     s, pi, pj = _pairs(rng, n)
     ref = segment_contact(s, pi, pj, 10.0)
-    fn = gpu.load_module(np.float64 if dtype == "double" else np.float32)["k_test_contact"]
+    fn = load_probes(np.float64 if dtype == "double" else np.float32)["k_test_contact"]
     out = cp.zeros((n, 9))
     _launch(cp, fn, n, (cp.asarray(s), cp.asarray(pi), cp.asarray(pj), np.float64(10.0), np.int32(n), out))
     out = cp.asnumpy(out)
@@ -73,10 +74,10 @@ def test_segment_contact(cp, gpu, dtype):
         assert np.max(np.abs(out[:, 2] - ref.gap)) <= 1e-4
 
 
-def test_minimum_image_and_force(cp, gpu):
+def test_minimum_image_and_force(cp):
     rng = np.random.default_rng(2)
     n = 50_000
-    m = gpu.load_module(np.float64)
+    m = load_probes(np.float64)
     s = rng.uniform(-300, 300, size=(n, 3))
     box = np.array([100.0, 90.0, 80.0])
     out = cp.zeros((n, 3))
@@ -90,12 +91,12 @@ def test_minimum_image_and_force(cp, gpu):
     assert np.max(np.abs(cp.asnumpy(f) - ref) / np.abs(ref).max()) <= 4e-16
 
 
-def test_philox_words_bit_identical_and_normals(cp, gpu):
+def test_philox_words_bit_identical_and_normals(cp):
     rng = np.random.default_rng(3)
     n = 20_000
     counter = rng.integers(0, 2**32, size=(n, 4), dtype=np.uint64).astype(np.uint32)
     out = cp.zeros((n, 4), dtype=np.uint32)
-    m = gpu.load_module(np.float64)
+    m = load_probes(np.float64)
     _launch(cp, m["k_test_philox"], n, (cp.asarray(counter), np.uint32(123456789), np.uint32(77), np.int32(n), out))
     assert np.array_equal(cp.asnumpy(out), noise.philox4x32(counter, (123456789, 77)))
     z = cp.zeros((n, 6))

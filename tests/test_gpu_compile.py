@@ -14,7 +14,8 @@ import subprocess
 import numpy as np
 import pytest
 
-from fiberpipe.backends.kernel_source import FLEXIBLE_KERNELS, PLAIN, compile_options, kernel_source, rigid_name_expressions
+from fiberpipe.backends.kernel_source import FLEXIBLE_KERNELS, compile_options, kernel_source, rigid_name_expressions
+from gpu_probes import PLAIN, name_expressions, probe_source
 
 NVCC = shutil.which("nvcc")
 pytestmark = pytest.mark.skipif(NVCC is None, reason="nvcc is not available")
@@ -44,7 +45,19 @@ def test_rigid_kernels_compile_with_every_instantiation(tmp_path, dtype):
     registers = _compile(tmp_path, source, compile_options(dtype), "rigid")
     mangled = [e for e in registers if e.startswith("_ZN2fp")]
     assert len(mangled) == len(names), sorted(registers)
-    assert set(PLAIN) <= set(registers)
+    assert not any(e.startswith("k_") for e in registers), sorted(registers)  # the package's source has no probe
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_probe_kernels_compile_after_the_rigid_source(tmp_path, dtype):
+    """tests/kernels/probes.cu appended to rigid.cu, as tests/gpu_probes.py hands it to NVRTC."""
+    source = probe_source()
+    assert not NOT_IN_NVRTC.search(source)
+    names = name_expressions(dtype)
+    source += "\nvoid* fp_probe_instances[] = {" + ", ".join(f"(void*)&{expr}" for expr in names.values()) + "};\n"
+    registers = _compile(tmp_path, source, compile_options(dtype), "probes")
+    assert set(PLAIN) <= set(registers), sorted(registers)
+    assert all(any(k in e for e in registers) for k in names), sorted(registers)
 
 
 def test_flexible_kernels_compile(tmp_path):

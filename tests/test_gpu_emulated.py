@@ -1,6 +1,6 @@
 """The CuPy backend run on the CPU: its kernels' per-fibre bodies compiled for the host, cupy replaced by a stub.
 
-kernels/host_harness.cu emulates every kernel of kernels/rigid.cu serially with the very same per-fibre code
+tests/kernels/host_harness.cu emulates every kernel of kernels/rigid.cu serially with the very same per-fibre code
 (fibre_integrate, fibre_list, fibre_forces); a stub ``cupy`` (numpy arrays, kernels called through ctypes,
 graph capture recorded and replayed) lets fiberpipe.backends.cupy_backend run unchanged. This checks the
 backend's host logic (layouts, ping-pong counters, records, snapshots, replays, blow-up handling) and the
@@ -31,6 +31,7 @@ from parity import compare_records, compare_states, rel, sheared_start
 pytestmark = pytest.mark.slow
 
 KERNELS = Path(fiberpipe.__file__).parent / "kernels"
+HARNESS = Path(__file__).resolve().parent / "kernels" / "host_harness.cu"
 
 
 @pytest.fixture(scope="module")
@@ -39,7 +40,7 @@ def host_library(tmp_path_factory):
     if nvcc is None:
         pytest.skip("nvcc is not available")
     out = tmp_path_factory.mktemp("fp_host") / "libfiberpipe_host.so"
-    cmd = [nvcc, "-std=c++17", "-Xcompiler", "-fPIC", "-shared", str(KERNELS / "host_harness.cu"), "-o", str(out)]
+    cmd = [nvcc, "-std=c++17", "-Xcompiler", "-fPIC", "-shared", f"-I{KERNELS}", str(HARNESS), "-o", str(out)]
     res = subprocess.run(cmd, capture_output=True, text=True)
     if res.returncode != 0:
         pytest.fail(f"host harness does not build:\n{res.stderr}")

@@ -28,6 +28,9 @@ import traceback
 
 import numpy as np
 
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "tests"))
+from gpu_probes import load_probes  # noqa: E402  (the probe kernels of tests/kernels/probes.cu)
+
 THESIS_H100_US_PER_STEP = {1600: 65.0, 6400: 78.0, 25600: 180.0}  # thesis's CUDA program on one H100 (issue 4)
 
 _LOG: list[str] = []
@@ -164,7 +167,7 @@ def part_env(res, args):
     info["copy_TBps"] = round(2 * a.nbytes / float(np.median(times[1:])) / 1e12, 3)
     del a, b
     for dt_name, dt in (("fp32", np.float32), ("fp64", np.float64)):
-        fn = cb.load_module(dt)["k_flops"]
+        fn = load_probes(dt)["k_flops"]
         blocks, threads, iters = props["multiProcessorCount"] * 16, 256, 4096
         out = cp.zeros(blocks * threads, dtype=dt)
         fn((blocks,), (threads,), (out, np.int32(iters), dt(1.0)))
@@ -215,12 +218,12 @@ def part_formulas(res, args):
     grid = ((n + 127) // 128,)
     for label, dt in (("f64", np.float64), ("f32", np.float32)):
         o = cp.zeros((n, 9))
-        cb.load_module(dt)["k_test_contact"](grid, (128,), (cp.asarray(s), cp.asarray(pi), cp.asarray(pj), np.float64(10.0), np.int32(n), o))
+        load_probes(dt)["k_test_contact"](grid, (128,), (cp.asarray(s), cp.asarray(pi), cp.asarray(pj), np.float64(10.0), np.int32(n), o))
         o = cp.asnumpy(o)
         out[f"contact_gap_maxabs_{label}"] = float(np.max(np.abs(o[:, 2] - ref.gap)))
         out[f"contact_ut_maxabs_{label}"] = float(max(np.max(np.abs(o[:, 0] - ref.u)), np.max(np.abs(o[:, 1] - ref.t))))
         out[f"contact_identical_{label}"] = float(np.mean((o[:, 0] == ref.u) & (o[:, 1] == ref.t) & (o[:, 2] == ref.gap)))
-    m = cb.load_module(np.float64)
+    m = load_probes(np.float64)
     sv = rng.uniform(-300, 300, size=(n, 3))
     mi = cp.zeros((n, 3))
     m["k_test_minimum_image"](grid, (128,), (cp.asarray(sv), np.int32(n), np.float64(100.0), np.float64(90.0), np.float64(80.0), np.float64(37.3), mi))
@@ -478,7 +481,7 @@ def _kernel_breakdown(scene_small, st_small, scene_large, st_large):
             e1.record(dev.stream)
             e1.synchronize()
             row["step_device_us"] = round(cp.cuda.get_elapsed_time(e0, e1) * 1e3 / (8 * dev.graph_steps), 2)
-            empty = dev.fns["k_test_force"]
+            empty = load_probes(np.float32)["k_test_force"]
             nothing = cp.zeros(1)
             dev.stream.begin_capture()
             for _ in range(200):

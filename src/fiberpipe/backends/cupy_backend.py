@@ -36,7 +36,7 @@ except ImportError:
 except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
     raise ImportError(f"no usable CUDA device ({exc})") from exc
 
-from .kernel_source import PLAIN, compile_options, kernel_source, rigid_name_expressions
+from .kernel_source import compile_options, kernel_source, rigid_name_expressions
 from .rigid_layout import R_STEP_F, R_STEP_I, R_STRIDE, kernel_constants, raise_blowup, record_from_row
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
@@ -62,9 +62,7 @@ def load_module(dtype, extra=()):
     if key not in _MODULES:
         names = rigid_name_expressions(dtype)
         mod = cp.RawModule(code=kernel_source(), options=compile_options(dtype, extra), name_expressions=list(names.values()))
-        fns = {k: mod.get_function(v) for k, v in names.items()}
-        fns.update({k: mod.get_function(k) for k in PLAIN})
-        _MODULES[key] = fns
+        _MODULES[key] = {k: mod.get_function(v) for k, v in names.items()}
     return _MODULES[key]
 
 

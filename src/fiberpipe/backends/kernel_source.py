@@ -12,9 +12,8 @@ import re
 import numpy as np
 
 KERNEL_FILES = ("philox.cuh", "physics.cuh", "rigid.cu")
-TEMPLATED = ("k_bin", "k_build_list", "k_test_contact", "k_test_force", "k_test_minimum_image", "k_flops")
+TEMPLATED = ("k_bin", "k_build_list")
 TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
-PLAIN = ("k_test_philox", "k_test_normals")
 FLEXIBLE_KERNELS = ("k_frames", "k_pairs", "k_gather", "k_joints", "k_rates", "k_add_loads", "k_joint_velocity", "k_joint_solve")
 """The extern "C" kernels of flexible.cu (float64 only)."""
 

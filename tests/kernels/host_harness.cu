@@ -3,7 +3,7 @@
 // Each h_<kernel>_<f|d> takes the kernel's grid (gx, gy, bx) and exactly the kernel's arguments, and runs the
 // same per-fibre bodies (fibre_integrate, fibre_list, fibre_forces) thread by thread; block reductions become
 // serial sums and atomics plain updates. Built by tests/test_gpu_emulated.py with
-//   nvcc -std=c++17 -Xcompiler -fPIC -shared host_harness.cu -o libfiberpipe_host.so
+//   nvcc -std=c++17 -Xcompiler -fPIC -shared -I src/fiberpipe/kernels tests/kernels/host_harness.cu -o libfiberpipe_host.so
 // (nvcc only as the host compiler driver; nothing runs on a device).
 #include <cmath>
 #include <cstring>
