@@ -84,8 +84,9 @@ def main(argv=None) -> int:
     cfg = yaml.safe_load(Path(args.config).read_text())
     cfg["figures"] = {"fig3_6": cfg["figures"]["fig3_6"]}
     plan = fiberplan.build(cfg, "/tmp/thesis_slice")
-    panel = plan.figures["fig3_6"]["panels"][1]
-    sims = [s for row in panel["points"] for s in plan.points[row["point"]]]
+    rows = plan.figures["fig3_6"]["points"]  # panel (b): the second panel's rows
+    panel_b = [r for r in rows if r["panel"] == list(dict.fromkeys(r["panel"] for r in rows))[1]]
+    sims = [s for row in panel_b for s in plan.points[row["point"]]]
     batches = sorted({plan.batch_of[s] for s in sims if s in plan.batch_of})[:args.max_batches]
     rows = []
     for b in batches:

@@ -67,9 +67,10 @@ def test_the_thesis_plan_batches_seeds_and_peclet_numbers_of_one_scene(tmp_path)
     batched = set(plan.batch_of)
     assert not any(plan.sims[s].parent or plan.sims[s].scene.get("model") == "flexible" for s in batched)
     # Fig. 3.6(b): its 10 Pe x 3 seeds at N = 3200 run as fewer jobs than points (Pe of one dt and regime together)
-    fig = plan.figures["fig3_6"]["panels"][1]
-    sims = [s for row in fig["points"] for s in plan.points[row["point"]]]
-    assert all(s in plan.batch_of for s in sims) and len({plan.batch_of[s] for s in sims}) < len(fig["points"])
+    rows = plan.figures["fig3_6"]["points"]
+    panel_b = [r for r in rows if r["panel"] == list(dict.fromkeys(r["panel"] for r in rows))[1]]
+    sims = [s for row in panel_b for s in plan.points[row["point"]]]
+    assert all(s in plan.batch_of for s in sims) and len({plan.batch_of[s] for s in sims}) < len(panel_b)
 
 
 def test_finished_simulations_are_not_batched_again_and_a_new_seed_reruns_nothing_else(tmp_path):

@@ -61,6 +61,19 @@ def job_counts(text: str) -> dict[str, int]:
     return counts
 
 
+def rows_of(plan, fig: str, **columns) -> list[dict]:
+    """The input rows of figure ``fig`` whose ``columns`` have the given values."""
+    return [r for r in plan.figures[fig]["points"] if all(r.get(k) == v for k, v in columns.items())]
+
+
+def points_of(plan, fig: str, **columns) -> set[str]:
+    return {r["point"] for r in rows_of(plan, fig, **columns)}
+
+
+def panel_labels(plan, fig: str) -> list:
+    return list(dict.fromkeys(r.get("panel") for r in plan.figures[fig]["points"]))
+
+
 # ---- fast: structure -----------------------------------------------------------------------------------
 def test_lint_is_clean():
     res = snakemake("--lint", check=False)
@@ -90,7 +103,7 @@ def test_dry_run_builds_every_figure(configfile, tmp_path_factory):
     plan = fiberplan.build(load(configfile or "config.yaml"))
     figure_jobs = sum(v for k, v in counts.items() if k.startswith("figure_fig"))
     assert figure_jobs == len(plan.figures) >= 13
-    assert counts["figure_spec"] == len(plan.figures)
+    assert "figure_spec" not in counts  # the figure inputs are plan tables (results/plan), written at parse time
     assert {"fig3_2", "fig3_12", "figA_1", "figA_2"} <= set(plan.figures)
     assert set(fiberplan_flexible.FIGURE_IDS) <= set(plan.figures)  # Figs. 4.3-4.10
     assert counts["simulate"] + counts.get("batch_member", 0) == len(plan.sims)
@@ -110,26 +123,27 @@ def test_thesis_config_has_the_thesis_parameters():
     ends = {round(s.scene["t_end"], 6) for s in plan.sims.values() if not s.parent}
     assert ends == {100.0}  # t* = 100 (strain 100 under shear)
     assert all(s.scene["interaction"]["f_rep"] == 150 and s.scene["interaction"]["a_rep"] == 20 for s in plan.sims.values())
-    rheo = [s for s in plan.sims.values() if s.point in {r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]}]
+    rheo = [s for s in plan.sims.values() if s.point in points_of(plan, "fig3_6")]
     assert {s.scene["n_fibers"] for s in rheo} == {3200}
     # Fig. 3.8 is the Pe = 1e5 run of Fig. 3.6(b): one simulation serves both
-    assert plan.figures["fig3_8"]["point"]["point"] in {r["point"] for r in plan.figures["fig3_6"]["panels"][1]["points"]}
+    assert points_of(plan, "fig3_8") <= points_of(plan, "fig3_6", panel=panel_labels(plan, "fig3_6")[1])
 
 
 def test_inertial_figures_reach_the_scene_and_share_runs():
     """Figs. A.1-A.2: m* reaches the scene (key `mass`) and the point name, the inertialess reference of A.1 is a
     point of A.2, nL^3 gives phi by Eq. 2.122, and the thesis's cupy config runs the inertial model on numpy."""
     plan = fiberplan.build(load("config.yaml"))
-    a1, a2 = plan.figures["figA_1"], plan.figures["figA_2"]
+    a1 = rows_of(plan, "figA_1", role="inertial")
+    (a1_ref,) = rows_of(plan, "figA_1", role="inertialess")
     spec = load("config.yaml")["figures"]["figA_1"]
-    masses = [plan.sims[plan.points[r["point"]][0]].scene["mass"] for r in a1["points"]]
-    assert masses == spec["mass"] and all(f"_m{r['mass']:g}-" in r["point"] for r in a1["points"])
-    ref = plan.sims[plan.points[a1["inertialess"]["point"]][0]].scene
+    masses = [plan.sims[plan.points[r["point"]][0]].scene["mass"] for r in a1]
+    assert masses == spec["mass"] and all(f"_m{r['mass']:g}-" in r["point"] for r in a1)
+    ref = plan.sims[plan.points[a1_ref["point"]][0]].scene
     assert "mass" not in ref and ref["init"] == "random"
-    assert a1["inertialess"]["point"] in {r["point"] for r in a2["inertialess"]}
+    assert a1_ref["point"] in points_of(plan, "figA_2", role="inertialess")
     rp = spec["aspect_ratio"]
     assert ref["volume_fraction"] == pytest.approx(spec["nL3"] * fiberplan.fiber_volume(rp) / (2 * rp) ** 3, rel=2e-3)
-    assert [r["nL3"] for r in a2["inertial"]] == load("config.yaml")["figures"]["figA_2"]["nL3"]
+    assert [r["nL3"] for r in rows_of(plan, "figA_2", role="inertial")] == load("config.yaml")["figures"]["figA_2"]["nL3"]
     thesis = fiberplan.build(load("thesis.yaml"))
     inertial = [s for s in thesis.sims.values() if s.scene.get("mass")]
     assert inertial and {s.scene["backend"] for s in inertial} == {"numpy"} and thesis.warnings
@@ -176,8 +190,9 @@ def test_chapter4_points_scale_the_thesis_protocol(configfile):
     for sim in nd:
         assert sim.scene["protocol"]["rest_from"] == pytest.approx(spec["never_dried"]["rest_from"] * scale, abs=dt)
     figs = plan.figures
-    assert {r["point"] for c in figs["fig4_4"]["curves"] for r in c["dried"] + c["never_dried"]} == {s.point for s in nd + dr}
-    snaps = {c[w]["point"] for c in figs["fig4_5"]["cases"] for w in ("dried", "never_dried")}
+    assert points_of(plan, "fig4_4") == {s.point for s in nd + dr}
+    assert points_of(plan, "fig4_4", protocol="dr") == {s.point for s in dr}
+    snaps = points_of(plan, "fig4_5")
     assert snaps <= {s.point for s in nd + dr}  # the snapshots reuse grid runs
 
 
@@ -233,13 +248,13 @@ def test_bad_config_fails_naming_the_key(tmp_path):
 
 def test_scenes_shared_between_figures_run_once():
     plan = fiberplan.build(load("config.yaml"))
-    phase_map = {r["point"] for r in plan.figures["fig3_5"]["points"]}
-    snapshots = {r["point"] for r in plan.figures["fig3_3"]["points"]}
+    phase_map = points_of(plan, "fig3_5")
+    snapshots = points_of(plan, "fig3_3")
     assert snapshots <= phase_map  # Fig. 3.3/3.4 reuse the phase-map runs at r_p = 5
-    rest = {r["point"] for r in plan.figures["fig3_9"]["points"]}
+    rest = points_of(plan, "fig3_9")
     assert rest <= phase_map  # the nematic-at-rest runs are phase-map runs too
-    shared_pe = {r["point"] for r in plan.figures["fig3_6"]["panels"][1]["points"]}
-    fig37 = {r["point"] for c in plan.figures["fig3_7"]["curves"] for r in c["points"]}
+    shared_pe = points_of(plan, "fig3_6", panel=panel_labels(plan, "fig3_6")[1])
+    fig37 = points_of(plan, "fig3_7")
     assert shared_pe & fig37  # (r_p, phi) of Fig. 3.6(b) at Pe = 1, 10, 100 serve Fig. 3.7
     assert len(plan.sims) == len(set(plan.sims))
     for sim in rigid_sims(plan):  # readable names: the parameters are in the path (chapter 4: flex_...)
@@ -250,10 +265,9 @@ def test_scenes_shared_between_figures_run_once():
 def test_stress_twin_reuses_the_thesis_runs_and_adds_spheroid_ones():
     """fig3_6_spheroid plots fig3_6's points (the same simulations) and a twin of each with stress: spheroid."""
     plan = fiberplan.build(load("tiny.yaml"))
-    forms = plan.figures["fig3_6_spheroid"]["forms"]
-    thesis = {r["point"] for p in forms["thesis"] for r in p["points"]}
-    spheroid = {r["point"] for p in forms["spheroid"] for r in p["points"]}
-    assert thesis == {r["point"] for p in plan.figures["fig3_6"]["panels"] for r in p["points"]}
+    thesis = points_of(plan, "fig3_6_spheroid", form="thesis")
+    spheroid = points_of(plan, "fig3_6_spheroid", form="spheroid")
+    assert thesis == points_of(plan, "fig3_6")
     assert len(spheroid) == len(thesis) and not spheroid & thesis
     for point in spheroid:
         assert plan.point_meta[point]["stress"] == "spheroid" and "_spheroid-" in point
@@ -284,11 +298,9 @@ def test_analysis_parameters_do_not_rename_simulations():
 def test_time_step_and_duration_rules():
     cfg = load("config.yaml")
     plan = fiberplan.build(cfg)
-    nematic = {c["point"] for c in plan.figures["fig3_12"]["curves"]} | {r["point"] for r in plan.figures["fig3_9"]["points"]}
-    a1, a2 = plan.figures["figA_1"], plan.figures["figA_2"]  # dilute, with their own fixed dt (timestep.dt)
-    fixed = {r["point"]: cfg["figures"][f]["timestep"]["dt"]
-             for f, rows in (("figA_1", a1["points"] + [a1["inertialess"]]), ("figA_2", a2["inertial"] + a2["inertialess"]))
-             for r in rows}
+    nematic = points_of(plan, "fig3_12") | points_of(plan, "fig3_9")
+    # Figs. A.1, A.2: dilute, with their own fixed dt (timestep.dt)
+    fixed = {p: cfg["figures"][f]["timestep"]["dt"] for f in ("figA_1", "figA_2") for p in points_of(plan, f)}
     for sim in rigid_sims(plan):
         sc, pe = sim.scene, sim.scene["peclet"]
         if sim.point in fixed:
@@ -566,9 +578,8 @@ def test_fuzzed_configs_are_rejected_by_the_schema_or_the_plan_or_planned():
 def test_the_fig3_7_twin_plots_its_points_with_both_stress_models():
     """fig3_7_spheroid: every point of fig3_7 (the same simulations) and a stress: spheroid twin of each."""
     plan = fiberplan.build(load("tiny.yaml"))
-    forms = plan.figures["fig3_7_spheroid"]["forms"]
-    thesis = {r["point"] for c in forms["thesis"] for r in c["points"]}
-    assert thesis == {r["point"] for c in plan.figures["fig3_7"]["curves"] for r in c["points"]}
-    spheroid = {r["point"] for c in forms["spheroid"] for r in c["points"]}
+    thesis = points_of(plan, "fig3_7_spheroid", form="thesis")
+    assert thesis == points_of(plan, "fig3_7")
+    spheroid = points_of(plan, "fig3_7_spheroid", form="spheroid")
     assert len(spheroid) == len(thesis) and not spheroid & thesis
     assert all(plan.point_meta[p]["stress"] == "spheroid" for p in spheroid)

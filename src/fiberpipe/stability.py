@@ -114,6 +114,37 @@ def round_down_one_digit(x: float) -> float:
     return float(f"{math.floor(x / 10.0**exponent * (1.0 + 1e-12))}e{exponent}")
 
 
+def round_down_two_digits(x: float) -> float:
+    """x rounded down to two significant digits (3.94e-5 -> 3.9e-5)."""
+    e = math.floor(math.log10(x)) - 1
+    return float(f"{math.floor(x / 10.0**e * (1 + 1e-12)) * 10.0**e:.2g}")
+
+
+def isolated_rotational_diffusivity(peclet: float) -> float:
+    """D_R* of an isolated fibre in the scene's time unit: 1 for t_s = 1/D_R (at rest or Pe below
+    fiberpipe.scene.ROTATIONAL_TIME_SCALE_BELOW_PECLET), 1/Pe for t_s = 1/shear rate (Eq. 3.6)."""
+    from .scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET
+
+    return 1.0 if peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET else 1.0 / peclet
+
+
+def courant_dt(aspect_ratio: float, peclet: float, a_rep: float, courant: float, dt_max: float) -> float:
+    """The Courant-type time step of the workflow (config ``timestep.courant``): courant / (a_rep^2 r_p^2 D_R*),
+    D_R* of :func:`isolated_rotational_diffusivity`, capped at ``dt_max`` and rounded down to two digits."""
+    dt = courant / (a_rep * a_rep * aspect_ratio * aspect_ratio * isolated_rotational_diffusivity(peclet))
+    return round_down_two_digits(min(dt, dt_max))
+
+
+def dt_within_stability_law(dt: float, aspect_ratio: float, peclet: float, a_rep: float, f_rep: float) -> tuple[float, str]:
+    """A fixed ``dt`` kept where it lies inside the measured stability law (:func:`stability_law`), else half the
+    binding limit rounded down to one digit: (dt, "") or (safe dt, the binding mechanism and its limit)."""
+    limits = stability_law(aspect_ratio, peclet, a_rep, f_rep)
+    if limits and dt > min(limits.values()):
+        why = min(limits, key=limits.get)
+        return round_down_one_digit(0.5 * limits[why]), f"the AB2 {why} limit {limits[why]:.2g}"
+    return dt, ""
+
+
 ACCURACY_K_BROWNIAN = 2.0
 """Relative error of contact statistics per unit a_rep^2 D_perp* dt where Brownian steps drive the contacts (at rest,
 or Pe < 1e2). Measured at rest (docs/speed_accuracy.md): K = 1.2 +- 1.2 (contact pressure) and 0.2 +- 1.0 (D_T*)

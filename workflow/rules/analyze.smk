@@ -1,16 +1,17 @@
-# Analyses: `fiberpipe analyze KIND` over every seed of a point. They read trajectories and never write them;
-# their parameters (config `analysis`) are rule params, so changing one re-runs only analyses and figures.
+# Analyses: `fiberpipe analyze KIND` over every seed of a point, one per row of the plan's analyses.tsv. They read
+# trajectories and never write them; their parameters (config `analysis`, the table's `args`) are rule params, so
+# changing one re-runs only analyses and figures.
 
 
 rule analyze:
     input:
-        point_trajs,
+        lambda wildcards: analysis_row(wildcards)["trajs"],
     output:
         f"{RESULTS}/analysis/{{point}}/{{kind}}.nc",
     log:
         f"{RESULTS}/logs/analyze/{{point}}_{{kind}}.log",
     params:
-        args=analysis_args,
+        args=lambda wildcards: analysis_row(wildcards)["args"],
     threads: 1
     conda:
         "../envs/fiberpipe.yaml"

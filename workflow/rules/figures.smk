@@ -1,21 +1,7 @@
-# Figures: `python -m fiberpipe.plots.FIG` reads analysis outputs (snapshots: one trajectory frame) and writes
-# the PNG, the PDF and the plotted numbers (CSV). Captions for the report are in workflow/report/.
-
-
-rule figure_spec:
-    """What a figure plots (points, labels, analysis files, scale) as JSON, from the config's plan."""
-    output:
-        f"{RESULTS}/figures/{{fig}}.spec.json",
-    params:
-        text=figure_spec,
-    log:
-        f"{RESULTS}/logs/figures/{{fig}}_spec.log",
-    localrule: True
-    conda:
-        "../envs/fiberpipe.yaml"
-    script:
-        "../scripts/write_text.py"
-
+# Figures: one rule per row of the plan's figures.tsv. `python -m fiberpipe.plots FIG` (the module that declares
+# FIG, fiberpipe.plots.figure_modules) reads the figure's points table (results/plan/figures/FIG.tsv: parameters and
+# analysis files per plotted point) and the analysis outputs (snapshots: one trajectory frame) named there, and
+# writes the PNG, the PDF and the plotted numbers (CSV). Captions for the report are in workflow/report/.
 
 # the comparison with the thesis in each caption: the '# thesis:' lines of the figure's CSV (plots/thesis_values.py);
 # an object of fixed repr, so that Snakemake sees no changed parameter
@@ -26,15 +12,15 @@ from fiberpipe.plots.thesis_values import Caption as ThesisCaption  # noqa: E402
 REPORT_CATEGORIES = {"fig3": "Chapter 3", "fig4": "Chapter 4", "figA": "Appendix A"}
 
 
-for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report caption
+for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own inputs and report caption
 
     rule:
         name:
             f"figure_{_fig}"
         input:
-            data=figure_inputs_for(_fig),
-            spec=f"{RESULTS}/figures/{_fig}.spec.json",
-            code=figure_code(_fig),  # editing a figure script re-makes its figure
+            data=TABLES.figure_inputs.get(_fig, []),  # the analysis outputs (and snapshot trajectories) it plots
+            points=TABLES.figures[_fig]["points"],
+            code=module_files(TABLES.figures[_fig]["module"]),  # editing a figure script re-makes its figure
         output:
             png=report(
                 f"{RESULTS}/figures/{_fig}.png",
@@ -47,7 +33,8 @@ for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report 
         log:
             f"{RESULTS}/logs/figures/{_fig}.log",
         params:
-            module=f"fiberpipe.plots.{_fig}",
+            figure=_fig,
+            args=figure_arguments(_fig),
             thesis=ThesisCaption(_fig),  # the caption's table of the thesis's values (plots/thesis_values.py)
         threads: 1
         conda:
@@ -57,5 +44,5 @@ for _fig in FIGURE_IDS:  # one rule per figure, so that each has its own report 
             mem_mb=config["resources"]["figure"]["mem_mb"],
             cpus_per_task=1,
         shell:
-            "MPLBACKEND=Agg python -m {params.module} --spec {input.spec} "
+            "MPLBACKEND=Agg python -m fiberpipe.plots {params.figure} --points {input.points} {params.args} "
             "--png {output.png} --pdf {output.pdf} --csv {output.csv} > {log} 2>&1"

@@ -1,4 +1,5 @@
-# Simulations: one per scene and seed, named by its parameters plus a hash of the full scene. Where the config
+# Simulations: one per row of the plan's simulations.tsv (a scene and a seed), named by its parameters plus a hash of
+# the full scene. Where the config
 # asks for batches (`batch: {max_replicas, max_fibres}`), simulations that differ only in seed and Pe run as the
 # replicas of one `fiberpipe simulate` (one GPU job); each member's trajectory is then linked to its own name, so
 # analyses, figures and reuse by name are the same either way.
@@ -9,7 +10,7 @@ rule scene:
     output:
         f"{RESULTS}/sims/{{sim}}/scene.yaml",
     params:
-        text=sim_scene_yaml,
+        text=lambda wildcards: scene_yaml(sim_row(wildcards)["scene"]),
     log:
         f"{RESULTS}/logs/scene/{{sim}}.log",
     localrule: True
@@ -27,17 +28,17 @@ rule simulate:
     output:
         traj=f"{RESULTS}/sims/{{sim}}/traj.nc",
     wildcard_constraints:
-        sim=names_regex(s for s in PLAN.sims if s not in PLAN.batch_of),
+        sim=names_regex(TABLES.unbatched()),
     log:
         f"{RESULTS}/logs/simulate/{{sim}}.log",
     params:
-        backend=lambda wildcards: PLAN.sims[wildcards.sim].scene["backend"],  # numpy for the inertial model
+        backend=lambda wildcards: sim_row(wildcards)["backend"],  # numpy for the inertial model
     threads: 1
     conda:
         "../envs/fiberpipe.yaml"
     resources:
-        runtime=sim_runtime,
-        mem_mb=sim_mem,
+        runtime=lambda wildcards, attempt: runtime_minutes(sim_row(wildcards)["seconds"], attempt),
+        mem_mb=lambda wildcards, attempt: memory_mb(sim_row(wildcards)["n_fibers"], attempt),
         cpus_per_task=1,
         **sim_gpu_resources(),
     shell:
@@ -50,7 +51,7 @@ rule batch_scene:
     output:
         f"{RESULTS}/batches/{{batch}}/scene.yaml",
     params:
-        text=batch_scene_yaml,
+        text=lambda wildcards: scene_yaml(TABLES.batches[wildcards.batch]["scene"]),
     log:
         f"{RESULTS}/logs/batch_scene/{{batch}}.log",
     localrule: True
@@ -70,14 +71,14 @@ rule simulate_batch:
     log:
         f"{RESULTS}/logs/simulate_batch/{{batch}}.log",
     params:
-        traj=lambda wildcards: PLAN.batch_traj(wildcards.batch),
-        backend=lambda wildcards: PLAN.sims[PLAN.batches[wildcards.batch][0]].scene["backend"],
+        traj=lambda wildcards: TABLES.batches[wildcards.batch]["traj"],
+        backend=lambda wildcards: TABLES.batches[wildcards.batch]["backend"],
     threads: 1
     conda:
         "../envs/fiberpipe.yaml"
     resources:
-        runtime=batch_runtime,
-        mem_mb=batch_mem,
+        runtime=lambda wildcards, attempt: runtime_minutes(TABLES.batches[wildcards.batch]["seconds"], attempt),
+        mem_mb=lambda wildcards, attempt: memory_mb(TABLES.batches[wildcards.batch]["n_fibers"], attempt),
         cpus_per_task=1,
         **sim_gpu_resources(),
     shell:
@@ -89,13 +90,13 @@ rule simulate_batch:
 rule batch_member:
     """A member's trajectory under its own name: a hard link to its batch's replica file (a copy across devices)."""
     input:
-        done=lambda wildcards: f"{RESULTS}/batches/{PLAN.batch_of[wildcards.sim]}/done",
+        done=lambda wildcards: f"{RESULTS}/batches/{sim_row(wildcards)['batch']}/done",
     output:
         traj=f"{RESULTS}/sims/{{sim}}/traj.nc",
     wildcard_constraints:
-        sim=names_regex(PLAN.batch_of),
+        sim=names_regex(TABLES.batched()),
     params:
-        member=lambda wildcards: PLAN.batch_member_file(wildcards.sim),
+        member=lambda wildcards: TABLES.member_file(wildcards.sim),
     log:
         f"{RESULTS}/logs/batch_member/{{sim}}.log",
     localrule: True

@@ -18,7 +18,8 @@ from __future__ import annotations
 import copy
 import math
 
-from fiberplan import Plan, fmt, short_hash, sig
+from fiberpipe.scene import FLEXIBLE_DEFAULTS
+from plan_model import Plan, figure_input, fmt, row, short_hash, sig
 
 FIGURE_IDS = ("fig4_3", "fig4_4", "fig4_5", "fig4_6", "fig4_7", "fig4_8", "fig4_9", "fig4_10")
 WINDOW_KINDS = ("stress", "segregation", "clusters", "elastic")
@@ -120,23 +121,19 @@ class Chapter4:
         }  # fmt: skip
         return plan.register_point(point, scene, meta, meta["seeds"])
 
-    # ---- rows of the figure specs ---------------------------------------------------------------------------
-    def row(self, point: str, kinds) -> dict:
-        return {"point": point, **self.plan.point_meta[point], "files": {k: self.plan.analysis(point, k) for k in kinds}}
-
-    def curves(self, kinds, dried_only: bool = False) -> list[dict]:
-        """One curve per mu over A_N: ND and DR rows (DR only for ``dried_only``)."""
+    # ---- rows of the figure inputs -----------------------------------------------------------------------------
+    def rows(self, kinds, dried_only: bool = False, frictions=None, traj: bool = False) -> list[dict]:
+        """Per mu (``frictions``, default all), the ND rows over the A_N grid, then the DR rows (only the DR rows
+        with ``dried_only``); a row's ``protocol`` column (nd, dr) says which."""
         out = []
-        for mu in self.spec["friction"]:
-            c = {"friction": mu, "dried": [self.row(self.dr[(mu, a)], kinds) for a in self.spec["attraction"]]}
-            if not dried_only:
-                c["never_dried"] = [self.row(self.nd[(mu, a)], kinds) for a in self.spec["attraction"]]
-            out.append(c)
+        for mu in self.spec["friction"] if frictions is None else frictions:
+            for table in ((self.dr,) if dried_only else (self.nd, self.dr)):
+                out += [row(self.plan, table[(mu, a)], kinds, traj=traj) for a in self.spec["attraction"]]
         return out
 
     def scale_note(self) -> str:
         sc, s = self.spec["scene"], self.spec["seeds"]
-        it = {"f_rep": 150, "a_rep": 20, "a_att": 35, **sc.get("interaction", {})}
+        it = {**FLEXIBLE_DEFAULTS["interaction"], **sc.get("interaction", {})}
         t = self.schedule()["t"]
         return (f"{self.plan.config['label']} scale: N_fib = {sc['n_fibers']} x {sc['segments']} segments, "
                 f"r_p = {fmt(sc['aspect_ratio'])}, Phi_min = {fmt(sc['volume_fraction'])}, S_eff = {fmt(sc.get('stiffness', 0.05))}, "
@@ -145,9 +142,10 @@ class Chapter4:
                 f"seeds ND {len(s['never_dried'])} / DR {len(s['dried'])}, "
                 f"backend = {self.spec.get('backend', self.plan.config['backend'])}")  # fmt: skip
 
-    def base(self, title: str) -> dict:
-        return {"title": title, "scale": self.scale_note(), "friction": list(self.spec["friction"]),
-                "attraction": list(self.spec["attraction"]), "time_scale": self.scale}
+    def figure(self, title: str, points: list[dict], **options) -> dict:
+        """A chapter-4 figure input: its rows and the grid's options (friction, attraction, time_scale)."""
+        return figure_input(title, self.scale_note(), points, friction=list(self.spec["friction"]),
+                            attraction=list(self.spec["attraction"]), time_scale=self.scale, **options)
 
 
 def chapter4(plan: Plan, spec: dict) -> Chapter4:
@@ -162,55 +160,52 @@ def fig4_3(plan: Plan, spec: dict) -> dict:
     mu = spec["transient_friction"]
     if mu not in spec["friction"]:
         raise ValueError(f"figures.chapter4.transient_friction = {mu} is not one of figures.chapter4.friction")
-    curves = [{"attraction": a, "dried": ch.row(ch.dr[(mu, a)], ["stress"]), "never_dried": ch.row(ch.nd[(mu, a)], ["stress"])}
-              for a in spec["attraction"]]  # fmt: skip
-    return {**ch.base(f"Fig. 4.3: Delta eta_r vs t* (mu = {fmt(mu)})"), "transient_friction": mu, "curves": curves}
+    return ch.figure(f"Fig. 4.3: Delta eta_r vs t* (mu = {fmt(mu)})", ch.rows(["stress"], frictions=[mu]), transient_friction=mu)
 
 
 def fig4_4(plan: Plan, spec: dict) -> dict:
     ch = chapter4(plan, spec)
-    return {**ch.base("Fig. 4.4: eta_r vs A_N, ND, DR and their difference"), "curves": ch.curves(["stress"])}
+    return ch.figure("Fig. 4.4: eta_r vs A_N, ND, DR and their difference", ch.rows(["stress"]))
 
 
 def fig4_5(plan: Plan, spec: dict) -> dict:
+    """The snapshot cases (``case``: their index), ND and DR rows each, and the times of their panels (options)."""
     ch = chapter4(plan, spec)
     snap = spec["snapshots"]
     t = ch.schedule()["t"]
-    cases = []
-    for mu, a_n in snap["cases"]:
-        nd, dr = ch.row(ch.nd[(mu, a_n)], []), ch.row(ch.dr[(mu, a_n)], [])
-        nd["traj"], dr["traj"] = plan.trajs(nd["point"])[0], plan.trajs(dr["point"])[0]
-        cases.append({"friction": mu, "attraction": a_n, "never_dried": nd, "dried": dr})
+    points = []
+    for k, (mu, a_n) in enumerate(snap["cases"]):
+        points += [row(plan, ch.nd[(mu, a_n)], [], traj=True, case=k), row(plan, ch.dr[(mu, a_n)], [], traj=True, case=k)]
     times = {"never_dried": [{"label": f"ND (thesis t* {fmt(snap['never_dried_time'])})", "time": ch.time(snap["never_dried_time"])}],
              "dried": [{"label": f"DR {name}", "time": t[int(name[1]) - 1]} for name in snap["dried_times"]]}  # fmt: skip
-    return {**ch.base("Fig. 4.5: snapshots of ND and DR suspensions"), "cases": cases, "times": times}
+    return ch.figure("Fig. 4.5: snapshots of ND and DR suspensions", points, times=times)
 
 
 def fig4_6(plan: Plan, spec: dict) -> dict:
     ch = chapter4(plan, spec)
-    return {**ch.base("Fig. 4.6: stored elastic energy vs A_N"), "curves": ch.curves(["elastic"])}
+    return ch.figure("Fig. 4.6: stored elastic energy vs A_N", ch.rows(["elastic"]))
 
 
 def fig4_7(plan: Plan, spec: dict) -> dict:
     ch = chapter4(plan, spec)
-    return {**ch.base("Fig. 4.7: intensity of segregation vs A_N"), "curves": ch.curves(["segregation"])}
+    return ch.figure("Fig. 4.7: intensity of segregation vs A_N", ch.rows(["segregation"]))
 
 
 def fig4_8(plan: Plan, spec: dict) -> dict:
     ch = chapter4(plan, spec)
-    return {**ch.base("Fig. 4.8: largest-cluster fraction vs A_N"), "curves": ch.curves(["clusters"])}
+    return ch.figure("Fig. 4.8: largest-cluster fraction vs A_N", ch.rows(["clusters"]))
 
 
 def fig4_9(plan: Plan, spec: dict) -> dict:
     ch = chapter4(plan, spec)
-    return {**ch.base("Fig. 4.9: R_g and volume of the DR clusters vs A_N"), "major_fraction": spec["major_fraction"],
-            "curves": ch.curves(["clusters"], dried_only=True)}
+    return ch.figure("Fig. 4.9: R_g and volume of the DR clusters vs A_N", ch.rows(["clusters"], dried_only=True),
+                     major_fraction=spec["major_fraction"])
 
 
 def fig4_10(plan: Plan, spec: dict) -> dict:
     ch = chapter4(plan, spec)
-    return {**ch.base("Fig. 4.10: contact separation vs A_N"), "curves": ch.curves(["elastic"])}
+    return ch.figure("Fig. 4.10: contact separation vs A_N", ch.rows(["elastic"]))
 
 
 FIGURES = {f: globals()[f] for f in FIGURE_IDS}
-"""Figure id -> builder, merged into fiberplan.FIGURES."""
+"""Figure id -> builder (fiberplan.FIGURES holds them with the chapter-3 ones)."""

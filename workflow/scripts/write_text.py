@@ -1,4 +1,4 @@
-"""Snakemake script of the `scene` and `figure_spec` rules: write params.text to the output, note it in the log."""
+"""Snakemake script of the `scene` and `batch_scene` rules: write params.text to the output, note it in the log."""
 from pathlib import Path
 
 snakemake = globals()["snakemake"]

@@ -1,8 +1,11 @@
-"""Shared helpers of the chapter-3 figure scripts (``python -m fiberpipe.plots.figN``).
+"""Shared helpers of the figure scripts (``python -m fiberpipe.plots FIG``; the registry: fiberpipe.plots).
 
-A figure script gets ``--spec SPEC.json`` (written by the workflow from its plan: points, parameters, analysis
-files, the scale line) and writes ``--png``, ``--pdf`` and ``--csv`` (the plotted numbers). It reads analysis
-outputs of ``fiberpipe analyze`` only; snapshot panels read one frame of a trajectory.
+A figure gets its points as a table (``--points POINTS.tsv``: one row per plotted point, the columns of its
+parameters and of what groups it, ``file_KIND`` for its analysis outputs and ``traj`` for a snapshot's
+trajectory), its title, scale line and options as arguments, and writes ``--png``, ``--pdf`` and ``--csv`` (the
+plotted numbers). It reads analysis outputs of ``fiberpipe analyze`` only; snapshot panels read one frame of a
+trajectory. The workflow writes the tables (workflow/scripts/plan_tables.py); a script or a test may as well call a
+module's ``plot(FigureInput(...), out)`` with rows of its own.
 """
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ import csv
 import json
 import math
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -27,18 +31,83 @@ MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
 COLOURS = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:gray"]
 
 
-def parse_args(description: str, argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=description)
-    p.add_argument("--spec", required=True, help="figure spec (JSON file written by the workflow)")
+@dataclass
+class FigureInput:
+    """What one figure plots: ``points`` (one dict per plotted point: its parameters, group columns, ``files``:
+    analysis kind -> output file, and ``traj`` for snapshots), plain ``options`` (e.g. ``block_strain``), the
+    ``title`` and the ``scale`` line printed under the plot."""
+
+    figure: str
+    points: list[dict]
+    options: dict = field(default_factory=dict)
+    title: str = ""
+    scale: str = ""
+
+    def option(self, key: str, default=None):
+        value = self.options.get(key)
+        return default if value is None else value
+
+
+def parse_args(description: str, figures, argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m fiberpipe.plots", description=description)
+    p.add_argument("figure", choices=figures)
+    p.add_argument("--points", required=True, help="table of the points (TSV: parameters, file_KIND, traj)")
+    p.add_argument("--title", default="")
+    p.add_argument("--scale", default="", help="the scale of the simulations, printed under the plot")
+    p.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                   help="a figure option; VALUE is JSON where it parses as JSON, else a string")
     p.add_argument("--png", required=True)
     p.add_argument("--pdf", required=True)
     p.add_argument("--csv", required=True)
     return p.parse_args(argv)
 
 
-def load_spec(path: str) -> dict:
-    with open(path) as fh:
-        return json.load(fh)
+def _value(text: str):
+    """A table cell or option value: JSON where it parses (numbers, lists, objects, null, strings in quotes),
+    True/False, inf/nan, else the text itself."""
+    if text in ("True", "False"):
+        return text == "True"
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    try:
+        return float(text)  # inf, nan
+    except ValueError:
+        return text
+
+
+def read_points(path: str) -> list[dict]:
+    """The rows of a points table: typed cells (an empty cell: no such key in that row), the ``file_KIND`` columns
+    gathered into ``files`` (kind -> path)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh, delimiter="\t"))
+    out = []
+    for r in rows:
+        point = {k: _value(v) for k, v in r.items() if v != "" and not k.startswith("file_") and k != "traj"}
+        point["files"] = {k[len("file_"):]: v for k, v in r.items() if k.startswith("file_") and v}
+        if r.get("traj"):
+            point["traj"] = r["traj"]
+        out.append(point)
+    return out
+
+
+def figure_input(args: argparse.Namespace) -> FigureInput:
+    options = {}
+    for item in args.option:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--option {item!r}: expected KEY=VALUE")
+        options[key] = _value(value)
+    return FigureInput(args.figure, read_points(args.points), options, args.title, args.scale)
+
+
+def groups(points: list[dict], key: str) -> list[tuple[object, list[dict]]]:
+    """The points grouped by column ``key``, groups and rows in table order."""
+    out: dict = {}
+    for p in points:
+        out.setdefault(p.get(key), []).append(p)
+    return list(out.items())
 
 
 def open_analysis(path: str) -> xr.Dataset:
@@ -73,17 +142,17 @@ def fmt(x: float) -> str:
     return f"{x:g}"
 
 
-def footer_text(spec: dict, extra: str = "") -> str:
-    """The scale of the simulations (``spec["scale"]``) and ``extra`` on two lines."""
-    text = spec.get("scale", "")
+def footer_text(inp: FigureInput, extra: str = "") -> str:
+    """The scale of the simulations (``inp.scale``) and ``extra`` on two lines."""
+    text = inp.scale
     return f"{text}\n{extra}" if text and extra else text or extra
 
 
-def finish(fig, args, rows: list[dict], spec: dict, extra: str = "", *, thesis: str | None = None) -> None:
+def finish(fig, args, rows: list[dict], inp: FigureInput, extra: str = "", *, thesis: str | None = None) -> None:
     """Lay out (one figure legend, error bars clipped to the view and marked, the scale footer with ``extra``) and
     save PNG, PDF and CSV (with the comparison table of figure ``thesis``, :func:`save`)."""
-    layout(fig, footer_text(spec, extra))
-    save(fig, args, rows, spec, thesis=thesis)
+    layout(fig, footer_text(inp, extra))
+    save(fig, args, rows, inp, thesis=thesis)
 
 
 CLIPPED_GID = "clipped error bar end"
@@ -220,21 +289,21 @@ def clip_error_bars(ax, bounds: tuple[float, float] | None = None) -> int:
     return cut
 
 
-def save(fig, args, rows: list[dict], spec: dict | None = None, *, thesis: str | None = None) -> None:
+def save(fig, args, rows: list[dict], inp: FigureInput | None = None, *, thesis: str | None = None) -> None:
     """PNG (150 dpi) + PDF with metadata, and the plotted numbers as CSV; with ``thesis`` (a figure id of
     plots/thesis_values.py) the CSV starts with that figure's comparison with the thesis (:func:`thesis_comparison`)."""
-    meta = {"Title": (spec or {}).get("title", ""), "Subject": (spec or {}).get("scale", ""), "Creator": "fiberpipe"}
+    meta = {"Title": inp.title if inp else "", "Subject": inp.scale if inp else "", "Creator": "fiberpipe"}
     for path in (args.png, args.pdf):
         Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.png, dpi=150, metadata={k: v for k, v in meta.items() if k in ("Title", "Creator")})
     fig.savefig(args.pdf, metadata=meta)
     plt.close(fig)
-    table = thesis_comparison(thesis, csv_rows(rows), spec) if thesis else None
-    write_csv(args.csv, rows, spec, thesis=table)
+    table = thesis_comparison(thesis, csv_rows(rows), inp) if thesis else None
+    write_csv(args.csv, rows, inp, thesis=table)
 
 
-def write_csv(path: str, rows: list[dict], spec: dict | None = None, *, thesis: list[dict] | None = None) -> None:
-    """The rows as CSV after ``#`` lines: the title and scale of ``spec`` and the ``thesis`` table
+def write_csv(path: str, rows: list[dict], inp: FigureInput | None = None, *, thesis: list[dict] | None = None) -> None:
+    """The rows as CSV after ``#`` lines: the title and scale of ``inp`` and the ``thesis`` table
     (:func:`thesis_lines`)."""
     keys: list[str] = []
     for r in rows:
@@ -242,8 +311,8 @@ def write_csv(path: str, rows: list[dict], spec: dict | None = None, *, thesis: 
             if k not in keys:
                 keys.append(k)
     with open(path, "w", newline="") as fh:
-        if spec:
-            fh.write(f"# {spec.get('title', '')}\n# {spec.get('scale', '')}\n")
+        if inp:
+            fh.write(f"# {inp.title}\n# {inp.scale}\n")
         if thesis:
             fh.write("".join(line + "\n" for line in thesis_lines(thesis)))
         w = csv.DictWriter(fh, fieldnames=keys)
@@ -420,26 +489,23 @@ def _pm(value: float, ci: float) -> str:
     return f"{value:.3g} +- {ci:.2g}" if math.isfinite(ci) else f"{value:.3g} (no interval)"
 
 
-def _spec_values(spec: dict, key: str) -> list:
-    """``key`` of the spec's points (``points``, ``point``, the panels' and curves' points)."""
-    pts = list(spec.get("points", [])) + ([spec["point"]] if isinstance(spec.get("point"), dict) else [])
-    for group in spec.get("panels", []) + spec.get("curves", []):
-        pts += group.get("points", []) if isinstance(group, dict) else []
-    return [p.get(key) for p in pts if isinstance(p, dict)]
+def _point_values(inp: FigureInput | None, key: str) -> list:
+    """``key`` of the figure's points."""
+    return [p.get(key) for p in (inp.points if inp else [])]
 
 
-def _not_comparable_at_scale(rows: list[dict], requires: dict, spec: dict | None = None) -> str:
-    """Why the rows (or, where they lack the column, the spec's points) differ from the thesis's conditions."""
+def _not_comparable_at_scale(rows: list[dict], requires: dict, inp: FigureInput | None = None) -> str:
+    """Why the rows (or, where they lack the column, the figure's points) differ from the thesis's conditions."""
     off = []
     for key, wanted in requires.items():
-        values = [r.get(key) for r in rows] if any(key in r for r in rows) else _spec_values(spec or {}, key)
+        values = [r.get(key) for r in rows] if any(key in r for r in rows) else _point_values(inp, key)
         have = sorted({_number(v) for v in values if _number(v) is not None})
         if not have or any(not math.isclose(h, wanted, rel_tol=1e-6) for h in have):
             off.append(f"{key} = {', '.join(f'{h:g}' for h in have) or '?'} here (thesis {wanted:g})")
     return "not comparable at this scale: " + "; ".join(off) if off else ""
 
 
-def _evaluate_value(rule, rows, spec):
+def _evaluate_value(rule, rows, inp):
     sel = select_rows(rows, rule.select, rule.column)
     if not sel:
         return "no such row", "not comparable at this scale: these runs have no point " + _describe(rule.select)
@@ -452,7 +518,7 @@ def _evaluate_value(rule, rows, spec):
         texts.append(_pm(v, ci) + (f" (vs {rule.target} {target:.3g})" if isinstance(rule.target, str) else ""))
     distinct = len({(r[rule.column], r.get(f"{rule.column}_ci95")) for r in sel})
     project = "; ".join(texts) + (f" [{distinct} values pooled]" if not rule.each and distinct > 1 else "")
-    scale = _not_comparable_at_scale(sel, rule.requires, spec)
+    scale = _not_comparable_at_scale(sel, rule.requires, inp)
     return project, scale or ("agrees" if all(ok) else "differs")
 
 
@@ -460,7 +526,7 @@ def _describe(select: dict) -> str:
     return ", ".join(f"{k} {v[0]:g}..{v[1]:g}" if isinstance(v, tuple) else f"{k} = {v}" for k, v in select.items())
 
 
-def _evaluate_ratio(rule, rows, spec):
+def _evaluate_ratio(rule, rows, inp):
     parts = []
     for which in (rule.numerator, rule.denominator):
         sel = select_rows(rows, which, rule.column)
@@ -471,7 +537,7 @@ def _evaluate_ratio(rule, rows, spec):
     ratio = a / b if b else float("nan")
     rel = math.hypot(ca / a if a else float("nan"), cb / b if b else float("nan"))
     ci = abs(ratio) * rel
-    scale = _not_comparable_at_scale(sa + sb, rule.requires, spec)
+    scale = _not_comparable_at_scale(sa + sb, rule.requires, inp)
     return _pm(ratio, ci), scale or ("agrees" if _judge(ratio, ci, rule.target, "=", rule.tol_rel * rule.target) else "differs")
 
 
@@ -526,17 +592,17 @@ def _evaluate_peak(rule, rows):
     return "; ".join(texts), "trend " + ("agrees" if all(v == "agrees" for v in verdicts) else "differs")
 
 
-def _evaluate_measure(rule, rows, spec):
+def _evaluate_measure(rule, rows, inp):
     from .thesis_values import Missing, NotComparable
 
     try:
-        value, ci, note = rule.function(rows, spec)
+        value, ci, note = rule.function(rows, inp)
     except NotComparable as e:
         return "-", f"not comparable at this scale: {e}"
     except Missing as e:
         return str(e), "trend differs" if rule.trend else "differs"
     project = _pm(value, ci) + (f" ({note})" if note else "")
-    scale = _not_comparable_at_scale(rows, rule.requires, spec)
+    scale = _not_comparable_at_scale(rows, rule.requires, inp)
     if scale:
         return project, scale
     if rule.bracket is not None:
@@ -547,7 +613,7 @@ def _evaluate_measure(rule, rows, spec):
     return project, ("trend " if rule.trend else "") + ("agrees" if ok else "differs")
 
 
-def thesis_comparison(figure: str, rows: list[dict], spec: dict | None = None) -> list[dict]:
+def thesis_comparison(figure: str, rows: list[dict], inp: FigureInput | None = None) -> list[dict]:
     """The figure's entries of plots/thesis_values.py evaluated on its (CSV) ``rows``: per entry the quantity,
     condition, thesis value, where stated, the project's value (with its 95 % interval where the rows have one)
     and a verdict (agrees / differs / trend agrees / trend differs / trend not resolved / not comparable ...)."""
@@ -559,15 +625,15 @@ def thesis_comparison(figure: str, rows: list[dict], spec: dict | None = None) -
         if isinstance(r, tv.Words):
             project, verdict = "-", f"not comparable: {r.reason}"
         elif isinstance(r, tv.Value):
-            project, verdict = _evaluate_value(r, rows, spec or {})
+            project, verdict = _evaluate_value(r, rows, inp)
         elif isinstance(r, tv.Ratio):
-            project, verdict = _evaluate_ratio(r, rows, spec or {})
+            project, verdict = _evaluate_ratio(r, rows, inp)
         elif isinstance(r, tv.Trend):
             project, verdict = _evaluate_trend(r, rows)
         elif isinstance(r, tv.Peak):
             project, verdict = _evaluate_peak(r, rows)
         else:
-            project, verdict = _evaluate_measure(r, rows, spec or {})
+            project, verdict = _evaluate_measure(r, rows, inp)
         out.append({"quantity": e.quantity, "condition": e.condition, "thesis": e.thesis, "where": e.where,
                     "project": project, "verdict": verdict})
     return out

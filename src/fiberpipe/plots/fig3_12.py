@@ -9,18 +9,19 @@ QUANTITIES = [("S", r"$\langle S \rangle$"), ("eta_r", r"$\eta_r$"), ("N1_per_DR
               ("N2_per_DR", r"$\langle N_2 \rangle/\eta_0 D_R$")]
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    pes, phis = spec["peclet"], spec["volume_fraction"]
+FIGURES = ('fig3_12',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    pes, phis = inp.option("peclet"), inp.option("volume_fraction")
     fig, axes = c.plt.subplots(len(QUANTITIES), len(pes), figsize=(3.6 * len(pes), 2.2 * len(QUANTITIES)), squeeze=False,
                                sharex="col")
     rows = []
     styles = [{"color": "tab:red", "ls": "-"}, {"color": "tab:blue", "ls": ":"}]
-    for curve in spec["curves"]:
+    for curve in inp.points:
         j, k = pes.index(curve["peclet"]), phis.index(curve["volume_fraction"])
         ds = c.open_analysis(curve["files"]["stress"])
-        block = spec.get("block_strain") or curve["t_end"] / 60.0
+        block = inp.option("block_strain") or curve["t_end"] / 60.0
         b = block_series(ds, [q for q, _ in QUANTITIES], float(block))
         for i, (q, label) in enumerate(QUANTITIES):
             ax = axes[i, j]
@@ -37,9 +38,4 @@ def main(argv=None) -> int:
     axes[0, 0].legend(frameon=False, fontsize=7)
     for ax in axes.ravel():
         ax.axhline(0, color="0.85", lw=0.5)
-    c.finish(fig, args, rows, spec, "N/(eta0 D_R) = N* Pe for t_s = 1/shear rate", thesis="fig3_12")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, rows, inp, "N/(eta0 D_R) = N* Pe for t_s = 1/shear rate", thesis="fig3_12")

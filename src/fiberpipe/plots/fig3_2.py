@@ -13,11 +13,12 @@ from ..analysis.phase import THRESHOLDS
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
+FIGURES = ('fig3_2',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
     rows = []
-    for pt in spec["points"]:
+    for pt in inp.points:
         ds = c.open_analysis(pt["files"]["diffusion"])
         dt, dt_ci = c.scalar_ci(ds, "D_T_norm")
         dr, dr_ci = c.scalar_ci(ds, "D_R_norm")
@@ -49,9 +50,4 @@ def main(argv=None) -> int:
     ax.axhline(1.0, color="0.7", lw=0.6, ls=":")
     ax.legend(frameon=False, fontsize=7)
     ax.set_title(f"$r_p = {rows[0]['aspect_ratio']:g}$ (error bars: 95% CI)", fontsize=9)
-    c.finish(fig, args, rows, spec, thesis="fig3_2")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, rows, inp, thesis="fig3_2")

@@ -4,15 +4,15 @@ from __future__ import annotations
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    pts = spec["points"]
-    labels = spec.get("labels") or [""] * len(pts)
+FIGURES = ('fig3_4',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    pts = inp.points
     fig, axes = c.plt.subplots(1, 3, figsize=(11.5, 3.6))
     rows, psis = [], []
     for k, pt in enumerate(pts):
-        name = labels[k] if k < len(labels) else ""
+        name = pt.get("label") or ""
         found = c.phase_label(pt["files"]["phase"]) if "phase" in pt["files"] else ""
         lab = f"{name} $\\phi = {pt['volume_fraction']:g}$ (here: {found})".strip()
         pairs = c.open_analysis(pt["files"]["pairs"])
@@ -48,9 +48,4 @@ def main(argv=None) -> int:
     axes[2].set_xlim(0, 180)
     for t in (60, 120):
         axes[2].axvline(t, color="0.7", lw=0.6, ls=":")
-    c.finish(fig, args, rows, spec, f"dotted: r/D = L/D + 1 = {rp + 1:g} (one layer spacing); 60 and 120 degrees (triangular lattice)", thesis="fig3_4")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, rows, inp, f"dotted: r/D = L/D + 1 = {rp + 1:g} (one layer spacing); 60 and 120 degrees (triangular lattice)", thesis="fig3_4")

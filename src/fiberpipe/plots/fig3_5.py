@@ -42,11 +42,12 @@ def boundaries(states: list[tuple[float, float, str]]) -> list[dict]:
     return out
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
+FIGURES = ('fig3_5',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
     rows, states = [], []
-    for pt in spec["points"]:
+    for pt in inp.points:
         ds = c.open_analysis(pt["files"]["phase"])
         label = str(ds["phase"].values)
         states.append((pt["aspect_ratio"], pt["reduced_volume_fraction"], label))
@@ -82,9 +83,4 @@ def main(argv=None) -> int:
     bx.set_title("(b) boundaries (bars: half the phi* spacing)", loc="left", fontsize=9)
     if bnd:
         bx.legend(frameon=False, fontsize=8)
-    c.finish(fig, args, rows, spec, thesis="fig3_5")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, rows, inp, thesis="fig3_5")

@@ -18,14 +18,15 @@ def rheology_rows(points, extra: dict) -> list[dict]:
     return rows
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    panels = spec["panels"]
+FIGURES = ('fig3_6',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    panels = c.groups(inp.points, "panel")
     fig, axes = c.plt.subplots(2, len(panels), figsize=(4.6 * len(panels), 6.4), squeeze=False)
     rows = []
-    for j, panel in enumerate(panels):
-        pr = rheology_rows(panel["points"], {"panel": panel["label"]})
+    for j, (label, points) in enumerate(panels):
+        pr = rheology_rows(points, {"panel": label})
         pr.sort(key=lambda r: r["peclet"])
         rows += pr
         pe = np.array([r["peclet"] for r in pr])
@@ -36,8 +37,8 @@ def main(argv=None) -> int:
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_ylabel(r"$\eta_r$")
-        ax.set_title(f"{panel['label']} $r_p = {panel['aspect_ratio']:g}$, $\\phi = {panel['volume_fraction']:g}$"
-                     f"  (thesis: {panel.get('thesis', '')})", fontsize=8.5, loc="left")
+        ax.set_title(f"{label or ''} $r_p = {points[0]['aspect_ratio']:g}$, $\\phi = {points[0]['volume_fraction']:g}$"
+                     f"  (thesis: {points[0].get('panel_thesis', '')})", fontsize=8.5, loc="left")
         bx = axes[1, j]
         c.errorbar(bx, pe, [r["S"] for r in pr], np.array([r["S_ci95"] for r in pr]), marker="s", color="tab:blue",
                    markerfacecolor="none")
@@ -47,9 +48,4 @@ def main(argv=None) -> int:
         bx.set_ylabel(r"$\langle S \rangle$")
         for a in (ax, bx):
             a.axvline(1e-2, color="0.8", lw=0.6, ls=":")
-    c.finish(fig, args, rows, spec, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages", thesis="fig3_6")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, rows, inp, "dotted: Pe = 1e-2 (time unit 1/D_R below, 1/shear rate above); bars: 95% CI of block averages", thesis="fig3_6")

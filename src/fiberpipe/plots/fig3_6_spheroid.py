@@ -10,23 +10,28 @@ FORMS = {"thesis": ("tab:red", "o", "stress: thesis (slender body, Eq. 2.131)"),
          "spheroid": ("tab:blue", "s", "stress: spheroid (Kim-Karrila, lambda Brownian stress)")}
 
 
-def plot_twin(args, spec, x: str, xlabel: str, group_label, title) -> None:
-    """eta_r - 1 against ``x`` for each group of points (a panel each) of ``spec["forms"]``, both stress forms on
-    every panel; ``group_label(group)`` tags the CSV rows, ``title(j, group)`` heads panel j."""
-    n_panels = len(spec["forms"]["thesis"])
+FIGURES = ("fig3_6_spheroid",)
+
+
+def plot_twin(args, inp: c.FigureInput, x: str, xlabel: str, group: str, group_label, title) -> None:
+    """eta_r - 1 against ``x`` for each group of points (column ``group``: a panel each) of every stress ``form``
+    (column ``form``), both forms on every panel; ``group_label(key)`` tags the CSV rows, ``title(j, key, points)``
+    heads panel j."""
+    forms = c.groups(inp.points, "form")
+    n_panels = len(c.groups(forms[0][1], group))
     fig, axes = c.plt.subplots(1, n_panels, figsize=(4.4 * n_panels, 3.6), squeeze=False)
     rows = []
-    for form, groups in spec["forms"].items():
+    for form, points in forms:
         colour, marker, label = FORMS[form]
-        for j, group in enumerate(groups):
-            gr = rheology_rows(group["points"], {**group_label(group), "stress": form})
+        for j, (key, members) in enumerate(c.groups(points, group)):
+            gr = rheology_rows(members, {**group_label(key), "stress": form})
             gr.sort(key=lambda r: r[x])
             rows += gr
             ax = axes[0, j]
             c.errorbar(ax, np.array([r[x] for r in gr]), np.array([r["eta_r"] for r in gr]) - 1.0,
                        np.array([r["eta_r_ci95"] for r in gr]), marker=marker, color=colour, markerfacecolor="none",
                        label=label if j == 0 else None)
-            ax.set_title(title(j, group), fontsize=8.5, loc="left")
+            ax.set_title(title(j, key, members), fontsize=8.5, loc="left")
     for ax in axes[0]:
         ax.set_xscale("log")
         ax.set_yscale("log")
@@ -35,16 +40,9 @@ def plot_twin(args, spec, x: str, xlabel: str, group_label, title) -> None:
             ax.axvline(1e-2, color="0.8", lw=0.6, ls=":")
     axes[0, 0].set_ylabel(r"$\eta_r - 1$")
     axes[0, 0].legend(frameon=False, fontsize=7)
-    c.finish(fig, args, rows, spec, "same points, two stress models (docs/simulator.md); bars: 95% CI of block averages")
+    c.finish(fig, args, rows, inp, "same points, two stress models (docs/simulator.md); bars: 95% CI of block averages")
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    plot_twin(args, spec, "peclet", "Pe", lambda panel: {"panel": panel["label"]},
-              lambda j, p: f"{p['label']} $r_p = {p['aspect_ratio']:g}$, $\\phi = {p['volume_fraction']:g}$")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+def plot(inp: c.FigureInput, args) -> None:
+    plot_twin(args, inp, "peclet", "Pe", "panel", lambda label: {"panel": label},
+              lambda j, label, p: f"{label or ''} $r_p = {p[0]['aspect_ratio']:g}$, $\\phi = {p[0]['volume_fraction']:g}$")

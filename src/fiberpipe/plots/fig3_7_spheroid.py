@@ -6,13 +6,9 @@ from . import common as c
 from .fig3_6_spheroid import plot_twin
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    plot_twin(args, spec, "volume_fraction", r"$\phi$", lambda curve: {"curve": f"Pe = {curve['peclet']:g}"},
-              lambda j, cv: f"({chr(97 + j)}) $r_p = {cv['points'][0]['aspect_ratio']:g}$, Pe = {cv['peclet']:g}")
-    return 0
+FIGURES = ("fig3_7_spheroid",)
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def plot(inp: c.FigureInput, args) -> None:
+    plot_twin(args, inp, "volume_fraction", r"$\phi$", "peclet", lambda pe: {"curve": f"Pe = {pe:g}"},
+              lambda j, pe, p: f"({chr(97 + j)}) $r_p = {p[0]['aspect_ratio']:g}$, Pe = {pe:g}")

@@ -4,10 +4,11 @@ from __future__ import annotations
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    pts = spec["points"]
+FIGURES = ('fig3_9',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    pts = inp.points
     fig = c.plt.figure(figsize=(3.4 * len(pts), 3.6))
     rows = []
     for k, pt in enumerate(pts):
@@ -18,9 +19,4 @@ def main(argv=None) -> int:
                                      f"{pt['reduced_volume_fraction']:.2f}$), $\\langle S \\rangle = {S:.2f}$")
         rows.append({**c.snapshot_row(frame, f"({chr(97 + k)})"), "volume_fraction": pt["volume_fraction"],
                      "phi_star": pt["reduced_volume_fraction"], "S": S, "S_ci95": S_ci})
-    c.finish(fig, args, rows, spec, thesis="fig3_9")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, rows, inp, thesis="fig3_9")

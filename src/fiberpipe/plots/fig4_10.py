@@ -18,11 +18,12 @@ def h_eq(row: dict) -> float:
     return equilibrium_separation(law["f_rep"], law["a_rep"], row["attraction"], law["a_att"])
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    rows = chapter4.table(spec, "elastic", "mean_h")
-    dried = {(cv["friction"], r["attraction"]): r for cv in spec["curves"] for r in cv["dried"]}
+FIGURES = ('fig4_10',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    rows = chapter4.table(inp, "elastic", "mean_h")
+    dried = {(p["friction"], p["attraction"]): p for p in inp.points if p["protocol"] == "dr"}
     for r in rows:
         r["h_eq"] = h_eq(dried[(r["friction"], r["attraction"])])
     fig, axes = c.plt.subplots(1, 3, figsize=(12.0, 3.8))
@@ -31,25 +32,20 @@ def main(argv=None) -> int:
     axes[0].plot([a for a, _ in eq], [h for _, h in eq], "x", color="tab:cyan", ms=8, mew=2, label="$h_{eq}$ (Eq. 4.4)")
     axes[0].legend(fontsize=7, frameon=False)
     chapter4.plot_against_attraction(axes[1], rows, "delta_mean_h", r"$\Delta h$ (b)", "(b) DR - ND", zero_line=True)
-    a_max = max(spec["attraction"])
+    a_max = max(inp.option("attraction"))
     ax = axes[2]
-    for k, cv in enumerate(spec["curves"]):
-        row = next(r for r in cv["dried"] if r["attraction"] == a_max)
+    for k, mu in enumerate(dict.fromkeys(f for f, _ in dried)):
+        row = dried[(mu, a_max)]
         ds = c.open_analysis(row["files"]["elastic"])
         hist = np.nanmean(ds["h_histogram_block"].values, axis=(0, 1))
         h = ds["h"].values
         ax.step(h, hist / max(hist.sum(), 1e-300) / (h[1] - h[0]), where="mid", color=c.COLOURS[k], lw=1,
-                label=rf"$\mu = {cv['friction']:g}$")  # fmt: skip
+                label=rf"$\mu = {mu:g}$")  # fmt: skip
     if np.isfinite(h_eq(row)):
         ax.axvline(h_eq(row), color="tab:cyan", lw=1.2, ls="--", label=rf"$h_{{eq}}$ at $A_N = {a_max:g}$ (panel c)")
     ax.set_xlabel("h (b)")
     ax.set_ylabel("pdf of h (1/b)")
     ax.set_title(f"(c) DR, $A_N = {a_max:g}$", fontsize=9, loc="left")
     ax.legend(fontsize=7, frameon=False)
-    fig.suptitle(spec["title"], fontsize=10)
-    chapter4.finish(fig, args, rows, spec, "h_eq: no point for A_N = 0 (pure repulsion)", thesis="fig4_10")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    fig.suptitle(inp.title, fontsize=10)
+    chapter4.finish(fig, args, rows, inp, "h_eq: no point for A_N = 0 (pure repulsion)", thesis="fig4_10")

@@ -8,32 +8,30 @@ from ..analysis.statistics import t_interval
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
+FIGURES = ('fig4_3',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
     fig, ax = c.plt.subplots(figsize=(6.4, 4.2))
     rows = []
-    for k, cv in enumerate(spec["curves"]):
-        eta_nd, ci_nd = c.value_ci(c.open_analysis(cv["never_dried"]["files"]["stress"]), "eta_r")
-        ds = c.open_analysis(cv["dried"]["files"]["stress"])
-        window = cv["dried"]["analysis"]["stress"]
+    mu = inp.option("transient_friction")
+    for k, (a_n, points) in enumerate(c.groups(inp.points, "attraction")):
+        nd, dr = (next(p for p in points if p["protocol"] == which) for which in ("nd", "dr"))
+        eta_nd, ci_nd = c.value_ci(c.open_analysis(nd["files"]["stress"]), "eta_r")
+        ds = c.open_analysis(dr["files"]["stress"])
+        window = dr["analysis"]["stress"]
         blocks = ds["eta_r_block"].values  # (run, block)
         mean, half, _ = t_interval(blocks, axis=0)  # over DR seeds (NaN with one)
         t = np.nanmean(ds["block_start"].values, axis=0) + 0.5 * window["block"]
         delta = mean - eta_nd
         c.errorbar(ax, t, delta, np.asarray(half), marker=c.MARKERS[k % len(c.MARKERS)], color=c.COLOURS[k % len(c.COLOURS)],
-                   markersize=3, markerfacecolor="none", label=rf"$A_N = {cv['attraction']:g}$")  # fmt: skip
-        rows += [{"friction": spec["transient_friction"], "attraction": cv["attraction"], "t": float(ti), "delta_eta_r": float(d),
+                   markersize=3, markerfacecolor="none", label=rf"$A_N = {a_n:g}$")  # fmt: skip
+        rows += [{"friction": mu, "attraction": a_n, "t": float(ti), "delta_eta_r": float(d),
                   "delta_eta_r_ci95": float(h), "eta_r_ND": eta_nd, "eta_r_ND_ci95": ci_nd} for ti, d, h in zip(t, delta, half)]  # fmt: skip
     ax.axhline(0.0, color="0.6", lw=0.6, ls=":")
     ax.set_xlabel(r"$t^*$")
     ax.set_ylabel(r"$\Delta\eta_r$")
-    ax.set_title(spec["title"], fontsize=9, loc="left")
+    ax.set_title(inp.title, fontsize=9, loc="left")
     ax.legend(fontsize=7, frameon=False, ncol=2)
-    c.finish(fig, args, rows, spec, "points: DR block averages of eta_r minus the ND mean; bars: 95% CI over DR seeds "
+    c.finish(fig, args, rows, inp, "points: DR block averages of eta_r minus the ND mean; bars: 95% CI over DR seeds "
                                     "(none with one seed)", thesis="fig4_3")  # fmt: skip
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -5,10 +5,9 @@ from __future__ import annotations
 from . import chapter4
 
 
-def main(argv=None) -> int:
-    return chapter4.nd_dr_delta_figure(argv, __doc__, "stress", "eta_r", r"\eta_r",
-                                       "eta_r = 1 + sigma_xz / shear rate (Sec. 4.2.4) while sheared", figure="fig4_4")
+FIGURES = ("fig4_4",)
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def plot(inp, args) -> None:
+    chapter4.nd_dr_delta_figure(inp, args, "stress", "eta_r", r"\eta_r",
+                                "eta_r = 1 + sigma_xz / shear rate (Sec. 4.2.4) while sheared")

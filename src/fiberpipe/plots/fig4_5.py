@@ -6,10 +6,15 @@ from __future__ import annotations
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    cases, times = spec["cases"], spec["times"]
+FIGURES = ('fig4_5',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    cases = [{"never_dried": next(p for p in points if p["protocol"] == "nd"),
+              "dried": next(p for p in points if p["protocol"] == "dr")} for _, points in c.groups(inp.points, "case")]
+    for case in cases:
+        case.update(friction=case["dried"]["friction"], attraction=case["dried"]["attraction"])
+    times = inp.option("times")
     columns = [("never_dried", t) for t in times["never_dried"]] + [("dried", t) for t in times["dried"]]
     fig = c.plt.figure(figsize=(2.3 * len(columns), 2.4 * len(cases) + 0.5))
     rows = []
@@ -24,10 +29,5 @@ def main(argv=None) -> int:
                          "n_segments": len(frame["orientation"]), "friction": case["friction"],
                          "attraction": case["attraction"], "protocol": case[which]["protocol"],
                          "box_side": float(frame["box"][0])})  # fmt: skip
-    fig.suptitle(spec["title"], fontsize=10)
-    c.finish(fig, args, rows, spec, thesis="fig4_5")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    fig.suptitle(inp.title, fontsize=10)
+    c.finish(fig, args, rows, inp, thesis="fig4_5")

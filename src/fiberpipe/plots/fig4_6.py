@@ -5,10 +5,9 @@ from __future__ import annotations
 from . import chapter4
 
 
-def main(argv=None) -> int:
-    return chapter4.nd_dr_delta_figure(argv, __doc__, "elastic", "elastic_energy", r"E^{elas}",
-                                       "E_elas averaged over fibres, 1900-2000 (ND) and t6 - 100 to t6 (DR)", figure="fig4_6")
+FIGURES = ("fig4_6",)
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def plot(inp, args) -> None:
+    chapter4.nd_dr_delta_figure(inp, args, "elastic", "elastic_energy", r"E^{elas}",
+                                "E_elas averaged over fibres, 1900-2000 (ND) and t6 - 100 to t6 (DR)")

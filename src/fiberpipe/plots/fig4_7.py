@@ -5,10 +5,8 @@ from __future__ import annotations
 from . import chapter4
 
 
-def main(argv=None) -> int:
-    return chapter4.nd_dr_delta_figure(argv, __doc__, "segregation", "intensity", "I",
-                                       "bins of side r_ps b in each frame's box", figure="fig4_7")
+FIGURES = ("fig4_7",)
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def plot(inp, args) -> None:
+    chapter4.nd_dr_delta_figure(inp, args, "segregation", "intensity", "I", "bins of side r_ps b in each frame's box")

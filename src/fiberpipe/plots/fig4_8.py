@@ -6,18 +6,14 @@ from . import chapter4
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    rows = chapter4.table(spec, "clusters", "largest_fraction")
+FIGURES = ('fig4_8',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    rows = chapter4.table(inp, "clusters", "largest_fraction")
     fig, axes = c.plt.subplots(1, 2, figsize=(8.4, 3.8))
     for ax, w, title in ((axes[0], "ND", "(a) never dried"), (axes[1], "DR", "(b) dried and rehydrated")):
         chapter4.plot_against_attraction(ax, rows, f"largest_fraction_{w}", rf"$\langle S_{{{w}}} \rangle / N_{{fib}}$", title)
         ax.set_ylim(0, 1.05)
-    fig.suptitle(spec["title"], fontsize=10)
-    chapter4.finish(fig, args, rows, spec, "S: fibres of the largest cluster in each frame", thesis="fig4_8")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    fig.suptitle(inp.title, fontsize=10)
+    chapter4.finish(fig, args, rows, inp, "S: fibres of the largest cluster in each frame", thesis="fig4_8")

@@ -7,19 +7,15 @@ from . import chapter4
 from . import common as c
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    rows = chapter4.table(spec, "clusters", "rg_major", which=("dried",))
-    for r, v in zip(rows, chapter4.table(spec, "clusters", "volume_major", which=("dried",))):
+FIGURES = ('fig4_9',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    rows = chapter4.table(inp, "clusters", "rg_major", which=("dried",))
+    for r, v in zip(rows, chapter4.table(inp, "clusters", "volume_major", which=("dried",))):
         r.update(v)
     fig, axes = c.plt.subplots(1, 2, figsize=(8.4, 3.8))
     chapter4.plot_against_attraction(axes[0], rows, "rg_major_DR", r"$\langle R_{g,DR} \rangle / L_{box}$", "(a) radius of gyration")
     chapter4.plot_against_attraction(axes[1], rows, "volume_major_DR", r"$\langle V_{DR} \rangle / L_{box}^3$", "(b) cluster volume")
-    fig.suptitle(spec["title"], fontsize=10)
-    chapter4.finish(fig, args, rows, spec, f"clusters of >= {spec['major_fraction']:g} N_fib only", thesis="fig4_9")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    fig.suptitle(inp.title, fontsize=10)
+    chapter4.finish(fig, args, rows, inp, f"clusters of >= {inp.option('major_fraction'):g} N_fib only", thesis="fig4_9")

@@ -6,6 +6,8 @@ free fibres of mass m* over the same lag windows (fiberpipe.analysis.diffusion.i
 """
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from ..analysis.diffusion import inertia_negligible_below, inertial_fit
@@ -14,11 +16,12 @@ from . import common as c
 PANELS = (("D_T_star", r"$D_T^*$", "(a)"), ("D_R_star", r"$D_R^*$", "(b)"))
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    rows = sorted((c.diffusion_row(p) for p in spec["points"]), key=lambda r: r["mass"])
-    ref = c.diffusion_row(spec["inertialess"])
+FIGURES = ('figA_1',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    rows = sorted((c.diffusion_row(p) for p in inp.points if p["role"] == "inertial"), key=lambda r: r["mass"])
+    ref = c.diffusion_row(next(p for p in inp.points if p["role"] == "inertialess"))
     rp, fit = ref["aspect_ratio"], ref["fit"]
     window = {k: fit[k] for k in ("fit_start", "fit_end", "trace_threshold")}
     masses = np.array([r["mass"] for r in rows])
@@ -49,10 +52,5 @@ def main(argv=None) -> int:
     out = c.csv_rows(rows) + c.csv_rows([{**ref, "D_T_star_predicted": 1.0, "D_R_star_predicted": 1.0}])
     extra = (f"Inertia may be neglected (D_T*, D_R* biased < 1 % / 2 %) for m* <= {limits[0.01]:.2g} / {limits[0.02]:.2g} "
              f"with these fit windows (MSD lags {window['fit_start']:g}-{window['fit_end']:g}, D_R up to Tr R = {window['trace_threshold']:g}).")
-    c.layout(fig, c.footer_text(spec, extra))
-    c.save(fig, args, out, {**spec, "scale": f"{spec.get('scale', '')}; {extra}"}, thesis="figA_1")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.layout(fig, c.footer_text(inp, extra))
+    c.save(fig, args, out, dataclasses.replace(inp, scale=f"{inp.scale}; {extra}"), thesis="figA_1")

@@ -13,11 +13,12 @@ from . import common as c
 from .figA_1 import PANELS
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    mass = float(spec["mass"])
-    series = {name: sorted((c.diffusion_row(p) for p in spec[name]), key=lambda r: r["nL3"])
+FIGURES = ('figA_2',)
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    mass = float(inp.option("mass"))
+    series = {name: sorted((c.diffusion_row(p) for p in inp.points if p["role"] == name), key=lambda r: r["nL3"])
               for name in ("inertial", "inertialess")}
     first = series["inertialess"][0]
     fit = first["fit"]
@@ -45,9 +46,4 @@ def main(argv=None) -> int:
         ax.set_title(f"{panel} $r_p = {first['aspect_ratio']:g}$ (error bars: 95% CI)", fontsize=9)
     axes[0].legend(frameon=False, fontsize=6.5, loc="lower left")
     out = [{"model": name, **r} for name, rows in series.items() for r in c.csv_rows(rows)]
-    c.finish(fig, args, out, spec, thesis="figA_2")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    c.finish(fig, args, out, inp, thesis="figA_2")

@@ -6,12 +6,13 @@ import numpy as np
 from . import common as c
 
 
-def main(argv=None, *, figure: str) -> int:
-    """Figure ``figure`` (fig3_10 or fig3_11: its entries of plots/thesis_values.py)."""
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    pts = sorted(spec["points"], key=lambda p: p["peclet"])
-    n = int(spec.get("snapshots", 5))
+FIGURES = ("fig3_10", "fig3_11")
+
+
+def plot(inp: c.FigureInput, args) -> None:
+    """Figure ``inp.figure`` (fig3_10 or fig3_11: its entries of plots/thesis_values.py)."""
+    pts = sorted(inp.points, key=lambda p: p["peclet"])
+    n = int(inp.option("snapshots", 5))
     fig = c.plt.figure(figsize=(2.3 * n, 2.5 * len(pts)))
     rows, k = [], 0
     for i, pt in enumerate(pts):
@@ -22,6 +23,5 @@ def main(argv=None, *, figure: str) -> int:
             c.draw_rods(ax, frame, title=f"{lab} Pe = {pt['peclet']:g}, $\\gamma = {frame['strain']:.2g}$", linewidth=0.7)
             rows.append({**c.snapshot_row(frame, lab), "peclet": pt["peclet"], "volume_fraction": pt["volume_fraction"]})
             k += 1
-    c.finish(fig, args, rows, spec, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)",
-             thesis=figure)
-    return 0
+    c.finish(fig, args, rows, inp, "rods coloured by |p_x| (red, flow), |p_y| (green, vorticity), |p_z| (blue, gradient)",
+             thesis=inp.figure)

@@ -16,7 +16,7 @@ Rules (frozen dataclasses, no logic here except the figure-specific measures at 
 - :class:`Trend`: ``y`` from the smallest to the largest ``x`` (per ``by`` group): increases / decreases /
   constant, resolved when the change exceeds its 95 % interval.
 - :class:`Peak`: the ``x`` of the largest ``y`` lies at the thesis's ``target`` (needs three or more ``x``).
-- :class:`Measure`: a function of (rows, spec) for what the rows carry only implicitly (periods, correlations).
+- :class:`Measure`: a function of (rows, inp) for what the rows carry only implicitly (periods, correlations).
 - :class:`Words`: the thesis states no number; nothing to compare.
 
 ``requires`` (column -> thesis value) marks what the thesis's number depends on: where the selected rows differ,
@@ -136,30 +136,31 @@ def _period(strain: np.ndarray, y: np.ndarray) -> float:
     return float(lag * (strain[1] - strain[0]))
 
 
-def oscillation_period(rows, spec):
+def oscillation_period(rows, inp):
     """the period of <S>(strain) of Fig. 3.8(a) from its autocorrelation, +- one block of strain"""
     s = _series(rows, "S", panel="(a)")
     g = np.array([r["strain"] for r in s])
     return _period(g, np.array([r["S"] for r in s])), float(g[1] - g[0]), "from the autocorrelation of <S>(strain)"
 
 
-def period_over_jeffery(rows, spec):
+def period_over_jeffery(rows, inp):
     """the period of Fig. 3.8(a) over the Jeffery period 2 pi (r_e + 1/r_e) at the run's r_p (r_e = 0.7 r_p)"""
     from ..physics.resistance import resistance_functions
 
-    T, dT, _ = oscillation_period(rows, spec)
-    J = resistance_functions(spec["point"]["aspect_ratio"]).jeffery_period
-    return T / J, dT / J, f"period {T:g} / Jeffery period {J:.3g} at r_p = {spec['point']['aspect_ratio']:g}"
+    T, dT, _ = oscillation_period(rows, inp)
+    rp = inp.points[0]["aspect_ratio"]
+    J = resistance_functions(rp).jeffery_period
+    return T / J, dT / J, f"period {T:g} / Jeffery period {J:.3g} at r_p = {rp:g}"
 
 
-def jeffery_period_rp14(rows, spec):
+def jeffery_period_rp14(rows, inp):
     """the project's Jeffery period (physics.resistance) at the thesis's r_p = 14 (a formula: no interval)"""
     from ..physics.resistance import resistance_functions
 
     return resistance_functions(14.0).jeffery_period, float("nan"), "physics.resistance at r_p = 14"
 
 
-def anticorrelation(rows, spec):
+def anticorrelation(rows, inp):
     """the Pearson correlation of <S> and eta_r over the blocks of Fig. 3.8(a), 95 % interval from Fisher's z"""
     s = _series(rows, "S", panel="(a)")
     x, y = np.array([r["S"] for r in s]), np.array([r["eta_r"] for r in s], dtype=float)
@@ -181,7 +182,7 @@ def isotropic_S_floor(n: int, samples: int = 400) -> float:
     return float(np.mean([nematic_order(q) for q in p]))
 
 
-def isotropic_S(rows, spec):
+def isotropic_S(rows, inp):
     """<S> of the isotropic panel (not comparable below the finite-N floor of random axes)
 
     Not comparable where the thesis's 0.015 lies below the mean <S> of N random axes at the run's N by more than
@@ -189,7 +190,7 @@ def isotropic_S(rows, spec):
     iso = [r for r in rows if r.get("phase_label") == "isotropic" and _finite(r.get("S"))]
     if not iso:
         raise NotComparable("no isotropic panel")
-    n = next((p["n_fibers"] for p in spec.get("points", []) if p.get("volume_fraction") == iso[0]["volume_fraction"]), None)
+    n = next((p["n_fibers"] for p in (inp.points if inp else []) if p.get("volume_fraction") == iso[0]["volume_fraction"]), None)
     S, ci = float(iso[0]["S"]), float(iso[0].get("S_ci95", float("nan")))
     if n and isotropic_S_floor(int(n)) > 0.015 + (ci if math.isfinite(ci) else 0.0):
         raise NotComparable(f"<S> = {S:.3g} +- {ci:.2g}; N = {n} random axes already give <S> ~ "
@@ -204,7 +205,7 @@ def boundary(transition: str, lo_phi: float, hi_phi: float, aspect_ratio: float 
 
     cp = close_packing(aspect_ratio)
 
-    def measure(rows, spec):
+    def measure(rows, inp):
         """the phi* (+- half the spacing) of the boundary rows"""
         states = [r for r in rows if r.get("kind") == "state" and r.get("aspect_ratio") == aspect_ratio]
         if not states:
@@ -222,7 +223,7 @@ def boundary(transition: str, lo_phi: float, hi_phi: float, aspect_ratio: float 
 
 def classified(label: str):
     """A measure: 1 when the Fig. 3.3 panel the thesis calls ``label`` is classified so here, else 0."""
-    def measure(rows, spec):
+    def measure(rows, inp):
         """1 where the panel is classified as the thesis labels it (analysis.phase), else 0"""
         r = next((r for r in rows if r.get("phase_label") == label), None)
         if r is None:
@@ -234,19 +235,19 @@ def classified(label: str):
 
 def strain_at_least(required: float, then: Callable):
     """A measure that is not comparable when the runs' strain is shorter than ``required``."""
-    def measure(rows, spec):
+    def measure(rows, inp):
         """not comparable below the strain the thesis's quantity needs"""
         reach = max((float(r["strain"]) for r in rows if _finite(r.get("strain"))), default=0.0)
         if reach < required:
             raise NotComparable(f"the runs reach strain {reach:.3g} < {required:g}")
-        return then(rows, spec)
+        return then(rows, inp)
 
     return measure
 
 
 def models_equivalent(column: str):
     """A measure for Fig. A.2: the largest |inertial - inertialess| over nL^3 in units of its 95 % interval."""
-    def measure(rows, spec):
+    def measure(rows, inp):
         """the largest abs(inertial - inertialess) over nL^3 in units of its 95 % half-width"""
         by = {(r["model"], r["nL3"]): r for r in rows}
         z = []
@@ -380,7 +381,7 @@ ENTRIES: dict[str, list[Entry]] = {
         Entry("<N1>/(eta0 D_R)", "phi = 0.30, Pe = 10", "fluctuates around a positive value",
               "Sec. 3.3.5, on Fig. 3.12c", Value("N1_per_DR", 0.0, {"peclet": 10, "volume_fraction": "min"}, op=">")),
         Entry("period of <S> (strain)", "phi = 0.46, Pe = 10", "about 280", "Sec. 3.3.5, on Fig. 3.12c",
-              Measure(strain_at_least(560, lambda rows, spec: (float("nan"), float("nan"), "")), 280.0)),
+              Measure(strain_at_least(560, lambda rows, inp: (float("nan"), float("nan"), "")), 280.0)),
     ],
     "fig4_3": [
         Entry("mean Delta eta_r over t4 < t* <= t5", "mu = 15", "decreases as A_N grows", "Sec. 4.4, on Fig. 4.3",

@@ -4,7 +4,7 @@
 #   --default-resources slurm_partition=gpu slurm_account=myproject
 # Per-rule requests come from the workflow (workflow/rules/*.smk): simulate asks for runtime and mem_mb from
 # the scene's size, cpus_per_task=1 and, only with backend: cupy, gpu=1 (plus gpu_model when the config sets
-# one); analyze and figure are CPU jobs. scene and figure_spec are local rules (they only write small files).
+# one); analyze and figure are CPU jobs. scene and batch_scene are local rules (they only write small files).
 executor: slurm
 jobs: 100
 latency-wait: 30
