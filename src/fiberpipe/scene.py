@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from . import config_yaml
+from .physics.geometry import image_reach
 from .physics.langevin import moments_of_inertia
 from .engine.integrator import NOISE_SCHEMES
 from .physics.resistance import ResistanceFunctions, resistance_functions
@@ -450,7 +451,7 @@ def build_scene(user: dict) -> Scene:
         if not cfg["allow_small_box"]:
             raise ConfigError("box", msg + " or set allow_small_box: true")
         warnings.warn(msg + " (allowed by allow_small_box)", stacklevel=2)
-    reach = L + 2.0 + interaction.cutoff + skin
+    reach = image_reach(L, interaction.cutoff, skin)
     if min(box) <= 2.0 * reach:
         raise ConfigError(
             "box",
@@ -796,7 +797,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         if not cfg["allow_small_box"]:
             raise ConfigError("box", msg + " or set allow_small_box: true")
         warnings.warn(msg + " (allowed by allow_small_box)", stacklevel=2)
-    reach = 2.0 * rp / segments + 2.0 + h_nor + skin
+    reach = image_reach(2.0 * rp / segments, h_nor, skin)
     if smallest <= 2.0 * reach:
         raise ConfigError("box", f"every side must exceed 2 (2 l + 2 + cutoffs.normal + skin) = {2 * reach:.3f} b at all"
                                  f" times so that each segment pair has one nearest image, got {smallest:.3f} b")

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 
+from .physics.geometry import image_reach
 from .scene import fiber_volume
 
 BOX_REACH_MARGIN = 1.001
@@ -15,16 +16,9 @@ FILL_MARGIN = 1.0005
 """The planned N is rounded up from phi V / v_fib times this factor, so that rounding never lands below phi."""
 
 
-def image_reach(segment_length: float, cutoff: float, skin: float) -> float:
-    """The farthest centre-to-centre distance at which two segments of length ``segment_length`` interact and are
-    listed: L + 2 (two radii) + the contact cutoff + the neighbour skin. A box side must exceed twice it, so that
-    each pair has one nearest image (minimum image convention)."""
-    return segment_length + 2.0 + cutoff + skin
-
-
 def minimum_box_side(aspect_ratio: float, box_min_lengths: float, cutoff: float, skin: float) -> float:
     """The smallest cubic box side of a rigid scene: ``box_min_lengths`` fibre lengths L = 2 r_p, and twice the
-    image reach (with BOX_REACH_MARGIN)."""
+    image reach (physics.geometry.image_reach, with BOX_REACH_MARGIN)."""
     length = 2.0 * aspect_ratio
     return max(box_min_lengths * length, 2.0 * image_reach(length, cutoff, skin) * BOX_REACH_MARGIN)
 

@@ -116,3 +116,10 @@ def close_packing(aspect_ratio: float) -> float:
     """Close-packing volume fraction of spherocylinders with L/D = r_p (Eq. 3.25, Bolhuis and Frenkel 1997)."""
     rp = aspect_ratio
     return 2.0 / (math.sqrt(2.0) + math.sqrt(3.0) * rp) * (math.pi / 6.0 + math.pi * rp / 4.0)
+
+
+def image_reach(segment_length: float, cutoff: float, skin: float) -> float:
+    """The farthest centre-to-centre distance at which two segments of length ``segment_length`` interact and are
+    listed: L + 2 (two radii) + the contact cutoff + the neighbour skin. A box side must exceed twice it, so that
+    each pair has one nearest image (minimum image convention)."""
+    return segment_length + 2.0 + cutoff + skin
