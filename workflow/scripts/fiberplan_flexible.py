@@ -169,7 +169,8 @@ def fig4_4(plan: Plan, spec: dict) -> dict:
 
 
 def fig4_5(plan: Plan, spec: dict) -> dict:
-    """The snapshot cases (``case``: their index), ND and DR rows each, and the times of their panels (options)."""
+    """The snapshot cases (column ``case``: their index; option ``cases``: their (mu, A_N)), ND and DR rows each, and
+    the times of their panels (option ``times``)."""
     ch = chapter4(plan, spec)
     snap = spec["snapshots"]
     t = ch.schedule()["t"]
@@ -178,7 +179,7 @@ def fig4_5(plan: Plan, spec: dict) -> dict:
         points += [row(plan, ch.nd[(mu, a_n)], [], traj=True, case=k), row(plan, ch.dr[(mu, a_n)], [], traj=True, case=k)]
     times = {"never_dried": [{"label": f"ND (thesis t* {fmt(snap['never_dried_time'])})", "time": ch.time(snap["never_dried_time"])}],
              "dried": [{"label": f"DR {name}", "time": t[int(name[1]) - 1]} for name in snap["dried_times"]]}  # fmt: skip
-    return ch.figure("Fig. 4.5: snapshots of ND and DR suspensions", points, times=times)
+    return ch.figure("Fig. 4.5: snapshots of ND and DR suspensions", points, times=times, cases=snap["cases"])
 
 
 def fig4_6(plan: Plan, spec: dict) -> dict:

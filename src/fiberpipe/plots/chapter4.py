@@ -28,7 +28,8 @@ def estimate(row: dict, kind: str, name: str) -> tuple[float, float]:
 def table(inp: c.FigureInput, kind: str, name: str, which=("never_dried", "dried")) -> list[dict]:
     """One row per (mu, A_N): ND and DR estimates and (with both) Delta = DR - ND."""
     rows = []
-    for mu, points in c.groups(inp.points, "friction"):
+    for mu in inp.option("friction"):  # as the config gives them (the rows hold them as floats)
+        points = [p for p in inp.points if p["friction"] == mu]
         by = {(p["protocol"], p["attraction"]): p for p in points}
         for a_n in [p["attraction"] for p in points if p["protocol"] == PROTOCOL["dried"]]:
             r = {"friction": mu, "attraction": a_n}

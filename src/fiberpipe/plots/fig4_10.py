@@ -34,7 +34,7 @@ def plot(inp: c.FigureInput, args) -> None:
     chapter4.plot_against_attraction(axes[1], rows, "delta_mean_h", r"$\Delta h$ (b)", "(b) DR - ND", zero_line=True)
     a_max = max(inp.option("attraction"))
     ax = axes[2]
-    for k, mu in enumerate(dict.fromkeys(f for f, _ in dried)):
+    for k, mu in enumerate(inp.option("friction")):
         row = dried[(mu, a_max)]
         ds = c.open_analysis(row["files"]["elastic"])
         hist = np.nanmean(ds["h_histogram_block"].values, axis=(0, 1))

@@ -15,8 +15,8 @@ def plot(inp: c.FigureInput, args) -> None:
     fig, ax = c.plt.subplots(figsize=(6.4, 4.2))
     rows = []
     mu = inp.option("transient_friction")
-    for k, (a_n, points) in enumerate(c.groups(inp.points, "attraction")):
-        nd, dr = (next(p for p in points if p["protocol"] == which) for which in ("nd", "dr"))
+    for k, a_n in enumerate(inp.option("attraction")):
+        nd, dr = (next(p for p in inp.points if p["attraction"] == a_n and p["protocol"] == which) for which in ("nd", "dr"))
         eta_nd, ci_nd = c.value_ci(c.open_analysis(nd["files"]["stress"]), "eta_r")
         ds = c.open_analysis(dr["files"]["stress"])
         window = dr["analysis"]["stress"]

@@ -12,8 +12,8 @@ FIGURES = ('fig4_5',)
 def plot(inp: c.FigureInput, args) -> None:
     cases = [{"never_dried": next(p for p in points if p["protocol"] == "nd"),
               "dried": next(p for p in points if p["protocol"] == "dr")} for _, points in c.groups(inp.points, "case")]
-    for case in cases:
-        case.update(friction=case["dried"]["friction"], attraction=case["dried"]["attraction"])
+    for case, (mu, a_n) in zip(cases, inp.option("cases")):  # (mu, A_N) as the config gives them
+        case.update(friction=mu, attraction=a_n)
     times = inp.option("times")
     columns = [("never_dried", t) for t in times["never_dried"]] + [("dried", t) for t in times["dried"]]
     fig = c.plt.figure(figsize=(2.3 * len(columns), 2.4 * len(cases) + 0.5))
