@@ -10,11 +10,13 @@ read off the modules' declarations (without importing them: no matplotlib at wor
 from __future__ import annotations
 
 import ast
+from functools import lru_cache
 from pathlib import Path
 
 PLOTS = Path(__file__).resolve().parent
 
 
+@lru_cache(maxsize=None)
 def _declared(path: Path) -> tuple[tuple[str, ...], set[str]]:
     """The ``FIGURES`` tuple of a module (empty without one) and the plot modules it imports (``from . import x``,
     ``from .x import y``)."""
