@@ -30,21 +30,8 @@ def job_seconds(plan, card=None) -> dict[str, tuple[float, list[str]]]:
 
 
 def figure_points(spec) -> set[str]:
-    """The points a figure's spec names (rows carry a ``point`` key)."""
-    found = set()
-
-    def walk(x):
-        if isinstance(x, dict):
-            if isinstance(x.get("point"), str):
-                found.add(x["point"])
-            for v in x.values():
-                walk(v)
-        elif isinstance(x, list):
-            for v in x:
-                walk(v)
-
-    walk(spec)
-    return found
+    """The points a figure's input plots (its rows' ``point``)."""
+    return {r["point"] for r in spec["points"]}
 
 
 def report(plan, card=None) -> list[dict]:

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..physics.flexible import equilibrium_separation
+from ..scene import FLEXIBLE_DEFAULTS
 from . import chapter4
 from . import common as c
 
-THESIS_LAW = {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0}
+THESIS_LAW = FLEXIBLE_DEFAULTS["interaction"]
 """Eq. 4.4 of Ch. 4 (the scene defaults), overridden by a config's ``interaction``."""
 
 
