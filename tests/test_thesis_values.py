@@ -14,13 +14,13 @@ from fiberpipe.plots import thesis_values as tv
 FIGURES = [name for name in tv.ENTRIES]
 
 
-def verdict(rule, rows, spec=None) -> str:
+def verdict(rule, rows, inp=None) -> str:
     """The verdict of one synthetic entry holding ``rule``."""
     entry = tv.Entry("q", "cond", "value", "Sec. x", rule)
     saved = tv.ENTRIES.get("test")
     tv.ENTRIES["test"] = [entry]
     try:
-        return c.thesis_comparison("test", rows, spec)[0]["verdict"]
+        return c.thesis_comparison("test", rows, inp)[0]["verdict"]
     finally:
         tv.ENTRIES.pop("test") if saved is None else tv.ENTRIES.__setitem__("test", saved)
 
@@ -76,7 +76,7 @@ def test_not_comparable_at_this_scale():
     v = verdict(tv.Value("S", 0.9, requires={"aspect_ratio": 50}), rows)
     assert v.startswith("not comparable at this scale") and "aspect_ratio = 8 here (thesis 50)" in v
     # the condition read from the spec where the rows lack the column
-    v = verdict(tv.Value("S", 0.6, requires={"aspect_ratio": 14}), [{"S": 0.6}], {"point": {"aspect_ratio": 4}})
+    v = verdict(tv.Value("S", 0.6, requires={"aspect_ratio": 14}), [{"S": 0.6}], c.FigureInput("test", [{"aspect_ratio": 4}]))
     assert "aspect_ratio = 4 here (thesis 14)" in v
     assert verdict(tv.Value("S", 0.6, {"peclet": 0.1}), rows).startswith("not comparable")  # no such point
     assert verdict(tv.Trend("x", "S", "increases"), [{"x": 1.0, "S": 0.2}]).startswith("not comparable")
@@ -113,10 +113,15 @@ def test_every_figure_has_entries_and_passes_its_id(figure):
     assert tv.ENTRIES[figure], figure
     for e in tv.ENTRIES[figure]:
         assert e.quantity and e.thesis and e.where.startswith(("Sec.", "App."))
-    module = importlib.import_module(f"fiberpipe.plots.{figure}")
+    from fiberpipe.plots import chapter4, figure_modules
+
+    module = importlib.import_module(f"fiberpipe.plots.{figure_modules()[figure]}")
+    assert figure in module.FIGURES
     src = inspect.getsource(module)
-    if "snapshots_shear" in src or "nd_dr_delta_figure" in src:
-        assert f'figure="{figure}"' in src
+    if "nd_dr_delta_figure" in src:  # Figs. 4.4, 4.6, 4.7: the shared figure compares under the figure's own id
+        assert "thesis=inp.figure" in inspect.getsource(chapter4.nd_dr_delta_figure)
+    elif len(module.FIGURES) > 1:  # Figs. 3.10, 3.11 (snapshots_shear)
+        assert "thesis=inp.figure" in src
     else:
         assert f'thesis="{figure}"' in src
 
@@ -127,8 +132,8 @@ def test_csv_header_holds_the_table_and_the_data_rows_are_unchanged(tmp_path):
             {"volume_fraction": 0.3, "D_T_star": 0.5, "D_T_star_ci95": 0.05, "D_R_star": 0.6,
              "D_R_star_ci95": 0.05, "D_R_star_valid": 1, "S": 0.15, "S_ci95": 0.02}]
     path = tmp_path / "fig3_2.csv"
-    c.write_csv(str(path), rows, {"title": "Fig. 3.2", "scale": "tiny"},
-                thesis=c.thesis_comparison("fig3_2", rows, {}))
+    c.write_csv(str(path), rows, c.FigureInput("fig3_2", [], title="Fig. 3.2", scale="tiny"),
+                thesis=c.thesis_comparison("fig3_2", rows))
     lines = path.read_text().splitlines()
     table = [ln for ln in lines if ln.startswith(tv.HEADER)]
     assert len(table) == 1 + len(tv.ENTRIES["fig3_2"])
@@ -136,7 +141,7 @@ def test_csv_header_holds_the_table_and_the_data_rows_are_unchanged(tmp_path):
     assert all(ln.endswith("trend agrees") for ln in table[3:5])
     data = [ln for ln in lines if not ln.startswith("#")]
     plain = tmp_path / "plain.csv"
-    c.write_csv(str(plain), rows, {"title": "Fig. 3.2", "scale": "tiny"})
+    c.write_csv(str(plain), rows, c.FigureInput("fig3_2", [], title="Fig. 3.2", scale="tiny"))
     assert data == [ln for ln in plain.read_text().splitlines() if not ln.startswith("#")]
     # the report caption: the CSV's table as an rst list, or the thesis's statements before the run
     text = tv.caption("fig3_2", str(path))
