@@ -74,7 +74,8 @@ class Sim:
 
 class Plan:
     """Everything a config asks for. ``sims``: name -> Sim; ``points``: point -> [sim names];
-    ``figures``: figure id -> spec (inputs + what to plot)."""
+    ``figures``: figure id -> its input (:func:`figure_input`: title, scale, options, rows), made by ``builders``
+    (figure id -> builder(plan, config entry); fiberplan.FIGURES) for every figure the config names."""
 
     def __init__(self, config: dict, results: str = "results", builders: dict | None = None):
         self.config = config
