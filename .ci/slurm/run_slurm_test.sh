@@ -113,7 +113,7 @@ sinfo -h -o %t | grep -qE '^(idle|mix|alloc)' || { log "the node did not come up
 
 # ---- the workflow through SLURM ------------------------------------------------------------------------
 cd "$WORK"
-# a subset of tiny.yaml's figures (every kind of job, ~40 of them): the whole tiny set is ~140 jobs, over 20 min of
+# a subset of tiny.yaml's figures (every kind of job, 30 of them): the whole tiny set is ~110 jobs, over 20 min of
 # SLURM round trips on this machine; SLURM_TEST_FIGURES names the figure entries to keep
 python - "$REPO/config/tiny.yaml" "$WORK/slurm.yaml" ${SLURM_TEST_FIGURES:-fig3_2 fig3_6 fig3_8 figA_1} <<'PY'
 import sys, yaml
