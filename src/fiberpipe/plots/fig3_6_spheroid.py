@@ -17,11 +17,12 @@ def plot_twin(args, inp: c.FigureInput, x: str, xlabel: str, group: str, group_l
     """eta_r - 1 against ``x`` for each group of points (column ``group``: a panel each) of every stress ``form``
     (column ``form``), both forms on every panel; ``group_label(key)`` tags the CSV rows, ``title(j, key, points)``
     heads panel j."""
-    forms = c.groups(inp.points, "form")
-    n_panels = len(c.groups(forms[0][1], group))
+    forms = dict(c.groups(inp.points, "form"))
+    n_panels = len(c.groups(forms["thesis"], group))
     fig, axes = c.plt.subplots(1, n_panels, figsize=(4.4 * n_panels, 3.6), squeeze=False)
     rows = []
-    for form, points in forms:
+    for form in sorted(forms):  # spheroid first, the thesis's model drawn over it
+        points = forms[form]
         colour, marker, label = FORMS[form]
         for j, (key, members) in enumerate(c.groups(points, group)):
             gr = rheology_rows(members, {**group_label(key), "stress": form})
