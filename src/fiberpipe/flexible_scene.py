@@ -9,7 +9,7 @@ from typing import Any
 
 from .physics import flexible as flexible_physics
 from .physics.forces import CONTACT_CUTOFF
-from .physics.geometry import CYLINDER_CLOSE_PACKING
+from .physics.geometry import CYLINDER_CLOSE_PACKING, image_reach
 from .physics.resistance import ResistanceFunctions, resistance_functions
 from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ConfigError, Interaction, SceneRun,
                            box_sides, fiber_volume, first_unknown, merge_config, number, replica_seeds, run_length)
@@ -284,7 +284,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         if not cfg["allow_small_box"]:
             raise ConfigError("box", msg + " or set allow_small_box: true")
         warnings.warn(msg + " (allowed by allow_small_box)", stacklevel=2)
-    reach = 2.0 * rp / segments + 2.0 + h_nor + skin
+    reach = image_reach(2.0 * rp / segments, h_nor, skin)
     if smallest <= 2.0 * reach:
         raise ConfigError("box", f"every side must exceed 2 (2 l + 2 + cutoffs.normal + skin) = {2 * reach:.3f} b at all"
                                  f" times so that each segment pair has one nearest image, got {smallest:.3f} b")

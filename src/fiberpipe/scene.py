@@ -29,7 +29,7 @@ from . import config_yaml
 from .engine.integrator import INTEGRATORS, NOISE_SCHEMES
 from .flexible_scene import FLEXIBLE_DEFAULTS, FlexibleScene, build_flexible_scene
 from .physics.forces import CONTACT_CUTOFF
-from .physics.geometry import CYLINDER_CLOSE_PACKING
+from .physics.geometry import CYLINDER_CLOSE_PACKING, image_reach
 from .physics.langevin import moments_of_inertia
 from .physics.resistance import ResistanceFunctions, resistance_functions
 from .physics.stress import STRESS_FORMS
@@ -292,7 +292,7 @@ def build_rigid_scene(user: dict) -> Scene:
         if not cfg["allow_small_box"]:
             raise ConfigError("box", msg + " or set allow_small_box: true")
         warnings.warn(msg + " (allowed by allow_small_box)", stacklevel=2)
-    reach = L + 2.0 + interaction.cutoff + skin
+    reach = image_reach(L, interaction.cutoff, skin)
     if min(box) <= 2.0 * reach:
         raise ConfigError(
             "box",

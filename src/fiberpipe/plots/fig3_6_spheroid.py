@@ -10,35 +10,37 @@ FORMS = {"thesis": ("tab:red", "o", "stress: thesis (slender body, Eq. 2.131)"),
          "spheroid": ("tab:blue", "s", "stress: spheroid (Kim-Karrila, lambda Brownian stress)")}
 
 
-def plot_twin(args, spec, x: str, xlabel: str, group_label, title, *, styles=FORMS, column: str = "stress",
-              order: bool = False, reference=None,
+FIGURES = ("fig3_6_spheroid",)
+
+
+def plot_twin(args, inp: c.FigureInput, x: str, xlabel: str, group: str, group_label, title, *, styles=FORMS,
+              column: str = "stress", order: bool = False, reference=None,
               note: str = "same points, two stress models (docs/simulator.md); bars: 95% CI of block averages") -> None:
-    """eta_r - 1 against ``x`` for each group of points (a panel each) of ``spec["forms"]`` (form -> groups, styled by
-    ``styles[form]`` and named in the CSV column ``column``), every form on every panel; ``group_label(group)`` tags
-    the CSV rows, ``title(j, group)`` heads panel j. ``order``: a second row with <S>; ``reference(ax, j, group)``
-    draws a theory line on panel j (group: the first form's)."""
-    groups_of = list(spec["forms"].values())
-    n_panels = len(groups_of[0])
-    fig, axes = c.plt.subplots(2 if order else 1, n_panels, figsize=(4.4 * n_panels, 6.4 if order else 3.6), squeeze=False)
+    """eta_r - 1 against ``x`` for each group of points (column ``group``: a panel each) of every ``form`` (column
+    ``form``, styled by ``styles[form]`` and named in the CSV column ``column``), every form on every panel;
+    ``group_label(key, points)`` tags the CSV rows, ``title(j, key, points)`` heads panel j. ``order``: a second
+    row with <S>; ``reference(ax, j, key, points)`` draws a theory line on panel j (points: the thesis form's)."""
+    forms = dict(c.groups(inp.points, "form"))
+    panels = c.groups(forms["thesis"], group)
+    fig, axes = c.plt.subplots(2 if order else 1, len(panels), figsize=(4.4 * len(panels), 6.4 if order else 3.6),
+                               squeeze=False)
     rows = []
-    for form, groups in spec["forms"].items():
+    for form in sorted(forms, key=lambda f: f == "thesis"):  # the thesis's form drawn last, over the other
         colour, marker, label = styles[form]
-        for j, group in enumerate(groups):
-            gr = rheology_rows(group["points"], {**group_label(group), column: form})
+        for j, (key, members) in enumerate(c.groups(forms[form], group)):
+            gr = rheology_rows(members, {**group_label(key, members), column: form})
             gr.sort(key=lambda r: r[x])
             rows += gr
-            ax = axes[0, j]
             xs = np.array([r[x] for r in gr])
-            c.errorbar(ax, xs, np.array([r["eta_r"] for r in gr]) - 1.0,
-                       np.array([r["eta_r_ci95"] for r in gr]), marker=marker, color=colour, markerfacecolor="none",
-                       label=label if j == 0 else None)
-            ax.set_title(title(j, group), fontsize=8.5, loc="left")
+            c.errorbar(axes[0, j], xs, np.array([r["eta_r"] for r in gr]) - 1.0, np.array([r["eta_r_ci95"] for r in gr]),
+                       marker=marker, color=colour, markerfacecolor="none", label=label if j == 0 else None)
+            axes[0, j].set_title(title(j, key, members), fontsize=8.5, loc="left")
             if order:
                 c.errorbar(axes[1, j], xs, np.array([r["S"] for r in gr]), np.array([r["S_ci95"] for r in gr]),
                            marker=marker, color=colour, markerfacecolor="none")
     if reference is not None:
-        for j, group in enumerate(groups_of[0]):
-            reference(axes[0, j], j, group)
+        for j, (key, members) in enumerate(panels):
+            reference(axes[0, j], j, key, members)
     for ax in axes[0]:
         ax.set_yscale("log")
     for ax in axes.ravel():
@@ -53,16 +55,12 @@ def plot_twin(args, spec, x: str, xlabel: str, group_label, title, *, styles=FOR
             ax.set_ylim(0, 1)
         axes[1, 0].set_ylabel(r"$\langle S \rangle$")
     axes[0, 0].legend(frameon=False, fontsize=7)
-    c.finish(fig, args, rows, spec, note)
+    c.finish(fig, args, rows, inp, note)
 
 
-def main(argv=None) -> int:
-    args = c.parse_args(__doc__, argv)
-    spec = c.load_spec(args.spec)
-    plot_twin(args, spec, "peclet", "Pe", lambda panel: {"panel": panel["label"]},
-              lambda j, p: f"{p['label']} $r_p = {p['aspect_ratio']:g}$, $\\phi = {p['volume_fraction']:g}$")
-    return 0
+def panel_title(j: int, label, points) -> str:
+    return f"{label or ''} $r_p = {points[0]['aspect_ratio']:g}$, $\\phi = {points[0]['volume_fraction']:g}$"
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+def plot(inp: c.FigureInput, args) -> None:
+    plot_twin(args, inp, "peclet", "Pe", "panel", lambda label, points: {"panel": label}, panel_title)
