@@ -186,3 +186,12 @@ def test_truncated_trajectories_are_refused_or_read_partially(tmp_path_factory, 
     code = check_cli(capsys, args + (["--allow-partial"] if partial else []))
     if len(cut.read_bytes()) < len(data):
         assert code == 2 or (partial and code == 0)
+
+
+@pytest.mark.parametrize("size", [0, 1, 3, 4, 5])
+def test_a_file_cut_inside_its_magic_number_is_refused(tmp_path, capsys, trajectory, size):
+    """Found by the truncation fuzz above: a copy cut to 3 bytes ('CDF' without its version byte) was an internal
+    error (IndexError in the header check) instead of the input error of every other cut."""
+    cut = tmp_path / "cut.nc"
+    cut.write_bytes(trajectory.read_bytes()[:size])
+    assert check_cli(capsys, ["analyze", "order", cut, "-o", tmp_path / "o.nc", "--start", "0", "--block", "0.0005"]) == 2

@@ -10,7 +10,7 @@ from fiberpipe.physics.geometry import image_reach
 from fiberpipe.scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
 from fiberpipe.sizing import (BOX_REACH_MARGIN, FILL_MARGIN, fibres_to_fill, minimum_box_side,
                               volume_fraction_of_number_density)
-from fiberpipe.stability import (courant_dt, dt_within_stability_law, isolated_rotational_diffusivity,
+from fiberpipe.step_laws import (courant_dt, dt_within_stability_law, isolated_rotational_diffusivity,
                                  round_down_two_digits, stability_law)
 
 

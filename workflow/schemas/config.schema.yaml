@@ -31,7 +31,7 @@ $defs:
     type: object
     additionalProperties: false
     properties:
-      rule: {type: string, enum: [fixed, auto], description: "auto: dt of each point from the measured stability law and the accuracy tolerance (fiberpipe.stability.planned_dt); fixed (default): dt, or the courant rule"}
+      rule: {type: string, enum: [fixed, auto], description: "auto: dt of each point from the measured stability law and the accuracy tolerance (fiberpipe.step_laws.planned_dt); fixed (default): dt, or the courant rule"}
       tolerance: {type: number, exclusiveMinimum: 0, maximum: 0.5, description: "relative accuracy target of rule auto (default 0.01)"}
       dt: {oneOf: [{type: "null"}, {$ref: "#/$defs/positive"}], description: "fixed dt* for every scene (replaced by half the stability law where it is beyond it, with a warning)"}
       courant: {$ref: "#/$defs/positive", description: "dt* = courant / (a_rep^2 r_p^2 D_R*)"}

@@ -7,9 +7,9 @@ them).
   ``rp5_phi0.45_pe0_lattice-3fa2c1`` (point) and ``rp5_phi0.45_pe0_lattice-3fa2c1_s1`` (simulation), so a scene
   that two figures ask for is one simulation, and any change of a scene value gives a new name (never a stale
   trajectory under an old name).
-* The time step: ``rule: auto`` is fiberpipe.stability.planned_dt, a fixed ``dt`` is checked against the measured
-  stability law (fiberpipe.stability.dt_within_stability_law), else the Courant-type rule
-  fiberpipe.stability.courant_dt; ``timestep.dt`` fixes it.
+* The time step: ``rule: auto`` is fiberpipe.step_laws.planned_dt, a fixed ``dt`` is checked against the measured
+  stability law (fiberpipe.step_laws.dt_within_stability_law), else the Courant-type rule
+  fiberpipe.step_laws.courant_dt; ``timestep.dt`` fixes it.
 * The box and N: fiberpipe.sizing (the smallest cubic box of ``box_min_L`` fibre lengths that also fits the image
   reach, filled to phi); lattice starts: fiberpipe.engine.initial decides what fits.
 * Durations: a scene at rest or with Pe < 1e-2 runs to ``t_rest`` (units 1/D_R); a sheared scene runs to the
@@ -29,7 +29,7 @@ from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationE
 from fiberpipe.physics.geometry import close_packing
 from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
 from fiberpipe.sizing import fibres_to_fill, minimum_box_side
-from fiberpipe.stability import courant_dt, dt_within_stability_law, planned_dt
+from fiberpipe.step_laws import courant_dt, dt_within_stability_law, planned_dt
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
@@ -160,7 +160,7 @@ class Plan:
         return {**self.config["scene"]["interaction"], **spec.get("interaction", {})}
 
     def timestep(self, spec: dict, rp: float, pe: float, mass: float = 0.0) -> float:
-        """dt of a point: ``rule: auto`` (fiberpipe.stability.planned_dt: half the measured stability law, within the
+        """dt of a point: ``rule: auto`` (fiberpipe.step_laws.planned_dt: half the measured stability law, within the
         accuracy ``tolerance``), a fixed ``dt`` (kept where it is inside the stability law; where it is not, half
         the law, named in the plan's warnings), or the Courant-type rule of the module docstring."""
         ts = {**self.config["timestep"], **spec.get("timestep", {})}

@@ -59,7 +59,7 @@ def _classic_layout(path) -> _Layout | None:
     """The byte layout of a CDF-1/CDF-2 file from its header, or None for other formats (netCDF-4/HDF5)."""
     with open(path, "rb") as fh:
         head = fh.read(4)
-        if head[:3] != b"CDF" or head[3] not in (1, 2):
+        if len(head) < 4 or head[:3] != b"CDF" or head[3] not in (1, 2):  # a file cut inside its magic number too
             return None
         offset_size = 4 if head[3] == 1 else 8
         fh.seek(0)
