@@ -1,6 +1,6 @@
-"""Time each analysis on a synthetic set (default 10^4 fibres x 100 frames): ``python3 benchmarks/analysis_bench.py``.
+"""Time each analysis on a synthetic set (default 10^4 fibers x 100 frames): ``python3 benchmarks/analysis_bench.py``.
 
-The set is a smectic-like stack of layers (r_p = 5, Phi ~ 0.3, layer spacing L + D) whose fibres random-walk
+The set is a smectic-like stack of layers (r_p = 5, Phi ~ 0.3, layer spacing L + D) whose fibers random-walk
 between frames, with a sheared (Lees-Edwards) box; every analysis runs with its default parameters.
 """
 
@@ -29,20 +29,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import synthetic as syn  # noqa: E402  (the synthetic sets of the tests)
 
 
-def make_set(n_fibres: int, n_frames: int, aspect_ratio: float, phi: float, seed: int = 0):
+def make_set(n_fibers: int, n_frames: int, aspect_ratio: float, phi: float, seed: int = 0):
     """Frames of a layered configuration with Brownian-like displacements: dict of arrays."""
     rng = np.random.default_rng(seed)
     spacing = 2.0 * (aspect_ratio + 1.0)
     v_fib = 2.0 * np.pi * aspect_ratio + 4.0 * np.pi / 3.0
-    n_layers = max(3, round((n_fibres * v_fib / phi) ** (1 / 3) / spacing))
-    per_layer = int(np.ceil(n_fibres / n_layers))
-    width = np.sqrt(n_fibres * v_fib / phi / (n_layers * spacing))
+    n_layers = max(3, round((n_fibers * v_fib / phi) ** (1 / 3) / spacing))
+    per_layer = int(np.ceil(n_fibers / n_layers))
+    width = np.sqrt(n_fibers * v_fib / phi / (n_layers * spacing))
     x0, _, box = syn.layered(rng, n_layers, per_layer, spacing, width, jitter=0.5)
-    x0 = x0[:n_fibres]
-    steps = rng.normal(scale=0.3, size=(n_frames, n_fibres, 3))
+    x0 = x0[:n_fibers]
+    steps = rng.normal(scale=0.3, size=(n_frames, n_fibers, 3))
     steps[0] = 0.0
     unwrapped = x0 + np.cumsum(steps, axis=0)
-    p = np.array([0.0, 0.0, 1.0]) + 0.15 * rng.normal(size=(n_frames, n_fibres, 3))
+    p = np.array([0.0, 0.0, 1.0]) + 0.15 * rng.normal(size=(n_frames, n_fibers, 3))
     p /= np.linalg.norm(p, axis=-1, keepdims=True)
     offset = ((np.arange(n_frames) * 0.37 * box[2]) + 0.5 * box[0]) % box[0] - 0.5 * box[0]
     center = space.minimum_image(unwrapped, box, offset[:, None])
@@ -78,15 +78,15 @@ def _phase(d):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--fibres", type=int, default=10_000)
+    ap.add_argument("--fibers", type=int, default=10_000)
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--aspect-ratio", type=float, default=5.0)
     ap.add_argument("--phi", type=float, default=0.3)
     ap.add_argument("--only", nargs="*", help="analyses to time (default: all)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    d = make_set(args.fibres, args.frames, args.aspect_ratio, args.phi)
-    print(f"synthetic set: {args.fibres} fibres x {args.frames} frames, r_p = {args.aspect_ratio:g}, "
+    d = make_set(args.fibers, args.frames, args.aspect_ratio, args.phi)
+    print(f"synthetic set: {args.fibers} fibers x {args.frames} frames, r_p = {args.aspect_ratio:g}, "
           f"box {np.round(d['box'], 1).tolist()} b, built in {time.perf_counter() - t0:.1f} s")  # fmt: skip
     print(f"{'analysis':28s} {'wall (s)':>9s} {'cpu (s)':>9s} {'wall per frame (ms)':>20s}")
     for name, fn in analyses(d).items():

@@ -1,14 +1,14 @@
-"""The linked-fibre model on the NumPy and the compiled CPU backend, back to back on this machine.
+"""The linked-fiber model on the NumPy and the compiled CPU backend, back to back on this machine.
 
     python3 benchmarks/flexible_cpu.py [--config config/config.yaml] [--large 1280] [--steps 300] [--out rows.json]
 
 Scenes: (a) the default workflow's chapter-4 DR point with friction and attraction (figures.chapter4 of the config,
-the plan's own scene: 48 fibres x 4 segments at the default), started from the plan's random state and stepped by
+the plan's own scene: 48 fibers x 4 segments at the default), started from the plan's random state and stepped by
 the cpu backend into the drying (t1 + 10 % of the drying time) so that contacts, friction and box changes are in
 the timed window; (b) the thesis's Ch. 4 parameter set (config/scenes/flexible_chapter4_nd.yaml: r_p 75, 5
-segments, mu 15, A_N 50) at ``--large`` fibres from a random start at Phi = 0.003. Each backend starts from the
+segments, mu 15, A_N 50) at ``--large`` fibers from a random start at Phi = 0.003. Each backend starts from the
 same state, does a few warm-up steps and is timed over its steps (NumPy over fewer: it is the slow one); reported
-are fibre-steps and segment-steps per second of wall time and per CPU-second of this process (the figure a shared
+are fiber-steps and segment-steps per second of wall time and per CPU-second of this process (the figure a shared
 machine distorts least), and the load average.
 """
 from __future__ import annotations
@@ -52,9 +52,9 @@ def time_backend(name: str, scene, state, steps: int, warm: int) -> dict:
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     ev = backend._eval[0]
     F, N = scene.n_fibers, scene.segments
-    return {"backend": name, "fibres": F, "segments": F * N, "steps": steps, "ms_per_step": 1e3 * wall / steps,
-            "fibre_steps_per_s": F * steps / wall, "segment_steps_per_s": F * N * steps / wall,
-            "fibre_steps_per_cpu_s": F * steps / cpu, "contacts": ev.contacts, "held": ev.friction_contacts,
+    return {"backend": name, "fibers": F, "segments": F * N, "steps": steps, "ms_per_step": 1e3 * wall / steps,
+            "fiber_steps_per_s": F * steps / wall, "segment_steps_per_s": F * N * steps / wall,
+            "fiber_steps_per_cpu_s": F * steps / cpu, "contacts": ev.contacts, "held": ev.friction_contacts,
             "load": os.getloadavg()[0]}  # fmt: skip
 
 
@@ -65,8 +65,8 @@ def compare(label: str, scene, state, steps: int, numpy_steps: int, warm: int) -
         row["scene"] = label
         rows.append(row)
         print(json.dumps(row), flush=True)
-    rows[1]["speedup_wall"] = rows[1]["fibre_steps_per_s"] / rows[0]["fibre_steps_per_s"]
-    rows[1]["speedup_cpu"] = rows[1]["fibre_steps_per_cpu_s"] / rows[0]["fibre_steps_per_cpu_s"]
+    rows[1]["speedup_wall"] = rows[1]["fiber_steps_per_s"] / rows[0]["fiber_steps_per_s"]
+    rows[1]["speedup_cpu"] = rows[1]["fiber_steps_per_cpu_s"] / rows[0]["fiber_steps_per_cpu_s"]
     return rows
 
 
@@ -75,7 +75,7 @@ def main(argv=None) -> None:
     ap.add_argument("--config", default=str(ROOT / "config" / "config.yaml"))
     ap.add_argument("--mu", type=float, default=15.0)
     ap.add_argument("--attraction", type=float, default=50.0)
-    ap.add_argument("--large", type=int, default=1280, help="fibres of the thesis-parameter scene (0: skip it)")
+    ap.add_argument("--large", type=int, default=1280, help="fibers of the thesis-parameter scene (0: skip it)")
     ap.add_argument("--steps", type=int, default=3000, help="cpu steps of scene (a); NumPy does a tenth")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
@@ -93,7 +93,7 @@ def main(argv=None) -> None:
         big = load_scene(str(ROOT / "config" / "scenes" / "flexible_chapter4_nd.yaml"),
                          overrides={"n_fibers": args.large, "volume_fraction": 0.003, "t_end": 1.0, "allow_small_box": True,
                                     "output": {"every": 0.1, "series_every": 100}})  # fmt: skip
-        rows += compare(f"Ch. 4 thesis parameters, {args.large} fibres, Phi 0.003, random start", big, initial_flexible_state(big),
+        rows += compare(f"Ch. 4 thesis parameters, {args.large} fibers, Phi 0.003, random start", big, initial_flexible_state(big),
                         max(100, args.steps // 10), 30, warm=5)  # fmt: skip
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1))

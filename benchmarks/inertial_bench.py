@@ -1,4 +1,4 @@
-"""Fibre-steps per second of the inertial model (appendix A) on the NumPy and the compiled CPU backend, back to back,
+"""Fiber-steps per second of the inertial model (appendix A) on the NumPy and the compiled CPU backend, back to back,
 on the scenes of the workflow's Fig. A.1 (the plan's own simulations of a config, one per m*).
 
     python3 benchmarks/inertial_bench.py [--config config/config.yaml] [--steps 300] [--masses 1e-3,1.0] [--out rows.json]
@@ -41,7 +41,7 @@ def measure(scene_cfg: dict, backend_name: str, steps: int, warm: int = 5) -> di
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     fs = scene.n_fibers * scene.replicas * steps
     return {"mass": scene.mass, "n": scene.n_fibers, "replicas": scene.replicas, "backend": backend.name, "steps": steps,
-            "fibre_steps_per_s": fs / wall, "fibre_steps_per_cpu_s": fs / max(cpu, 1e-9), "us_per_step": 1e6 * wall / steps,
+            "fiber_steps_per_s": fs / wall, "fiber_steps_per_cpu_s": fs / max(cpu, 1e-9), "us_per_step": 1e6 * wall / steps,
             "load": os.getloadavg()[0]}
 
 
@@ -64,8 +64,8 @@ def main(argv=None) -> int:
         for name in ("numpy", "cpu"):  # back to back, so that a changing load hits both alike
             row = measure(sc, name, args.steps)
             rows.append(row)
-            print(f"m* = {row['mass']:<8g} N = {row['n']} {row['backend']:>5}: {row['fibre_steps_per_s']:11,.0f} fibre-steps/s"
-                  f" ({row['us_per_step']:,.0f} us/step; {row['fibre_steps_per_cpu_s']:,.0f} per CPU-s; load {row['load']:.1f})",
+            print(f"m* = {row['mass']:<8g} N = {row['n']} {row['backend']:>5}: {row['fiber_steps_per_s']:11,.0f} fiber-steps/s"
+                  f" ({row['us_per_step']:,.0f} us/step; {row['fiber_steps_per_cpu_s']:,.0f} per CPU-s; load {row['load']:.1f})",
                   flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1))

@@ -3,7 +3,7 @@ phi = 0.044, N = 3200, 10 Pe x 3 seeds) and a 64 x 3200 batch, each stepped for 
 
     python3 benchmarks/thesis_slice.py [--config config/thesis_fast.yaml] [--steps 2000] [--out slice.json]
 
-For each batch: replicas, dt, measured us per step and fibre-steps/s, the estimate of fiberpipe.cost, their ratio,
+For each batch: replicas, dt, measured us per step and fiber-steps/s, the estimate of fiberpipe.cost, their ratio,
 and the projected hours of the batch's full run. Also one member alone, for the batching gain. The initial states
 are the plan's own (random addition per seed; one per seed, shared by the Pe of a batch).
 """
@@ -67,7 +67,7 @@ def measure(cfg: dict, steps: int, backend_name: str = "cupy", start_seeds=None)
     member = {**{k: v for k, v in cfg.items() if k not in ("seed", "peclet", "replicas")}, "t_end": cfg["dt"], "backend": backend_name}
     est_step = simulation_seconds(member, R)
     return {"replicas": R, "n_total": n, "dt": cfg["dt"], "precision": cfg["precision"], "steps": steps,
-            "us_per_step": 1e6 * wall / steps, "fibre_steps_per_s": n * steps / wall,
+            "us_per_step": 1e6 * wall / steps, "fiber_steps_per_s": n * steps / wall,
             "estimate_us_per_step": 1e6 * est_step, "measured_over_estimate": (wall / steps) / est_step,
             "full_run_hours": full_steps * wall / steps / 3600.0, "pair_builds": getattr(backend, "pair_builds", None)}
 
@@ -107,9 +107,9 @@ def main(argv=None) -> int:
         row.update(job=f"{args.big} x 3200 at Pe 1e3", peclet=[1000.0])
         rows.append(row)
         print(json.dumps(row), flush=True)
-    print(f"\n{'job':<58} {'R':>3} {'dt':>8} {'us/step':>9} {'fibre-steps/s':>14} {'est us':>8} {'meas/est':>8} {'full run h':>10}")
+    print(f"\n{'job':<58} {'R':>3} {'dt':>8} {'us/step':>9} {'fiber-steps/s':>14} {'est us':>8} {'meas/est':>8} {'full run h':>10}")
     for r in rows:
-        print(f"{r['job'][:58]:<58} {r['replicas']:>3} {r['dt']:>8.1e} {r['us_per_step']:>9.1f} {r['fibre_steps_per_s']:>14.3e}"
+        print(f"{r['job'][:58]:<58} {r['replicas']:>3} {r['dt']:>8.1e} {r['us_per_step']:>9.1f} {r['fiber_steps_per_s']:>14.3e}"
               f" {r['estimate_us_per_step']:>8.1f} {r['measured_over_estimate']:>8.2f} {r['full_run_hours']:>10.2f}")
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1))

@@ -30,7 +30,7 @@ timestep:
 # (units 1/shear rate, so t* = strain). Figures may override with their own `duration:`.
 duration: {t_rest: 0.6, strain_min: 1.5, strain_max: 3.0}
 
-# N from the smallest box that is >= box_min_L fibre lengths (and fits the neighbour reach); at least n_min.
+# N from the smallest box that is >= box_min_L fiber lengths (and fits the neighbour reach); at least n_min.
 sizing: {box_min_L: 3, n_min: 20}
 random_init_max_phi: 0.2  # init "auto": random sequential addition up to this phi, aligned lattice above
 frames: 40                # frames per simulation (figures may override; shared scenes must agree)
@@ -55,7 +55,7 @@ figures:
     aspect_ratio: 5
     volume_fraction: [0.15, 0.45, 0.52, 0.7]
     labels: [isotropic, nematic, smectic, solid]
-    # The soft default law lets fibres overlap (effective diameter < 2 b): its layers stay liquid up to phi = 0.75
+    # The soft default law lets fibers overlap (effective diameter < 2 b): its layers stay liquid up to phi = 0.75
     # (psi6 ~ 0.45). The solid starts on a triangular lattice with a 2x steeper, 2x stronger repulsion (the same
     # contact energy f_rep/a_rep = 10) and keeps psi6 ~ 0.74 (docs/workflow.md); it runs for t* = 0.1 only.
     point_overrides: &solid
@@ -66,7 +66,7 @@ figures:
       - {aspect_ratio: 5, volume_fraction: [0.15, 0.3, 0.4, 0.45, 0.52, 0.7], point_overrides: *solid}
   fig3_6:                 # thesis: (r_p, phi) = (50, 0.031) and (14, 0.044), 1e-4 <= Pe <= 1e5
     # No 1e-2 <= Pe < 1: there t_s = 1/shear rate and the repulsion (in F_s, Eq. 3.7) shrinks with Pe against
-    # k_B T; the soft default law then lets fibres pass through each other (runs stop: runaway overlap).
+    # k_B T; the soft default law then lets fibers pass through each other (runs stop: runaway overlap).
     peclet: [1.0e-3, 3.0e-3, 1, 10, 100, 1000, 10000]
     panels:
       - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
@@ -92,7 +92,7 @@ figures:
     volume_fraction: [0.3, 0.45]
     peclet: [1, 10, 100]  # thesis: 0.1, 1, 10; Pe = 0.1 needs 10x more steps per unit strain
     rest_init: lattice
-    timestep: {dt_max: 2.0e-4}   # dense and sheared: the flow pushes fibres into the soft repulsion
+    timestep: {dt_max: 2.0e-4}   # dense and sheared: the flow pushes fibers into the soft repulsion
     shear_duration: {strain_min: 2.0, strain_max: 2.0}
     shear_frames: 30
     snapshots: 5
@@ -115,9 +115,9 @@ figures:
     timestep: {dt: 2.0e-4}
     duration: {t_rest: 2.0}
     frames: 50
-  # Figs. 4.3-4.10 share one entry: linked fibres never dried (ND) or dried and rehydrated (DR), sheared, then at
-  # rest. Thesis (config/thesis.yaml): 1280 fibres, r_p = 75, 5 segments, Phi_min = 0.003, dt* = 1e-4, t* to 2000
-  # (ND) and t6 = 1756 (DR), mu = 0-15, A_N = 0-50. Here (about 7 minutes on 2 cores): 48 fibres of 4 segments,
+  # Figs. 4.3-4.10 share one entry: linked fibers never dried (ND) or dried and rehydrated (DR), sheared, then at
+  # rest. Thesis (config/thesis.yaml): 1280 fibers, r_p = 75, 5 segments, Phi_min = 0.003, dt* = 1e-4, t* to 2000
+  # (ND) and t6 = 1756 (DR), mu = 0-15, A_N = 0-50. Here (about 7 minutes on 2 cores): 48 fibers of 4 segments,
   # r_p = 20, Phi_min = 0.01 (nL^3 = 5 at Phi_min; thesis 21), every time x 0.004 (t6 = 7.0; drying and
   # rehydration rates alpha^(1/0.004)), box changes every 0.4 thesis units (4 thesis Phi steps at once), and
   # Eq. 4.4 with every length x 4 (a_rep = 20/4, a_att = 35/16, cutoffs x 4; forces and A_N as in the thesis) at
@@ -148,7 +148,7 @@ figures:
     frame_every: 12.5             # thesis: snapshots every 25
     series_every: 0.5             # stress every 0.5 (Sec. 4.2.4)
     block: {stress: 10, segregation: 25, clusters: 25, elastic: 25}   # Fig. 4.3: blocks of 10
-    major_fraction: 0.8           # Fig. 4.9: clusters of at least 80 % of the fibres
+    major_fraction: 0.8           # Fig. 4.9: clusters of at least 80 % of the fibers
     transient_friction: 15        # Fig. 4.3: mu = 15
     snapshots: {cases: [[0, 0], [0, 50], [15, 0], [15, 50]], never_dried_time: 1500, dried_times: [t1, t3, t4, t5]}
 

@@ -8,7 +8,7 @@ label: thesis
 backend: cupy
 precision: float64
 gpu_model: ""
-batch: {max_replicas: 64, max_fibres: 250000}   # seeds and Pe of a point as replicas of one GPU job (~6 % of a card each)
+batch: {max_replicas: 64, max_fibers: 250000}   # seeds and Pe of a point as replicas of one GPU job (~6 % of a card each)
 seeds: [1, 2, 3]          # "averaged over 3 runs that started with different seeds"
 
 scene:                    # Sec. 3.2.1: F_rep* = 150, a = 20/b, no attraction; Sec. 2.x: cutoff 0.66 b
@@ -52,7 +52,7 @@ figures:
       - {aspect_ratio: 15, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
       - {aspect_ratio: 20, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
       - {aspect_ratio: 30, reduced_volume_fraction: [0.001, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8]}
-  fig3_6:                 # 3200 fibres, random start, box ~ 3 L, 1e-4 <= Pe <= 1e5
+  fig3_6:                 # 3200 fibers, random start, box ~ 3 L, 1e-4 <= Pe <= 1e5
     init: random
     sizing: {box_min_L: 3, n_fibers: 3200}
     peclet: [1.0e-4, 1.0e-3, 1.0e-2, 0.1, 1, 10, 100, 1000, 10000, 100000]
@@ -61,7 +61,7 @@ figures:
       - {label: "(b)", aspect_ratio: 14, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
   fig3_6_thermal:         # the twin with interaction.units: thermal (1e-4 <= Pe <= 1; Pe < 1e-2 and 1: fig3_6's runs)
     thermal_peclet: [1.0e-4, 1.0e-3, 1.0e-2, 0.1, 1]
-  fig3_7:                 # 3200 fibres, random start, Pe = 1, 10, 100, 3e-4 <= phi <= 0.093
+  fig3_7:                 # 3200 fibers, random start, Pe = 1, 10, 100, 3e-4 <= phi <= 0.093
     init: random
     sizing: {box_min_L: 3, n_fibers: 3200}
     aspect_ratio: 14
@@ -107,7 +107,7 @@ figures:
     timestep: {dt: 5.0e-6}
     duration: {t_rest: 20}
     frames: 2000
-  # Figs. 4.3-4.10 (one entry; Secs. 4.2.3-4.3): 1280 fibres, r_p = 75, 5 segments, theta_eq = 0.6, S_eff = 0.05,
+  # Figs. 4.3-4.10 (one entry; Secs. 4.2.3-4.3): 1280 fibers, r_p = 75, 5 segments, theta_eq = 0.6, S_eff = 0.05,
   # Phi_min = 0.003 (box 588 b = 3.9 L; 370 b = 2.5 L at Phi_max), dt* = 1e-4, ND sheared to 1500 and at rest to 2000,
   # DR t1..t6 = 100, 378, 678, 956, 1256, 1756, 3 ND and 5 DR seeds. One run is 2e7 steps: GPU backend (numpy
   # takes ~3.5 days per run, docs/flexible.md).

@@ -54,7 +54,7 @@ figures:
     snapshots: 3
   figA_1: {aspect_ratio: 3, nL3: 0.27, mass: [0.01, 1.0], sizing: {n_fibers: 80}, timestep: {dt: 2.0e-4}, frames: 12}
   figA_2: {aspect_ratio: 3, nL3: [0.27, 1.5], mass: 0.01, sizing: {n_fibers: 80}, timestep: {dt: 2.0e-4}, frames: 12}
-  chapter4:               # 20 fibres of 3 segments, times x 0.001 (t6 = 1.76), mu = 15, A_N = 0 and 50
+  chapter4:               # 20 fibers of 3 segments, times x 0.001 (t6 = 1.76), mu = 15, A_N = 0 and 50
     scene: {aspect_ratio: 12, segments: 3, bend_angle: 0.6, stiffness: 0.05, n_fibers: 20, volume_fraction: 0.012,
             cutoffs: {friction: 1.32, normal: 2.64}, interaction: {f_rep: 150, a_rep: 5, a_att: 2.1875}, allow_small_box: true}
     dt: 4.0e-4

@@ -41,7 +41,7 @@ def compare_records(ra, rb, tol) -> None:
 
 
 def sheared_start(scene, offsets) -> State:
-    """A random start that stays valid for any Lees-Edwards offset (no fibre interacts across the z faces), with
+    """A random start that stays valid for any Lees-Edwards offset (no fiber interacts across the z faces), with
     the given offsets (and thermal velocities for the inertial model)."""
     box = np.asarray(scene.box, dtype=float)
     inner = box.copy()
@@ -59,7 +59,7 @@ def sheared_start(scene, offsets) -> State:
 
 
 def inertial_scene(**kw):
-    """The inertial parity scene (appendix A, m* = 1e-2): two sheared replicas (Pe 1 and 3) of 200 fibres at phi 0.08
+    """The inertial parity scene (appendix A, m* = 1e-2): two sheared replicas (Pe 1 and 3) of 200 fibers at phi 0.08
     in boxes of 3+ cells a side, with contacts, Verlet rebuilds within 200 steps and LE offsets (sheared_start)."""
     base = dict(aspect_ratio=5.0, n_fibers=200, volume_fraction=0.08, peclet=[1.0, 3.0], replicas=2, dt=1e-4, t_end=0.1,
                 init="random", output=dict(every=1e-2, series_every=10), seed=11, mass=1e-2)

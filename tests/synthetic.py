@@ -38,7 +38,7 @@ def triangular_layer(nx: int, ny: int, a: float, z: float = 0.0):
 
 def layered(rng, n_layers: int, per_layer: int, spacing: float, width: float, jitter: float = 0.0,
             lattice_a: float | None = None):  # fmt: skip
-    """Layers normal to z, one ``spacing`` apart, fibres along z; random (or triangular) in-plane positions.
+    """Layers normal to z, one ``spacing`` apart, fibers along z; random (or triangular) in-plane positions.
 
     Returns (positions (N, 3), orientations (N, 3), box). With ``lattice_a`` each layer is a triangular lattice
     (per_layer is then ignored and the in-plane box follows the lattice).
@@ -131,7 +131,7 @@ def _multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def write_trajectory(path, *, center, orientation, time, box, aspect_ratio: float, le_offset=0.0, unwrapped=None,
                      quaternion=None, shear_rate: float = 0.0, peclet: float = 0.0, series: dict | None = None,
-                     time_unit: str = "t_s = 1/D_R (rotational diffusivity of an isolated fibre)", scene: dict | None = None) -> None:  # fmt: skip
+                     time_unit: str = "t_s = 1/D_R (rotational diffusivity of an isolated fiber)", scene: dict | None = None) -> None:  # fmt: skip
     """A minimal trajectory file in the layout of docs/trajectory.md (frames (F, N, 3) arrays)."""
     center = np.asarray(center, dtype=float)
     n_frames, n = center.shape[:2]

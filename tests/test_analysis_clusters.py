@@ -27,7 +27,7 @@ def test_pair_split_by_periodic_boundary_is_one_cluster():
     assert ds.n_clusters.values[0] == 2 and ds.largest_size.values[0] == 2
     assert ds.label.values[0, 0] == ds.label.values[0, 1] != ds.label.values[0, 2]
     assert same_point(ds.cluster_com.values[0, 0], [BOX[0] / 2, 0.0, 0.0], 0.0)
-    # two fibres 2.1 apart: G_y = diag(1.05^2, 0, 0), R_g = 1.05
+    # two fibers 2.1 apart: G_y = diag(1.05^2, 0, 0), R_g = 1.05
     np.testing.assert_allclose(ds.cluster_gyration_eigenvalues.values[0, 0], [1.05**2, 0, 0], atol=1e-12)
     assert ds.cluster_rg.values[0, 0] == pytest.approx(1.05)
     assert ds.cluster_percolating.values[0, 0] == 0
@@ -41,14 +41,14 @@ def test_pair_split_by_sheared_boundary_is_one_cluster(offset):
     ds = run([a, b], [EY, EY], offset)
     assert ds.largest_size.values[0] == 2 and ds.n_contacts.values[0] == 1
     assert same_point(ds.cluster_com.values[0, 0], [4.0, 2.0, BOX[2] / 2], offset)
-    # without the offset the same two fibres do not touch
+    # without the offset the same two fibers do not touch
     assert find_clusters(space.minimum_image(np.array([a, b]), BOX, offset), np.array([EY, EY]), BOX, 0.0,
                          half_length=RP, h_cut=0.66).largest_size.values[0] == 1  # fmt: skip
 
 
 def test_chain_across_a_sheared_corner():
     offset = 5.5
-    # a chain of crossed fibres, 2.3 apart, winding through the x face and then the sheared z face
+    # a chain of crossed fibers, 2.3 apart, winding through the x face and then the sheared z face
     pts = np.array([[BOX[0] / 2 - 2.0 + 2.3 * k, 0.0, BOX[2] / 2 - 4.0 + 1.5 * k] for k in range(5)])
     p = [np.array([0.0, 1.0, 0.0]) if k % 2 else np.array([1.0, 0.0, 1.0]) / np.sqrt(2) for k in range(5)]
     ds = run(pts, p, offset)
@@ -77,25 +77,25 @@ def test_a_cluster_spanning_the_box_is_flagged():
     assert ds.largest_size.values[0] == n and ds.percolating_any.values[0] == 1
 
 
-def test_segmented_fibres_are_clustered_per_fibre():
-    # fibre 0: two segments, one on each side of the x face; fibre 1 touches only the second segment
+def test_segmented_fibers_are_clustered_per_fiber():
+    # fiber 0: two segments, one on each side of the x face; fiber 1 touches only the second segment
     l = 1.5
     seg = np.array([[BOX[0] / 2 - l, 0.0, 0.0], [-BOX[0] / 2 + l, 0.0, 0.0], [-BOX[0] / 2 + l, 2.1, 0.0],
                     [5.0, 5.0, 5.0], [5.0 + 2 * l, 5.0, 5.0]])  # fmt: skip
     axes = np.array([[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]])
-    fibre = np.array([0, 0, 1, 2, 2])
-    ds = find_clusters(space.minimum_image(seg, BOX, 0.0), axes, BOX, 0.0, half_length=l, h_cut=0.66, fibre=fibre)
+    fiber = np.array([0, 0, 1, 2, 2])
+    ds = find_clusters(space.minimum_image(seg, BOX, 0.0), axes, BOX, 0.0, half_length=l, h_cut=0.66, fiber=fiber)
     assert ds.sizes["fiber"] == 3
     lab = ds.label.values[0]
     assert lab[0] == lab[1] != lab[2]
-    # fibre 0's centre is on the face (x = L/2), fibre 1's is at x = -L/2 + l, y = 2.1
+    # fiber 0's centre is on the face (x = L/2), fiber 1's is at x = -L/2 + l, y = 2.1
     expected = (np.array([BOX[0] / 2, 0.0, 0.0]) + np.array([BOX[0] / 2 + l, 2.1, 0.0])) / 2
     assert same_point(ds.cluster_com.values[0, 0], expected, 0.0)
-    # fibre 1 touches both segments of fibre 0 (which meet at the face); fibre 2's own two segments are no contact
+    # fiber 1 touches both segments of fiber 0 (which meet at the face); fiber 2's own two segments are no contact
     assert ds.n_contacts.values[0] == 2
 
 
-def test_separated_fibres_stay_single():
+def test_separated_fibers_stay_single():
     x = [[0.0, 0.0, 0.0], [2.0 + 0.7, 0.0, 0.0]]  # h = 0.7 > 0.66
     ds = run(x, [EY, EY], 0.0)
     assert ds.n_clusters.values[0] == 2 and ds.n_clusters_min_size.values[0] == 0 and ds.n_contacts.values[0] == 0

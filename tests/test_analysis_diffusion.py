@@ -28,7 +28,7 @@ def test_rotational_random_walk_recovers_D_R(rng):
     q, p = syn.rotational_walk(rng, 3000, 100, 0.02, 1.0, substeps=10)
     ds = diffusivities(np.zeros(p.shape), p, np.arange(100) * 0.02, q, max_lag=1.5, origin_every=0.1)
     within(ds, "D_R", 1.0)
-    # Tr <R> = 3 exp(-2 D_R t) along the curve; 3 <p.p'> over N fibres has an error of at most ~ sqrt(3/N)
+    # Tr <R> = 3 exp(-2 D_R t) along the curve; 3 <p.p'> over N fibers has an error of at most ~ sqrt(3/N)
     # (origins closer than the decorrelation time 1/(2 D_R) add little)
     lag = ds.lag.values
     sel = lag <= 1.0

@@ -9,7 +9,7 @@ from fiberpipe.analysis.elastic import contact_separations, elastic_energy
 
 
 def test_energy_has_the_half_on_both_terms():
-    theta = np.array([[[0.7, 0.6, 0.5]], [[0.6, 0.6, 0.6]]])  # (frame, fibre, joint)
+    theta = np.array([[[0.7, 0.6, 0.5]], [[0.6, 0.6, 0.6]]])  # (frame, fiber, joint)
     phi = np.array([[[0.1, 0.0, -0.1]], [[0.0, 0.0, 0.0]]])
     ds = elastic_energy(theta, phi, k_b=2.0, k_t=3.0, theta_eq=0.6, phi_eq=0.0)
     expected = 0.5 * 2.0 * (0.1**2 + 0.1**2) + 0.5 * 3.0 * (0.1**2 + 0.1**2)
@@ -22,9 +22,9 @@ def test_energy_has_the_half_on_both_terms():
 
 
 @pytest.mark.parametrize("offset", [0.0, 4.4])
-def test_separation_histogram_of_crossed_fibres(offset):
+def test_separation_histogram_of_crossed_fibers(offset):
     box = np.array([30.0, 30.0, 30.0])
-    # crossed fibres stacked across the (sheared) z face with centre-line gap 2.3: h = 0.3
+    # crossed fibers stacked across the (sheared) z face with centre-line gap 2.3: h = 0.3
     a = np.array([1.0, 0.0, 15.0 - 1.15])
     b = np.array([1.0 - offset, 0.0, -15.0 + 1.15])
     x = space.minimum_image(np.array([a, b, [0.0, 10.0, 0.0]]), box, offset)

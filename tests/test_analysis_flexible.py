@@ -1,4 +1,4 @@
-"""The analyses read linked-fibre trajectories: clusters by fibre, elastic energy from the in-run series."""
+"""The analyses read linked-fiber trajectories: clusters by fiber, elastic energy from the in-run series."""
 import numpy as np
 import xarray as xr
 
@@ -14,9 +14,9 @@ def test_flexible_trajectory_analyses(tmp_path):
     run(load_scene(cfg), traj)
     el = analyze("elastic", [str(traj)], str(tmp_path / "el.nc"), start=0.0, block=0.05)
     energy = el["elastic_energy"].values.ravel()
-    # the fibres start in their equilibrium shape and shear bends them: zero, then positive
+    # the fibers start in their equilibrium shape and shear bends them: zero, then positive
     assert energy[0] < 1e-12 and np.nanmax(energy) > 0
     cl = analyze("clusters", [str(traj)], str(tmp_path / "cl.nc"), start=0.0, block=0.05)
-    # clusters count fibres, not segments
+    # clusters count fibers, not segments
     assert int(np.nanmax(cl["largest_size"].values)) <= 12
     assert xr.open_dataset(tmp_path / "cl.nc").attrs["analysis"] == "clusters"

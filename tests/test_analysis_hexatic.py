@@ -39,7 +39,7 @@ def test_rotated_lattice_keeps_global_order():
     ds = hexatic_order(
         inner, np.array([80.0, 80.0, 40.0]), 0.0, half_length=3.0, director=[0.0, 0.0, 1.0], r_search=1.2 * 2.2
     )
-    # with only the first shell in range, rim fibres (fewer than six neighbours) are left out
+    # with only the first shell in range, rim fibers (fewer than six neighbours) are left out
     assert 0.7 * inner.shape[0] < ds.n_valid.values[0] < inner.shape[0]
     assert ds.psi6.values[0] == pytest.approx(1.0, abs=1e-12)
 
@@ -62,5 +62,5 @@ def test_neighbouring_layers_are_not_counted(rng):
     other[:, 2] = 12.0  # a disordered layer one layer spacing (r_p = 5: L + D = 12) above
     both = np.concatenate([pos, other])
     ds = hexatic_order(both, box, 0.0, half_length=5.0, director=[0.0, 0.0, 1.0])
-    psi = ds.psi6_fibre_real.values[0, : pos.shape[0]]
+    psi = ds.psi6_fiber_real.values[0, : pos.shape[0]]
     np.testing.assert_allclose(psi, 1.0, atol=1e-12)

@@ -41,7 +41,7 @@ def test_subsample_is_unbiased(rng):
     ds = pair_distributions(x, box, 0.0, half_length=4.0, r_max=12.0, dr=1.0, max_fibers=1000)
     counts = expected_pairs_per_bin(ds, 1000, np.prod(box), 4)["g"]
     z = (ds.g.values.mean(axis=0) - 1.0) * np.sqrt(counts)
-    assert np.all(np.abs(z) < 4.5) and ds.attrs["fibres_per_frame"] == 1000
+    assert np.all(np.abs(z) < 4.5) and ds.attrs["fibers_per_frame"] == 1000
 
 
 def test_smectic_layers_give_g_par_peaks_one_spacing_apart(rng):

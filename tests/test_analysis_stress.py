@@ -99,13 +99,13 @@ SHEAR[2, 0] = 1.0  # U = z e_x, G_ab = dU_b/dx_a
 PREF = 4 * math.pi * RP**3 / (3 * math.log(2 * RP) * 1000.0)
 
 
-def test_stresslet_of_a_fibre_along_the_flow_vanishes():
+def test_stresslet_of_a_fiber_along_the_flow_vanishes():
     # p = e_x: (p.nabla)U = p_z e_x = 0 and pp:G = 0, so the bracket is zero
     s = stresslet_stress(np.array([[1.0, 0, 0]]), np.zeros((1, 3)), SHEAR, RP, 1000.0)
     np.testing.assert_allclose(s, 0.0, atol=1e-15)
 
 
-def test_stresslet_of_a_fibre_along_the_gradient():
+def test_stresslet_of_a_fiber_along_the_gradient():
     # p = e_z, p_dot = 0: G^T.pp = e_x e_z and pp.G = e_z e_x, so xz = zx = 1 and nothing else
     s = stresslet_stress(np.array([[0.0, 0, 1.0]]), np.zeros((1, 3)), SHEAR, RP, 1000.0)
     expected = np.zeros((3, 3))
@@ -113,7 +113,7 @@ def test_stresslet_of_a_fibre_along_the_gradient():
     np.testing.assert_allclose(s, PREF * expected, atol=1e-15)
 
 
-def test_stresslet_of_a_tilted_rotating_fibre():
+def test_stresslet_of_a_tilted_rotating_fiber():
     c = 0.8
     p = np.array([[1.0, 0.0, 1.0]]) / math.sqrt(2)
     p_dot = np.array([[0.0, c, 0.0]])

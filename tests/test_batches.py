@@ -74,7 +74,7 @@ def test_the_thesis_plan_batches_seeds_and_peclet_numbers_of_one_scene(tmp_path)
 
 
 def test_finished_simulations_are_not_batched_again_and_a_new_seed_reruns_nothing_else(tmp_path):
-    cfg = _thesis(max_replicas=64, max_fibres=250000)
+    cfg = _thesis(max_replicas=64, max_fibers=250000)
     cfg["figures"] = {"fig3_6": cfg["figures"]["fig3_6"]}
     results = tmp_path / "results"
     plan = fiberplan.build(cfg, str(results))
@@ -102,9 +102,9 @@ def test_cost_report_counts_each_simulation_once_in_the_total(tmp_path):
     total = rows["total"]
     assert total["simulations"] == len(plan.sims)
     assert total["jobs"] == len(plan.batches) + len(set(plan.sims) - set(plan.batch_of))
-    assert total["fibre_steps"] == sum(s.n_steps * s.scene["n_fibers"] for s in plan.sims.values())
+    assert total["fiber_steps"] == sum(s.n_steps * s.scene["n_fibers"] for s in plan.sims.values())
     assert max(r["device_hours"] for f, r in rows.items() if f != "total") <= total["device_hours"]
-    # batching is what makes chapter 3 cheaper: the same plan with one job per simulation costs more (the 3200-fibre
+    # batching is what makes chapter 3 cheaper: the same plan with one job per simulation costs more (the 3200-fiber
     # systems of Fig. 3.6 sit near the card's latency floor, which a batch pays once)
     alone = {r["figure"]: r for r in plan_cost.report(fiberplan.build(_thesis(max_replicas=1), str(tmp_path)))}
     assert alone["fig3_6"]["jobs"] == alone["fig3_6"]["simulations"] > 4 * rows["fig3_6"]["jobs"]

@@ -1,4 +1,4 @@
-"""Contact forces: action-reaction, torque balance, and fibres pressed together by shear do not overlap."""
+"""Contact forces: action-reaction, torque balance, and fibers pressed together by shear do not overlap."""
 import numpy as np
 import pytest
 
@@ -9,7 +9,7 @@ from fiberpipe.physics import quaternion
 from fiberpipe.scene import load_scene
 
 
-def two_fibre_scene(**extra):
+def two_fiber_scene(**extra):
     cfg = {"aspect_ratio": 5.0, "n_fibers": 2, "box": [60.0, 60.0, 60.0], "peclet": 1.0, "brownian": False,
            "dt": 1e-4, "t_end": 1.0, "output": {"every": 0.01, "series_every": 10}}
     cfg.update(extra)
@@ -17,7 +17,7 @@ def two_fibre_scene(**extra):
 
 
 def test_forces_are_equal_and_opposite_and_torques_balance(rng):
-    sc = two_fibre_scene()
+    sc = two_fiber_scene()
     model = RigidModel(sc)
     pos = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 2.3]])
     p = rng.normal(size=(2, 3))
@@ -34,8 +34,8 @@ def test_forces_are_equal_and_opposite_and_torques_balance(rng):
 
 @pytest.mark.slow  # 50 000 steps, ~36 s on the 2-core machine
 def test_sheared_pair_collides_without_overlap_and_passes():
-    """Two crossed fibres stacked in the gradient direction are driven together by the shear flow."""
-    sc = two_fibre_scene(dt=2e-4, t_end=10.0)
+    """Two crossed fibers stacked in the gradient direction are driven together by the shear flow."""
+    sc = two_fiber_scene(dt=2e-4, t_end=10.0)
     pos = np.array([[[-5.0, 0.0, 1.2], [5.0, 0.0, -1.2]]])
     q = quaternion.from_axis(np.array([[0.0, 1.0, 0.0], [0.0, 0.7, 0.7]]))[None]
     b = NumpyBackend(sc, State.fresh(pos, q, np.array([sc.box])))
@@ -45,7 +45,7 @@ def test_sheared_pair_collides_without_overlap_and_passes():
         g = b._inter[0].min_gap
         min_gap = min(min_gap, g)
         touched |= g < sc.interaction.cutoff
-    assert touched, "the fibres never met: the test set-up is wrong"
+    assert touched, "the fibers never met: the test set-up is wrong"
     # repulsion balances the hydrodynamic squeeze long before the surfaces overlap
     assert min_gap > -0.05
     # they passed each other: i is now downstream of j (relative x reversed)

@@ -22,8 +22,8 @@ def test_rigid_jeffery_period_error_falls_fourfold_per_halving():
 
 @pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
 @pytest.mark.filterwarnings("ignore:the smallest box side")
-def test_linked_fibre_in_shear_converges_at_second_order():
-    """A twisted, bent 5-segment fibre alone in shear (hydrodynamic, joint and elastic terms, regrowth, no contacts),
+def test_linked_fiber_in_shear_converges_at_second_order():
+    """A twisted, bent 5-segment fiber alone in shear (hydrodynamic, joint and elastic terms, regrowth, no contacts),
     to t = 1 at dt = 1e-3, 5e-4, 2.5e-4 (below the elastic limit 2e-3): the change of the segment centres and axes
     between successive halvings falls fourfold (Richardson: error ~ dt^2)."""
     base = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "box": [200.0] * 3, "allow_small_box": True,

@@ -1,7 +1,7 @@
 """The compiled CPU backend (backends/cpu_backend.py over kernels/host_engine.cpp) against the NumPy reference.
 
-float64 parity on identical states and the same counter-based noise: the engine runs the GPU kernels' per-fibre
-bodies with NumPy's operation order and sums in fibre order, so on this host the trajectories agree bit for bit
+float64 parity on identical states and the same counter-based noise: the engine runs the GPU kernels' per-fiber
+bodies with NumPy's operation order and sums in fiber order, so on this host the trajectories agree bit for bit
 (the tolerance 1e-12 allows for a libm whose last bits differ from NumPy's); exact resume; the same blow-up
 diagnosis; results that do not depend on the number of threads; the fallback to NumPy where nothing builds.
 """
@@ -95,7 +95,7 @@ def test_split_integrator_float64_matches_numpy_sheared_cells(cpu):
 
 
 def test_split_integrator_float64_matches_numpy_dense_lattice_threads_shared(cpu):
-    """The phi = 0.3 lattice at rest on the all-pairs path, one replica (fibres shared by the threads: the share and
+    """The phi = 0.3 lattice at rest on the all-pairs path, one replica (fibers shared by the threads: the share and
     relax passes between barriers) at dt = 2e-5, 4x the AB2 limit of a solid."""
     scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=2e-5, t_end=1e-2, peclet=0.0,
                              output=dict(every=1e-4, series_every=7), seed=5, backend="cpu", integrator="split"))
@@ -105,9 +105,9 @@ def test_split_integrator_float64_matches_numpy_dense_lattice_threads_shared(cpu
     compare_states(ref.state, eng.state, 1e-10)
 
 
-@pytest.mark.parametrize("replicas", [1, 2])  # fibres shared by the threads; a thread a replica
+@pytest.mark.parametrize("replicas", [1, 2])  # fibers shared by the threads; a thread a replica
 def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas):
-    """Sums over fibres are done in fibre order by one thread: 1 and 2 threads give the same bits."""
+    """Sums over fibers are done in fiber order by one thread: 1 and 2 threads give the same bits."""
     script = (
         "import numpy as np, sys\n"
         "from fiberpipe.scene import build_scene\n"
@@ -126,7 +126,7 @@ def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas)
     assert np.array_equal(out[1][0], out[2][0])
 
 
-def test_single_fibre_replicas_without_pairs(cpu):
+def test_single_fiber_replicas_without_pairs(cpu):
     scene = build_scene(dict(n_fibers=1, replicas=5, peclet=0.0, dt=1e-4, t_end=1.0, allow_small_box=True, box=[200, 200, 200],
                              output=dict(every=1e-2, series_every=25), seed=2, backend="cpu"))
     state = initial_state(scene)
@@ -148,7 +148,7 @@ def test_float32_close_to_numpy(cpu):
         assert abs(x.order_S - y.order_S) < 1e-4
 
 
-@pytest.mark.parametrize("replicas", [1, 2])  # fibres shared by the threads; a thread a replica
+@pytest.mark.parametrize("replicas", [1, 2])  # fibers shared by the threads; a thread a replica
 def test_blowup_last_good_matches_numpy(cpu, replicas):
     scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0,
                              peclet=[1.0, 2.0][:replicas], replicas=replicas, output=dict(every=5e-3, series_every=10), seed=3,
@@ -167,7 +167,7 @@ def test_blowup_last_good_matches_numpy(cpu, replicas):
 
 
 def test_orientation_jump_same_diagnosis_as_numpy(cpu):
-    """Rotational noise far too large for dt (D_R* dt = 0.15 at rest, no pairs): the same fibre, step and text."""
+    """Rotational noise far too large for dt (D_R* dt = 0.15 at rest, no pairs): the same fiber, step and text."""
     scene = build_scene(dict(n_fibers=40, replicas=2, peclet=0.0, dt=0.15, t_end=100.0, allow_small_box=True, box=[300, 300, 300],
                              output=dict(every=1.5, series_every=10), seed=4, backend="cpu"))
     state = initial_state(scene)
@@ -183,7 +183,7 @@ def test_orientation_jump_same_diagnosis_as_numpy(cpu):
 
 def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
     """The inertial model (appendix A): the exact OU update of velocities and angular velocities, same noise (blocks
-    0-2 of each fibre's counter), over 200 steps of two sheared replicas with contacts, LE offsets and rebuilds."""
+    0-2 of each fiber's counter), over 200 steps of two sheared replicas with contacts, LE offsets and rebuilds."""
     scene = inertial_scene(backend="cpu")
     state = sheared_start(scene, [17.3, -31.9])
     assert np.any(state.angular_velocity != 0)  # thermal start
@@ -194,7 +194,7 @@ def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
     compare_states(ref.state, eng.state, 1e-12)
     assert eng.pair_builds == ref.pair_builds > 0
     assert min(r.contacts for r in ref.observe()) > 0
-    assert np.any(ref.state.unwrap_shift != 0)  # fibres crossed the periodic faces
+    assert np.any(ref.state.unwrap_shift != 0)  # fibers crossed the periodic faces
     compare_records(ref.observe(), eng.observe(), 1e-12)
     single = cpu(inertial_scene(backend="cpu", precision="float32"), state)  # float32: close (1e-6 .. 9e-6 measured)
     single.advance(200)
@@ -202,7 +202,7 @@ def test_inertial_float64_matches_numpy_with_contacts_shear_and_rebuilds(cpu):
         assert rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
 
 
-def test_inertial_float32_keeps_the_friction_of_heavy_fibres(cpu):
+def test_inertial_float32_keeps_the_friction_of_heavy_fibers(cpu):
     """m* = 100 at dt* = 1e-5 (gamma dt ~ 1e-7): in float32, c = exp(-gamma dt) has almost no digits of 1 - c and the
     lab-body round trips of a float32 frame change |v| by ~1e-7 a step; the engine does the step in float64, so a
     float32 run follows the float64 one far closer than the relaxation it must resolve (measured 9e-6 vs 1.8e-4; a
@@ -276,7 +276,7 @@ def test_auto_and_cpu_resolve(cpu):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # its small box
         flexible = load_scene(Path(__file__).parents[1] / "config/scenes/flexible_example.yaml", overrides={"backend": "auto"})
-    assert resolve(flexible) == "cpu"  # the linked-fibre engine (backends/cpu_flexible.py)
+    assert resolve(flexible) == "cpu"  # the linked-fiber engine (backends/cpu_flexible.py)
 
 
 def test_inertial_resume_is_exact_and_equals_numpy(cpu, tmp_path):

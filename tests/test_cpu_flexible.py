@@ -1,4 +1,4 @@
-"""The compiled CPU backend of the linked-fibre model (backends/cpu_flexible.py over kernels/host_flexible.cpp)
+"""The compiled CPU backend of the linked-fiber model (backends/cpu_flexible.py over kernels/host_flexible.cpp)
 against the NumPy reference (backends/numpy_flexible.py).
 
 The engine keeps NumPy's operation order except in the dense solves (joint forces by block elimination, friction
@@ -29,7 +29,7 @@ from parity import rel
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 
-# the default workflow's chapter-4 fibres (48 x 4 segments, r_p 20, the stretched Eq. 4.4 lengths, mu 15, A_N 50)
+# the default workflow's chapter-4 fibers (48 x 4 segments, r_p 20, the stretched Eq. 4.4 lengths, mu 15, A_N 50)
 # dried to 1.5 Phi_min in 90 steps, held, rehydrated, then at rest from step 200 (box changes every 8 steps)
 DRYING = {"model": "flexible", "aspect_ratio": 20, "segments": 4, "bend_angle": 0.6, "n_fibers": 48, "volume_fraction": 0.02,
           "cutoffs": {"friction": 1.32, "normal": 2.64}, "interaction": {"f_rep": 150, "a_rep": 5, "a_att": 2.1875},
@@ -98,7 +98,7 @@ def test_a_drying_rehydrating_frictional_attracting_run_follows_numpy(cpu):
 
 @pytest.mark.slow
 def test_many_contacts_sparse_in_numpy_dense_groups_here_follow_numpy(cpu):
-    """The 48 fibres of the default: > 32 candidates, where NumPy's friction solve goes sparse (SuperLU)."""
+    """The 48 fibers of the default: > 32 candidates, where NumPy's friction solve goes sparse (SuperLU)."""
     sc = load_scene(DRYING)
     st = initial_flexible_state(sc)
     ref, eng = NumpyFlexibleBackend(sc, st), cpu(sc, st)
@@ -229,8 +229,8 @@ def test_auto_resolves_to_the_engine_and_cpu_falls_back_without_a_compiler(cpu, 
     assert len([n for n in notes if "compiler" in str(n.message)]) == 1 and backend.name == "numpy"
 
 
-@pytest.mark.slow  # the random start of 400 fibres takes ~8 s here
-@pytest.mark.parametrize("replicas", [1, 2])  # a lone large replica splits its fibres; replicas take a thread each
+@pytest.mark.slow  # the random start of 400 fibers takes ~8 s here
+@pytest.mark.parametrize("replicas", [1, 2])  # a lone large replica splits its fibers; replicas take a thread each
 def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas):
     script = (
         "import numpy as np, sys, warnings\n"
@@ -251,10 +251,10 @@ def test_results_do_not_depend_on_the_number_of_threads(cpu, tmp_path, replicas)
 
 
 def test_a_non_finite_state_has_the_numpy_diagnosis(cpu):
-    """A NaN in one fibre's AB2 history: the first step makes it non-finite; the same step, reason and last good
-    state as NumPy. The fibres named differ: NumPy solves all friction groups in one dense system, whose
+    """A NaN in one fiber's AB2 history: the first step makes it non-finite; the same step, reason and last good
+    state as NumPy. The fibers named differ: NumPy solves all friction groups in one dense system, whose
     elimination carries the NaN (0 x NaN) into every group, while here each group is solved alone, so only the
-    fibres the NaN reaches through forces are named (a subset of NumPy's)."""
+    fibers the NaN reaches through forces are named (a subset of NumPy's)."""
     sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03})
     st = initial_flexible_state(sc)
     ref = NumpyFlexibleBackend(sc, st)
@@ -269,7 +269,7 @@ def test_a_non_finite_state_has_the_numpy_diagnosis(cpu):
     want, got = results
     assert want.reason == got.reason == "nan" and (got.step, got.replica) == (want.step, want.replica) == (6, 0)
     assert 7 in got.fibers and set(got.fibers) <= set(want.fibers)
-    assert str(got).split("fibres")[0] == str(want).split("fibres")[0]
+    assert str(got).split("fibers")[0] == str(want).split("fibers")[0]
     assert got.last_good.step == want.last_good.step == 5
     for name in POSITIONS + RATES:  # the injected NaN included
         assert np.array_equal(getattr(got.last_good, name), getattr(want.last_good, name), equal_nan=True), name

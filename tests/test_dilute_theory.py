@@ -4,7 +4,7 @@ References: Simha's zero-shear intrinsic viscosity of prolate spheroids (5.81 at
 steady orientation distribution of a Brownian spheroid in shear from a spherical-harmonic Galerkin solve of the
 Fokker-Planck equation (tests/fokker_planck.py), combined with the Kim-Karrila stresslet of the torque-free
 spheroid and the Brownian stress 3 n kT lambda (<pp> - I/3) (docs/simulator.md, "Particle stress").
-k = (eta_r - 1)/(n l^3) is the dilute viscosity per fibre.
+k = (eta_r - 1)/(n l^3) is the dilute viscosity per fiber.
 """
 from __future__ import annotations
 
@@ -54,8 +54,8 @@ def test_galerkin_weak_flow_and_sphere_limits():
 
 
 @pytest.mark.parametrize("peclet", [0.1, 1.0, 10.0, 100.0])
-def test_per_fibre_stress_formulas_reproduce_the_moment_form(peclet):
-    """The simulator's per-fibre spheroid stresslet (with the Jeffery p_dot) and Brownian stress, averaged over the
+def test_per_fiber_stress_formulas_reproduce_the_moment_form(peclet):
+    """The simulator's per-fiber spheroid stresslet (with the Jeffery p_dot) and Brownian stress, averaged over the
     Fokker-Planck distribution on its quadrature grid, equal the moment form torque_free_spheroid_stress."""
     rp = 10.0
     res = resistance_functions(rp)
@@ -66,7 +66,7 @@ def test_per_fibre_stress_formulas_reproduce_the_moment_form(peclet):
     E = 0.5 * (SHEAR + SHEAR.T)
     Ep = p @ E
     p_dot = p @ (0.5 * (SHEAR - SHEAR.T)) + lam * (Ep - np.sum(p * Ep, axis=1, keepdims=True) * p)
-    volume = 4.0 * np.pi * rp**3  # so that prefactor x sum = per-fibre stress in 4 pi eta0 l^3/t_s units
+    volume = 4.0 * np.pi * rp**3  # so that prefactor x sum = per-fiber stress in 4 pi eta0 l^3/t_s units
     sl = np.zeros((3, 3))
     br = np.zeros((3, 3))
     for k in range(len(w)):
@@ -78,8 +78,8 @@ def test_per_fibre_stress_formulas_reproduce_the_moment_form(peclet):
 
 @pytest.mark.parametrize("form", stress.STRESS_FORMS)
 @pytest.mark.parametrize("rp", [4.0, 14.0, 50.0])
-def test_zero_shear_intrinsic_viscosity_is_the_weak_flow_limit_of_the_per_fibre_stress(form, rp):
-    """k_0 of stress.zero_shear_intrinsic_viscosity against the simulator's per-fibre stresslet (Jeffery p_dot) and
+def test_zero_shear_intrinsic_viscosity_is_the_weak_flow_limit_of_the_per_fiber_stress(form, rp):
+    """k_0 of stress.zero_shear_intrinsic_viscosity against the simulator's per-fiber stresslet (Jeffery p_dot) and
     Brownian stress averaged over the Galerkin Fokker-Planck distribution at Pe = 1e-3 (t_s = 1/D_R, shear rate Pe):
     equal up to the O(Pe^2) correction."""
     pe = 1e-3

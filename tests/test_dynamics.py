@@ -1,4 +1,4 @@
-"""Isolated-fibre dynamics against exact results: diffusivities from the resistance functions,
+"""Isolated-fiber dynamics against exact results: diffusivities from the resistance functions,
 fluctuation-dissipation of one step, and Jeffery orbits."""
 import numpy as np
 import pytest
@@ -13,7 +13,7 @@ NO_CONTACTS = {"f_rep": 0.0, "f_att": 0.0}
 
 
 def free_scene(n=2000, rp=10.0, dt=1e-4, peclet=0.0, **extra):
-    # a dilute box of non-interacting fibres: each is an independent isolated-fibre sample
+    # a dilute box of non-interacting fibers: each is an independent isolated-fiber sample
     cfg = {"aspect_ratio": rp, "n_fibers": n, "volume_fraction": 0.01, "peclet": peclet, "dt": dt, "t_end": 1.0,
            "output": {"every": dt, "series_every": 1000}, "interaction": NO_CONTACTS, "init": "random", "seed": 7}
     cfg.update(extra)
@@ -45,7 +45,7 @@ def test_one_step_fluctuation_dissipation():
     assert abs(np.mean(par)) < 5 * np.sqrt(2 * D["par"] * sc.dt / n)
 
 
-def test_isolated_fibre_body_frame_diffusivities():
+def test_isolated_fiber_body_frame_diffusivities():
     """MSD over 100 steps projected on the initial axis gives D_par, D_perp (D_R t = 0.01: <1 % mixing)."""
     sc = free_scene(n=3000, dt=1e-4)
     b = NumpyBackend(sc, initial_state(sc))
@@ -70,7 +70,7 @@ def test_isolated_fibre_body_frame_diffusivities():
     assert abs(d_perp - D["perp"]) < 4 * se_perp + 0.01 * D["perp"]
 
 
-def test_isolated_fibre_rotational_diffusivity_is_one_in_units_of_1_over_DR():
+def test_isolated_fiber_rotational_diffusivity_is_one_in_units_of_1_over_DR():
     """<p(t).p(0)> = exp(-2 D_R t) with D_R* = 1 when t_s = 1/D_R (Pe < 1e-2)."""
     sc = free_scene(n=2000, dt=1e-3)
     assert sc.time_scale == "rotational_diffusion" and analytic(sc)["rot"] == 1.0
@@ -97,6 +97,7 @@ def jeffery_constant(p, re):
     return np.tan(theta) * np.sqrt(re**2 * np.sin(phi) ** 2 + np.cos(phi) ** 2) / re
 
 
+@pytest.mark.slow  # ~14 s
 def test_jeffery_orbit_period_and_constant():
     sc = load_scene({"aspect_ratio": 10.0, "n_fibers": 1, "box": [200.0, 200.0, 200.0], "peclet": 1.0, "brownian": False,
                      "dt": 5e-3, "t_end": 200.0, "output": {"every": 5e-3, "series_every": 1000}, "interaction": NO_CONTACTS})

@@ -1,4 +1,4 @@
-"""Dynamics of linked fibres: equilibrium shape at rest, relaxation, closed joints in shear, Jeffery orbits,
+"""Dynamics of linked fibers: equilibrium shape at rest, relaxation, closed joints in shear, Jeffery orbits,
 static friction and Coulomb breaking, the attractive equilibrium separation of Eq. 4.4."""
 import dataclasses
 import math
@@ -35,7 +35,7 @@ def rotation(v):
 
 
 def backend(cfg, coms, frames):
-    """A backend for fibres with centres of mass (F, 3) and segment frames (F, N, 3, 3) (or first frames (F, 3, 3),
+    """A backend for fibers with centres of mass (F, 3) and segment frames (F, N, 3, 3) (or first frames (F, 3, 3),
     grown in the scene's equilibrium shape)."""
     base = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "box": [200.0] * 3, "allow_small_box": True,
             "stiffness": 0.05, "dt": 1e-3, "t_end": 1000.0}  # fmt: skip
@@ -53,7 +53,7 @@ def energy(b):
 
 
 # ---- shape ----------------------------------------------------------------------------------------------------
-def test_curved_fibre_at_rest_keeps_its_equilibrium_shape_exactly():
+def test_curved_fiber_at_rest_keeps_its_equilibrium_shape_exactly():
     sc, b = backend({"bend_angle": 0.6, "twist_angle": 0.3, "shear_rate": 0.0}, [[3.0, -2.0, 1.0]], [frame_along([1, 2, 3])])
     start = b.state.copy()
     assert energy(b) < 1e-20
@@ -63,7 +63,7 @@ def test_curved_fibre_at_rest_keeps_its_equilibrium_shape_exactly():
     assert energy(b) < 1e-20
 
 
-def test_bent_fibre_relaxes_to_its_equilibrium_shape_with_zero_elastic_energy():
+def test_bent_fiber_relaxes_to_its_equilibrium_shape_with_zero_elastic_energy():
     rng = np.random.default_rng(3)
     th, ph = 0.6, 0.3
     frames = fx.chain_frames(np.eye(3)[None], fx.equilibrium_rotation(th, ph), 5)[0]
@@ -107,8 +107,8 @@ def composite_shape_factor(sc):
 
 
 @pytest.mark.slow
-def test_straight_fibre_in_shear_has_the_jeffery_period_of_its_segment_chain():
-    """A stiff straight fibre rotates in a Jeffery orbit (flow-gradient plane) with T = 4 pi / sqrt(1 - lambda^2)
+def test_straight_fiber_in_shear_has_the_jeffery_period_of_its_segment_chain():
+    """A stiff straight fiber rotates in a Jeffery orbit (flow-gradient plane) with T = 4 pi / sqrt(1 - lambda^2)
     of the rigid chain of its segments. Note: this is ~20 % shorter than 2 pi (r_e + 1/r_e) of a rigid rod with
     r_e = 0.7 r_p, because the segments have no hydrodynamic interaction (docs/flexible.md)."""
     sc, b = backend({"aspect_ratio": 12.0, "segments": 4, "stiffness": 0.02, "dt": 4e-3, "bend_angle": 0.0}, [[0.0, 0.0, 0.0]], [frame_along([0, 0, 1])])
@@ -139,7 +139,7 @@ def test_chain_mode_factor_is_the_largest_eigenvalue_of_the_path_laplacian():
 
 
 def perturbed_energy_gain(bend: float, dt_factor: float, segments: int, aspect_ratio: float, steps: int = 3000):
-    """E_elas after ``steps`` steps / E_elas at the start of a fibre whose joints are perturbed by ~0.01 rad, at
+    """E_elas after ``steps`` steps / E_elas at the start of a fiber whose joints are perturbed by ~0.01 rad, at
     dt = dt_factor x the straight-chain limit (elastic_stability_limit without the bent-shape margin)."""
     rng = np.random.default_rng(3)
     frames = fx.chain_frames(np.eye(3)[None], fx.equilibrium_rotation(bend, 0.0), segments)[0]
@@ -154,16 +154,17 @@ def perturbed_energy_gain(bend: float, dt_factor: float, segments: int, aspect_r
     return energy(b) / e0
 
 
+@pytest.mark.slow  # ~30 s for the three
 @pytest.mark.parametrize("segments, aspect_ratio", [(3, 30.0), (5, 25.0), (5, 75.0)])
-def test_a_straight_fibre_is_stable_just_below_the_predicted_limit_and_unstable_just_above(segments, aspect_ratio):
+def test_a_straight_fiber_is_stable_just_below_the_predicted_limit_and_unstable_just_above(segments, aspect_ratio):
     """Linear stability of AB2 on the twist modes (physics.flexible.elastic_stability_limit): exact for a straight
-    fibre, so 3 % either side decides (measured critical / prediction: 1.00 for N_seg = 3 and 5)."""
+    fiber, so 3 % either side decides (measured critical / prediction: 1.00 for N_seg = 3 and 5)."""
     assert perturbed_energy_gain(0.0, 0.97, segments, aspect_ratio) < 1e-2  # decays (slow bending modes remain)
     assert perturbed_energy_gain(0.0, 1.03, segments, aspect_ratio) > 1.0
 
 
 @pytest.mark.slow  # > 7 s on the 2-core machine: the default set stays under 5 min
-def test_a_bent_fibre_needs_the_margin_and_is_stable_with_it():
+def test_a_bent_fiber_needs_the_margin_and_is_stable_with_it():
     """A bent shape couples bending and twisting and lowers the limit (0.86 of the straight one at bend 0.9, N_seg
     = 4): unstable at the straight-chain limit, stable at BENT_SHAPE_MARGIN of it, the limit the scene enforces."""
     assert perturbed_energy_gain(0.9, 1.0, 4, 20.0) > 1.0
@@ -181,7 +182,7 @@ def test_a_scene_beyond_the_elastic_limit_is_rejected_with_the_allowed_range():
 
 # ---- friction -------------------------------------------------------------------------------------------------
 def crossed_pair(mu, h0=0.1, attraction=0.0, shift=(0.0, 0.0, 0.0), shear=1.0, box=200.0, tilt=22.5):
-    """Fibre A along y through the origin and straight fibre B above it, their middle segments (2 and 7) touching at
+    """Fiber A along y through the origin and straight fiber B above it, their middle segments (2 and 7) touching at
     h0 with normal n = (-sin a, 0, cos a), a = ``tilt`` degrees from the gradient axis, and B along (cos a, 0, sin a).
     The shear flow presses B onto A (n.E.n < 0) and, since n is not a principal axis of E, slides it across A."""
     a = math.radians(tilt)
@@ -205,7 +206,7 @@ def free_slip(b, a=2, c=7):
     return np.linalg.norm(du - (du @ n) * n), cc.gap[0] - 2
 
 
-def test_crossed_fibres_pressed_together_do_not_slide_with_large_friction_and_slide_without():
+def test_crossed_fibers_pressed_together_do_not_slide_with_large_friction_and_slide_without():
     slips = {}
     for mu in (0.0, 1e3):
         sc, b = crossed_pair(mu)
@@ -281,7 +282,7 @@ def test_contact_forces_conserve_momentum_and_angular_momentum():
 def test_attraction_gives_the_mechanical_equilibrium_separation_of_eq_4_4():
     a_n = 20.0
     sc, b = crossed_pair(0.0, h0=0.14, attraction=a_n, shear=0.0)
-    b.advance(1500)  # the contact force also bends both fibres, whose slowest mode relaxes at ~ 8 / t_s
+    b.advance(1500)  # the contact force also bends both fibers, whose slowest mode relaxes at ~ 8 / t_s
     h_eq = fx.equilibrium_separation(sc.f_rep, sc.a_rep, a_n, sc.a_att)
     _, h = free_slip(b)
     assert h == pytest.approx(h_eq, abs=1e-6)
@@ -309,9 +310,9 @@ def test_an_attractive_contact_holds_h_eq_within_its_limit_and_oscillates_silent
 # ---- cessation of shear ---------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_elastic_energy_after_cessation_is_zero_without_friction_and_positive_with_it():
-    """A small, concentrated suspension of curved fibres (nL^3 ~ 19) is sheared to strain 3, then left at rest
+    """A small, concentrated suspension of curved fibers (nL^3 ~ 19) is sheared to strain 3, then left at rest
     (Ch. 4's ND protocol, shortened). Friction (mu = 15) locks the deformed contacts of the flocs; without friction
-    the fibres slide apart and relax to their equilibrium shapes (E_elas decays exponentially to zero)."""
+    the fibers slide apart and relax to their equilibrium shapes (E_elas decays exponentially to zero)."""
     from fiberpipe.engine.flexible import initial_flexible_state
 
     base = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 20, "box": [55.0] * 3,
@@ -323,7 +324,7 @@ def test_elastic_energy_after_cessation_is_zero_without_friction_and_positive_wi
         b = NumpyFlexibleBackend(sc, initial_flexible_state(sc))
         b.advance(int(round(3.0 / sc.dt)))
         at_cessation = energy(b) / sc.n_fibers
-        assert at_cessation > 0.03  # the flow deformed the fibres
+        assert at_cessation > 0.03  # the flow deformed the fibers
         b.advance(sc.n_steps)
         final[mu] = energy(b) / sc.n_fibers
         if mu:

@@ -95,7 +95,7 @@ def test_restoring_torque_turns_each_segment_toward_its_equilibrium_frame():
     Y, theta, phi = fx.restoring_torques(twisted, r_eq, k_b, k_t)
     seg = fx.segment_joint_torques(Y)
     assert seg[0, 2] @ frames[0, 2, 2] < 0.0 and phi[0, 1] > 0.9 * eps
-    # equal and opposite on the two segments of a joint: no net torque on the fibre
+    # equal and opposite on the two segments of a joint: no net torque on the fiber
     assert np.allclose(seg.sum(axis=1), 0.0, atol=1e-12)
 
 
@@ -120,7 +120,7 @@ def test_joint_forces_make_the_velocities_satisfy_every_joint(rng):
     assert np.max(np.abs(fx.joint_mismatch(u + du, w + dw, p, l))) < 1e-10
     M = fx.joint_matrix(p, res)
     assert np.allclose(M, np.swapaxes(M, 1, 2)) and np.all(np.linalg.eigvalsh(M) > 0)  # symmetric positive definite
-    # internal forces: no net force on a fibre; the joint torque uses X_(i+1) + X_i (correction D17)
+    # internal forces: no net force on a fiber; the joint torque uses X_(i+1) + X_i (correction D17)
     assert np.allclose(diff.sum(axis=1), 0.0)
 
 
@@ -216,13 +216,13 @@ def test_coulomb_breaks_the_largest_violator_of_each_group_and_resolves(rng):
 
 
 def test_a_contact_at_a_joint_counts_once():
-    # segment 0 (fibre 0) touches segments 6 and 7 (adjacent, fibre 1) near their joint; also 2-9 (far)
+    # segment 0 (fiber 0) touches segments 6 and 7 (adjacent, fiber 1) near their joint; also 2-9 (far)
     a = np.array([0, 0, 2])
     b = np.array([6, 7, 9])
     h = np.array([0.2, 0.1, 0.3])
     keep = drop_joint_duplicates(a, b, h, segments=5)
     assert keep.tolist() == [False, True, True]
-    # 4 and 5 are not one fibre's neighbours (fibres 0 and 1 meet there): both kept
+    # 4 and 5 are not one fiber's neighbours (fibers 0 and 1 meet there): both kept
     assert drop_joint_duplicates(np.array([9, 9]), np.array([14, 15]), np.array([0.1, 0.2]), 5).tolist() == [True, True]
 
 
@@ -235,7 +235,7 @@ def test_a_tie_at_a_joint_does_not_depend_on_round_off():
     assert drop_joint_duplicates(a, b, np.array([0.2, 0.2 + 1e-8]), segments=5).tolist() == [True, False]
 
 
-def test_joint_forces_exert_no_net_torque_on_a_fibre_only_with_the_plus_sign(rng):
+def test_joint_forces_exert_no_net_torque_on_a_fiber_only_with_the_plus_sign(rng):
     """Correction D17: with X_(i+1) at r_i + l p_i and -X_i at r_i - l p_i, sum_i [r_i x F_i + l p_i x (X_(i+1) + X_i)]
     vanishes for any X (the joint points coincide); the thesis's l p_i x (X_(i+1) - X_i) does not."""
     F, N, l = 4, 5, 6.0

@@ -23,7 +23,7 @@ SMALL = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 3
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 
 
-def test_run_writes_segments_with_their_fibre_index(tmp_path):
+def test_run_writes_segments_with_their_fiber_index(tmp_path):
     sc = load_scene(SMALL)
     out = tmp_path / "flex.nc"
     summary = run(sc, out)
@@ -41,18 +41,18 @@ def test_run_writes_segments_with_their_fibre_index(tmp_path):
         ends = ds["coordinates"].values[-1].reshape(150, 2, 3)
         assert np.allclose(ends.mean(axis=1), center, atol=1e-4)  # end points of each segment (float32)
         assert np.allclose(np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1), 10.0, atol=1e-4)
-    # fibres are stored contiguous: joints closed in the file
+    # fibers are stored contiguous: joints closed in the file
     assert fx.joint_gaps(center.reshape(30, 5, 3), p.reshape(30, 5, 3), 5.0).max() < 1e-9
     s = series(out)
     for name in ("series_stress", "series_elastic_energy", "series_volume_fraction", "series_shear_rate"):
         assert np.all(np.isfinite(s[name].values)), name
     assert np.all(s["series_friction_contacts"].values >= 0) and np.all(s["series_stress_brownian"].values == 0)
     assert s["series_elastic_energy"].values[0] < 1e-20 < s["series_elastic_energy"].values[-1]
-    # the existing analyses read the segments, with the fibre index for fibre-level results
+    # the existing analyses read the segments, with the fiber index for fiber-level results
     c = segment_contacts(center, p, [70.0] * 3, 0.0, 5.0, 0.66, fos)
     assert np.all(fos[c.i] != fos[c.j])
-    cl = find_clusters(center[None], p[None], [70.0] * 3, 0.0, half_length=5.0, h_cut=0.66, fibre=fos)
-    assert 1 <= cl["largest_size"].values[0] <= 30 and cl["n_clusters"].values[0] <= 30  # counted in fibres
+    cl = find_clusters(center[None], p[None], [70.0] * 3, 0.0, half_length=5.0, h_cut=0.66, fiber=fos)
+    assert 1 <= cl["largest_size"].values[0] <= 30 and cl["n_clusters"].values[0] <= 30  # counted in fibers
 
 
 class Crash(Exception):
@@ -88,19 +88,19 @@ def test_blow_up_names_the_step_and_keeps_the_last_good_frame(tmp_path):
     assert info.value.reason == "overlap" and "dt = 0.001" in str(info.value) and (tmp_path / "bad.failed.nc").exists()
 
 
-def test_stress_of_a_fibre_does_not_depend_on_its_periodic_image():
+def test_stress_of_a_fiber_does_not_depend_on_its_periodic_image():
     cfg = {**SMALL, "n_fibers": 1, "friction": 0.0, "attraction": 0.0, "bend_angle": 0.6}
     sc = load_scene(cfg)
     frames = fx.chain_frames(np.eye(3)[None] @ np.array([[1, 0, 0], [0, 0.8, 0.6], [0, -0.6, 0.8]]), fx.equilibrium_rotation(0.6, 0.0), 5)
     q = fx.quaternion_from_matrix(frames).reshape(1, 5, 4)
     out = []
-    for z in (0.0, 34.0):  # the second fibre straddles the sheared z face
+    for z in (0.0, 34.0):  # the second fiber straddles the sheared z face
         st = FlexibleState.fresh(np.array([[[1.0, 2.0, z]]]), q, np.array([sc.box]), sc.segment_half_length)
         b = NumpyFlexibleBackend(sc, st)
         out.append(b.observe()[0])
     assert np.allclose(out[0].stress, out[1].stress, rtol=1e-10, atol=1e-12)
     assert abs(out[0].stress_virial[2]) > 0 and abs(out[0].stress_stresslet[2]) > 0  # xz: tension and stresslet
-    # at rest an undeformed fibre carries no stress
+    # at rest an undeformed fiber carries no stress
     sc0 = load_scene({**cfg, "shear_rate": 0.0})
     b0 = NumpyFlexibleBackend(sc0, FlexibleState.fresh(np.array([[[1.0, 2.0, 0.0]]]), q, np.array([sc0.box]), sc0.segment_half_length))
     assert np.allclose(b0.observe()[0].stress, 0.0, atol=1e-12)

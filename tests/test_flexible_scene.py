@@ -55,7 +55,7 @@ def test_bad_values_name_their_key(change, key):
 
 
 def test_derived_constants_of_the_chapter_4_scene():
-    sc = load_scene({"model": "flexible"})  # the defaults are Ch. 4's: 1280 fibres, r_p = 75, 5 segments, Phi = 0.003
+    sc = load_scene({"model": "flexible"})  # the defaults are Ch. 4's: 1280 fibers, r_p = 75, 5 segments, Phi = 0.003
     assert isinstance(sc, FlexibleScene) and sc.model == "flexible" and not sc.brownian
     assert sc.segment_aspect_ratio == 15.0 and sc.n_segments == 6400
     assert sc.bending_constant == pytest.approx(9.947, abs=1e-3)  # docs/thesis_code.md, Sec. 1.1: k_b* = 9.95

@@ -22,9 +22,9 @@ from fiberpipe.scene import DEFAULTS, FLEXIBLE_DEFAULTS, ConfigError, load_scene
 
 BASE = {"aspect_ratio": 5.0, "n_fibers": 8, "volume_fraction": 0.008, "dt": 1e-4, "t_end": 0.001,
         "output": {"every": 0.0005, "series_every": 5}, "seed": 5}  # fmt: skip
-"""A valid tiny scene (10 steps of 8 fibres) that the generated mappings change."""
+"""A valid tiny scene (10 steps of 8 fibers) that the generated mappings change."""
 RUN_LIMIT = 2000
-"""Fibre-steps x replicas of a generated scene that is also run for real (a few tenths of a second)."""
+"""Fiber-steps x replicas of a generated scene that is also run for real (a few tenths of a second)."""
 
 FUZZ = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])  # fmt: skip
@@ -136,7 +136,7 @@ def test_generated_scene_file_bytes(tmp_path_factory, capsys, data):
 
 @pytest.fixture(scope="module")
 def trajectory(tmp_path_factory):
-    """A finished tiny rigid run to analyse (8 fibres, 3 frames)."""
+    """A finished tiny rigid run to analyse (8 fibers, 3 frames)."""
     path = tmp_path_factory.mktemp("traj") / "t.nc"
     run(load_scene(BASE), path)
     return path

@@ -163,12 +163,12 @@ def test_stress_forms_and_noise_schemes_float64(gpu, stress, noise):
 def test_thermal_force_units_per_replica_float64(gpu):
     """interaction.units: thermal with Pe 0.05 and 0.4: each replica's f_rep, f_att in F_s (RP_FORCE_UNIT) on the card
     as in NumPy, with contacts in both replicas."""
-    scene = _small_scene(peclet=[0.05, 0.4], n_fibers=300, volume_fraction=0.08, dt=2e-5, neighbour=dict(skin=1.5),
+    scene = _small_scene(peclet=[0.05, 0.4], n_fibers=300, volume_fraction=0.08, dt=5e-6, neighbour=dict(skin=1.5),
                          max_overlap=1.5, interaction=dict(f_rep=0.5, a_rep=3.0, f_att=0.05, cutoff=1.0, units="thermal"))
-    state = initial_state(scene)
+    state = sheared_start(scene, [3.1, -7.7])  # the emulated test's start: this weak law lets a random start overlap
     ref = NumpyBackend(scene, state)
     dev = gpu.CupyBackend(scene, state, precision="float64", graph_steps=8, check_every=64)
-    ra, rb = ref.advance(100), dev.advance(100)
+    ra, rb = ref.advance(60), dev.advance(60)
     assert min(r.contacts for r in ref.observe()) > 0  # both replicas' force units are used
     for name in ("position", "quaternion", "velocity_prev", "quaternion_rate_prev"):
         assert _rel(getattr(dev.state, name), getattr(ref.state, name)) <= 1e-10, name

@@ -1,7 +1,7 @@
-"""The CuPy backend run on the CPU: its kernels' per-fibre bodies compiled for the host, cupy replaced by a stub.
+"""The CuPy backend run on the CPU: its kernels' per-fiber bodies compiled for the host, cupy replaced by a stub.
 
-tests/kernels/host_harness.cu emulates every kernel of kernels/rigid.cu serially with the very same per-fibre code
-(fibre_integrate, fibre_list, fibre_forces); a stub ``cupy`` (numpy arrays, kernels called through ctypes,
+tests/kernels/host_harness.cu emulates every kernel of kernels/rigid.cu serially with the very same per-fiber code
+(fiber_integrate, fiber_list, fiber_forces); a stub ``cupy`` (numpy arrays, kernels called through ctypes,
 graph capture recorded and replayed) lets fiberpipe.backends.cupy_backend run unchanged. This checks the
 backend's host logic (layouts, ping-pong counters, records, snapshots, replays, blow-up handling) and the
 kernels' formulas against the NumPy reference without a GPU; only the reductions, atomics and the real
@@ -250,7 +250,7 @@ def test_blowup_last_good_matches_numpy(cupy_backend, merged):
     assert gpu.state.step == ref.state.step
 
 
-def test_single_fibre_replicas(cupy_backend):
+def test_single_fiber_replicas(cupy_backend):
     scene = build_scene(dict(n_fibers=1, replicas=5, peclet=0.0, dt=1e-4, t_end=1.0, allow_small_box=True, box=[200, 200, 200],
                              output=dict(every=1e-2, series_every=25), seed=2))
     state = initial_state(scene)
@@ -291,7 +291,7 @@ def test_orientation_jump_limit_is_per_replica(cupy_backend):
 
 @pytest.mark.parametrize("merged", [True, False])
 def test_inertial_float64_matches_numpy(cupy_backend, merged):
-    """The inertial model (appendix A) in k_integrate (fibre_integrate_inertial): 200 steps of two sheared replicas
+    """The inertial model (appendix A) in k_integrate (fiber_integrate_inertial): 200 steps of two sheared replicas
     with contacts, rebuilds and LE offsets, graph chunks and records between calls = NumPy to 1e-12."""
     scene = inertial_scene(backend="cupy")
     state = sheared_start(scene, [17.3, -31.9])

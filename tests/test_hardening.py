@@ -26,7 +26,7 @@ from fiberpipe.scene import load_scene
 
 TINY = {"aspect_ratio": 5.0, "n_fibers": 10, "volume_fraction": 0.01, "dt": 1e-4, "t_end": 0.002,
         "output": {"every": 0.0005, "series_every": 5}, "seed": 3}  # fmt: skip
-"""20 steps of 10 fibres, 5 frames: a run of ~0.1 s."""
+"""20 steps of 10 fibers, 5 frames: a run of ~0.1 s."""
 
 
 def digest(path) -> str:

@@ -74,7 +74,7 @@ def test_small_mass_recovers_inertialess_diffusivities():
 
 
 def test_fitted_diffusivities_follow_the_langevin_prediction_of_fig_a1():
-    """Free fibres with m* = 0.1 over lags <= 0.68 t_s: the analysis's D_T*, D_R* are ~25 % low, as
+    """Free fibers with m* = 0.1 over lags <= 0.68 t_s: the analysis's D_T*, D_R* are ~25 % low, as
     analysis.diffusion.inertial_fit predicts for those windows (within 3 standard errors + 3 % for its first-order
     approximation); the biases come from the ballistic start, not from a changed long-time diffusivity."""
     from fiberpipe.analysis.diffusion import diffusivities, inertial_fit

@@ -110,7 +110,7 @@ def _parity_scene(**kw):
 
 
 
-@pytest.mark.slow  # ~6 s on 2 cores: 2 x 250 fibres, 50 steps on both backends
+@pytest.mark.slow  # ~6 s on 2 cores: 2 x 250 fibers, 50 steps on both backends
 def test_cpu_backend_reads_each_replicas_force_unit(cpu):
     scene = _parity_scene(backend="cpu")
     assert scene.force_unit_factors()[0] == pytest.approx(8.0 * scene.force_unit_factors()[1], rel=1e-14)

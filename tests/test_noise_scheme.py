@@ -1,6 +1,6 @@
 """noise: euler | ab2 (engine.integrator) and the noise-aware orientation-jump limit, against exact statistics.
 
-Free fibres at rest (no contacts, no shear): the trace of the translational diffusion tensor, D_par + 2 D_perp, does
+Free fibers at rest (no contacts, no shear): the trace of the translational diffusion tensor, D_par + 2 D_perp, does
 not depend on the orientation, so <|r(t) - r(0)|^2> = 2 (D_par + 2 D_perp) t exactly for the Euler-Maruyama
 increment, at every lag; AB2 on the noise gives (m + 1.5)/m times that over m steps (docs/simulator.md).
 """
@@ -24,7 +24,7 @@ def _free_run(noise: str, steps: int, dt: float = DT, n: int = N, seed: int = 5)
     scene = build_scene(dict(aspect_ratio=10.0, n_fibers=n, volume_fraction=0.002, peclet=0.0, dt=dt, t_end=steps * dt,
                              interaction=dict(f_rep=0.0), output=dict(every=steps * dt, series_every=steps), seed=seed,
                              noise=noise, allow_small_box=True))
-    rng = np.random.default_rng(seed)  # free fibres: any start will do, no need for random sequential addition
+    rng = np.random.default_rng(seed)  # free fibers: any start will do, no need for random sequential addition
     box = np.asarray(scene.box)
     axes0 = rng.normal(size=(1, n, 3))
     state = State.fresh(rng.uniform(-0.5, 0.5, size=(1, n, 3)) * box, quaternion.from_axis(axes0 / np.linalg.norm(axes0, axis=-1, keepdims=True)), box[None])
@@ -66,7 +66,7 @@ def test_short_lag_rotational_msd(noise):
 def test_turn_angle_tail_behind_the_orientation_jump_limit(noise):
     """One step's turn of a free axis has P(theta > t) = exp(-t^2/(4 k D_R* dt)) (k = 1 euler, 2.5 ab2), the law
     orientation_jump_limit extrapolates to 1e-9: checked where it predicts 5 % and 0.5 %."""
-    dt = 2e-3  # the issue's case: the fixed 0.5 rad check tripped here with ab2 (P = 3.7e-6 per fibre-step)
+    dt = 2e-3  # the issue's case: the fixed 0.5 rad check tripped here with ab2 (P = 3.7e-6 per fiber-step)
     _, _, axes = _free_run(noise, 2, dt=dt, n=20000)
     theta = np.arccos(np.clip(np.sum(axes[2] * axes[1], axis=1), -1.0, 1.0))
     k = Integrator(noise).brownian_variance_factor

@@ -50,7 +50,7 @@ def test_small_box_needs_override():
         load_scene({**GOOD, "n_fibers": 55, "neighbour": {"skin": 0.5}, "allow_small_box": True})
 
 
-def test_volume_fraction_includes_n_fibres_and_caps():
+def test_volume_fraction_includes_n_fibers_and_caps():
     sc = load_scene(GOOD)
     assert sc.volume_fraction == pytest.approx(0.1)
     assert sc.volume == pytest.approx(200 * (2 * math.pi * 5 + 4 * math.pi / 3) / 0.1)

@@ -61,7 +61,7 @@ def test_blow_up_stops_with_diagnostic_and_keeps_last_good_frame(tmp_path):
     with pytest.raises(BlowUp) as info:
         run(load_scene(cfg), out)
     msg = str(info.value)
-    assert "time step" in msg and "fibres" in msg and "last good frame" in msg
+    assert "time step" in msg and "fibers" in msg and "last good frame" in msg
     assert not out.exists()
     failed = tmp_path / "bad.failed.nc"
     ds = xr.open_dataset(failed, decode_times=False)
@@ -89,7 +89,7 @@ def test_cli_blow_up_exit_code(tmp_path, capsys):
     assert "runaway overlap" in capsys.readouterr().err
 
 
-def test_in_run_stresslet_of_single_fibre_in_shear(tmp_path):
+def test_in_run_stresslet_of_single_fiber_in_shear(tmp_path):
     """p = e_x, no noise: p_dot = -(1 - lambda)/2 e_z, so the bracket of Eq. 2.131 has xz = (1 - lambda)/2."""
     from fiberpipe.backends.numpy_backend import NumpyBackend
     from fiberpipe.engine.state import State
@@ -107,7 +107,7 @@ def test_in_run_stresslet_of_single_fibre_in_shear(tmp_path):
     assert rec.stress[2] == pytest.approx(expected)
 
 
-def test_brownian_stress_of_aligned_fibres():
+def test_brownian_stress_of_aligned_fibers():
     """sigma_B = 3 n kT (<pp> - delta/3): for p = e_x, xx = 2 n kT and yy = zz = -n kT."""
     from fiberpipe.physics.stress import brownian_stress
 

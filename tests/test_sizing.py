@@ -8,7 +8,7 @@ import pytest
 
 from fiberpipe.physics.geometry import image_reach
 from fiberpipe.scene import ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
-from fiberpipe.sizing import (BOX_REACH_MARGIN, FILL_MARGIN, fibres_to_fill, minimum_box_side,
+from fiberpipe.sizing import (BOX_REACH_MARGIN, FILL_MARGIN, fibers_to_fill, minimum_box_side,
                               volume_fraction_of_number_density)
 from fiberpipe.step_laws import (courant_dt, dt_within_stability_law, isolated_rotational_diffusivity,
                                  round_down_two_digits, stability_law)
@@ -16,7 +16,7 @@ from fiberpipe.step_laws import (courant_dt, dt_within_stability_law, isolated_r
 
 def test_image_reach_and_the_smallest_box():
     assert image_reach(10.0, 0.66, 2.0) == pytest.approx(14.66, abs=1e-12)
-    # a short fibre: the reach binds; a long one with box_min_L = 3: three lengths bind
+    # a short fiber: the reach binds; a long one with box_min_L = 3: three lengths bind
     assert minimum_box_side(1.0, 3.0, 0.66, 2.0) == pytest.approx(2 * (2 + 2 + 0.66 + 2) * BOX_REACH_MARGIN)
     assert minimum_box_side(10.0, 3.0, 0.66, 2.0) == 60.0
     for rp in (1.0, 3.0, 10.0, 50.0):
@@ -24,16 +24,16 @@ def test_image_reach_and_the_smallest_box():
 
 
 @pytest.mark.parametrize("rp, phi, side", [(3.0, 0.05, 20.0), (5.0, 0.45, 31.7), (10.0, 0.001, 80.0)])
-def test_fibres_to_fill_reach_phi_and_no_more(rp, phi, side):
-    n = fibres_to_fill(phi, side, rp)
+def test_fibers_to_fill_reach_phi_and_no_more(rp, phi, side):
+    n = fibers_to_fill(phi, side, rp)
     v = fiber_volume(rp) / side**3
     assert n * v >= phi and (n - 1) * v < phi * FILL_MARGIN
-    assert fibres_to_fill(phi, side, rp, n_min=n + 5) == n + 5
+    assert fibers_to_fill(phi, side, rp, n_min=n + 5) == n + 5
 
 
 def test_number_density_is_eq_2_122():
     rp = 5.0
-    # nL^3 = 1 is one fibre per L^3: phi = v_fib / L^3
+    # nL^3 = 1 is one fiber per L^3: phi = v_fib / L^3
     assert volume_fraction_of_number_density(rp, 1.0) == pytest.approx(fiber_volume(rp) / (2 * rp) ** 3, rel=1e-15)
     assert volume_fraction_of_number_density(rp, 0.27) == pytest.approx(0.27 * volume_fraction_of_number_density(rp, 1.0))
 

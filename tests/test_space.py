@@ -34,7 +34,7 @@ def test_minimum_image_matches_enumeration(rng, offset):
 
 
 def test_pair_straddling_sheared_boundary_sees_shifted_image():
-    # fibre i just below the top face, j just above the bottom face: its image above is shifted by +offset
+    # fiber i just below the top face, j just above the bottom face: its image above is shifted by +offset
     offset = 6.0
     ri = np.array([1.0, 0.0, 12.0])
     rj = np.array([7.5, 0.0, -12.0])

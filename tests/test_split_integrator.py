@@ -1,13 +1,13 @@
 """integrator: split (engine/integrator.py, docs/simulator.md "Stiff contacts") against exact results.
 
-* one pair pushed apart by the repulsion alone, with a fixed normal mobility (crossed fibres touching at their
+* one pair pushed apart by the repulsion alone, with a fixed normal mobility (crossed fibers touching at their
   centres: no lever arm, the normal never turns), relaxes by the closed-form flow
   h(t) = h0 + log1p(a M f e^(-a h0) t)/a at any dt, even where one AB2 step is 1e5 times beyond its limit;
 * the step applied is the force recorded: virial = s (displacement of the gap / (M dt));
 * with no active contact the run is bitwise the AB2-flow + Euler-Maruyama run (noise: euler, integrator: ab2), so
-  the free-fibre statistics of tests/test_noise_scheme.py hold unchanged;
+  the free-fiber statistics of tests/test_noise_scheme.py hold unchanged;
 * a pair with lever arms (the geometry turns during the step) converges at first order in dt;
-* a fibre pushed by ten stiff pairs at a step 1000x the AB2 limit relaxes without overshoot (the shared mobility);
+* a fiber pushed by ten stiff pairs at a step 1000x the AB2 limit relaxes without overshoot (the shared mobility);
 * the scene key's bad values name their key.
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ def pair_scene(integrator="split", dt=1e-3, steps=20, **extra):
 
 
 def crossed_pair(scene, h0, offset=(0.0, 0.0)):
-    """Fibres along y and z, centres apart along x by 2 + h0 (closest points at the centres, normal x)."""
+    """Fibers along y and z, centres apart along x by 2 + h0 (closest points at the centres, normal x)."""
     pos = np.array([[[0.0, 0.0, 0.0], [2.0 + h0, offset[0], offset[1]]]])
     q = quaternion.from_axis(np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]))[None]
     return NumpyBackend(scene, State.fresh(pos, q, np.array([scene.box])))
@@ -76,7 +76,7 @@ def test_recorded_virial_is_the_force_the_step_applied():
     sc = pair_scene(dt=dt, steps=2)
     b = crossed_pair(sc, -0.1)
     h0 = b._inter[0].min_gap
-    virial = b._inter[0].virial.copy()  # sum over pairs of s F_i, the force on fibre 0 (s = r_1 - r_0 = (2 + h0) x)
+    virial = b._inter[0].virial.copy()  # sum over pairs of s F_i, the force on fiber 0 (s = r_1 - r_0 = (2 + h0) x)
     b.advance(1)
     applied = (b._inter[0].min_gap - h0) / (2.0 / sc.resistance.Y_A * dt)  # force magnitude the step applied
     np.testing.assert_allclose(virial[0, 0], -(2.0 + h0) * applied, rtol=1e-12)
@@ -98,7 +98,7 @@ def test_without_active_contacts_split_is_the_euler_noise_run_bitwise():
 
 
 def _lever_pair_state(dt, t_end):
-    """A tilted pair touching off-centre (lever arms on both fibres) in shear; state at t_end."""
+    """A tilted pair touching off-centre (lever arms on both fibers) in shear; state at t_end."""
     steps = int(round(t_end / dt))
     sc = pair_scene(dt=dt, steps=steps, peclet=1.0)
     pos = np.array([[[0.0, 0.0, 0.0], [1.7, 2.0, -1.5]]])
@@ -133,11 +133,11 @@ def contact_energy(backend, scene):
     return float(np.sum(np.where(h < it.cutoff, it.f_rep / it.a_rep * np.exp(-it.a_rep * h), 0.0)))
 
 
-def test_fibre_pressed_by_many_stiff_pairs_relaxes_without_overshoot():
-    """A fibre (along y) squeezed between two rows of five crossed fibres (along z), overlapping each by 0.1 b and
+def test_fiber_pressed_by_many_stiff_pairs_relaxes_without_overshoot():
+    """A fiber (along y) squeezed between two rows of five crossed fibers (along z), overlapping each by 0.1 b and
     displaced by 0.03 b towards one row, at dt = 1e-3 (~1000x the AB2 limit of these contacts). Ten stiff pairs
     push it: the contact energy falls and its displacement decays without changing sign. Measured: with each pair
-    at its own mobility (no sharing) the fibre swings to -0.09, 0.28, -0.48, 0.58 b and the energy rises 200-fold."""
+    at its own mobility (no sharing) the fiber swings to -0.09, 0.28, -0.48, 0.58 b and the energy rises 200-fold."""
     k, dt, steps = 5, 1e-3, 12
     sc = pair_scene(dt=dt, steps=steps, n_fibers=2 * k + 1, box=[80.0, 80.0, 80.0])
     ys = np.linspace(-4.0, 4.0, k)
@@ -177,7 +177,7 @@ def test_step_mean_repulsion_limits():
 
 @pytest.mark.slow  # ~1-2 min on the shared 2-core machine (the AB2 reference at 2e-6 and two random starts)
 def test_contact_statistics_at_ten_times_the_ab2_limit_agree_with_ab2():
-    """r_p = 5, phi = 0.15 at rest, the thesis's law (scene (b) of docs/speed_accuracy.md with 150 fibres), one fixed
+    """r_p = 5, phi = 0.15 at rest, the thesis's law (scene (b) of docs/speed_accuracy.md with 150 fibers), one fixed
     seed: the contact pressure P_c and the short-time D_T*, D_R* of split at dt = 1e-4 (10x AB2's limit there,
     1e-5) within 3 standard errors of AB2 at 2e-6; the largest overlap is larger (it measures the Brownian step)."""
     from fiberpipe.backends import cpu_build

@@ -12,6 +12,7 @@ SOFT = {"aspect_ratio": 5.0, "n_fibers": 150, "volume_fraction": 0.15, "peclet":
         "interaction": {"f_rep": 3.5, "a_rep": 5.0}, "seed": 2}
 
 
+@pytest.mark.slow  # ~12 s of probes
 def test_limit_is_bracketed_by_a_stable_and_a_failing_probe():
     limit, probes = largest_stable_dt(SOFT, steps=600, ladder=(2e-5, 5e-5, 1e-4, 2e-4, 5e-4, 1e-3))
     assert limit is not None and limit < 1e-3
@@ -86,7 +87,7 @@ def test_stability_map_chart_and_table(tmp_path):
     assert rows[0]["failure"] in ("overlap", "orientation", "nan") and rows[0]["failure"] in text
 
 
-# ---- linked fibres ------------------------------------------------------------------------------------------------
+# ---- linked fibers ------------------------------------------------------------------------------------------------
 FLEXIBLE = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "bend_angle": 0.6, "stiffness": 0.05,
             "friction": 15.0, "attraction": 50.0, "n_fibers": 40, "box": [70.0] * 3, "allow_small_box": True,
             "dt": 1e-4, "t_end": 0.1, "output": {"every": 0.1, "series_every": 50}, "seed": 1}  # fmt: skip
@@ -94,7 +95,7 @@ FLEXIBLE = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "bend_angl
 
 @pytest.mark.filterwarnings("ignore:the smallest box side")
 def test_flexible_suggestion_is_half_the_binding_limit_and_runs():
-    """The suggestion for linked fibres takes the smallest of the elastic, attractive-contact and probed limits, never
+    """The suggestion for linked fibers takes the smallest of the elastic, attractive-contact and probed limits, never
     probes beyond the elastic one (the scene would reject it) and is itself a dt the scene accepts and survives."""
     from fiberpipe.physics import flexible as fx
     from fiberpipe.stability import suggest_dt
@@ -183,6 +184,6 @@ def test_check_accuracy_is_refused_for_rigid_scenes(tmp_path, capsys):
     path = tmp_path / "rigid.yaml"
     path.write_text("aspect_ratio: 5\nn_fibers: 10\nvolume_fraction: 0.01\n")
     assert main(["suggest-dt", str(path), "--check-accuracy"]) == 2
-    assert "--check-accuracy applies to linked-fibre scenes" in capsys.readouterr().err
+    assert "--check-accuracy applies to linked-fiber scenes" in capsys.readouterr().err
     assert main(["suggest-dt", str(path), "--check-strain", "0"]) == 2
     assert "--check-strain must be > 0" in capsys.readouterr().err

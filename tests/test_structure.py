@@ -154,7 +154,7 @@ def test_model_backends_and_auto():
     with pytest.raises(ValueError, match="unknown backend 'gpu' for model 'flexible'; allowed: 'numpy', 'cupy', 'cpu'"):
         models.FLEXIBLE.backend("gpu")
     flexible = scene.build_scene({"model": "flexible", "backend": "auto"})
-    assert models.resolve(flexible) == "cpu"  # the compiled linked-fibre engine (its fallback: tests/test_cpu_flexible.py)
+    assert models.resolve(flexible) == "cpu"  # the compiled linked-fiber engine (its fallback: tests/test_cpu_flexible.py)
 
 
 @pytest.mark.filterwarnings("ignore:the smallest box side")

@@ -76,6 +76,7 @@ def panel_labels(plan, fig: str) -> list:
 
 
 # ---- fast: structure -----------------------------------------------------------------------------------
+@pytest.mark.slow  # ~16 s: snakemake --lint
 def test_lint_is_clean():
     res = snakemake("--lint", check=False)
     out = res.stdout + res.stderr
@@ -98,7 +99,8 @@ def dry_run(configfile, tmp_path_factory) -> str:
     return _DRY[configfile]
 
 
-@pytest.mark.parametrize("configfile", [None, "thesis.yaml", "tiny.yaml"])
+@pytest.mark.parametrize("configfile", [pytest.param(None, marks=pytest.mark.slow), pytest.param("thesis.yaml", marks=pytest.mark.slow),
+                                        "tiny.yaml"])  # the default and thesis configs: ~40 s, in the slow set
 def test_dry_run_builds_every_figure(configfile, tmp_path_factory):
     counts = job_counts(dry_run(configfile, tmp_path_factory))
     plan = fiberplan.build(load(configfile or "config.yaml"))
@@ -175,7 +177,7 @@ def test_chapter4_points_scale_the_thesis_protocol(configfile):
         sc = sim.scene
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the small boxes of the scaled configs are allowed, with a warning
-            load_scene(sc)  # valid scenes, the time-step limits of linked fibres included (docs/flexible.md)
+            load_scene(sc)  # valid scenes, the time-step limits of linked fibers included (docs/flexible.md)
         assert sim.name.startswith(f"flex_rp{sc['aspect_ratio']:g}_n{sc['segments']}_mu{sc['friction']:g}_an{sc['attraction']:g}_")
         assert sc["dt"] == dt and sc["n_fibers"] == spec["scene"]["n_fibers"]
         every = sc["output"]["every"]
@@ -225,6 +227,7 @@ def test_chapter4_bad_values_name_the_key(tmp_path):
         fiberplan.build(cfg)
 
 
+@pytest.mark.slow  # ~13 s of snakemake runs
 def test_bad_config_fails_naming_the_key(tmp_path):
     cfg = load("tiny.yaml")
     cfg["figures"]["fig3_7"]["peclet"] = ["fast"]
@@ -405,7 +408,7 @@ def test_tiny_end_to_end_figure_data(tiny_run):
     labels = {float(r["volume_fraction"]): r["phase"] for r in states}
     assert labels[0.1] == "isotropic" and labels[0.55] in ("nematic", "smectic", "solid")
     assert any(r["kind"] == "boundary" for r in read_csv(figs / "fig3_5.csv"))
-    # Fig. 3.2: at phi = 0.05 the fibres barely meet: D_T* = 1 within 30% (one short run; 95% CI ~ 0.2)
+    # Fig. 3.2: at phi = 0.05 the fibers barely meet: D_T* = 1 within 30% (one short run; 95% CI ~ 0.2)
     d = {float(r["volume_fraction"]): r for r in read_csv(figs / "fig3_2.csv")}
     assert abs(float(d[0.05]["D_T_star"]) - 1.0) < 0.3
     assert float(d[0.3]["D_T_star"]) < float(d[0.05]["D_T_star"])  # crowding slows translation
@@ -553,6 +556,7 @@ def test_plan_validates_every_scene_and_cross_field_rule():
     fiberplan.build(load("tiny.yaml"))  # and the shipped config passes
 
 
+@pytest.mark.slow  # ~12 s of snakemake runs
 def test_config_without_label_is_refused(tmp_path):
     cfg = load("tiny.yaml")
     del cfg["label"]

@@ -1,13 +1,13 @@
 """Validate and time the flexible model's CuPy backend on one GPU: ``python3 validation/gpu_flexible_validation.py``.
 
-1. parity: the sheared, attracting, frictional scene PARITY_SCENE (also tests/test_gpu_flexible.py's) (60 fibres x 5 segments, 2
+1. parity: the sheared, attracting, frictional scene PARITY_SCENE (also tests/test_gpu_flexible.py's) (60 fibers x 5 segments, 2
    replicas, 200 steps) on both backends; largest relative differences of positions, quaternions, joint forces,
    AB2 history and stress;
 2. speed: the Ch. 4 parameter set (config/scenes/flexible_chapter4_nd.yaml: r_p 75, 5 segments, mu 15, A_N 50,
-   dt 1e-4) at 1280 fibres and Phi = 0.003 and 0.012 from a random start: fibre-steps/s of NumPy and CuPy on this
+   dt 1e-4) at 1280 fibers and Phi = 0.003 and 0.012 from a random start: fiber-steps/s of NumPy and CuPy on this
    machine, and where a CuPy step's time goes (device parts synchronised one by one; the rest of the step is the
    host loop of numpy_flexible: AB2, regrowth, Verlet bookkeeping, records);
-3. the joint solve: the kernel (block elimination per fibre) against cupy's batched dense solve of the same systems;
+3. the joint solve: the kernel (block elimination per fiber) against cupy's batched dense solve of the same systems;
 4. the static-friction solve: on the host (as the backend does) against moving it to the device, per solve.
 
 A short table is printed last.
@@ -23,7 +23,7 @@ import numpy as np
 
 CH4 = Path(__file__).resolve().parents[3] / "config" / "scenes" / "flexible_chapter4_nd.yaml"
 # sheared, attracting and frictional: ~35 normal contacts and ~10 frictional ones (some broken) per replica; in 200
-# steps fibres cross the sheared z face and the small skin makes the Verlet lists be rebuilt (7 times)
+# steps fibers cross the sheared z face and the small skin makes the Verlet lists be rebuilt (7 times)
 PARITY_SCENE = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 60, "box": [60.0] * 3, "allow_small_box": True,
                 "friction": 15.0, "attraction": 50.0, "dt": 2e-4, "t_end": 1.0, "seed": 3, "replicas": 2, "neighbour": {"skin": 0.4}}  # fmt: skip
 
@@ -55,7 +55,7 @@ def parity() -> dict:
 
 @functools.lru_cache(maxsize=None)
 def _ch4(n_fibers: int, phi: float, backend: str):
-    """The Ch. 4 scene at n_fibers and phi with its random start (cached: random addition of 1280 fibres takes
+    """The Ch. 4 scene at n_fibers and phi with its random start (cached: random addition of 1280 fibers takes
     a while, and backends do not modify the state they start from)."""
     from fiberpipe.engine.flexible import initial_flexible_state
     from fiberpipe.scene import load_scene
@@ -157,7 +157,7 @@ def joint_solve_comparison(n_fibers: int = 1280) -> dict:
     for _ in range(20):
         fx.solve_joint_forces(u0.reshape(F, N, 3), w0.reshape(F, N, 3), p, m.res, m.l)
     out["numpy host solve"] = 1e6 * (time.perf_counter() - host) / 20
-    print(f"joint solve (us per solve of {F} fibres): {out}", flush=True)
+    print(f"joint solve (us per solve of {F} fibers): {out}", flush=True)
     return out
 
 
@@ -225,15 +225,15 @@ def main() -> None:
     for k in ("position", "quaternion", "joint_force", "velocity_prev", "stress"):
         print(f"| parity {k} (max rel, 200 steps) | {par[k]:.2e} |")
     for r in rows:
-        tag = f"Phi {r['phi']}, {r['n_fibers']} fibres ({r['contacts']} contacts, {r['friction']} frictional)"
-        print(f"| {tag}: NumPy | {r['numpy_fsps']:,.0f} fibre-steps/s ({r['numpy_ms']:.2f} ms/step) |")
-        print(f"| {tag}: CuPy | {r['cupy_fsps']:,.0f} fibre-steps/s ({r['cupy_ms']:.2f} ms/step) |")
+        tag = f"Phi {r['phi']}, {r['n_fibers']} fibers ({r['contacts']} contacts, {r['friction']} frictional)"
+        print(f"| {tag}: NumPy | {r['numpy_fsps']:,.0f} fiber-steps/s ({r['numpy_ms']:.2f} ms/step) |")
+        print(f"| {tag}: CuPy | {r['cupy_fsps']:,.0f} fiber-steps/s ({r['cupy_ms']:.2f} ms/step) |")
         for k, v in r["parts"].items():
             print(f"| {tag}: CuPy {k} | {v:.3f} ms/step |")
     for k, v in js.items():
         print(f"| joint solve {k} | {v:.3g} |")
     for k, v in fs.items():
-        print(f"| friction solve (Phi 0.012, 1280 fibres) {k} | {v:.3g} |")
+        print(f"| friction solve (Phi 0.012, 1280 fibers) {k} | {v:.3g} |")
 
 
 if __name__ == "__main__":

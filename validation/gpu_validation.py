@@ -6,9 +6,9 @@ Parts (each guarded, so one failure leaves the others; a short table is printed 
   f     formula parity: segment contact, minimum image, contact force, Philox words, Brownian normals
   a     identical state and noise, dense sheared system (r_p 10, phi 0.3 lattice, Pe 1 and 4, dt 1e-6, 1000 steps):
         float64 GPU vs NumPy (bound 1e-10), float32 GPU vs NumPy (reported); plus a cell-list case (phi 0.05, 3200)
-  b     isolated fibres (R replicas of n_fibers = 1): D_par, D_perp, D_R vs the analytic values; Jeffery period
-  c     3200-fibre sheared suspension: S and eta_r, GPU replicas vs NumPy within statistical error
-  d     fibre-steps/s vs N (phi 0.05 random, phi 0.5 lattice; float32 and float64; single system and 64 x 3200),
+  b     isolated fibers (R replicas of n_fibers = 1): D_par, D_perp, D_R vs the analytic values; Jeffery period
+  c     3200-fiber sheared suspension: S and eta_r, GPU replicas vs NumPy within statistical error
+  d     fiber-steps/s vs N (phi 0.05 random, phi 0.5 lattice; float32 and float64; single system and 64 x 3200),
         graph vs direct launches, NumPy on the same host
 
 Everything also goes to $OUT (results.json, benchmarks.png, log.txt) when OUT is set. Options: ``--quick``
@@ -79,7 +79,7 @@ def _replicate(state, R):
 
 
 def _min_image_rel(a, b):
-    """max |minimum-image(a - b)| / (L/2) over fibres and replicas (positions)."""
+    """max |minimum-image(a - b)| / (L/2) over fibers and replicas (positions)."""
     from fiberpipe import space
 
     worst = 0.0
@@ -354,7 +354,7 @@ def part_b(res, args):
             "D_R_fit": d_r, "D_R_end": d_r_end, "D_R_ratio": d_r_end / expect["D_R"], "D_R_stat_err": d_r_err,
         }
         out[prec] = d
-        log(f"[b] isolated fibres R={R}, {prec}: D_par/analytic={d['D_par_ratio']:.4f}, D_perp/analytic={d['D_perp_ratio']:.4f} (+-{rel_err:.3f}),"
+        log(f"[b] isolated fibers R={R}, {prec}: D_par/analytic={d['D_par_ratio']:.4f}, D_perp/analytic={d['D_perp_ratio']:.4f} (+-{rel_err:.3f}),"
             f" D_R/analytic={d['D_R_ratio']:.4f} (+-{d_r_err:.3f}, fit {d_r:.4f}), {wall:.1f} s")
     # Jeffery orbits (no Brownian motion, shear rate 1): period 2 pi (r_e + 1/r_e)
     dtj = 2e-3
@@ -404,7 +404,7 @@ def part_c(res, args):
     ref = NumpyBackend(sc1, base)
     rec_np = ref.advance(steps)
     out["numpy_s"] = round(time.perf_counter() - t0, 1)
-    out["numpy_fibre_steps_per_s"] = 3200 * steps / out["numpy_s"]
+    out["numpy_fiber_steps_per_s"] = 3200 * steps / out["numpy_s"]
 
     def stats(records, replicas):
         half = [r for r in records if r.step >= steps // 2]
@@ -428,7 +428,7 @@ def part_c(res, args):
         twin = {"S_abs": float(np.max(np.abs(S_t[0] - S_np_t[0]))), "eta_abs": float(np.max(np.abs(eta_t[0] - eta_np_t[0])))}
         out[prec] = {"S_mean": float(others_S.mean()), "S_replica_std": se_S, "eta_mean": float(others_eta.mean()), "eta_replica_std": se_eta,
                      "z_S": z_S, "z_eta": z_eta, "twin_replica0_vs_numpy": twin, "wall_s": round(wall, 2), "pair_builds": dev.pair_builds}
-        log(f"[c] 3200 fibres, phi 0.05, {steps} steps, {prec}: S numpy {S_np[0]:.4f} vs GPU {others_S.mean():.4f} +- {se_S:.4f} (z {z_S:+.2f});"
+        log(f"[c] 3200 fibers, phi 0.05, {steps} steps, {prec}: S numpy {S_np[0]:.4f} vs GPU {others_S.mean():.4f} +- {se_S:.4f} (z {z_S:+.2f});"
             f" eta_r numpy {eta_np[0]:.4f} vs GPU {others_eta.mean():.4f} +- {se_eta:.4f} (z {z_eta:+.2f}); twin |dS| {twin['S_abs']:.2e} |d eta| {twin['eta_abs']:.2e}")
     res["c"] = out
 
@@ -449,8 +449,8 @@ def _bench_gpu(scene, state, precision, seconds, **kw):
     t0 = time.perf_counter()
     dev.advance(dev.step + n)
     wall = time.perf_counter() - t0
-    fibres = state.n_fibers * state.n_replicas
-    return {"us_per_step": wall / n * 1e6, "fibre_steps_per_s": fibres * n / wall, "s_per_1e5_steps": wall / n * 1e5, "steps": n,
+    fibers = state.n_fibers * state.n_replicas
+    return {"us_per_step": wall / n * 1e6, "fiber_steps_per_s": fibers * n / wall, "s_per_1e5_steps": wall / n * 1e5, "steps": n,
             "builds_per_1000_steps": 1000.0 * (dev.pair_builds - b0) / n, "K": dev.K, "graph_steps": dev.graph_steps,
             "first_chunk_s": round(t_warm, 3)}
 
@@ -513,13 +513,13 @@ def part_d(res, args):
         try:
             row.update(_bench_gpu(scene, state, precision, sec, **kw))
             log(f"[d] {label:<22} N={N:>9} R={R:>3} phi={phi:<4} {precision}: {row['us_per_step']:9.2f} us/step "
-                f"{row['fibre_steps_per_s']:.3e} fibre-steps/s, {row['builds_per_1000_steps']:.1f} rebuilds/1000 steps, K={row['K']}")
+                f"{row['fiber_steps_per_s']:.3e} fiber-steps/s, {row['builds_per_1000_steps']:.1f} rebuilds/1000 steps, K={row['K']}")
         except Exception as exc:
             row["error"] = f"{type(exc).__name__}: {exc}"
             log(f"[d] {label} N={N} {precision}: FAILED {row['error']}")
         out["runs"].append(row)
 
-    # phi = 0.05, random start: RSA of 1600 / 3200 fibres, larger systems as periodic tilings of the 3200 one
+    # phi = 0.05, random start: RSA of 1600 / 3200 fibers, larger systems as periodic tilings of the 3200 one
     factors = [(1, 1, 1), (2, 1, 1), (2, 2, 2), (4, 2, 2), (4, 4, 4), (8, 4, 4), (8, 8, 4), (8, 8, 8)]
     if args.quick:
         factors = [(1, 1, 1), (2, 2, 2), (4, 4, 4)]
@@ -547,11 +547,11 @@ def part_d(res, args):
                 log(f"[d] lattice N={N}: cannot build ({exc})")
                 continue
             run("phi0.5-lattice", N, 0.5, 1, precision, scene, st)
-    # 64 replicas of 3200 fibres
+    # 64 replicas of 3200 fibers
     for precision in ("float32", "float64"):
         scene = _scene(n_fibers=3200, volume_fraction=0.05, replicas=64, output=dict(every=1e-3, series_every=100))
         run("phi0.05-64x3200", 3200, 0.05, 64, precision, scene, _replicate(st3200, 64))
-    # launch overhead: one 3200-fibre system, graph replay vs direct launches, graph length, 2 vs 3 launches a step
+    # launch overhead: one 3200-fiber system, graph replay vs direct launches, graph length, 2 vs 3 launches a step
     scene = _scene(n_fibers=3200, volume_fraction=0.05, output=dict(every=1e-3, series_every=100))
     run("3200-direct", 3200, 0.05, 1, "float32", scene, st3200, use_graph=False)
     run("3200-graph8", 3200, 0.05, 1, "float32", scene, st3200, graph_steps=8)
@@ -579,16 +579,16 @@ def part_d(res, args):
         t0 = time.perf_counter()
         b.advance(steps)
         wall = time.perf_counter() - t0
-        row = {"label": label, "N": N, "us_per_step": wall / steps * 1e6, "fibre_steps_per_s": N * steps / wall, "s_per_1e5_steps": wall / steps * 1e5}
+        row = {"label": label, "N": N, "us_per_step": wall / steps * 1e6, "fiber_steps_per_s": N * steps / wall, "s_per_1e5_steps": wall / steps * 1e5}
         out["numpy"].append(row)
-        log(f"[d] numpy {label} N={N}: {row['us_per_step']:.0f} us/step, {row['fibre_steps_per_s']:.3e} fibre-steps/s")
+        log(f"[d] numpy {label} N={N}: {row['us_per_step']:.0f} us/step, {row['fiber_steps_per_s']:.3e} fiber-steps/s")
     try:
         scene = _scene(n_fibers=3200, volume_fraction=0.5, init="lattice")
         b = NumpyBackend(scene, initial_state(scene))
         t0 = time.perf_counter()
         b.advance(40)
         wall = time.perf_counter() - t0
-        out["numpy"].append({"label": "phi0.5-lattice", "N": 3200, "us_per_step": wall / 40 * 1e6, "fibre_steps_per_s": 3200 * 40 / wall,
+        out["numpy"].append({"label": "phi0.5-lattice", "N": 3200, "us_per_step": wall / 40 * 1e6, "fiber_steps_per_s": 3200 * 40 / wall,
                              "s_per_1e5_steps": wall / 40 * 1e5})
     except Exception as exc:
         log(f"[d] numpy lattice: {exc}")
@@ -613,7 +613,7 @@ def _chart(res, path):
         ax.loglog(*zip(*np_pts), "k^:", label="NumPy backend (CPU), phi=0.05")
     th = sorted(THESIS_H100_US_PER_STEP.items())
     ax.loglog([n for n, _ in th], [u * 1e-6 * 1e5 for _, u in th], "rx-", label="thesis CUDA program, H100 (phi=0.05)")
-    ax.set_xlabel("number of fibres N")
+    ax.set_xlabel("number of fibers N")
     ax.set_ylabel("wall time per 10^5 steps (s)")
     card = res.get("env", {}).get("card", "GPU")
     ax.set_title(f"cupy backend, {card}\nr_p = 10, Pe = 1, dt = 1e-6 (phi 0.5: 5e-7)", fontsize=10)
@@ -662,9 +662,9 @@ def _summary(res):
             if "error" in r:
                 rows.append((f"(d) {r['label']} N={r['N']} {r['precision']}", "FAILED " + r["error"][:60]))
                 continue
-            rows.append((f"(d) {r['label']} N={r['N']} R={r['R']} {r['precision'][-2:]}", f"{r['us_per_step']:9.2f} us/step  {r['fibre_steps_per_s']:.3e} fs/s  {r['s_per_1e5_steps']:8.2f} s/1e5"))
+            rows.append((f"(d) {r['label']} N={r['N']} R={r['R']} {r['precision'][-2:]}", f"{r['us_per_step']:9.2f} us/step  {r['fiber_steps_per_s']:.3e} fs/s  {r['s_per_1e5_steps']:8.2f} s/1e5"))
         for r in d.get("numpy", []):
-            rows.append((f"(d) numpy {r['label']} N={r['N']}", f"{r['us_per_step']:9.0f} us/step  {r['fibre_steps_per_s']:.3e} fs/s"))
+            rows.append((f"(d) numpy {r['label']} N={r['N']}", f"{r['us_per_step']:9.0f} us/step  {r['fiber_steps_per_s']:.3e} fs/s"))
         for label, row in d.get("kernels", {}).items():
             rows.append((f"(d) kernels {label} us", ", ".join(f"{k} {v}" for k, v in row.items())))
     for k, v in res.get("errors", {}).items():

@@ -1,5 +1,5 @@
 # A small Brownian suspension of rigid spherocylinders in simple shear (runs in about a minute on 2 cores).
-# Every key is documented in docs/scene.md; lengths are in fibre radii b, times in t_s (Eq. 2.60).
+# Every key is documented in docs/scene.md; lengths are in fiber radii b, times in t_s (Eq. 2.60).
 model: rigid
 aspect_ratio: 10          # r_p = L/D
 n_fibers: 500

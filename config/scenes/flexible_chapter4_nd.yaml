@@ -1,4 +1,4 @@
-# Thesis Ch. 4, never-dried (ND) suspension: 1280 fibres, r_p = 75, 5 segments, Phi = 0.003 (box ~ 4 L), sheared
+# Thesis Ch. 4, never-dried (ND) suspension: 1280 fibers, r_p = 75, 5 segments, Phi = 0.003 (box ~ 4 L), sheared
 # to t* = 1500 and at rest to 2000, dt* = 1e-4 (2e7 steps). Far beyond the numpy backend (docs/flexible.md,
 # "Cost"); kept as the reference parameter set for the GPU port. Set friction (mu = 0, 5, 10, 15) and
 # attraction (A_N = 0..50) per run.

@@ -1,7 +1,7 @@
-# A small sheared suspension of curved linked-spherocylinder fibres with friction and attraction (thesis Ch. 4
+# A small sheared suspension of curved linked-spherocylinder fibers with friction and attraction (thesis Ch. 4
 # model, shortened; runs in about a minute on 2 cores with the numpy backend). Keys: docs/flexible.md.
 model: flexible
-aspect_ratio: 25          # whole fibre r_p = L/D; each of the 5 segments has r_ps = 5
+aspect_ratio: 25          # whole fiber r_p = L/D; each of the 5 segments has r_ps = 5
 segments: 5
 bend_angle: 0.6           # theta_eq (rad), the Ch. 4 C-shape
 twist_angle: 0.0          # phi_eq (rad)

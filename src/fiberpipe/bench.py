@@ -1,4 +1,4 @@
-"""``fiberpipe bench``: fibre-steps per second against N for one or more backends (``--backend numpy,cpu``: back to
+"""``fiberpipe bench``: fiber-steps per second against N for one or more backends (``--backend numpy,cpu``: back to
 back at each N), optionally appended to a markdown file.
 
 Scene: r_p = 10, Pe = 1, dt* = 1e-6 (stable for the thesis's repulsion), random or lattice start. The timing
@@ -78,7 +78,7 @@ def main(args) -> int:
         for name in names:  # back to back at each N, so that a changing load hits every backend alike
             row = time_backend(name, n, args.steps, args.volume_fraction, args.aspect_ratio, args.init, args.replicas, args.min_seconds)
             rows.append(row)
-            print(f"{row['backend']:>6} N = {n:>6} x {row['replicas']} replica(s): {row['fiber_steps_per_s']:12,.0f} fibre-steps/s"
+            print(f"{row['backend']:>6} N = {n:>6} x {row['replicas']} replica(s): {row['fiber_steps_per_s']:12,.0f} fiber-steps/s"
                   f"  ({row['us_per_step']:,.0f} us/step, {row['steps']} steps; {row['fiber_steps_per_cpu_s']:,.0f} per CPU-second;"
                   f" load {row['load']:.1f})", flush=True)
     if args.append:
@@ -88,9 +88,9 @@ def main(args) -> int:
             f"### {', '.join(names)} backend, {stamp}, commit {_commit()}",
             f"Machine: {_machine(names[-1])}. Scene: r_p = {args.aspect_ratio}, phi = {args.volume_fraction}, Pe = 1,"
             f" dt* = 1e-6, init {args.init}, >= {args.steps} timed steps (`fiberpipe bench`). Load: the 1-minute load average"
-            f" when the row finished; fibre-steps per CPU-second counts the CPU time of all the process's threads.",
+            f" when the row finished; fiber-steps per CPU-second counts the CPU time of all the process's threads.",
             "",
-            "| N | replicas | backend | fibre-steps/s | us/step | fibre-steps per CPU-s | load |",
+            "| N | replicas | backend | fiber-steps/s | us/step | fiber-steps per CPU-s | load |",
             "|---:|---:|---|---:|---:|---:|---:|",
         ]
         lines += [f"| {r['n']} | {r['replicas']} | {r['backend']} | {r['fiber_steps_per_s']:,.0f} | {r['us_per_step']:,.0f} |"

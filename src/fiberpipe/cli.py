@@ -67,8 +67,8 @@ def _simulate(args) -> int:
     finally:
         progress.close()
     print(
-        f"fiberpipe: {summary.steps} steps of {scene.n_fibers} fibres x {scene.replicas} replica(s) in {summary.wall_seconds:.1f} s"
-        f" ({summary.fiber_steps_per_second:,.0f} fibre-steps/s, {summary.pair_builds} neighbour-list builds, backend"
+        f"fiberpipe: {summary.steps} steps of {scene.n_fibers} fibers x {scene.replicas} replica(s) in {summary.wall_seconds:.1f} s"
+        f" ({summary.fiber_steps_per_second:,.0f} fiber-steps/s, {summary.pair_builds} neighbour-list builds, backend"
         f" {summary.backend}) -> "
         + ", ".join(str(p) for p in summary.outputs)
     )
@@ -90,7 +90,7 @@ def _suggest_dt(args) -> int:
     if not args.check_strain > 0:
         raise ValueError(f"--check-strain must be > 0, got {args.check_strain}")
     if args.check_accuracy and config.get("model") != "flexible":
-        raise ValueError("--check-accuracy applies to linked-fibre scenes (model: flexible); a rigid scene's accuracy"
+        raise ValueError("--check-accuracy applies to linked-fiber scenes (model: flexible); a rigid scene's accuracy"
                          " bound is calibrated against the speed-accuracy sweeps (docs/speed_accuracy.md)")
     out = suggest_dt(config, tolerance=tolerance, steps=args.steps)
     for pr in out["probes"]:
@@ -103,7 +103,7 @@ def _suggest_dt(args) -> int:
             print(f"caution: {out['caution']}")
         if not args.check_accuracy:
             print(f"suggested: dt = {out['dt']:.1e} (half the binding limit), precision = {out['precision']}; no"
-                  f" calibrated dt error for linked fibres: --check-accuracy measures it (dt against dt/2)")
+                  f" calibrated dt error for linked fibers: --check-accuracy measures it (dt against dt/2)")
             return 0
         return _check_flexible_accuracy(config, out["dt"], tolerance, args.check_strain)
     print(f"stability limit: {out['dt_stability_limit']}  accuracy limit for {tolerance:.2%}: {out['dt_accuracy']:.2e}")
@@ -209,7 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     sug.add_argument("--tolerance", default="1%", help="accuracy target, e.g. 1%% or 0.01")
     sug.add_argument("--steps", type=int, default=1500, help="steps per stability probe")
     sug.add_argument("--check-accuracy", action="store_true",
-                     help="linked fibres: run the probed scene at dt and dt/2 and halve dt until the measured error is within the tolerance")
+                     help="linked fibers: run the probed scene at dt and dt/2 and halve dt until the measured error is within the tolerance")
     sug.add_argument("--check-strain", type=float, default=0.5, help="strain of each accuracy-check run (after 0.2 x it unsampled)")
     sug.set_defaults(func=_suggest_dt)
 
@@ -237,9 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
     spa.add_argument("--integrator", default="ab2", choices=["ab2", "split"], help="scene key integrator (rigid scenes)")
     spa.set_defaults(func=_speed_accuracy)
 
-    bench = sub.add_parser("bench", help="time the simulator: fibre-steps per second against N")
+    bench = sub.add_parser("bench", help="time the simulator: fiber-steps per second against N")
     bench.add_argument("--backend", default="numpy", help="numpy, cpu, auto or cupy; comma-separated to compare back to back")
-    bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fibre numbers")
+    bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fiber numbers")
     bench.add_argument("--steps", type=int, default=200)
     bench.add_argument("--volume-fraction", type=float, default=0.05)
     bench.add_argument("--aspect-ratio", type=float, default=10.0)
@@ -303,7 +303,7 @@ def main(argv=None) -> int:
             print("fiberpipe: interrupted; no output was written (outputs appear only when complete)", file=sys.stderr)
             return 3
         except MemoryError as exc:
-            print(f"fiberpipe: error: out of memory ({_one_line(exc)}); use fewer fibres, replicas or frames", file=sys.stderr)
+            print(f"fiberpipe: error: out of memory ({_one_line(exc)}); use fewer fibers, replicas or frames", file=sys.stderr)
             return 2
         except OSError as exc:
             name = f"{exc.filename}: " if getattr(exc, "filename", None) else ""

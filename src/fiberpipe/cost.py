@@ -1,11 +1,11 @@
 """What a simulation costs before it runs: a calibration table of measured step times per backend, card and model.
 
-A step of a system of N fibres (all replicas of one launch together, N = R x n) takes about
+A step of a system of N fibers (all replicas of one launch together, N = R x n) takes about
 
     t_step = fixed + N / rate
 
 where ``fixed`` is the latency floor (launches and host checks on a GPU, Python and array overhead on the CPU)
-and ``rate`` the fibre-steps per second the hardware reaches on large systems. Both are read off the benchmark
+and ``rate`` the fiber-steps per second the hardware reaches on large systems. Both are read off the benchmark
 tables of docs/benchmarks.md (each entry names its source row); a dense start (the phi = 0.5 lattice rows)
 has its own rate, and volume fractions in between are interpolated linearly. The estimate is a planning figure,
 good to a factor of about two: tests/test_cost.py holds it against a short measured run on the CPU.
@@ -20,7 +20,7 @@ class StepCost:
     """Step time t = fixed_s + N / rate of one (backend, card, model, precision, batched) combination."""
 
     fixed_s: float
-    rate_dilute: float  # fibre-steps/s of large systems at phi 0.05
+    rate_dilute: float  # fiber-steps/s of large systems at phi 0.05
     rate_dense: float  # ... at phi 0.5
     source: str
 
@@ -48,7 +48,7 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
         1.1e-3, 6.9e5, 4.0e5, "the NumPy backend loops over replicas: a batch costs its members' sum"),
     ("cpu", "CPU-2core", "rigid", "float64", False): StepCost(
         2e-5, 3.0e6, 1.5e6, "docs/benchmarks.md, compiled CPU backend (2026-12-17, shared machine): 2.0e6 (phi 0.05) and"
-        " 1.0e6 (phi 0.5 lattice) fibre-steps per CPU-second, x 2 cores x 0.75; 3 barriers a step"),
+        " 1.0e6 (phi 0.5 lattice) fiber-steps per CPU-second, x 2 cores x 0.75; 3 barriers a step"),
     ("cpu", "CPU-2core", "flexible", "float64", False): StepCost(
         1.5e-4, 2.5e6, 2.5e6, "docs/benchmarks.md, flexible on the cpu backend (2026-12-17, shared machine): 2.5 ms of CPU a step"
         " at 1280 x 5 segments, 0.2 ms at 48 x 4 with a record every 10 steps"),
@@ -68,7 +68,7 @@ def step_cost(backend: str, model: str, precision: str, batched: bool, card: str
     if backend == "auto":  # Model.resolve where the engines build (fiberpipe.models)
         backend = "cpu"
     card = card or CARD_OF_BACKEND.get(backend, "")
-    # the cpu engine advances a batch in one call (a thread a replica): like one system of all their fibres
+    # the cpu engine advances a batch in one call (a thread a replica): like one system of all their fibers
     key = (backend, card, model, precision if backend == "cupy" else "float64", batched and backend == "cupy")
     if backend == "numpy" and batched:
         key = (backend, card, model, "float64", False)

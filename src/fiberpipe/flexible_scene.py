@@ -53,7 +53,7 @@ FLEXIBLE_KNOWN_SUB = {
 }
 PROTOCOL_KEYS = {"none": {"kind", "rest_from"}, "dry_rehydrate": {"kind", "t", "alpha", "beta", "ratio", "box_every"}}
 PROTOCOL_DEFAULTS = {"alpha": 0.9995, "beta": 0.9995, "ratio": 4.0, "box_every": 0.1, "rest_from": None}
-FLEXIBLE_MIN_BOX_FIBRE_LENGTHS = 2.3
+FLEXIBLE_MIN_BOX_FIBER_LENGTHS = 2.3
 """Ch. 4: box sides are at least 2.3 L, even at Phi_max."""
 
 
@@ -61,7 +61,7 @@ FLEXIBLE_MIN_BOX_FIBRE_LENGTHS = 2.3
 class FlexibleScene(SceneRun):
     """A validated linked-spherocylinder scene (non-Brownian, t_s = 1/shear rate) with its derived constants.
 
-    ``aspect_ratio`` is the whole fibre's r_p = L/D; each of the ``segments`` segments has r_ps = r_p / segments
+    ``aspect_ratio`` is the whole fiber's r_p = L/D; each of the ``segments`` segments has r_ps = r_p / segments
     (half-length l = r_ps b). Forces are in F_s = 6 pi eta0 b l / t_s and torques in T_s = 8 pi eta0 l^3 / t_s
     with the *segment* half-length l (Sec. 2.12). ``box`` is the initial box (Phi_min for dry-rehydrate runs).
     """
@@ -157,7 +157,7 @@ class FlexibleScene(SceneRun):
 
     def units(self) -> dict[str, str]:
         return {
-            "length_unit": "b (fibre radius)",
+            "length_unit": "b (fiber radius)",
             "time_unit": "t_s = 1/shear_rate",
             "force_unit": "F_s = 6 pi eta0 b l / t_s (l: segment half-length)",
             "torque_unit": "T_s = 8 pi eta0 l^3 / t_s (l: segment half-length)",
@@ -267,7 +267,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
         raise ConfigError("dt", f"must be below {dt_elastic:.4g}, the stability limit of the explicit step for the"
                                 f" bending and twisting modes (stiffness {stiffness}, {segments} segments of r_ps ="
                                 f" {rp / segments:g}; physics.flexible.elastic_stability_limit), got {dt}; beyond it"
-                                f" the fibres' deviations grow without a NaN, so the run would be wrong, not stopped")
+                                f" the fibers' deviations grow without a NaN, so the run would be wrong, not stopped")
 
     h_self, s_i, s_j = flexible_physics.self_overlap(bend, twist, segments, rp / segments)
     if h_self < 0.0:
@@ -278,9 +278,9 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     box = box_sides(cfg, user, n, v_fib)
     smallest = min(box) * protocol.box_scale(protocol.times[2]) if protocol.drying else min(box)
     L = 2.0 * rp
-    if smallest < FLEXIBLE_MIN_BOX_FIBRE_LENGTHS * L:
-        msg = (f"the smallest box side during the run, {smallest:.3f} b, is below {FLEXIBLE_MIN_BOX_FIBRE_LENGTHS} L ="
-               f" {FLEXIBLE_MIN_BOX_FIBRE_LENGTHS * L:.1f} b (Ch. 4); use more fibres or a smaller ratio")
+    if smallest < FLEXIBLE_MIN_BOX_FIBER_LENGTHS * L:
+        msg = (f"the smallest box side during the run, {smallest:.3f} b, is below {FLEXIBLE_MIN_BOX_FIBER_LENGTHS} L ="
+               f" {FLEXIBLE_MIN_BOX_FIBER_LENGTHS * L:.1f} b (Ch. 4); use more fibers or a smaller ratio")
         if not cfg["allow_small_box"]:
             raise ConfigError("box", msg + " or set allow_small_box: true")
         warnings.warn(msg + " (allowed by allow_small_box)", stacklevel=2)

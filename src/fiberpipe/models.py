@@ -1,4 +1,4 @@
-"""The simulated models as objects: what differs between rigid and linked fibres, in one place per model.
+"""The simulated models as objects: what differs between rigid and linked fibers, in one place per model.
 
 * ``rigid``: Brownian rigid spherocylinders (thesis Ch. 2-3); the inertial variant of appendix A is its option
   ``mass > 0`` (engine/inertial.py), not a model of its own.
@@ -28,7 +28,7 @@ from .io.checkpoint import load_checkpoint
 
 @dataclass(frozen=True)
 class Model:
-    """One kind of simulated fibre: schema, state, initial state, run log and backends (see the module doc)."""
+    """One kind of simulated fiber: schema, state, initial state, run log and backends (see the module doc)."""
 
     name: str
     schema: Callable  # config mapping -> validated scene (scene.SCHEMAS[name])

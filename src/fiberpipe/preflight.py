@@ -14,9 +14,9 @@ from pathlib import Path
 from .io.checkpoint import checkpoint_path, part_path
 from .io.reader import TrajectoryError, open_trajectory, scene_config
 
-BYTES_PER_FIBRE_REPLICA = 1024
-"""A lower bound of the simulator's memory per fibre (or segment) and replica: the State and its
-Adams-Bashforth history (~140 B), the backend's per-fibre work arrays and the neighbour pairs of a dilute
+BYTES_PER_FIBER_REPLICA = 1024
+"""A lower bound of the simulator's memory per fiber (or segment) and replica: the State and its
+Adams-Bashforth history (~140 B), the backend's per-fiber work arrays and the neighbour pairs of a dilute
 suspension. Only sizes that certainly cannot fit are refused."""
 
 
@@ -135,13 +135,13 @@ def available_memory() -> int | None:
 
 
 def check_memory(scene) -> None:
-    """Refuse a scene whose fibres x replicas cannot fit the memory of this machine (estimate in the message)."""
+    """Refuse a scene whose fibers x replicas cannot fit the memory of this machine (estimate in the message)."""
     rows = scene.n_fibers * int(getattr(scene, "segments", 1))
-    need = rows * scene.replicas * BYTES_PER_FIBRE_REPLICA
+    need = rows * scene.replicas * BYTES_PER_FIBER_REPLICA
     have = available_memory()
     if have is not None and need > have:
-        raise ResourceError(f"config keys 'n_fibers' x 'replicas': {rows} fibres/segments x {scene.replicas} replicas"
-                            f" need at least {_size(need)} of memory (~{BYTES_PER_FIBRE_REPLICA} B each), this"
+        raise ResourceError(f"config keys 'n_fibers' x 'replicas': {rows} fibers/segments x {scene.replicas} replicas"
+                            f" need at least {_size(need)} of memory (~{BYTES_PER_FIBER_REPLICA} B each), this"
                             f" machine has {_size(have)} available")  # fmt: skip
 
 

@@ -2,10 +2,10 @@
 
 All non-dimensionalisation lives here (thesis Sec. 2.12-2.13, Tab. 2.1):
 
-* lengths in the fibre radius b; the half-length is l = r_p b, so r_p = L/D = l/b;
+* lengths in the fiber radius b; the half-length is l = r_p b, so r_p = L/D = l/b;
 * time scale t_s = 1/D_R for Brownian scenes with Pe < 1e-2, else t_s = 1/shear-rate (Eq. 2.60). Hence the
   dimensionless shear rate is shear_rate* = Pe (t_s = 1/D_R) or 1 (t_s = 1/shear-rate), and the dimensionless
-  rotational diffusivity of an isolated fibre is D_R* = D_R t_s = 1 or 1/Pe (0 without Brownian motion);
+  rotational diffusivity of an isolated fiber is D_R* = D_R t_s = 1 or 1/Pe (0 without Brownian motion);
 * force scale F_s = 6 pi eta0 b l / t_s and torque scale T_s = 8 pi eta0 l^3 / t_s (Eq. 2.59);
 * Brownian amplitudes (Eqs. 2.74-2.75, with delta(t) ~ 1/dt, Eq. 2.73). Writing k_B T through
   D_R = k_B T / (8 pi eta0 l^3 Y^C) (Eq. 2.62) gives k_B T t_s / (8 pi eta0 l^3) = Y^C D_R*, hence
@@ -81,7 +81,7 @@ k_B T / b, held fixed whatever the time unit (thermal_force_unit converts)."""
 
 @dataclass(frozen=True)
 class Scene(SceneRun):
-    """A validated rigid-fibre scene with every derived dimensionless constant."""
+    """A validated rigid-fiber scene with every derived dimensionless constant."""
 
     peclet: tuple[float, ...]
     brownian: bool
@@ -143,7 +143,7 @@ class Scene(SceneRun):
 
     @property
     def contact_gap(self) -> float:
-        """Centre-line distance g below which two fibres interact: 2 + h_cut."""
+        """Centre-line distance g below which two fibers interact: 2 + h_cut."""
         return 2.0 + self.interaction.cutoff
 
     def force_unit_factors(self) -> tuple[float, ...]:
@@ -162,9 +162,9 @@ class Scene(SceneRun):
 
     def units(self) -> dict[str, str]:
         """The mapping to physical units, written into every output file."""
-        ts = "1/D_R (rotational diffusivity of an isolated fibre)" if self.time_scale == "rotational_diffusion" else "1/shear_rate"
+        ts = "1/D_R (rotational diffusivity of an isolated fiber)" if self.time_scale == "rotational_diffusion" else "1/shear_rate"
         return {
-            "length_unit": "b (fibre radius)",
+            "length_unit": "b (fiber radius)",
             "time_unit": f"t_s = {ts}",
             "force_unit": "F_s = 6 pi eta0 b l / t_s",
             "torque_unit": "T_s = 8 pi eta0 l^3 / t_s",
@@ -288,7 +288,7 @@ def build_rigid_scene(user: dict) -> Scene:
 
     L = 2.0 * rp
     if min(box) < 3.0 * L:
-        msg = f"box sides {tuple(round(b, 3) for b in box)} b are below 3 L = {3 * L} b (Sec. 2.15.1); use more fibres"
+        msg = f"box sides {tuple(round(b, 3) for b in box)} b are below 3 L = {3 * L} b (Sec. 2.15.1); use more fibers"
         if not cfg["allow_small_box"]:
             raise ConfigError("box", msg + " or set allow_small_box: true")
         warnings.warn(msg + " (allowed by allow_small_box)", stacklevel=2)

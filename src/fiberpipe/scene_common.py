@@ -11,11 +11,11 @@ from .physics.geometry import CYLINDER_CLOSE_PACKING
 ROTATIONAL_TIME_SCALE_BELOW_PECLET = 1e-2
 """Eq. 2.60: below this Peclet number the time unit is 1/D_R."""
 MAX_FIBERS = 2**30
-"""Most fibres of one replica (2 per fibre atoms of a netCDF dimension; memory is checked before a run too)."""
+"""Most fibers of one replica (2 per fiber atoms of a netCDF dimension; memory is checked before a run too)."""
 MAX_REPLICAS = 4096
 """Most replicas of one run (one trajectory file each)."""
 MAX_ASPECT_RATIO = 1e4
-"""Largest r_p of a fibre (of a segment, linked fibres): the resistance functions (Eqs. 2.13-2.18, through
+"""Largest r_p of a fiber (of a segment, linked fibers): the resistance functions (Eqs. 2.13-2.18, through
 e = sqrt(1 - 1/r_e^2)) keep about eight digits there and none near 1e8, where 1 - e rounds to zero."""
 
 
@@ -105,7 +105,7 @@ class Interaction:
 
 
 def thermal_force_unit(aspect_ratio: float, Y_C: float, rotational_diffusivity: float) -> float:
-    """k_B T / b in the force unit F_s = 6 pi eta0 b l / t_s (Eq. 2.59) of a scene whose isolated fibre has the
+    """k_B T / b in the force unit F_s = 6 pi eta0 b l / t_s (Eq. 2.59) of a scene whose isolated fiber has the
     dimensionless rotational diffusivity D_R* = D_R t_s (1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate, Eq. 2.60).
 
     With k_B T = 8 pi eta0 l^3 Y^C D_R (Eq. 2.62): (k_B T / b) / F_s = (4/3) (l/b)^2 Y^C D_R t_s = (4/3) r_p^2 Y^C D_R*.
@@ -114,11 +114,11 @@ def thermal_force_unit(aspect_ratio: float, Y_C: float, rotational_diffusivity: 
 
 
 class SceneGeometry:
-    """Fibre size, box and run-length quantities shared by the rigid and the flexible scene."""
+    """Fiber size, box and run-length quantities shared by the rigid and the flexible scene."""
 
     @property
     def half_length(self) -> float:
-        """L/2 in b = r_p: the half-length l of a rigid fibre (r_p = l/b), of a whole linked fibre otherwise."""
+        """L/2 in b = r_p: the half-length l of a rigid fiber (r_p = l/b), of a whole linked fiber otherwise."""
         return self.aspect_ratio
 
     @property
@@ -132,7 +132,7 @@ class SceneGeometry:
 
     @property
     def fiber_volume(self) -> float:
-        """Volume of one spherocylinder of the fibre's length in b^3: pi b^2 L + 4/3 pi b^3 (for a linked fibre
+        """Volume of one spherocylinder of the fiber's length in b^3: pi b^2 L + 4/3 pi b^3 (for a linked fiber
         as for a straight rigid one of the same r_p: the joints' caps overlap)."""
         return fiber_volume(self.aspect_ratio)
 
@@ -175,7 +175,7 @@ class SceneGeometry:
 
 @dataclass(frozen=True)
 class SceneRun(SceneGeometry):
-    """The fields every model's scene has (its own fields follow): the config it was built from, the fibres'
+    """The fields every model's scene has (its own fields follow): the config it was built from, the fibers'
     r_p, count and box, the run length and output intervals, seeds, start, neighbour skin, overlap limit,
     backend and precision."""
 

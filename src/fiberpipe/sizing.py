@@ -1,7 +1,7 @@
-"""How large a planned simulation is: the box a scene needs and the fibres that fill it at a volume fraction.
+"""How large a planned simulation is: the box a scene needs and the fibers that fill it at a volume fraction.
 
 The workflow's planner (workflow/scripts/fiberplan.py) sizes every point with these; the scene validator
-(fiberpipe.scene) checks the same image reach. Lengths in units of the fibre radius b (L = 2 r_p b).
+(fiberpipe.scene) checks the same image reach. Lengths in units of the fiber radius b (L = 2 r_p b).
 """
 from __future__ import annotations
 
@@ -17,14 +17,14 @@ FILL_MARGIN = 1.0005
 
 
 def minimum_box_side(aspect_ratio: float, box_min_lengths: float, cutoff: float, skin: float) -> float:
-    """The smallest cubic box side of a rigid scene: ``box_min_lengths`` fibre lengths L = 2 r_p, and twice the
+    """The smallest cubic box side of a rigid scene: ``box_min_lengths`` fiber lengths L = 2 r_p, and twice the
     image reach (physics.geometry.image_reach, with BOX_REACH_MARGIN)."""
     length = 2.0 * aspect_ratio
     return max(box_min_lengths * length, 2.0 * image_reach(length, cutoff, skin) * BOX_REACH_MARGIN)
 
 
-def fibres_to_fill(volume_fraction: float, side: float, aspect_ratio: float, n_min: int = 1) -> int:
-    """N fibres of aspect ratio r_p that fill a cubic box of ``side`` to at least ``volume_fraction`` (phi = N v_fib
+def fibers_to_fill(volume_fraction: float, side: float, aspect_ratio: float, n_min: int = 1) -> int:
+    """N fibers of aspect ratio r_p that fill a cubic box of ``side`` to at least ``volume_fraction`` (phi = N v_fib
     / V, Eq. 2.121), at least ``n_min``."""
     return max(math.ceil(volume_fraction * side**3 / fiber_volume(aspect_ratio) * FILL_MARGIN), int(n_min))
 

@@ -1,5 +1,5 @@
 """Speed against accuracy: reference scenes swept over dt (and backend/precision), error against a converged
-reference with statistical error bars, wall time and fibre-steps/s; failures are recorded, not hidden.
+reference with statistical error bars, wall time and fiber-steps/s; failures are recorded, not hidden.
 
 Each scene is a small function of dt that runs in memory (no files) and returns measured observables with
 their standard errors. The reference of a scene is its smallest dt (or an exact value where one exists), so
@@ -54,7 +54,7 @@ def _advance(backend, target: int, records: list | None = None):
 
 
 def jeffery_scene(dt: float, backend_name: str = "numpy", precision: str = "float64", aspect_ratio: float = 10.0) -> Measurement:
-    """(a) An isolated non-Brownian fibre in shear: the Jeffery period, exact reference 2 pi (r_e + 1/r_e)."""
+    """(a) An isolated non-Brownian fiber in shear: the Jeffery period, exact reference 2 pi (r_e + 1/r_e)."""
     sc = load_scene({"aspect_ratio": aspect_ratio, "n_fibers": 1, "box": [30 * aspect_ratio] * 3, "peclet": 1.0,
                      "brownian": False, "dt": dt, "t_end": 1.0, "output": {"every": dt, "series_every": 10**6},
                      "interaction": {"f_rep": 0.0, "f_att": 0.0}, "backend": backend_name, "precision": precision})
@@ -105,7 +105,7 @@ def suspension_scene(config: dict, dt: float, t_run: float, t_skip: float, frame
     series = {"S": np.array([r.order_S for r in records]),
               # contact pressure -tr(sigma_virial)/3 (eta0/t_s): a static contact statistic, the most dt-sensitive at rest
               "P_c": np.array([-(r.stress_virial[0] + r.stress_virial[3] + r.stress_virial[5]) / 3.0 for r in records])}
-    if hasattr(records[0], "elastic_energy"):  # linked fibres: mean stored elastic energy per fibre (Eq. 4.11)
+    if hasattr(records[0], "elastic_energy"):  # linked fibers: mean stored elastic energy per fiber (Eq. 4.11)
         series["E_elas"] = np.array([r.elastic_energy for r in records])
     overlap = np.array([r.max_overlap for r in records])
     values["max_overlap"], errors["max_overlap"] = float(overlap.max()), 0.0
@@ -147,7 +147,7 @@ THESIS_LAW = {"f_rep": 150.0, "a_rep": 20.0, "f_att": 0.0, "a_att": 35.0, "cutof
 
 SCENES = {
     # name: (description, kind, config, dts, t_run, t_skip)
-    "jeffery": ("(a) isolated non-Brownian fibre, r_p = 10: Jeffery period", "jeffery", {"aspect_ratio": 10.0},
+    "jeffery": ("(a) isolated non-Brownian fiber, r_p = 10: Jeffery period", "jeffery", {"aspect_ratio": 10.0},
                 (0.3, 0.1, 0.03, 0.01, 0.003), None, None),
     # phi = 0.15 rather than the issue's 0.3: random addition (with its 0.2 b gap) jams near 0.2 at r_p = 5 and an
     # aligned lattice start does not become isotropic within a CPU-sized run (the aftereffect operator is then
@@ -169,9 +169,9 @@ SCENES = {
               {"aspect_ratio": 5.0, "n_fibers": 555, "box": [36.6, 30.0, 30.0], "init": "lattice", "peclet": 0.0,
                "interaction": THESIS_LAW, "seed": 1},
               (1e-6, 2e-6, 5e-6, 1e-5), 0.005, 0.001),
-    # the chapter-4 default's fibres and law (config/config.yaml: r_p = 20, 4 segments, Eq. 4.4 lengths x 4), never
-    # dried, at twice its Phi_min; the linked-fibre limits are 1.6e-3 (attractive contact) and 5.1e-3 (elastic)
-    "flexible": ("(e) linked fibres r_p = 20 x 4 segments, Phi = 0.02, mu = 15, A_N = 50, sheared: eta_r, E_elas",
+    # the chapter-4 default's fibers and law (config/config.yaml: r_p = 20, 4 segments, Eq. 4.4 lengths x 4), never
+    # dried, at twice its Phi_min; the linked-fiber limits are 1.6e-3 (attractive contact) and 5.1e-3 (elastic)
+    "flexible": ("(e) linked fibers r_p = 20 x 4 segments, Phi = 0.02, mu = 15, A_N = 50, sheared: eta_r, E_elas",
                  "suspension",
                  {"model": "flexible", "aspect_ratio": 20.0, "segments": 4, "bend_angle": 0.6, "stiffness": 0.05,
                   "n_fibers": 48, "volume_fraction": 0.02, "friction": 15.0, "attraction": 50.0,
@@ -180,7 +180,7 @@ SCENES = {
                  (5e-5, 1e-4, 2e-4, 5e-4, 1e-3), 2.0, 0.5),
 }
 THESIS_DT = 1e-6
-"""The thesis's dt* for chapter 3 (rigid); chapter 4 (linked fibres) used THESIS_DT_FLEXIBLE."""
+"""The thesis's dt* for chapter 3 (rigid); chapter 4 (linked fibers) used THESIS_DT_FLEXIBLE."""
 THESIS_DT_FLEXIBLE = 1e-4
 OBSERVABLES = {
     "jeffery": ("jeffery_period",),

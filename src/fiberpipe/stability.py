@@ -13,7 +13,7 @@ not small against 1/a_rep lets pairs jump deep into the wall in one step, where 
 dt_max ~ C / (a_rep^2 D_perp*) at rest (C ~ 0.036 measured for 3 <= a_rep <= 40, docs/stability_map.png) and a
 weaker, f_rep-dependent bound under shear.
 
-Linked fibres (suggest_flexible_dt) add two limits that are computed rather than probed, because beyond them a
+Linked fibers (suggest_flexible_dt) add two limits that are computed rather than probed, because beyond them a
 run neither overlaps nor turns NaN: the bending/twisting modes (exact, enforced by the scene) and an attractive
 contact at its equilibrium separation (physics/flexible.py, docs/flexible.md).
 """
@@ -118,7 +118,7 @@ def suggest_dt(config: dict, tolerance: float = 0.01, steps: int = 1500) -> dict
 def suggest_rigid_dt(config: dict, scene, tolerance: float = 0.01, steps: int = 1500) -> dict:
     """A time step and precision for a rigid ``config``: safely inside the stability limit and inside the accuracy target.
 
-    Stability: half the largest stable dt found by probing the scene itself (at most 400 fibres of it).
+    Stability: half the largest stable dt found by probing the scene itself (at most 400 fibers of it).
     Accuracy: the Brownian step must resolve the repulsion range (Eq. 2.28); the error of contact statistics is
     ~ K a_rep^2 D_perp* dt (= K delta^2/2, delta = a_rep sqrt(2 D_perp* dt) the Brownian step over the repulsion
     range), K measured against the speed-accuracy sweeps (docs/speed_accuracy.md):
@@ -129,7 +129,7 @@ def suggest_rigid_dt(config: dict, scene, tolerance: float = 0.01, steps: int = 
     """
     probe_cfg = dict(config)
     if scene.n_fibers > 400:
-        # keep the density: shrink the fibre count, the box follows from volume_fraction
+        # keep the density: shrink the fiber count, the box follows from volume_fraction
         probe_cfg = {**probe_cfg, "n_fibers": 400, "volume_fraction": scene.volume_fraction}
         probe_cfg.pop("box", None)
     limit, probes = largest_stable_dt(probe_cfg, steps)
@@ -151,7 +151,7 @@ def suggest_rigid_dt(config: dict, scene, tolerance: float = 0.01, steps: int = 
 
 def flexible_probe_config(config: dict, scene) -> dict:
     """The scene a flexible suggestion probes: sheared throughout (protocol none) in its densest box (Phi_max of a
-    drying protocol), with at most 400 fibres at that volume fraction."""
+    drying protocol), with at most 400 fibers at that volume fraction."""
     volume = float(np.prod(scene.box))
     if scene.protocol.drying:
         volume *= scene.protocol.box_scale(scene.protocol.times[2]) ** 3
@@ -162,7 +162,7 @@ def flexible_probe_config(config: dict, scene) -> dict:
 
 
 def suggest_flexible_dt(config: dict, scene, steps: int = 1500) -> dict:
-    """A time step for a linked-fibre scene: half the smallest of three stability limits of the explicit AB2 step.
+    """A time step for a linked-fiber scene: half the smallest of three stability limits of the explicit AB2 step.
 
     (1) the bending and twisting modes, exact (physics.flexible.elastic_stability_limit); (2) an attractive contact
     at its equilibrium separation (physics.flexible.contact_stability_limit); neither fails loudly beyond its limit,
@@ -225,7 +225,7 @@ def flexible_accuracy_check(config: dict, scene, dt: float, strain: float = 1.0,
 
     The model is non-Brownian, so the two runs follow nearly the same path and their sample-by-sample difference
     (speed_accuracy.difference_sem) resolves a time-step error far below the fluctuations of either run. An
-    observable whose dt/2 mean is not resolved from zero (E_elas of straight fibres without friction) has no
+    observable whose dt/2 mean is not resolved from zero (E_elas of straight fibers without friction) has no
     relative error and is left out.
     """
     from .speed_accuracy import difference_sem, suspension_scene
@@ -263,5 +263,5 @@ SUGGEST_DT = {
     "rigid": suggest_rigid_dt,
     "flexible": lambda config, scene, tolerance, steps: suggest_flexible_dt(config, scene, steps),  # accuracy measured
 }
-"""A scene's model -> how its time step is chosen (the linked fibres' accuracy is measured by
+"""A scene's model -> how its time step is chosen (the linked fibers' accuracy is measured by
 check_flexible_accuracy, not set by a tolerance)."""

@@ -125,7 +125,7 @@ def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, t
     Stability: dt < STABILITY_C_BROWNIAN / (a_rep^2 D_perp*) (Brownian steps into the repulsion range) and
     dt < STABILITY_C_SHEAR / (a_rep gamma* L) (the flow's approach, L = 2 r_p); the plan takes half the smaller.
     Accuracy: tolerance / (K a_rep^2 D_perp*) with K of suggest_dt (ACCURACY_K_BROWNIAN, or ACCURACY_K_SHEAR for
-    Pe >= SHEAR_DOMINATED_PECLET). D_perp* of an isolated fibre in the scene's time unit (1/D_R below Pe = 1e-2,
+    Pe >= SHEAR_DOMINATED_PECLET). D_perp* of an isolated fiber in the scene's time unit (1/D_R below Pe = 1e-2,
     1/shear rate above: D_R* = 1/Pe there; Eq. 2.60). Without repulsion (f_rep = 0) no contact limit applies.
 
     ``integrator = "split"``: half the split integrator's Brownian law (split_stability_law) in place of AB2's,
@@ -155,7 +155,7 @@ def round_down_two_digits(x: float) -> float:
 
 
 def isolated_rotational_diffusivity(peclet: float) -> float:
-    """D_R* of an isolated fibre in the scene's time unit: 1 for t_s = 1/D_R (at rest or Pe below
+    """D_R* of an isolated fiber in the scene's time unit: 1 for t_s = 1/D_R (at rest or Pe below
     ROTATIONAL_TIME_SCALE_BELOW_PECLET), 1/Pe for t_s = 1/shear rate (Eq. 3.6)."""
     return 1.0 if peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET else 1.0 / peclet
 

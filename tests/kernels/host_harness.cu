@@ -1,7 +1,7 @@
 // Serial host emulation of the kernels of rigid.cu, for checking the CuPy backend without a GPU.
 //
 // Each h_<kernel>_<f|d> takes the kernel's grid (gx, gy, bx) and exactly the kernel's arguments, and runs the
-// same per-fibre bodies (fibre_integrate, fibre_list, fibre_forces) thread by thread; block reductions become
+// same per-fiber bodies (fiber_integrate, fiber_list, fiber_forces) thread by thread; block reductions become
 // serial sums and atomics plain updates. Built by tests/test_gpu_emulated.py with
 //   nvcc -std=c++17 -Xcompiler -fPIC -shared -I src/fiberpipe/kernels tests/kernels/host_harness.cu -o libfiberpipe_host.so
 // (nvcc only as the host compiler driver; nothing runs on a device).
@@ -42,12 +42,12 @@ void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, cons
             V3<T> wr;
             bool turned = false;
             const long long g = (long long)r * N + n;
-            const bool moved = INERTIAL ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
+            const bool moved = INERTIAL ? fiber_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
                                                                       omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
-                                        : fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift,
+                                        : fiber_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift,
                                                              acc, dmax2, wr, turned);
             if (moved && cells)
-                bin_fibre<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
+                bin_fiber<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
             if (turned) {
                 flags[F_BAD] |= 4ull;
                 if ((unsigned long long)(step0 + 1) < flags[F_BAD_STEP]) flags[F_BAD_STEP] = (unsigned long long)(step0 + 1);
@@ -98,7 +98,7 @@ void h_bin(int gx, int gy, int bx, const long long* ctr, const double* rprm, con
         const int* ri = rint + r * RI_STRIDE;
         if (ri[RI_BRUTE]) continue;
         for (int n = 0; n < N; ++n)
-            bin_fibre<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rprm + r * RP_STRIDE, ri, cell_count + b * total_cells,
+            bin_fiber<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rprm + r * RP_STRIDE, ri, cell_count + b * total_cells,
                          cell_slots + b * total_cells * ccap, ccap, flags);
     }
 }
@@ -120,7 +120,7 @@ void h_build_list(int gx, int gy, int bx, long long* ctr, const double* prm, con
         const long long base = (long long)r * N;
         for (int n = 0; n < N; ++n) {
             const long long g = base + n;
-            const int count = fibre_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count,
+            const int count = fiber_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count,
                                             cell_slots, ccap, nbr + g * K, K);
             ncount[g] = count < K ? count : K;
             if (count > K) at_max(flags + F_LIST_NEED, (unsigned long long)count);
@@ -157,7 +157,7 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
             if (rebuild) {
                 for (int n = 0; n < N; ++n) {
                     const long long g = base + n;
-                    const int count = fibre_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
+                    const int count = fiber_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
                                                     cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap,
                                                     ccap, nbr + g * K, K);
                     ncount[g] = count < K ? count : K;
@@ -174,7 +174,7 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
             const long long g = base + n;
             double vir[10] = {0};
             double min_gap = INFINITY;
-            const unsigned long long bad = fibre_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
+            const unsigned long long bad = fiber_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
                                                            quat, nbr + g * K, ncount[g], force, torque, vir, min_gap,
                                                            prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
             if (bad && !observe) {
@@ -257,7 +257,7 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                         const T* pax, const int* nbr, const int* ncount, T* share, int N, int K) {                             \
         for (int r = 0; r < gy; ++r)                                                                                                             \
             for (int n = 0; n < N; ++n)                                                                                                          \
-                share[(long long)r * N + n] = fp::fibre_share<T>(n, (long long)r * N, prm, rprm + r * fp::RP_STRIDE,                           \
+                share[(long long)r * N + n] = fp::fiber_share<T>(n, (long long)r * N, prm, rprm + r * fp::RP_STRIDE,                           \
                                                                  rep[r * fp::REP_STRIDE + fp::REP_OFF_B], pos, pax,                              \
                                                                  nbr + ((long long)r * N + n) * K, ncount[(long long)r * N + n]);               \
     }

@@ -1,6 +1,6 @@
 # Simulations: one per row of the plan's simulations.tsv (a scene and a seed), named by its parameters plus a hash of
 # the full scene. Where the config
-# asks for batches (`batch: {max_replicas, max_fibres}`), simulations that differ only in seed and Pe run as the
+# asks for batches (`batch: {max_replicas, max_fibers}`), simulations that differ only in seed and Pe run as the
 # replicas of one `fiberpipe simulate` (one GPU job); each member's trajectory is then linked to its own name, so
 # analyses, figures and reuse by name are the same either way.
 

@@ -40,7 +40,7 @@ $defs:
     type: object
     additionalProperties: false
     properties:
-      box_min_L: {type: number, minimum: 1, description: "smallest box side in fibre lengths"}
+      box_min_L: {type: number, minimum: 1, description: "smallest box side in fiber lengths"}
       n_min: {type: integer, minimum: 1}
       n_fibers: {oneOf: [{type: "null"}, {type: integer, minimum: 1}], description: "fixed N (thesis: 3200)"}
   interaction:
@@ -92,10 +92,10 @@ properties:
     additionalProperties: false
     description: >
       simulations that differ only in seed and Pe run as the replicas of one job (docs/workflow.md, "Batches"):
-      at most max_replicas of them and max_fibres fibres in all; max_replicas 1 (the default) runs each alone
+      at most max_replicas of them and max_fibers fibers in all; max_replicas 1 (the default) runs each alone
     properties:
       max_replicas: {type: integer, minimum: 1}
-      max_fibres: {type: integer, minimum: 1}
+      max_fibers: {type: integer, minimum: 1}
   precision: {type: string, enum: [float64, float32]}
   gpu_model: {type: string, description: "SLURM gpu_model of simulate jobs (cupy only); empty: any GPU"}
   seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0, maximum: 4294967295}}
@@ -255,7 +255,7 @@ properties:
           block_strain: {$ref: "#/$defs/positive"}
       figA_1:
         type: object
-        description: "appendix A: D_T*, D_R* vs reduced mass m* of dilute fibres at rest (inertial model)"
+        description: "appendix A: D_T*, D_R* vs reduced mass m* of dilute fibers at rest (inertial model)"
         additionalProperties: false
         required: [aspect_ratio, nL3, mass]
         properties:
@@ -275,7 +275,7 @@ properties:
           mass: {$ref: "#/$defs/mass"}
       chapter4:
         type: object
-        description: "Figs. 4.3-4.10 (one entry for all eight): linked fibres never dried (ND) and dried-rehydrated (DR),
+        description: "Figs. 4.3-4.10 (one entry for all eight): linked fibers never dried (ND) and dried-rehydrated (DR),
           sheared then at rest (Sec. 4.3; workflow/scripts/fiberplan_flexible.py). Times in thesis units, x time_scale"
         additionalProperties: false
         required: [scene, dt, time_scale, friction, attraction, seeds, protocol, never_dried, windows, frame_every,
@@ -288,7 +288,7 @@ properties:
             additionalProperties: false
             required: [aspect_ratio, segments, n_fibers, volume_fraction]
             properties:
-              aspect_ratio: {$ref: "#/$defs/aspect_ratio", description: "whole-fibre r_p = L/D"}
+              aspect_ratio: {$ref: "#/$defs/aspect_ratio", description: "whole-fiber r_p = L/D"}
               segments: {type: integer, minimum: 2, maximum: 1000}
               bend_angle: {type: number, minimum: 0, maximum: 1.5707963}
               twist_angle: {type: number, minimum: -3.1415927, maximum: 3.1415927}

@@ -181,7 +181,7 @@ def _diffusion_rows(plan: Plan, points, role: str) -> list[dict]:
 
 
 def figA_1(plan: Plan, spec: dict) -> dict:
-    """Isolated (dilute) fibres at rest: the inertial model over m*, and the inertialess run of the same scene."""
+    """Isolated (dilute) fibers at rest: the inertial model over m*, and the inertialess run of the same scene."""
     rp, spec = spec["aspect_ratio"], {"init": "random", **spec}
     phi = volume_fraction_of_number_density(rp, spec["nL3"])
     ref = plan.add_point(spec, rp, phi, 0.0)

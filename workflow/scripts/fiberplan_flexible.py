@@ -1,4 +1,4 @@
-"""Plan of the chapter-4 figures (Figs. 4.3-4.10): suspensions of linked-spherocylinder fibres, never dried (ND) or
+"""Plan of the chapter-4 figures (Figs. 4.3-4.10): suspensions of linked-spherocylinder fibers, never dried (ND) or
 dried and rehydrated (DR), sheared and then at rest (thesis Secs. 4.2.2-4.3).
 
 One config entry, ``figures.chapter4``, serves all eight figures (``fiberplan.expand_config`` copies it onto

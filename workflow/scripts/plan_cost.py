@@ -1,4 +1,4 @@
-"""The cost of a config before it runs: per figure its simulations, batches, fibre-steps and estimated device-hours.
+"""The cost of a config before it runs: per figure its simulations, batches, fiber-steps and estimated device-hours.
 
     python3 workflow/scripts/plan_cost.py --configfile config/thesis.yaml [--card H100]
 
@@ -35,7 +35,7 @@ def figure_points(spec) -> set[str]:
 
 
 def report(plan, card=None) -> list[dict]:
-    """One row per figure and a total: simulations, jobs (batches + single runs), fibre-steps, device-hours."""
+    """One row per figure and a total: simulations, jobs (batches + single runs), fiber-steps, device-hours."""
     jobs = job_seconds(plan, card)
     job_of = {m: j for j, (_, members) in jobs.items() for m in members}
     share = {m: jobs[j][0] / len(jobs[j][1]) for m, j in job_of.items()}  # a batch's time split over its members
@@ -43,7 +43,7 @@ def report(plan, card=None) -> list[dict]:
     def row(label, sims):
         sims = sorted(sims)
         return {"figure": label, "simulations": len(sims), "jobs": len({job_of[s] for s in sims}),
-                "fibre_steps": sum(plan.sims[s].n_steps * plan.sims[s].scene["n_fibers"] for s in sims),
+                "fiber_steps": sum(plan.sims[s].n_steps * plan.sims[s].scene["n_fibers"] for s in sims),
                 "device_hours": sum(share[s] for s in sims) / 3600.0}
 
     rows = []
@@ -64,9 +64,9 @@ def main(argv=None) -> int:
     with open(args.configfile) as fh:
         config = yaml.safe_load(fh)
     plan = fiberplan.build(config, config.get("results", "results"))
-    print(f"{'figure':<10} {'sims':>6} {'jobs':>6} {'fibre-steps':>12} {'device-h':>10}")
+    print(f"{'figure':<10} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-h':>10}")
     for r in report(plan, args.card):
-        print(f"{r['figure']:<10} {r['simulations']:>6} {r['jobs']:>6} {r['fibre_steps']:>12.3g} {r['device_hours']:>10.1f}")
+        print(f"{r['figure']:<10} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {r['device_hours']:>10.1f}")
     for w in dict.fromkeys(plan.warnings):
         print(f"warning: {w}")
     return 0

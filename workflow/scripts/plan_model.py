@@ -10,7 +10,7 @@ them).
 * The time step: ``rule: auto`` is fiberpipe.step_laws.planned_dt, a fixed ``dt`` is checked against the measured
   stability law (fiberpipe.step_laws.dt_within_stability_law), else the Courant-type rule
   fiberpipe.step_laws.courant_dt; ``timestep.dt`` fixes it.
-* The box and N: fiberpipe.sizing (the smallest cubic box of ``box_min_L`` fibre lengths that also fits the image
+* The box and N: fiberpipe.sizing (the smallest cubic box of ``box_min_L`` fiber lengths that also fits the image
   reach, filled to phi); lattice starts: fiberpipe.engine.initial decides what fits.
 * Durations: a scene at rest or with Pe < 1e-2 runs to ``t_rest`` (units 1/D_R); a sheared scene runs to the
   strain Pe t_rest (the same time in units of 1/D_R), raised to at least ``strain_min`` when Pe >=
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_gap
 from fiberpipe.physics.geometry import close_packing
 from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
-from fiberpipe.sizing import fibres_to_fill, minimum_box_side
+from fiberpipe.sizing import fibers_to_fill, minimum_box_side
 from fiberpipe.step_laws import courant_dt, dt_within_stability_law, planned_dt
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
@@ -111,14 +111,14 @@ class Plan:
         seed added later forms a batch of the new simulations only. Each member is the run of its own seed
         (``seed`` as a list, Scene.noise_key), so its trajectory does not depend on the batch it ran in.
         """
-        spec = {"max_replicas": 1, "max_fibres": 10**9, **self.config.get("batch", {})}
-        cap_r, cap_n = int(spec["max_replicas"]), int(spec["max_fibres"])
+        spec = {"max_replicas": 1, "max_fibers": 10**9, **self.config.get("batch", {})}
+        cap_r, cap_n = int(spec["max_replicas"]), int(spec["max_fibers"])
         if cap_r < 2:
             return
         groups: dict[str, list[str]] = {}
         for name, sim in self.sims.items():
             if sim.parent or sim.scene.get("model") == "flexible" or os.path.exists(self.traj(name)):
-                continue  # linked fibres: one system per run on both backends (issue on the device step)
+                continue  # linked fibers: one system per run on both backends (issue on the device step)
             sc = sim.scene
             key = {k: v for k, v in sc.items() if k not in ("seed", "peclet", "title")}
             key["regime"] = float(sc.get("peclet", 0.0)) < LOW_PECLET
@@ -189,13 +189,13 @@ class Plan:
         return float(min(strain, float(d["strain_max"])))
 
     def n_fibers(self, spec: dict, rp: float, phi: float, init: str) -> int:
-        """N for a cubic box of at least box_min_L fibre lengths that also fits the neighbour reach. For a lattice
+        """N for a cubic box of at least box_min_L fiber lengths that also fits the neighbour reach. For a lattice
         start (init lattice or hexagonal) that does not fit that box, the side is raised to a whole number of
         lattice pitches L + 2 b + gap (fiberpipe.engine.initial.lattice_shape decides what fits)."""
         sizing = {**self.config["sizing"], **spec.get("sizing", {})}
         if sizing.get("n_fibers"):
             return int(sizing["n_fibers"])
-        free = fibres_to_fill(phi, self._box_side(spec, rp, sizing), rp, int(sizing.get("n_min", 1)))
+        free = fibers_to_fill(phi, self._box_side(spec, rp, sizing), rp, int(sizing.get("n_min", 1)))
         if init not in LATTICE_KINDS:
             return free
         n, why = self._lattice_n(spec, rp, phi, LATTICE_KINDS[init])
@@ -205,7 +205,7 @@ class Plan:
         return n
 
     def _box_side(self, spec: dict, rp: float, sizing: dict) -> float:
-        """Smallest cubic box side: box_min_L fibre lengths, and twice the image reach (fiberpipe.sizing)."""
+        """Smallest cubic box side: box_min_L fiber lengths, and twice the image reach (fiberpipe.sizing)."""
         it = {**DEFAULTS["interaction"], **self.interaction(spec)}
         skin = float({**DEFAULTS["neighbour"], **self.config["scene"].get("neighbour", {})}["skin"])
         return minimum_box_side(rp, float(sizing["box_min_L"]), float(it["cutoff"]), skin)
@@ -219,7 +219,7 @@ class Plan:
         first = math.ceil(side / pitch - 1e-9)
         why = ""
         for target in [side] + [k * pitch * 1.002 for k in range(first, first + 3)]:
-            n = fibres_to_fill(phi, target, rp, int(sizing.get("n_min", 1)))
+            n = fibers_to_fill(phi, target, rp, int(sizing.get("n_min", 1)))
             real_side = (n * v / phi) ** (1.0 / 3.0)
             try:
                 lattice_gap(n, [real_side] * 3, rp, kind)  # the denser gaps where LATTICE_GAP does not fit
@@ -252,7 +252,7 @@ class Plan:
         every = max(1, math.ceil(n_steps / n_frames - 1e-9))
         n_steps = every * max(1, math.ceil(n_steps / every - 1e-9))  # frames at 0, every, ..., n_steps
         series_every = max(1, n_steps // int(self.config["series_points"]))
-        if parent_point:  # same fibres and box as the run it continues
+        if parent_point:  # same fibers and box as the run it continues
             n = int(self.point_meta[parent_point]["n_fibers"])
         else:
             n = int(spec.get("n_fibers") or self.n_fibers(spec, rp, phi, init))
@@ -341,8 +341,8 @@ class Plan:
 
     # ---- summary ------------------------------------------------------------------------------------
     def cost(self) -> dict:
-        """Fibre-steps and steps of every simulation (for resources and the docs; fiberpipe.cost per figure)."""
-        return {n: {"steps": s.n_steps, "fibre_steps": s.n_steps * s.scene["n_fibers"]} for n, s in self.sims.items()}
+        """Fiber-steps and steps of every simulation (for resources and the docs; fiberpipe.cost per figure)."""
+        return {n: {"steps": s.n_steps, "fiber_steps": s.n_steps * s.scene["n_fibers"]} for n, s in self.sims.items()}
 
     def scale_note(self, points) -> str:
         """One line stating the scale of a figure's simulations."""

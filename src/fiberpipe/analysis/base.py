@@ -243,7 +243,7 @@ class Analysis:
         stacked.attrs = {
             **attrs, "analysis": self.name, "description": self.description, "inputs": "\n".join(inputs),
             "n_inputs": len(inputs), "params": yaml.safe_dump(p, sort_keys=True), "program": "fiberpipe",
-            "programVersion": __version__, "length_unit": "b (fibre radius)", "time_unit": "t_s of the input files",
+            "programVersion": __version__, "length_unit": "b (fiber radius)", "time_unit": "t_s of the input files",
         }  # fmt: skip
         if "phase" in stacked:
             stacked.attrs["phase"] = str(stacked["phase"].values)
@@ -263,7 +263,7 @@ class Analysis:
 
 
 def frame_boxes(ds: xr.Dataset) -> np.ndarray:
-    """Box sides of every frame, (frames, 3): ``frame_box`` where the file has it (linked fibres, whose box changes
+    """Box sides of every frame, (frames, 3): ``frame_box`` where the file has it (linked fibers, whose box changes
     every ``box_every`` while drying, Eq. 4.6), else the file's one ``box`` for every frame."""
     n = ds.sizes["frame"]
     if "frame_box" in ds:
@@ -302,8 +302,8 @@ class FrameAnalysis(Analysis):
 
 def row_half_length(meta: TrajectoryMeta) -> float:
     """The half-length l (in b) of one row of a trajectory: its aspect ratio r_p (r_ps for the segments of linked
-    fibres), lengths being in the fibre radius b. Functions that need a length take ``half_length``; those that
-    need the dimensionless shape (resistance functions, the fibre volume) take ``aspect_ratio``."""
+    fibers), lengths being in the fiber radius b. Functions that need a length take ``half_length``; those that
+    need the dimensionless shape (resistance functions, the fiber volume) take ``aspect_ratio``."""
     return meta.aspect_ratio
 
 
@@ -342,7 +342,7 @@ def _clean_attrs(ds: xr.Dataset) -> xr.Dataset:
 
 # ---- arrays as a trajectory ---------------------------------------------------------------------------------
 def trajectory_from_arrays(center, orientation=None, *, box, aspect_ratio: float, time=None, le_offset=0.0,
-                           unwrapped_center=None, quaternion=None, frame_box=None, fibre_of_segment=None,
+                           unwrapped_center=None, quaternion=None, frame_box=None, fiber_of_segment=None,
                            fiber_aspect_ratio: float | None = None, shear_rate: float = 0.0,
                            peclet: float = math.nan, rotational_diffusivity: float = math.nan,
                            interaction_cutoff: float | None = None, series: dict | None = None,
@@ -351,13 +351,13 @@ def trajectory_from_arrays(center, orientation=None, *, box, aspect_ratio: float
 
     ``center``, ``orientation``, ``unwrapped_center`` (frames, rows, 3), ``quaternion`` (frames, rows, 4),
     ``time`` (frames,) (default 0, 1, ...), ``le_offset`` scalar or (frames,), ``box`` (3,), ``frame_box``
-    (frames, 3), ``fibre_of_segment`` (rows,) for linked fibres; ``series`` maps 'time', 'stress', 'stress_virial',
+    (frames, 3), ``fiber_of_segment`` (rows,) for linked fibers; ``series`` maps 'time', 'stress', 'stress_virial',
     ... to the in-run series (step defaults to 0, 1, ...). ``interaction_cutoff`` defaults to the scene's."""
     center = np.asarray(center, dtype=float)
     if center.ndim == 2:
         center = center[None]
     n_frames, rows = center.shape[:2]
-    flexible = fibre_of_segment is not None
+    flexible = fiber_of_segment is not None
     frame_vars = {"center": center, "orientation": orientation, "unwrapped_center": unwrapped_center,
                   "quaternion": quaternion}  # fmt: skip
     data = {}
@@ -374,7 +374,7 @@ def trajectory_from_arrays(center, orientation=None, *, box, aspect_ratio: float
     if frame_box is not None:
         data["frame_box"] = (("frame", "spatial"), np.broadcast_to(np.asarray(frame_box, dtype=float), (n_frames, 3)))
     if flexible:
-        data["fiber_of_segment"] = ("fiber", np.asarray(fibre_of_segment, dtype=int))
+        data["fiber_of_segment"] = ("fiber", np.asarray(fiber_of_segment, dtype=int))
     for key, value in (series or {}).items():
         value = np.asarray(value)
         data[f"series_{key}"] = (("series", "stress_component")[: value.ndim], value)
@@ -383,15 +383,15 @@ def trajectory_from_arrays(center, orientation=None, *, box, aspect_ratio: float
     if interaction_cutoff is None:
         interaction_cutoff = (FLEXIBLE_DEFAULTS["cutoffs"]["normal"] if flexible
                               else DEFAULTS["interaction"]["cutoff"])  # fmt: skip
-    fibre = None if fibre_of_segment is None else np.asarray(fibre_of_segment, dtype=int)
-    n_fibres = rows if fibre is None else int(fibre.max()) + 1
+    fiber = None if fiber_of_segment is None else np.asarray(fiber_of_segment, dtype=int)
+    n_fibers = rows if fiber is None else int(fiber.max()) + 1
     meta = TrajectoryMeta(
         path=name, model="flexible" if flexible else "rigid", complete=True, n_frames=n_frames,
-        n_frames_stored=n_frames, n_rows=rows, n_fibers=n_fibres, segments=rows // n_fibres,
+        n_frames_stored=n_frames, n_rows=rows, n_fibers=n_fibers, segments=rows // n_fibers,
         aspect_ratio=float(aspect_ratio),
         fiber_aspect_ratio=float(aspect_ratio if fiber_aspect_ratio is None else fiber_aspect_ratio),
         peclet=float(peclet), shear_rate=float(shear_rate), rotational_diffusivity=float(rotational_diffusivity),
         interaction_cutoff=float(interaction_cutoff), dt=math.nan, n_steps=None, frame_every_steps=None, replica=0,
-        seed=math.nan, scene={}, fibre_of_segment=fibre,
+        seed=math.nan, scene={}, fiber_of_segment=fiber,
     )  # fmt: skip
     return Trajectory(name, xr.Dataset(data), meta)

@@ -1,16 +1,16 @@
-"""Clusters of contacting fibres: sizes, centres of mass, gyration tensors (thesis Eqs. 2.139-2.141, 4.13).
+"""Clusters of contacting fibers: sizes, centres of mass, gyration tensors (thesis Eqs. 2.139-2.141, 4.13).
 
-Two fibres are connected when any pair of their segments has a surface separation h = g - 2 < h_cut (the
+Two fibers are connected when any pair of their segments has a surface separation h = g - 2 < h_cut (the
 thesis's contact; h_cut defaults to the interaction cut-off 0.66 b). Clusters are the connected components of
 this contact graph (networkx; equivalent to the Hoshen-Kopelman labelling of the thesis). The input is per
-*segment* (centres, axes and the fibre index of each segment), so linked-spherocylinder fibres work unchanged; a
-rigid fibre is one segment.
+*segment* (centres, axes and the fiber index of each segment), so linked-spherocylinder fibers work unchanged; a
+rigid fiber is one segment.
 
 Centre of mass across periodic and Lees-Edwards boundaries: instead of the thesis's second labelling pass over
 the 26 images, each cluster is unwrapped along a breadth-first spanning tree of its contact graph. A bond a -> b
-carries the minimum-image vector between the contacting segments plus the fibre-internal offsets, so
+carries the minimum-image vector between the contacting segments plus the fiber-internal offsets, so
 u_b = u_a + d_ab places b in the image that touches a (exact under a sheared boundary too, since the minimum
-image includes the LE offset). The cluster centre is the mean of the unwrapped fibre centres (Eq. 2.139),
+image includes the LE offset). The cluster centre is the mean of the unwrapped fiber centres (Eq. 2.139),
 wrapped back into the box. A cluster whose contact loops close only up to a lattice vector spans the periodic box
 (``percolating``); its centre and size are then not unique and are reported from the spanning tree.
 
@@ -38,29 +38,29 @@ from .contacts import segment_contacts
 BOX_VOLUME_FACTOR = 12.0**1.5
 
 
-def fibre_centres(seg_center: np.ndarray, fibre: np.ndarray, n_fibres: int, box, offset: float):
-    """Fibre centres of mass (wrapped) and each segment's vector from its fibre's centre (Eq. 2.124).
+def fiber_centres(seg_center: np.ndarray, fiber: np.ndarray, n_fibers: int, box, offset: float):
+    """Fiber centres of mass (wrapped) and each segment's vector from its fiber's centre (Eq. 2.124).
 
-    Segments are unwrapped by the minimum image relative to the first segment of their fibre, so fibres may be
+    Segments are unwrapped by the minimum image relative to the first segment of their fiber, so fibers may be
     stored either contiguous or wrapped segment by segment.
     """
     m = seg_center.shape[0]
-    first = np.full(n_fibres, m, dtype=np.int64)
-    np.minimum.at(first, fibre, np.arange(m))
+    first = np.full(n_fibers, m, dtype=np.int64)
+    np.minimum.at(first, fiber, np.arange(m))
     if np.any(first == m):
-        raise AnalysisError("fibre", "every fibre index 0..n_fibres-1 needs at least one segment")
-    rel = space.minimum_image(seg_center - seg_center[first[fibre]], box, offset)
-    count = np.bincount(fibre, minlength=n_fibres)[:, None]
-    mean_rel = np.stack([np.bincount(fibre, weights=rel[:, k], minlength=n_fibres) for k in range(3)], axis=1) / count
+        raise AnalysisError("fiber", "every fiber index 0..n_fibers-1 needs at least one segment")
+    rel = space.minimum_image(seg_center - seg_center[first[fiber]], box, offset)
+    count = np.bincount(fiber, minlength=n_fibers)[:, None]
+    mean_rel = np.stack([np.bincount(fiber, weights=rel[:, k], minlength=n_fibers) for k in range(3)], axis=1) / count
     cm = space.minimum_image(seg_center[first] + mean_rel, box, offset)
-    return cm, rel - mean_rel[fibre]
+    return cm, rel - mean_rel[fiber]
 
 
 def _unwrap(cm: np.ndarray, a: np.ndarray, b: np.ndarray, d: np.ndarray, roots: np.ndarray) -> np.ndarray:
-    """Unwrapped fibre centres: breadth-first from each cluster's root, u_q = u_p + d_pq along contact bonds.
+    """Unwrapped fiber centres: breadth-first from each cluster's root, u_q = u_p + d_pq along contact bonds.
 
-    Level by level (vectorised over all bonds): a fibre is placed from the first bond that reaches it from an
-    already placed fibre, which is a breadth-first spanning tree of its cluster.
+    Level by level (vectorised over all bonds): a fiber is placed from the first bond that reaches it from an
+    already placed fiber, which is a breadth-first spanning tree of its cluster.
     """
     u = cm.copy()
     placed = np.zeros(cm.shape[0], dtype=bool)
@@ -78,27 +78,27 @@ def _unwrap(cm: np.ndarray, a: np.ndarray, b: np.ndarray, d: np.ndarray, roots: 
     return u
 
 
-def cluster_frame(seg_center, seg_orientation, fibre, n_fibres: int, box, offset: float, half_length: float,
+def cluster_frame(seg_center, seg_orientation, fiber, n_fibers: int, box, offset: float, half_length: float,
                   h_cut: float) -> dict:  # fmt: skip
-    """One configuration: labels (largest cluster = 0), unwrapped fibre centres and per-cluster properties."""
+    """One configuration: labels (largest cluster = 0), unwrapped fiber centres and per-cluster properties."""
     box = np.asarray(box, dtype=float)
-    cm, rel = fibre_centres(seg_center, fibre, n_fibres, box, offset)
-    c = segment_contacts(seg_center, seg_orientation, box, offset, half_length, h_cut, fibre)
-    a, b = fibre[c.i], fibre[c.j]
+    cm, rel = fiber_centres(seg_center, fiber, n_fibers, box, offset)
+    c = segment_contacts(seg_center, seg_orientation, box, offset, half_length, h_cut, fiber)
+    a, b = fiber[c.i], fiber[c.j]
     d = rel[c.i] + c.centre_separation - rel[c.j]  # centre of b minus centre of a, in the touching image
     swap = a > b
     a, b = np.where(swap, b, a), np.where(swap, a, b)
     d = np.where(swap[:, None], -d, d)
-    _, first = np.unique(a * n_fibres + b, return_index=True)
+    _, first = np.unique(a * n_fibers + b, return_index=True)
     a, b, d = a[first], b[first], d[first]
 
     graph = nx.Graph()
     graph.add_edges_from(zip(a.tolist(), b.tolist()))
     comps = sorted((sorted(cc) for cc in nx.connected_components(graph)), key=lambda cc: (-len(cc), cc[0]))
-    label = np.full(n_fibres, -1, dtype=np.int64)
+    label = np.full(n_fibers, -1, dtype=np.int64)
     for k, comp in enumerate(comps):
         label[comp] = k
-    singles = np.flatnonzero(label < 0)  # fibres without contacts are clusters of one
+    singles = np.flatnonzero(label < 0)  # fibers without contacts are clusters of one
     label[singles] = len(comps) + np.arange(singles.size)
     comps += [[int(f)] for f in singles]
     u = _unwrap(cm, a, b, d, np.array([cc[0] for cc in comps], dtype=np.int64))
@@ -110,7 +110,7 @@ def cluster_frame(seg_center, seg_orientation, fibre, n_fibres: int, box, offset
     size = np.bincount(label, minlength=n_cl).astype(float)
     com = np.stack([np.bincount(label, weights=u[:, k], minlength=n_cl) for k in range(3)], axis=1) / size[:, None]
     dev = u - com[label]
-    outer = (dev[:, :, None] * dev[:, None, :]).reshape(n_fibres, 9)
+    outer = (dev[:, :, None] * dev[:, None, :]).reshape(n_fibers, 9)
     gyr = np.stack([np.bincount(label, weights=outer[:, k], minlength=n_cl) for k in range(9)], axis=1)
     gyr = gyr.reshape(n_cl, 3, 3) / size[:, None, None]
     eig = np.clip(np.linalg.eigvalsh(gyr)[:, ::-1], 0.0, None)
@@ -121,22 +121,22 @@ def cluster_frame(seg_center, seg_orientation, fibre, n_fibres: int, box, offset
     }  # fmt: skip
 
 
-def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_cut: float = 0.66, fibre=None,
+def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_cut: float = 0.66, fiber=None,
                   min_size: int = 2, major_fraction: float = 0.8, time=None) -> xr.Dataset:  # fmt: skip
-    """Per-frame cluster tables for segment centres and axes (frames, M, 3) with fibre index (M,) per segment.
+    """Per-frame cluster tables for segment centres and axes (frames, M, 3) with fiber index (M,) per segment.
 
-    ``fibre=None`` means one segment per fibre (rigid). The table (dimension ``cluster``, largest first) lists
-    clusters of at least ``min_size`` fibres, padded with NaN; per-frame scalars cover all clusters.
+    ``fiber=None`` means one segment per fiber (rigid). The table (dimension ``cluster``, largest first) lists
+    clusters of at least ``min_size`` fibers, padded with NaN; per-frame scalars cover all clusters.
     ``rg_major`` and ``volume_major`` are R_g / L_box and V / L_box^3 (V = 12^(3/2) sqrt(det G_y)) of the largest
-    cluster in frames where it holds at least ``major_fraction`` of the fibres, NaN in the others (Fig. 4.9: the
-    clusters of at least 80 % of the fibres; L_box = V_box^(1/3) of the frame's box).
+    cluster in frames where it holds at least ``major_fraction`` of the fibers, NaN in the others (Fig. 4.9: the
+    clusters of at least 80 % of the fibers; L_box = V_box^(1/3) of the frame's box).
     """
     x = np.asarray(center, dtype=float)
     p = np.asarray(orientation, dtype=float)
     if x.ndim == 2:
         x, p = x[None], p[None]
     n_frames, m = x.shape[:2]
-    fib = np.arange(m) if fibre is None else np.asarray(fibre, dtype=np.int64)
+    fib = np.arange(m) if fiber is None else np.asarray(fiber, dtype=np.int64)
     n_fib = int(fib.max()) + 1
     if not h_cut > -2.0:
         raise AnalysisError("h_cut", f"must exceed -2 (touching axes), got {h_cut}")
@@ -186,23 +186,23 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
     l_box = float(np.prod(np.asarray(box, dtype=float))) ** (1.0 / 3.0)
     rg_major = np.where(major, scalars["rg_largest"] / l_box, np.nan)
     volume_major = np.where(major, BOX_VOLUME_FACTOR * np.array([fr["volume"][0] for fr in frames]) / l_box**3, np.nan)
-    fibres = "fibres"
+    fibers = "fibers"
     ds = xr.Dataset(
         {
-            "label": (("frame", "fiber"), np.stack([fr["label"] for fr in frames]), {"units": "1", "long_name": "cluster of each fibre (0 = largest)"}),
-            "cluster_size": (("frame", "cluster"), tab["size"], {"units": fibres}),
-            "cluster_com": (("frame", "cluster", "spatial"), tab["com"], {"units": "b", "equation": "mean of unwrapped fibre centres (Eq. 2.139), wrapped"}),
+            "label": (("frame", "fiber"), np.stack([fr["label"] for fr in frames]), {"units": "1", "long_name": "cluster of each fiber (0 = largest)"}),
+            "cluster_size": (("frame", "cluster"), tab["size"], {"units": fibers}),
+            "cluster_com": (("frame", "cluster", "spatial"), tab["com"], {"units": "b", "equation": "mean of unwrapped fiber centres (Eq. 2.139), wrapped"}),
             "cluster_rg": (("frame", "cluster"), tab["rg"], {"units": "b", "equation": "R_g = sqrt(tr G_y) (Eq. 2.141 corrected)"}),
             "cluster_gyration_eigenvalues": (("frame", "cluster", "eig"), tab["eigenvalues"], {"units": "b^2", "equation": "eigenvalues of G_y (Eq. 2.140)"}),
             "cluster_volume": (("frame", "cluster"), tab["volume"], {"units": "b^3", "equation": "sqrt(det G_y) (thesis estimate, Sec. 4.2.4 lambdas)"}),
             "cluster_volume_box": (("frame", "cluster"), BOX_VOLUME_FACTOR * tab["volume"], {"units": "b^3", "equation": "12^(3/2) sqrt(det G_y)"}),
             "cluster_percolating": (("frame", "cluster"), tab["percolating"], {"units": "1", "long_name": "1 if the cluster spans the periodic box"}),
-            "n_clusters": ("frame", scalars["n_clusters"], {"units": "1", "long_name": "clusters including single fibres"}),
-            "n_clusters_min_size": ("frame", scalars["n_clusters_min_size"], {"units": "1", "long_name": f"clusters of at least {min_size} fibres"}),
-            "largest_size": ("frame", scalars["largest_size"], {"units": fibres}),
+            "n_clusters": ("frame", scalars["n_clusters"], {"units": "1", "long_name": "clusters including single fibers"}),
+            "n_clusters_min_size": ("frame", scalars["n_clusters_min_size"], {"units": "1", "long_name": f"clusters of at least {min_size} fibers"}),
+            "largest_size": ("frame", scalars["largest_size"], {"units": fibers}),
             "largest_fraction": ("frame", scalars["largest_size"] / n_fib, {"units": "1"}),
-            "mean_size": ("frame", scalars["mean_size"], {"units": fibres, "long_name": "number-average cluster size"}),
-            "weight_average_size": ("frame", scalars["weight_average_size"], {"units": fibres, "equation": "sum S^2 / sum S"}),
+            "mean_size": ("frame", scalars["mean_size"], {"units": fibers, "long_name": "number-average cluster size"}),
+            "weight_average_size": ("frame", scalars["weight_average_size"], {"units": fibers, "equation": "sum S^2 / sum S"}),
             "rg_largest": ("frame", scalars["rg_largest"], {"units": "b"}),
             "n_contacts": ("frame", scalars["n_contacts"], {"units": "1", "long_name": "segment pairs with h < h_cut"}),
             "percolating_any": ("frame", scalars["percolating_any"], {"units": "1"}),
@@ -211,7 +211,7 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
         },
         coords={"frame": np.arange(n_frames), "cluster": np.arange(k_max), "spatial": list("xyz")},
         attrs={"analysis": "clusters", "thesis": "Sec. 2.15.4 Eqs. 2.139-2.141, Sec. 4.2.4 Eq. 4.13", "h_cut": float(h_cut),
-               "min_size": int(min_size), "half_length": float(half_length), "n_fibres": n_fib},
+               "min_size": int(min_size), "half_length": float(half_length), "n_fibers": n_fib},
     )  # fmt: skip
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
@@ -219,7 +219,7 @@ def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_
 
 
 class Clusters(FrameAnalysis):
-    """Kind ``clusters``: ``find_clusters`` of every frame, by fibre (the file's ``fiber_of_segment``)."""
+    """Kind ``clusters``: ``find_clusters`` of every frame, by fiber (the file's ``fiber_of_segment``)."""
 
     name = "clusters"
     description = "contact clusters: sizes, centres, gyration tensors (Eqs. 2.139-2.141)"
@@ -227,7 +227,7 @@ class Clusters(FrameAnalysis):
         positive("h_cut", None, "contact if h < h_cut (b); default the scene's cutoff", type="float?"),
         count("min_size", 2, "smallest cluster listed in the table"),
         Parameter("major_fraction", "float", 0.8,
-                  "rg_major, volume_major: largest clusters of at least this fraction of the fibres",
+                  "rg_major, volume_major: largest clusters of at least this fraction of the fibers",
                   low=0.0, high=1.0, low_open=True),
     )  # fmt: skip
     summary = ("n_clusters", "largest_size", "largest_fraction", "mean_size", "weight_average_size", "rg_largest",
@@ -237,5 +237,5 @@ class Clusters(FrameAnalysis):
         p, meta = self.values, traj.meta
         return find_clusters(arrays["center"], arrays["orientation"], box, arrays["le_offset"],
                              half_length=row_half_length(meta), h_cut=default_cutoff(meta, p["h_cut"]),
-                             fibre=meta.fibre_of_segment, min_size=p["min_size"], major_fraction=p["major_fraction"],
+                             fiber=meta.fiber_of_segment, min_size=p["min_size"], major_fraction=p["major_fraction"],
                              time=time)  # fmt: skip

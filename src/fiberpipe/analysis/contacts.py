@@ -44,19 +44,19 @@ class Contacts:
 
 
 def segment_contacts(center: np.ndarray, orientation: np.ndarray, box, offset: float, half_length: float,
-                     h_max: float, fibre: np.ndarray | None = None) -> Contacts:  # fmt: skip
-    """All segment pairs with surface separation h = g - 2 < h_max, excluding pairs of one fibre.
+                     h_max: float, fiber: np.ndarray | None = None) -> Contacts:  # fmt: skip
+    """All segment pairs with surface separation h = g - 2 < h_max, excluding pairs of one fiber.
 
     center, orientation: (M, 3) segment centres (wrapped) and unit axes; half_length the segment half-length l
-    (= r_p for a rigid fibre); fibre: (M,) fibre index of each segment (None: one segment per fibre). Two
+    (= r_p for a rigid fiber); fiber: (M,) fiber index of each segment (None: one segment per fiber). Two
     segments can only be that close if their centres are within 2 l + 2 + h_max.
     """
     center = np.asarray(center, dtype=float)
     orientation = np.asarray(orientation, dtype=float)
     i, j, s = pairs_within(center, box, offset, 2.0 * half_length + 2.0 + h_max)
-    if fibre is not None:
-        fibre = np.asarray(fibre)
-        other = fibre[i] != fibre[j]
+    if fiber is not None:
+        fiber = np.asarray(fiber)
+        other = fiber[i] != fiber[j]
         i, j, s = i[other], j[other], s[other]
     if i.size == 0:
         return Contacts(i, j, s, np.zeros(0))

@@ -4,19 +4,19 @@
   MSD(t) = <|r(t' + t) - r(t')|^2> = 2 d D_T t (d = 3 for ``directions='xyz'``: Eq. 3.19's 6 D_T t). D_T is the
   least-squares slope (with intercept) over the window fit_start <= t <= fit_end divided by 2d. Under shear use
   ``directions='y'`` (vorticity), which the flow does not convect.
-* Aftereffect operator (Eq. 3.20) <R(t)> = <p(t') p(t')>^(-1) . <p(t') p(t' + t)>, both averages over fibres
+* Aftereffect operator (Eq. 3.20) <R(t)> = <p(t') p(t')>^(-1) . <p(t') p(t' + t)>, both averages over fibers
   and the same origins; Tr <R> = 3 exp(-2 D_R t) (Eq. 3.21). D_R is the slope through the origin of
   -ln(Tr R / 3) / 2 up to the first lag with Tr R <= trace_threshold (0.3 in Sec. 3.3.1).
-* Body-frame estimates (an addition): increments of the centre between frames are rotated into the fibre frame
+* Body-frame estimates (an addition): increments of the centre between frames are rotated into the fiber frame
   with the mid-step quaternion and summed, C(t) = sum R(q_mid) (r_(k+1) - r_k); then <dC_par^2> = 2 D_par t and
   <|dC_perp|^2> = 4 D_perp t. This needs D_R dt_frame << 1 (orientation nearly constant between frames).
-* Short-time (isolated fibre) values from the resistance functions, in b^2/t_s:
+* Short-time (isolated fiber) values from the resistance functions, in b^2/t_s:
   D_par0 = (4/3) r_p^2 (Y^C/X^A) D_R*, D_perp0 = (4/3) r_p^2 (Y^C/Y^A) D_R*, D_T0 = (D_par0 + 2 D_perp0)/3 and
   D_R0 = D_R* (= D_R t_s: 1 for t_s = 1/D_R, 1/Pe for t_s = 1/shear rate), from
   D_par = k_B T/(6 pi eta0 l X^A) and D_R = k_B T/(8 pi eta0 l^3 Y^C). The normalised D_T* = D_T/D_T0 and
   D_R* = D_R/D_R0 are those of Fig. 3.2 (the thesis fitted its short-time values from t* <= 1e-4 instead).
 
-Errors: fibres are split into ``groups`` interleaved groups (fibre index mod groups); each group gives its own
+Errors: fibers are split into ``groups`` interleaved groups (fiber index mod groups); each group gives its own
 estimate and the standard error is their standard deviation / sqrt(groups).
 """
 
@@ -42,7 +42,7 @@ class DiffusionAccumulator:
     Memory: the active origins' positions, axes and body displacements, (max_lag/origin_every + 1) x N x 9 floats.
     """
 
-    def __init__(self, n_fibres: int, max_lag: int, origin_every: int = 1, start_frame: int = 0,
+    def __init__(self, n_fibers: int, max_lag: int, origin_every: int = 1, start_frame: int = 0,
                  directions: str = "xyz", groups: int = 10):  # fmt: skip
         if max_lag < 1:
             raise AnalysisError("max_lag", f"must cover at least one frame interval, got {max_lag} frames")
@@ -50,17 +50,17 @@ class DiffusionAccumulator:
             raise AnalysisError("origin_every", f"must be at least one frame interval, got {origin_every} frames")
         if not directions or any(c not in _AXES for c in directions) or len(set(directions)) != len(directions):
             raise AnalysisError("directions", f"must be a non-empty subset of 'xyz', got {directions!r}")
-        if not 2 <= groups <= n_fibres:
-            raise AnalysisError("groups", f"must be between 2 and the number of fibres ({n_fibres}), got {groups}")
-        self.n, self.max_lag, self.every, self.start = n_fibres, int(max_lag), int(origin_every), int(start_frame)
+        if not 2 <= groups <= n_fibers:
+            raise AnalysisError("groups", f"must be between 2 and the number of fibers ({n_fibers}), got {groups}")
+        self.n, self.max_lag, self.every, self.start = n_fibers, int(max_lag), int(origin_every), int(start_frame)
         self.dirs = [_AXES[c] for c in directions]
         self.groups = int(groups)
-        self.onehot = np.zeros((n_fibres, groups))
-        self.onehot[np.arange(n_fibres), np.arange(n_fibres) % groups] = 1.0
+        self.onehot = np.zeros((n_fibers, groups))
+        self.onehot[np.arange(n_fibers), np.arange(n_fibers) % groups] = 1.0
         slots = self.max_lag // self.every + 1
-        self._r0 = np.zeros((slots, n_fibres, 3))
-        self._p0 = np.zeros((slots, n_fibres, 3))
-        self._c0 = np.zeros((slots, n_fibres, 3))
+        self._r0 = np.zeros((slots, n_fibers, 3))
+        self._p0 = np.zeros((slots, n_fibers, 3))
+        self._c0 = np.zeros((slots, n_fibers, 3))
         self._k0 = np.full(slots, -(10**12), dtype=np.int64)
         self._n_origins = 0
         L, G = self.max_lag + 1, groups
@@ -73,15 +73,15 @@ class DiffusionAccumulator:
         self._A0 = np.zeros((slots, G, 9))
         self._k = -1
         self._prev_r = self._prev_q = None
-        self._body = np.zeros((n_fibres, 3))
+        self._body = np.zeros((n_fibers, 3))
         self._has_body = True
 
     def _group_sum(self, values: np.ndarray) -> np.ndarray:
-        """(..., N) -> (..., G): sums over the fibres of each group."""
+        """(..., N) -> (..., G): sums over the fibers of each group."""
         return values @ self.onehot
 
     def _group_sum_tensor(self, values: np.ndarray) -> np.ndarray:
-        """(..., N, c) -> (..., G, c): sums over the fibres of each group."""
+        """(..., N, c) -> (..., G, c): sums over the fibers of each group."""
         return np.einsum("...nc,ng->...gc", values, self.onehot)
 
     def add(self, unwrapped: np.ndarray, orientation: np.ndarray, quaternion: np.ndarray | None = None) -> None:
@@ -157,7 +157,7 @@ def _fit_windows(t: np.ndarray, trace: np.ndarray, fit_start: float, fit_end: fl
 
 def inertial_fit(lag, mass: float, aspect_ratio: float, *, fit_start: float = 0.0, fit_end=None,
                  trace_threshold: float = 0.3) -> dict[str, float]:  # fmt: skip
-    """D_T* and D_R* that the fits of ``finish`` give for free fibres of reduced mass m* (appendix A) at these lags.
+    """D_T* and D_R* that the fits of ``finish`` give for free fibers of reduced mass m* (appendix A) at these lags.
 
     The long-time diffusivities of a free Langevin particle do not depend on its mass; inertia delays the linear
     regime by the momentum relaxation times tau (physics.langevin.relaxation_times): per body axis the MSD is
@@ -238,17 +238,17 @@ def finish(acc: DiffusionAccumulator, dt_frame: float, *, fit_start: float = 0.0
         "msd": ("lag", msd, {"units": "b^2", "equation": "<|r(t'+t) - r(t')|^2> over the chosen directions"}),
         "trace_R": ("lag", trace, {"units": "1", "equation": "Tr <p(t')p(t')>^-1 . <p(t')p(t'+t)> (Eq. 3.20)"}),
         "R": (("lag", "i", "j"), R, {"units": "1", "long_name": "aftereffect operator <R>(t)"}),
-        "samples": ("lag", cnt, {"units": "1", "long_name": "fibre-origin pairs per lag"}),
+        "samples": ("lag", cnt, {"units": "1", "long_name": "fiber-origin pairs per lag"}),
     }
     if acc.body_frame:
-        data["msd_par"] = ("lag", msd_par, {"units": "b^2", "long_name": "body-frame MSD along the fibre axis"})
-        data["msd_perp"] = ("lag", msd_perp, {"units": "b^2", "long_name": "body-frame MSD normal to the fibre axis"})
+        data["msd_par"] = ("lag", msd_par, {"units": "b^2", "long_name": "body-frame MSD along the fiber axis"})
+        data["msd_perp"] = ("lag", msd_perp, {"units": "b^2", "long_name": "body-frame MSD normal to the fiber axis"})
     for name, (value, sem) in res.items():
         data[name] = ((), value, {"units": units[name], "equation": eqs[name]})
         data[f"{name}_sem"] = (
             (),
             sem,
-            {"units": units[name], "estimate": f"std over {acc.groups} fibre groups / sqrt(groups)"},
+            {"units": units[name], "estimate": f"std over {acc.groups} fiber groups / sqrt(groups)"},
         )
     attrs = {
         "analysis": "diffusion",
@@ -266,7 +266,7 @@ def finish(acc: DiffusionAccumulator, dt_frame: float, *, fit_start: float = 0.0
             data[name] = (
                 (),
                 value,
-                {"units": "1/t_s" if name == "D_R0" else "b^2/t_s", "long_name": "isolated-fibre short-time value"},
+                {"units": "1/t_s" if name == "D_R0" else "b^2/t_s", "long_name": "isolated-fiber short-time value"},
             )
         data["D_T_norm"] = ((), res["D_T"][0] / ref["D_T0"], {"units": "1", "equation": "D_T* = D_T / D_T0 (Fig. 3.2)"})
         data["D_T_norm_sem"] = ((), res["D_T"][1] / ref["D_T0"], {"units": "1"})
@@ -346,7 +346,7 @@ class Diffusion(Analysis):
         Parameter("trace_threshold", "float", 0.3, "D_R is fitted until Tr<R> first falls to this value",
                   low=0.0, high=1.0, low_open=True),
         Parameter("directions", "str", "xyz", "components of the MSD ('y' under shear)", letters="xyz"),
-        count("groups", 10, "fibre groups for the standard errors", low=2),
+        count("groups", 10, "fiber groups for the standard errors", low=2),
         ROTATIONAL_DIFFUSIVITY,
     )  # fmt: skip
     ordered = (("fit_start", "fit_end", True),)

@@ -1,15 +1,15 @@
-"""Stored elastic energy of linked fibres and contact-separation histograms (thesis Eqs. 2.132, 4.11).
+"""Stored elastic energy of linked fibers and contact-separation histograms (thesis Eqs. 2.132, 4.11).
 
     E_elas = (1/2) sum_{i=2}^{N_seg} [ k_b (theta_i - theta_i^eq)^2 + k_t (phi_i - phi_i^eq)^2 ]
 
-per fibre, over its N_seg - 1 joints, in the units of k_b and k_t (torque per radian, so energy; T_s in the
+per fiber, over its N_seg - 1 joints, in the units of k_b and k_t (torque per radian, so energy; T_s in the
 thesis's scaling). Correction to the thesis: Eq. 2.132 puts the 1/2 on the bending term only; Eq. 4.11 applies it to both
 terms, which is the consistent energy of the restoring torques k_b (theta - theta_eq) and k_t (phi - phi_eq) and
 is used here (appendix C Sec. 3.6.4 agrees). The thesis's code measures the bend as the angle between p_i and
 its equilibrium direction p_eq (and the twist likewise), i.e. it passes deviations directly: call with
-theta_eq = phi_eq = 0 in that case. Rigid fibres (one segment) have no joints and E_elas = 0.
+theta_eq = phi_eq = 0 in that case. Rigid fibers (one segment) have no joints and E_elas = 0.
 
-The contact-separation histogram counts segment pairs of different fibres by surface separation h = g - 2 (b),
+The contact-separation histogram counts segment pairs of different fibers by surface separation h = g - 2 (b),
 from ``contacts.segment_contacts`` (candidate_pairs + segment_contact).
 """
 
@@ -25,15 +25,15 @@ from .contacts import segment_contacts
 
 
 def elastic_energy(theta, phi, *, k_b: float, k_t: float, theta_eq=0.0, phi_eq=0.0) -> xr.Dataset:
-    """E_elas per fibre (Eq. 4.11) for joint angles theta, phi of shape (..., fibre, joint) (radians).
+    """E_elas per fiber (Eq. 4.11) for joint angles theta, phi of shape (..., fiber, joint) (radians).
 
-    Returns ``energy`` (..., fibre), its bending and twisting parts and ``mean_energy`` (...) over fibres.
+    Returns ``energy`` (..., fiber), its bending and twisting parts and ``mean_energy`` (...) over fibers.
     """
     th = np.asarray(theta, dtype=float)
     ph = np.asarray(phi, dtype=float)
     if th.shape != ph.shape or th.ndim < 2:
         raise AnalysisError(
-            "theta", f"theta and phi need the same shape (..., fibre, joint), got {th.shape} and {ph.shape}"
+            "theta", f"theta and phi need the same shape (..., fiber, joint), got {th.shape} and {ph.shape}"
         )
     bend = 0.5 * k_b * np.sum((th - theta_eq) ** 2, axis=-1)
     twist = 0.5 * k_t * np.sum((ph - phi_eq) ** 2, axis=-1)
@@ -47,7 +47,7 @@ def elastic_energy(theta, phi, *, k_b: float, k_t: float, theta_eq=0.0, phi_eq=0
             "mean_energy": (
                 dims[:-1],
                 np.mean(bend + twist, axis=-1),
-                {"units": "units of k_b", "long_name": "<E_elas> over fibres"},
+                {"units": "units of k_b", "long_name": "<E_elas> over fibers"},
             ),
         },
         attrs={
@@ -68,7 +68,7 @@ def separation_histogram(h, *, h_max: float, bins: int = 50, h_min: float = -1.0
 
 
 def contact_separations(center, orientation, box, le_offset, *, half_length: float, h_max: float = 0.66,
-                        bins: int = 50, h_min: float = -1.0, fibre=None, time=None) -> xr.Dataset:  # fmt: skip
+                        bins: int = 50, h_min: float = -1.0, fiber=None, time=None) -> xr.Dataset:  # fmt: skip
     """Per-frame histogram of surface separations h < h_max of segment pairs (frames, M, 3 inputs)."""
     x = np.asarray(center, dtype=float)
     p = np.asarray(orientation, dtype=float)
@@ -78,7 +78,7 @@ def contact_separations(center, orientation, box, le_offset, *, half_length: flo
     hist, n_pairs, h_low, h_mean = [], [], [], []
     edges = None
     for f in range(x.shape[0]):
-        c = segment_contacts(x[f], p[f], box, offsets[f], half_length, h_max, fibre)
+        c = segment_contacts(x[f], p[f], box, offsets[f], half_length, h_max, fiber)
         counts, edges = separation_histogram(c.h, h_max=h_max, bins=bins, h_min=h_min)
         hist.append(counts)
         n_pairs.append(c.h.size)
@@ -120,11 +120,11 @@ def contact_separations(center, orientation, box, le_offset, *, half_length: flo
 
 
 class Elastic(FrameAnalysis):
-    """Kind ``elastic``: ``contact_separations`` of every frame and the in-run Eq. 4.11 energy of linked fibres
-    at each frame's step (``series_elastic_energy``; 0 for rigid fibres)."""
+    """Kind ``elastic``: ``contact_separations`` of every frame and the in-run Eq. 4.11 energy of linked fibers
+    at each frame's step (``series_elastic_energy``; 0 for rigid fibers)."""
 
     name = "elastic"
-    description = "contact-separation histograms (and E_elas, zero for rigid fibres; Eq. 4.11)"
+    description = "contact-separation histograms (and E_elas, zero for rigid fibers; Eq. 4.11)"
     parameters = FRAME_PARAMETERS + (
         positive("h_max", None, "largest separation counted (b); default the scene's cutoff", type="float?"),
         Parameter("h_min", "float", -1.0, "smallest separation bin edge (b, < h_max)", low=-2.0),
@@ -137,17 +137,17 @@ class Elastic(FrameAnalysis):
         p, meta, ds = self.values, traj.meta, traj.ds
         out = contact_separations(arrays["center"], arrays["orientation"], box, arrays["le_offset"],
                                   half_length=row_half_length(meta), h_max=default_cutoff(meta, p["h_max"]),
-                                  bins=p["bins"], h_min=p["h_min"], fibre=meta.fibre_of_segment, time=time)  # fmt: skip
+                                  bins=p["bins"], h_min=p["h_min"], fiber=meta.fiber_of_segment, time=time)  # fmt: skip
         if "series_elastic_energy" in ds:
-            # linked fibres: the in-run Eq. 4.11 energy at the series entry of each frame's step
+            # linked fibers: the in-run Eq. 4.11 energy at the series entry of each frame's step
             steps = ds["series_step"].values
             energy = ds["series_elastic_energy"].values
             at = np.searchsorted(steps, ds["step"].values[frame])
             value = np.where(at < steps.size, energy[np.minimum(at, steps.size - 1)], np.nan)
-            note = "in-run stored elastic energy of the linked fibres (series_elastic_energy, Eq. 4.11)"
+            note = "in-run stored elastic energy of the linked fibers (series_elastic_energy, Eq. 4.11)"
         else:
             value = np.zeros(len(frame))
-            note = "rigid fibres have no joints: E_elas = 0 (Eq. 4.11)"
-        attrs = {"units": "k_b* units (T_s)", "long_name": "<E_elas> over fibres", "note": note}
+            note = "rigid fibers have no joints: E_elas = 0 (Eq. 4.11)"
+        attrs = {"units": "k_b* units (T_s)", "long_name": "<E_elas> over fibers", "note": note}
         out["elastic_energy"] = ("frame", value, attrs)
         return out

@@ -1,16 +1,16 @@
 """Hexatic bond order within layers and the bond-angle distribution f(theta) (thesis Eqs. 2.137-2.138, 3.23-3.24).
 
-Layers are normal to the director n. Two fibres are in the same layer when their minimum-image centre separation
+Layers are normal to the director n. Two fibers are in the same layer when their minimum-image centre separation
 s has |s.n| < T/2 (slab thickness T, default r_p b: less than the layer spacing L + D, so a neighbouring smectic
 layer is never counted; this local test needs no global layer positions and works across periodic and sheared
-boundaries). For each fibre j the six nearest in-layer neighbours k (by the in-plane distance, within
+boundaries). For each fiber j the six nearest in-layer neighbours k (by the in-plane distance, within
 ``r_search``) give
 
     psi_j = (1/6) sum_k exp(6 i theta_kj),            <psi> = (1/N) sum_j psi_j,
 
 where theta_kj is the angle of the in-plane projection of s_kj from a fixed reference axis e1 of the layer plane
 (the lab axis least aligned with n, projected). ``psi6`` = |<psi>| (Eq. 3.24, global bond order: 1 on a
-triangular lattice) and ``psi6_local`` = <|psi_j|> are reported; fibres with fewer than six in-layer neighbours
+triangular lattice) and ``psi6_local`` = <|psi_j|> are reported; fibers with fewer than six in-layer neighbours
 are left out (``n_valid`` counts those kept).
 
 f(theta) is the distribution of the angle between the in-plane bonds to two of the six nearest neighbours
@@ -50,7 +50,7 @@ def _nearest_in_layer(pos, box, offset, n, e1, e2, r_search, half_slab):
 
 def hexatic_order(center, box, le_offset, *, half_length: float, orientation=None, director=None,
                   r_search: float = 8.0, slab_thickness=None, theta_bins: int = 180, time=None) -> xr.Dataset:  # fmt: skip
-    """Per-frame psi_6 (per fibre and averaged) and f(theta) for centres (frames, N, 3) and offsets (frames,).
+    """Per-frame psi_6 (per fiber and averaged) and f(theta) for centres (frames, N, 3) and offsets (frames,).
 
     The director comes from ``director`` (frames, 3) or ``orientation`` (frames, N, 3). Lengths in b.
     """
@@ -70,7 +70,7 @@ def hexatic_order(center, box, le_offset, *, half_length: float, orientation=Non
     elif orientation is not None:
         nvec = order.director(np.asarray(orientation, dtype=float).reshape(n_frames, n_fib, 3))
     else:
-        raise AnalysisError("orientation", "hexatic order needs the fibre orientations or a director")
+        raise AnalysisError("orientation", "hexatic order needs the fiber orientations or a director")
     e1, e2 = plane_basis(nvec)
     edges = np.linspace(0.0, 180.0, int(theta_bins) + 1)
     psi_re = np.full((n_frames, n_fib), np.nan)
@@ -106,9 +106,9 @@ def hexatic_order(center, box, le_offset, *, half_length: float, orientation=Non
         {
             "psi6": ("frame", np.hypot(mean_re, mean_im), {"units": "1", "equation": "|<psi>|, <psi> = (1/N) sum_j psi_j (Eq. 3.24)"}),
             "psi6_local": ("frame", local, {"units": "1", "equation": "<|psi_j|>"}),
-            "n_valid": ("frame", n_valid, {"units": "1", "long_name": "fibres with six in-layer neighbours"}),
-            "psi6_fibre_real": (("frame", "fiber"), psi_re, {"units": "1", "equation": "Re psi_j (Eq. 3.23)"}),
-            "psi6_fibre_imag": (("frame", "fiber"), psi_im, {"units": "1", "equation": "Im psi_j (Eq. 3.23)"}),
+            "n_valid": ("frame", n_valid, {"units": "1", "long_name": "fibers with six in-layer neighbours"}),
+            "psi6_fiber_real": (("frame", "fiber"), psi_re, {"units": "1", "equation": "Re psi_j (Eq. 3.23)"}),
+            "psi6_fiber_imag": (("frame", "fiber"), psi_im, {"units": "1", "equation": "Im psi_j (Eq. 3.23)"}),
             "f_theta": (("frame", "theta"), f_theta, {"units": "1/degree", "long_name": "bond-angle distribution f(theta)"}),
             "director": (("frame", "spatial"), np.array(nvec), {"units": "1"}),
         },
@@ -134,7 +134,7 @@ def hexatic_options(values: dict) -> dict:
 
 
 class Hexatic(FrameAnalysis):
-    """Kind ``hexatic``: ``hexatic_order`` of every frame, the director from all its fibres."""
+    """Kind ``hexatic``: ``hexatic_order`` of every frame, the director from all its fibers."""
 
     name = "hexatic"
     description = "psi_6 in layers and f(theta) (Eqs. 3.23-3.24)"

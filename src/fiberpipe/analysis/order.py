@@ -1,6 +1,6 @@
 """Nematic order: Q tensor, order parameter S, director n and biaxiality B (thesis Eqs. 2.136 and 3.22).
 
-Q = <p p> - I/3 (traceless, averaged over fibres). With its eigenvalues q_1 >= q_2 >= q_3 and eigenvectors
+Q = <p p> - I/3 (traceless, averaged over fibers). With its eigenvalues q_1 >= q_2 >= q_3 and eigenvectors
 n, l, m, a biaxial Q is written
 
     Q = S (n n - I/3) + B (l l - m m),     S = (3/2) q_1,   B = (q_2 - q_3)/2,
@@ -43,7 +43,7 @@ def director(p: np.ndarray) -> np.ndarray:
 
 
 def order_parameters(orientation, time=None) -> xr.Dataset:
-    """Per-frame S, B, director and Q for fibre axes ``orientation`` (frames, N, 3) or (N, 3).
+    """Per-frame S, B, director and Q for fiber axes ``orientation`` (frames, N, 3) or (N, 3).
 
     Output variables: ``S`` and ``biaxiality`` (frame), ``director`` (frame, spatial), ``Q`` (frame, i, j),
     ``eigenvalues`` (frame, eig), ``time`` (frame) when given.

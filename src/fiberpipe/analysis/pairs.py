@@ -1,4 +1,4 @@
-"""Pair distribution functions g(r), g_par and g_perp of fibre centres (thesis Sec. 2.15.4, Fig. 2.8, Sec. 3.2.4).
+"""Pair distribution functions g(r), g_par and g_perp of fiber centres (thesis Sec. 2.15.4, Fig. 2.8, Sec. 3.2.4).
 
 For N centres in a periodic box of volume V, with H(bin) the number of unordered pairs whose minimum-image
 separation falls in a bin of volume V_bin, every function is
@@ -9,17 +9,17 @@ so a uniform random (ideal-gas) configuration gives exactly 1 in expectation. Th
 
 * g(r): spherical shells r <= |s| < r + dr, V_bin = 4/3 pi ((r + dr)^3 - r^3);
 * g_par(r): thin discs stacked along the director n: pairs with |s.n| in [r, r + dr) and a perpendicular
-  distance below ``disc_radius`` R, V_bin = 2 pi R^2 dr (discs on both sides of the central fibre);
+  distance below ``disc_radius`` R, V_bin = 2 pi R^2 dr (discs on both sides of the central fiber);
 * g_perp(r): cylindrical shells about n of length ``slab_thickness`` T (|s.n| < T/2), perpendicular distance
   in [r, r + dr), V_bin = pi ((r + dr)^2 - r^2) T. The thesis keeps T at most r_p so that only the central
-  fibre's own smectic/solid layer is counted (layer spacing L + D).
+  fiber's own smectic/solid layer is counted (layer spacing L + D).
 
-Defaults: R = T = r_p b (half a fibre length) and a range r_max of two layer spacings, 2 (L + D), limited so
+Defaults: R = T = r_p b (half a fiber length) and a range r_max of two layer spacings, 2 (L + D), limited so
 that every bin lies inside the sphere of radius min(L_box)/2, where minimum images are unique (also under
-Lees-Edwards shear). ``max_fibers`` (default 2000, None for all) analyses a random subset of M fibres per frame,
+Lees-Edwards shear). ``max_fibers`` (default 2000, None for all) analyses a random subset of M fibers per frame,
 drawn afresh each frame; the estimator stays unbiased, with (M - 1)/V in place of (N - 1)/V, and the cost, which
-grows like M^2 r_max^3 / V, stays bounded (10^4 fibres at full size cost ~25 times more per frame).
-The director of each frame is that of all its fibres (order.director).
+grows like M^2 r_max^3 / V, stays bounded (10^4 fibers at full size cost ~25 times more per frame).
+The director of each frame is that of all its fibers (order.director).
 """
 
 from __future__ import annotations
@@ -31,12 +31,12 @@ from . import order
 from .base import FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, positive, row_half_length
 from .contacts import check_range, pairs_within
 
-DEFAULT_MAX_FIBRES = 2000
-"""Fibres per frame used for the pair functions unless told otherwise (None: all)."""
+DEFAULT_MAX_FIBERS = 2000
+"""Fibers per frame used for the pair functions unless told otherwise (None: all)."""
 
 
 def default_ranges(half_length: float, box, r_max=None, disc_radius=None, slab_thickness=None):
-    """Fill in r_max, disc radius R and slab thickness T (all in b; defaults from the fibre half-length l) and
+    """Fill in r_max, disc radius R and slab thickness T (all in b; defaults from the fiber half-length l) and
     check that they fit the box."""
     rp = float(half_length)
     R = rp if disc_radius is None else float(disc_radius)
@@ -53,7 +53,7 @@ def default_ranges(half_length: float, box, r_max=None, disc_radius=None, slab_t
 
 
 def pair_distributions(center, box, le_offset, *, half_length: float, orientation=None, director=None,
-                       r_max=None, dr: float = 0.2, disc_radius=None, slab_thickness=None, max_fibers=DEFAULT_MAX_FIBRES,
+                       r_max=None, dr: float = 0.2, disc_radius=None, slab_thickness=None, max_fibers=DEFAULT_MAX_FIBERS,
                        seed: int = 0, time=None, frame_index=None) -> xr.Dataset:  # fmt: skip
     """Per-frame g(r), g_par(r), g_perp(r) for centres (frames, N, 3) (wrapped) and LE offsets (frames,).
 
@@ -78,7 +78,7 @@ def pair_distributions(center, box, le_offset, *, half_length: float, orientatio
         nvec = np.broadcast_to(np.array([0.0, 0.0, 1.0]), (n_frames, 3))
     m = n if max_fibers is None or max_fibers >= n else int(max_fibers)
     if m < 2:
-        raise AnalysisError("max_fibers", f"needs at least 2 fibres, got {m}")
+        raise AnalysisError("max_fibers", f"needs at least 2 fibers, got {m}")
     frames = np.arange(n_frames) if frame_index is None else np.asarray(frame_index)
 
     n_bins = int(np.ceil(r_max / dr - 1e-9))
@@ -120,7 +120,7 @@ def pair_distributions(center, box, le_offset, *, half_length: float, orientatio
         coords={"frame": np.arange(n_frames), "r": ("r", r, {"units": "b", "long_name": "bin centre"}),
                 "r_over_D": ("r", r / 2.0, {"units": "D = 2b"}), "spatial": list("xyz")},
         attrs={"analysis": "pairs", "thesis": "Sec. 2.15.4 (Fig. 2.8), Sec. 3.2.4", "r_max": r_max, "dr": float(dr),
-               "disc_radius": R, "slab_thickness": T, "fibres_per_frame": m, "seed": int(seed)},
+               "disc_radius": R, "slab_thickness": T, "fibers_per_frame": m, "seed": int(seed)},
     )  # fmt: skip
     if time is not None:
         ds["time"] = ("frame", np.asarray(time, dtype=float), {"units": "t_s"})
@@ -134,7 +134,7 @@ PARAMETERS = (
     positive("dr", 0.2, "bin width (b)"),
     positive("disc_radius", None, "radius of the g_par discs (b); default r_p", type="float?"),
     SLAB_THICKNESS,
-    count("max_fibers", DEFAULT_MAX_FIBRES, "random subset of fibres per frame for the pair functions (null: all)",
+    count("max_fibers", DEFAULT_MAX_FIBERS, "random subset of fibers per frame for the pair functions (null: all)",
           type="int?"),
     Parameter("seed", "int", 0, "seed of that subset", low=0, high=2**32 - 1),
 )  # fmt: skip
@@ -147,7 +147,7 @@ def pair_options(values: dict) -> dict:
 
 
 class Pairs(FrameAnalysis):
-    """Kind ``pairs``: ``pair_distributions`` of every frame, the director from all its fibres."""
+    """Kind ``pairs``: ``pair_distributions`` of every frame, the director from all its fibers."""
 
     name = "pairs"
     description = "g(r), g_par(r), g_perp(r) per frame"

@@ -3,7 +3,7 @@
 The box is cut into n_x n_y n_z bins, n_k = max(1, round(L_k / bin_side)), so the bins are the closest to cubes
 of side ``bin_side`` that tile the box (1.5 r_p b in Ch. 2, r_ps in Ch. 4; default 1.5 r_p). Each segment's
 volume is assigned to the bin holding its centre (the thesis's rule), Phi_loc,i = (sum of those volumes)/V_bin,
-Phi = total fibre volume / V, and
+Phi = total fiber volume / V, and
 
     sigma_Phi^2 = (1/N_bin) sum_i (Phi_loc,i - Phi)^2,      I = sigma_Phi^2 / (Phi (1 - Phi)).
 
@@ -95,7 +95,7 @@ class Segregation(FrameAnalysis):
     parameters = FRAME_PARAMETERS + (
         positive("bin_side", None, "bin side (b); default 1.5 r_p", type="float?"),
         positive("segment_volume", None,
-                 "volume per segment (b^3); default the spherocylinder (linked fibres: the fibre's / N_seg)",
+                 "volume per segment (b^3); default the spherocylinder (linked fibers: the fiber's / N_seg)",
                  type="float?"),
     )  # fmt: skip
     summary = ("intensity",)
@@ -106,7 +106,7 @@ class Segregation(FrameAnalysis):
         p, meta = self.values, traj.meta
         side = 1.5 * row_half_length(meta) if p["bin_side"] is None else p["bin_side"]
         volume = p["segment_volume"]
-        if volume is None and meta.fibre_of_segment is not None:  # linked: Phi = N_fib (2 pi r_p + 4 pi/3) / V
+        if volume is None and meta.fiber_of_segment is not None:  # linked: Phi = N_fib (2 pi r_p + 4 pi/3) / V
             volume = fiber_volume(meta.fiber_aspect_ratio) / meta.segments
         return intensity_of_segregation(arrays["center"], box, bin_side=side, segment_volume=volume,
                                         aspect_ratio=meta.aspect_ratio, time=time)  # fmt: skip

@@ -1,5 +1,5 @@
 """Array backends behind one interface: ``numpy`` (reference, float64), ``cupy`` (CUDA RawKernels) and ``cpu``
-(the same kernels' per-fibre / per-segment bodies compiled for the host), for the rigid model (numpy_backend,
+(the same kernels' per-fiber / per-segment bodies compiled for the host), for the rigid model (numpy_backend,
 cupy_backend, cpu_backend) and the flexible one (numpy_flexible, cupy_flexible, cpu_flexible). Which backend a scene runs on,
 ``auto`` included, is its model's decision (fiberpipe.models: ``Model.backend``, ``Model.resolve``,
 ``backend_for``); this package never imports the models.

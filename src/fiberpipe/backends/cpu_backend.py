@@ -1,11 +1,11 @@
-"""The compiled CPU backend: the GPU kernels' per-fibre bodies (kernels/rigid.cu) run by a C++ step loop on the
+"""The compiled CPU backend: the GPU kernels' per-fiber bodies (kernels/rigid.cu) run by a C++ step loop on the
 host (kernels/host_engine.cpp, built once by cpu_build and loaded with ctypes), for R replicas at once.
 
 * one ``advance`` is one call into the engine, whatever the number of steps: integration, Verlet rebuilds, the
   series records and the blow-up checks all happen inside the compiled loop, over OpenMP threads;
 * the state lives in numpy arrays owned here (the 4-wide padded rows of the GPU backend), so ``state`` is a copy
   and a restore is a copy back; forces, lists and cells live in the engine;
-* float64 follows the NumPy reference to rounding (same operation order, no contraction; sums in fibre order
+* float64 follows the NumPy reference to rounding (same operation order, no contraction; sums in fiber order
   by one thread, so the bits do not depend on the number of threads), noise is the same counter-based stream;
 * the inertial model (``mass > 0``, appendix A) advances the velocities (``velocity_prev``, ``angular_velocity``)
   by the exact per-axis OU update of kernels/inertial.cuh instead of AB2;
@@ -118,7 +118,7 @@ class CpuBackend:
                      angular_velocity=f("omega", 3))
 
     def neighbour_rows(self) -> list[list[int]]:
-        """The engine's Verlet rows (for tests): the sorted neighbours of each fibre g = r N + n."""
+        """The engine's Verlet rows (for tests): the sorted neighbours of each fiber g = r N + n."""
         RN = self.R * self.N
         count = np.zeros(RN, dtype=np.int32)
         self._fn["lists"](self._engine, ctypes.c_void_p(0), _ptr(count), 0)

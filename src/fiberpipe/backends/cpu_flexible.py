@@ -41,7 +41,7 @@ STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev
 
 
 def load_flexible_engine() -> ctypes.CDLL:
-    """The linked-fibre engine (built and cached on first use). Raises cpu_build.EngineUnavailable."""
+    """The linked-fiber engine (built and cached on first use). Raises cpu_build.EngineUnavailable."""
     lib = load_library(SOURCES, stem="fiberpipe_flexible")
     if not getattr(lib, "_fp_declared", False):
         p, i, ll, d = ctypes.c_void_p, ctypes.c_int, ctypes.c_longlong, ctypes.c_double

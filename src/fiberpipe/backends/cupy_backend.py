@@ -5,7 +5,7 @@ Design (docs/gpu.md has the full account):
 * the kernels in ``fiberpipe/kernels`` (``rigid.cu`` with ``physics.cuh`` and ``philox.cuh``) mirror
   physics/*.py and the engine one function at a time; the float64 build keeps NumPy's operation order and is
   compiled with ``--fmad=false``, so it follows the reference to rounding (tests/test_gpu_backend.py);
-* a step is two launches over all replicas (integrate; forces, with the Verlet rebuild of each fibre's row
+* a step is two launches over all replicas (integrate; forces, with the Verlet rebuild of each fiber's row
   where its replica's drift criterion fired; ``merged=False`` gives the earlier three launches) with every
   changing scalar in device memory, so runs of ``graph_steps`` steps are captured once in a CUDA graph and
   replayed; the host reads one flag word every ``check_every`` steps;
@@ -148,7 +148,7 @@ class CupyBackend:
         self.inertial_rows = cp.asarray(inertial_rows(self.scene, self.model))
         self.force, self.torque = z(RN, 4), z(RN, 4)
         self.drift = z(RN, 2, 4)
-        self.share = z(RN if self.relax else 1)  # split integrator: each fibre's share of its stiff pairs (k_stiff_share)
+        self.share = z(RN if self.relax else 1)  # split integrator: each fiber's share of its stiff pairs (k_stiff_share)
         self.shift = z(RN, 4, dtype=np.float64)
         self.ctr = z(8, dtype=np.int64)
         self.rep = z(R, REP_STRIDE, dtype=np.float64)

@@ -11,8 +11,8 @@ the GPU (kernels/flexible.cu):
   non-adjacent pair, summed per segment in np.bincount's order (a gather over a per-segment incidence list, no
   atomics, so a step is deterministic and follows the NumPy sums term by term);
 * the restoring torques Y of every joint (Eqs. 2.48-2.58, 4.3);
-* the joint forces: the block-tridiagonal system of each fibre (Eqs. 2.94-2.97) solved by block Gaussian
-  elimination, one thread per fibre (the NumPy backend solves the same SPD systems densely with LAPACK, so the
+* the joint forces: the block-tridiagonal system of each fiber (Eqs. 2.94-2.97) solved by block Gaussian
+  elimination, one thread per fiber (the NumPy backend solves the same SPD systems densely with LAPACK, so the
   two agree to rounding).
 
 On the host stay the neighbour list (engine/neighbours.VerletList; its pairs are uploaded after each rebuild)

@@ -1,4 +1,4 @@
-"""The NumPy reference backend (float64, CPU): vectorised over fibres and pairs, a Python loop over replicas."""
+"""The NumPy reference backend (float64, CPU): vectorised over fibers and pairs, a Python loop over replicas."""
 from __future__ import annotations
 
 import numpy as np
@@ -18,14 +18,14 @@ from ..physics.noise import brownian_normals
 
 
 def check_orientation_jump(model: RigidModel, dt: float, cos: np.ndarray, step: int, last_good) -> None:
-    """Raise BlowUp for the first replica (then fibre of smallest cos) whose p_old . p_new (R, N) is below its
+    """Raise BlowUp for the first replica (then fiber of smallest cos) whose p_old . p_new (R, N) is below its
     replica's limit cos (RigidModel.max_turn_cos: 0.5 rad plus the 1e-9 Brownian tail, engine.integrator)."""
     for r in range(cos.shape[0]):
         if np.min(cos[r]) < model.max_turn_cos[r]:
             k = int(np.argmin(cos[r]))
             angle = float(np.degrees(np.arccos(np.clip(cos[r, k], -1, 1))))
             raise BlowUp(
-                f"orientation jump at step {step} (replica {r}): fibre {k} turned by {angle:.1f} degrees in one step"
+                f"orientation jump at step {step} (replica {r}): fiber {k} turned by {angle:.1f} degrees in one step"
                 f" (limit {np.degrees(model.max_turn[r]):.0f}: 0.5 rad plus the Brownian tail of probability 1e-9);"
                 f" the time step dt = {dt} is probably too large",
                 step=step, replica=int(r), fibers=(k,), last_good=last_good, reason="orientation")

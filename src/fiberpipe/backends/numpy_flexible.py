@@ -4,7 +4,7 @@ Same interface as ``NumpyBackend`` (see fiberpipe.backends): ``advance(target_st
 BlowUp on NaN or runaway overlap. One step of one replica (the evaluation of the current configuration is kept
 from the end of the previous step, engine/flexible.py):
 
-    u, omega, X at t_n -> AB2 of the segment quaternions and of the fibre centres of mass (mean segment velocity)
+    u, omega, X at t_n -> AB2 of the segment quaternions and of the fiber centres of mass (mean segment velocity)
     -> Lees-Edwards offset advanced, centres of mass wrapped -> segments regrown (Eqs. 2.123-2.126)
     -> (dry-rehydrate) box changed every box_every: affine move of the centres of mass while drying
     -> Verlet check/rebuild -> evaluation at t_(n+1) -> NaN/overlap check.
@@ -30,7 +30,7 @@ from ..physics import quaternion
 class FlexibleSeriesRecord(SeriesRecord):
     """SeriesRecord plus the flexible observables (written as series_elastic_energy, ...; docs/trajectory.md)."""
 
-    elastic_energy: float = 0.0  # <E_elas> per fibre (Eq. 4.11), T_s x rad
+    elastic_energy: float = 0.0  # <E_elas> per fiber (Eq. 4.11), T_s x rad
     friction_contacts: int = 0  # contacts held by static friction
     volume_fraction: float = 0.0  # Phi of the current box
     shear_rate: float = 0.0  # shear rate of this step (the protocol may switch it off)
@@ -120,7 +120,7 @@ class NumpyFlexibleBackend:
         if np.allclose(target, old, rtol=1e-14, atol=0.0):
             return False
         factor = target / old
-        if np.all(factor < 1.0):  # drying: the fibres move with the box
+        if np.all(factor < 1.0):  # drying: the fibers move with the box
             N = self.scene.segments
             new.center_of_mass[r] *= factor
             new.unwrap_shift[r] *= factor

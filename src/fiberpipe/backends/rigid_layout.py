@@ -1,7 +1,7 @@
 """What the two compiled rigid backends share on the host: the layouts of kernels/rigid.cu (parameter vectors,
 record rows), the cell geometry, the record row -> SeriesRecord conversion and the blow-up diagnosis.
 
-Used by backends/cupy_backend.py (the GPU) and backends/cpu_backend.py (the same per-fibre bodies compiled for
+Used by backends/cupy_backend.py (the GPU) and backends/cpu_backend.py (the same per-fiber bodies compiled for
 the host, kernels/host_engine.cpp). Imports neither cupy nor a compiler.
 """
 from __future__ import annotations
@@ -48,7 +48,7 @@ class KernelConstants:
     box: np.ndarray  # (R, 3)
     cell_geometry: list
     total_cells: int
-    occupancy: float  # the largest mean number of fibres a cell
+    occupancy: float  # the largest mean number of fibers a cell
 
 
 def kernel_constants(scene, model, box, n_fibers: int) -> KernelConstants:

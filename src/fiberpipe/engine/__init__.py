@@ -1,1 +1,1 @@
-"""The state and its evolution: Lees-Edwards box, neighbour search, rigid-fibre model, integrator, runner."""
+"""The state and its evolution: Lees-Edwards box, neighbour search, rigid-fiber model, integrator, runner."""

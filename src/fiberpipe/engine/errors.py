@@ -27,22 +27,22 @@ def check_replica(scene, state, r: int, min_gap: float, worst_pair, last_good, *
     """Raise the BlowUp of replica ``r`` of ``state`` if it has one (every backend's one check, same order, same
     text): non-finite positions or orientations (or ``rates``, the velocities, where given) first, then an overlap
     ``min_gap`` beyond ``-scene.max_overlap`` of the pair ``worst_pair``. With ``segments`` > 1 the rows are the
-    segments of linked fibres: the message names the segments and their fibres."""
+    segments of linked fibers: the message names the segments and their fibers."""
     finite = np.all(np.isfinite(state.position[r]), axis=1) & np.all(np.isfinite(state.quaternion[r]), axis=1)
     if rates is not None:
         finite &= np.all(np.isfinite(rates), axis=1)
     if not np.all(finite):
         bad = tuple(np.unique(np.nonzero(~finite)[0] // segments)[:10].tolist())
         what = "positions, orientations or velocities" if rates is not None else "positions or orientations"
-        raise BlowUp(f"non-finite {what} at step {state.step} (replica {r}, fibres {bad}); the time step"
+        raise BlowUp(f"non-finite {what} at step {state.step} (replica {r}, fibers {bad}); the time step"
                      f" dt = {scene.dt} is probably too large", step=state.step, replica=r, fibers=bad,
                      last_good=last_good, reason="nan")
     if min_gap < -scene.max_overlap:
         when = "the initial configuration" if initial else f"step {state.step}"
-        fibres = tuple(int(k) // segments for k in worst_pair)
-        who = f"segments {tuple(worst_pair)} (fibres {fibres})" if segments > 1 else f"fibres {tuple(worst_pair)}"
+        fibers = tuple(int(k) // segments for k in worst_pair)
+        who = f"segments {tuple(worst_pair)} (fibers {fibers})" if segments > 1 else f"fibers {tuple(worst_pair)}"
         it = scene.interaction
         raise BlowUp(f"runaway overlap at {when} (replica {r}): {who} overlap by {-min_gap:.3f} b, beyond"
                      f" max_overlap = {scene.max_overlap} b; the time step dt = {scene.dt} is probably too large for"
                      f" the repulsion (f_rep = {it.f_rep}, a_rep = {it.a_rep})", step=state.step, replica=r,
-                     fibers=fibres, last_good=last_good, reason="overlap")
+                     fibers=fibers, last_good=last_good, reason="overlap")

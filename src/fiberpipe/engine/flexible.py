@@ -4,19 +4,19 @@ Thesis Secs. 2.3, 2.6-2.15 and Ch. 4; the formulas live in ``physics/flexible.py
 ``engine/friction.py`` (static friction). One evaluation of a configuration at t_n (``FlexibleModel.evaluate``):
 
 1. frames R_i and axes p_i of every segment from its quaternion (Eq. 2.41); segment centres are those regrown
-   from the fibre centres of mass (Eqs. 2.125-2.126), contiguous along each fibre;
-2. normal forces (Eq. 4.4) on every listed segment pair with h < h_nor except adjacent segments of one fibre,
+   from the fiber centres of mass (Eqs. 2.125-2.126), contiguous along each fiber;
+2. normal forces (Eq. 4.4) on every listed segment pair with h < h_nor except adjacent segments of one fiber,
    acting at the closest points of the axes (Eqs. 2.23-2.27); torques u p x F;
 3. restoring torques Y at the joints from the body and equilibrium frames (Eqs. 2.48-2.58, 4.3);
 4. the known velocities a_i = U(r_i) + A_i^-1 F_i^N and b_i = Omega - lambda (E.p) x p + C_i^-1 (C1 T_i^N + Y_(i+1) - Y_i)
    (Eqs. 2.87-2.88, segment resistance with r_e = 0.7 r_ps);
 5. static friction on the contacts with h < h_fric, with a_i and b_i completed by the previous step's joint forces
    X_prev (Switzer's approximation, Eq. 2.92) and Coulomb breaking (engine/friction.py);
-6. the joint forces X of this step from the per-fibre block-tridiagonal constraint system, solved exactly for
-   all fibres at once (Eq. 2.93), and the final segment velocities u_i, omega_i (Eqs. 2.85-2.86 with D17's
+6. the joint forces X of this step from the per-fiber block-tridiagonal constraint system, solved exactly for
+   all fibers at once (Eq. 2.93), and the final segment velocities u_i, omega_i (Eqs. 2.85-2.86 with D17's
    + sign in the joint torque).
 
-A step then integrates the segment quaternions and the fibre centres of mass (mean segment velocity) with AB2
+A step then integrates the segment quaternions and the fiber centres of mass (mean segment velocity) with AB2
 (Eqs. 2.83-2.84, 2.123), wraps the centres of mass with Lees-Edwards boundaries and regrows the segments, which
 keeps every joint closed to round-off (backends/numpy_flexible.py).
 
@@ -46,11 +46,11 @@ from .state import ArrayState
 # ---- state ---------------------------------------------------------------------------------------------------
 @dataclass
 class FlexibleState(ArrayState):
-    """Everything needed to continue a flexible run exactly. R replicas, F fibres, N segments per fibre, M = F N.
+    """Everything needed to continue a flexible run exactly. R replicas, F fibers, N segments per fiber, M = F N.
 
-    ``position`` (R, M, 3) holds the segment centres regrown around the wrapped fibre centres of mass
-    ``center_of_mass`` (R, F, 3) (a fibre is contiguous; its segments may stick out of the box); ``unwrap_shift``
-    (R, M, 3) is the accumulated wrapping shift of each segment's fibre. ``velocity_prev`` (R, F, 3) and
+    ``position`` (R, M, 3) holds the segment centres regrown around the wrapped fiber centres of mass
+    ``center_of_mass`` (R, F, 3) (a fiber is contiguous; its segments may stick out of the box); ``unwrap_shift``
+    (R, M, 3) is the accumulated wrapping shift of each segment's fiber. ``velocity_prev`` (R, F, 3) and
     ``quaternion_rate_prev`` (R, M, 4) are the AB2 histories; ``joint_force`` (R, F, N-1, 3) the joint forces X of
     the previous step, which the friction solve of the next step uses (Eq. 2.92). Field names shared with
     ``State`` mean the same, so the run loop, writer and checkpoints treat both alike.
@@ -170,7 +170,7 @@ class FlexibleModel:
         self.h_fric = scene.friction_cutoff
         self.mu = scene.friction
         self.friction_iterations = scene.friction_iterations
-        self.fibre = np.repeat(np.arange(self.F), self.N)
+        self.fiber = np.repeat(np.arange(self.F), self.N)
 
     # ---- helpers ----------------------------------------------------------------------------------------------
     def frames(self, q: np.ndarray) -> np.ndarray:
@@ -186,7 +186,7 @@ class FlexibleModel:
         return apply_transversely_isotropic(*self.rot_mobility, p, v)
 
     def non_adjacent(self, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-        """Mask of listed pairs (i < j) that are not neighbouring segments of one fibre."""
+        """Mask of listed pairs (i < j) that are not neighbouring segments of one fiber."""
         return ~((j == i + 1) & (i // self.N == j // self.N))
 
     def friction_setup(self, a, b, h, normal, gap, u, t, p_a, p_b, a_inv_t, c_inv_t):
@@ -318,7 +318,7 @@ class FlexibleModel:
 
     # ---- observables ------------------------------------------------------------------------------------------
     def elastic_energy(self, ev: Evaluation) -> np.ndarray:
-        """E_elas per fibre (Eq. 4.11) in T_s x rad (k_b* units)."""
+        """E_elas per fiber (Eq. 4.11) in T_s x rad (k_b* units)."""
         return fx.elastic_energy(ev.theta, ev.phi, self.k_b, self.k_t)
 
     def stress(self, p: np.ndarray, ev: Evaluation, volume: float, shear_rate: float):
@@ -328,7 +328,7 @@ class FlexibleModel:
         (physics/stress.stresslet_stress with ln(2 r_ps) rescaled to ln(2 r_p)). The r F term of Ch. 4 is written
         as -sum r_i F_i of the non-hydrodynamic forces (normal, friction, joint), which equals sum r_i F_i^hyd for
         inertialess segments, from minimum-image pair separations (contacts) and joint separations (within a
-        fibre), so periodic images add nothing spurious (see docs/flexible.md).
+        fiber), so periodic images add nothing spurious (see docs/flexible.md).
         """
         rps, rp = self.rps, self.scene.aspect_ratio
         v = stress.to_components(stress.virial_prefactor(rps, volume) * ev.virial)
@@ -346,7 +346,7 @@ def random_quaternions(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def equilibrium_shape(scene, first_frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Segment frames (F, N, 3, 3) and centre offsets from the centre of mass (F, N, 3) of fibres in their
+    """Segment frames (F, N, 3, 3) and centre offsets from the centre of mass (F, N, 3) of fibers in their
     equilibrium shape, given the frame of segment 0 of each (F, 3, 3)."""
     r_eq = fx.equilibrium_rotation(scene.bend_angle, scene.twist_angle)
     frames = fx.chain_frames(first_frame, r_eq, scene.segments)
@@ -359,11 +359,11 @@ def check_shape(scene) -> None:
     if h < 0.0:
         raise InitialisationError(
             f"the equilibrium shape (bend_angle {scene.bend_angle}, twist_angle {scene.twist_angle}, {scene.segments}"
-            f" segments) makes segments {i} and {j} of one fibre overlap (h = {h:.3f} b)")
+            f" segments) makes segments {i} and {j} of one fiber overlap (h = {h:.3f} b)")
 
 
 def random_sequential_addition(scene, rng: np.random.Generator, box, min_gap: float = INITIAL_GAP):
-    """Fibres in their equilibrium shape at random centres of mass and random orientations, without overlaps
+    """Fibers in their equilibrium shape at random centres of mass and random orientations, without overlaps
     (Sec. 4.2.3). Returns centres of mass (F, 3) and segment quaternions (F N, 4)."""
     F, N, l = scene.n_fibers, scene.segments, scene.segment_half_length
     box = np.asarray(box, dtype=float)
@@ -375,7 +375,7 @@ def random_sequential_addition(scene, rng: np.random.Generator, box, min_gap: fl
     seg_p = np.empty((F * N, 3))
     com = np.empty((F, 3))
     quats = np.empty((F * N, 4))
-    monitor = PlacementMonitor(F, scene.volume_fraction, "linked fibres")
+    monitor = PlacementMonitor(F, scene.volume_fraction, "linked fibers")
     for m in range(F):
         for _ in range(MAX_ATTEMPTS_PER_FIBER):
             monitor.attempt(m)
@@ -407,7 +407,7 @@ def random_sequential_addition(scene, rng: np.random.Generator, box, min_gap: fl
             break
         else:
             raise InitialisationError(
-                f"config key 'init': random sequential addition placed only {m} of {F} fibres after"
+                f"config key 'init': random sequential addition placed only {m} of {F} fibers after"
                 f" {MAX_ATTEMPTS_PER_FIBER} attempts for the next;"
                 " the volume fraction is too high for init: random")
     return com, quats
@@ -441,10 +441,10 @@ def initial_flexible_state(scene) -> FlexibleState:
 def model_plan(scene) -> list[str]:
     """The flexible model's modelling decisions, one line each with its reason (cf. engine/plan.py)."""
     lines = ["time unit: t_s = 1/shear rate (non-Brownian linked spherocylinders, Ch. 4)",
-             f"fibres: {scene.n_fibers} x {scene.segments} segments, r_p = {scene.aspect_ratio:g}, r_ps = {scene.segment_aspect_ratio:g};"
+             f"fibers: {scene.n_fibers} x {scene.segments} segments, r_p = {scene.aspect_ratio:g}, r_ps = {scene.segment_aspect_ratio:g};"
              f" equilibrium shape theta = {scene.bend_angle:g}, phi = {scene.twist_angle:g}; k_b* = {scene.bending_constant:.4g},"
              f" k_t* = {scene.twisting_constant:.4g} (S_eff = {scene.stiffness:g}, Eq. 2.64)",
-             "joints: exact per-fibre constraint solve (Eq. 2.93), segments regrown from the centres of mass (Eqs. 2.123-2.126)",
+             "joints: exact per-fiber constraint solve (Eq. 2.93), segments regrown from the centres of mass (Eqs. 2.123-2.126)",
              f"normal force: Eq. 4.4 for h < {scene.normal_cutoff:g} b (f_rep = {scene.f_rep:g}, a_rep = {scene.a_rep:g},"
              f" A_N = {scene.attraction:g}); LE cell list -> Verlet list (skin {scene.skin:g} b)"]
     if scene.friction > 0:

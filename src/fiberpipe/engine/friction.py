@@ -38,7 +38,7 @@ DENSE_LIMIT = 64
 """Systems with at most this many unknowns are solved densely."""
 
 JOINT_TIE = 1e-9
-"""b: two contacts of one segment with the adjacent segments of a fibre whose gaps differ by less than this are a tie
+"""b: two contacts of one segment with the adjacent segments of a fiber whose gaps differ by less than this are a tie
 (their closest points are the shared joint, so the gaps are equal up to round-off); the joint rule then keeps the
 upper segment's contact. Without it the choice was decided by the last bits of h, so two backends that agree to
 round-off took different contacts and different friction forces (measured: every seed of a drying test scene)."""
@@ -72,7 +72,7 @@ def contact_groups(a: np.ndarray, b: np.ndarray, n_segments: int) -> np.ndarray:
 
 
 def drop_joint_duplicates(a: np.ndarray, b: np.ndarray, h: np.ndarray, segments: int) -> np.ndarray:
-    """Mask of the contacts to keep: a segment touching two adjacent segments of one fibre (at their joint) makes
+    """Mask of the contacts to keep: a segment touching two adjacent segments of one fiber (at their joint) makes
     one frictional contact, the closer one (docs/thesis_code.md, Sec. 3.6.6, the code's ``group`` rule); within
     JOINT_TIE the upper segment's."""
     keep = np.ones(a.size, dtype=bool)

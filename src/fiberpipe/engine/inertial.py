@@ -1,6 +1,6 @@
-"""The inertial Brownian rigid-fibre step (thesis appendix A, Eqs. A.1-A.10), integrated exactly per body axis.
+"""The inertial Brownian rigid-fiber step (thesis appendix A, Eqs. A.1-A.10), integrated exactly per body axis.
 
-Per fibre, in its body frame (x_hat, y_hat, p) with the orientation frozen over the step, translation and
+Per fiber, in its body frame (x_hat, y_hat, p) with the orientation frozen over the step, translation and
 rotation are Ornstein-Uhlenbeck processes relaxing towards the inertialess rates:
 
     m* dv/dt = A* (v_target - v) + F_Br,   v_target = U + A*^-1 F_c
@@ -88,7 +88,7 @@ class InertialUpdate:
         v_new, displacement = ou(velocity, v_target, trans, normals[:, 0:3], normals[:, 3:6])
         w_new, rotation = ou(omega, w_target, rot, normals[:, 6:9], normals[:, 9:12])
         w_new = self._gyroscopic(w_new, p)
-        # spin about p first, then the tilt of p: for an axisymmetric fibre the spin leaves p unchanged, so p
+        # spin about p first, then the tilt of p: for an axisymmetric fiber the spin leaves p unchanged, so p
         # moves by exactly the perpendicular increment however fast the (physically irrelevant) spin is
         spin_angle = np.sum(rotation * p, axis=1, keepdims=True) * p
         q_new = rotate(rotate(quat, spin_angle), rotation - spin_angle)

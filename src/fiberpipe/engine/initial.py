@@ -13,7 +13,7 @@ from .state import State
 
 MAX_ATTEMPTS_PER_FIBER = 5_000
 INITIAL_GAP = 0.2
-"""Surface gap (b) kept between randomly added fibres, so the first steps do not start inside the stiff repulsion."""
+"""Surface gap (b) kept between randomly added fibers, so the first steps do not start inside the stiff repulsion."""
 
 
 LATTICE_KINDS = {"lattice": "rectangular", "hexagonal": "hexagonal"}
@@ -27,18 +27,18 @@ class InitialisationError(ValueError):
 PLACEMENT_REPORT_SECONDS = 10.0
 """Random placement reports its progress (logger 'fiberpipe') at most this often."""
 PLACEMENT_TIME_LIMIT = 600.0
-"""Random placement gives up when the fibres still to place would take longer than this at the current rate."""
+"""Random placement gives up when the fibers still to place would take longer than this at the current rate."""
 
 
 class PlacementMonitor:
     """Progress and give-up rule of a random sequential addition: ``attempt(placed)`` after every trial.
 
-    It logs ``placed k of n fibres`` every PLACEMENT_REPORT_SECONDS, and raises InitialisationError (naming
+    It logs ``placed k of n fibers`` every PLACEMENT_REPORT_SECONDS, and raises InitialisationError (naming
     the key ``init`` and why) when the acceptance rate of the last report interval projects more than
     PLACEMENT_TIME_LIMIT for the rest (the rate only falls as the box fills, so the projection is optimistic).
     """
 
-    def __init__(self, n: int, volume_fraction: float | None = None, what: str = "fibres"):
+    def __init__(self, n: int, volume_fraction: float | None = None, what: str = "fibers"):
         import logging
 
         self.log = logging.getLogger("fiberpipe")
@@ -55,7 +55,7 @@ class PlacementMonitor:
         now = time.perf_counter()
         if now - self.t_report < PLACEMENT_REPORT_SECONDS:
             return
-        rate = (placed - self.window_placed) / (now - self.t_report)  # fibres per second
+        rate = (placed - self.window_placed) / (now - self.t_report)  # fibers per second
         accept = (placed - self.window_placed) / max(self.window_attempts, 1)
         left = self.n - placed
         eta = left / rate if rate > 0 else math.inf
@@ -72,9 +72,9 @@ class PlacementMonitor:
 
 
 def random_sequential_addition(n: int, box, half_length: float, rng: np.random.Generator, min_gap: float = 0.0):
-    """Place n fibres one at a time at uniform positions and orientations, rejecting any overlap (h < min_gap).
+    """Place n fibers one at a time at uniform positions and orientations, rejecting any overlap (h < min_gap).
 
-    A coarse hash of cells one fibre length + contact wide keeps each test local. Raises when a fibre cannot
+    A coarse hash of cells one fiber length + contact wide keeps each test local. Raises when a fiber cannot
     be placed (the volume fraction is too high for random addition: use init: lattice).
     """
     box = np.asarray(box, dtype=float)
@@ -108,14 +108,14 @@ def random_sequential_addition(n: int, box, half_length: float, rng: np.random.G
             break
         else:
             raise InitialisationError(
-                f"config key 'init': random sequential addition placed only {k} of {n} fibres after"
+                f"config key 'init': random sequential addition placed only {k} of {n} fibers after"
                 f" {MAX_ATTEMPTS_PER_FIBER} attempts for the next;"
                 " the volume fraction is too high for init: random, use init: lattice")
     return pos, axes
 
 
 LATTICE_GAP = 0.1
-"""Surface gap (b) between neighbouring fibres of a lattice start, along and across the fibres."""
+"""Surface gap (b) between neighbouring fibers of a lattice start, along and across the fibers."""
 DENSE_LATTICE_GAPS = (0.1, 0.07, 0.05, 0.03, 0.02)
 """Gaps tried, largest first, where the lattice does not fit with LATTICE_GAP (the densest phase-map points, e.g.
 r_p = 2 at phi* = 0.8). Even 0.02 b is an overlap-free start: the thesis law's force there, 150 exp(-0.4) F_s,
@@ -123,7 +123,7 @@ relaxes at a_rep f / Y^A per t_s, far below 1/dt for any stable dt."""
 
 
 def lattice_gap(n: int, box, half_length: float, kind: str = "rectangular") -> float:
-    """The largest gap of DENSE_LATTICE_GAPS at which n fibres fit as a ``kind`` lattice (else the error of the
+    """The largest gap of DENSE_LATTICE_GAPS at which n fibers fit as a ``kind`` lattice (else the error of the
     smallest)."""
     for gap in DENSE_LATTICE_GAPS:
         try:
@@ -135,13 +135,13 @@ def lattice_gap(n: int, box, half_length: float, kind: str = "rectangular") -> f
 
 
 def aligned_lattice(n: int, box, half_length: float, gap: float = LATTICE_GAP, kind: str = "rectangular"):
-    """n fibres aligned with the flow direction x, in layers normal to x (Sec. 3.2.2).
+    """n fibers aligned with the flow direction x, in layers normal to x (Sec. 3.2.2).
 
     ``kind = "rectangular"``: the thesis's start, a rectangular lattice in each layer. ``kind = "hexagonal"``:
     a triangular lattice in each layer with every layer the same (AAA stacking, the smectic-B/solid structure
     of Sec. 1.3.2); it packs up to phi ~ 0.78 at r_p = 5 against ~0.66, and lets a short run keep a solid
     that the thesis's t* = 100 runs reach from the rectangular start. Where the box holds more sites than
-    fibres, the vacancies are spread evenly. Raises InitialisationError when n fibres do not fit.
+    fibers, the vacancies are spread evenly. Raises InitialisationError when n fibers do not fit.
     """
     box = np.asarray(box, dtype=float)
     n_axis, ny, nz = lattice_shape(n, box, half_length, gap, kind)
@@ -157,7 +157,7 @@ def aligned_lattice(n: int, box, half_length: float, gap: float = LATTICE_GAP, k
 
 
 def lattice_shape(n: int, box, half_length: float, gap: float = LATTICE_GAP, kind: str = "rectangular"):
-    """(layers along x, rows along y, rows along z) of the lattice start, or InitialisationError if n fibres
+    """(layers along x, rows along y, rows along z) of the lattice start, or InitialisationError if n fibers
     do not fit with surface gaps >= ``gap``. A hexagonal layer has an even number of z rows (periodic
     stagger) and the (ny, nz) that give the largest nearest-neighbour distance."""
     if kind not in ("rectangular", "hexagonal"):
@@ -166,7 +166,7 @@ def lattice_shape(n: int, box, half_length: float, gap: float = LATTICE_GAP, kin
     length = 2.0 * half_length + 2.0 + gap
     n_axis = int(box[0] // length)
     if n_axis < 1:
-        raise InitialisationError(f"box side Lx = {box[0]:.2f} b is shorter than one fibre ({length:.2f} b)")
+        raise InitialisationError(f"box side Lx = {box[0]:.2f} b is shorter than one fiber ({length:.2f} b)")
     per_layer = math.ceil(n / n_axis)
     if kind == "rectangular":
         ny = math.ceil(math.sqrt(per_layer * box[1] / box[2]))
@@ -184,7 +184,7 @@ def lattice_shape(n: int, box, half_length: float, gap: float = LATTICE_GAP, kin
         spacing, ny, nz = best
     if spacing < 2.0 + gap:
         raise InitialisationError(
-            f"{n} aligned fibres do not fit in the box as a {kind} lattice: transverse spacing {spacing:.3f} b < "
+            f"{n} aligned fibers do not fit in the box as a {kind} lattice: transverse spacing {spacing:.3f} b < "
             f"{2 + gap} b" + ("; init: hexagonal packs denser" if kind == "rectangular" else ""))
     return n_axis, ny, nz
 
@@ -200,7 +200,7 @@ def last_init_frame(path: str, n_rows: int, box, *, flexible: bool, variables=("
             model = "flexible" if flexible else "rigid"
             if meta.model != model or meta.n_rows != n_rows:
                 raise InitialisationError(f"config key 'init': {path} is a {meta.model} trajectory of {meta.n_rows}"
-                                          f" fibres/segments, the scene is {model} with {n_rows}")  # fmt: skip
+                                          f" fibers/segments, the scene is {model} with {n_rows}")  # fmt: skip
             names = list(variables) + (["frame_box"] if "frame_box" in traj.ds.variables else [])
             frame = traj.frame(-1, names)
             file_box = frame.get("frame_box", np.asarray(traj.ds["box"].values, dtype=float))

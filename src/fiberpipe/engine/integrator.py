@@ -22,7 +22,7 @@ Integrators (scene key ``integrator``, INTEGRATORS):
   normal relaxation (physics.forces.step_mean_repulsion, at a mobility shared among stiff pairs), applied as dt x rate outside
   the history. Weak order 1; the contact part deterministic order 1, the flow part 2.
 
-A further scheme is a new entry of NOISE_SCHEMES / INTEGRATORS here and of the kernels' branch in fibre_integrate
+A further scheme is a new entry of NOISE_SCHEMES / INTEGRATORS here and of the kernels' branch in fiber_integrate
 (kernels/rigid.cu).
 """
 from __future__ import annotations
@@ -104,7 +104,7 @@ def advance_replica(position, quat, velocity, quat_rate, velocity_prev, quat_rat
 
     ``velocity`` and ``quat_rate`` advance by AB2 and are the next step's history; ``euler_*`` (the second output of
     Integrator.split, or None) add dt x rate outside the history. The Lees-Edwards offset is advanced first and
-    positions are wrapped with the new offset; a fibre that re-enters through a z face has its stored velocity
+    positions are wrapped with the new offset; a fiber that re-enters through a z face has its stored velocity
     shifted by -crossings * shear_rate * L_z (in x) so the next AB2 step sees a history consistent with its new
     image (the thesis's code skipped this).
     """
@@ -125,16 +125,16 @@ def advance_replica(position, quat, velocity, quat_rate, velocity_prev, quat_rat
 
 
 DETERMINISTIC_TURN_LIMIT = 0.5
-"""Radians: a fibre axis turned this much in one step by the deterministic rates means a step far too large."""
+"""Radians: a fiber axis turned this much in one step by the deterministic rates means a step far too large."""
 MAX_TURN_LIMIT = 0.5 * np.pi
 """Radians: no step is trusted to turn an axis by more than a right angle, however large its noise."""
-FALSE_ALARM_PER_FIBRE_STEP = 1e-9
-"""Probability per fibre and step that the Brownian rotation alone exceeds its share of the orientation-jump limit."""
+FALSE_ALARM_PER_FIBER_STEP = 1e-9
+"""Probability per fiber and step that the Brownian rotation alone exceeds its share of the orientation-jump limit."""
 
 
 def orientation_jump_limit(rotational_diffusivity: float, dt: float, integrator: Integrator = AB2_ALL,
-                           false_alarm: float = FALSE_ALARM_PER_FIBRE_STEP) -> float:
-    """Largest believable turn of a fibre axis in one step (radians): DETERMINISTIC_TURN_LIMIT + theta_B.
+                           false_alarm: float = FALSE_ALARM_PER_FIBER_STEP) -> float:
+    """Largest believable turn of a fiber axis in one step (radians): DETERMINISTIC_TURN_LIMIT + theta_B.
 
     The two components of one step's Brownian rotation vector normal to the axis are independent Gaussians of
     variance 2 k D_R* dt (k = integrator.brownian_variance_factor: 1 for euler, 2.5 for ab2), so the turn they

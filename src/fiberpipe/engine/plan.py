@@ -12,7 +12,7 @@ def model_plan(scene) -> list[str]:
     else:
         lines.append("time unit: t_s = 1/shear rate" + (" (non-Brownian)" if not scene.brownian else ", because Pe >= 1e-2"))
     if scene.n_fibers < 2:
-        lines.append("pair search: skipped (a single fibre)")
+        lines.append("pair search: skipped (a single fiber)")
     elif it.f_rep == 0 and it.f_att == 0:
         lines.append("pair search: skipped (f_rep = f_att = 0: no pair can interact)")
     else:
@@ -22,7 +22,7 @@ def model_plan(scene) -> list[str]:
             lines.append(f"repulsion units: f_rep = {it.f_rep:g} k_B T / b held fixed (interaction.units: thermal), i.e. f_rep ="
                          f" {', '.join(f'{law[0]:.4g}' for law in scene.normal_force_laws())} F_s per replica")
     if scene.brownian:
-        lines.append("Brownian force and torque: on, Philox noise keyed by (seed, replica, step, fibre)"
+        lines.append("Brownian force and torque: on, Philox noise keyed by (seed, replica, step, fiber)"
                      f" (D_R* = {', '.join(f'{d:g}' for d in scene.rotational_diffusivities)})")
     else:
         lines.append("Brownian force and torque: off (brownian: false)")

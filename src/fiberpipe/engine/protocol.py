@@ -1,4 +1,4 @@
-"""Shear and box schedules of the flexible-fibre runs: never-dried, or dried and rehydrated (thesis Sec. 4.2.2, Eq. 4.6).
+"""Shear and box schedules of the flexible-fiber runs: never-dried, or dried and rehydrated (thesis Sec. 4.2.2, Eq. 4.6).
 
 Dry-rehydrate (Fig. 4.2), with Phi_min the scene's volume fraction and Phi_max = ratio Phi_min:
 
@@ -9,8 +9,8 @@ Dry-rehydrate (Fig. 4.2), with Phi_min the scene's volume fraction and Phi_max =
 
 Region I (t < t5) is sheared, region II (t5 <= t <= t6) is at rest. The box (all sides scaled alike, so
 Phi ~ 1/V) is changed only every ``box_every`` time units (0.1 in Ch. 4), to Phi at that instant. While drying the
-fibres' centres of mass (and the Lees-Edwards offset) are moved affinely with the box; while rehydrating only the
-box grows and the fibres move by the equations of motion alone.
+fibers' centres of mass (and the Lees-Edwards offset) are moved affinely with the box; while rehydrating only the
+box grows and the fibers move by the equations of motion alone.
 
 Eq. 4.6 has two more parameters than it needs: the drying branch reaches ratio = Phi_max/Phi_min after
 ln(ratio) / (-10 ln alpha) time units, which the given t2 - t1 may not equal. The branches are therefore clamped

@@ -98,9 +98,9 @@ class RigidModel:
         """Magnitudes of the pair forces of the ``split`` integrator: the repulsion's mean over one step of each
         pair's exact normal relaxation (forces.relaxed_force_magnitude) at the shared mobility M = s_i m_i + s_j m_j.
 
-        m: the normal mobility of each fibre's contact point (forces.contact_normal_mobility); s: the fibre's share,
+        m: the normal mobility of each fiber's contact point (forces.contact_normal_mobility); s: the fiber's share,
         its number of contacts that are stiff on the step's scale, max(1, sum of w = x/(1 + x) over its active pairs), x the
-        pair's stiffness number at its own mobility m_i + m_j (forces.stiffness_fraction). A fibre pushed by k
+        pair's stiffness number at its own mobility m_i + m_j (forces.stiffness_fraction). A fiber pushed by k
         stiff pairs at once moves k times as far as each pair alone would move it; sharing its mobility among them
         keeps the Jacobi step of the gaps from overshooting (docs/simulator.md), while soft pairs (w -> 0) and an
         isolated pair (s_i = s_j = 1: its exact flow) are left as they are.

@@ -55,11 +55,11 @@ class ArrayState:
 class State(ArrayState):
     """Everything needed to continue a run exactly (positions, frames, Adams-Bashforth history, box).
 
-    Shapes: R replicas of N fibres. ``position`` holds wrapped centres; ``unwrap_shift`` the accumulated shift
+    Shapes: R replicas of N fibers. ``position`` holds wrapped centres; ``unwrap_shift`` the accumulated shift
     added by wrapping, so unwrapped centres are position - unwrap_shift. ``velocity_prev`` and
     ``quaternion_rate_prev`` are the previous step's rates for AB2 (Eqs. 2.83-2.84); ``has_history`` is
     False before the first (Euler) step. In the inertial model (mass > 0) ``velocity_prev`` and
-    ``angular_velocity`` are the fibres' current translational and angular velocities.
+    ``angular_velocity`` are the fibers' current translational and angular velocities.
     """
 
     position: np.ndarray  # (R, N, 3)

@@ -147,7 +147,7 @@ class TrajectoryMeta:
     complete: bool
     n_frames: int  # frames this reader hands out
     n_frames_stored: int  # frames the header lists
-    n_rows: int  # rows of the fiber dimension (fibres, or segments of linked fibres)
+    n_rows: int  # rows of the fiber dimension (fibers, or segments of linked fibers)
     n_fibers: int
     segments: int
     aspect_ratio: float  # half-length / radius of one row (r_p rigid, r_ps linked)
@@ -162,7 +162,7 @@ class TrajectoryMeta:
     replica: int
     seed: float
     scene: dict = field(repr=False)
-    fibre_of_segment: np.ndarray | None = field(default=None, repr=False)
+    fiber_of_segment: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def flexible(self) -> bool:
@@ -378,7 +378,7 @@ def _check(path, nc, layout: _Layout | None, allow_partial: bool, purpose: str):
     flexible = str(attrs.get("model", cfg.get("model", "rigid"))) == "flexible"
     segments = int(_float(attrs.get("segments"), 1)) if flexible else 1
     rows = len(nc.dimensions["fiber"]) if "fiber" in nc.dimensions else nc["center"].shape[1]
-    fibre = np.asarray(nc["fiber_of_segment"][:], dtype=int) if flexible and "fiber_of_segment" in nc.variables else None
+    fiber = np.asarray(nc["fiber_of_segment"][:], dtype=int) if flexible and "fiber_of_segment" in nc.variables else None
     fills = {name: _fill_value(var) for name, var in nc.variables.items()}
     meta = TrajectoryMeta(
         path=str(path), model="flexible" if flexible else "rigid", complete=complete, n_frames=n,
@@ -389,7 +389,7 @@ def _check(path, nc, layout: _Layout | None, allow_partial: bool, purpose: str):
         rotational_diffusivity=_rotational_diffusivity(attrs, cfg),
         interaction_cutoff=_interaction_cutoff(attrs, cfg, flexible), dt=_float(attrs.get("dt", cfg.get("dt"))),
         n_steps=n_steps, frame_every_steps=_optional_int(attrs, "frame_every_steps"),
-        replica=int(_float(attrs.get("replica"), 0)), seed=_float(attrs.get("seed")), scene=cfg, fibre_of_segment=fibre,
+        replica=int(_float(attrs.get("replica"), 0)), seed=_float(attrs.get("seed")), scene=cfg, fiber_of_segment=fiber,
     )  # fmt: skip
     if not math.isfinite(meta.aspect_ratio) or meta.aspect_ratio <= 0:
         raise TrajectoryError(path, f"has an invalid 'aspect_ratio' attribute {attrs['aspect_ratio']!r}")

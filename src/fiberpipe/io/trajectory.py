@@ -93,7 +93,7 @@ class TrajectoryWriter:
     def __init__(self, path, scene, replica: int, resume: bool = False):
         self.path = Path(path)
         self.part = part_path(path)
-        self.flexible = scene.model == "flexible"  # the file layout of docs/trajectory.md, "Flexible fibres"
+        self.flexible = scene.model == "flexible"  # the file layout of docs/trajectory.md, "Flexible fibers"
         self.segments = int(getattr(scene, "segments", 1))  # the fiber dimension holds n_fibers x segments rows
         self.half_length = getattr(scene, "segment_half_length", scene.half_length)
         self.n_fibers = scene.n_fibers * self.segments
@@ -132,10 +132,10 @@ class TrajectoryWriter:
             if dims[0] == "series":
                 ds[name][:] = -1 if dtype == "i4" else np.nan  # "not written yet"
         title = scene.config.get("title") or (
-            f"fiberpipe rigid fibres: N={scene.n_fibers}, r_p={scene.aspect_ratio:g}, "
+            f"fiberpipe rigid fibers: N={scene.n_fibers}, r_p={scene.aspect_ratio:g}, "
             f"Pe={scene.peclet[replica]:g}, replica {replica}"
             if not self.flexible else
-            f"fiberpipe linked fibres: N={scene.n_fibers} x {self.segments} segments, r_p={scene.aspect_ratio:g}, "
+            f"fiberpipe linked fibers: N={scene.n_fibers} x {self.segments} segments, r_p={scene.aspect_ratio:g}, "
             f"mu={scene.friction:g}, A_N={scene.attraction:g}, protocol {scene.protocol.kind}, replica {replica}"
         )
         ds.setncatts({
@@ -157,7 +157,7 @@ class TrajectoryWriter:
                 "volume_fraction_spheroid": np.float64(scene.hydrodynamic_volume_fraction),
                 "stress_form": scene.stress, "noise_scheme": scene.noise, "integrator": scene.integrator,
             })  # fmt: skip
-        if self.flexible:  # docs/trajectory.md, "Flexible fibres"
+        if self.flexible:  # docs/trajectory.md, "Flexible fibers"
             ds["fiber_of_segment"][:] = np.repeat(np.arange(scene.n_fibers, dtype=np.int32), self.segments)
             ds.setncatts({
                 "model": "flexible", "segments": np.int32(self.segments),
@@ -177,8 +177,8 @@ class TrajectoryWriter:
     ) -> None:  # fmt: skip
         """Write (or overwrite) frame ``index`` of this replica, then sync the file to disk.
 
-        Arrays are per fibre, (N, 3) or (N, 4) for the quaternion. ``coordinates`` gets the two end points
-        r -+ l p of each fibre; the cell is the sheared triclinic box a = (Lx,0,0), b = (0,Ly,0), c = (delta,0,Lz).
+        Arrays are per fiber, (N, 3) or (N, 4) for the quaternion. ``coordinates`` gets the two end points
+        r -+ l p of each fiber; the cell is the sheared triclinic box a = (Lx,0,0), b = (0,Ly,0), c = (delta,0,Lz).
         """
         n = self.n_fibers
         center = _check_shape("center", center, (n, 3))

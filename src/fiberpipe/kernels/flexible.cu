@@ -11,7 +11,7 @@
 //   k_rates           per segment: a = U + A^-1 F^N, b = Omega - lambda (E.p) x p + C^-1 (C1 T^N + Y_(i+1) - Y_i)
 //   k_add_loads       per segment: u0 = a + A^-1 F, omega0 = b + C^-1 (C1 T) (the friction loads)
 //   k_joint_velocity  per segment: base + the velocities of joint forces X (A^-1 (X_(i+1) - X_i), C0 C^-1 p x ...)
-//   k_joint_solve     per fibre: the block-tridiagonal joint system (Eqs. 2.94-2.97) by block Gaussian elimination
+//   k_joint_solve     per fiber: the block-tridiagonal joint system (Eqs. 2.94-2.97) by block Gaussian elimination
 //
 // Every kernel is a loop over its items: a grid-stride loop on the device, a plain loop when compiled for the host
 // with -DFP_HOST_EMULATION (tests/test_gpu_flexible.py runs the backend on the CPU that way). Arrays are row-major
@@ -260,7 +260,7 @@ FP_KERNEL void k_joint_velocity(long long M, int N, const R8* p, const R8* X, co
     }
 }
 
-// ---- per fibre: joint forces X from the block-tridiagonal constraint system (physics/flexible.py joint_matrix,
+// ---- per fiber: joint forces X from the block-tridiagonal constraint system (physics/flexible.py joint_matrix,
 // solve_joint_forces). Joint k couples to k +- 1 through B_k = -A_(k+1)^-1 + C2 P_(k+1) (symmetric); D_k is the
 // diagonal block. Forward elimination D'_k = D_k - B_(k-1) D'_(k-1)^-1 B_(k-1), y'_k = r_k - B_(k-1) D'_(k-1)^-1 y'_(k-1),
 // then back substitution; the matrix is SPD, so no pivoting is needed. dinv (F, J, 9) and ybuf (F, J, 3) are scratch.

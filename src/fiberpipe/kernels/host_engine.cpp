@@ -1,20 +1,20 @@
-// The CPU backend (backends/cpu_backend.py): the per-fibre bodies of rigid.cu (fibre_integrate, fibre_list,
-// fibre_forces over physics.cuh and philox.cuh) compiled for the host with g++ -O3 -fopenmp, one evaluator for
+// The CPU backend (backends/cpu_backend.py): the per-fiber bodies of rigid.cu (fiber_integrate, fiber_list,
+// fiber_forces over physics.cuh and philox.cuh) compiled for the host with g++ -O3 -fopenmp, one evaluator for
 // CPU and GPU. The GPU's launches, atomics and block reductions are replaced by a C++ step loop that advances
 // many steps per call (all replicas in the same loop). With at least as many replicas as threads each thread
-// advances whole replicas; otherwise OpenMP splits the fibres of every phase over the threads, and every sum over
-// fibres or pairs is done afterwards by one thread in fibre (pair) order, so results do not depend on the number
+// advances whole replicas; otherwise OpenMP splits the fibers of every phase over the threads, and every sum over
+// fibers or pairs is done afterwards by one thread in fiber (pair) order, so results do not depend on the number
 // of threads. A step k -> k+1:
 //
-//   integrate  every fibre: rates from its force, record terms, noise, AB2, wrap, drift (fibre_integrate; the
-//              inertial model's exact velocity update instead of AB2 after fpe_inertial: fibre_integrate_inertial);
+//   integrate  every fiber: rates from its force, record terms, noise, AB2, wrap, drift (fiber_integrate; the
+//              inertial model's exact velocity update instead of AB2 after fpe_inertial: fiber_integrate_inertial);
 //   bookkeep   one thread a replica: stop at a bad state, offset and strain, the record row of step k (virial of
 //              state k's pairs, stresslet sums of this integration), the Verlet rebuild decision
 //              (VerletList.needs_rebuild) and, where it fired, the cell binning;
-//   lists      the sorted rows of the replicas that rebuild (fibre_list; rows grow when they overflow), and the
+//   lists      the sorted rows of the replicas that rebuild (fiber_list; rows grow when they overflow), and the
 //              half list of each pair once;
 //   pairs      each listed pair once, by its i (pair_load);
-//   gather     each fibre's force and torque in fibre_forces's order, fused with the next integration.
+//   gather     each fiber's force and torque in fiber_forces's order, fused with the next integration.
 //
 // The state arrays belong to the caller (numpy arrays, 4-wide padded rows as on the GPU); forces, lists, cells and
 // the current pairs live here. C interface at the end (fpe_*_d for float64, fpe_*_f for float32).
@@ -28,7 +28,7 @@
 #include <omp.h>
 #endif
 
-// the CUDA vocabulary the per-fibre bodies use, for the host
+// the CUDA vocabulary the per-fiber bodies use, for the host
 #define FP_HD inline __attribute__((always_inline))
 struct alignas(16) float4 {
     float x, y, z, w;
@@ -48,9 +48,9 @@ namespace fp {
 enum EngineRep { E_OFF = 0, E_STRAIN, E_ELAPSED, E_STRIDE = 4 };
 // what fpe_advance reports
 enum Result { X_STEPS = 0, X_BAD, X_BAD_STEP, X_BUILDS, X_RECORDS, X_STRIDE = 8 };
-constexpr int ACC = 12;  // record terms of fibre_integrate: stresslet bracket (6), pp (6)
+constexpr int ACC = 12;  // record terms of fiber_integrate: stresslet bracket (6), pp (6)
 
-// One replica's Verlet rows (full rows, sorted: fibre_list) and the half list derived from them: each pair is
+// One replica's Verlet rows (full rows, sorted: fiber_list) and the half list derived from them: each pair is
 // evaluated once, by its i, into ``pairs`` (the entries above n of row n, from start[n]); the entries below n
 // point to their pair through ``lower``.
 template <typename T> struct Lists {
@@ -78,11 +78,11 @@ template <typename T> struct Engine {
     double *shift, *rep;                  // (R N, 4) float64, (R, E_STRIDE)
     std::vector<T> force, torque, drift;
     bool split;           // prm[P_INTEGRATOR]: contacts relaxed by their pair flows (relax_pair)
-    std::vector<T> share;  // per fibre: max(1, sum of its pairs' stiffness fractions) (split only)
+    std::vector<T> share;  // per fiber: max(1, sum of its pairs' stiffness fractions) (split only)
     std::vector<int> cell_count, cell_slots;
     int ccap;
     std::vector<double> acc, dmax2;
-    std::vector<unsigned long long> bad_jump, bad_force;  // per fibre: orientation jump of the last integration;
+    std::vector<unsigned long long> bad_jump, bad_force;  // per fiber: orientation jump of the last integration;
                                                            // NaN (1) or runaway overlap (2) of the current forces
     std::vector<Lists<T>> lists;
     std::vector<Progress> prog;
@@ -96,7 +96,7 @@ template <typename T> struct Engine {
     long long RN() const { return (long long)R * N; }
     double off(int r) const { return rep[r * E_STRIDE + E_OFF]; }
 
-    // ---- phases of one step; [n0, n1) a range of the fibres of replica r ----------------------------------------------
+    // ---- phases of one step; [n0, n1) a range of the fibers of replica r ----------------------------------------------
     void integrate(int r, int n0, int n1, long long k, bool h, bool record) {
         StepInfo si;
         si.step = k;
@@ -116,10 +116,10 @@ template <typename T> struct Engine {
             V3<T> wr;
             double* a = record ? acc.data() + ACC * g : scratch;
             if (omega)
-                fibre_integrate_inertial<T>(g, n, r, si, prm.data(), rp(r), inertial_rows.data() + (size_t)r * IN_STRIDE, pos, pax, quat, vprev,
+                fiber_integrate_inertial<T>(g, n, r, si, prm.data(), rp(r), inertial_rows.data() + (size_t)r * IN_STRIDE, pos, pax, quat, vprev,
                                             omega, qprev, force.data(), torque.data(), drift.data(), shift, a, d2, wr, turned);
             else
-                fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
+                fiber_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(), shift,
                                    a, d2, wr, turned);
             dmax2[g] = d2;
             bad_jump[g] = turned ? 4ull : 0ull;
@@ -181,9 +181,9 @@ template <typename T> struct Engine {
             std::fill(cell_count.begin() + rr[RI_BASE], cell_count.begin() + rr[RI_BASE] + ncell, 0);
             unsigned long long flags[F_COUNT] = {0};
             for (int n = 0; n < N; ++n)
-                bin_fibre<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rp(r), rr, cell_count.data(), cell_slots.data(), ccap, flags);
+                bin_fiber<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rp(r), rr, cell_count.data(), cell_slots.data(), ccap, flags);
             if (flags[F_CELL_NEED] <= (unsigned long long)ccap) return;
-            // more fibres in a cell than slots (cell_slots is shared by the replicas: binning runs on one thread)
+            // more fibers in a cell than slots (cell_slots is shared by the replicas: binning runs on one thread)
             std::vector<int> old(cell_slots);
             const int old_cap = ccap;
             ccap = (int)flags[F_CELL_NEED] * 3 / 2 + 16;
@@ -197,7 +197,7 @@ template <typename T> struct Engine {
         Lists<T>& L = lists[r];
         const long long base = (long long)r * N;
         for (int n = n0; n < n1; ++n) {
-            L.found[n] = fibre_list<T>(n, N, base, prm.data(), rp(r), ri(r), off(r), pos, pax, cell_count.data(), cell_slots.data(), ccap,
+            L.found[n] = fiber_list<T>(n, N, base, prm.data(), rp(r), ri(r), off(r), pos, pax, cell_count.data(), cell_slots.data(), ccap,
                                        L.nbr.data() + (size_t)n * L.K, L.K);
             L.count[n] = std::min(L.found[n], L.K);
             const V3<T> zero = v3<T>(T(0), T(0), T(0));
@@ -206,7 +206,7 @@ template <typename T> struct Engine {
         }
     }
 
-    // after list_rows of all of replica r's fibres: false if a row overflowed (then the rows are larger: redo them);
+    // after list_rows of all of replica r's fibers: false if a row overflowed (then the rows are larger: redo them);
     // else the half list
     bool finish_lists(int r) {
         Lists<T>& L = lists[r];
@@ -263,7 +263,7 @@ template <typename T> struct Engine {
         }
     }
 
-    // split integrator, after pairs_of: each fibre's share of its stiff pairs (w summed in gather's order, that of
+    // split integrator, after pairs_of: each fiber's share of its stiff pairs (w summed in gather's order, that of
     // the NumPy bincount), then each pair's force at the shared mobility (relax_pair)
     void share_of(int r, int n0, int n1) {
         const Lists<T>& L = lists[r];
@@ -289,7 +289,7 @@ template <typename T> struct Engine {
         }
     }
 
-    // force and torque of each fibre in fibre_forces's order (its pairs above n, then below); bit 1 for NaN
+    // force and torque of each fiber in fiber_forces's order (its pairs above n, then below); bit 1 for NaN
     void gather(int r, int n0, int n1) {
         const Lists<T>& L = lists[r];
         const T tf = (T)prm[P_TORQUE_FACTOR];
@@ -384,7 +384,7 @@ template <typename T> struct Engine {
         finish(r, step + n_steps);
     }
 
-    // ---- all replicas, fibres shared by the threads (fewer replicas than threads): 3 barriers a step -----------------
+    // ---- all replicas, fibers shared by the threads (fewer replicas than threads): 3 barriers a step -----------------
     void advance_shared(long long step, bool hist, long long n_steps, double* records, long long max_records) {
         const long long RNn = RN();
         bool any_rebuild = false, regrow = false, stop = false;
@@ -428,7 +428,7 @@ template <typename T> struct Engine {
                 }
                 const bool more = s + 1 < n_steps;
 #pragma omp for schedule(static)
-                for (long long g = 0; g < RNn; ++g) {  // a fibre's force is all its next integration needs
+                for (long long g = 0; g < RNn; ++g) {  // a fiber's force is all its next integration needs
                     const int r = (int)(g / N), n = (int)(g % N);
                     gather(r, n, n + 1);
                     if (more) integrate(r, n, n + 1, k + 1, true, (k + 1) % every == 0);
@@ -514,7 +514,7 @@ template <typename T> struct Engine {
                 double d2 = 0.0;
                 bool turned = false;
                 V3<T> wr;
-                fibre_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(),
+                fiber_integrate<T>(g, n, r, si, prm.data(), rp(r), pos, pax, quat, vprev, qprev, force.data(), torque.data(), drift.data(),
                                    shift, acc.data() + ACC * g, d2, wr, turned);
             }
             stresslet_row(r, step, out + (size_t)r * R_STRIDE);

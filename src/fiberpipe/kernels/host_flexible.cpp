@@ -1,4 +1,4 @@
-// The CPU engine of the linked-fibre model (backends/cpu_flexible.py): the per-segment bodies of flexible.cu (over
+// The CPU engine of the linked-fiber model (backends/cpu_flexible.py): the per-segment bodies of flexible.cu (over
 // physics.cuh) compiled for the host with g++, driven by a C++ step loop that advances many steps per call, with
 // the parts the GPU backend keeps on the host written here in the NumPy backend's operation order:
 //
@@ -214,10 +214,10 @@ void min_norm_solve(const std::vector<R8>& K, std::vector<R8>& b, int n) {
 }
 
 // ---- per-replica engine state -----------------------------------------------------------------------------------
-constexpr int THREAD_MIN_SEGMENTS = 2000;  // a lone replica this large splits its fibres over the threads
+constexpr int THREAD_MIN_SEGMENTS = 2000;  // a lone replica this large splits its fibers over the threads
 
 struct Work {
-    int threads = 1;  // threads that share this replica's per-fibre work (1 when replicas run side by side)
+    int threads = 1;  // threads that share this replica's per-fiber work (1 when replicas run side by side)
     // Verlet list (VerletList): pairs sorted by (i, j), end-point drift since the build
     std::vector<long long> li, lj;
     std::vector<R8> drift;  // (M, 2, 3)
@@ -233,7 +233,7 @@ struct Work {
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
 };
 
-// body(first, count) over [0, n) in one chunk a thread (W.threads chunks; one call when 1): the per-fibre and
+// body(first, count) over [0, n) in one chunk a thread (W.threads chunks; one call when 1): the per-fiber and
 // per-pair bodies write disjoint items, so the result does not depend on the split.
 template <class Body> void over_range(const Work& W, long long n, Body body) {
     if (W.threads <= 1 || n < 2 * W.threads) {
@@ -497,7 +497,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
     }
     S.C = (int)S.k.size();
     const int C = S.C, D = 2 * C;
-    std::vector<long long> label(C), parent(M), touched;  // touched: the fibres of the contacts' segments
+    std::vector<long long> label(C), parent(M), touched;  // touched: the fibers of the contacts' segments
     if (C) {
         std::vector<char> mark(F, 0);
         for (int c = 0; c < C; ++c)
@@ -566,7 +566,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
     if (!C) std::memset(R.ff, 0, sizeof(R8) * 3 * M);
     for (int it = 0; it < iters; ++it) {
         if (C) {
-            for (long long f : touched) {  // a + the velocities of X, on the fibres the contacts need
+            for (long long f : touched) {  // a + the velocities of X, on the fibers the contacts need
                 const long long s0 = 3 * f * N, x0 = 3 * f * J;
                 k_joint_velocity(N, N, W.p.data() + s0, Xcur + x0, W.a.data() + s0, W.b.data() + s0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp,
                                  P.rm_diff, W.a1.data() + s0, W.b1.data() + s0);
@@ -687,8 +687,8 @@ void prepare(const Params& P, Work& W) {
     W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
 }
 
-// regrow (Eqs. 2.123-2.126) of fibre f: centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
-void regrow_fibre(const Params& P, long long f, const R8* com, const R8* p, R8* out, R8* d) {
+// regrow (Eqs. 2.123-2.126) of fiber f: centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
+void regrow_fiber(const Params& P, long long f, const R8* com, const R8* p, R8* out, R8* d) {
     const int N = P.N;
     const long long s0 = f * N;
     d[0] = d[1] = d[2] = 0.0;
@@ -713,7 +713,7 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
         const R8 rate = rates[s], next_rate = rates[s + 1];
         const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2];
         const R8 off_new = fp::advance_offset(*R.off, rate, Lx, Lz, dt);
-        // every fibre on its own: AB2 of its centre of mass (mean segment velocity, Eq. 2.124) and of its segments'
+        // every fiber on its own: AB2 of its centre of mass (mean segment velocity, Eq. 2.124) and of its segments'
         // quaternions (advance_replica), the new axes, the wrap with the new offset and the history shift, regrowth,
         // the Verlet drift (VerletList.record_motion with the old centres and axes), the new centres and shifts
         over_range(W, F, [&](long long f0, long long nf) {
@@ -754,7 +754,7 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
                 for (int k = 0; k < 3; ++k) R.vprev[3 * f + k] = ucm[k];
                 if (rate != 0.0) R.vprev[3 * f] -= crossings * rate * Lz;
                 R8 com_unw[3] = {unw[0], unw[1], unw[2]};
-                regrow_fibre(P, 0, com_unw, pnew.data() + 3 * s0, seg.data(), d.data());
+                regrow_fiber(P, 0, com_unw, pnew.data() + 3 * s0, seg.data(), d.data());
                 for (int i = 0; i < N; ++i) {
                     const long long n = s0 + i;
                     if (P.needs_pairs)
@@ -793,14 +793,14 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
                 shrink &= factor[k] < 1.0;
             }
             if (!close) {
-                if (shrink) {  // drying: the fibres move with the box
+                if (shrink) {  // drying: the fibers move with the box
                     for (int f = 0; f < F; ++f)
                         for (int k = 0; k < 3; ++k) R.com[3 * f + k] *= factor[k];
                     for (int n = 0; n < M; ++n)
                         for (int k = 0; k < 3; ++k) R.shift[3 * n + k] *= factor[k];
                     *R.off *= factor[0];
                     std::vector<R8> d(3 * (size_t)N);
-                    for (int f = 0; f < F; ++f) regrow_fibre(P, f, R.com, pnew.data(), R.pos, d.data());
+                    for (int f = 0; f < F; ++f) regrow_fiber(P, f, R.com, pnew.data(), R.pos, d.data());
                 }
                 for (int k = 0; k < 3; ++k) R.box[k] = target[k];
                 boxed = true;
@@ -893,7 +893,7 @@ void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, i
         outcome[O_STRIDE * r + O_BAD] = bad;
         outcome[O_STRIDE * r + O_BUILDS] = W.builds - b0;
     };
-    if (E.R == 1) {  // a lone replica may split its fibres over the threads (Work.threads)
+    if (E.R == 1) {  // a lone replica may split its fibers over the threads (Work.threads)
         one(0);
         return;
     }

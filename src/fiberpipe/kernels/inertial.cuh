@@ -1,9 +1,9 @@
-// The inertial model (thesis appendix A) per fibre: engine/inertial.py's InertialUpdate.step with the exact per-axis
+// The inertial model (thesis appendix A) per fiber: engine/inertial.py's InertialUpdate.step with the exact per-axis
 // Ornstein-Uhlenbeck update of physics/langevin.py, for the compiled rigid backends (rigid.cu's
-// fibre_integrate_inertial; the CuPy kernels and the CPU engine). Templated on the real type and host-callable, as
+// fiber_integrate_inertial; the CuPy kernels and the CPU engine). Templated on the real type and host-callable, as
 // physics.cuh. The per-axis coefficients (c, drift, sigma_v, a, b of langevin.ou_coefficients, per replica) are
 // computed once on the host (backends/rigid_layout.py, inertial_rows) in the Inr layout below. rigid.cu runs the step in
-// float64 for float32 states too (see fibre_integrate_inertial).
+// float64 for float32 states too (see fiber_integrate_inertial).
 //
 // For float64 every expression keeps the operation order of the NumPy code: np.einsum("nij,nj->ni", R, v) adds the
 // products (0 + 2) + 1 (as dot_np), np.einsum("nji,nj->ni", R, v) and np.sum over an axis of 3 add left to right
@@ -99,7 +99,7 @@ template <typename T> struct InertialMove {
     Q4<T> q;         // new orientation
 };
 
-// InertialUpdate.step for one fibre: from q, the velocities v and w, the inertialess rates v_target and w_target
+// InertialUpdate.step for one fiber: from q, the velocities v and w, the inertialess rates v_target and w_target
 // (RigidModel.deterministic_rates), the replica's coefficient row ``co`` and the twelve normals z of
 // brownian_normals(..., n_blocks=3) (xi1, xi2 of translation, then of rotation)
 template <typename T>

@@ -1,6 +1,6 @@
 // Counter-based Brownian noise on the device: Philox4x32-10 and the Box-Muller transform.
 //
-// Mirrors fiberpipe/physics/noise.py word for word: key (seed, replica), counter (fibre, step mod 2^32,
+// Mirrors fiberpipe/physics/noise.py word for word: key (seed, replica), counter (fiber, step mod 2^32,
 // step div 2^32, block), ten rounds with the Weyl key schedule, uniforms (w + 0.5) / 2^32 and Box-Muller in
 // float64 whatever the state's precision. The 32-bit words are bit-identical to the NumPy stream; the
 // normals differ from NumPy's at most in the last bits of log/sin/cos (CUDA's libdevice vs the host libm).
@@ -59,24 +59,24 @@ FP_HD void box_muller_pair(unsigned int wa, unsigned int wb, double& z0, double&
     z1 = radius * sin(angle);
 }
 
-// The first six normals of brownian_normals(seed, replica, step, .)[fibre]: sigma_F (0:3), sigma_T (3:6).
-FP_HD void brownian_six(unsigned int seed, unsigned int replica, long long step, unsigned int fibre,
+// The first six normals of brownian_normals(seed, replica, step, .)[fiber]: sigma_F (0:3), sigma_T (3:6).
+FP_HD void brownian_six(unsigned int seed, unsigned int replica, long long step, unsigned int fiber,
                                              double out[6]) {
     const unsigned int lo = (unsigned int)((unsigned long long)step & 0xFFFFFFFFull);
     const unsigned int hi = (unsigned int)(((unsigned long long)step >> 32) & 0xFFFFFFFFull);
-    const Words4 a = philox4x32_10(fibre, lo, hi, 0u, seed, replica);
-    const Words4 b = philox4x32_10(fibre, lo, hi, 1u, seed, replica);
+    const Words4 a = philox4x32_10(fiber, lo, hi, 0u, seed, replica);
+    const Words4 b = philox4x32_10(fiber, lo, hi, 1u, seed, replica);
     box_muller_pair(a.w0, a.w1, out[0], out[1]);
     box_muller_pair(a.w2, a.w3, out[2], out[3]);
     box_muller_pair(b.w0, b.w1, out[4], out[5]);
 }
 
-// All 4 * blocks normals of brownian_normals(seed, replica, step, ., n_blocks=blocks)[fibre] (the inertial model: 3)
-FP_HD void brownian_blocks(unsigned int seed, unsigned int replica, long long step, unsigned int fibre, int blocks, double* out) {
+// All 4 * blocks normals of brownian_normals(seed, replica, step, ., n_blocks=blocks)[fiber] (the inertial model: 3)
+FP_HD void brownian_blocks(unsigned int seed, unsigned int replica, long long step, unsigned int fiber, int blocks, double* out) {
     const unsigned int lo = (unsigned int)((unsigned long long)step & 0xFFFFFFFFull);
     const unsigned int hi = (unsigned int)(((unsigned long long)step >> 32) & 0xFFFFFFFFull);
     for (int k = 0; k < blocks; ++k) {
-        const Words4 w = philox4x32_10(fibre, lo, hi, (unsigned int)k, seed, replica);
+        const Words4 w = philox4x32_10(fiber, lo, hi, (unsigned int)k, seed, replica);
         box_muller_pair(w.w0, w.w1, out[4 * k], out[4 * k + 1]);
         box_muller_pair(w.w2, w.w3, out[4 * k + 2], out[4 * k + 3]);
     }

@@ -217,7 +217,7 @@ template <typename T> FP_HD V3<T> jeffery_angular_velocity(const V3<T>& p, T she
 }
 
 // ---- physics/stress.py (float64, simple shear G[2][0] = shear; components xx, xy, xz, yy, yz, zz) -------------
-// thesis_stresslet_bracket of one fibre: G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p), P the axis, D = p_dot
+// thesis_stresslet_bracket of one fiber: G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p), P the axis, D = p_dot
 FP_HD void thesis_stresslet_bracket(double shear, const double P[3], const double D[3], double out[6]) {
     const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
     const double G[3] = {P[2] * shear, 0.0, 0.0};  // (p . G)_b
@@ -231,7 +231,7 @@ FP_HD void thesis_stresslet_bracket(double shear, const double P[3], const doubl
     }
 }
 
-// spheroid_stresslet_bracket of one fibre: 5/3 [X^M d0 + Y^M d1 + Z^M d2]:E + Y^H [p (W.p - p_dot) + (W.p - p_dot) p]
+// spheroid_stresslet_bracket of one fiber: 5/3 [X^M d0 + Y^M d1 + Z^M d2]:E + Y^H [p (W.p - p_dot) + (W.p - p_dot) p]
 FP_HD void spheroid_stresslet_bracket(double shear, double XM, double YM, double ZM, double YH, const double P[3], const double D[3],
                                       double out[6]) {
     const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};

@@ -1,17 +1,17 @@
 // Rigid Brownian spherocylinders on the GPU: the kernels behind fiberpipe.backends.cupy_backend.
 //
-// One step of all R replicas (fibres flattened as g = r * N + n; blocks never span replicas: grid (bpr, R)) is
+// One step of all R replicas (fibers flattened as g = r * N + n; blocks never span replicas: grid (bpr, R)) is
 // two launches, with no host decision in between, so that a run of steps can be captured in a CUDA graph:
 //
-//   k_integrate   per fibre: deterministic rates from the cached forces, the series record of the step
+//   k_integrate   per fiber: deterministic rates from the cached forces, the series record of the step
 //                 (stresslet and <pp> sums) when step % every == 0, Philox noise, quaternion rate, AB2 (Euler
 //                 on the first step), Lees-Edwards offset and wrap, AB2-history correction on z crossings,
 //                 unwrap shift, non-affine end-point drift (block max -> one atomicMax per block and replica),
 //                 the orientation-jump check and the binning of the new centre into its cell (atomic slot;
 //                 the order inside a cell is fixed later by sorting each neighbour row); INERTIAL = true: the
-//                 inertial model's exact velocity update (fibre_integrate_inertial, inertial.cuh) instead of AB2
+//                 inertial model's exact velocity update (fiber_integrate_inertial, inertial.cuh) instead of AB2
 //                 (its own instantiation: the inertialess one keeps its registers);
-//   k_forces      per fibre: if the replica's drift criterion (VerletList.needs_rebuild) fired, this fibre's
+//   k_forces      per fiber: if the replica's drift criterion (VerletList.needs_rebuild) fired, this fiber's
 //                 full (i and j) Verlet row over the Lees-Edwards cell stencil of neighbours.candidate_pairs,
 //                 sorted by neighbour index (a row is read only by its own thread); then a gather over the row
 //                 (no write races), summed in the order of the NumPy bincount (neighbours above n, then below),
@@ -24,8 +24,8 @@
 // concurrent block of it writes. Sums that must be deterministic (forces, stress, virial) have a fixed order:
 // per-block warp-shuffle trees, then the last block of a replica adds the per-block partials in block order.
 //
-// The per-fibre bodies (fibre_integrate, fibre_list, fibre_forces) are host-callable, so a CPU harness
-// (host_harness.cu, tests/test_gpu_emulated.py) runs them fibre by fibre against the NumPy backend, and the CPU
+// The per-fiber bodies (fiber_integrate, fiber_list, fiber_forces) are host-callable, so a CPU harness
+// (host_harness.cu, tests/test_gpu_emulated.py) runs them fiber by fiber against the NumPy backend, and the CPU
 // backend (host_engine.cpp, g++ with FP_HOST_ENGINE: no device-only code) runs them with pair_load as its engine.
 #include "philox.cuh"
 #include "physics.cuh"
@@ -129,7 +129,7 @@ template <typename T> FP_HD Cell3 cell_of(const V3<T>& r, const double* rp, cons
 
 FP_HD int pymod(int a, int n) { const int m = a % n; return m < 0 ? m + n : m; }
 
-template <typename T> FP_HD void bin_fibre(const V3<T>& r, int n, const double* rp, const int* ri, int* cell_count, int* cell_slots, int ccap,
+template <typename T> FP_HD void bin_fiber(const V3<T>& r, int n, const double* rp, const int* ri, int* cell_count, int* cell_slots, int ccap,
                                           unsigned long long* flags) {
     const Cell3 c = cell_of<T>(r, rp, ri);
     const int cid = ri[RI_BASE] + (c.x * ri[RI_NY] + c.y) * ri[RI_NZ] + c.z;
@@ -139,7 +139,7 @@ template <typename T> FP_HD void bin_fibre(const V3<T>& r, int n, const double* 
 }
 
 // =====================================================================================================================
-// Per-fibre bodies
+// Per-fiber bodies
 // =====================================================================================================================
 struct StepInfo {
     long long step;
@@ -159,7 +159,7 @@ FP_HD void split_contact_rates(T u_flow_x, const V3<T>& mob, const V3<T>& rmob, 
     we = rmob;
 }
 
-// Normal velocity of a fibre's contact point per unit normal force there (physics/forces.py contact_normal_mobility)
+// Normal velocity of a fiber's contact point per unit normal force there (physics/forces.py contact_normal_mobility)
 template <typename T> FP_HD T contact_normal_mobility(const V3<T>& p, T lever, const V3<T>& n, const double* prm) {
     const V3<T> w = cross(scale(lever, p), n);
     const V3<T> an = apply_ti<T>((T)prm[P_TM_PERP], (T)prm[P_TM_DIFF], p, n);
@@ -174,7 +174,7 @@ template <typename T> struct PairStiff {
     T mi, mj, w;
 };
 
-// The per-fibre stresslet bracket of the scene's stress form (physics.cuh), float64, for axis P and rotation rate D.
+// The per-fiber stresslet bracket of the scene's stress form (physics.cuh), float64, for axis P and rotation rate D.
 FP_HD void stresslet_bracket(const double* prm, double shear_d, const double P[3], const double D[3], double out[6]) {
     if (prm[P_STRESS_FORM] == (double)STRESS_SPHEROID)
         spheroid_stresslet_bracket(shear_d, prm[P_XM], prm[P_YM], prm[P_ZM], prm[P_YH], P, D, out);
@@ -182,12 +182,12 @@ FP_HD void stresslet_bracket(const double* prm, double shear_d, const double P[3
         thesis_stresslet_bracket(shear_d, P, D, out);
 }
 
-// The end of every model's step for fibre g, from the old centre x and axis p to the unwrapped centre un and
+// The end of every model's step for fiber g, from the old centre x and axis p to the unwrapped centre un and
 // orientation qn: space.wrap with the new offset, the stored velocity hv shifted by the z crossings (the images
 // removed; integrator.advance_replica), centre, quaternion, velocity and new axis stored, the unwrap shift, the
 // end-point drift of the Verlet criterion and the orientation-jump check.
 template <typename T>
-FP_HD void fibre_move(long long g, const StepInfo& info, const double* prm, const double* rp, const V3<T>& x, const V3<T>& p, const V3<T>& un,
+FP_HD void fiber_move(long long g, const StepInfo& info, const double* prm, const double* rp, const V3<T>& x, const V3<T>& p, const V3<T>& un,
                       const Q4<T>& qn, V3<T> hv, T* pos, T* pax, T* quat, T* vprev, T* drift, double* shift, double& dmax2, V3<T>& wrapped,
                       bool& turned) {
     const double shear_d = rp[RP_SHEAR];
@@ -225,12 +225,12 @@ FP_HD void fibre_move(long long g, const StepInfo& info, const double* prm, cons
     wrapped = wr;
 }
 
-// Rates, record terms, noise, AB2 (with the Brownian increment per P_NOISE_SCHEME), wrap, drift for fibre
+// Rates, record terms, noise, AB2 (with the Brownian increment per P_NOISE_SCHEME), wrap, drift for fiber
 // g = r * N + n. acc[0:6] stresslet bracket, acc[6:12] pp (only when info.record); dmax2 the largest squared end
 // drift; turned: the axis rotated by more than its replica's limit (p_old . p_new < RP_MAX_TURN_COS); returns
 // false if nothing was moved (observe).
 template <typename T>
-FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, T* pos, T* pax, T* quat,
+FP_HD bool fiber_integrate(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, T* pos, T* pax, T* quat,
                            T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, double acc[12], double& dmax2,
                            V3<T>& wrapped, bool& turned) {
     const double shear_d = rp[RP_SHEAR];
@@ -297,7 +297,7 @@ FP_HD bool fibre_integrate(long long g, int n, int r, const StepInfo& info, cons
     const V3<T> un = v3<T>(x.x + dx.x, x.y + dx.y, x.z + dx.z);
     const Q4<T> qn = quat_normalise<T>(Q4<T>{q.w + dq.w, q.x + dq.x, q.y + dq.y, q.z + dq.z});
     Store<T>::st4(qprev, g, qr);
-    fibre_move<T>(g, info, prm, rp, x, p, un, qn, u, pos, pax, quat, vprev, drift, shift, dmax2, wrapped, turned);
+    fiber_move<T>(g, info, prm, rp, x, p, un, qn, u, pos, pax, quat, vprev, drift, shift, dmax2, wrapped, turned);
     return true;
 }
 
@@ -311,19 +311,19 @@ FP_HD void deterministic_rates(const double* prm, const double* rp, const V3<T>&
     om = add(jeffery_angular_velocity<T>(p, shear, (T)prm[P_SHAPE]), apply_ti<T>((T)prm[P_RM_PERP], (T)prm[P_RM_DIFF], p, Tq));
 }
 
-// The inertial model's step for fibre g = r * N + n (appendix A; NumpyBackend._step with InertialUpdate): vel (the
+// The inertial model's step for fiber g = r * N + n (appendix A; NumpyBackend._step with InertialUpdate): vel (the
 // vprev slot) and omega hold the translational and angular velocities, advanced by the exact per-axis OU update
 // (inertial.cuh, coefficient row ``co``) towards the inertialess rates of the cached forces, with the twelve normals
-// of blocks 0-2 of the fibre's counter; the quaternion-rate history (qprev) is left as it is. The record terms
-// (from the inertialess rates, as NumPy records) and the rest of the step are fibre_integrate's.
+// of blocks 0-2 of the fiber's counter; the quaternion-rate history (qprev) is left as it is. The record terms
+// (from the inertialess rates, as NumPy records) and the rest of the step are fiber_integrate's.
 template <typename T>
-FP_HD bool fibre_integrate_inertial(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, const double* co,
+FP_HD bool fiber_integrate_inertial(long long g, int n, int r, const StepInfo& info, const double* prm, const double* rp, const double* co,
                                     T* pos, T* pax, T* quat, T* vel, T* omega, T* qprev, const T* force, const T* torque, T* drift,
                                     double* shift, double acc[12], double& dmax2, V3<T>& wrapped, bool& turned) {
     if (info.record) {
         StepInfo terms = info;
         terms.observe = true;
-        fibre_integrate<T>(g, n, r, terms, prm, rp, pos, pax, quat, vel, qprev, force, torque, drift, shift, acc, dmax2, wrapped, turned);
+        fiber_integrate<T>(g, n, r, terms, prm, rp, pos, pax, quat, vel, qprev, force, torque, drift, shift, acc, dmax2, wrapped, turned);
     }
     if (info.observe) return false;
     const V3<T> x = Store<T>::ld3(pos, g);
@@ -339,7 +339,7 @@ FP_HD bool fibre_integrate_inertial(long long g, int n, int r, const StepInfo& i
                                                          widen(om), co, z, prm[P_DT]);
     const V3<T> dx = narrow<T>(m.dx);
     Store<T>::st3(omega, g, narrow<T>(m.w));
-    fibre_move<T>(g, info, prm, rp, x, p, v3<T>(x.x + dx.x, x.y + dx.y, x.z + dx.z), Q4<T>{(T)m.q.w, (T)m.q.x, (T)m.q.y, (T)m.q.z},
+    fiber_move<T>(g, info, prm, rp, x, p, v3<T>(x.x + dx.x, x.y + dx.y, x.z + dx.z), Q4<T>{(T)m.q.w, (T)m.q.x, (T)m.q.y, (T)m.q.z},
                   narrow<T>(m.v), pos, pax, quat, vel, drift, shift, dmax2, wrapped, turned);
     return true;
 }
@@ -373,9 +373,9 @@ FP_HD void consider_pair(int n, int m, const V3<T>& xn, const V3<T>& pn, const T
     ++count;
 }
 
-// The sorted Verlet row of fibre n; returns the number of neighbours found (may exceed K: overflow).
+// The sorted Verlet row of fiber n; returns the number of neighbours found (may exceed K: overflow).
 template <typename T>
-FP_HD int fibre_list(int n, int N, long long base, const double* prm, const double* rp, const int* ri, double off_d, const T* pos, const T* pax,
+FP_HD int fiber_list(int n, int N, long long base, const double* prm, const double* rp, const int* ri, double off_d, const T* pos, const T* pax,
                      const int* cell_count, const int* cell_slots, int ccap, int* row, int K) {
     const V3<T> xn = Store<T>::ld3(pos, base + n);
     const V3<T> pn = Store<T>::ld3(pax, base + n);
@@ -456,7 +456,7 @@ template <typename T> FP_HD void pair_virial(const PairLoad<T>& pl, double vir[1
 }
 
 // The split integrator's two passes over a pair in its canonical orientation (pl from pair_load): its mobilities
-// and stiffness fraction; then, with each fibre's share = max(1, sum of w over its pairs in bincount order), the
+// and stiffness fraction; then, with each fiber's share = max(1, sum of w over its pairs in bincount order), the
 // force and torques at the shared mobility share_i m_i + share_j m_j (forces.relaxed_force_magnitude).
 template <typename T> FP_HD PairStiff<T> pair_stiffness(const PairLoad<T>& pl, const V3<T>& pi, const V3<T>& pj, const double* prm) {
     PairStiff<T> o;
@@ -478,7 +478,7 @@ FP_HD void relax_pair(PairLoad<T>& pl, const PairStiff<T>& ps, const V3<T>& pi, 
 
 template <typename T> FP_HD T stiff_share(T sum) { return sum > T(1) ? sum : T(1); }
 
-// relax_pair of the pair (n, m) in its canonical orientation, with the shares of both fibres (GPU path: fibre_forces)
+// relax_pair of the pair (n, m) in its canonical orientation, with the shares of both fibers (GPU path: fiber_forces)
 template <typename T>
 FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, long long base, const V3<T>& pn, const V3<T>& pm, const T* share, const double* prm) {
     const bool n_is_i = m > n;
@@ -487,9 +487,9 @@ FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, long long base, const 
     relax_pair<T>(pl, pair_stiffness<T>(pl, pi, pj, prm), pi, pj, share[base + (n_is_i ? n : m)], share[base + (n_is_i ? m : n)], prm);
 }
 
-// The share of fibre n over its sorted row (GPU path, k_stiff_share): w of each pair in fibre_forces's order
+// The share of fiber n over its sorted row (GPU path, k_stiff_share): w of each pair in fiber_forces's order
 template <typename T>
-FP_HD T fibre_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt) {
+FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt) {
     const V3<T> xn = Store<T>::ld3(pos, base + n);
     const V3<T> pn = Store<T>::ld3(pax, base + n);
     const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ], off = (T)off_d;
@@ -513,11 +513,11 @@ FP_HD T fibre_share(int n, long long base, const double* prm, const double* rp, 
     return stiff_share<T>(w);
 }
 
-// Forces and torques on fibre n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
+// Forces and torques on fiber n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
 // sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
 // Returns the blow-up bits: 1 non-finite position or quaternion, 2 some h < -max_overlap.
 template <typename T>
-FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool needs_pairs, const double* prm, const double* rp, double off_d,
+FP_HD unsigned long long fiber_forces(int n, long long base, bool record, bool needs_pairs, const double* prm, const double* rp, double off_d,
                                       const T* pos, const T* pax, const T* quat, const int* row, int cnt, T* force, T* torque, double vir[10],
                                       double& min_gap, const T* share) {
     const long long g = base + n;
@@ -563,7 +563,7 @@ FP_HD unsigned long long fibre_forces(int n, long long base, bool record, bool n
     return bad;
 }
 
-#ifndef FP_HOST_ENGINE  // kernels/host_engine.cpp (the CPU backend) compiles only the per-fibre bodies above with g++
+#ifndef FP_HOST_ENGINE  // kernels/host_engine.cpp (the CPU backend) compiles only the per-fiber bodies above with g++
 // =====================================================================================================================
 // Device-only helpers: fixed-order block reductions and the last-block ticket
 // =====================================================================================================================
@@ -623,7 +623,7 @@ __device__ __forceinline__ bool last_block(unsigned long long* ticket) {
 
 // =====================================================================================================================
 // Kernels. MERGED = true (the default path): two launches a step, k_integrate and k_forces, the Verlet rebuild
-// done inside k_forces (a fibre's row is read only by its own thread, so it can be built right before use);
+// done inside k_forces (a fiber's row is read only by its own thread, so it can be built right before use);
 // the drift maximum and the cell lists then alternate between two slots by step parity, and the per-step resets
 // move to k_integrate. MERGED = false: the three-launch path (k_integrate, k_build_list, k_forces).
 // =====================================================================================================================
@@ -663,12 +663,12 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     if (n < N) {
         V3<T> wr;
         bool turned = false;
-        const bool moved = INERTIAL ? fibre_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
+        const bool moved = INERTIAL ? fiber_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
                                                                   omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
-                                    : fibre_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc,
+                                    : fiber_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc,
                                                          dmax2, wr, turned);
         if (moved && cells)
-            bin_fibre<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
+            bin_fiber<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
         if (turned) {
             atomicOr(flags + F_BAD, 4ull);
             atomicMin(flags + F_BAD_STEP, (unsigned long long)(info.step + 1));
@@ -724,7 +724,7 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     }
 }
 
-// Bin every fibre (after an upload or restore, when the cell counts are zero) into the slot of the current step.
+// Bin every fiber (after an upload or restore, when the cell counts are zero) into the slot of the current step.
 template <typename T>
 __global__ void k_bin(const long long* ctr, const double* __restrict__ rprm, const int* __restrict__ rint, const T* __restrict__ pos,
                       int* cell_count, int* cell_slots, unsigned long long* flags, int N, int ccap, int total_cells, int merged) {
@@ -734,7 +734,7 @@ __global__ void k_bin(const long long* ctr, const double* __restrict__ rprm, con
     const int* ri = rint + r * RI_STRIDE;
     if (ri[RI_BRUTE]) return;
     const long long b = merged ? (ctr[C_STEP] & 1) : 0;
-    bin_fibre<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rprm + r * RP_STRIDE, ri, cell_count + b * total_cells,
+    bin_fiber<T>(Store<T>::ld3(pos, (long long)r * N + n), n, rprm + r * RP_STRIDE, ri, cell_count + b * total_cells,
                  cell_slots + b * total_cells * ccap, ccap, flags);
 }
 
@@ -758,7 +758,7 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
     if (!rebuild || n >= N) return;
     const long long base = (long long)r * N;
     const long long g = base + n;
-    const int count = fibre_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count, cell_slots,
+    const int count = fiber_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count, cell_slots,
                                     ccap, nbr + g * K, K);
     ncount[g] = count < K ? count : K;
     if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
@@ -767,8 +767,8 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
     Store<T>::st3(drift, 2 * g + 1, zero);
 }
 
-// k_stiff_share (split integrator, three-launch path: after k_build_list, before k_forces): each fibre's share of its
-// stiff pairs, which k_forces's relax_pair needs for both fibres of a pair
+// k_stiff_share (split integrator, three-launch path: after k_build_list, before k_forces): each fiber's share of its
+// stiff pairs, which k_forces's relax_pair needs for both fibers of a pair
 template <typename T>
 __global__ void k_stiff_share(const double* __restrict__ prm, const double* __restrict__ rprm, const double* __restrict__ rep, const T* __restrict__ pos,
                               const T* __restrict__ pax, const int* __restrict__ nbr, const int* __restrict__ ncount, T* share, int N, int K) {
@@ -776,10 +776,10 @@ __global__ void k_stiff_share(const double* __restrict__ prm, const double* __re
     const int n = blockIdx.x * blockDim.x + threadIdx.x;
     if (n >= N) return;
     const long long base = (long long)r * N;
-    share[base + n] = fibre_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n]);
+    share[base + n] = fiber_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n]);
 }
 
-// k_forces: (MERGED: the rebuild decision and this fibre's new row first) forces and torques of the new state,
+// k_forces: (MERGED: the rebuild decision and this fiber's new row first) forces and torques of the new state,
 // record parts, blow-up flag, step bookkeeping. mode bit 0: end-of-step bookkeeping; bit 1: observe (record into
 // the extra slot, no flags, no rebuild)
 template <typename T, bool MERGED>
@@ -811,7 +811,7 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
             if (rebuild && !forced) atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
         }
         if (rebuild && n < N) {
-            const int count = fibre_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
+            const int count = fiber_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
                                             cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap, ccap,
                                             nbr + g * K, K);
             ncount[g] = count < K ? count : K;
@@ -827,7 +827,7 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
     for (int k = 0; k < 10; ++k) vir[k] = 0.0;
     double min_gap = __longlong_as_double(0x7ff0000000000000LL);  // +inf
     if (n < N) {
-        const unsigned long long bad = fibre_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
+        const unsigned long long bad = fiber_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
                                                        nbr + g * K, ncount[g], force, torque, vir, min_gap,
                                                        prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
         if (bad && !observe) {

@@ -1,9 +1,9 @@
-"""Formulas of the linked-spherocylinder (flexible fibre) model: no state, no I/O (thesis Secs. 2.3, 2.7-2.11, 2.14-2.15, Ch. 4).
+"""Formulas of the linked-spherocylinder (flexible fiber) model: no state, no I/O (thesis Secs. 2.3, 2.7-2.11, 2.14-2.15, Ch. 4).
 
-A fibre of aspect ratio r_p = L/D is N_seg rigid segments of half-length l = r_ps b, r_ps = r_p / N_seg, joined
-end to end by ball-and-socket joints. Segment i of a fibre has centre r_i, frame R_i (rows x_i, y_i, p_i, from its
+A fiber of aspect ratio r_p = L/D is N_seg rigid segments of half-length l = r_ps b, r_ps = r_p / N_seg, joined
+end to end by ball-and-socket joints. Segment i of a fiber has centre r_i, frame R_i (rows x_i, y_i, p_i, from its
 quaternion, Eq. 2.41) and touches joint i at r_i - l p_i and joint i+1 at r_i + l p_i; joints 1..N_seg-1 are
-internal. Arrays here carry a leading fibre axis: (F, N_seg, ...) for segments, (F, N_seg - 1, ...) for joints,
+internal. Arrays here carry a leading fiber axis: (F, N_seg, ...) for segments, (F, N_seg - 1, ...) for joints,
 where joint index k = 0..N_seg-2 is the thesis's joint k+1 (between segments k and k+1).
 
 Units: lengths in b, forces in F_s = 6 pi eta0 b l / t_s, torques in T_s = 8 pi eta0 l^3 / t_s, with l the segment
@@ -16,7 +16,7 @@ Corrections to the thesis (docs/thesis_code.md, Sec. 4):
   X_{i+1} acts at +l p_i and -X_i at -l p_i.
 * The bend and twist deviations use atan2(|a x b|, a.b) and the torque -k theta (a x b)/|a x b| is written as
   -k (theta / sin theta) (a x b), which is smooth at theta = 0. The original code had a dead zone
-  (no torque for a.b > 1 - 1e-6, i.e. deviations below 1.4 mrad), so fibres never relaxed fully.
+  (no torque for a.b > 1 - 1e-6, i.e. deviations below 1.4 mrad), so fibers never relaxed fully.
 * Eq. 4.4's attraction is constant (F_att) for overlapping surfaces h <= 0 (used here), unlike Eq. 2.28.
 """
 from __future__ import annotations
@@ -67,12 +67,12 @@ Measured critical dt / straight-chain prediction (tests/test_flexible_stability.
 
 def chain_mode_factor(segments: int) -> float:
     """4 sin^2(pi (N_seg - 1) / (2 N_seg)): the largest eigenvalue of the nearest-neighbour coupling of the joint
-    springs along a chain of N_seg segments (the path-graph Laplacian); 2 for two segments, -> 4 for long fibres."""
+    springs along a chain of N_seg segments (the path-graph Laplacian); 2 for two segments, -> 4 for long fibers."""
     return 4.0 * math.sin(math.pi * (segments - 1) / (2.0 * segments)) ** 2
 
 
 def elastic_stability_limit(stiffness: float, segments: int, bend_angle: float, res: ResistanceFunctions) -> float:
-    """The largest dt* (t_s) at which the explicit AB2 step damps every bending and twisting mode of a fibre.
+    """The largest dt* (t_s) at which the explicit AB2 step damps every bending and twisting mode of a fiber.
 
     Linearised about a straight equilibrium shape, the twist of segment i obeys d(phi_i)/dt = -(k_t / X^C) (2 phi_i
     - phi_(i-1) - phi_(i+1)) (restoring torques of Eqs. 2.48-2.49 on a segment of axial rotational resistance X^C),
@@ -81,7 +81,7 @@ def elastic_stability_limit(stiffness: float, segments: int, bend_angle: float, 
     AB2 (y_(n+1) = y_n + dt (3/2 f_n - 1/2 f_(n-1))) on y' = -lambda y is stable for lambda dt < 1, hence
     dt_max = 1 / (chain_mode_factor max(k_t / X^C, k_b / Y^C)), times BENT_SHAPE_MARGIN for a bent shape. Beyond
     it the deviations do not run away to NaN: they grow until the angles wrap and then stay large, so a run would
-    write wrong fibres without failing; the scene therefore rejects such a dt (flexible_scene.build_flexible_scene).
+    write wrong fibers without failing; the scene therefore rejects such a dt (flexible_scene.build_flexible_scene).
     """
     k_b = bending_constant(stiffness, segments)
     rate = chain_mode_factor(segments) * max(TWIST_TO_BEND * k_b / res.X_C, k_b / res.Y_C)
@@ -125,7 +125,7 @@ def contact_stability_limit(f_rep: float, a_rep: float, f_att: float, a_att: flo
 
     Linearised at h_eq the normal force changes by -k dh, k = (a_rep - 2 a_att h_eq) F_att e^(-a_att h_eq^2), and
     two free segments pushed at their centres close the gap at 2 / Y^A per unit force: lambda = 2 k / Y^A, stable
-    for lambda dt < 1. The joints of real fibres only lower that mobility (two crossed fibres at A_N = 50 stay put
+    for lambda dt < 1. The joints of real fibers only lower that mobility (two crossed fibers at A_N = 50 stay put
     at 1.3x this dt), while a contact near a segment end adds lever-arm rotation (up to 0.75 / Y^C per segment).
     Beyond the limit the gap oscillates about h_eq without any overlap, so no run check can see it. Infinite
     without attraction or without a separation where the forces balance."""
@@ -152,9 +152,9 @@ def equilibrium_rotation(bend_angle: float, twist_angle: float) -> np.ndarray:
 
 
 def chain_frames(first: np.ndarray, r_eq: np.ndarray, segments: int) -> np.ndarray:
-    """Frames (rows x, y, p) of every segment of fibres in their equilibrium shape: R_i = R_eq R_(i-1).
+    """Frames (rows x, y, p) of every segment of fibers in their equilibrium shape: R_i = R_eq R_(i-1).
 
-    first : (F, 3, 3) frame of segment 0 of each fibre; returns (F, segments, 3, 3).
+    first : (F, 3, 3) frame of segment 0 of each fiber; returns (F, segments, 3, 3).
     """
     out = np.empty(first.shape[:-2] + (segments, 3, 3))
     out[..., 0, :, :] = first
@@ -192,7 +192,7 @@ def quaternion_from_matrix(R: np.ndarray) -> np.ndarray:
 
 
 def self_overlap(bend_angle: float, twist_angle: float, segments: int, half_length: float) -> tuple[float, int, int]:
-    """Smallest surface separation h between non-adjacent segments of a fibre in its equilibrium shape, and the pair.
+    """Smallest surface separation h between non-adjacent segments of a fiber in its equilibrium shape, and the pair.
 
     Returns (inf, -1, -1) for fewer than three segments. A negative h means the shape overlaps itself (a ring).
     """
@@ -211,7 +211,7 @@ def self_overlap(bend_angle: float, twist_angle: float, segments: int, half_leng
 
 # ---- regrowth (Eqs. 2.123-2.126) -------------------------------------------------------------------------------
 def joint_offsets(p: np.ndarray, half_length: float) -> np.ndarray:
-    """Segment centres relative to their fibre's centre of mass for axes p (F, N, 3) (Eqs. 2.125-2.126).
+    """Segment centres relative to their fiber's centre of mass for axes p (F, N, 3) (Eqs. 2.125-2.126).
 
     Each joint joins r_(i-1) + l p_(i-1) and r_i - l p_i, so r_i - r_(i-1) = l (p_(i-1) + p_i); the offsets are
     shifted so that they average to zero (Eq. 2.124).
@@ -222,12 +222,12 @@ def joint_offsets(p: np.ndarray, half_length: float) -> np.ndarray:
 
 
 def regrow(center_of_mass: np.ndarray, p: np.ndarray, half_length: float) -> np.ndarray:
-    """Segment centres (F, N, 3) of fibres regrown from their centres of mass (F, 3) (Eqs. 2.125-2.126)."""
+    """Segment centres (F, N, 3) of fibers regrown from their centres of mass (F, 3) (Eqs. 2.125-2.126)."""
     return center_of_mass[..., None, :] + joint_offsets(p, half_length)
 
 
 def joint_gaps(center: np.ndarray, p: np.ndarray, half_length: float) -> np.ndarray:
-    """|r_(i-1) + l p_(i-1) - (r_i - l p_i)| per joint (F, N-1): zero for an inextensible fibre (Eq. 2.29)."""
+    """|r_(i-1) + l p_(i-1) - (r_i - l p_i)| per joint (F, N-1): zero for an inextensible fiber (Eq. 2.29)."""
     gap = center[..., :-1, :] + half_length * p[..., :-1, :] - center[..., 1:, :] + half_length * p[..., 1:, :]
     return np.linalg.norm(gap, axis=-1)
 
@@ -288,7 +288,7 @@ def segment_joint_torques(Y: np.ndarray) -> np.ndarray:
 
 
 def elastic_energy(theta: np.ndarray, phi: np.ndarray, k_b: float, k_t: float) -> np.ndarray:
-    """E_elas per fibre = 1/2 sum_joints [k_b theta^2 + k_t phi^2] (Eq. 4.11) for deviations (F, N-1), in T_s x rad."""
+    """E_elas per fiber = 1/2 sum_joints [k_b theta^2 + k_t phi^2] (Eq. 4.11) for deviations (F, N-1), in T_s x rad."""
     return 0.5 * (k_b * np.sum(theta * theta, axis=-1) + k_t * np.sum(phi * phi, axis=-1))
 
 
@@ -362,7 +362,7 @@ def joint_virial(p: np.ndarray, X: np.ndarray, half_length: float) -> np.ndarray
     """sum over joints of (r_k - r_(k-1)) X_k (3, 3) in b F_s: the joints' part of -sum_i r_i F_i (Eq. 2.128).
 
     Segment k-1 gets +X_k and segment k gets -X_k, so -sum r F = sum (r_k - r_(k-1)) X_k with
-    r_k - r_(k-1) = l (p_(k-1) + p_k); fibres are contiguous, so no periodic image enters.
+    r_k - r_(k-1) = l (p_(k-1) + p_k); fibers are contiguous, so no periodic image enters.
     """
     d = half_length * (p[:, :-1] + p[:, 1:])
     return np.einsum("fja,fjb->ab", d, X)

@@ -1,4 +1,4 @@
-"""Simple shear and the rigid-fibre kinematics in it (thesis Eqs. 2.66-2.72).
+"""Simple shear and the rigid-fiber kinematics in it (thesis Eqs. 2.66-2.72).
 
 U = shear_rate z e_x (x flow, y vorticity, z gradient), Omega = (0, shear_rate/2, 0),
 E = shear_rate/2 (e_x e_z + e_z e_x), velocity gradient G[a, b] = dU_b/dx_a with G[2, 0] = shear_rate.

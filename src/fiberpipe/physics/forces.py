@@ -76,9 +76,9 @@ def relaxed_force_magnitude(h: np.ndarray, f_rep: float, a_rep: float, f_att: fl
 
 def contact_normal_mobility(p: np.ndarray, lever: np.ndarray, normal: np.ndarray, trans_mobility: tuple[float, float],
                             rot_mobility: tuple[float, float], torque_factor: float) -> np.ndarray:
-    """Normal velocity of a fibre's contact point per unit normal force there, b/t_s per F_s.
+    """Normal velocity of a fiber's contact point per unit normal force there, b/t_s per F_s.
 
-    A force f n at the point lever*p moves the centre by A*^-1 f n and turns the fibre by C*^-1 (torque_factor f
+    A force f n at the point lever*p moves the centre by A*^-1 f n and turns the fiber by C*^-1 (torque_factor f
     w), w = lever p x n (Eqs. 2.66-2.67), so the point's velocity along n is f (n.A*^-1.n + torque_factor w.C*^-1.w).
     ``trans_mobility``, ``rot_mobility``: (perpendicular, parallel) coefficients as RigidModel holds them.
     """

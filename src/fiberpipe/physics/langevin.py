@@ -1,6 +1,6 @@
 """Exact one-step update of an Ornstein-Uhlenbeck velocity and its displacement (inertial model, appendix A).
 
-For each body axis k of a fibre with mass m (or moment of inertia I) and drag A_k (or C_k), the Langevin
+For each body axis k of a fiber with mass m (or moment of inertia I) and drag A_k (or C_k), the Langevin
 equation m dv = [A_k (v_target - v)] dt + sqrt(2 k_B T A_k) dW has, over a step dt with the orientation and the
 target velocity frozen (gamma = A_k/m, c = exp(-gamma dt)),
 
@@ -44,7 +44,7 @@ def moments_of_inertia(mass: float, aspect_ratio: float) -> tuple[float, float]:
 
 
 def relaxation_times(mass: float, aspect_ratio: float) -> dict[str, float]:
-    """Momentum relaxation times (in t_s) of a free fibre: m*/X^A, m*/Y^A (translation along / across the axis)
+    """Momentum relaxation times (in t_s) of a free fiber: m*/X^A, m*/Y^A (translation along / across the axis)
     and I_perp*/Y^C (tumbling), from the drags of Eqs. A.9-A.10; all 0 without inertia."""
     from .resistance import resistance_functions
 

@@ -1,6 +1,6 @@
-"""Counter-based Gaussian noise: Philox4x32-10 keyed by (seed, replica), counted by (fibre, step, block).
+"""Counter-based Gaussian noise: Philox4x32-10 keyed by (seed, replica), counted by (fiber, step, block).
 
-Every Brownian number is a pure function of (seed, replica, step, fibre, component), so a resumed run draws
+Every Brownian number is a pure function of (seed, replica, step, fiber, component), so a resumed run draws
 exactly the numbers an uninterrupted one would, and the CUDA kernels (kernels/philox.cuh) can produce the very
 same stream for parity tests. Uniforms are (x + 0.5) / 2^32 from each 32-bit word; normals come from the
 Box-Muller transform in float64. Reference: Salmon et al., "Parallel random numbers: as easy as 1, 2, 3" (SC11).
@@ -55,7 +55,7 @@ def box_muller(words: np.ndarray) -> np.ndarray:
 def brownian_normals(seed: int, replica: int, step: int, n_fibers: int, n_blocks: int = 2) -> np.ndarray:
     """Standard normals for one step of one replica: shape (n_fibers, 4 * n_blocks).
 
-    Counter = (fibre, step mod 2^32, step div 2^32, block); key = (seed, replica). The rigid model uses the
+    Counter = (fiber, step mod 2^32, step div 2^32, block); key = (seed, replica). The rigid model uses the
     first six columns: sigma_F (0:3) and sigma_T (3:6) of Eqs. 2.74-2.77.
     """
     fibers = np.arange(n_fibers, dtype=np.uint32)

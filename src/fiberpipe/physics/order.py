@@ -1,6 +1,6 @@
 """The nematic order tensor and parameter, once (thesis Eqs. 2.136 and 3.22 as corrected in analysis/order.py).
 
-Q = <p p> - I/3 over the fibres, S = (3/2) q_1 with q_1 its largest eigenvalue: S = 1 for perfect alignment and
+Q = <p p> - I/3 over the fibers, S = (3/2) q_1 with q_1 its largest eigenvalue: S = 1 for perfect alignment and
 ~N^(-1/2) for N isotropic axes. Used by the in-run series of every backend, the order analysis and the plots.
 """
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 
 
 def q_tensor(p: np.ndarray) -> np.ndarray:
-    """Q = <p p> - I/3 over the fibre axis (second to last) of unit vectors p (..., N, 3); returns (..., 3, 3)."""
+    """Q = <p p> - I/3 over the fiber axis (second to last) of unit vectors p (..., N, 3); returns (..., 3, 3)."""
     p = np.asarray(p, dtype=float)
     return np.einsum("...na,...nb->...ab", p, p) / p.shape[-2] - np.eye(3) / 3.0
 

@@ -1,6 +1,6 @@
-"""Euler parameters (unit quaternions) and the fibre frame (thesis Sec. 2.10, Eqs. 2.35-2.47).
+"""Euler parameters (unit quaternions) and the fiber frame (thesis Sec. 2.10, Eqs. 2.35-2.47).
 
-R (Eq. 2.41) maps lab vectors to the body frame; its rows are the body axes x_hat, y_hat and the fibre axis p
+R (Eq. 2.41) maps lab vectors to the body frame; its rows are the body axes x_hat, y_hat and the fiber axis p
 in lab coordinates. The rate q_dot = 1/2 W(q)^T omega (Eqs. 2.46-2.47) takes omega in the lab frame; it is the
 same vector as the body-frame route of the thesis's code (omega_b = R omega), checked by
 tests/test_quaternion.py against p_dot = omega x p.
@@ -25,7 +25,7 @@ def rotation_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def axis(q: np.ndarray) -> np.ndarray:
-    """The fibre axis p: third row of R (Eq. 2.41), renormalised against round-off."""
+    """The fiber axis p: third row of R (Eq. 2.41), renormalised against round-off."""
     q0, q1, q2, q3 = np.moveaxis(q, -1, 0)
     p = np.stack([2 * (q1 * q3 + q0 * q2), 2 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3], axis=-1)
     return p / np.linalg.norm(p, axis=-1, keepdims=True)
@@ -52,7 +52,7 @@ def normalise(q: np.ndarray) -> np.ndarray:
 
 
 def from_axis(p: np.ndarray) -> np.ndarray:
-    """A unit quaternion whose fibre axis is p: the shortest rotation taking e_z to p, about k = e_z x p.
+    """A unit quaternion whose fiber axis is p: the shortest rotation taking e_z to p, about k = e_z x p.
 
     With R of Eq. 2.41, q = (cos(a/2), sin(a/2) k_hat) with a = angle(e_z, p) gives axis(q) = p; for
     p = -e_z any perpendicular k works and e_x is used.

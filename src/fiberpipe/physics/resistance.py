@@ -91,7 +91,7 @@ def apply_transversely_isotropic(perpendicular: float, parallel: float, p: np.nd
 
 
 def short_time_diffusivities(aspect_ratio: float, rotational_diffusivity: float = 1.0) -> dict[str, float]:
-    """Isolated-fibre D_par0, D_perp0, D_T0 (b^2/t_s) and D_R0 (1/t_s) for D_R* = D_R t_s: Stokes-Einstein with the
+    """Isolated-fiber D_par0, D_perp0, D_T0 (b^2/t_s) and D_R0 (1/t_s) for D_R* = D_R t_s: Stokes-Einstein with the
     resistance functions, D = k_B T / resistance, and k_B T t_s / (8 pi eta0 l^3) = Y^C D_R* (Eq. 2.62)."""
     rf = resistance_functions(aspect_ratio)
     rp2 = float(aspect_ratio) ** 2

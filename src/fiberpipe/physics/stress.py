@@ -1,6 +1,6 @@
-"""Particle stress of a rigid-fibre suspension (thesis Sec. 2.15.4 and 3.2.3, Eqs. 2.127-2.131, 3.12-3.18).
+"""Particle stress of a rigid-fiber suspension (thesis Sec. 2.15.4 and 3.2.3, Eqs. 2.127-2.131, 3.12-3.18).
 
-Dimensionless stress sigma t_s / eta0, lengths in b, forces in F_s, for N fibres in a box of volume V* (b^3):
+Dimensionless stress sigma t_s / eta0, lengths in b, forces in F_s, for N fibers in a box of volume V* (b^3):
 
 * Interparticle virial, -(1/V) sum_i r_i F_i (Eq. 2.128). Correction to the thesis: in a periodic box the sum
   must be taken over pairs with minimum-image separations, sum_i r_i F_i = -sum_pairs r_ij F_ij with
@@ -107,8 +107,8 @@ def spheroid_stresslet_bracket(p: np.ndarray, p_dot: np.ndarray, velocity_gradie
     d2 = E + 0.5 * eye * pEp[:, None, None] - sym + 0.5 * pp * pEp[:, None, None]
     slip = Wp - p_dot
     rot = p[:, :, None] * slip[:, None, :] + slip[:, :, None] * p[:, None, :]
-    per_fibre = (5.0 / 3.0) * (res.X_M * d0 + res.Y_M * d1 + res.Z_M * d2) + res.Y_H * rot
-    return np.sum(per_fibre, axis=0)
+    per_fiber = (5.0 / 3.0) * (res.X_M * d0 + res.Y_M * d1 + res.Z_M * d2) + res.Y_H * rot
+    return np.sum(per_fiber, axis=0)
 
 
 def stresslet_prefactor(form: str, aspect_ratio: float, volume: float) -> float:
@@ -156,7 +156,7 @@ def brownian_stress(p: np.ndarray, aspect_ratio: float, coefficient: float, rota
 
 def torque_free_spheroid_stress(m2: np.ndarray, m4: np.ndarray, velocity_gradient: np.ndarray, res,
                                 rotational_diffusivity: float) -> np.ndarray:
-    """Mean particle stress of torque-free Brownian spheroids per fibre, in units of 4 pi eta0 l^3 / t_s (3, 3).
+    """Mean particle stress of torque-free Brownian spheroids per fiber, in units of 4 pi eta0 l^3 / t_s (3, 3).
 
     From the orientation moments m2 = <pp> (3, 3) and m4 = <pppp> (3, 3, 3, 3) alone (dilute theory, no
     interactions): the ``spheroid`` stresslet with the Jeffery rate p_dot = W.p + lambda (E.p - pp.E.p), which

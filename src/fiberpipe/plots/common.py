@@ -128,7 +128,7 @@ def value_ci(ds: xr.Dataset, name: str) -> tuple[float, float]:
 
 def scalar_ci(ds: xr.Dataset, name: str) -> tuple[float, float]:
     """Estimate and 95% half-width of a per-run scalar (diffusivities): a t interval over runs with two or more
-    runs, else t_{0.975, groups-1} times the run's own standard error (from fibre groups)."""
+    runs, else t_{0.975, groups-1} times the run's own standard error (from fiber groups)."""
     runs = ds.sizes.get("run", 1)
     if runs >= 2 and f"{name}_mean" in ds and f"{name}_ci95" in ds:
         return float(ds[f"{name}_mean"].values), float(ds[f"{name}_ci95"].values)
@@ -364,7 +364,7 @@ def orientation_colours(p: np.ndarray) -> np.ndarray:
 
 
 def draw_rods(ax, frame: dict, *, linewidth: float | None = None, title: str = "") -> None:
-    """3-D rendering of the fibres as segments centre +- l p, coloured by orientation (Line3DCollection)."""
+    """3-D rendering of the fibers as segments centre +- l p, coloured by orientation (Line3DCollection)."""
     from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
     c, p, box, l = frame["center"], frame["orientation"], frame["box"], frame["half_length"]

@@ -1,4 +1,4 @@
-"""Fig. 3.2: long-time D_T* and D_R* (normalised by the isolated-fibre values) against phi at r_p = 5.
+"""Fig. 3.2: long-time D_T* and D_R* (normalised by the isolated-fiber values) against phi at r_p = 5.
 
 D_R from the aftereffect operator (Eq. 3.21: Tr <R> = 3 exp(-2 D_R t)) assumes an isotropic state; where the run is
 orientationally ordered (<S> above the isotropic limit of analysis.phase, 0.22) the decay of Tr <R> measures the

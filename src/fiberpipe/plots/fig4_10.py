@@ -1,4 +1,4 @@
-"""Fig. 4.10: surface separation <h> of segment pairs of different fibres in contact (h < h_nor), at rest at the
+"""Fig. 4.10: surface separation <h> of segment pairs of different fibers in contact (h < h_nor), at rest at the
 end of the runs, against A_N for each mu: (a) DR with the mechanical-equilibrium separation of Eq. 4.4 (crosses),
 (b) Delta h = h_DR - h_ND, (c) the DR histogram of h at the largest A_N with h_eq marked."""
 from __future__ import annotations

@@ -1,5 +1,5 @@
-"""Fig. 4.8: fibres in the largest cluster, <S>/N_fib, against A_N for each mu: (a) never dried (1200-1500),
-(b) dried and rehydrated (t4-t5); clusters are fibres connected through segment pairs closer than h_nor."""
+"""Fig. 4.8: fibers in the largest cluster, <S>/N_fib, against A_N for each mu: (a) never dried (1200-1500),
+(b) dried and rehydrated (t4-t5); clusters are fibers connected through segment pairs closer than h_nor."""
 from __future__ import annotations
 
 from . import chapter4
@@ -16,4 +16,4 @@ def plot(inp: c.FigureInput, args) -> None:
         chapter4.plot_against_attraction(ax, rows, f"largest_fraction_{w}", rf"$\langle S_{{{w}}} \rangle / N_{{fib}}$", title)
         ax.set_ylim(0, 1.05)
     fig.suptitle(inp.title, fontsize=10)
-    chapter4.finish(fig, args, rows, inp, "S: fibres of the largest cluster in each frame", thesis="fig4_8")
+    chapter4.finish(fig, args, rows, inp, "S: fibers of the largest cluster in each frame", thesis="fig4_8")

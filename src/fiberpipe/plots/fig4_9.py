@@ -1,4 +1,4 @@
-"""Fig. 4.9: DR clusters holding at least 80 % of the fibres, against A_N for each mu: (a) radius of gyration
+"""Fig. 4.9: DR clusters holding at least 80 % of the fibers, against A_N for each mu: (a) radius of gyration
 R_g / L_box (R_g = sqrt(tr G_y), Eq. 4.13), (b) volume V / L_box^3 (V = 12^(3/2) sqrt(det G_y), the cuboid of the
 same gyration tensor); frames of t4-t5 whose largest cluster is smaller are left out (no point: none qualified)."""
 from __future__ import annotations

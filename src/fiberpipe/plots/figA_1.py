@@ -1,8 +1,8 @@
-"""Fig. A.1: D_T* and D_R* of dilute fibres at rest against the reduced mass m* (inertial model, appendix A).
+"""Fig. A.1: D_T* and D_R* of dilute fibers at rest against the reduced mass m* (inertial model, appendix A).
 
 Against the exact inertialess values (D* = 1: the resistance-function diffusivities the analysis normalises by),
 the measured inertialess run of the same scene, and the Langevin prediction of what the analysis's fits give for
-free fibres of mass m* over the same lag windows (fiberpipe.analysis.diffusion.inertial_fit).
+free fibers of mass m* over the same lag windows (fiberpipe.analysis.diffusion.inertial_fit).
 """
 from __future__ import annotations
 

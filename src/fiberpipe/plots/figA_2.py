@@ -1,6 +1,6 @@
 """Fig. A.2: D_T* and D_R* against the number density nL^3 (Eq. 2.122), inertial (one m*) and inertialess model.
 
-The exact inertialess value of an isolated fibre (D* = 1) and the Langevin prediction for an isolated fibre of
+The exact inertialess value of an isolated fiber (D* = 1) and the Langevin prediction for an isolated fiber of
 the same m* over the analysis's fit windows (fiberpipe.analysis.diffusion.inertial_fit) mark the dilute limit.
 """
 from __future__ import annotations
@@ -32,9 +32,9 @@ def plot(inp: c.FigureInput, args) -> None:
             x = np.array([r["nL3"] for r in rows]) * (1.04 if name == "inertial" else 1.0)  # side by side
             c.errorbar(ax, x, [r[key] for r in rows], np.array([r[key + "_ci95"] for r in rows]),
                        markerfacecolor="none", **styles[name])
-        ax.axhline(1.0, color="k", lw=0.9, label="isolated fibre, inertialess (exact)")
+        ax.axhline(1.0, color="k", lw=0.9, label="isolated fiber, inertialess (exact)")
         ax.axhline(dilute[key.replace("_star", "_norm")], color="tab:red", lw=0.8, ls=":",
-                   label=f"isolated fibre, $m^* = {mass:g}$ (Langevin, these fits)")
+                   label=f"isolated fiber, $m^* = {mass:g}$ (Langevin, these fits)")
         ax.set_xscale("log")
         ticks = [r["nL3"] for r in series["inertialess"]]
         ax.set_xticks(ticks, [f"{x:g}" for x in ticks])

@@ -321,7 +321,7 @@ ENTRIES: dict[str, list[Entry]] = {
               Trend("peclet", "S", "increases", by="panel")),
         Entry("<S>", "(a) r_p = 50, phi = 0.031, largest Pe", "plateau about 0.9", "Sec. 3.3.3, on Fig. 3.6a",
               Value("S", 0.9, {"panel": "(a)", "peclet": "max"}, tol=0.05, requires={"aspect_ratio": 50})),
-        Entry("<S>(a) - <S>(b)", "1 <= Pe <= 1e5", "larger for the longer fibres (a)", "Sec. 3.3.3, on Fig. 3.6",
+        Entry("<S>(a) - <S>(b)", "1 <= Pe <= 1e5", "larger for the longer fibers (a)", "Sec. 3.3.3, on Fig. 3.6",
               Trend("aspect_ratio", "S", "increases", {"peclet": (1, 1e5)}, by="peclet")),
     ],
     "fig3_7": [
