@@ -65,3 +65,51 @@ def inertial_scene(**kw):
                 init="random", output=dict(every=1e-2, series_every=10), seed=11, mass=1e-2)
     base.update(kw)
     return build_scene(base)
+
+
+RESUME_VARIABLES = ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S")
+
+
+def check_resume_is_exact(config: dict, tmp_path, crash_step: int = 200, names=RESUME_VARIABLES, tol: float = 1e-12) -> None:
+    """Run ``config`` through simulation.run whole, and crashed at ``crash_step`` then resumed: the two files are
+    bitwise equal in ``names``, and within ``tol`` of the same config on the NumPy backend."""
+    import netCDF4
+    import pytest
+
+    from fiberpipe.simulation import run
+
+    class Crash(Exception):
+        pass
+
+    def crash(step, total):
+        if step >= crash_step:
+            raise Crash
+
+    scene = build_scene(config)
+    whole, resumed, reference = tmp_path / "whole.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
+    run(scene, whole)
+    with pytest.raises(Crash):
+        run(scene, resumed, progress=crash)
+    run(scene, resumed, resume=True)
+    run(build_scene({**config, "backend": "numpy"}), reference)
+    with netCDF4.Dataset(whole) as a, netCDF4.Dataset(resumed) as b, netCDF4.Dataset(reference) as c:
+        for name in names:
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= tol, name
+
+
+def fiber_at_rest_in_its_equilibrium_shape():
+    """(scene, state): one linked fiber of 5 segments built exactly in its equilibrium shape (bend 0.6, twist 0.3),
+    at rest (no flow, no contacts): any backend must keep it there to round-off."""
+    from fiberpipe.engine.flexible import FlexibleState
+    from fiberpipe.physics import flexible as fx
+    from fiberpipe.scene import load_scene
+
+    sc = load_scene({"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "box": [200.0] * 3, "allow_small_box": True,
+                     "n_fibers": 1, "bend_angle": 0.6, "twist_angle": 0.3, "shear_rate": 0.0, "dt": 1e-3, "t_end": 1.0})  # fmt: skip
+    p = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
+    x = np.cross([0.0, 1.0, 0.0], p)
+    x /= np.linalg.norm(x)
+    frames = fx.chain_frames(np.stack([x, np.cross(p, x), p])[None], fx.equilibrium_rotation(0.6, 0.3), 5)
+    q = fx.quaternion_from_matrix(frames).reshape(1, -1, 4)
+    return sc, FlexibleState.fresh(np.array([[[3.0, -2.0, 1.0]]]), q, np.array([sc.box]), sc.segment_half_length)

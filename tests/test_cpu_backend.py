@@ -18,10 +18,9 @@ from fiberpipe.models import backend_for, resolve
 from fiberpipe.backends.numpy_backend import NumpyBackend
 from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
-from fiberpipe.simulation import run
 from fiberpipe.scene import ConfigError, build_scene, load_scene
 from conftest import run_with_threads
-from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
+from parity import check_resume_is_exact, compare_records, compare_states, inertial_scene, rel, sheared_start
 
 
 def _cells_scene(**kw):
@@ -241,31 +240,8 @@ SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt
              output=dict(every=0.001, series_every=50), seed=11, backend="cpu")
 
 
-class Crash(Exception):
-    pass
-
-
 def test_resume_is_exact_and_equals_numpy(cpu, tmp_path):
-    import netCDF4
-
-    scene = build_scene(SMALL)
-    ref = tmp_path / "ref.nc"
-    run(scene, ref)
-    out = tmp_path / "crash.nc"
-
-    def crash_after_two_frames(step, total):
-        if step >= 200:
-            raise Crash
-
-    with pytest.raises(Crash):
-        run(scene, out, progress=crash_after_two_frames)
-    run(scene, out, resume=True)
-    reference = tmp_path / "numpy.nc"
-    run(build_scene({**SMALL, "backend": "numpy"}), reference)
-    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
-        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S"):
-            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
-            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+    check_resume_is_exact(SMALL, tmp_path)
 
 
 def test_auto_and_cpu_resolve(cpu):
@@ -281,25 +257,7 @@ def test_auto_and_cpu_resolve(cpu):
 
 def test_inertial_resume_is_exact_and_equals_numpy(cpu, tmp_path):
     """Velocities and angular velocities are checkpointed: a crashed and resumed inertial run is bit-identical."""
-    import netCDF4
-
-    config = {**SMALL, "mass": 1e-2}
-    scene = build_scene(config)
-    ref, out, reference = tmp_path / "ref.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
-    run(scene, ref)
-
-    def crash_after_two_frames(step, total):
-        if step >= 200:
-            raise Crash
-
-    with pytest.raises(Crash):
-        run(scene, out, progress=crash_after_two_frames)
-    run(scene, out, resume=True)
-    run(build_scene({**config, "backend": "numpy"}), reference)
-    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
-        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_order_S"):
-            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
-            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+    check_resume_is_exact({**SMALL, "mass": 1e-2}, tmp_path)
 
 
 def test_no_compiler_falls_back_to_numpy_with_one_notice(monkeypatch, tmp_path):

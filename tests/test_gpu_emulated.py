@@ -26,7 +26,7 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.scene import build_scene
 from fiberpipe.backends.rigid_layout import RP_FORCE_UNIT, RP_MAX_TURN_COS
-from parity import compare_records, compare_states, inertial_scene, rel, sheared_start
+from parity import check_resume_is_exact, compare_records, compare_states, inertial_scene, rel, sheared_start
 
 pytestmark = pytest.mark.slow
 
@@ -329,31 +329,9 @@ def test_inertial_list_overflow_replay_keeps_the_velocities(cupy_backend):
 def test_inertial_resume_is_exact(cupy_backend, tmp_path):
     """Through simulation.run on the (emulated) cupy backend: a crashed and resumed inertial run equals the
     uninterrupted one bit for bit (velocities and angular velocities are in the checkpoint) and NumPy to 1e-12."""
-    import netCDF4
-
-    from fiberpipe.simulation import run
-
-    class Crash(Exception):
-        pass
-
     config = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-4, t_end=0.03, mass=1e-2,
                   output=dict(every=0.01, series_every=50), seed=11, backend="cupy", precision="float64")
-    scene = build_scene(config)
-    ref, out, reference = tmp_path / "ref.nc", tmp_path / "crash.nc", tmp_path / "numpy.nc"
-    run(scene, ref)
-
-    def crash_after_two_frames(step, total):
-        if step >= 200:
-            raise Crash
-
-    with pytest.raises(Crash):
-        run(scene, out, progress=crash_after_two_frames)
-    run(scene, out, resume=True)
-    run(build_scene({**config, "backend": "numpy"}), reference)
-    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
-        for name in ("center", "quaternion", "unwrapped_center", "series_stress"):
-            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
-            assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+    check_resume_is_exact(config, tmp_path, names=("center", "quaternion", "unwrapped_center", "series_stress"))
 
 
 def test_per_replica_force_units_of_the_thermal_law(cupy_backend):

@@ -19,12 +19,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from parity import fiber_at_rest_in_its_equilibrium_shape
 from conftest import require_cuda
 
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.errors import BlowUp
-from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
-from fiberpipe.physics import flexible as fx
+from fiberpipe.engine.flexible import initial_flexible_state
 from fiberpipe.scene import load_scene
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "validation"))
@@ -125,14 +126,7 @@ def test_a_sheared_attracting_frictional_run_follows_numpy(gpu_flexible):
 
 
 def test_equilibrium_shape_is_kept_at_rest(gpu_flexible):
-    sc = load_scene({"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "box": [200.0] * 3, "allow_small_box": True,
-                     "n_fibers": 1, "bend_angle": 0.6, "twist_angle": 0.3, "shear_rate": 0.0, "dt": 1e-3, "t_end": 1.0})  # fmt: skip
-    p = np.array([1.0, 2.0, 3.0]) / np.sqrt(14.0)
-    x = np.cross([0.0, 1.0, 0.0], p)
-    x /= np.linalg.norm(x)
-    frames = fx.chain_frames(np.stack([x, np.cross(p, x), p])[None], fx.equilibrium_rotation(0.6, 0.3), 5)
-    q = fx.quaternion_from_matrix(frames).reshape(1, -1, 4)
-    st = FlexibleState.fresh(np.array([[[3.0, -2.0, 1.0]]]), q, np.array([sc.box]), sc.segment_half_length)
+    sc, st = fiber_at_rest_in_its_equilibrium_shape()
     dev = gpu_flexible.CupyFlexibleBackend(sc, st)
     assert float(dev.model.elastic_energy(dev._eval[0]).sum()) < 1e-20
     dev.advance(500)
