@@ -30,6 +30,7 @@ import numpy as np
 import xarray as xr
 
 from .. import space
+from ..physics.forces import CONTACT_CUTOFF
 from .base import (
     FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive, row_half_length,
 )
@@ -121,7 +122,7 @@ def cluster_frame(seg_center, seg_orientation, fiber, n_fibers: int, box, offset
     }  # fmt: skip
 
 
-def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_cut: float = 0.66, fiber=None,
+def find_clusters(center, orientation, box, le_offset, *, half_length: float, h_cut: float = CONTACT_CUTOFF, fiber=None,
                   min_size: int = 2, major_fraction: float = 0.8, time=None) -> xr.Dataset:  # fmt: skip
     """Per-frame cluster tables for segment centres and axes (frames, M, 3) with fiber index (M,) per segment.
 

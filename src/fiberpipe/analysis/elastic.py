@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
+from ..physics.forces import CONTACT_CUTOFF
+
 from .base import (
     FRAME_PARAMETERS, AnalysisError, FrameAnalysis, Parameter, count, default_cutoff, positive, row_half_length,
 )
@@ -67,7 +69,7 @@ def separation_histogram(h, *, h_max: float, bins: int = 50, h_min: float = -1.0
     return np.histogram(np.asarray(h, dtype=float), bins=edges)[0], edges
 
 
-def contact_separations(center, orientation, box, le_offset, *, half_length: float, h_max: float = 0.66,
+def contact_separations(center, orientation, box, le_offset, *, half_length: float, h_max: float = CONTACT_CUTOFF,
                         bins: int = 50, h_min: float = -1.0, fiber=None, time=None) -> xr.Dataset:  # fmt: skip
     """Per-frame histogram of surface separations h < h_max of segment pairs (frames, M, 3 inputs)."""
     x = np.asarray(center, dtype=float)
