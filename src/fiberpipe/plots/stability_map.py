@@ -20,7 +20,7 @@ import numpy as np
 import xarray as xr
 
 from ..physics.resistance import short_time_diffusivities
-from .common import COLOURS, layout, write_csv
+from .common import COLOURS, FigureInput, layout, write_csv
 
 FAILURE_MARKERS = {"overlap": ("x", "runaway overlap"), "orientation": ("^", "orientation jump"), "nan": ("s", "NaN")}
 STABLE = ("o", "stable at the largest dt tried")
@@ -96,8 +96,8 @@ def plot(ds: xr.Dataset, out: str) -> list[dict]:
     fig.savefig(out, dpi=130)
     plt.close(fig)
     write_csv(str(Path(out).with_suffix(".csv")), table,
-              {"title": "largest stable dt* of AB2 (fiberpipe stability-map)",
-               "scale": f"{ds.attrs.get('steps_per_probe', '')} steps per probe; base scene {ds.attrs.get('base_scene', '')}"})
+              FigureInput("stability_map", [], title="largest stable dt* of AB2 (fiberpipe stability-map)",
+                          scale=f"{ds.attrs.get('steps_per_probe', '')} steps per probe; base scene {ds.attrs.get('base_scene', '')}"))
     return table
 
 
