@@ -10,6 +10,7 @@ Errors are ``YamlInputError`` (a ValueError) with one line naming the file and, 
 """
 from __future__ import annotations
 
+import math
 import re
 from pathlib import Path
 
@@ -100,3 +101,26 @@ def read_file(path) -> object:
         raise YamlInputError(f"{path}: is not UTF-8 text (byte {data[exc.start]:#04x} at offset {exc.start}); a scene"
                              f" file is YAML text") from None  # fmt: skip
     return parse_text(text, str(path))
+
+
+def as_number(value, integer: bool = False):
+    """A number given by a user (``value`` as YAML or the command line gives it): ``(number, "")``, or ``(None,
+    what it must be)``: "number" (text that is plainly a number counts, since PyYAML reads 1e-5 without a dot as
+    text; a boolean does not), "finite", "whole" (with ``integer``). The callers word the error in their own
+    terms (scene keys: ConfigError, analysis parameters: AnalysisError)."""
+    if isinstance(value, str):
+        try:
+            value = float(value)
+        except ValueError:
+            pass
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None, "number"
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an integer beyond the float range
+        finite = False
+    if not finite:
+        return None, "finite"
+    if integer and int(value) != value:
+        return None, "whole"
+    return (int(value) if integer else value), ""

@@ -6,6 +6,7 @@ import copy
 import math
 from dataclasses import dataclass
 
+from . import config_yaml
 from .physics.geometry import CYLINDER_CLOSE_PACKING
 
 ROTATIONAL_TIME_SCALE_BELOW_PECLET = 1e-2
@@ -30,23 +31,10 @@ class ConfigError(ValueError):
 
 def number(cfg: dict, key: str, *, low=None, high=None, low_open=False, integer=False, path=None) -> float:
     name = path or key
-    value = cfg[key]
-    if isinstance(value, str):
-        # PyYAML reads 1e-5 (no dot) as a string: accept any text that is plainly a number
-        try:
-            value = float(value)
-        except ValueError:
-            pass
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ConfigError(name, f"must be a number, got {value!r}")
-    try:
-        finite = math.isfinite(value)
-    except OverflowError:  # an integer beyond the float range
-        finite = False
-    if not finite:
-        raise ConfigError(name, f"must be finite, got {value!r}")
-    if integer and int(value) != value:
-        raise ConfigError(name, f"must be a whole number, got {value!r}")
+    value, wrong = config_yaml.as_number(cfg[key], integer)
+    if wrong:
+        what = {"number": "a number", "finite": "finite", "whole": "a whole number"}[wrong]
+        raise ConfigError(name, f"must be {what}, got {cfg[key]!r}")
     rng = f"{'(' if low_open else '['}{low if low is not None else '-inf'}, {high if high is not None else 'inf'}]"
     if low is not None and (value < low or (low_open and value == low)):
         raise ConfigError(name, f"must be in {rng}, got {value!r}")

@@ -26,7 +26,7 @@ import numpy as np
 import xarray as xr
 import yaml
 
-from .. import __version__
+from .. import __version__, config_yaml
 from ..io.reader import Trajectory, TrajectoryMeta, open_trajectory
 from ..scene import DEFAULTS, FLEXIBLE_DEFAULTS
 from . import statistics
@@ -99,23 +99,16 @@ class Parameter:
                 raise AnalysisError(key, f"must be a non-empty subset of {self.letters!r} such as"
                                          f" {self.letters!r} or {self.letters[1]!r}, got {value!r}")  # fmt: skip
             return value
-        if isinstance(value, str):
-            try:
-                value = float(value)
-            except ValueError:
-                pass
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        number, wrong = config_yaml.as_number(value, base == "int")
+        if wrong == "number":
             article = "an" if base == "int" else "a"
             raise AnalysisError(key, f"must be {article} {base}{' or null' if nullable else ''}, got {value!r}")
-        try:
-            finite = math.isfinite(value)
-        except OverflowError:
-            finite = False
-        if not finite:
+        if wrong == "finite":
             raise AnalysisError(key, f"must be finite, got {value!r}")
-        if base == "int" and int(value) != value:
+        if wrong == "whole":
             raise AnalysisError(key, f"must be a whole number, got {value!r}")
-        out = int(value) if base == "int" else float(value)
+        value = number  # the range message names the number as read, as before
+        out = value if base == "int" else float(value)
         if (self.low is not None and (out < self.low or (self.low_open and out == self.low))) or (
             self.high is not None and out > self.high
         ):
