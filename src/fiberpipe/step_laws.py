@@ -74,12 +74,19 @@ class PlannedStep:
     limits: dict[str, float]
 
 
+def isolated_perpendicular_diffusivity(aspect_ratio: float, peclet: float, brownian: bool = True) -> float:
+    """D_perp* of an isolated fiber in the scene's time unit (0 without Brownian motion): what the Brownian
+    stability and accuracy laws scale with."""
+    d_r = isolated_rotational_diffusivity(peclet) if brownian else 0.0
+    return short_time_diffusivities(aspect_ratio, d_r)["D_perp0"]
+
+
 def stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, brownian: bool = True) -> dict[str, float]:
     """The measured AB2 stability limits of a rigid scene (the laws above), by mechanism; {} without repulsion."""
     if f_rep <= 0:
         return {}
     low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
-    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
+    d_perp = isolated_perpendicular_diffusivity(aspect_ratio, peclet, brownian)
     shear = (peclet if low else 1.0) if peclet > 0 else 0.0
     out = {}
     if d_perp > 0:
@@ -92,8 +99,7 @@ def stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float
 def split_stability_law(aspect_ratio: float, peclet: float, brownian: bool = True) -> dict[str, float]:
     """The measured stability limit of the ``split`` integrator by mechanism (SPLIT_STABILITY_C_BROWNIAN); {} without
     noise. The flow's approach under strong shear was not measured with it: planned_dt keeps AB2's shear law there."""
-    low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
-    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
+    d_perp = isolated_perpendicular_diffusivity(aspect_ratio, peclet, brownian)
     return {"split Brownian stability": SPLIT_STABILITY_C_BROWNIAN / d_perp} if d_perp > 0 else {}
 
 
@@ -140,7 +146,7 @@ def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, t
         tolerance = None
     limits = {"cap": dt_max, **{k: 0.5 * v for k, v in law.items()}}
     low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
-    d_perp = short_time_diffusivities(aspect_ratio, (1.0 if low else 1.0 / peclet) if brownian else 0.0)["D_perp0"]
+    d_perp = isolated_perpendicular_diffusivity(aspect_ratio, peclet, brownian)
     if f_rep > 0 and d_perp > 0 and tolerance is not None:
         k = ACCURACY_K_SHEAR if (not low and peclet >= SHEAR_DOMINATED_PECLET) else ACCURACY_K_BROWNIAN
         limits["accuracy"] = tolerance / (k * a_rep * a_rep * d_perp)
