@@ -147,11 +147,8 @@ def test_float32_close_to_numpy(cpu):
         assert abs(x.order_S - y.order_S) < 1e-4
 
 
-@pytest.mark.parametrize("replicas", [1, 2])  # fibers shared by the threads; a thread a replica
-def test_blowup_last_good_matches_numpy(cpu, replicas):
-    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0,
-                             peclet=[1.0, 2.0][:replicas], replicas=replicas, output=dict(every=5e-3, series_every=10), seed=3,
-                             backend="cpu"))
+def same_blowup_as_numpy(cpu, scene):
+    """Both backends stop on ``scene`` with the same message, the same last good state, and are left there."""
     state = initial_state(scene)
     ref, eng = NumpyBackend(scene, state), cpu(scene, state)
     with pytest.raises(BlowUp) as e_ref:
@@ -159,10 +156,19 @@ def test_blowup_last_good_matches_numpy(cpu, replicas):
     with pytest.raises(BlowUp) as e_cpu:
         eng.advance(1000)
     assert str(e_cpu.value) == str(e_ref.value)
-    assert (e_cpu.value.step, e_cpu.value.reason, e_cpu.value.fibers) == (e_ref.value.step, e_ref.value.reason, e_ref.value.fibers)
-    assert e_cpu.value.last_good.step == e_ref.value.step - 1
     compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
     compare_states(ref.state, eng.state, 1e-12)  # both left at the last good state
+    return e_ref.value, e_cpu.value
+
+
+@pytest.mark.parametrize("replicas", [1, 2])  # fibers shared by the threads; a thread a replica
+def test_blowup_last_good_matches_numpy(cpu, replicas):
+    scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-5, t_end=1.0,
+                             peclet=[1.0, 2.0][:replicas], replicas=replicas, output=dict(every=5e-3, series_every=10), seed=3,
+                             backend="cpu"))
+    e_ref, e_cpu = same_blowup_as_numpy(cpu, scene)
+    assert (e_cpu.step, e_cpu.reason, e_cpu.fibers) == (e_ref.step, e_ref.reason, e_ref.fibers)
+    assert e_cpu.last_good.step == e_ref.step - 1
 
 
 def test_orientation_jump_same_diagnosis_as_numpy(cpu):
@@ -225,15 +231,7 @@ def test_inertial_blowup_same_diagnosis_as_numpy(cpu):
     """A dense lattice with inertia and a step far too large for the repulsion: same BlowUp and last good state."""
     scene = build_scene(dict(aspect_ratio=5.0, n_fibers=300, volume_fraction=0.3, init="lattice", dt=5e-4, t_end=1.0, peclet=1.0,
                              output=dict(every=5e-2, series_every=10), seed=3, backend="cpu", mass=1e-3))
-    state = initial_state(scene)
-    ref, eng = NumpyBackend(scene, state), cpu(scene, state)
-    with pytest.raises(BlowUp) as e_ref:
-        ref.advance(1000)
-    with pytest.raises(BlowUp) as e_cpu:
-        eng.advance(1000)
-    assert str(e_cpu.value) == str(e_ref.value)
-    compare_states(e_ref.value.last_good, e_cpu.value.last_good, 1e-12)
-    compare_states(ref.state, eng.state, 1e-12)
+    same_blowup_as_numpy(cpu, scene)
 
 
 SMALL = dict(aspect_ratio=5.0, n_fibers=120, volume_fraction=0.1, peclet=2.0, dt=1e-5, t_end=0.003,
