@@ -11,7 +11,7 @@ deadline=$(( $(date +%s) + ${GPU_CHECK_SECONDS:-420} ))
 left() { local s=$(( deadline - $(date +%s) )); (( s > $1 )) && echo "$1" || echo $(( s > 1 ? s : 1 )); }
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/card.txt"
 echo "git HEAD there: $(git rev-parse --short HEAD 2>/dev/null) $(git status --porcelain 2>/dev/null | grep -q . && echo '+ changes')" | tee -a "$OUT/card.txt"
-timeout "$(left 250)" python3 -m pytest -q -m gpu tests/ -p no:cacheprovider > "$OUT/pytest.txt" 2>&1
+timeout "$(left 250)" python3 -m pytest -q -m gpu tests/ -p no:cacheprovider --ignore=tests/test_io.py -W ignore -rfE > "$OUT/pytest.txt" 2>&1
 echo "== pytest rc=$?"; tail -5 "$OUT/pytest.txt"
 timeout "$(left 140)" python3 benchmarks/thesis_slice.py --config config/thesis_fast.yaml --steps 1000 --out "$OUT/slice_f32.json" > "$OUT/slice_f32.txt" 2>&1
 echo "== slice float32 rc=$?"

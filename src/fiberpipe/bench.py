@@ -45,15 +45,18 @@ def _machine(backend_name: str) -> str:
 
 
 def time_backend(backend_name: str, n: int, steps: int, volume_fraction: float, aspect_ratio: float, init: str, replicas: int = 1,
-                 min_seconds: float = 0.0):
+                 min_seconds: float = 0.0, precision: str = "auto"):
     """Time ``steps`` steps (repeated until ``min_seconds`` of wall time) after 5 warm-up steps. Also the process's
-    CPU time (all threads), the figure that a machine shared with other work does not distort."""
+    CPU time (all threads), the figure that a machine shared with other work does not distort. ``precision: auto`` is
+    float32 on cupy and float64 elsewhere."""
+    if precision == "auto":
+        precision = "float32" if backend_name == "cupy" else "float64"
     with warnings.catch_warnings():  # small boxes are fine for timing
         warnings.simplefilter("ignore")
         scene = load_scene({"aspect_ratio": aspect_ratio, "n_fibers": n, "volume_fraction": volume_fraction, "peclet": 1.0,
                             "dt": 1e-6, "t_end": 1.0, "output": {"every": 1e-3, "series_every": 1000}, "init": init,
                             "replicas": replicas, "backend": backend_name, "allow_small_box": True,
-                            "precision": "float32" if backend_name == "cupy" else "float64"})
+                            "precision": precision})
     backend = backend_for(scene)
     backend.advance(5)  # warm-up: first steps, kernel compilation
     t0, c0, done = time.perf_counter(), time.process_time(), 0
@@ -64,6 +67,7 @@ def time_backend(backend_name: str, n: int, steps: int, volume_fraction: float, 
     fs = n * replicas * done
     return {"n": n, "replicas": replicas, "steps": done, "wall_s": wall, "fiber_steps_per_s": fs / wall,
             "fiber_steps_per_cpu_s": fs / max(cpu, 1e-9), "us_per_step": 1e6 * wall / done, "backend": backend.name,
+            "precision": precision,
             "load": os.getloadavg()[0]}
 
 
@@ -76,9 +80,10 @@ def main(args) -> int:
     rows = []
     for n in sizes:
         for name in names:  # back to back at each N, so that a changing load hits every backend alike
-            row = time_backend(name, n, args.steps, args.volume_fraction, args.aspect_ratio, args.init, args.replicas, args.min_seconds)
+            row = time_backend(name, n, args.steps, args.volume_fraction, args.aspect_ratio, args.init, args.replicas,
+                               args.min_seconds, args.precision)
             rows.append(row)
-            print(f"{row['backend']:>6} N = {n:>6} x {row['replicas']} replica(s): {row['fiber_steps_per_s']:12,.0f} fiber-steps/s"
+            print(f"{row['backend']:>6} {row['precision']} N = {n:>6} x {row['replicas']} replica(s): {row['fiber_steps_per_s']:12,.0f} fiber-steps/s"
                   f"  ({row['us_per_step']:,.0f} us/step, {row['steps']} steps; {row['fiber_steps_per_cpu_s']:,.0f} per CPU-second;"
                   f" load {row['load']:.1f})", flush=True)
     if args.append:
@@ -90,10 +95,10 @@ def main(args) -> int:
             f" dt* = 1e-6, init {args.init}, >= {args.steps} timed steps (`fiberpipe bench`). Load: the 1-minute load average"
             f" when the row finished; fiber-steps per CPU-second counts the CPU time of all the process's threads.",
             "",
-            "| N | replicas | backend | fiber-steps/s | us/step | fiber-steps per CPU-s | load |",
-            "|---:|---:|---|---:|---:|---:|---:|",
+            "| N | replicas | backend | precision | fiber-steps/s | us/step | fiber-steps per CPU-s | load |",
+            "|---:|---:|---|---|---:|---:|---:|---:|",
         ]
-        lines += [f"| {r['n']} | {r['replicas']} | {r['backend']} | {r['fiber_steps_per_s']:,.0f} | {r['us_per_step']:,.0f} |"
+        lines += [f"| {r['n']} | {r['replicas']} | {r['backend']} | {r['precision']} | {r['fiber_steps_per_s']:,.0f} | {r['us_per_step']:,.0f} |"
                   f" {r['fiber_steps_per_cpu_s']:,.0f} | {r['load']:.1f} |" for r in rows]
         path = Path(args.append)
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -241,6 +241,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--backend", default="numpy", help="numpy, cpu, auto or cupy; comma-separated to compare back to back")
     bench.add_argument("--sizes", default="250,1000,4000", help="comma-separated fiber numbers")
     bench.add_argument("--steps", type=int, default=200)
+    bench.add_argument("--precision", default="auto", choices=["auto", "float32", "float64"],
+                       help="auto: float32 on cupy, float64 elsewhere")
     bench.add_argument("--volume-fraction", type=float, default=0.05)
     bench.add_argument("--aspect-ratio", type=float, default=10.0)
     bench.add_argument("--init", default="random", choices=["random", "lattice"])
