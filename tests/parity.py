@@ -3,6 +3,8 @@ test_gpu_emulated.py, test_gpu_backend.py): relative differences, state and reco
 any LE offset, the inertial parity scene."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from fiberpipe.engine.initial import random_sequential_addition, thermal_velocities
@@ -38,6 +40,50 @@ def compare_records(ra, rb, tol) -> None:
         assert abs(x.order_S - y.order_S) <= tol
         assert abs(x.max_overlap - y.max_overlap) <= tol * max(1.0, x.max_overlap)
         assert x.contacts == y.contacts
+
+
+def scrambled_order(n_replicas: int, n_fibers: int, seed: int = 3) -> np.ndarray:
+    """A random slot order that keeps every replica in its own n_fibers slots (global indices), for
+    CupyBackend._permute: a layout as far from the cell order as any."""
+    rng = np.random.default_rng(seed)
+    return np.concatenate([r * n_fibers + rng.permutation(n_fibers) for r in range(n_replicas)])
+
+
+def check_layout_changes_no_bit(make_backend, scene, state, stops=(40, 100, 160)) -> None:
+    """The cell-ordered layout is invisible: ``make_backend(cell_order)`` with the layout (sorted at rebuilds, and
+    scrambled by a random slot order after the first stop) gives the run without it bit for bit: states, records,
+    rebuild counts, an observation. make_backend(cell_order) -> a backend of ``scene`` from ``state``."""
+    plain, ordered = make_backend(False), make_backend(True)
+    for k, stop in enumerate(stops):
+        compare_records(plain.advance(stop), ordered.advance(stop), 0.0)
+        if k == 0:
+            ordered._permute(scrambled_order(scene.replicas, scene.n_fibers))
+    compare_states(plain.state, ordered.state, 0.0)
+    assert plain.pair_builds == ordered.pair_builds > 0
+    compare_records(plain.observe(), ordered.observe(), 0.0)
+    assert ordered.timings["cell_sorts"] >= 2 and plain.timings["cell_sorts"] == 0
+    perm = np.asarray(ordered.perm).reshape(scene.replicas, scene.n_fibers)
+    assert not np.array_equal(perm, np.tile(np.arange(scene.n_fibers), (scene.replicas, 1)))  # the layout is not the identity
+
+
+def check_batch_equals_each_alone(make_backend, base: dict, members, stop: int) -> None:
+    """A batch of independent members (seeds and Pe, as the workflow batches them) equals each member run alone on the
+    same backend bit for bit: states and records (make_backend(scene) -> a backend of scene from initial_state)."""
+    from fiberpipe.engine.initial import initial_state
+
+    batch = build_scene({**base, "replicas": len(members), "seed": [m[0] for m in members], "peclet": [m[1] for m in members]})
+    together = make_backend(batch, initial_state(batch))
+    records = together.advance(stop)
+    assert together.pair_builds > 0
+    for r, (seed, pe) in enumerate(members):
+        alone_scene = build_scene({**base, "seed": seed, "peclet": pe})
+        alone = make_backend(alone_scene, initial_state(alone_scene))
+        mine = [dataclasses.replace(rec, replica=0) for rec in records if rec.replica == r]
+        compare_records(alone.advance(stop), mine, 0.0)
+        for name in STATE_FIELDS:
+            a, b = getattr(alone.state, name), getattr(together.state, name)
+            if a is not None:
+                assert np.array_equal(a[0], b[r]), (name, r)
 
 
 def sheared_start(scene, offsets) -> State:

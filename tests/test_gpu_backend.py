@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import require_cuda
-from parity import compare_states, inertial_scene, sheared_start
+from parity import check_batch_equals_each_alone, check_layout_changes_no_bit, compare_states, inertial_scene, sheared_start
 from gpu_probes import load_probes
 
 from fiberpipe import space
@@ -195,10 +195,32 @@ def test_graph_and_direct_launches_are_bitwise_identical(gpu):
     for use_graph in (True, False, True):
         dev = gpu.CupyBackend(scene, state, precision="float32", use_graph=use_graph, graph_steps=16, check_every=64)
         dev.advance(160)
+        assert dev.timings["cell_sorts"] >= 1  # the cell-ordered layout is in use
         runs.append(dev.state)
     for other in runs[1:]:
         assert np.array_equal(other.position, runs[0].position)
         assert np.array_equal(other.quaternion, runs[0].quaternion)
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("merged", [True, False])
+def test_cell_order_changes_no_bit_on_the_card(gpu, merged, precision):
+    """Issue 20's cell-ordered layout on the card (sorted after every chunk with a rebuild, once scrambled at random):
+    states, records, rebuild counts and an observation equal the unsorted run's bit for bit, graph replays included."""
+    scene = _small_scene(dt=5e-6)
+    state = sheared_start(scene, [17.3, -31.9])
+    check_layout_changes_no_bit(lambda cell_order: gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=32,
+                                                                   merged=merged, cell_order=cell_order),
+                                scene, state, stops=(100, 300, 500))
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_a_batch_equals_each_member_alone_bit_for_bit(gpu, precision):
+    """A batch's member (layout sorted whenever any member rebuilt) = the member alone on the card, to the bit."""
+    base = dict(aspect_ratio=10.0, n_fibers=800, volume_fraction=0.05, dt=5e-6, t_end=1e-2, init="random",
+                output=dict(every=1e-4, series_every=10))
+    check_batch_equals_each_alone(lambda scene, state: gpu.CupyBackend(scene, state, precision=precision), base,
+                                  [(23, 1.0), (5, 3.0), (8, 1.0)], 400)
 
 
 def test_a_batch_of_independent_seeds_matches_each_run_alone(gpu):

@@ -26,7 +26,8 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.scene import build_scene
 from fiberpipe.backends.rigid_layout import RP_FORCE_UNIT, RP_MAX_TURN_COS
-from parity import check_resume_is_exact, compare_records, compare_states, inertial_scene, rel, sheared_start
+from parity import (check_batch_equals_each_alone, check_layout_changes_no_bit, check_resume_is_exact, compare_records, compare_states, inertial_scene, rel,
+                    sheared_start)
 
 pytestmark = pytest.mark.slow
 
@@ -136,6 +137,8 @@ def _fake_cupy(lib):
     cp.asarray = lambda a, dtype=None: np.array(a, dtype=dtype, copy=True)
     cp.asnumpy = lambda a, stream=None: np.array(a, copy=True)
     cp.copyto = np.copyto
+    cp.argsort = lambda a: np.argsort(a, kind="stable")
+    cp.arange, cp.empty, cp.repeat = np.arange, np.empty, np.repeat
     return cp
 
 
@@ -173,6 +176,28 @@ def test_float64_matches_numpy_with_cells_shear_and_offset(cupy_backend, merged)
     print(diffs)
 
 
+LAYOUT_CASES = {  # scene, backend options, stops
+    "two-launch step": (lambda: _scene(n_fibers=400), {}, (40, 100, 160)),
+    "three-launch step": (lambda: _scene(n_fibers=400), {"merged": False}, (40, 100, 160)),
+    "inertial": (lambda: inertial_scene(backend="cupy"), {}, (40, 100, 160)),
+    "split integrator": (lambda: _scene(integrator="split", dt=1e-4, n_fibers=200, volume_fraction=0.06), {}, (20, 40, 60)),
+}
+
+
+@pytest.mark.parametrize("case", list(LAYOUT_CASES))
+def test_cell_order_changes_no_bit(cupy_backend, case):
+    """Issue 20's layout: fibers sorted by cell at rebuilds (and once scrambled at random) give the unsorted run's
+    states, records, rebuild counts and observation bit for bit, on both step layouts, inertial and split."""
+    make_scene, options, stops = LAYOUT_CASES[case]
+    scene = make_scene()
+    state = sheared_start(scene, [17.3, -31.9])
+
+    def make(cell_order):
+        return cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16, cell_order=cell_order, **options)
+
+    check_layout_changes_no_bit(make, scene, state, stops)
+
+
 def test_a_batch_of_independent_seeds_matches_each_run_alone(cupy_backend):
     """A seed list (a workflow batch): each device replica draws its own (seed, 0) stream, so replica r equals the
     NumPy run of seed_r alone (the kernel reads the key per replica, not the launch's replica index)."""
@@ -186,6 +211,15 @@ def test_a_batch_of_independent_seeds_matches_each_run_alone(cupy_backend):
         ref.advance(60)
         assert rel(gpu.state.position[r], ref.state.position[0]) <= 1e-12
         assert rel(gpu.state.quaternion[r], ref.state.quaternion[0]) <= 1e-12
+
+
+def test_a_batch_equals_each_member_alone_bit_for_bit(cupy_backend):
+    """With the cell-ordered layout (sorted whenever any member rebuilt) a batch's member is the member run alone on
+    the same backend to the bit, records included."""
+    base = dict(n_fibers=400, volume_fraction=0.05, dt=5e-6, t_end=1e-3, init="random", output=dict(every=1e-4, series_every=10))
+    check_batch_equals_each_alone(lambda scene, state: cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=8,
+                                                                              check_every=32),
+                                  base, [(23, 1.0), (5, 3.0)], 100)
 
 
 def test_float64_dense_lattice_all_pairs_euler_history(cupy_backend):

@@ -44,6 +44,14 @@ def _machine(backend_name: str) -> str:
     return f"CPU {name}, {os.cpu_count()} cores, Python {platform.python_version()}"
 
 
+def bench_config(n: int, volume_fraction: float, aspect_ratio: float, init: str, replicas: int, backend_name: str, precision: str) -> dict:
+    """The benchmark scene (also benchmarks/rigid_kernel_times.py's): r_p, phi, Pe = 1, dt* = 1e-6, a series record
+    every 1000 steps."""
+    return {"aspect_ratio": aspect_ratio, "n_fibers": n, "volume_fraction": volume_fraction, "peclet": 1.0, "dt": 1e-6, "t_end": 1.0,
+            "output": {"every": 1e-3, "series_every": 1000}, "init": init, "replicas": replicas, "backend": backend_name,
+            "allow_small_box": True, "precision": precision}
+
+
 def time_backend(backend_name: str, n: int, steps: int, volume_fraction: float, aspect_ratio: float, init: str, replicas: int = 1,
                  min_seconds: float = 0.0, precision: str = "auto"):
     """Time ``steps`` steps (repeated until ``min_seconds`` of wall time) after 5 warm-up steps. Also the process's
@@ -53,10 +61,7 @@ def time_backend(backend_name: str, n: int, steps: int, volume_fraction: float, 
         precision = "float32" if backend_name == "cupy" else "float64"
     with warnings.catch_warnings():  # small boxes are fine for timing
         warnings.simplefilter("ignore")
-        scene = load_scene({"aspect_ratio": aspect_ratio, "n_fibers": n, "volume_fraction": volume_fraction, "peclet": 1.0,
-                            "dt": 1e-6, "t_end": 1.0, "output": {"every": 1e-3, "series_every": 1000}, "init": init,
-                            "replicas": replicas, "backend": backend_name, "allow_small_box": True,
-                            "precision": precision})
+        scene = load_scene(bench_config(n, volume_fraction, aspect_ratio, init, replicas, backend_name, precision))
     backend = backend_for(scene)
     backend.advance(5)  # warm-up: first steps, kernel compilation
     t0, c0, done = time.perf_counter(), time.process_time(), 0

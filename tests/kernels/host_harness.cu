@@ -16,7 +16,8 @@ template <typename T, bool MERGED, bool INERTIAL>
 void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, double* rep, unsigned long long* repu,
                  T* pos, T* pax, T* quat, T* vprev, T* qprev, const T* force, const T* torque, T* drift, double* shift, int* cell_count,
                  int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap, int ccap,
-                 int total_cells, int brownian, int needs_pairs, int observe, const double* inertial_rows, T* omega) {
+                 int total_cells, int brownian, int needs_pairs, int observe, const double* inertial_rows, T* omega, const int* perm,
+                 const int* inv) {
     const long long step0 = ctr[C_STEP];
     const int nxt = MERGED ? (int)((step0 + 1) & 1) : 0;
     const int now = MERGED ? (int)(step0 & 1) : 0;
@@ -36,18 +37,21 @@ void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, cons
         const bool cells = info.needs_pairs && !ri[RI_BRUTE];
         double sums[12] = {0};
         double dmax_all = 0.0;
-        for (int n = 0; n < N; ++n) {
+        for (int t = 0; t < N; ++t) {  // threads in order; each on the fiber thread_fiber gives it
             double acc[12] = {0};
             double dmax2 = 0.0;
             V3<T> wr;
             bool turned = false;
-            const long long g = (long long)r * N + n;
+            const FiberSlot f = thread_fiber(t, (long long)r * N, info.record, perm, inv);
+            const long long g = (long long)r * N + f.slot;
+            const int n = f.orig;
             const bool moved = INERTIAL ? fiber_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
                                                                       omega, qprev, force, torque, drift, shift, acc, dmax2, wr, turned)
                                         : fiber_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift,
                                                              acc, dmax2, wr, turned);
             if (moved && cells)
-                bin_fiber<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
+                bin_fiber<T>(wr, f.slot, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap,
+                             flags);
             if (turned) {
                 flags[F_BAD] |= 4ull;
                 if ((unsigned long long)(step0 + 1) < flags[F_BAD_STEP]) flags[F_BAD_STEP] = (unsigned long long)(step0 + 1);
@@ -106,7 +110,7 @@ void h_bin(int gx, int gy, int bx, const long long* ctr, const double* rprm, con
 template <typename T>
 void h_build_list(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, const double* rep,
                   unsigned long long* repu, const T* pos, const T* pax, T* drift, const int* cell_count, const int* cell_slots, int* nbr, int* ncount,
-                  unsigned long long* flags, int N, int K, int ccap) {
+                  unsigned long long* flags, int N, int K, int ccap, int* nsplit, const int* perm, const int* inv) {
     for (int r = 0; r < gy; ++r) {
         const double* rp = rprm + r * RP_STRIDE;
         unsigned long long* ru = repu + r * RU_STRIDE;
@@ -121,7 +125,7 @@ void h_build_list(int gx, int gy, int bx, long long* ctr, const double* prm, con
         for (int n = 0; n < N; ++n) {
             const long long g = base + n;
             const int count = fiber_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count,
-                                            cell_slots, ccap, nbr + g * K, K);
+                                            cell_slots, ccap, nbr + g * K, K, perm, inv, nsplit + g);
             ncount[g] = count < K ? count : K;
             if (count > K) at_max(flags + F_LIST_NEED, (unsigned long long)count);
             const V3<T> zero = v3<T>(T(0), T(0), T(0));
@@ -135,7 +139,7 @@ template <typename T, bool MERGED>
 void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, double* rep, unsigned long long* repu,
               const T* pos, const T* pax, const T* quat, T* force, T* torque, int* nbr, int* ncount, int* cell_count, const int* cell_slots, T* drift,
               double* partial, double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap, int total_cells,
-              int needs_pairs, int mode, const T* share) {
+              int needs_pairs, int mode, const T* share, int* nsplit, const int* perm, const int* inv) {
     const long long step = ctr[C_STEP_NEXT];
     const bool observe = (mode & 2) != 0;
     const bool record = observe || (step % every) == 0;
@@ -159,7 +163,7 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                     const long long g = base + n;
                     const int count = fiber_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
                                                     cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap,
-                                                    ccap, nbr + g * K, K);
+                                                    ccap, nbr + g * K, K, perm, inv, nsplit + g);
                     ncount[g] = count < K ? count : K;
                     if (count > K) at_max(flags + F_LIST_NEED, (unsigned long long)count);
                     const V3<T> zero = v3<T>(T(0), T(0), T(0));
@@ -170,12 +174,13 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
         }
         double sums[10] = {0};
         double min_all = INFINITY;
-        for (int n = 0; n < N; ++n) {
+        for (int t = 0; t < N; ++t) {
+            const int n = thread_fiber(t, base, record, perm, inv).slot;
             const long long g = base + n;
             double vir[10] = {0};
             double min_gap = INFINITY;
             const unsigned long long bad = fiber_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
-                                                           quat, nbr + g * K, ncount[g], force, torque, vir, min_gap,
+                                                           quat, nbr + g * K, ncount[g], nsplit[g], force, torque, vir, min_gap,
                                                            prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
             if (bad && !observe) {
                 flags[F_BAD] |= bad;
@@ -221,10 +226,10 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                              const T* force, const T* torque, T* drift, double* shift, int* cell_count, int* cell_slots,     \
                                              double* partial, double* records, unsigned long long* flags, int N, int every, int rec_cap,     \
                                              int ccap, int total_cells, int brownian, int needs_pairs, int observe,                           \
-                                             const double* inertial_rows, T* omega) {                                                        \
+                                             const double* inertial_rows, T* omega, const int* perm, const int* inv) {                       \
         fp::h_integrate<T, M, I>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, vprev, qprev, force, torque, drift, shift,     \
                                  cell_count, cell_slots, partial, records, flags, N, every, rec_cap, ccap, total_cells, brownian, needs_pairs,\
-                                 observe, inertial_rows, omega);                                                                             \
+                                 observe, inertial_rows, omega, perm, inv);                                                                  \
     }
 
 #define FP_EXPORT_M(T, S, M, MS)                                                                                                                 \
@@ -234,9 +239,11 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                           double* rep, unsigned long long* repu, const T* pos, const T* pax, const T* quat, T* force,          \
                                           T* torque, int* nbr, int* ncount, int* cell_count, const int* cell_slots, T* drift, double* partial, \
                                           double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap,          \
-                                          int total_cells, int needs_pairs, int mode, const T* share) {                                        \
+                                          int total_cells, int needs_pairs, int mode, const T* share, int* nsplit, const int* perm,           \
+                                          const int* inv) {                                                                                    \
         fp::h_forces<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, force, torque, nbr, ncount, cell_count, cell_slots,   \
-                           drift, partial, records, flags, N, K, every, rec_cap, ccap, total_cells, needs_pairs, mode, share);                 \
+                           drift, partial, records, flags, N, K, every, rec_cap, ccap, total_cells, needs_pairs, mode, share, nsplit, perm,   \
+                           inv);                                                                                                               \
     }
 
 #define FP_EXPORT(T, S)                                                                                                                          \
@@ -249,17 +256,26 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
     extern "C" void h_k_build_list_##S(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint,         \
                                        const double* rep, unsigned long long* repu, const T* pos, const T* pax, T* drift,                     \
                                        const int* cell_count, const int* cell_slots, int* nbr, int* ncount, unsigned long long* flags, int N, \
-                                       int K, int ccap) {                                                                                      \
+                                       int K, int ccap, int* nsplit, const int* perm, const int* inv) {                                        \
         fp::h_build_list<T>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount, flags, N, K,   \
-                            ccap);                                                                                                              \
+                            ccap, nsplit, perm, inv);                                                                                           \
     }                                                                                                                                            \
     extern "C" void h_k_stiff_share_##S(int gx, int gy, int bx, const double* prm, const double* rprm, const double* rep, const T* pos,        \
-                                        const T* pax, const int* nbr, const int* ncount, T* share, int N, int K) {                             \
+                                        const T* pax, const int* nbr, const int* ncount, T* share, int N, int K, const int* nsplit) {          \
         for (int r = 0; r < gy; ++r)                                                                                                             \
             for (int n = 0; n < N; ++n)                                                                                                          \
                 share[(long long)r * N + n] = fp::fiber_share<T>(n, (long long)r * N, prm, rprm + r * fp::RP_STRIDE,                           \
                                                                  rep[r * fp::REP_STRIDE + fp::REP_OFF_B], pos, pax,                              \
-                                                                 nbr + ((long long)r * N + n) * K, ncount[(long long)r * N + n]);               \
+                                                                 nbr + ((long long)r * N + n) * K, ncount[(long long)r * N + n],                \
+                                                                 nsplit[(long long)r * N + n]);                                                 \
+    }                                                                                                                                            \
+    extern "C" void h_k_cell_key_##S(int gx, int gy, int bx, const double* rprm, const int* rint, const T* pos, long long* key, int N,         \
+                                     int total_cells) {                                                                                          \
+        for (int r = 0; r < gy; ++r)                                                                                                             \
+            for (int n = 0; n < N; ++n)                                                                                                          \
+                key[(long long)r * N + n] = (long long)r * total_cells +                                                                         \
+                                            fp::cell_id_in_replica<T>(fp::Store<T>::ld3(pos, (long long)r * N + n), rprm + r * fp::RP_STRIDE,    \
+                                                                      rint + r * fp::RI_STRIDE);                                                 \
     }
 
 FP_EXPORT(float, f)

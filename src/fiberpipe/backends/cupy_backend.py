@@ -12,6 +12,11 @@ Design (docs/gpu.md has the full account):
 * the inertial model (``mass > 0``, appendix A): k_integrate advances the velocities (``velocity_prev`` in the
   vprev slot, ``angular_velocity``) by the exact per-axis OU update of kernels/inertial.cuh instead of AB2, with
   the coefficient rows of rigid_layout.inertial_rows;
+* the state arrays are cell-ordered: after every chunk in which a Verlet list was rebuilt the fibers of each replica
+  are sorted by cell (``_sort_by_cell``; ``perm`` / ``inv`` map slots to original indices and back), so that a
+  warp's fibers and their neighbours sit in nearby slots; the noise counter, every sum's order and the records
+  follow the original indices, so trajectories and records are bitwise those of the unsorted layout
+  (``cell_order=False``), and ``state`` / checkpoints are in original order;
 * the state is kept in the scene's precision (``float32`` or ``float64``); the Lees-Edwards offset, strain,
   unwrap shifts, the Box-Muller transform and every stress / virial accumulator are float64 in both;
 * failures are found after the fact and replayed exactly (noise is counter-based and all sums have a fixed
@@ -80,7 +85,7 @@ class CupyBackend:
 
     def __init__(self, scene, state: State, *, precision: str | None = None, graph_steps: int | None = None,
                  check_every: int | None = None, use_graph: bool = True, block: int | None = None, extra_options=(),
-                 list_capacity: int | None = None, merged: bool = True):
+                 list_capacity: int | None = None, merged: bool = True, cell_order: bool = True):
         self.scene = scene
         self.model = RigidModel(scene)
         self.precision = precision or scene.precision
@@ -101,6 +106,7 @@ class CupyBackend:
         self.needs_pairs = scene.n_fibers > 1 and (it.f_rep > 0 or it.f_att > 0)
         self.every = int(scene.series_every_steps)
         self.use_graph = bool(use_graph)
+        self.cell_order = bool(cell_order) and self.needs_pairs  # the layout only matters for the neighbour loads
         n_total = self.N * self.R
         if graph_steps is None:
             graph_steps = 32 if n_total < 2_000_000 else 8
@@ -119,7 +125,7 @@ class CupyBackend:
         self._host_state: State | None = None
         self.step = int(state.step)
         self.has_history = bool(state.has_history)
-        self.timings = {"graph_launches": 0, "direct_steps": 0, "replays": 0}
+        self.timings = {"graph_launches": 0, "direct_steps": 0, "replays": 0, "cell_sorts": 0}
         self._setup_constants(state)
         with self.stream:
             self._allocate()
@@ -128,6 +134,8 @@ class CupyBackend:
         flags = self._read_flags()
         if flags[F_BAD]:
             self._raise_blowup(state, None, initial=True)
+        self._sorted_builds = -1
+        self._sort_if_rebuilt()
 
     # ---- setup -------------------------------------------------------------------------------------------------------
     def _setup_constants(self, state: State) -> None:
@@ -160,6 +168,11 @@ class CupyBackend:
         self.partial_a = z(R, self.bpr, PARTIAL_STRIDE, dtype=np.float64)
         self.partial_b = z(R, self.bpr, PARTIAL_STRIDE, dtype=np.float64)
         self.records = z(R, self.rec_cap + 1, R_STRIDE, dtype=np.float64)
+        # the layout: slot -> original index and original index -> slot, per replica (local indices); the sort keys
+        self.perm, self.inv = z(RN, dtype=np.int32), z(RN, dtype=np.int32)
+        self.cell_key = z(RN, dtype=np.int64)
+        # per slot: how many of its row's neighbours have a smaller original index (fiber_list's split)
+        self.nsplit = z(RN, dtype=np.int32)
         self._allocate_lists()
         self._snap = None
 
@@ -195,6 +208,9 @@ class CupyBackend:
         self.drift.fill(0)
         self.force.fill(0)
         self.torque.fill(0)
+        identity = np.tile(np.arange(N, dtype=np.int32), R)  # uploaded in original order
+        self.perm[...] = cp.asarray(identity)
+        self.inv[...] = cp.asarray(identity)
         ctr = np.zeros(8, dtype=np.int64)
         ctr[C_STEP] = ctr[C_STEP_NEXT] = state.step
         ctr[C_HIST] = ctr[C_HIST_NEXT] = int(state.has_history)
@@ -218,7 +234,7 @@ class CupyBackend:
             self.qprev, self.force, self.torque, self.drift, self.shift, self.cell_count, self.cell_slots,
             self.partial_a, self.records, self.flags, _i32(self.N), _i32(self.every), _i32(self.rec_cap),
             _i32(self.ccap), _i32(self.total_cells), _i32(int(self.scene.brownian)), _i32(int(self.needs_pairs)),
-            _i32(observe), self.inertial_rows, self.omega))
+            _i32(observe), self.inertial_rows, self.omega, self.perm, self.inv))
 
     def _k_bin(self) -> None:
         grid, block = self._grid()
@@ -230,7 +246,7 @@ class CupyBackend:
         self.fns["k_build_list"](grid, block, (
             self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.drift,
             self.cell_count, self.cell_slots, self.nbr, self.ncount, self.flags, _i32(self.N), _i32(self.K),
-            _i32(self.ccap)))
+            _i32(self.ccap), self.nsplit, self.perm, self.inv))
 
     def _k_forces(self, mode: int) -> None:
         grid, block = self._grid()
@@ -238,12 +254,12 @@ class CupyBackend:
             self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.quat, self.force,
             self.torque, self.nbr, self.ncount, self.cell_count, self.cell_slots, self.drift, self.partial_b, self.records,
             self.flags, _i32(self.N), _i32(self.K), _i32(self.every), _i32(self.rec_cap), _i32(self.ccap),
-            _i32(self.total_cells), _i32(int(self.needs_pairs)), _i32(mode), self.share))
+            _i32(self.total_cells), _i32(int(self.needs_pairs)), _i32(mode), self.share, self.nsplit, self.perm, self.inv))
 
     def _k_stiff_share(self) -> None:
         grid, block = self._grid()
         self.fns["k_stiff_share"](grid, block, (self.prm, self.rprm, self.rep, self.pos, self.pax, self.nbr, self.ncount, self.share,
-                                                _i32(self.N), _i32(self.K)))
+                                                _i32(self.N), _i32(self.K), self.nsplit))
 
     def _launch_step(self) -> None:
         self._k_integrate(0)
@@ -291,6 +307,51 @@ class CupyBackend:
             out = cp.asnumpy(self.flags, stream=self.stream)
         self.stream.synchronize()
         return out
+
+    # ---- the cell-ordered layout ------------------------------------------------------------------------------------------
+    def _sort_if_rebuilt(self) -> None:
+        """Sort by cell when a Verlet list was rebuilt since the last sort (and once at the start)."""
+        if not self.cell_order:
+            return
+        builds = self.pair_builds
+        if builds != self._sorted_builds:
+            self._sort_by_cell()
+            self._sorted_builds = builds
+
+    def _sort_by_cell(self) -> None:
+        """Move every per-fiber array into cell order (the replica the slowest index of the key, so each replica keeps
+        its N slots). Nothing a fiber computes depends on its slot: the noise counter, the canonical orientation of a
+        pair and the order of every force sum follow original indices (perm), the rows are translated to the new
+        slots, and record steps run in original order (inv), so the trajectory and the records do not change by a bit.
+        In place, so a captured graph stays valid; the cells need nothing: they are binned afresh every step."""
+        with self.stream:
+            self._permute(self._cell_order())
+        self.timings["cell_sorts"] += 1
+
+    def _cell_order(self):
+        """New slot -> old slot (global indices): a sort of (replica, cell of the centre)."""
+        grid, block = self._grid()
+        self.fns["k_cell_key"](grid, block, (self.rprm, self.rint, self.pos, self.cell_key, _i32(self.N), _i32(self.total_cells)))
+        return cp.argsort(self.cell_key)
+
+    def _permute(self, order) -> None:
+        """Slot g of every per-fiber array takes what slot order[g] held (order keeps each replica in its N slots)."""
+        R, N = self.R, self.N
+        rbase = cp.repeat(cp.arange(R, dtype=np.int64) * N, N)
+        new_of_old = cp.empty(R * N, dtype=np.int64)
+        new_of_old[order] = cp.arange(R * N, dtype=np.int64)
+        moved = [self.pos, self.pax, self.quat, self.vprev, self.qprev, self.force, self.torque, self.drift, self.shift, self.ncount,
+                 self.nsplit, self.perm]
+        if self.inertial:
+            moved.append(self.omega)
+        if self.relax:
+            moved.append(self.share)
+        for a in moved:
+            a[...] = a[order]
+        rows = self.nbr[order].astype(np.int64) + rbase[:, None]
+        self.nbr[...] = (new_of_old[rows] - rbase[:, None]).astype(np.int32)
+        self.inv[rbase + self.perm] = (cp.arange(R * N, dtype=np.int64) - rbase).astype(np.int32)
+        self._host_state = None
 
     # ---- snapshots -----------------------------------------------------------------------------------------------------
     def _snapshot_arrays(self):
@@ -352,6 +413,7 @@ class CupyBackend:
                 self.has_history = True
                 self._host_state = None
                 records.extend(self._collect(start, self.step))
+                self._sort_if_rebuilt()
         return records
 
     def observe(self) -> list[SeriesRecord]:
@@ -403,8 +465,10 @@ class CupyBackend:
             get = lambda a: cp.asnumpy(a, stream=self.stream)  # noqa: E731
             pos, quat, vp, qp, sh, rep = get(self.pos), get(self.quat), get(self.vprev), get(self.qprev), get(self.shift), get(self.rep)
             om = get(self.omega) if self.inertial else None
+            inv = get(self.inv)
         self.stream.synchronize()
-        f = lambda a, w: np.array(a[:, :w], dtype=np.float64).reshape(R, N, w)  # noqa: E731
+        slot = (np.repeat(np.arange(R, dtype=np.int64) * N, N) + inv).reshape(R, N)  # original (r, n) -> its slot
+        f = lambda a, w: np.array(a[slot, :w], dtype=np.float64)  # noqa: E731
         return State(position=f(pos, 3), quaternion=f(quat, 4), velocity_prev=f(vp, 3), quaternion_rate_prev=f(qp, 4),
                      unwrap_shift=f(sh, 3), box=self._box.copy(), le_offset=rep[:, REP_OFF_A].copy(),
                      strain=rep[:, REP_STRAIN].copy(), step=self.step, has_history=self.has_history,
@@ -436,5 +500,7 @@ class CupyBackend:
 
     # ---- parity helpers ----------------------------------------------------------------------------------------------------
     def device_arrays(self) -> dict:
-        """Raw device arrays (for tests and diagnostics)."""
-        return {"force": self.force, "torque": self.torque, "nbr": self.nbr, "ncount": self.ncount, "pax": self.pax}
+        """Raw device arrays (for tests and diagnostics), in slot order: slot g of replica r holds original fiber
+        perm[g] (nbr: slots)."""
+        return {"force": self.force, "torque": self.torque, "nbr": self.nbr, "ncount": self.ncount, "pax": self.pax, "perm": self.perm,
+                "inv": self.inv}

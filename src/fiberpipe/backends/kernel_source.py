@@ -12,7 +12,7 @@ import re
 import numpy as np
 
 KERNEL_FILES = ("philox.cuh", "physics.cuh", "inertial.cuh", "rigid.cu")
-TEMPLATED = ("k_bin", "k_build_list", "k_stiff_share")
+TEMPLATED = ("k_bin", "k_build_list", "k_stiff_share", "k_cell_key")
 TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
 FLEXIBLE_KERNELS = ("k_frames", "k_pairs", "k_gather", "k_joints", "k_rates", "k_add_loads", "k_joint_velocity", "k_joint_solve")
 """The extern "C" kernels of flexible.cu (float64 only)."""

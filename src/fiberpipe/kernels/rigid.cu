@@ -129,10 +129,16 @@ template <typename T> FP_HD Cell3 cell_of(const V3<T>& r, const double* rp, cons
 
 FP_HD int pymod(int a, int n) { const int m = a % n; return m < 0 ? m + n : m; }
 
+// The cell of centre r among its replica's cells (0 for an all-pairs replica)
+template <typename T> FP_HD int cell_id_in_replica(const V3<T>& r, const double* rp, const int* ri) {
+    if (ri[RI_BRUTE]) return 0;
+    const Cell3 c = cell_of<T>(r, rp, ri);
+    return (c.x * ri[RI_NY] + c.y) * ri[RI_NZ] + c.z;
+}
+
 template <typename T> FP_HD void bin_fiber(const V3<T>& r, int n, const double* rp, const int* ri, int* cell_count, int* cell_slots, int ccap,
                                           unsigned long long* flags) {
-    const Cell3 c = cell_of<T>(r, rp, ri);
-    const int cid = ri[RI_BASE] + (c.x * ri[RI_NY] + c.y) * ri[RI_NZ] + c.z;
+    const int cid = ri[RI_BASE] + cell_id_in_replica<T>(r, rp, ri);
     const int slot = at_add(cell_count + cid, 1);
     if (slot < ccap) cell_slots[(long long)cid * ccap + slot] = n;
     else at_max(flags + F_CELL_NEED, (unsigned long long)(slot + 1));
@@ -351,34 +357,45 @@ FP_HD bool rebuild_needed(double dmax2, double shear, double elapsed, double con
     return 2.0 * d_max + affine >= skin;
 }
 
+// The original index of the fiber in slot m of a replica (the cell-ordered layout; identity without a permutation)
+FP_HD int fiber_key(const int* perm, long long base, int m) { return perm != nullptr ? perm[base + m] : m; }
+
+// The pair of slots n, m with original indices kn, km: the pair's filters in its canonical orientation i < j (by
+// original index, exactly as neighbours.candidate_pairs / VerletList.build evaluate it); a hit is inserted into the
+// row by original index (the row holds original indices until fiber_list translates them to slots).
 template <typename T>
-FP_HD void consider_pair(int n, int m, const V3<T>& xn, const V3<T>& pn, const T* pos, const T* pax, long long base, T Lx, T Ly, T Lz, T off, T l,
-                         T lc2, T list_gap, int* row, int K, int& count) {
+FP_HD void consider_pair(int kn, int m, int km, const V3<T>& xn, const V3<T>& pn, const T* pos, const T* pax, long long base, T Lx, T Ly, T Lz,
+                         T off, T l, T lc2, T list_gap, int* row, int K, int& count) {
     const V3<T> xm = Store<T>::ld3(pos, base + m);
     const V3<T> pm = Store<T>::ld3(pax, base + m);
-    const bool n_is_i = n < m;
-    // canonical orientation i < j, exactly as neighbours.candidate_pairs / VerletList.build evaluate a pair
+    const bool n_is_i = kn < km;
     const V3<T> s = minimum_image<T>(n_is_i ? sub(xm, xn) : sub(xn, xm), Lx, Ly, Lz, off);
     if (!(dot_np(s, s) < lc2)) return;
     const Contact<T> c = n_is_i ? segment_contact<T>(s, pn, pm, l) : segment_contact<T>(s, pm, pn, l);
     if (!(c.g < list_gap)) return;
-    if (count < K) {  // insertion keeps the row sorted by neighbour index
+    if (count < K) {  // insertion keeps the row sorted by original index
         int k = count;
-        while (k > 0 && row[k - 1] > m) {
+        while (k > 0 && row[k - 1] > km) {
             row[k] = row[k - 1];
             --k;
         }
-        row[k] = m;
+        row[k] = km;
     }
     ++count;
 }
 
-// The sorted Verlet row of fiber n; returns the number of neighbours found (may exceed K: overflow).
+// The Verlet row of the fiber in slot n, sorted by the neighbours' original indices (the order of today's sums,
+// whatever the layout); returns the number of neighbours found (may exceed K: overflow). With a layout (perm: slot
+// -> original index, inv: original index -> slot, both per replica) the row is translated to slots at the end and
+// *split receives the number of neighbours whose original index is below the fiber's own (fiber_forces's split);
+// perm == nullptr: slots are original indices (the CPU engine).
 template <typename T>
 FP_HD int fiber_list(int n, int N, long long base, const double* prm, const double* rp, const int* ri, double off_d, const T* pos, const T* pax,
-                     const int* cell_count, const int* cell_slots, int ccap, int* row, int K) {
+                     const int* cell_count, const int* cell_slots, int ccap, int* row, int K, const int* perm = nullptr,
+                     const int* inv = nullptr, int* split = nullptr) {
     const V3<T> xn = Store<T>::ld3(pos, base + n);
     const V3<T> pn = Store<T>::ld3(pax, base + n);
+    const int kn = fiber_key(perm, base, n);
     const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
     const T off = (T)off_d;
     const T l = (T)prm[P_L], lc = (T)prm[P_LIST_CUTOFF], list_gap = (T)prm[P_LIST_GAP];
@@ -386,33 +403,44 @@ FP_HD int fiber_list(int n, int N, long long base, const double* prm, const doub
     int count = 0;
     if (ri[RI_BRUTE]) {
         for (int m = 0; m < N; ++m)
-            if (m != n) consider_pair<T>(n, m, xn, pn, pos, pax, base, Lx, Ly, Lz, off, l, lc2, list_gap, row, K, count);
-        return count;
-    }
-    const int nx = ri[RI_NX], ny = ri[RI_NY], nz = ri[RI_NZ], cbase = ri[RI_BASE];
-    const Cell3 c = cell_of<T>(xn, rp, ri);
-    const double shift_cells = off_d / rp[RP_WX];
-    for (int dz = -1; dz <= 1; ++dz) {
-        int z = c.z + dz;
-        const int crosses = z >= nz ? 1 : (z < 0 ? -1 : 0);
-        z = pymod(z, nz);
-        // through the top face the neighbour image is displaced by +offset: 4 columns shifted by -offset
-        const double x_shift = -(double)crosses * shift_cells;
-        for (int dy = -1; dy <= 1; ++dy) {
-            const int y = pymod(c.y + dy, ny);
-            const int start = crosses != 0 ? (int)floor((double)(c.x - 1) + x_shift) : c.x - 1;
-            const int ncol = crosses != 0 ? (nx < 4 ? nx : 4) : 3;
-            for (int k = 0; k < ncol; ++k) {
-                const int x = pymod(start + k, nx);
-                const int cid = cbase + (x * ny + y) * nz + z;
-                const int occ = cell_count[cid] < ccap ? cell_count[cid] : ccap;
-                const int* slots = cell_slots + (long long)cid * ccap;
-                for (int s = 0; s < occ; ++s) {
-                    const int m = slots[s];
-                    if (m != n) consider_pair<T>(n, m, xn, pn, pos, pax, base, Lx, Ly, Lz, off, l, lc2, list_gap, row, K, count);
+            if (m != n) consider_pair<T>(kn, m, fiber_key(perm, base, m), xn, pn, pos, pax, base, Lx, Ly, Lz, off, l, lc2, list_gap, row, K, count);
+    } else {
+        const int nx = ri[RI_NX], ny = ri[RI_NY], nz = ri[RI_NZ], cbase = ri[RI_BASE];
+        const Cell3 c = cell_of<T>(xn, rp, ri);
+        const double shift_cells = off_d / rp[RP_WX];
+        for (int dz = -1; dz <= 1; ++dz) {
+            int z = c.z + dz;
+            const int crosses = z >= nz ? 1 : (z < 0 ? -1 : 0);
+            z = pymod(z, nz);
+            // through the top face the neighbour image is displaced by +offset: 4 columns shifted by -offset
+            const double x_shift = -(double)crosses * shift_cells;
+            for (int dy = -1; dy <= 1; ++dy) {
+                const int y = pymod(c.y + dy, ny);
+                const int start = crosses != 0 ? (int)floor((double)(c.x - 1) + x_shift) : c.x - 1;
+                const int ncol = crosses != 0 ? (nx < 4 ? nx : 4) : 3;
+                for (int k = 0; k < ncol; ++k) {
+                    const int x = pymod(start + k, nx);
+                    const int cid = cbase + (x * ny + y) * nz + z;
+                    const int occ = cell_count[cid] < ccap ? cell_count[cid] : ccap;
+                    const int* slots = cell_slots + (long long)cid * ccap;
+                    for (int s = 0; s < occ; ++s) {
+                        const int m = slots[s];
+                        if (m != n)
+                            consider_pair<T>(kn, m, fiber_key(perm, base, m), xn, pn, pos, pax, base, Lx, Ly, Lz, off, l, lc2, list_gap, row, K,
+                                             count);
+                    }
                 }
             }
         }
+    }
+    if (perm != nullptr) {
+        const int kept = count < K ? count : K;
+        int below = 0;
+        for (int k = 0; k < kept; ++k) {
+            below += row[k] < kn ? 1 : 0;
+            row[k] = inv[base + row[k]];
+        }
+        *split = below;
     }
     return count;
 }
@@ -478,26 +506,26 @@ FP_HD void relax_pair(PairLoad<T>& pl, const PairStiff<T>& ps, const V3<T>& pi, 
 
 template <typename T> FP_HD T stiff_share(T sum) { return sum > T(1) ? sum : T(1); }
 
-// relax_pair of the pair (n, m) in its canonical orientation, with the shares of both fibers (GPU path: fiber_forces)
+// relax_pair of the pair of slots (n, m) in its canonical orientation (n_is_i: n's original index is the smaller),
+// with the shares of both fibers (GPU path: fiber_forces)
 template <typename T>
-FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, long long base, const V3<T>& pn, const V3<T>& pm, const T* share, const double* prm) {
-    const bool n_is_i = m > n;
+FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, bool n_is_i, long long base, const V3<T>& pn, const V3<T>& pm, const T* share,
+                           const double* prm) {
     const V3<T>& pi = n_is_i ? pn : pm;
     const V3<T>& pj = n_is_i ? pm : pn;
     relax_pair<T>(pl, pair_stiffness<T>(pl, pi, pj, prm), pi, pj, share[base + (n_is_i ? n : m)], share[base + (n_is_i ? m : n)], prm);
 }
 
-// The share of fiber n over its sorted row (GPU path, k_stiff_share): w of each pair in fiber_forces's order
+// The share of the fiber in slot n over its row (GPU path, k_stiff_share): w of each pair in fiber_forces's order
 template <typename T>
-FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt) {
+FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt,
+                    int split) {
     const V3<T> xn = Store<T>::ld3(pos, base + n);
     const V3<T> pn = Store<T>::ld3(pax, base + n);
     const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ], off = (T)off_d;
     const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF];
     const T f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]),
             a_att = (T)prm[P_AATT];
-    int split = 0;
-    while (split < cnt && row[split] < n) ++split;
     T w = T(0);
     for (int kk = 0; kk < cnt; ++kk) {
         int k = split + kk;
@@ -505,7 +533,7 @@ FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, 
         const int m = row[k];
         const V3<T> xm = Store<T>::ld3(pos, base + m);
         const V3<T> pm = Store<T>::ld3(pax, base + m);
-        const bool n_is_i = m > n;
+        const bool n_is_i = k >= split;
         const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
                                             f_rep, a_rep, f_att, a_att);
         w = w + pair_stiffness<T>(pl, n_is_i ? pn : pm, n_is_i ? pm : pn, prm).w;
@@ -513,13 +541,14 @@ FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, 
     return stiff_share<T>(w);
 }
 
-// Forces and torques on fiber n from its sorted row (RigidModel.interactions, bincount order); vir[0:9] the virial
-// sum over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
+// Forces and torques on the fiber in slot n from its row (slots sorted by original index; the first `split` below
+// the fiber's own: RigidModel.interactions, bincount order, neighbours above n then below); vir[0:9] the virial sum
+// over pairs with n = i, vir[9] their active count, min_gap their smallest h (only when record).
 // Returns the blow-up bits: 1 non-finite position or quaternion, 2 some h < -max_overlap.
 template <typename T>
 FP_HD unsigned long long fiber_forces(int n, long long base, bool record, bool needs_pairs, const double* prm, const double* rp, double off_d,
-                                      const T* pos, const T* pax, const T* quat, const int* row, int cnt, T* force, T* torque, double vir[10],
-                                      double& min_gap, const T* share) {
+                                      const T* pos, const T* pax, const T* quat, const int* row, int cnt, int split, T* force, T* torque,
+                                      double vir[10], double& min_gap, const T* share) {
     const long long g = base + n;
     const V3<T> xn = Store<T>::ld3(pos, g);
     const V3<T> pn = Store<T>::ld3(pax, g);
@@ -532,18 +561,16 @@ FP_HD unsigned long long fiber_forces(int n, long long base, bool record, bool n
         const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
         const T f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]),
                 a_att = (T)prm[P_AATT];
-        int split = 0;  // first neighbour above n (the row is sorted)
-        while (split < cnt && row[split] < n) ++split;
         for (int kk = 0; kk < cnt; ++kk) {
             int k = split + kk;
             if (k >= cnt) k -= cnt;
             const int m = row[k];
             const V3<T> xm = Store<T>::ld3(pos, base + m);
             const V3<T> pm = Store<T>::ld3(pax, base + m);
-            const bool n_is_i = m > n;
+            const bool n_is_i = k >= split;
             PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
                                           f_rep, a_rep, f_att, a_att);
-            if (share != nullptr) relax_canonical<T>(pl, n, m, base, pn, pm, share, prm);
+            if (share != nullptr) relax_canonical<T>(pl, n, m, n_is_i, base, pn, pm, share, prm);
             if (n_is_i) {
                 F = add(F, pl.Fi);
                 Tq = add(Tq, pl.Ti);
@@ -561,6 +588,16 @@ FP_HD unsigned long long fiber_forces(int n, long long base, bool record, bool n
     Store<T>::st3(force, g, F);
     Store<T>::st3(torque, g, scale((T)prm[P_TORQUE_FACTOR], Tq));
     return bad;
+}
+
+// The fiber that thread t (< N) of a replica handles (base = r N): its slot in the cell-ordered layout and its original
+// index. Record steps go in original order, so that the record's block trees sum over the same fibers in the same
+// order whatever the layout; every other step in layout order (coalesced loads, neighbours in nearby slots).
+struct FiberSlot {
+    int slot, orig;
+};
+FP_HD FiberSlot thread_fiber(int t, long long base, bool original_order, const int* perm, const int* inv) {
+    return original_order ? FiberSlot{inv[base + t], t} : FiberSlot{t, perm[base + t]};
 }
 
 #ifndef FP_HOST_ENGINE  // kernels/host_engine.cpp (the CPU backend) compiles only the per-fiber bodies above with g++
@@ -633,12 +670,12 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
                             const T* __restrict__ force, const T* __restrict__ torque, T* drift, double* shift, int* cell_count,
                             int* cell_slots, double* partial, double* records, unsigned long long* flags, int N, int every,
                             int rec_cap, int ccap, int total_cells, int brownian, int needs_pairs, int observe,
-                            const double* __restrict__ inertial_rows, T* omega) {
+                            const double* __restrict__ inertial_rows, T* omega, const int* __restrict__ perm, const int* __restrict__ inv) {
     __shared__ double red12[MAX_WARPS][12];
     __shared__ double redmax[MAX_WARPS];
     const int r = blockIdx.y;
-    const int n = blockIdx.x * blockDim.x + threadIdx.x;
-    const long long g = (long long)r * N + n;
+    const int t = blockIdx.x * blockDim.x + threadIdx.x;
+    const long long base = (long long)r * N;
     const double* rp = rprm + r * RP_STRIDE;
     const int* ri = rint + r * RI_STRIDE;
     StepInfo info;
@@ -660,7 +697,10 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
 #pragma unroll
     for (int k = 0; k < 12; ++k) acc[k] = 0.0;
     double dmax2 = 0.0;
-    if (n < N) {
+    if (t < N) {
+        const FiberSlot f = thread_fiber(t, base, info.record, perm, inv);
+        const long long g = base + f.slot;
+        const int n = f.orig;  // the noise counter's fiber index
         V3<T> wr;
         bool turned = false;
         const bool moved = INERTIAL ? fiber_integrate_inertial<T>(g, n, r, info, prm, rp, inertial_rows + r * IN_STRIDE, pos, pax, quat, vprev,
@@ -668,7 +708,8 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
                                     : fiber_integrate<T>(g, n, r, info, prm, rp, pos, pax, quat, vprev, qprev, force, torque, drift, shift, acc,
                                                          dmax2, wr, turned);
         if (moved && cells)
-            bin_fiber<T>(wr, n, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap, flags);
+            bin_fiber<T>(wr, f.slot, rp, ri, cell_count + (long long)nxt * total_cells, cell_slots + (long long)nxt * total_cells * ccap, ccap,
+                         flags);
         if (turned) {
             atomicOr(flags + F_BAD, 4ull);
             atomicMin(flags + F_BAD_STEP, (unsigned long long)(info.step + 1));
@@ -678,13 +719,13 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
         if (MERGED && cells) {  // clear the cells of the state left behind: they are next filled one step from now
             const int ncell = ri[RI_NX] * ri[RI_NY] * ri[RI_NZ];
             int* cc = cell_count + (long long)now * total_cells + ri[RI_BASE];
-            for (int c = n; c < ncell; c += gridDim.x * blockDim.x) cc[c] = 0;
+            for (int c = t; c < ncell; c += gridDim.x * blockDim.x) cc[c] = 0;
         }
         if (info.needs_pairs) {
             const double m = block_max(dmax2, redmax);
             if (threadIdx.x == 0) atomicMax(repu + r * RU_STRIDE + (nxt ? RU_DMAX2_B : RU_DMAX2), (unsigned long long)__double_as_longlong(m));
         }
-        if (n == 0) {
+        if (t == 0) {
             double* rr = rep + r * REP_STRIDE;
             rr[REP_OFF_B] = info.off_new;
             rr[REP_STRAIN] = rr[REP_STRAIN] + rp[RP_SHEAR] * prm[P_DT];
@@ -729,7 +770,7 @@ template <typename T>
 __global__ void k_bin(const long long* ctr, const double* __restrict__ rprm, const int* __restrict__ rint, const T* __restrict__ pos,
                       int* cell_count, int* cell_slots, unsigned long long* flags, int N, int ccap, int total_cells, int merged) {
     const int r = blockIdx.y;
-    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;  // a slot
     if (n >= N) return;
     const int* ri = rint + r * RI_STRIDE;
     if (ri[RI_BRUTE]) return;
@@ -738,14 +779,27 @@ __global__ void k_bin(const long long* ctr, const double* __restrict__ rprm, con
                  cell_slots + b * total_cells * ccap, ccap, flags);
 }
 
+// The sort key of the cell-ordered layout (CupyBackend._sort_by_cell): the replica, then the cell of the centre
+// (the replica slowest, so a stable sort keeps every replica in its own N slots; all-pairs replicas keep their order).
+template <typename T>
+__global__ void k_cell_key(const double* __restrict__ rprm, const int* __restrict__ rint, const T* __restrict__ pos, long long* key, int N,
+                           int total_cells) {
+    const int r = blockIdx.y;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;  // a slot
+    if (n >= N) return;
+    const long long g = (long long)r * N + n;
+    key[g] = (long long)r * total_cells + cell_id_in_replica<T>(Store<T>::ld3(pos, g), rprm + r * RP_STRIDE, rint + r * RI_STRIDE);
+}
+
 // k_build_list (three-launch path only): the rebuild decision and the sorted rows of replicas that need it
 template <typename T>
 __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
                              const double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, T* drift,
                              const int* __restrict__ cell_count, const int* __restrict__ cell_slots, int* nbr, int* ncount,
-                             unsigned long long* flags, int N, int K, int ccap) {
+                             unsigned long long* flags, int N, int K, int ccap, int* nsplit, const int* __restrict__ perm,
+                             const int* __restrict__ inv) {
     const int r = blockIdx.y;
-    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;  // a slot
     const double* rp = rprm + r * RP_STRIDE;
     const unsigned long long* ru = repu + r * RU_STRIDE;
     const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
@@ -759,7 +813,7 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
     const long long base = (long long)r * N;
     const long long g = base + n;
     const int count = fiber_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count, cell_slots,
-                                    ccap, nbr + g * K, K);
+                                    ccap, nbr + g * K, K, perm, inv, nsplit + g);
     ncount[g] = count < K ? count : K;
     if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
     const V3<T> zero = v3<T>(T(0), T(0), T(0));
@@ -771,12 +825,14 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
 // stiff pairs, which k_forces's relax_pair needs for both fibers of a pair
 template <typename T>
 __global__ void k_stiff_share(const double* __restrict__ prm, const double* __restrict__ rprm, const double* __restrict__ rep, const T* __restrict__ pos,
-                              const T* __restrict__ pax, const int* __restrict__ nbr, const int* __restrict__ ncount, T* share, int N, int K) {
+                              const T* __restrict__ pax, const int* __restrict__ nbr, const int* __restrict__ ncount, T* share, int N, int K,
+                              const int* __restrict__ nsplit) {
     const int r = blockIdx.y;
-    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const int n = blockIdx.x * blockDim.x + threadIdx.x;  // a slot
     if (n >= N) return;
     const long long base = (long long)r * N;
-    share[base + n] = fiber_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n]);
+    share[base + n] = fiber_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n],
+                                     nsplit[base + n]);
 }
 
 // k_forces: (MERGED: the rebuild decision and this fiber's new row first) forces and torques of the new state,
@@ -787,16 +843,18 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
                          double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, const T* __restrict__ quat,
                          T* force, T* torque, int* nbr, int* ncount, int* cell_count, const int* __restrict__ cell_slots, T* drift,
                          double* partial, double* records, unsigned long long* flags, int N, int K, int every, int rec_cap, int ccap,
-                         int total_cells, int needs_pairs, int mode, const T* share) {
+                         int total_cells, int needs_pairs, int mode, const T* share, int* nsplit, const int* __restrict__ perm,
+                         const int* __restrict__ inv) {
     __shared__ double red10[MAX_WARPS][10];
     __shared__ double redmin[MAX_WARPS];
     const int r = blockIdx.y;
-    const int n = blockIdx.x * blockDim.x + threadIdx.x;
+    const int t = blockIdx.x * blockDim.x + threadIdx.x;
     const long long base = (long long)r * N;
-    const long long g = base + n;
     const long long step = ctr[C_STEP_NEXT];  // the step of the state these forces belong to
     const bool observe = (mode & 2) != 0;
     const bool record = observe || (step % every) == 0;
+    const int n = t < N ? thread_fiber(t, base, record, perm, inv).slot : 0;  // this thread's slot
+    const long long g = base + n;
     const double* rp = rprm + r * RP_STRIDE;
     const int* ri = rint + r * RI_STRIDE;
 
@@ -806,14 +864,14 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
         const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
         const bool rebuild = forced || rebuild_needed(__longlong_as_double((long long)ru[par ? RU_DMAX2_B : RU_DMAX2]), rp[RP_SHEAR],
                                                       rep[r * REP_STRIDE + REP_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN]);
-        if (n == 0 && (mode & 1)) {
+        if (t == 0 && (mode & 1)) {
             repu[r * RU_STRIDE + RU_REBUILD] = rebuild ? 1ull : 0ull;
             if (rebuild && !forced) atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
         }
-        if (rebuild && n < N) {
+        if (rebuild && t < N) {
             const int count = fiber_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
                                             cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap, ccap,
-                                            nbr + g * K, K);
+                                            nbr + g * K, K, perm, inv, nsplit + g);
             ncount[g] = count < K ? count : K;
             if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
             const V3<T> zero = v3<T>(T(0), T(0), T(0));
@@ -826,9 +884,9 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
 #pragma unroll
     for (int k = 0; k < 10; ++k) vir[k] = 0.0;
     double min_gap = __longlong_as_double(0x7ff0000000000000LL);  // +inf
-    if (n < N) {
+    if (t < N) {
         const unsigned long long bad = fiber_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
-                                                       nbr + g * K, ncount[g], force, torque, vir, min_gap,
+                                                       nbr + g * K, ncount[g], nsplit[g], force, torque, vir, min_gap,
                                                        prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
         if (bad && !observe) {
             atomicOr(flags + F_BAD, bad);
@@ -865,9 +923,9 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
     if (mode & 1) {
         if (!MERGED && needs_pairs && !ri[RI_BRUTE]) {  // clear this replica's cell counts for the next binning
             const int ncell = ri[RI_NX] * ri[RI_NY] * ri[RI_NZ];
-            for (int c = n; c < ncell; c += gridDim.x * blockDim.x) cell_count[ri[RI_BASE] + c] = 0;
+            for (int c = t; c < ncell; c += gridDim.x * blockDim.x) cell_count[ri[RI_BASE] + c] = 0;
         }
-        if (n == 0) {
+        if (t == 0) {
             double* rr = rep + r * REP_STRIDE;
             rr[REP_OFF_A] = rr[REP_OFF_B];
             if (!MERGED) {
