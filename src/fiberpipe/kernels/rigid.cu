@@ -13,10 +13,15 @@
 //                 (its own instantiation: the inertialess one keeps its registers);
 //   k_forces      per fiber: if the replica's drift criterion (VerletList.needs_rebuild) fired, this fiber's
 //                 full (i and j) Verlet row over the Lees-Edwards cell stencil of neighbours.candidate_pairs,
-//                 sorted by neighbour index (a row is read only by its own thread); then a gather over the row
-//                 (no write races), summed in the order of the NumPy bincount (neighbours above n, then below),
-//                 each pair evaluated in its canonical (i < j) orientation; the virial / min-gap / contacts of
-//                 the record; the NaN and overlap flag; end-of-step bookkeeping.
+//                 sorted by the neighbours' original index (a row is read only by its own thread); then a gather
+//                 over the row (no write races), summed in the order of the NumPy bincount (neighbours above n,
+//                 then below), each pair evaluated in its canonical (i < j) orientation; the virial / min-gap /
+//                 contacts of the record; the NaN and overlap flag; end-of-step bookkeeping.
+//
+// Fibers live in slots (the cell-ordered layout, sorted by the host between graph replays: CupyBackend._sort_by_cell);
+// perm maps a slot to the fiber's original index and inv back. Everything a fiber computes follows original
+// indices (noise counter, pair orientation, row order: fiber_list's nsplit), and record steps run the threads in
+// original order (thread_fiber), so the layout changes no bit of a trajectory or a record.
 //
 // The template flag MERGED = false gives the earlier three-launch step (k_integrate, k_build_list, k_forces).
 // Every value that changes during a run lives in device memory (step counters, offsets, strain, flags), read
