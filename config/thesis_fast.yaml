@@ -1,7 +1,11 @@
 # fiberpipe chapter-3 workflow at the THESIS's scale with the steps the project has proven instead of the thesis's
-# dt* = 1e-6: every point at half the measured AB2 stability law and within a 1 % accuracy bound
-# (fiberpipe.stability.planned_dt; docs/speed_accuracy.md), float32 on the GPU (the speed-accuracy sweeps show it
-# within 1.2e-4 of float64). Otherwise config/thesis.yaml. Cost: python3 workflow/scripts/plan_cost.py --configfile config/thesis_fast.yaml
+# dt* = 1e-6: the thesis's repulsion integrated by the stiff-contact `split` integrator (docs/simulator.md, "Stiff
+# contacts"), every point at half split's measured stability law (fiberpipe.step_laws.planned_dt; 10-40x AB2's,
+# docs/speed_accuracy.md, "The split integrator": within 2 s.e. of AB2 on the measured scenes, not to 1 %; every
+# caption says so), float32 on the GPU (the speed-accuracy sweeps show it within 1.2e-4 of float64); appendix A's
+# inertial runs on AB2 and chapter 4 on the compiled CPU engine (3x the GPU backend's rate until the linked-fiber
+# step runs on the device). Otherwise config/thesis.yaml. Cost (with AB2's beside it):
+# python3 workflow/scripts/plan_cost.py --configfile config/thesis_fast.yaml
 label: thesis_fast
 backend: cupy
 precision: float32
@@ -13,8 +17,9 @@ scene:                    # Sec. 3.2.1: F_rep* = 150, a = 20/b, no attraction; S
   interaction: {f_rep: 150.0, a_rep: 20.0, f_att: 0.0, a_att: 35.0, cutoff: 0.66}
   neighbour: {skin: 2.0}
   max_overlap: 0.6
+  integrator: split       # stiff contacts relaxed exactly (a figure may set `integrator: ab2`)
 
-timestep: {rule: auto, tolerance: 0.01, courant: 0.015, dt_max: 1.0e-3}   # each point at half its measured AB2 stability limit, within 1 % (fiberpipe.stability.planned_dt)
+timestep: {rule: auto, tolerance: 0.01, courant: 0.015, dt_max: 1.0e-3}   # each point at half its integrator's measured stability limit (fiberpipe.step_laws.planned_dt; AB2 also within 1 %)
 duration: {t_rest: 100, strain_min: 100, strain_max: 100, strain_min_from_pe: 0.01}  # t* = 100 (= strain for Pe >= 1e-2)
 
 sizing: {box_min_L: 5, n_min: 1000}   # diffusivities and nematic runs: box >= 5 L; figures below override
@@ -86,6 +91,7 @@ figures:
   # which the shared `scene` above does not; its dt grew with m* (1e-7 ... 1e-2), here one dt (the exact
   # per-axis update has no inertial stability limit).
   figA_1:                 # box 500 b: nL^3 = 0.205 with L = 2 r_p b (the text's 0.27 counts the caps, L + 2 b)
+    integrator: ab2       # the inertial model's own exact update (split is inertialess only)
     aspect_ratio: 10
     nL3: 0.27
     mass: [1.0e-6, 1.0e-5, 1.0e-4, 1.0e-3, 1.0e-2, 0.1, 1.0, 10.0, 100.0]
@@ -95,6 +101,7 @@ figures:
     duration: {t_rest: 20}
     frames: 2000
   figA_2:                 # m* = 1e-4, dt* = 5e-6; the thesis's 0.1 <= nL^3 <= 75 (values not stated). Random
+    integrator: ab2
     aspect_ratio: 10      # addition jams near phi ~ 0.15 at r_p = 10 (nL^3 ~ 18): the densest points need overlaps
     nL3: [0.1, 0.27, 1, 3, 10]
     mass: 1.0e-4
@@ -106,9 +113,10 @@ figures:
   # Figs. 4.3-4.10 (one entry; Secs. 4.2.3-4.3): 1280 fibers, r_p = 75, 5 segments, theta_eq = 0.6, S_eff = 0.05,
   # Phi_min = 0.003 (box 588 b = 3.9 L; 370 b = 2.5 L at Phi_max), dt* = 1e-4, ND sheared to 1500 and at rest to 2000,
   # DR t1..t6 = 100, 378, 678, 956, 1256, 1756, 3 ND and 5 DR seeds. One run is 2e7 steps: GPU backend (numpy
-  # takes ~3.5 days per run, docs/flexible.md).
+  # takes ~3.5 days per run, docs/flexible.md); the compiled CPU engine runs it at ~3x the GPU backend's rate
+  # (docs/benchmarks.md), so each run is a CPU job until the linked-fiber step runs on the device.
   chapter4:
-    backend: cupy
+    backend: cpu
     scene:
       aspect_ratio: 75
       segments: 5

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fiberpipe.step_laws import planned_dt, stability_law
+from fiberpipe.step_laws import integrator_stability_law, planned_dt, round_down_one_digit, stability_law
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
@@ -73,7 +73,51 @@ def test_rule_auto_gives_every_point_its_planned_step(tmp_path):
         if sc.get("model") == "flexible" or sc.get("mass"):
             continue
         it = sc["interaction"]
-        assert sc["dt"] == planned_dt(sc["aspect_ratio"], sc["peclet"], it["a_rep"], it["f_rep"], tolerance=0.01, dt_max=1e-3).dt
+        assert sc["dt"] == planned_dt(sc["aspect_ratio"], sc["peclet"], it["a_rep"], it["f_rep"], tolerance=0.01, dt_max=1e-3,
+                                      integrator=sc.get("integrator", "ab2")).dt
+    # chapter 3 on split (thesis_fast's scene.integrator); appendix A's inertialess reference on AB2, as its figure says
+    assert sum(s.scene.get("integrator") == "split" for s in plan.sims.values()) >= 399
+
+
+def test_the_planner_passes_each_figure_its_integrator_and_that_integrators_law(tmp_path):
+    """A figure's ``integrator`` (or scene.integrator) reaches its scenes, names its points, and sets dt: the thesis's
+    fixed dt* = 1e-6 kept under split where it is beyond AB2's law (r_p 30 at rest), a fixed dt beyond split's law
+    halved to it, and AB2's points unchanged; a figure of the inertial model with split is refused at plan time."""
+    cfg = _thesis()
+    cfg["figures"] = {"fig3_5": {**cfg["figures"]["fig3_5"], "grid": [{"aspect_ratio": 30, "reduced_volume_fraction": [0.1]}]}}
+    ab2 = next(iter(fiberplan.build(cfg, str(tmp_path)).sims.values())).scene
+    cfg["figures"]["fig3_5"]["integrator"] = "split"
+    plan = fiberplan.build(cfg, str(tmp_path))
+    name, sim = next(iter(plan.sims.items()))
+    assert sim.scene["integrator"] == "split" and "_split" in name and "integrator" not in ab2
+    law = stability_law(30.0, 0.0, 20.0, 150.0)["Brownian stability"]
+    assert ab2["dt"] < 1e-6 < law * 10  # AB2 halves the thesis's step here (its law is 2.3e-7) ...
+    assert sim.scene["dt"] == 1e-6  # ... split keeps it: inside split's law
+    assert not any("r_p = 30" in w for w in plan.warnings)
+    cfg["figures"]["fig3_5"]["timestep"] = {"dt": 1e-3}  # beyond split's law too: half of it, named
+    plan = fiberplan.build(cfg, str(tmp_path))
+    dt = next(iter(plan.sims.values())).scene["dt"]
+    split_law = min(integrator_stability_law(30.0, 0.0, 20.0, 150.0, integrator="split").values())
+    assert dt == round_down_one_digit(0.5 * split_law)
+    assert any("r_p = 30" in w and "split Brownian stability" in w for w in plan.warnings)
+    inertial = _thesis()
+    inertial["figures"] = {"figA_1": {**inertial["figures"]["figA_1"], "integrator": "split"}}
+    with pytest.raises(ValueError, match="integrator 'split' is for the inertialess model"):
+        fiberplan.build(inertial, str(tmp_path))
+
+
+def test_the_cost_report_shows_the_split_integrators_saving_per_figure(tmp_path):
+    import plan_cost
+
+    cfg = yaml.safe_load((ROOT / "config" / "thesis_fast.yaml").read_text())
+    cfg["figures"] = {k: cfg["figures"][k] for k in ("fig3_2", "figA_1")}
+    base = plan_cost.with_ab2(cfg)
+    assert base["scene"]["integrator"] == "ab2" and plan_cost.with_ab2(base) is None
+    split = {r["figure"]: r for r in plan_cost.report(fiberplan.build(cfg, str(tmp_path)))}
+    ab2 = {r["figure"]: r for r in plan_cost.report(fiberplan.build(base, str(tmp_path)))}
+    # fig3_2 (r_p 5 at rest): split's law is 10x AB2's and more; a split step costs SPLIT_STEP_FACTOR AB2 steps
+    assert ab2["fig3_2"]["device_hours"] > 8 * split["fig3_2"]["device_hours"]
+    assert ab2["figA_1"]["device_hours"] == split["figA_1"]["device_hours"]  # inertial: AB2 in both
 
 
 def test_every_thesis_phase_map_point_starts_including_the_densest(tmp_path):

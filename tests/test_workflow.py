@@ -367,6 +367,18 @@ def test_slurm_resources_gpu_only_for_cupy(tmp_path_factory):
     assert "slurm_partition" not in text and "slurm_account" not in text
 
 
+@pytest.mark.slow
+def test_slurm_asks_a_gpu_only_for_the_cupy_jobs_of_a_mixed_config(tmp_path_factory):
+    # thesis_fast: chapter 3 on cupy (batches and single runs), chapter 4 on the compiled CPU engine
+    blocks = dry_run("thesis_fast.yaml", tmp_path_factory).split("\nrule ")
+    flexible = {n for n, s in fiberplan.build(load("thesis_fast.yaml")).sims.items() if s.scene.get("model") == "flexible"}
+    sims = [b for b in blocks if b.startswith("simulate:")]
+    on_cpu = [b for b in sims if any(f"sim={n}" in b for n in flexible)]
+    assert on_cpu and all("gpu=0" in b for b in on_cpu)
+    assert all("gpu=1" in b for b in sims if b not in on_cpu)
+    assert all("gpu=1" in b for b in blocks if b.startswith("simulate_batch:"))
+
+
 # ---- slow: end to end ----------------------------------------------------------------------------------
 def read_csv(path: Path) -> list[dict]:
     lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]

@@ -60,6 +60,11 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
 CARD_OF_BACKEND = {"cupy": "H100", "numpy": "CPU-2core", "cpu": "CPU-2core"}
 """The card an estimate assumes for each backend unless one is named."""
 
+SPLIT_STEP_FACTOR = 1.27
+"""A step of ``integrator: split`` over an AB2 step: 1.25x (scene (b)) and 1.29x (the phi 0.6 solid) on the compiled
+CPU engine (docs/benchmarks.md, "Split integrator, cost of a step"). Not measured on a card (the split adds one launch,
+k_stiff_share, to the three-launch step): the same factor is assumed there."""
+
 RUNTIME_MARGIN = 2.0
 """SLURM runtime requests ask for RUNTIME_MARGIN x the estimate (plus the rule's minimum)."""
 
@@ -90,6 +95,7 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
     cost = step_cost(backend, model, precision, replicas > 1, card)
     phi = float(scene.get("volume_fraction", 0.05))
+    factor = SPLIT_STEP_FACTOR if scene.get("integrator", "ab2") == "split" else 1.0
     if backend == "numpy":  # replicas are a Python loop: each pays the fixed cost
-        return steps * replicas * cost.seconds_per_step(n, phi)
-    return steps * cost.seconds_per_step(n * replicas, phi)
+        return factor * steps * replicas * cost.seconds_per_step(n, phi)
+    return factor * steps * cost.seconds_per_step(n * replicas, phi)

@@ -123,6 +123,18 @@ def split_range_warning(scene) -> str | None:
     return "warning: integrator split: " + "; ".join(notes) + " (docs/speed_accuracy.md, 'The split integrator')"
 
 
+def integrator_stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, brownian: bool = True,
+                             integrator: str = "ab2") -> dict[str, float]:
+    """The measured stability limits of ``integrator`` by mechanism: AB2's (:func:`stability_law`), or for
+    ``split`` its Brownian law (:func:`split_stability_law`) in place of AB2's contact law, AB2's shear law kept
+    (not measured with split)."""
+    law = stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian)
+    if integrator == "split" and f_rep > 0:
+        law.pop("Brownian stability", None)
+        law.update(split_stability_law(aspect_ratio, peclet, brownian))
+    return law
+
+
 def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, tolerance: float | None = 0.01,
                dt_max: float = 1e-2, brownian: bool = True, integrator: str = "ab2") -> PlannedStep:
     """The time step of a rigid scene without probing it: half the measured AB2 stability law and within the
@@ -139,10 +151,8 @@ def planned_dt(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, t
     split runs were measured within 2 standard errors (3-6 %) of AB2 at its converged dt, not to 1 %
     (docs/speed_accuracy.md), so ``tolerance`` is not enforced there.
     """
-    law = stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian)
+    law = integrator_stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian, integrator)
     if integrator == "split" and f_rep > 0:
-        law.pop("Brownian stability", None)
-        law.update(split_stability_law(aspect_ratio, peclet, brownian))
         tolerance = None
     limits = {"cap": dt_max, **{k: 0.5 * v for k, v in law.items()}}
     low = peclet < ROTATIONAL_TIME_SCALE_BELOW_PECLET
@@ -173,11 +183,14 @@ def courant_dt(aspect_ratio: float, peclet: float, a_rep: float, courant: float,
     return round_down_two_digits(min(dt, dt_max))
 
 
-def dt_within_stability_law(dt: float, aspect_ratio: float, peclet: float, a_rep: float, f_rep: float) -> tuple[float, str]:
-    """A fixed ``dt`` kept where it lies inside the measured stability law (:func:`stability_law`), else half the
-    binding limit rounded down to one digit: (dt, "") or (safe dt, the binding mechanism and its limit)."""
-    limits = stability_law(aspect_ratio, peclet, a_rep, f_rep)
+def dt_within_stability_law(dt: float, aspect_ratio: float, peclet: float, a_rep: float, f_rep: float,
+                            integrator: str = "ab2") -> tuple[float, str]:
+    """A fixed ``dt`` kept where it lies inside the measured stability law of ``integrator``
+    (:func:`integrator_stability_law`), else half the binding limit rounded down to one digit: (dt, "") or
+    (safe dt, the binding mechanism and its limit)."""
+    limits = integrator_stability_law(aspect_ratio, peclet, a_rep, f_rep, integrator=integrator)
     if limits and dt > min(limits.values()):
         why = min(limits, key=limits.get)
-        return round_down_one_digit(0.5 * limits[why]), f"the AB2 {why} limit {limits[why]:.2g}"
+        name = "AB2 " if integrator == "ab2" or why == "shear stability" else ""
+        return round_down_one_digit(0.5 * limits[why]), f"the {name}{why} limit {limits[why]:.2g}"
     return dt, ""

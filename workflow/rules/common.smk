@@ -41,7 +41,6 @@ del _plan
 TABLES = plan_tables.read(PLAN_DIR)
 FIGURE_IDS = list(TABLES.figures)
 ALL_FIGURES = [f"{RESULTS}/figures/{f}.{ext}" for f in FIGURE_IDS for ext in ("png", "pdf", "csv")]
-CUPY = config["backend"] == "cupy"
 
 
 wildcard_constraints:
@@ -88,11 +87,13 @@ def names_regex(names):
     return "|".join(re.escape(n) for n in names) if names else "(?!x)x"
 
 
-def sim_gpu_resources():
-    """SLURM GPU request of the simulate rule: one GPU (and its model) only for the cupy backend."""
-    if not CUPY:
+def sim_gpu_resources(row_of):
+    """SLURM GPU request of a simulate rule whose job's table row is ``row_of(wildcards)``: one GPU (and its model)
+    for a job on the cupy backend, none for the others (e.g. chapter 4 on the CPU engine in a cupy config);
+    no request at all where no simulation of the plan runs on cupy."""
+    if not any(r["backend"] == "cupy" for r in TABLES.simulations.values()):
         return {}
-    res = {"gpu": 1}
+    res = {"gpu": lambda wildcards: int(row_of(wildcards)["backend"] == "cupy")}
     if config.get("gpu_model"):
         res["gpu_model"] = config["gpu_model"]
     return res

@@ -40,7 +40,7 @@ rule simulate:
         runtime=lambda wildcards, attempt: runtime_minutes(sim_row(wildcards)["seconds"], attempt),
         mem_mb=lambda wildcards, attempt: memory_mb(sim_row(wildcards)["n_fibers"], attempt),
         cpus_per_task=1,
-        **sim_gpu_resources(),
+        **sim_gpu_resources(sim_row),
     shell:
         "OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads} "
         "fiberpipe simulate {input.scene} -o {output.traj} --backend {params.backend} --resume > {log} 2>&1"
@@ -80,7 +80,7 @@ rule simulate_batch:
         runtime=lambda wildcards, attempt: runtime_minutes(TABLES.batches[wildcards.batch]["seconds"], attempt),
         mem_mb=lambda wildcards, attempt: memory_mb(TABLES.batches[wildcards.batch]["n_fibers"], attempt),
         cpus_per_task=1,
-        **sim_gpu_resources(),
+        **sim_gpu_resources(lambda wildcards: TABLES.batches[wildcards.batch]),
     shell:
         "OMP_NUM_THREADS={threads} OPENBLAS_NUM_THREADS={threads} "
         "fiberpipe simulate {input.scene} -o {params.traj} --backend {params.backend} --resume > {log} 2>&1 "

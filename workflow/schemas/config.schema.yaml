@@ -66,7 +66,9 @@ $defs:
         duration: {$ref: "#/$defs/duration"}
         timestep: {$ref: "#/$defs/timestep"}
         frames: {type: integer, minimum: 2}
+  integrator: {type: string, enum: [ab2, split], description: "the rigid step (src/fiberpipe/engine/integrator.py): ab2 (thesis) or split (stiff contacts relaxed exactly; its stability law sets dt)"}
   figure_common: &figure_common
+    integrator: {$ref: "#/$defs/integrator"}
     init: {$ref: "#/$defs/init"}
     frames: {type: integer, minimum: 2}
     duration: {$ref: "#/$defs/duration"}
@@ -85,7 +87,7 @@ $defs:
 properties:
   label: {type: string, minLength: 1, description: "name of the scale, printed on every figure"}
   results: {type: string, minLength: 1, description: "output folder (default results)"}
-  backend: {type: string, enum: [numpy, cpu, auto, cupy], description: "auto: the compiled CPU engine where a scene allows it (rigid, no inertia) and it builds, else numpy (docs/cpu.md)"}
+  backend: {type: string, enum: [numpy, cpu, auto, cupy], description: "auto: the compiled CPU engine (every model) where it builds, else numpy (docs/cpu.md)"}
   card: {type: string, description: "card of the cost calibration (fiberpipe.cost); default H100 for cupy"}
   batch:
     type: object
@@ -114,6 +116,7 @@ properties:
           skin: {type: number, exclusiveMinimum: 0, maximum: 50}
       max_overlap: {type: number, exclusiveMinimum: 0, maximum: 2}
       allow_small_box: {type: boolean}
+      integrator: {$ref: "#/$defs/integrator"}
   timestep:
     allOf: [{$ref: "#/$defs/timestep"}, {required: [courant, dt_max]}]
   duration:
@@ -281,7 +284,7 @@ properties:
         required: [scene, dt, time_scale, friction, attraction, seeds, protocol, never_dried, windows, frame_every,
                    series_every, block, major_fraction, transient_friction, snapshots]
         properties:
-          backend: {type: string, enum: [numpy, auto, cupy], description: "backend of these runs (default: the config's)"}
+          backend: {type: string, enum: [numpy, cpu, auto, cupy], description: "backend of these runs (default: the config's)"}
           scene:
             type: object
             description: "keys merged into every chapter-4 scene (docs/flexible.md)"

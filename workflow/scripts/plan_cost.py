@@ -3,12 +3,16 @@
     python3 workflow/scripts/plan_cost.py --configfile config/thesis.yaml [--card H100]
 
 Estimates come from fiberpipe.cost (step times measured on each backend and card, docs/benchmarks.md); a
-simulation that two figures share is counted in both rows and once in the total. The SLURM runtime requests of
-the workflow use the same estimate with the margin fiberpipe.cost.RUNTIME_MARGIN.
+simulation that two figures share is counted in both rows and once in the total. GPU-h are the cupy jobs' hours, CPU-job-h the others' (one
+job of the calibration's 2 cores). The SLURM runtime requests of
+the workflow use the same estimate with the margin fiberpipe.cost.RUNTIME_MARGIN. Where a config runs a figure with
+``integrator: split``, two more columns give the same figure's cost with AB2 (the config replanned with every
+integrator set to ab2: AB2's stability law sets dt again) and the saving.
 """
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import sys
 
@@ -35,16 +39,19 @@ def figure_points(spec) -> set[str]:
 
 
 def report(plan, card=None) -> list[dict]:
-    """One row per figure and a total: simulations, jobs (batches + single runs), fiber-steps, device-hours."""
+    """One row per figure and a total: simulations, jobs (batches + single runs), fiber-steps, device-hours (all
+    jobs) and of them the GPU-hours (cupy jobs; the rest are hours of a CPU job, 2 cores by the calibration)."""
     jobs = job_seconds(plan, card)
     job_of = {m: j for j, (_, members) in jobs.items() for m in members}
     share = {m: jobs[j][0] / len(jobs[j][1]) for m, j in job_of.items()}  # a batch's time split over its members
 
     def row(label, sims):
         sims = sorted(sims)
+        on_gpu = [s for s in sims if plan.sims[s].scene.get("backend") == "cupy"]
         return {"figure": label, "simulations": len(sims), "jobs": len({job_of[s] for s in sims}),
                 "fiber_steps": sum(plan.sims[s].n_steps * plan.sims[s].scene["n_fibers"] for s in sims),
-                "device_hours": sum(share[s] for s in sims) / 3600.0}
+                "device_hours": sum(share[s] for s in sims) / 3600.0,
+                "gpu_hours": sum(share[s] for s in on_gpu) / 3600.0}
 
     rows = []
     for fig, spec in plan.figures.items():
@@ -56,6 +63,21 @@ def report(plan, card=None) -> list[dict]:
     return rows
 
 
+def with_ab2(config: dict) -> dict | None:
+    """The config with every figure on AB2 (``scene.integrator`` and each figure's ``integrator`` set to ab2), or
+    None where it uses AB2 already: the baseline of the saving column."""
+    figures = config.get("figures", {})
+    if config["scene"].get("integrator", "ab2") == "ab2" and all(
+            isinstance(f, dict) and f.get("integrator", "ab2") == "ab2" for f in figures.values() if isinstance(f, dict)):
+        return None
+    out = copy.deepcopy(config)
+    out["scene"]["integrator"] = "ab2"
+    for spec in out.get("figures", {}).values():
+        if isinstance(spec, dict) and "integrator" in spec:
+            spec["integrator"] = "ab2"
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--configfile", required=True)
@@ -64,9 +86,17 @@ def main(argv=None) -> int:
     with open(args.configfile) as fh:
         config = yaml.safe_load(fh)
     plan = fiberplan.build(config, config.get("results", "results"))
-    print(f"{'figure':<10} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-h':>10}")
+    baseline = with_ab2(config)
+    ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
+    extra = f" {'AB2 device-h':>13} {'saving':>7}" if ab2 else ""
+    print(f"{'figure':<10} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-h':>10} {'GPU-h':>9} {'CPU-job-h':>10}{extra}")
     for r in report(plan, args.card):
-        print(f"{r['figure']:<10} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {r['device_hours']:>10.1f}")
+        line = (f"{r['figure']:<10} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {r['device_hours']:>10.1f}"
+                f" {r['gpu_hours']:>9.1f} {r['device_hours'] - r['gpu_hours']:>10.1f}")
+        if ab2:
+            base = ab2[r["figure"]]["device_hours"]
+            line += f" {base:>13.1f} {base / r['device_hours'] if r['device_hours'] > 0 else 1.0:>6.1f}x"
+        print(line)
     for w in dict.fromkeys(plan.warnings):
         print(f"warning: {w}")
     return 0

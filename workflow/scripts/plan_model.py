@@ -29,7 +29,7 @@ from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationE
 from fiberpipe.physics.geometry import close_packing
 from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
 from fiberpipe.sizing import fibers_to_fill, minimum_box_side
-from fiberpipe.step_laws import courant_dt, dt_within_stability_law, planned_dt
+from fiberpipe.step_laws import SPLIT_MEASURED_RANGE, courant_dt, dt_within_stability_law, planned_dt
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
@@ -159,23 +159,35 @@ class Plan:
         """The pair law of a figure's points: the config's ``scene.interaction`` updated by the spec's own."""
         return {**self.config["scene"]["interaction"], **spec.get("interaction", {})}
 
+    def integrator(self, spec: dict, mass: float = 0.0) -> str:
+        """The integrator of a figure's points: the spec's ``integrator``, else ``scene.integrator``, else ab2. The
+        inertial model (mass > 0) has its own exact update: a figure of it that asks for split is refused."""
+        name = spec.get("integrator", self.config["scene"].get("integrator", "ab2"))
+        if mass and name != "ab2":
+            raise ValueError(f"integrator {name!r} is for the inertialess model; a figure with mass > 0 must use ab2"
+                             " (set `integrator: ab2` on that figure)")
+        return name
+
     def timestep(self, spec: dict, rp: float, pe: float, mass: float = 0.0) -> float:
-        """dt of a point: ``rule: auto`` (fiberpipe.step_laws.planned_dt: half the measured stability law, within the
-        accuracy ``tolerance``), a fixed ``dt`` (kept where it is inside the stability law; where it is not, half
-        the law, named in the plan's warnings), or the Courant-type rule of the module docstring."""
+        """dt of a point: ``rule: auto`` (fiberpipe.step_laws.planned_dt: half the measured stability law of the
+        point's integrator, within the accuracy ``tolerance`` for AB2), a fixed ``dt`` (kept where it is inside that
+        law; where it is not, half the law, named in the plan's warnings), or the Courant-type rule of the module
+        docstring."""
         ts = {**self.config["timestep"], **spec.get("timestep", {})}
         it = self.interaction(spec)
         a, f = float(it["a_rep"]), float(it["f_rep"])
+        integrator = self.integrator(spec, mass)
         if mass and ts.get("dt"):  # the inertial model's exact update (appendix A): the AB2 laws do not apply
             return float(ts["dt"])
         if ts.get("rule") == "auto":
-            step = planned_dt(rp, pe, a, f, tolerance=float(ts.get("tolerance", 0.01)), dt_max=float(ts["dt_max"]))
+            step = planned_dt(rp, pe, a, f, tolerance=float(ts.get("tolerance", 0.01)), dt_max=float(ts["dt_max"]),
+                              integrator=integrator)
             return step.dt
         if ts.get("dt"):
-            dt, why = dt_within_stability_law(float(ts["dt"]), rp, pe, a, f)
+            dt, why = dt_within_stability_law(float(ts["dt"]), rp, pe, a, f, integrator)
             if why:
                 self.warnings.append(f"r_p = {fmt(rp)}, Pe = {fmt(pe)}: dt* = {fmt(float(ts['dt']))} is beyond {why}"
-                                     f" (fiberpipe.stability.stability_law); its points use dt* = {fmt(dt)}")
+                                     f" (fiberpipe.step_laws); its points use dt* = {fmt(dt)}")
             return dt
         return courant_dt(rp, pe, a, float(ts["courant"]), float(ts["dt_max"]))
 
@@ -274,6 +286,10 @@ class Plan:
         }
         if spec.get("allow_small_box"):
             scene["allow_small_box"] = True
+        scene.pop("integrator", None)
+        if self.integrator(spec, mass) != "ab2":  # the scene key `integrator`, in the name and hash too
+            scene["integrator"] = self.integrator(spec, mass)
+            tag += f"_{scene['integrator']}"
         if spec.get("stress", "thesis") != "thesis":  # the stress model (scene key `stress`); in the name and hash
             scene["stress"] = spec["stress"]
             tag += f"_{spec['stress']}"
@@ -292,6 +308,7 @@ class Plan:
             "init": init, "time_unit": "1/D_R" if pe < LOW_PECLET else "1/shear rate",
             "f_rep": base["interaction"]["f_rep"], "a_rep": base["interaction"]["a_rep"],
             "seeds": list(self.config["seeds"]), "parent": parent_point, "stress": scene.get("stress", "thesis"),
+            "integrator": scene.get("integrator", "ab2"),
             **({"mass": sig(mass)} if mass else {}),
         }
         return self.register_point(point, {**scene, "init": init}, meta, self.config["seeds"], parent_point)
@@ -353,8 +370,11 @@ class Plan:
         laws = sorted({(x["f_rep"], x["a_rep"]) for x in m if "f_rep" in x})
         rng = lambda v: fmt(v[0]) if len(v) == 1 else f"{fmt(v[0])}-{fmt(v[-1])}"
         law = "; ".join(f"f_rep = {fmt(f)}, a_rep = {fmt(a)}" for f, a in laws)
+        split = "" if all(x.get("integrator", "ab2") == "ab2" for x in m) else (
+            f", integrator split (dt at half its stability law; measured within 2 s.e. of AB2 at its converged dt on"
+            f" {SPLIT_MEASURED_RANGE}, not to 1 %; docs/speed_accuracy.md)")
         return (f"{self.config['label']} scale: N = {rng(ns)}, dt* = {rng(dts)}, t* = {rng(ts)}, "
-                f"{law}, seeds = {len(self.config['seeds'])}, backend = {self.config['backend']}")
+                f"{law}, seeds = {len(self.config['seeds'])}, backend = {self.config['backend']}{split}")
 
 
 
