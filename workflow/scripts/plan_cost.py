@@ -89,9 +89,9 @@ def main(argv=None) -> int:
     baseline = with_ab2(config)
     ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
     extra = f" {'AB2 device-h':>13} {'saving':>7}" if ab2 else ""
-    print(f"{'figure':<10} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-h':>10} {'GPU-h':>9} {'CPU-job-h':>10}{extra}")
+    print(f"{'figure':<15} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-h':>10} {'GPU-h':>9} {'CPU-job-h':>10}{extra}")
     for r in report(plan, args.card):
-        line = (f"{r['figure']:<10} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {r['device_hours']:>10.1f}"
+        line = (f"{r['figure']:<15} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {r['device_hours']:>10.1f}"
                 f" {r['gpu_hours']:>9.1f} {r['device_hours'] - r['gpu_hours']:>10.1f}")
         if ab2:
             base = ab2[r["figure"]]["device_hours"]
