@@ -69,3 +69,52 @@ def test_inertial_rows_hold_the_numpy_coefficients():
             assert np.array_equal(rows[r, L.IN_ROT + block:L.IN_ROT + block + 3], [update.rot[r][k][m] for k in range(3)])
         assert rows[r, L.IN_GYRO] == 1.0 - update.inertia[2] / update.inertia[0]
     assert not np.any(L.inertial_rows(build_scene({**config, "mass": 0.0}), model))
+
+
+def _record_alone(scene, model, box, n_fibers, r, step, row):
+    """One record row by the scalar formulas of physics/stress.py (what the compiled backends' host side computes)."""
+    import math
+
+    import numpy as np
+
+    from fiberpipe.physics import stress
+    from fiberpipe.physics.order import order_parameter
+
+    rp, volume = scene.aspect_ratio, float(np.prod(box[r]))
+    sym = lambda v: np.array([[v[0], v[1], v[2]], [v[1], v[3], v[4]], [v[2], v[4], v[5]]])  # noqa: E731
+    v = stress.to_components(stress.virial_prefactor(rp, volume) * row[L.R_VIRIAL:L.R_VIRIAL + 9].reshape(3, 3))
+    sl = stress.to_components(stress.stresslet_prefactor(model.stress_form, rp, volume) * sym(row[L.R_STRESSLET:L.R_STRESSLET + 6]))
+    pp, d_r = sym(row[L.R_PP:L.R_PP + 6]), model.rotational_diffusivities[r]
+    br = np.zeros(6) if d_r == 0.0 else stress.to_components(
+        24.0 * math.pi * rp**3 * model.brownian_coefficient * d_r / volume * (pp - n_fibers * np.eye(3) / 3.0))
+    s = float(order_parameter(np.linalg.eigvalsh(pp / n_fibers - np.eye(3) / 3.0)[-1]))
+    return v + sl + br, v, sl, br, s
+
+
+def test_records_of_a_batch_in_one_pass_equal_each_row_alone():
+    """records_from_rows (all of a chunk's record rows at once, the host side of the cupy and cpu backends) = the
+    scalar formulas row by row, bit for bit, with different D_R* and boxes per replica, both stress forms, D_R* = 0."""
+    import numpy as np
+
+    from fiberpipe.engine.rigid import RigidModel
+    from fiberpipe.scene import build_scene
+
+    rng = np.random.default_rng(5)
+    for extra in ({"peclet": [0.5, 2.0, 40.0]}, {"peclet": [1.0, 3.0, 9.0], "stress": "spheroid"}, {"brownian": False, "peclet": 1.0}):
+        scene = build_scene(dict(n_fibers=400, replicas=3, dt=1e-4, t_end=1e-2, output=dict(every=1e-3), **extra))
+        model = RigidModel(scene)
+        box = np.asarray(scene.box, dtype=float) * np.array([[1.0], [1.1], [0.9]])
+        n_rows = 7
+        replicas, steps = rng.integers(0, 3, n_rows), rng.integers(0, 10_000, n_rows)
+        rows = rng.normal(size=(n_rows, L.R_STRIDE))
+        rows[:, L.R_CONTACTS] = rng.integers(0, 40, n_rows)
+        rows[0, L.R_MINGAP] = np.inf
+        got = L.records_from_rows(scene, model, box, 400, replicas, steps, rows)
+        for rec, r, step, row in zip(got, replicas, steps, rows):
+            total, v, sl, br, s = _record_alone(scene, model, box, 400, r, step, row)
+            assert (rec.replica, rec.step, rec.time, rec.contacts) == (r, step, step * scene.dt, int(row[L.R_CONTACTS]))
+            for name, want in (("stress", total), ("stress_virial", v), ("stress_stresslet", sl), ("stress_brownian", br)):
+                assert np.array_equal(getattr(rec, name), want), name
+            assert rec.order_S == s
+            assert rec.max_overlap == (0.0 if not np.isfinite(row[L.R_MINGAP]) else max(0.0, -row[L.R_MINGAP]))
+        assert L.records_from_rows(scene, model, box, 400, [], [], np.zeros((0, L.R_STRIDE))) == []

@@ -20,7 +20,7 @@ import ctypes
 import numpy as np
 
 from .cpu_build import REAL_SUFFIX, load_engine
-from .rigid_layout import R_STRIDE, inertial_rows, kernel_constants, raise_blowup, record_from_row
+from .rigid_layout import R_STRIDE, inertial_rows, kernel_constants, raise_blowup, records_from_rows
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
 from ..engine.state import State
@@ -151,13 +151,13 @@ class CpuBackend:
         if result[X_BAD]:
             self._blowup(snapshot, int(result[X_BAD_STEP]))
         steps = range(-(-start // self.every) * self.every, self.step, self.every)
-        return [record_from_row(self.scene, self.model, self.constants.box, self.N, r, k, rows[j, r])
-                for j, k in enumerate(steps) for r in range(self.R)]
+        return records_from_rows(self.scene, self.model, self.constants.box, self.N, np.tile(np.arange(self.R), len(steps)),
+                                 np.repeat(np.asarray(steps, dtype=np.int64), self.R), rows[:len(steps)].reshape(-1, R_STRIDE))
 
     def observe(self) -> list[SeriesRecord]:
         rows = np.zeros((self.R, R_STRIDE))
         self._fn["observe"](self._engine, self.step, int(self.has_history), _ptr(rows))
-        return [record_from_row(self.scene, self.model, self.constants.box, self.N, r, self.step, rows[r]) for r in range(self.R)]
+        return records_from_rows(self.scene, self.model, self.constants.box, self.N, np.arange(self.R), [self.step] * self.R, rows)
 
     # ---- blow-ups --------------------------------------------------------------------------------------------------------
     def _restore(self, snapshot) -> None:

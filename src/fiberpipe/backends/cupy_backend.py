@@ -45,7 +45,7 @@ except Exception as exc:  # pragma: no cover - CUDARuntimeError without a driver
     raise ImportError(f"no usable CUDA device ({exc})") from exc
 
 from .kernel_source import compile_options, kernel_source, rigid_name_expressions
-from .rigid_layout import R_STEP_F, R_STEP_I, R_STRIDE, inertial_rows, kernel_constants, raise_blowup, record_from_row
+from .rigid_layout import R_STEP_F, R_STEP_I, R_STRIDE, inertial_rows, kernel_constants, raise_blowup, records_from_rows
 from ..engine.rigid import RigidModel
 from ..engine.series import SeriesRecord
 from ..engine.state import State
@@ -422,7 +422,7 @@ class CupyBackend:
             self._k_integrate(1)
             rec = cp.asnumpy(self.records[:, self.rec_cap], stream=self.stream)
         self.stream.synchronize()
-        return [self._make_record(r, self.step, rec[r]) for r in range(self.R)]
+        return self._make_records(np.arange(self.R), [self.step] * self.R, rec)
 
     # ---- records -------------------------------------------------------------------------------------------------------
     def _collect(self, start: int, stop: int) -> list[SeriesRecord]:
@@ -431,19 +431,20 @@ class CupyBackend:
             return []
         rec = cp.asnumpy(self.records, stream=self.stream)
         self.stream.synchronize()
-        out = []
-        for k in steps:
-            slot = (k // self.every) % self.rec_cap
-            for r in range(self.R):
-                row = rec[r, slot]
-                if int(row[R_STEP_I]) != k or int(row[R_STEP_F]) != k:
-                    raise RuntimeError(f"series record of step {k} (replica {r}) was not written (found steps {row[R_STEP_I]}, {row[R_STEP_F]})")
-                out.append(self._make_record(r, k, row))
-        out.sort(key=lambda rec_: (rec_.step, rec_.replica))
-        return out
+        slots = [(k // self.every) % self.rec_cap for k in steps]
+        rows = rec[:, slots].transpose(1, 0, 2)  # (steps, replicas, R_STRIDE): the records in (step, replica) order
+        want = np.asarray(steps, dtype=np.float64)[:, None]
+        for col in (R_STEP_I, R_STEP_F):
+            bad = np.argwhere(rows[:, :, col] != want)
+            if len(bad):
+                j, r = bad[0]
+                raise RuntimeError(f"series record of step {steps[j]} (replica {r}) was not written (found steps"
+                                   f" {rows[j, r, R_STEP_I]}, {rows[j, r, R_STEP_F]})")
+        return self._make_records(np.tile(np.arange(self.R), len(steps)), np.repeat(steps, self.R), rows.reshape(-1, R_STRIDE))
 
-    def _make_record(self, r: int, step: int, row: np.ndarray) -> SeriesRecord:
-        return record_from_row(self.scene, self.model, self._box, self.N, r, step, row)
+    def _make_records(self, replicas, steps, rows) -> list[SeriesRecord]:
+        """All records of a chunk in one pass (rigid_layout.records_from_rows: no Python loop per replica)."""
+        return records_from_rows(self.scene, self.model, self._box, self.N, replicas, steps, rows)
 
     # ---- host state ------------------------------------------------------------------------------------------------------
     @property

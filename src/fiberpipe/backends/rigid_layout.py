@@ -1,5 +1,5 @@
 """What the two compiled rigid backends share on the host: the layouts of kernels/rigid.cu (parameter vectors,
-record rows), the cell geometry, the record row -> SeriesRecord conversion and the blow-up diagnosis.
+record rows), the cell geometry, the record rows -> SeriesRecords conversion and the blow-up diagnosis.
 
 Used by backends/cupy_backend.py (the GPU) and backends/cpu_backend.py (the same per-fiber bodies compiled for
 the host, kernels/host_engine.cpp). Imports neither cupy nor a compiler.
@@ -121,26 +121,41 @@ def inertial_rows(scene, model) -> np.ndarray:
     return rows
 
 
-def record_from_row(scene, model, box, n_fibers: int, r: int, step: int, row: np.ndarray) -> SeriesRecord:
-    """The SeriesRecord of replica ``r`` from a record row of rigid.cu (raw sums: virial, stresslet bracket, pp)."""
+_SYM6 = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def records_from_rows(scene, model, box, n_fibers: int, replicas, steps, rows: np.ndarray) -> list[SeriesRecord]:
+    """The SeriesRecords of record rows of rigid.cu (raw sums: virial, stresslet bracket, pp; row k: replica
+    replicas[k] at step steps[k]), in one NumPy pass for all of them (a batch's host work per chunk has no Python
+    loop per replica but the records' construction); each record equals the one of its row alone, bit for bit."""
+    replicas = np.asarray(replicas, dtype=np.int64)
+    if len(replicas) == 0:
+        return []
+    rows = np.asarray(rows, dtype=np.float64).reshape(len(replicas), -1)
     rp = scene.aspect_ratio
-    volume = float(np.prod(box[r]))
-    virial = row[R_VIRIAL:R_VIRIAL + 9].reshape(3, 3)
-    v = stress_mod.to_components(stress_mod.virial_prefactor(rp, volume) * virial)
-    bracket = np.empty((3, 3))
-    pp = np.empty((3, 3))
-    for k, (a, b) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-        bracket[a, b] = bracket[b, a] = row[R_STRESSLET + k]
-        pp[a, b] = pp[b, a] = row[R_PP + k]
-    sl = stress_mod.to_components(stress_mod.stresslet_prefactor(model.stress_form, rp, volume) * bracket)
-    br = stress_mod.to_components(stress_mod.brownian_stress_from_sum(
-        pp, n_fibers, rp, model.brownian_coefficient, model.rotational_diffusivities[r], volume))
+    volume = np.prod(np.asarray(box, dtype=np.float64)[replicas], axis=-1)
+    per = lambda x: np.asarray(x, dtype=np.float64)[:, None, None]  # noqa: E731  (one value a record)
+    virial = rows[:, R_VIRIAL:R_VIRIAL + 9].reshape(-1, 3, 3)
+    v = stress_mod.to_components(per(stress_mod.virial_prefactor(rp, volume)) * virial)
+    bracket = np.empty((len(replicas), 3, 3))
+    pp = np.empty((len(replicas), 3, 3))
+    for k, (a, b) in enumerate(_SYM6):
+        bracket[:, a, b] = bracket[:, b, a] = rows[:, R_STRESSLET + k]
+        pp[:, a, b] = pp[:, b, a] = rows[:, R_PP + k]
+    sl = stress_mod.to_components(per(stress_mod.stresslet_prefactor(model.stress_form, rp, volume)) * bracket)
+    d_r = np.asarray(model.rotational_diffusivities, dtype=np.float64)[replicas]
+    br = stress_mod.to_components(stress_mod.brownian_stress_from_sum(pp, n_fibers, rp, model.brownian_coefficient, d_r, volume))
     order = pp / n_fibers - np.eye(3) / 3.0  # Q from the summed pp (physics.order.q_tensor)
-    min_gap = float(row[R_MINGAP])
-    return SeriesRecord(
-        replica=r, step=step, time=step * scene.dt, stress=v + sl + br, stress_virial=v, stress_stresslet=sl,
-        stress_brownian=br, order_S=float(order_parameter(np.linalg.eigvalsh(order)[-1])),
-        max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0, contacts=int(round(row[R_CONTACTS])))
+    s_order = order_parameter(np.linalg.eigvalsh(order)[:, -1])
+    total = v + sl + br
+    out = []
+    for k, (r, step) in enumerate(zip(replicas.tolist(), steps)):
+        min_gap = float(rows[k, R_MINGAP])
+        out.append(SeriesRecord(
+            replica=r, step=int(step), time=int(step) * scene.dt, stress=total[k], stress_virial=v[k], stress_stresslet=sl[k],
+            stress_brownian=br[k], order_S=float(s_order[k]), max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0,
+            contacts=int(round(rows[k, R_CONTACTS]))))
+    return out
 
 
 def raise_blowup(scene, model, state, last_good, *, initial: bool = False, unexplained: str = "") -> None:

@@ -140,12 +140,14 @@ def brownian_coefficient(form: str, res) -> float:
 
 
 def brownian_stress_from_sum(pp_sum: np.ndarray, n_fibers: int, aspect_ratio: float, coefficient: float,
-                             rotational_diffusivity: float, volume: float) -> np.ndarray:
-    """24 pi r_p^3 c D_R* / V* (sum_i p_i p_i - N delta/3) from the orientation sum (3, 3); c = brownian_coefficient."""
-    if rotational_diffusivity == 0.0:
-        return np.zeros((3, 3))
+                             rotational_diffusivity, volume) -> np.ndarray:
+    """24 pi r_p^3 c D_R* / V* (sum_i p_i p_i - N delta/3) from the orientation sum (3, 3); c = brownian_coefficient.
+    Batched: pp_sum (..., 3, 3) with rotational_diffusivity and volume of shape (...) (the records of a batch at
+    once); exactly zero where D_R* = 0."""
+    d_r = np.asarray(rotational_diffusivity, dtype=float)
     Q = np.asarray(pp_sum) - n_fibers * np.eye(3) / 3.0
-    return 24.0 * math.pi * aspect_ratio**3 * coefficient * rotational_diffusivity / volume * Q
+    scale = (24.0 * math.pi * aspect_ratio**3 * coefficient * d_r / np.asarray(volume, dtype=float))[..., None, None]
+    return np.where((d_r == 0.0)[..., None, None], 0.0, scale * Q)
 
 
 def brownian_stress(p: np.ndarray, aspect_ratio: float, coefficient: float, rotational_diffusivity: float, volume: float) -> np.ndarray:
