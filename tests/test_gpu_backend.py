@@ -207,20 +207,20 @@ def test_graph_and_direct_launches_are_bitwise_identical(gpu):
 def test_cell_order_changes_no_bit_on_the_card(gpu, merged, precision):
     """Issue 20's cell-ordered layout on the card (sorted after every chunk with a rebuild, once scrambled at random):
     states, records, rebuild counts and an observation equal the unsorted run's bit for bit, graph replays included."""
-    scene = _small_scene(dt=5e-6)
+    scene = _small_scene()
     state = sheared_start(scene, [17.3, -31.9])
     check_layout_changes_no_bit(lambda cell_order: gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=32,
                                                                    merged=merged, cell_order=cell_order),
-                                scene, state, stops=(100, 300, 500))
+                                scene, state, stops=(200, 600, 1000))
 
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
 def test_a_batch_equals_each_member_alone_bit_for_bit(gpu, precision):
     """A batch's member (layout sorted whenever any member rebuilt) = the member alone on the card, to the bit."""
-    base = dict(aspect_ratio=10.0, n_fibers=800, volume_fraction=0.05, dt=5e-6, t_end=1e-2, init="random",
+    base = dict(aspect_ratio=10.0, n_fibers=800, volume_fraction=0.05, dt=2e-6, t_end=1e-2, init="random",
                 output=dict(every=1e-4, series_every=10))
     check_batch_equals_each_alone(lambda scene, state: gpu.CupyBackend(scene, state, precision=precision), base,
-                                  [(23, 1.0), (5, 3.0), (8, 1.0)], 400)
+                                  [(23, 1.0), (5, 3.0), (8, 1.0)], 1000)
 
 
 def test_a_batch_of_independent_seeds_matches_each_run_alone(gpu):
