@@ -19,12 +19,15 @@ for prec in float32 float64; do
 done
 # the layout A/B (cell_order off / on, same card, back to back), the roofline column and the two kernels timed apart on
 # steps with and without a rebuild (issue 20 items 1-2; numpy + cupy only)
-for prec in float32 float64; do
-  timeout "$(left)" python3 benchmarks/rigid_kernel_times.py --precision $prec --sizes ${KERNEL_SIZES:-3200,204800,1638400} \
-    --replicas 1 2>&1 | tee -a "$OUT/kernel_times.txt"
-  timeout "$(left)" python3 benchmarks/rigid_kernel_times.py --precision $prec --sizes 3200 --replicas ${KERNEL_REPLICAS:-64,256} \
-    2>&1 | grep "^|" | tail -n +3 | tee -a "$OUT/kernel_times.txt"
-done
+# (KERNEL_TIMES=0 skips it; it needs about 60-120 s more than the bench above, so give BENCH_SECONDS ~540)
+if [ "${KERNEL_TIMES:-1}" = 1 ]; then
+  for prec in float32 float64; do
+    timeout "$(left)" python3 benchmarks/rigid_kernel_times.py --precision $prec --sizes ${KERNEL_SIZES:-3200,204800} \
+      --replicas 1 2>&1 | tee -a "$OUT/kernel_times.txt"
+    timeout "$(left)" python3 benchmarks/rigid_kernel_times.py --precision $prec --sizes 3200 --replicas ${KERNEL_REPLICAS:-64,256} \
+      2>&1 | grep "^|" | tail -n +3 | tee -a "$OUT/kernel_times.txt"
+  done
+fi
 TC=${THESIS_CODE:-.thesis}  # a copy of ../shared/thesis_code and the thesis text, carried (git-ignored)
 if [ -d "$TC/thesis_code" ] && [ "${THESIS_BASELINE:-1}" = 1 ]; then
   RUN_TIMEOUT=60 STEPS=1000 timeout "$(left)" bash "$TC/thesis_code/run_on_gpu.sh" "$TC/chen2020_thesis.txt" /tmp/thesis_run > "$OUT/thesis_code.txt" 2>&1

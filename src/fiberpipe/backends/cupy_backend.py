@@ -337,9 +337,10 @@ class CupyBackend:
     def _permute(self, order) -> None:
         """Slot g of every per-fiber array takes what slot order[g] held (order keeps each replica in its N slots)."""
         R, N = self.R, self.N
-        rbase = cp.repeat(cp.arange(R, dtype=np.int64) * N, N)
-        new_of_old = cp.empty(R * N, dtype=np.int64)
-        new_of_old[order] = cp.arange(R * N, dtype=np.int64)
+        order = order.astype(np.int32)  # slot indices (R N < 2**31)
+        rbase = cp.repeat(cp.arange(R, dtype=np.int32) * np.int32(N), N)
+        new_of_old = cp.empty(R * N, dtype=np.int32)
+        new_of_old[order] = cp.arange(R * N, dtype=np.int32)
         moved = [self.pos, self.pax, self.quat, self.vprev, self.qprev, self.force, self.torque, self.drift, self.shift, self.ncount,
                  self.nsplit, self.perm]
         if self.inertial:
@@ -348,9 +349,8 @@ class CupyBackend:
             moved.append(self.share)
         for a in moved:
             a[...] = a[order]
-        rows = self.nbr[order].astype(np.int64) + rbase[:, None]
-        self.nbr[...] = (new_of_old[rows] - rbase[:, None]).astype(np.int32)
-        self.inv[rbase + self.perm] = (cp.arange(R * N, dtype=np.int64) - rbase).astype(np.int32)
+        self.nbr[...] = new_of_old[self.nbr[order] + rbase[:, None]] - rbase[:, None]
+        self.inv[rbase + self.perm] = cp.arange(R * N, dtype=np.int32) - rbase
         self._host_state = None
 
     # ---- snapshots -----------------------------------------------------------------------------------------------------
