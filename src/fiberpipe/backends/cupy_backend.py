@@ -337,7 +337,7 @@ class CupyBackend:
     def _permute(self, order) -> None:
         """Slot g of every per-fiber array takes what slot order[g] held (order keeps each replica in its N slots)."""
         R, N = self.R, self.N
-        order = order.astype(np.int32)  # slot indices (R N < 2**31)
+        order = cp.asarray(order).astype(np.int32)  # slot indices (R N < 2**31); a host array from the tests too
         rbase = cp.repeat(cp.arange(R, dtype=np.int32) * np.int32(N), N)
         new_of_old = cp.empty(R * N, dtype=np.int32)
         new_of_old[order] = cp.arange(R * N, dtype=np.int32)

@@ -389,7 +389,7 @@ FP_HD void consider_pair(int kn, int m, int km, const V3<T>& xn, const V3<T>& pn
     ++count;
 }
 
-// The Verlet row of the fiber in slot n, sorted by the neighbours' original indices (the order of today's sums,
+// The Verlet row of the fiber in slot n, sorted by the neighbours' original indices (the order of the reference's sums,
 // whatever the layout); returns the number of neighbours found (may exceed K: overflow). With a layout (perm: slot
 // -> original index, inv: original index -> slot, both per replica) the row is translated to slots at the end and
 // *split receives the number of neighbours whose original index is below the fiber's own (fiber_forces's split);
