@@ -5,7 +5,8 @@ column and the two kernels timed apart on steps with and without a Verlet rebuil
 
 For each N x replicas and each layout (``cell_order`` off, on): us/step and fiber-steps/s of the graph-replayed
 step (``advance``, as ``fiberpipe bench``), the fraction of the bandwidth bound (``roofline``: the bytes a
-fiber-step must move, ``step_bytes``, at the copy bandwidth measured in the same run), then ``--kernel-steps``
+fiber-step must move, ``step_bytes``, at the copy bandwidth measured in the same run), the step time of graph
+replays back to back and the difference (the host work per step of advance's chunks), then ``--kernel-steps``
 directly launched steps with CUDA events around k_integrate and k_forces: their mean times on steps where some
 replica rebuilt its list and where none did, and the share of steps with a rebuild. The scene is fiberpipe bench's
 (r_p = 10, Pe = 1, dt* = 1e-6; ``--volume-fraction``, ``--init``). Needs numpy, cupy and fiberpipe only.
@@ -63,6 +64,21 @@ def graph_step_time(backend, steps: int, min_seconds: float) -> float:
     return 1e6 * (time.perf_counter() - t0) / done
 
 
+def replay_step_time(cp, backend, launches: int = 20) -> float:
+    """us per step of back-to-back replays of the captured graph (no snapshot, flag read or records between them):
+    the device's own step time; advance()'s time minus this is the host work per step of its chunks."""
+    if backend._graph is None:
+        return float("nan")
+    start, stop = cp.cuda.Event(), cp.cuda.Event()
+    with backend.stream:
+        start.record(backend.stream)
+        for _ in range(launches):
+            backend._graph.launch(backend.stream)
+        stop.record(backend.stream)
+        stop.synchronize()
+    return cp.cuda.get_elapsed_time(start, stop) * 1e3 / (launches * backend.graph_steps)
+
+
 def kernel_times(cp, backend, steps: int) -> dict:
     """Direct launches with events: mean us of k_integrate and of the rest of the step, on steps with and without
     a rebuild in some replica (RU_REBUILD after the step)."""
@@ -113,9 +129,9 @@ def main(argv=None) -> int:
     bound = bandwidth / step_bytes(itemsize)
     print(f"copy bandwidth {bandwidth / 1e12:.2f} TB/s; {step_bytes(itemsize)} B per fiber-step ({args.precision}):"
           f" bound {bound:.3g} fiber-steps/s", flush=True)
-    print("| N | replicas | cell order | us/step | fiber-steps/s | roofline | integrate us (plain / rebuild) |"
-          " forces us (plain / rebuild) | steps with a rebuild |")
-    print("|---:|---:|---|---:|---:|---:|---|---|---:|")
+    print("| N | replicas | cell order | us/step | fiber-steps/s | roofline | graph replays us/step | host us/step |"
+          " integrate us (plain / rebuild) | forces us (plain / rebuild) | steps with a rebuild |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|---|---|---:|")
     for n in (int(s) for s in args.sizes.split(",") if s):
         for replicas in (int(r) for r in args.replicas.split(",") if r):
             scene = bench_scene(n, replicas, args.volume_fraction, args.init, args.precision)
@@ -124,10 +140,11 @@ def main(argv=None) -> int:
                 backend = CupyBackend(scene, state, cell_order=cell_order)
                 us = graph_step_time(backend, args.steps, args.min_seconds)
                 rate = n * replicas / (us * 1e-6)
+                device_us = replay_step_time(cp, backend)
                 k = kernel_times(cp, backend, args.kernel_steps)
                 note = " (a list overflowed: kernel times invalid)" if k["lists_overflowed"] else ""
                 print(f"| {n} | {replicas} | {'on' if cell_order else 'off'} | {us:.1f} | {rate:.3g} | {rate / bound:.1%} |"
-                      f" {k['integrate_us_plain']:.1f} / {k['integrate_us_rebuild']:.1f} | {k['forces_us_plain']:.1f} /"
+                      f" {device_us:.1f} | {us - device_us:.1f} | {k['integrate_us_plain']:.1f} / {k['integrate_us_rebuild']:.1f} | {k['forces_us_plain']:.1f} /"
                       f" {k['forces_us_rebuild']:.1f} | {k['rebuild_share']:.0%}{note} |", flush=True)
                 del backend
     return 0
