@@ -14,8 +14,8 @@ sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
 import fiberplan  # noqa: E402
 
 
-def _map_rows():
-    lines = [x for x in (ROOT / "docs" / "stability_map.csv").read_text().splitlines() if not x.startswith("#")]
+def _map_rows(name: str = "stability_map.csv"):
+    lines = [x for x in (ROOT / "docs" / name).read_text().splitlines() if not x.startswith("#")]
     return list(csv.DictReader(lines))
 
 
@@ -27,6 +27,18 @@ def test_the_planned_step_is_below_every_measured_limit_of_a_stiff_law(row):
     measured = float(row["dt_max"])
     assert step.dt <= measured
     assert step.dt >= measured / 20, (step, measured)
+
+
+@pytest.mark.parametrize("row", [r for r in _map_rows("stability_map_split.csv") if r["integrator"] == "split"],
+                         ids=lambda r: f"a{r['a_rep']}-f{r['f_rep']}-pe{r['peclet']}")
+def test_the_planned_split_step_is_below_its_measured_limit(row):
+    """docs/stability_map_split.csv (the split's map, same scene as AB2's): the plan of a split scene is stable
+    wherever the split was measured. (It is not always larger than AB2's plan: at a_rep = 5 the split's law, the
+    solid's 7e-4 / D_perp*, is below AB2's 0.036 / (a_rep^2 D_perp*), though the split was measured stable there at
+    5x AB2's limit; docs/speed_accuracy.md.)"""
+    split = planned_dt(5.0, float(row["peclet"]), float(row["a_rep"]), float(row["f_rep"]), tolerance=None, dt_max=1.0,
+                       integrator="split")
+    assert split.dt <= float(row["dt_max"]), (split, row)
 
 
 def test_the_measured_speed_accuracy_limits_hold():

@@ -96,6 +96,56 @@ def test_speed_accuracy_chart_reads():
     sa.plt.close(fig)
 
 
+def test_a_split_sweep_is_measured_against_the_ab2_reference():
+    """A split sweep of a scene is its own variant (legend entry) and never the reference: its errors are against the
+    AB2 sweep's reference value, even when it sorts first by backend (cpu before numpy) and reaches a smaller dt."""
+    ab2 = sweep("a", "numpy", "float64", [1e-6, 2e-6], [10.0, 5.0], [2.0, 2.02], [0.01, 0.01], ["", ""])
+    split = sweep("a", "cpu", "float64", [5e-7, 2e-5, 1e-4], [9.0, 0.6, 0.1], [2.5, 2.04, 2.1], [0.01] * 3, ["", "", ""])
+    split.attrs["integrator"] = "split"
+    assert sa.variant(split) == "cpu float64 split (GPU)" and sa.variant(ab2) == "numpy float64 (CPU)"
+    names = sorted([sa.variant(split), sa.variant(ab2)], key=sa.reference_first)
+    assert names[0] == sa.variant(ab2)
+    fig = sa.chart([split, ab2])
+    labels = [t.get_text() for t in fig.findobj(Legend)[0].get_texts()]
+    assert sa.variant(split) in labels
+    err, _ = sa.errors_against(split, ab2, "eta_r")
+    assert err == pytest.approx(np.abs(np.array([2.5, 2.04, 2.1]) - 2.0) / 2.0)  # its 5e-7 run is not the reference
+    sa.plt.close(fig)
+
+
+def stability_map_of(integrator: str, a_rep, f_rep, dt_max) -> xr.Dataset:
+    """A map as ``fiberpipe stability-map`` writes it (Pe 0 and 100), its base scene naming ``integrator``."""
+    shape = (len(a_rep), len(f_rep), 2)
+    base = {"aspect_ratio": 5.0, "n_fibers": 150, "volume_fraction": 0.15, "max_overlap": 1.0}
+    if integrator != "ab2":
+        base["integrator"] = integrator
+    return xr.Dataset({"dt_max": (("a_rep", "f_rep", "peclet"), np.asarray(dt_max, float).reshape(shape)),
+                       "failure": (("a_rep", "f_rep", "peclet"), np.full(shape, "overlap"))},
+                      coords={"a_rep": list(a_rep), "f_rep": list(f_rep), "peclet": [0.0, 100.0]},
+                      attrs={"steps_per_probe": 1000, "base_scene": repr(base)})
+
+
+@pytest.mark.slow  # two charts: ~9 s on the loaded 2-core machine
+def test_stability_maps_of_two_integrators_chart_on_their_shared_cells(tmp_path):
+    """AB2's and split's maps in one chart: the CSV holds every cell of the f_rep they share, each with its
+    integrator and limit, and nothing of the f_rep only one of them has; one map alone keeps its old columns."""
+    from fiberpipe.plots import stability_map as sm
+
+    ab2 = stability_map_of("ab2", [5.0, 20.0], [30.0, 150.0], [1e-4, 1e-3, 2e-4, 2e-3, 5e-6, 1e-3, 5e-6, 1e-3])
+    split = stability_map_of("split", [20.0, 40.0], [150.0], [2e-4, 2e-2, 2e-4, 2e-2])
+    rows = sm.plot([ab2, split], str(tmp_path / "both.png"))
+    assert (tmp_path / "both.png").stat().st_size > 10_000
+    assert {r["f_rep"] for r in rows} == {150.0}
+    got = {(r["integrator"], r["a_rep"], r["peclet"]): r["dt_max"] for r in rows}
+    assert got == {("ab2", 5.0, 0.0): 2e-4, ("ab2", 5.0, 100.0): 2e-3, ("ab2", 20.0, 0.0): 5e-6,
+                   ("ab2", 20.0, 100.0): 1e-3, ("split", 20.0, 0.0): 2e-4, ("split", 20.0, 100.0): 2e-2,
+                   ("split", 40.0, 0.0): 2e-4, ("split", 40.0, 100.0): 2e-2}
+    header = [x for x in (tmp_path / "both.csv").read_text().splitlines() if not x.startswith("#")][0]
+    assert header.split(",")[0] == "integrator"
+    one = sm.plot(ab2, str(tmp_path / "one.png"))
+    assert len(one) == 8 and "integrator" not in one[0]
+
+
 def test_shared_layout_one_legend_and_marked_bars():
     """plots.common.layout: the same entries in two panels' legends become one legend below the panels, over no
     point; a bar far longer than the spread of the points no longer sets the y range but is cut and marked."""

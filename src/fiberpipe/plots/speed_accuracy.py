@@ -1,5 +1,6 @@
 """Error against cost for the speed-accuracy sweeps: one block of panels per scene (one panel per observable),
-every sweep of a scene (backend, precision, machine) in its own colour and marker, the Pareto front emphasised.
+every sweep of a scene (backend, precision, integrator, machine) in its own colour and marker, the Pareto front
+emphasised; a split sweep is measured against the AB2 reference like any other variant.
 
 Each panel's y axis has three parts: the errors on a log scale, a bottom row for runs at error 0 or below the
 scale (the reference run, a variant that matches it to round-off: its error in brackets) and a top row for runs
@@ -22,6 +23,7 @@ import numpy as np
 import xarray as xr
 from matplotlib.lines import Line2D
 
+from ..engine.integrator import INTEGRATORS
 from ..speed_accuracy import difference_sem
 from .common import clip_error_bars
 
@@ -52,9 +54,11 @@ def pareto(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
 
 
 def variant(ds: xr.Dataset) -> str:
-    """'backend precision (machine)' of a sweep."""
+    """'backend precision [integrator] (machine)' of a sweep; the integrator is named when it is not AB2."""
     machine = ds.attrs.get("machine", "CPU")
-    return f"{ds.attrs.get('backend', 'numpy')} {ds.attrs.get('precision', 'float64')} ({machine})"
+    integrator = ds.attrs.get("integrator", "ab2")
+    scheme = "" if integrator == "ab2" else f" {integrator}"
+    return f"{ds.attrs.get('backend', 'numpy')} {ds.attrs.get('precision', 'float64')}{scheme} ({machine})"
 
 
 def errors_against(ds: xr.Dataset, ref: xr.Dataset, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -223,13 +227,16 @@ def rows_of(counts: list[int]) -> list[list[int]]:
 
 
 def reference_first(name: str) -> tuple:
-    """Sort key of variants: NumPy float64 first (the reference), then the other float64 ones, then by name."""
-    return not name.startswith("numpy float64"), "float64" not in name, name
+    """Sort key of variants: AB2 before any other integrator (the reference is an AB2 sweep), NumPy float64 first
+    (the reference), then the other float64 ones, then by name."""
+    ab2 = not any(f" {k} " in name for k in INTEGRATORS if k != "ab2")
+    return not ab2, not name.startswith("numpy float64"), "float64" not in name, name
 
 
 def chart(datasets: list[xr.Dataset]) -> plt.Figure:
-    """The figure: per scene (sorted by its description) one panel per observable, every variant measured against
-    the reference value of the scene's NumPy float64 sweep (without one: of another float64 sweep)."""
+    """The figure: per scene (sorted by its description) one panel per observable, every variant (a split sweep
+    too) measured against the reference value of the scene's NumPy float64 AB2 sweep (without one: of another
+    float64 AB2 sweep)."""
     scenes: dict[str, list[xr.Dataset]] = {}
     for ds in datasets:
         scenes.setdefault(ds.attrs["scene"], []).append(ds)
