@@ -52,6 +52,18 @@ def test_brownian_sweep_combines_the_errors_instead_of_pairing(monkeypatch):
     assert ds["eta_r_error_sem"].values[1] == pytest.approx(math.hypot(sem[1], sem[0]) / abs(r), rel=1e-12)
 
 
+def test_a_split_sweep_runs_its_own_ladder(monkeypatch):
+    """``integrator='split'`` without dts sweeps SPLIT_DTS's ladder of the scene (AB2's otherwise) and records the
+    integrator, which the chart's variant names."""
+    description, kind, config, _, _, _ = sa.SCENES["rheology_pe1000"]
+    small = {**config, "aspect_ratio": 5.0, "n_fibers": 20, "volume_fraction": 0.01}  # placed at once
+    monkeypatch.setitem(sa.SCENES, "rheology_pe1000", (description, kind, small, (5e-4,), 0.02, 0.002))
+    monkeypatch.setitem(sa.SPLIT_DTS, "rheology_pe1000", (1e-3, 2e-3))
+    ds = sa.sweep("rheology_pe1000", integrator="split")
+    assert list(ds["dt"].values) == [1e-3, 2e-3] and ds.attrs["integrator"] == "split"
+    assert list(sa.sweep("rheology_pe1000")["dt"].values) == [5e-4]
+
+
 def test_gpu_sweeps_in_docs_chart_against_one_reference(tmp_path):
     """The committed GPU sweep files (docs/speed_accuracy_gpu) chart together: a variant's error is measured against
     the reference sweep's reference value, and the float32 sweep stays within 1e-3 of float64 where both ran."""

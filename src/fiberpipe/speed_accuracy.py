@@ -179,6 +179,14 @@ SCENES = {
                   "allow_small_box": True, "seed": 1},
                  (5e-5, 1e-4, 2e-4, 5e-4, 1e-3), 2.0, 0.5),
 }
+SPLIT_DTS = {
+    # the ladders of the split integrator (docs/speed_accuracy.md, "The split integrator"): from AB2's largest stable
+    # dt up to and past the split's own limit (stability map: 2e-4 at rest; the solid 5e-5; scene (c) 2e-5)
+    "diffusion": (1e-5, 2e-5, 5e-5, 1e-4, 2e-4, 5e-4),
+    "rheology_pe1": (5e-6, 1e-5, 2e-5, 5e-5),
+    "solid": (1e-5, 2e-5, 5e-5, 1e-4),
+}
+"""The scenes swept with ``integrator: split`` beside AB2 (speed_accuracy_split in the workflow) and their dt."""
 THESIS_DT = 1e-6
 """The thesis's dt* for chapter 3 (rigid); chapter 4 (linked fibers) used THESIS_DT_FLEXIBLE."""
 THESIS_DT_FLEXIBLE = 1e-4
@@ -202,12 +210,14 @@ def machine(backend: str) -> str:
 
 
 def sweep(name: str, dts=None, backend: str = "numpy", precision: str = "float64", integrator: str = "ab2"):
-    """Run one reference scene over its dt ladder on ``backend`` in ``precision`` with ``integrator`` (scene key, the
-    rigid scenes: ab2 or split); returns an xarray Dataset (dims: dt). The reference of the errors is the smallest completed dt of the same sweep, so a float32 or GPU
+    """Run one reference scene over its dt ladder (SPLIT_DTS's for the split integrator) on ``backend`` in
+    ``precision`` with ``integrator`` (scene key, the rigid scenes: ab2 or split); returns an xarray Dataset (dims: dt). The reference of the errors is the smallest completed dt of the same sweep, so a float32 or GPU
     sweep is compared with itself; compare sweeps with each other through their reference values."""
     import xarray as xr
 
     description, kind, config, default_dts, t_run, t_skip = SCENES[name]
+    if integrator == "split" and name in SPLIT_DTS:
+        default_dts = SPLIT_DTS[name]
     dts = tuple(dts or default_dts)
     results = []
     for dt in sorted(dts):
