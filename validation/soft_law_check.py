@@ -22,7 +22,11 @@ quadrature), else "differs" by the default's difference relative to the thesis's
     nice python3 validation/soft_law_check.py --work /tmp/soft_law [--seeds 1,2,3,4] [--scale 1] [--out table.md]
 
 ``--scale`` shortens every run (times the run length; analysis windows scale with it). Results are kept in
-``--work``: a finished run is not repeated. Results and their reading: docs/thesis_comparison.md, "The default's
+``--work``: a finished run is not repeated. ``--bench STEPS`` times both laws' batches per point instead (the best
+of three timings of STEPS steps of one replica, from the last frame of each law's finished run in ``--work``) and
+prints the cost of the thesis's law per step and per run. ``--ab2-check DT,T`` runs, from the last frame of each
+point's thesis run, the thesis's law for a time T with the split (its planned dt) and with AB2 at DT, and compares
+their contact structure (is the split's the law's own?). Results and their reading: docs/thesis_comparison.md, "The default's
 soft law".
 """
 from __future__ import annotations
@@ -43,6 +47,7 @@ sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
 import fiberplan  # noqa: E402
 
 from fiberpipe import simulation  # noqa: E402
+from fiberpipe.models import backend_for  # noqa: E402
 from fiberpipe.analysis import runner  # noqa: E402
 from fiberpipe.analysis.statistics import t_interval  # noqa: E402
 from fiberpipe.io.trajectory import replica_paths  # noqa: E402
@@ -174,7 +179,7 @@ def verdict(default: tuple[float, float], thesis: tuple[float, float]) -> str:
 
 def table(rows: list[dict]) -> str:
     """The Markdown table: one line per point and quantity."""
-    lines = ["| point | quantity | default law (30, 3) | thesis law (150, 20) | verdict |", "|---|---|---|---|---|"]
+    lines = ["| point | quantity | the default's law | the thesis's law (150, 20) | verdict |", "|---|---|---|---|---|"]
     for row in rows:
         for name in ("S", "g_perp_contact", "g_par_layer", "psi6", "phase", "eta_r"):
             if name not in row["default"]:
@@ -201,6 +206,81 @@ def cost_lines(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def step_seconds(cfg: dict, steps: int, rounds: int = 3) -> float:
+    """Wall seconds of one step of the batch (its initial state, after a warm-up), the best of ``rounds`` timings:
+    the least disturbed by the other jobs of a shared machine."""
+    backend = backend_for(load_scene(cfg))
+    backend.advance(20)
+    best = math.inf
+    for k in range(rounds):
+        t0 = time.perf_counter()
+        backend.advance(20 + (k + 1) * steps)
+        best = min(best, (time.perf_counter() - t0) / steps)
+    return best
+
+
+def bench_lines(points, seeds: list[int], steps: int, work: Path) -> str:
+    """The cost of the thesis's law against the default's per point: seconds a step of each (``step_seconds``; one
+    replica, from the last frame of the law's finished run in ``work`` where there is one, so that both laws are
+    timed with their own steady contacts, else from the initial state) and the run's cost ratio (steps x seconds a
+    step)."""
+    lines = ["| point | default: s/step (dt*) | thesis: s/step (dt*, integrator) | per step | per run | timed from |",
+             "|---|---|---|---|---|---|"]
+    for name, scene, _, _, _ in points:
+        cfgs, start = {}, "initial state"
+        for law in ("default", "thesis"):
+            cfg = law_scene(scene, law, seeds[:1], 1.0)
+            last = work / name / law / "traj_r000.nc"
+            if last.exists():
+                cfg["init"], start = str(last), "last frame of the run"
+            cfgs[law] = cfg
+        sd, st = step_seconds(cfgs["default"], steps), step_seconds(cfgs["thesis"], steps)
+        d, t = cfgs["default"], cfgs["thesis"]
+        run = (st * t["t_end"] / t["dt"]) / (sd * d["t_end"] / d["dt"])
+        lines.append(f"| {name} | {sd:.3g} ({d['dt']:g}) | {st:.3g} ({t['dt']:g}, {t.get('integrator', 'ab2')}) | "
+                     f"{st / sd:.2f}x | {run:.2f}x | {start} |")
+        print(lines[-1], flush=True)
+    return "\n".join(lines)
+
+
+def ab2_check(point, seeds: list[int], work: Path, dt_ab2: float, t_run: float) -> str:
+    """Is the split's structure at its planned dt the thesis law's own? From the last frame of the thesis run (seed
+    ``seeds[0]``), run the thesis's law for ``t_run`` with the split at its planned dt and with AB2 at ``dt_ab2`` (its
+    converged step), and compare the ``phase`` quantities over that window (the contact structure relaxes within
+    it; S and psi6 stay near the common start, so their agreement is weak evidence)."""
+    name, scene, meta, plan, pt = point
+    base = law_scene(scene, "thesis", seeds[:1], 1.0)
+    start = work / name / "thesis" / "traj_r000.nc"
+    frames = 20
+    out = {}
+    every = float(f"{max(1, round(t_run / frames / base['dt'])) * base['dt']:.12g}")  # a multiple of both steps
+    for label, integrator, dt in (("split", "split", base["dt"]), ("ab2", "ab2", dt_ab2)):
+        series = max(1, round(every / dt / 10))
+        cfg = {**base, "integrator": integrator, "dt": dt, "init": str(start), "t_end": float(f"{frames * every:.12g}"),
+               "output": {"every": every, "series_every": series}, "title": f"soft-law check: thesis law, {label}"}
+        if integrator == "ab2":
+            cfg.pop("noise", None)
+        run_dir = work / name / f"check_{label}_{dt:g}"
+        paths, wall = simulate(cfg, run_dir)
+        check_meta = {**meta, "t_end": cfg["t_end"], "frame_every": every}
+        params = analysis_params(plan, pt, check_meta, cfg, "phase")
+        params["start"], params["block"] = 0.5 * t_run, float(f"{0.5 * t_run / 3 * (1 - 1e-9):.9g}")
+        res = work / name / f"check_{label}_{dt:g}" / "phase.nc"
+        ds = xr.open_dataset(res) if res.exists() else runner.run("phase", paths, str(res), **params)
+        out[label] = ({"S": float(ds["S_mean"].values), "psi6": float(ds["psi6_local_mean"].values), **contact_peaks(ds)},
+                      {"S": float(ds["S_ci95"].values), "psi6": float(ds["psi6_local_ci95"].values)}, dt, wall)
+    lines = [f"| {name}, thesis law from the run's last frame, t* = {t_run:g} | split dt* = {out['split'][2]:g} | "
+             f"ab2 dt* = {out['ab2'][2]:g} |", "|---|---|---|"]
+    for key in ("S", "psi6", "g_perp_contact", "g_par_layer"):
+        cells = []
+        for label in ("split", "ab2"):
+            v, ci = out[label][0][key], out[label][1].get(key)
+            cells.append(f"{v:.4g}" + (f" ± {ci:.2g}" if ci is not None else ""))
+        lines.append(f"| {key} | {cells[0]} | {cells[1]} |")
+    lines.append(f"| wall s | {out['split'][3]:.0f} | {out['ab2'][3]:.0f} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", default=str(ROOT / "config" / "config.yaml"))
@@ -209,14 +289,29 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", type=float, default=1.0, help="run length x this")
     ap.add_argument("--only", default="", help="comma-separated point names (default: all)")
     ap.add_argument("--out", default=None, help="write the Markdown tables here")
+    ap.add_argument("--bench", type=int, default=0, metavar="STEPS",
+                    help="instead: time STEPS steps of each law's batch per point (best of 3) and print the cost table")
+    ap.add_argument("--ab2-check", default="", metavar="DT,T",
+                    help="instead: from each point's finished thesis run, the split against AB2 at DT over a time T")
     args = ap.parse_args(argv)
     work = Path(args.work)
     seeds = [int(s) for s in args.seeds.split(",")]
     only = {s for s in args.only.split(",") if s}
+    points = [p for p in default_points(Path(args.config), work) if not only or p[0] in only]
+    if args.ab2_check:
+        dt_ab2, t_run = (float(x) for x in args.ab2_check.split(","))
+        text = "\n\n".join(ab2_check(p, seeds, work, dt_ab2, t_run) for p in points) + "\n"
+        print(text)
+        if args.out:
+            Path(args.out).write_text(text)
+        return 0
+    if args.bench:
+        text = bench_lines(points, seeds, args.bench, work) + "\n"
+        if args.out:
+            Path(args.out).write_text(text)
+        return 0
     rows = []
-    for name, scene, meta, plan, point in default_points(Path(args.config), work):
-        if only and name not in only:
-            continue
+    for name, scene, meta, plan, point in points:
         row = {"point": name, "runs": {}, "wall": {}}
         for law in ("default", "thesis"):
             cfg = law_scene(scene, law, seeds, args.scale)
