@@ -6,6 +6,7 @@
 #   snakemake --configfile config/thesis.yaml --workflow-profile workflow/profiles/slurm   # thesis scale, GPU
 #   snakemake --report results/report.html               # HTML report with every figure
 #   snakemake --cores 2 speed_accuracy                   # dt sweeps: error against cost (docs/speed_accuracy.md)
+#   snakemake --cores 2 speed_accuracy_split             # the split integrator's sweeps beside AB2's (same doc)
 #
 # Layout after the Snakemake workflow template; see docs/workflow.md.
 from snakemake.utils import min_version
