@@ -68,8 +68,11 @@ def follow(ref, eng, steps: int, chunk: int = 10, tol: float = 1e-12):
         assert [counts(e) for e in ref._eval] == [counts(e) for e in eng._eval], target
         assert [(r.contacts, r.friction_contacts) for r in ra] == [(r.contacts, r.friction_contacts) for r in rb]
         for x, y in zip(ra, rb):
-            assert rel(y.stress, x.stress) <= tol and abs(y.elastic_energy - x.elastic_energy) <= tol * x.elastic_energy + 1e-20
-            assert (y.volume_fraction, y.shear_rate, y.step) == (x.volume_fraction, x.shear_rate, x.step)
+            for name in ("stress", "stress_virial", "stress_stresslet"):  # to tol of the record's stress
+                assert np.max(np.abs(getattr(y, name) - getattr(x, name))) <= tol * np.max(np.abs(x.stress)), name
+            assert abs(y.elastic_energy - x.elastic_energy) <= tol * x.elastic_energy + 1e-20
+            assert abs(y.order_S - x.order_S) <= tol and abs(y.max_overlap - x.max_overlap) <= tol
+            assert (y.volume_fraction, y.shear_rate, y.step, y.replica) == (x.volume_fraction, x.shear_rate, x.step, x.replica)
         seq += [counts(e) for e in ref._eval]
         records += ra
     return seq, records
@@ -104,6 +107,53 @@ def test_many_contacts_sparse_in_numpy_dense_groups_here_follow_numpy(cpu):
     seq, _ = follow(ref, eng, 220)
     compare(ref.state, eng.state)
     assert max(c[1] for c in seq) > 32
+
+
+def same_records(a, b, order_tol: float = 0.0) -> None:
+    """Records equal bitwise, S to ``order_tol`` (NumPy's einsum chooses its own order of the p p sum)."""
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert (x.replica, x.step) == (y.replica, y.step)
+        for name, value in x.as_kwargs().items():
+            if name == "order_S":
+                assert abs(value - y.order_S) <= order_tol, x.step
+            else:
+                assert np.array_equal(value, getattr(y, name)), (x.step, name)
+
+
+def numpy_records_of(eng):
+    """NumPy's records (NumpyFlexibleBackend._record) of the engine's current state and evaluation arrays."""
+    return [NumpyFlexibleBackend._record(eng, r, eng.state, ev) for r, ev in enumerate(eng._eval)]
+
+
+@pytest.mark.parametrize("cfg", [{**DRYING, "n_fibers": 24, "volume_fraction": 0.03},
+                                 {**SHEARED, "n_fibers": 30, "friction": 0.0, "output": {"every": 0.1, "series_every": 7}},
+                                 # > 128 fibers and > 8 joints: np.mean's and np.sum's pairwise orders
+                                 {**SHEARED, "n_fibers": 130, "segments": 10, "aspect_ratio": 40.0, "box": [160.0] * 3,
+                                  "replicas": 1, "dt": 1e-4, "output": {"every": 0.1, "series_every": 25}}],
+                         ids=["drying", "sheared-replicas", "long-fibers"])  # fmt: skip
+def test_records_made_in_the_engine_are_the_numpy_records_bit_for_bit(cpu, cfg):
+    """The records of a many-steps call (one engine call) are those NumPy's _record makes of the engine's own state
+    at each record step, bitwise (the same sums in the same order: the stresslet over segments in sequence, E_elas
+    in np.sum's and np.mean's pairwise order); S to 1e-15."""
+    sc = load_scene(cfg)
+    st = initial_flexible_state(sc)
+    every = sc.series_every_steps
+    whole = cpu(sc, st)
+    calls = []
+    original = whole._call
+    whole._call = lambda *a: calls.append(a) or original(*a)
+    records = whole.advance(4 * every + 3)
+    assert len(calls) == 1 and len(records) == 5 * sc.replicas and records[-1].step == 4 * every
+    stepped = cpu(sc, st)
+    expected = []
+    for k in range(5):
+        stepped.advance(k * every)
+        assert np.all([r.step == k * every for r in stepped.observe()])
+        same_records(stepped.observe(), numpy_records_of(stepped), order_tol=1e-15)
+        expected += stepped.observe()
+    same_records(records, expected)
+    same_records(whole.observe(), numpy_records_of(whole), order_tol=1e-15)
 
 
 def test_friction_and_joint_force_passes_follow_numpy(cpu):

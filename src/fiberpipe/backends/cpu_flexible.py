@@ -7,9 +7,11 @@ forces, restoring torques, known velocities, joint solve) and, written in the Nu
 the Verlet list, the static-friction solve with Coulomb's rule, AB2, the Lees-Edwards wrap, regrowth and the
 protocol's box changes, for every replica (one OpenMP thread a replica).
 
-* One engine call advances to the next series record (every ``output.series_every`` steps); the records are made
-  here by the NumPy backend's code (``_record``) from the evaluation arrays the engine fills, and the protocol's
-  shear rates and box targets of the steps of a call come from ``engine/protocol.py``, so both stay in one place.
+* One engine call does a whole ``advance``. The series records (every ``output.series_every`` steps) are made in
+  the compiled loop as rows of raw sums (the evaluation's virial, the segments' stresslet bracket and p p, the
+  fibers' E_elas, in NumpyFlexibleBackend._record's order); ``_record_from_row`` turns a row into the record with
+  the NumPy backend's formulas (``_make_record``: stresses, S, <E_elas>). The protocol's shear rates and box
+  targets of the steps of a call come from ``engine/protocol.py``, so both stay in one place.
 * The state and the current evaluation live in numpy arrays owned here (``state`` is a copy); the Verlet lists
   and their drift live in the engine.
 * On NaN or runaway overlap the engine stops after the failing step; the call is replayed from its start to the
@@ -25,6 +27,7 @@ import numpy as np
 
 from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState, FrictionContacts
 from ..physics import flexible as fx
+from ..physics.order import order_parameter
 from .cpu_build import load_library
 from .numpy_flexible import NumpyFlexibleBackend
 
@@ -36,6 +39,11 @@ PARAMS = ("N", "F", "l", "k_b", "k_t", *(f"r_eq{k}" for k in range(9)), "f_rep",
 I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES = range(7)
 I_STRIDE = 8
 O_STEPS, O_BAD, O_BUILDS, O_STRIDE = 0, 1, 2, 4
+REC_STEP, REC_VIRIAL, REC_BRACKET, REC_PP, REC_ENERGY, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX, REC_RATE = 0, 1, 10, 19, 25, 26, 27, 28, 29, 32
+REC_STRIDE = 36
+"""A record row of host_flexible.cpp (Record): step, virial (9), stresslet bracket (9), p p (6: xx, xy, xz, yy, yz,
+zz), sum of E_elas over fibers, minimum gap, contacts, held contacts, box (3), shear rate."""
+_PP = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
 STATE_FIELDS = ("position", "quaternion", "velocity_prev", "quaternion_rate_prev", "unwrap_shift", "box", "le_offset", "strain",
                 "center_of_mass", "joint_force")  # fmt: skip
 
@@ -50,9 +58,13 @@ def load_flexible_engine() -> ctypes.CDLL:
         lib.fpf_param_count.restype = i
         lib.fpf_threads.restype = i
         lib.fpf_evaluate.argtypes, lib.fpf_evaluate.restype = [p, p, d], None
-        lib.fpf_advance.argtypes, lib.fpf_advance.restype = [p, p, ll, ll, i, p, p, p], None
+        lib.fpf_advance.argtypes, lib.fpf_advance.restype = [p, p, ll, ll, i, p, p, ll, p, ll, p], None
+        lib.fpf_record.argtypes, lib.fpf_record.restype = [p, p, ll, d, p], None
+        lib.fpf_record_stride.restype = i
         if lib.fpf_param_count() != len(PARAMS):
             raise RuntimeError(f"host_flexible.cpp has {lib.fpf_param_count()} parameters, cpu_flexible.py {len(PARAMS)}")
+        if lib.fpf_record_stride() != REC_STRIDE:
+            raise RuntimeError(f"host_flexible.cpp has record rows of {lib.fpf_record_stride()}, cpu_flexible.py {REC_STRIDE}")
         lib._fp_declared = True
     return lib
 
@@ -130,36 +142,44 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
     @property
     def _eval(self) -> list[Evaluation]:
         """The current evaluation of each replica as NumPy's Evaluation (copies; ``friction`` holds no contact details)."""
-        return self._evaluations(copy=True)
-
-    def _evaluations(self, copy: bool) -> list[Evaluation]:
         ev, out = self._ev, []
-        take = (lambda a: a.copy()) if copy else (lambda a: a)
         for r in range(self._st.n_replicas):
             info = ev["info"][r]
             worst = None if info[I_WORST_I] < 0 else (int(info[I_WORST_I]), int(info[I_WORST_J]))
             out.append(Evaluation(
-                u=take(ev["u"][r]), omega=take(ev["omega"][r]), X=take(ev["X"][r]), Y=take(ev["Y"][r]), theta=take(ev["theta"][r]),
-                phi=take(ev["phi"][r]), normal_force=take(ev["normal_force"][r]), friction_force=take(ev["friction_force"][r]),
-                virial=take(ev["virial"][r]), min_gap=float(info[I_MIN_GAP]), worst_pair=worst, contacts=int(info[I_CONTACTS]),
+                **{k: ev[k][r].copy() for k in ("u", "omega", "X", "Y", "theta", "phi", "normal_force", "friction_force", "virial")},
+                min_gap=float(info[I_MIN_GAP]), worst_pair=worst, contacts=int(info[I_CONTACTS]),
                 friction_candidates=int(info[I_CANDIDATES]), friction_contacts=int(info[I_HELD]), friction_passes=int(info[I_PASSES]),
                 friction=FrictionContacts.empty()))  # fmt: skip
         return out
 
     def observe(self):
-        """The records of the current state (made from the engine's arrays in place, before the next call)."""
-        return [self._record(r, self._st, ev) for r, ev in enumerate(self._evaluations(copy=False))]
+        """The records of the current state (rows made by the engine from its current evaluation)."""
+        rows = np.zeros((self._st.n_replicas, REC_STRIDE))
+        st = self._st
+        self._lib.fpf_record(self._handle, self._pointers(), st.step, float(self.shear_rate(st.step)), _ptr(rows))
+        return [self._record_from_row(r, row) for r, row in enumerate(rows)]
+
+    def _record_from_row(self, r: int, row: np.ndarray):
+        """The FlexibleSeriesRecord of replica r from an engine record row (REC_*)."""
+        pp = np.empty((3, 3))
+        for k, (a, b) in enumerate(_PP):
+            pp[a, b] = pp[b, a] = row[REC_PP + k]
+        q = pp / self.model.M - np.eye(3) / 3.0  # physics.order.q_tensor from the summed p p
+        return self._make_record(
+            r, int(row[REC_STEP]), row[REC_BOX:REC_BOX + 3], float(row[REC_RATE]), row[REC_VIRIAL:REC_VIRIAL + 9].reshape(3, 3),
+            row[REC_BRACKET:REC_BRACKET + 9].reshape(3, 3), float(order_parameter(np.linalg.eigvalsh(q)[-1])),
+            float(row[REC_ENERGY] / self.model.F), float(row[REC_MIN_GAP]), int(row[REC_CONTACTS]), int(row[REC_HELD]))  # fmt: skip
 
     # ---- stepping -------------------------------------------------------------------------------------------------
     def advance(self, target_step: int):
-        records = []
+        """Steps to ``target_step`` in one engine call; the records of its steps k % series_every == 0."""
+        step = self._st.step
+        if target_step <= step:
+            return []
         every = self.scene.series_every_steps
-        while self._st.step < target_step:
-            step = self._st.step
-            if step % every == 0:
-                records.extend(self.observe())
-            self._run(min(target_step, (step // every + 1) * every) - step)
-        return records
+        rows = self._run(target_step - step, len(range(-(-step // every) * every, target_step, every)))
+        return [self._record_from_row(r, rows[j, r]) for j in range(rows.shape[0]) for r in range(rows.shape[1])]
 
     def _schedule(self, step0: int, n: int):
         """Shear rates of steps step0 .. step0 + n and the protocol's box after each of the n steps (NaN: unchanged)."""
@@ -171,23 +191,26 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
                     boxes[k - step0 - 1] = self.box0 * self.protocol.box_scale(k * self.scene.dt)
         return rates, boxes
 
-    def _call(self, n: int) -> np.ndarray:
+    def _call(self, n: int, n_records: int = 0):
+        """n steps in one engine call; returns the outcome (R, O_STRIDE) and the record rows (n_records, R, REC_STRIDE)."""
         st = self._st
         rates, boxes = self._schedule(st.step, n)
         outcome = np.zeros((st.n_replicas, O_STRIDE), dtype=np.int64)
-        self._lib.fpf_advance(self._handle, self._pointers(), st.step, n, int(st.has_history), _ptr(rates), _ptr(boxes), _ptr(outcome))
-        return outcome
+        rows = np.zeros((n_records, st.n_replicas, REC_STRIDE))
+        self._lib.fpf_advance(self._handle, self._pointers(), st.step, n, int(st.has_history), _ptr(rates), _ptr(boxes),
+                              self.scene.series_every_steps, _ptr(rows), n_records, _ptr(outcome))  # fmt: skip
+        return outcome, rows
 
-    def _run(self, n: int) -> None:
+    def _run(self, n: int, n_records: int) -> np.ndarray:
         start = self._st.copy()
         start_ev = {k: v.copy() for k, v in self._ev.items()}
-        outcome = self._call(n)
+        outcome, rows = self._call(n, n_records)
         self.pair_builds += int(outcome[:, O_BUILDS].sum())
         bad = outcome[:, O_BAD] != 0
         if not np.any(bad):
             self._st.step += n
             self._st.has_history = True
-            return
+            return rows
         # replay to the step before the first failure, exactly; then the failing step, checked as NumPy does
         fail = start.step + int(outcome[bad, O_STEPS].min())
         self._restore(start)

@@ -89,16 +89,23 @@ class NumpyFlexibleBackend:
 
     def _record(self, r: int, st: FlexibleState, ev: Evaluation) -> FlexibleSeriesRecord:
         """The record of replica r of state ``st`` with its evaluation ``ev``."""
-        sc = self.scene
         p = st.orientation[r]
-        volume = float(np.prod(st.box[r]))
         rate = self.shear_rate(st.step)
-        total, vir, sl = self.model.stress(p, ev, volume, rate)
+        return self._make_record(r, st.step, st.box[r], rate, ev.virial, self.model.stresslet_bracket(p, ev.omega, rate),
+                                 nematic_order(p), float(np.mean(self.model.elastic_energy(ev))), ev.min_gap, ev.contacts,
+                                 ev.friction_contacts)  # fmt: skip
+
+    def _make_record(self, r: int, step: int, box, rate: float, virial, bracket, order_S: float, elastic_energy: float,
+                     min_gap: float, contacts: int, friction_contacts: int) -> FlexibleSeriesRecord:
+        """A record from its sums: the evaluation's virial, the segments' stresslet bracket, S, <E_elas> per fiber (the
+        cpu backend passes those its engine made)."""
+        sc = self.scene
+        volume = float(np.prod(box))
+        total, vir, sl = self.model.stress(virial, bracket, volume)
         return FlexibleSeriesRecord(
-            replica=r, step=st.step, time=st.step * sc.dt, stress=total, stress_virial=vir, stress_stresslet=sl,
-            stress_brownian=np.zeros(6), order_S=nematic_order(p),
-            max_overlap=max(0.0, -ev.min_gap) if np.isfinite(ev.min_gap) else 0.0, contacts=ev.contacts,
-            elastic_energy=float(np.mean(self.model.elastic_energy(ev))), friction_contacts=ev.friction_contacts,
+            replica=r, step=step, time=step * sc.dt, stress=total, stress_virial=vir, stress_stresslet=sl,
+            stress_brownian=np.zeros(6), order_S=order_S, max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0,
+            contacts=contacts, elastic_energy=elastic_energy, friction_contacts=friction_contacts,
             volume_fraction=sc.n_fibers * sc.fiber_volume / volume, shear_rate=rate,
         )  # fmt: skip
 

@@ -321,20 +321,23 @@ class FlexibleModel:
         """E_elas per fiber (Eq. 4.11) in T_s x rad (k_b* units)."""
         return fx.elastic_energy(ev.theta, ev.phi, self.k_b, self.k_t)
 
-    def stress(self, p: np.ndarray, ev: Evaluation, volume: float, shear_rate: float):
-        """(total, virial, stresslet) particle stress components (6,) in eta0/t_s (Ch. 4, Eq. after 4.9).
+    def stresslet_bracket(self, p: np.ndarray, omega: np.ndarray, shear_rate: float) -> np.ndarray:
+        """The sum over segments (3, 3) of the thesis's stresslet bracket (Eq. 2.131) with p_dot = omega x p."""
+        return stress.thesis_stresslet_bracket(p, fx.cross(omega, p), flow.velocity_gradient(shear_rate))
+
+    def stress(self, virial: np.ndarray, bracket: np.ndarray, volume: float):
+        """(total, virial, stresslet) particle stress components (6,) in eta0/t_s (Ch. 4, Eq. after 4.9) from an
+        evaluation's ``virial`` and the ``stresslet_bracket`` sum of its segments.
 
         Stresslet: the slender-body bracket of every segment with the Ch. 4 prefactor 4 pi r_ps^3 / (3 ln(2 r_p) V*)
-        (physics/stress.stresslet_stress with ln(2 r_ps) rescaled to ln(2 r_p)). The r F term of Ch. 4 is written
+        (physics/stress.stresslet_prefactor with ln(2 r_ps) rescaled to ln(2 r_p)). The r F term of Ch. 4 is written
         as -sum r_i F_i of the non-hydrodynamic forces (normal, friction, joint), which equals sum r_i F_i^hyd for
         inertialess segments, from minimum-image pair separations (contacts) and joint separations (within a
         fiber), so periodic images add nothing spurious (see docs/flexible.md).
         """
         rps, rp = self.rps, self.scene.aspect_ratio
-        v = stress.to_components(stress.virial_prefactor(rps, volume) * ev.virial)
-        p_dot = fx.cross(ev.omega, p)
-        bracket = stress.stresslet_stress(p, p_dot, flow.velocity_gradient(shear_rate), rps, volume)
-        sl = stress.to_components(bracket * np.log(2.0 * rps) / np.log(2.0 * rp))
+        v = stress.to_components(stress.virial_prefactor(rps, volume) * virial)
+        sl = stress.to_components(stress.stresslet_prefactor("thesis", rps, volume) * bracket * np.log(2.0 * rps) / np.log(2.0 * rp))
         return v + sl, v, sl
 
 

@@ -12,6 +12,8 @@
 //   k_add_loads       per segment: u0 = a + A^-1 F, omega0 = b + C^-1 (C1 T) (the friction loads)
 //   k_joint_velocity  per segment: base + the velocities of joint forces X (A^-1 (X_(i+1) - X_i), C0 C^-1 p x ...)
 //   k_joint_solve     per fiber: the block-tridiagonal joint system (Eqs. 2.94-2.97) by block Gaussian elimination
+//   k_record_terms    per segment: its terms of a series record's sums (stresslet bracket, p p)
+//   k_elastic_energy  per fiber: E_elas of Eq. 4.11
 //
 // Every kernel is a loop over its items: a grid-stride loop on the device, a plain loop when compiled for the host
 // with -DFP_HOST_EMULATION (tests/test_gpu_flexible.py runs the backend on the CPU that way). Arrays are row-major
@@ -111,6 +113,41 @@ FP_HD M3 m_inverse(const M3& x) {  // adjugate / determinant (the blocks are SPD
     for (int k = 0; k < 9; ++k) m.a[k] /= det;
     return m;
 }
+
+// ---- sums in np.add.reduce's order ------------------------------------------------------------------------------------
+// NumPy's pairwise_sum over n items at(first) .. at(first + n - 1): fewer than 8 in sequence; up to 128 in eight
+// interleaved partial sums, combined ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7)), then the rest in sequence;
+// beyond that the two halves (split at a multiple of 8) alone, then added. Recursive, so not force-inlined.
+#ifdef __CUDACC__
+#define FP_HD_RECURSIVE __host__ __device__
+#else
+#define FP_HD_RECURSIVE inline
+#endif
+template <class At> FP_HD_RECURSIVE R8 np_sum(const At& at, long long first, long long n) {
+    if (n < 8) {
+        R8 s = 0.0;
+        for (long long i = 0; i < n; ++i) s += at(first + i);
+        return s;
+    }
+    if (n <= 128) {
+        R8 r[8];
+        for (int k = 0; k < 8; ++k) r[k] = at(first + k);
+        long long i = 8;
+        for (; i < n - n % 8; i += 8)
+            for (int k = 0; k < 8; ++k) r[k] += at(first + i + k);
+        R8 s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; ++i) s += at(first + i);
+        return s;
+    }
+    long long half = n / 2;
+    half -= half % 8;
+    return np_sum(at, first, half) + np_sum(at, first + half, n - half);
+}
+
+struct Squares {  // at(i) = a_i^2 (the elementwise a * a that np.sum then reduces)
+    const R8* a;
+    FP_HD R8 operator()(long long i) const { return a[i] * a[i]; }
+};
 }  // namespace fp
 
 using namespace fp;
@@ -302,5 +339,29 @@ FP_KERNEL void k_joint_solve(long long F, int N, const R8* u0, const R8* w0, con
             x = m_apply(Di, r);
             store3(X, j0 + k, x);
         }
+    }
+}
+
+// ---- per segment: the series record's terms (FlexibleModel.stresslet_bracket and physics/order.q_tensor) ------------
+// terms (M, 15): the thesis's stresslet bracket of the segment (Eq. 2.131, all 9 entries, row-major) with
+// p_dot = omega x p, then p p (xx, xy, xz, yy, yz, zz); summed over segments in order by the caller
+FP_KERNEL void k_record_terms(long long M, const R8* p, const R8* omega, R8 shear, R8* terms) {
+    FP_ITEMS(n, M) {
+        const V3<R8> pn = load3(p, n), pd = cross(load3(omega, n), pn);
+        const R8 P[3] = {pn.x, pn.y, pn.z}, D[3] = {pd.x, pd.y, pd.z};
+        R8* t = terms + 15 * n;
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) t[3 * a + b] = thesis_stresslet_entry(shear, P, D, a, b);
+        const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
+        for (int k = 0; k < 6; ++k) t[9 + k] = P[ia[k]] * P[ib[k]];
+    }
+}
+
+// ---- per fiber: elastic energy 1/2 sum_joints [k_b theta^2 + k_t phi^2] (Eq. 4.11, physics/flexible.elastic_energy) --
+FP_KERNEL void k_elastic_energy(long long F, int N, const R8* theta, const R8* phi, R8 k_b, R8 k_t, R8* energy) {
+    const int J = N - 1;
+    FP_ITEMS(f, F) {
+        const R8 bend = np_sum(Squares{theta}, f * J, J), twist = np_sum(Squares{phi}, f * J, J);
+        energy[f] = 0.5 * (k_b * bend + k_t * twist);
     }
 }

@@ -10,12 +10,14 @@
 //             with one break per connected group); k_joint_solve; the final velocities; the virial in pair order;
 //   step      NumpyFlexibleBackend._step: AB2 of centres of mass (mean segment velocity) and quaternions,
 //             Lees-Edwards offset and wrap (history shifted on a z re-entry), regrowth, the protocol's box change
-//             (targets from Python), the rebuild decision, the next evaluation, the NaN / overlap check.
+//             (targets from Python), the rebuild decision, the next evaluation, the NaN / overlap check;
+//   record    the series record of every step k % every == 0, before its step, into a row of raw sums
+//             (NumpyFlexibleBackend._record's: virial, stresslet bracket, p p, E_elas; cpu_flexible.py makes
+//             the stresses, S and <E_elas> from them, with the NumPy backend's formulas).
 //
 // The replicas are independent (one OpenMP thread a replica, no shared writes), so the bits do not depend on the
 // number of threads. The state and the current evaluation live in the caller's numpy arrays; the lists and their
-// drift live in the engine handle. The series records are made in Python between calls (the backend stops at
-// every record step), from the evaluation arrays this engine fills.
+// drift live in the engine handle; the record rows go to a caller's buffer, one row a replica and record step.
 #include <math.h>
 
 #include <algorithm>
@@ -46,6 +48,14 @@ enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HEL
 // per-replica outcome of fpf_advance
 enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
 enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2 };
+// a series record row (backends/cpu_flexible.py; keep in sync): the step, the evaluation's virial (3 x 3), the sum
+// over segments of the stresslet bracket (3 x 3) and of p p (6), the sum over fibers of E_elas (np.mean's order),
+// the evaluation's minimum gap and contact counts, the box and the shear rate of the step
+enum Record {
+    REC_STEP = 0, REC_VIRIAL = 1, REC_BRACKET = 10, REC_PP = 19, REC_ENERGY = 25, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX,
+    REC_RATE = REC_BOX + 3, REC_STRIDE = 36
+};
+constexpr int TERMS = 15;  // k_record_terms per segment: bracket (9), p p (6)
 constexpr R8 JOINT_TIE = 1e-9;  // engine/friction.py JOINT_TIE
 
 struct Params {
@@ -231,6 +241,8 @@ struct Work {
     std::vector<R8> wrapped;
     // evaluation scratch
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
+    // record scratch: per-segment terms, per-fiber elastic energies
+    std::vector<R8> terms, energy;
 };
 
 // body(first, count) over [0, n) in one chunk a thread (W.threads chunks; one call when 1): the per-fiber and
@@ -685,6 +697,30 @@ void prepare(const Params& P, Work& W) {
     W.frame.resize(9 * M), W.p.resize(3 * M), W.tn.resize(3 * M), W.a.resize(3 * M), W.b.resize(3 * M);
     W.u0.resize(3 * M), W.w0.resize(3 * M), W.a1.resize(3 * M), W.b1.resize(3 * M), W.tf.resize(3 * M);
     W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
+    W.terms.resize(TERMS * M), W.energy.resize(P.F);
+}
+
+// The record row of the current state (step, its shear rate ``rate``): the sums of NumpyFlexibleBackend._record in
+// its order (segments in sequence for the stresslet, as np.sum over axis 0; fibers in np.mean's pairwise order)
+void record_row(const Params& P, Work& W, const Rep& R, long long step, R8 rate, R8* row) {
+    const int N = P.N;
+    over_range(W, P.F, [&](long long f0, long long nf) {
+        k_record_terms(nf * N, W.p.data() + 3 * f0 * N, R.w + 3 * f0 * N, rate, W.terms.data() + TERMS * f0 * N);
+        k_elastic_energy(nf, N, R.theta + f0 * P.J, R.phi + f0 * P.J, P.k_b, P.k_t, W.energy.data() + f0);
+    });
+    R8 sums[TERMS] = {0};
+    for (int n = 0; n < P.M; ++n)
+        for (int k = 0; k < TERMS; ++k) sums[k] += W.terms[(size_t)TERMS * n + k];
+    const R8* energy = W.energy.data();
+    row[REC_STEP] = (R8)step;
+    for (int k = 0; k < 9; ++k) row[REC_VIRIAL + k] = R.vir[k];
+    for (int k = 0; k < TERMS; ++k) row[REC_BRACKET + k] = sums[k];
+    row[REC_ENERGY] = fp::np_sum([energy](long long f) { return energy[f]; }, 0, P.F);
+    row[REC_MIN_GAP] = R.info[I_MIN_GAP];
+    row[REC_CONTACTS] = R.info[I_CONTACTS];
+    row[REC_HELD] = R.info[I_HELD];
+    for (int k = 0; k < 3; ++k) row[REC_BOX + k] = R.box[k];
+    row[REC_RATE] = rate;
 }
 
 // regrow (Eqs. 2.123-2.126) of fiber f: centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
@@ -702,15 +738,18 @@ void regrow_fiber(const Params& P, long long f, const R8* com, const R8* p, R8* 
     }
 }
 
-// Steps of one replica (NumpyFlexibleBackend._step); returns the number done and sets *bad on a failed check.
+// Steps of one replica (NumpyFlexibleBackend._step); returns the number done and sets *bad on a failed check. The
+// record of every step k % every == 0 goes to rows + j row_step, j = 0, 1, ... (at most max_rows).
 long long advance(const Params& P, Work& W, const Rep& R, long long step0, long long n_steps, bool history, const R8* rates,
-                  const R8* box_targets, int* bad) {
+                  const R8* box_targets, long long every, R8* rows, long long row_step, long long max_rows, int* bad) {
     const int M = P.M, N = P.N, F = P.F;
     const R8 dt = P.dt, l = P.l;
     std::vector<R8> qrate(4 * (size_t)M), pnew(3 * (size_t)M);
     *bad = BAD_NONE;
+    long long n_rows = 0;
     for (long long s = 0; s < n_steps; ++s) {
         const R8 rate = rates[s], next_rate = rates[s + 1];
+        if ((step0 + s) % every == 0 && n_rows < max_rows) record_row(P, W, R, step0 + s, rate, rows + row_step * n_rows++);
         const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2];
         const R8 off_new = fp::advance_offset(*R.off, rate, Lx, Lz, dt);
         // every fiber on its own: AB2 of its centre of mass (mean segment velocity, Eq. 2.124) and of its segments'
@@ -855,6 +894,7 @@ extern "C" {
 void* fpf_create(const double* params, int replicas) { return new Engine(params, replicas); }
 void fpf_destroy(void* h) { delete static_cast<Engine*>(h); }
 int fpf_param_count() { return P_COUNT; }
+int fpf_record_stride() { return REC_STRIDE; }
 int fpf_threads() {
 #ifdef _OPENMP
     return omp_get_max_threads();
@@ -878,18 +918,26 @@ void fpf_evaluate(void* h, double** arrays, double rate) {
     }
 }
 
+// The record rows (R, REC_STRIDE) of the current state (step ``step``, shear rate ``rate``).
+void fpf_record(void* h, double** arrays, long long step, double rate, double* rows) {
+    Engine& E = *static_cast<Engine*>(h);
+    for (int r = 0; r < E.R; ++r) record_row(E.P, E.work[r], view(E, arrays, r), step, rate, rows + (size_t)REC_STRIDE * r);
+}
+
 // Advance every replica by n_steps from step0: rates (n_steps + 1) are the shear rates of steps step0 .. step0 +
-// n_steps, box_targets (n_steps, 3) the protocol's box after each step (NaN: none). outcome (R, O_STRIDE): steps
-// done, the failed check (Bad), list builds.
+// n_steps, box_targets (n_steps, 3) the protocol's box after each step (NaN: none); the records of the steps
+// k % every == 0 into rows (max_rows, R, REC_STRIDE). outcome (R, O_STRIDE): steps done, the failed check (Bad),
+// list builds.
 void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, int history, const double* rates,
-                 const double* box_targets, long long* outcome) {
+                 const double* box_targets, long long every, double* rows, long long max_rows, long long* outcome) {
     Engine& E = *static_cast<Engine*>(h);
     auto one = [&](int r) {
         Rep v = view(E, arrays, r);
         Work& W = E.work[r];
         const long long b0 = W.builds;
         int bad = 0;
-        outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, &bad);
+        outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, every,
+                                                  rows + (size_t)REC_STRIDE * r, (long long)REC_STRIDE * E.R, max_rows, &bad);
         outcome[O_STRIDE * r + O_BAD] = bad;
         outcome[O_STRIDE * r + O_BUILDS] = W.builds - b0;
     };

@@ -217,18 +217,21 @@ template <typename T> FP_HD V3<T> jeffery_angular_velocity(const V3<T>& p, T she
 }
 
 // ---- physics/stress.py (float64, simple shear G[2][0] = shear; components xx, xy, xz, yy, yz, zz) -------------
-// thesis_stresslet_bracket of one fiber: G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p), P the axis, D = p_dot
-FP_HD void thesis_stresslet_bracket(double shear, const double P[3], const double D[3], double out[6]) {
-    const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
+// entry (a, b) of thesis_stresslet_bracket of one fiber: G^T.pp + pp.G - pppp:G - (p p_dot + p_dot p), P the axis,
+// D = p_dot (Eq. 2.131). Entries (a, b) and (b, a) may differ in the last bit (pppp:G is formed as NumPy does).
+FP_HD double thesis_stresslet_entry(double shear, const double P[3], const double D[3], int a, int b) {
     const double G[3] = {P[2] * shear, 0.0, 0.0};  // (p . G)_b
     const double pGp = (P[2] * shear) * P[0];
+    const double t1 = G[a] * P[b], t2 = P[a] * G[b], t3 = (pGp * P[a]) * P[b];
+    const double t4 = P[a] * D[b] + D[a] * P[b];
+    return ((t1 + t2) - t3) - t4;
+}
+
+// thesis_stresslet_bracket of one fiber, components xx, xy, xz, yy, yz, zz
+FP_HD void thesis_stresslet_bracket(double shear, const double P[3], const double D[3], double out[6]) {
+    const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
 #pragma unroll
-    for (int k = 0; k < 6; ++k) {
-        const int a = ia[k], b = ib[k];
-        const double t1 = G[a] * P[b], t2 = P[a] * G[b], t3 = (pGp * P[a]) * P[b];
-        const double t4 = P[a] * D[b] + D[a] * P[b];
-        out[k] = ((t1 + t2) - t3) - t4;
-    }
+    for (int k = 0; k < 6; ++k) out[k] = thesis_stresslet_entry(shear, P, D, ia[k], ib[k]);
 }
 
 // spheroid_stresslet_bracket of one fiber: 5/3 [X^M d0 + Y^M d1 + Z^M d2]:E + Y^H [p (W.p - p_dot) + (W.p - p_dot) p]
