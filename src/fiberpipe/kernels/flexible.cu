@@ -345,23 +345,25 @@ FP_KERNEL void k_joint_solve(long long F, int N, const R8* u0, const R8* w0, con
 // ---- per segment: the series record's terms (FlexibleModel.stresslet_bracket and physics/order.q_tensor) ------------
 // terms (M, 15): the thesis's stresslet bracket of the segment (Eq. 2.131, all 9 entries, row-major) with
 // p_dot = omega x p, then p p (xx, xy, xz, yy, yz, zz); summed over segments in order by the caller
+FP_HD void record_terms_item(long long n, const R8* p, const R8* omega, R8 shear, R8* terms) {
+    const V3<R8> pn = load3(p, n), pd = cross(load3(omega, n), pn);
+    const R8 P[3] = {pn.x, pn.y, pn.z}, D[3] = {pd.x, pd.y, pd.z};
+    R8* t = terms + 15 * n;
+    for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) t[3 * a + b] = thesis_stresslet_entry(shear, P, D, a, b);
+    const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
+    for (int k = 0; k < 6; ++k) t[9 + k] = P[ia[k]] * P[ib[k]];
+}
 FP_KERNEL void k_record_terms(long long M, const R8* p, const R8* omega, R8 shear, R8* terms) {
-    FP_ITEMS(n, M) {
-        const V3<R8> pn = load3(p, n), pd = cross(load3(omega, n), pn);
-        const R8 P[3] = {pn.x, pn.y, pn.z}, D[3] = {pd.x, pd.y, pd.z};
-        R8* t = terms + 15 * n;
-        for (int a = 0; a < 3; ++a)
-            for (int b = 0; b < 3; ++b) t[3 * a + b] = thesis_stresslet_entry(shear, P, D, a, b);
-        const int ia[6] = {0, 0, 0, 1, 1, 2}, ib[6] = {0, 1, 2, 1, 2, 2};
-        for (int k = 0; k < 6; ++k) t[9 + k] = P[ia[k]] * P[ib[k]];
-    }
+    FP_ITEMS(n, M) record_terms_item(n, p, omega, shear, terms);
 }
 
 // ---- per fiber: elastic energy 1/2 sum_joints [k_b theta^2 + k_t phi^2] (Eq. 4.11, physics/flexible.elastic_energy) --
-FP_KERNEL void k_elastic_energy(long long F, int N, const R8* theta, const R8* phi, R8 k_b, R8 k_t, R8* energy) {
+FP_HD void elastic_energy_item(long long f, int N, const R8* theta, const R8* phi, R8 k_b, R8 k_t, R8* energy) {
     const int J = N - 1;
-    FP_ITEMS(f, F) {
-        const R8 bend = np_sum(Squares{theta}, f * J, J), twist = np_sum(Squares{phi}, f * J, J);
-        energy[f] = 0.5 * (k_b * bend + k_t * twist);
-    }
+    const R8 bend = np_sum(Squares{theta}, f * J, J), twist = np_sum(Squares{phi}, f * J, J);
+    energy[f] = 0.5 * (k_b * bend + k_t * twist);
+}
+FP_KERNEL void k_elastic_energy(long long F, int N, const R8* theta, const R8* phi, R8 k_b, R8 k_t, R8* energy) {
+    FP_ITEMS(f, F) elastic_energy_item(f, N, theta, phi, k_b, k_t, energy);
 }

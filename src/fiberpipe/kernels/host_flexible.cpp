@@ -48,14 +48,6 @@ enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HEL
 // per-replica outcome of fpf_advance
 enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
 enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2 };
-// a series record row (backends/cpu_flexible.py; keep in sync): the step, the evaluation's virial (3 x 3), the sum
-// over segments of the stresslet bracket (3 x 3) and of p p (6), the sum over fibers of E_elas (np.mean's order),
-// the evaluation's minimum gap and contact counts, the box and the shear rate of the step
-enum Record {
-    REC_STEP = 0, REC_VIRIAL = 1, REC_BRACKET = 10, REC_PP = 19, REC_ENERGY = 25, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX,
-    REC_RATE = REC_BOX + 3, REC_STRIDE = 36
-};
-constexpr int TERMS = 15;  // k_record_terms per segment: bracket (9), p p (6)
 constexpr R8 JOINT_TIE = 1e-9;  // engine/friction.py JOINT_TIE
 
 struct Params {
@@ -697,16 +689,25 @@ void prepare(const Params& P, Work& W) {
     W.frame.resize(9 * M), W.p.resize(3 * M), W.tn.resize(3 * M), W.a.resize(3 * M), W.b.resize(3 * M);
     W.u0.resize(3 * M), W.w0.resize(3 * M), W.a1.resize(3 * M), W.b1.resize(3 * M), W.tf.resize(3 * M);
     W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
-    W.terms.resize(TERMS * M), W.energy.resize(P.F);
 }
+
+// a series record row (backends/cpu_flexible.py; keep in sync): the step, the evaluation's virial (3 x 3), the sum
+// over segments of the stresslet bracket (3 x 3) and of p p (6), the sum over fibers of E_elas (np.mean's order),
+// the evaluation's minimum gap and contact counts, the box and the shear rate of the step
+enum Record {
+    REC_STEP = 0, REC_VIRIAL = 1, REC_BRACKET = 10, REC_PP = 19, REC_ENERGY = 25, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX,
+    REC_RATE = REC_BOX + 3, REC_STRIDE = 36
+};
+constexpr int TERMS = 15;  // record_terms_item per segment: bracket (9), p p (6)
 
 // The record row of the current state (step, its shear rate ``rate``): the sums of NumpyFlexibleBackend._record in
 // its order (segments in sequence for the stresslet, as np.sum over axis 0; fibers in np.mean's pairwise order)
 void record_row(const Params& P, Work& W, const Rep& R, long long step, R8 rate, R8* row) {
     const int N = P.N;
+    W.terms.resize((size_t)TERMS * P.M), W.energy.resize(P.F);
     over_range(W, P.F, [&](long long f0, long long nf) {
-        k_record_terms(nf * N, W.p.data() + 3 * f0 * N, R.w + 3 * f0 * N, rate, W.terms.data() + TERMS * f0 * N);
-        k_elastic_energy(nf, N, R.theta + f0 * P.J, R.phi + f0 * P.J, P.k_b, P.k_t, W.energy.data() + f0);
+        for (long long n = f0 * N; n < (f0 + nf) * N; ++n) record_terms_item(n, W.p.data(), R.w, rate, W.terms.data());
+        for (long long f = f0; f < f0 + nf; ++f) elastic_energy_item(f, N, R.theta, R.phi, P.k_b, P.k_t, W.energy.data());
     });
     R8 sums[TERMS] = {0};
     for (int n = 0; n < P.M; ++n)
