@@ -50,8 +50,17 @@ def _write_frame(writers, state: ArrayState, index: int, dt: float) -> None:
 
 
 def _write_series(writers, records, every: int) -> None:
+    """Each replica's records, in runs of consecutive series entries, one write a run and variable."""
+    runs: dict[int, list] = {}
     for rec in records:
-        writers[rec.replica].write_series(rec.step // every, **rec.as_kwargs())
+        index, run = rec.step // every, runs.setdefault(rec.replica, [])
+        if run and run[-1][0] + len(run[-1][1]) == index:
+            run[-1][1].append(rec.as_kwargs())
+        else:
+            run.append((index, [rec.as_kwargs()]))
+    for replica, run in runs.items():
+        for first, entries in run:
+            writers[replica].write_series_entries(first, entries)
 
 
 def _resume_state(scene, paths, checkpoint_file):

@@ -22,6 +22,8 @@ from .reader import open_trajectory
 
 FORMAT = "NETCDF3_64BIT_OFFSET"
 STRESS_COMPONENTS = ("xx", "xy", "xz", "yy", "yz", "zz")
+SERIES_FIELDS = ("step", "time", "stress", "stress_virial", "stress_stresslet", "stress_brownian", "order_S", "max_overlap", "contacts")
+"""The entries of every series record (TrajectoryWriter.write_series_entries)."""
 
 # name: (netCDF type, dimensions, AMBER units or None)
 _VARIABLES = {
@@ -203,30 +205,34 @@ class TrajectoryWriter:
             ds["frame_box"][index] = box
         self.sync()
 
-    def write_series(
-        self, index: int, *, step: int, time: float, stress, stress_virial, stress_stresslet, stress_brownian,
-        order_S: float, max_overlap: float, contacts: int, **extra,
-    ) -> None:  # fmt: skip
-        """Write (or overwrite) series entry ``index``; stresses have 6 components (xx, xy, xz, yy, yz, zz).
+    def write_series(self, index: int, **entry) -> None:
+        """Write (or overwrite) series entry ``index`` (write_series_entries of one entry)."""
+        self.write_series_entries(index, [entry])
 
-        ``extra`` holds the flexible model's additional entries (elastic_energy, friction_contacts,
-        volume_fraction, shear_rate), each written to ``series_<name>``.
+    def write_series_entries(self, first: int, entries: list[dict]) -> None:
+        """Write (or overwrite) the consecutive series entries ``first``, ``first + 1``, ..., one write a variable.
+
+        Each entry holds step, time, stress, stress_virial, stress_stresslet, stress_brownian (6 components: xx, xy,
+        xz, yy, yz, zz), order_S, max_overlap and contacts; a flexible trajectory's entries add the model's
+        elastic_energy, friction_contacts, volume_fraction and shear_rate. Entry ``name`` goes to ``series_<name>``.
         """
-        if not 0 <= index < self.n_series:
-            raise IndexError(f"series index {index} outside [0, {self.n_series})")
+        k = len(entries)
+        if not (0 <= first and first + k <= self.n_series):
+            raise IndexError(f"series entries {first} .. {first + k - 1} outside [0, {self.n_series})")
+        if not k:
+            return
+        missing = [name for name in SERIES_FIELDS if name not in entries[0]]
+        if missing:
+            raise TypeError(f"series entries lack {missing}")
         ds = self._ds
-        ds["series_step"][index] = step
-        ds["series_time"][index] = time
-        for name, value in (("series_stress", stress), ("series_stress_virial", stress_virial),
-                            ("series_stress_stresslet", stress_stresslet), ("series_stress_brownian", stress_brownian)):
-            ds[name][index] = _check_shape(name, value, (len(STRESS_COMPONENTS),))
-        ds["series_order_S"][index] = order_S
-        ds["series_max_overlap"][index] = max_overlap
-        ds["series_contacts"][index] = contacts
-        for name, value in extra.items():
-            if f"series_{name}" not in ds.variables:
-                raise ValueError(f"this trajectory has no series variable 'series_{name}'")
-            ds[f"series_{name}"][index] = value
+        for name in entries[0]:
+            var = f"series_{name}"
+            if var not in ds.variables:
+                raise ValueError(f"this trajectory has no series variable '{var}'")
+            values = [entry[name] for entry in entries]
+            if name.startswith("stress"):
+                values = _check_shape(var, values, (k, len(STRESS_COMPONENTS)))
+            ds[var][first:first + k] = values
 
     def sync(self) -> None:
         """Flush everything written so far to disk."""
