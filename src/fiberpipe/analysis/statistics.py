@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-from scipy import stats as _stats
+from scipy.special import stdtrit
 
 DEFAULT_BLOCK = 10.0
 DEFAULT_START = 40.0
@@ -37,13 +37,19 @@ def mean_sem(samples, axis: int = 0):
     return mean, sem, n
 
 
+def t_quantile(probability: float, dof):
+    """The Student-t quantile t_{probability, dof} (scipy.stats.t.ppf's own function, without importing
+    scipy.stats, which costs ~1.3 s of CPU in every analysis and figure job)."""
+    return stdtrit(dof, probability)
+
+
 def t_interval(samples, level: float = DEFAULT_LEVEL, axis: int = 0):
     """Mean, half-width t_{(1+level)/2, n-1} s/sqrt(n) of the Student-t interval, and the count (NaNs ignored).
 
     The half-width is NaN with fewer than two samples.
     """
     mean, sem, n = mean_sem(samples, axis)
-    q = _stats.t.ppf(0.5 + level / 2.0, np.maximum(n - 1, 1))
+    q = t_quantile(0.5 + level / 2.0, np.maximum(n - 1, 1))
     return mean, q * sem, n
 
 
@@ -89,7 +95,7 @@ def block_average(values, time, block: float = DEFAULT_BLOCK, start: float = DEF
     """Block average of one series (time first): block means, their mean, standard error and t interval."""
     means, starts = block_means(values, time, block, start)
     mean, sem, n = mean_sem(means)
-    q = _stats.t.ppf(0.5 + level / 2.0, np.maximum(n - 1, 1))
+    q = t_quantile(0.5 + level / 2.0, np.maximum(n - 1, 1))
     extra = [f"dim_{k}" for k in range(means.ndim - 1)]
     return xr.Dataset(
         {

@@ -23,8 +23,8 @@ matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
 import matplotlib.pyplot as plt
 import numpy as np
 import xarray as xr
-from scipy import stats
 
+from ..analysis.statistics import t_quantile
 from ..physics.order import nematic_order
 
 MARKERS = ["o", "s", "^", "D", "v", "P", "X", "*"]
@@ -135,7 +135,7 @@ def scalar_ci(ds: xr.Dataset, name: str) -> tuple[float, float]:
     v = float(np.ravel(ds[name].values)[0])
     sem = float(np.ravel(ds[f"{name}_sem"].values)[0]) if f"{name}_sem" in ds else float("nan")
     groups = int(ds.attrs.get("groups", 10) or 10)
-    return v, sem * float(stats.t.ppf(0.975, max(groups - 1, 1)))
+    return v, sem * float(t_quantile(0.975, max(groups - 1, 1)))
 
 
 def fmt(x: float) -> str:
