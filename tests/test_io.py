@@ -199,6 +199,31 @@ def test_iter_frame_chunks_matches_full_read(written):
     assert [s for s, _ in iter_frame_chunks(path, names, chunk=2)] == [slice(0, 2), slice(2, 3)]
 
 
+def test_a_run_of_series_entries_is_written_as_its_entries_one_by_one(tmp_path, scene):
+    """write_series_entries (one write a variable for consecutive entries) leaves the file write_series would."""
+    entries = [fake_series(k) for k in range(3)]
+    paths = {"one_by_one": tmp_path / "a.nc", "run": tmp_path / "b.nc"}
+    for how, path in paths.items():
+        writer = TrajectoryWriter(path, scene, replica=0)
+        for k in range(3):
+            writer.write_frame(k, **fake_frame(scene, k))
+        if how == "run":
+            writer.write_series_entries(1, entries[1:])
+            writer.write_series_entries(0, entries[:1])
+        else:
+            for k, entry in enumerate(entries):
+                writer.write_series(k, **entry)
+        with pytest.raises(IndexError, match="outside"):
+            writer.write_series_entries(2, entries[:2])  # entries 2 and 3 of 3
+        with pytest.raises(TypeError, match="order_S"):
+            writer.write_series_entries(0, [{k: v for k, v in entries[0].items() if k != "order_S"}])
+        writer.finalize()
+    a, b = (series(path) for path in paths.values())
+    for name in a.data_vars:
+        np.testing.assert_array_equal(a[name].values, b[name].values)
+    np.testing.assert_array_equal(b["series_stress"].values[2], entries[2]["stress"])
+
+
 def test_series_returns_written_entries(written):
     path, _ = written
     s = series(path)
