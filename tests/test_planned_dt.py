@@ -33,12 +33,13 @@ def test_the_planned_step_is_below_every_measured_limit_of_a_stiff_law(row):
                          ids=lambda r: f"a{r['a_rep']}-f{r['f_rep']}-pe{r['peclet']}")
 def test_the_planned_split_step_is_below_its_measured_limit(row):
     """docs/stability_map_split.csv (the split's map, same scene as AB2's): the plan of a split scene is stable
-    wherever the split was measured. (It is not always larger than AB2's plan: at a_rep = 5 the split's law, the
-    solid's 7e-4 / D_perp*, is below AB2's 0.036 / (a_rep^2 D_perp*), though the split was measured stable there at
-    5x AB2's limit; docs/speed_accuracy.md.)"""
-    split = planned_dt(5.0, float(row["peclet"]), float(row["a_rep"]), float(row["f_rep"]), tolerance=None, dt_max=1.0,
-                       integrator="split")
+    wherever the split was measured, and never below AB2's plan (at a_rep = 5 the split's constant, the solid's
+    7e-4 / D_perp*, is below AB2's 0.036 / (a_rep^2 D_perp*): AB2's law holds there, and the split was measured
+    stable at 5x it; docs/speed_accuracy.md)."""
+    args = (5.0, float(row["peclet"]), float(row["a_rep"]), float(row["f_rep"]))
+    split = planned_dt(*args, tolerance=None, dt_max=1.0, integrator="split")
     assert split.dt <= float(row["dt_max"]), (split, row)
+    assert split.dt >= planned_dt(*args, tolerance=None, dt_max=1.0).dt
 
 
 def test_the_measured_speed_accuracy_limits_hold():

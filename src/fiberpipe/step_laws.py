@@ -109,12 +109,14 @@ def split_range_warning(scene) -> str | None:
     if getattr(scene, "integrator", "ab2") != "split" or scene.interaction.f_rep <= 0:
         return None
     pe = max(scene.peclet)
-    law = split_stability_law(scene.aspect_ratio, pe, scene.brownian)
-    limit = law.get("split Brownian stability")
+    it = scene.interaction
+    law = integrator_stability_law(scene.aspect_ratio, pe, it.a_rep, it.f_rep, scene.brownian, "split")
+    law.pop("shear stability", None)  # AB2's, not measured with split
     notes = []
-    if limit is not None and scene.dt > limit:
-        notes.append(f"dt = {scene.dt:g} exceeds its measured stability limit {limit:.1e} (SPLIT_STABILITY_C_BROWNIAN"
-                     f" {SPLIT_STABILITY_C_BROWNIAN:g} / D_perp*): expect runaway overlaps")
+    if law and scene.dt > min(law.values()):
+        why = min(law, key=law.get)
+        notes.append(f"dt = {scene.dt:g} exceeds its measured stability limit {law[why]:.1e} ({why}; SPLIT_STABILITY_C_BROWNIAN"
+                     f" {SPLIT_STABILITY_C_BROWNIAN:g} / D_perp*, or AB2's contact law where larger): expect runaway overlaps")
     if pe > 1.0 or not scene.brownian:
         notes.append(f"Pe = {pe:g}{'' if scene.brownian else ', non-Brownian'} is outside the regimes where it was measured"
                      f" against AB2 ({SPLIT_MEASURED_RANGE})")
@@ -126,12 +128,18 @@ def split_range_warning(scene) -> str | None:
 def integrator_stability_law(aspect_ratio: float, peclet: float, a_rep: float, f_rep: float, brownian: bool = True,
                              integrator: str = "ab2") -> dict[str, float]:
     """The measured stability limits of ``integrator`` by mechanism: AB2's (:func:`stability_law`), or for
-    ``split`` its Brownian law (:func:`split_stability_law`) in place of AB2's contact law, AB2's shear law kept
-    (not measured with split)."""
+    ``split`` the larger of its Brownian law (:func:`split_stability_law`) and AB2's contact law in place of the
+    latter, AB2's shear law kept (not measured with split). The larger: the split is never less stable than AB2
+    on the same contacts (docs/stability_map_split.csv: at a_rep = 5, where AB2's contact law is above the split's
+    constant, the solid's, the split was stable at 5x AB2's limit)."""
     law = stability_law(aspect_ratio, peclet, a_rep, f_rep, brownian)
     if integrator == "split" and f_rep > 0:
-        law.pop("Brownian stability", None)
-        law.update(split_stability_law(aspect_ratio, peclet, brownian))
+        ab2_contact = law.pop("Brownian stability", 0.0)
+        split = split_stability_law(aspect_ratio, peclet, brownian)
+        if split and split["split Brownian stability"] >= ab2_contact:
+            law.update(split)
+        elif ab2_contact:
+            law["Brownian stability"] = ab2_contact
     return law
 
 
