@@ -181,7 +181,12 @@ def _bench(args) -> int:
     return bench_main(args)
 
 
-def build_parser() -> argparse.ArgumentParser:
+WITHOUT_ANALYSES = ("simulate", "bench")
+"""Commands that need no analysis layer: their parser is built without it (its import, xarray's aside, costs about a
+second of every workflow simulate job)."""
+
+
+def build_parser(analyses: bool = True) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="fiberpipe", description=__doc__)
     parser.add_argument("--version", action="version", version=f"fiberpipe {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -197,10 +202,12 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--dry-run", action="store_true", help="validate the scene and the outputs, simulate nothing")
     sim.set_defaults(func=_simulate)
 
-    try:
-        from .analysis.runner import add_cli
-    except ImportError:  # analysis layer not installed
-        add_cli = None
+    add_cli = None
+    if analyses:
+        try:
+            from .analysis.runner import add_cli
+        except ImportError:  # analysis layer not installed
+            pass
     if add_cli is not None:
         add_cli(sub)
 
@@ -287,7 +294,8 @@ def main(argv=None) -> int:
     from .engine.errors import BlowUp, RunStopped
     from .scene import ConfigError
 
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(analyses=not argv or argv[0] not in WITHOUT_ANALYSES).parse_args(argv)
     _setup_logging()
     with warnings.catch_warnings():
         warnings.simplefilter("always")
