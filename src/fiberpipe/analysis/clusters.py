@@ -25,7 +25,6 @@ cuboid with the same gyration tensor (a side a has variance a^2/12).
 
 from __future__ import annotations
 
-import networkx as nx
 import numpy as np
 import xarray as xr
 
@@ -92,6 +91,8 @@ def cluster_frame(seg_center, seg_orientation, fiber, n_fibers: int, box, offset
     d = np.where(swap[:, None], -d, d)
     _, first = np.unique(a * n_fibers + b, return_index=True)
     a, b, d = a[first], b[first], d[first]
+
+    import networkx as nx  # here, not at the top: every analysis process imports this module (0.4 s)
 
     graph = nx.Graph()
     graph.add_edges_from(zip(a.tolist(), b.tolist()))

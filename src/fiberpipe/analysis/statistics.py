@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
-from scipy.special import stdtrit
 
 DEFAULT_BLOCK = 10.0
 DEFAULT_START = 40.0
@@ -40,6 +39,8 @@ def mean_sem(samples, axis: int = 0):
 def t_quantile(probability: float, dof):
     """The Student-t quantile t_{probability, dof} (scipy.stats.t.ppf's own function, without importing
     scipy.stats, which costs ~1.3 s of CPU in every analysis and figure job)."""
+    from scipy.special import stdtrit  # here, not at the top: scipy.special costs 0.5 s of every analysis process
+
     return stdtrit(dof, probability)
 
 
