@@ -116,191 +116,200 @@ FP_HD M3 m_inverse(const M3& x) {  // adjugate / determinant (the blocks are SPD
 using namespace fp;
 
 // ---- per segment: frames (quaternion.rotation_matrix with the renormalised axis, FlexibleModel.frames) --------------
+FP_HD void frames_item(long long n, const R8* q, R8* frame, R8* p) {
+    const R8 q0 = q[4 * n], q1 = q[4 * n + 1], q2 = q[4 * n + 2], q3 = q[4 * n + 3];
+    R8* R = frame + 9 * n;
+    R[0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3;
+    R[1] = 2 * (q1 * q2 + q0 * q3);
+    R[2] = 2 * (q1 * q3 - q0 * q2);
+    R[3] = 2 * (q1 * q2 - q0 * q3);
+    R[4] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3;
+    R[5] = 2 * (q2 * q3 + q0 * q1);
+    const V3<R8> ax = v3<R8>(2 * (q1 * q3 + q0 * q2), 2 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3);
+    const R8 nrm = norm3(ax);
+    const V3<R8> pn = v3<R8>(ax.x / nrm, ax.y / nrm, ax.z / nrm);
+    R[6] = pn.x;
+    R[7] = pn.y;
+    R[8] = pn.z;
+    store3(p, n, pn);
+}
 FP_KERNEL void k_frames(long long M, const R8* q, R8* frame, R8* p) {
-    FP_ITEMS(n, M) {
-        const R8 q0 = q[4 * n], q1 = q[4 * n + 1], q2 = q[4 * n + 2], q3 = q[4 * n + 3];
-        R8* R = frame + 9 * n;
-        R[0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3;
-        R[1] = 2 * (q1 * q2 + q0 * q3);
-        R[2] = 2 * (q1 * q3 - q0 * q2);
-        R[3] = 2 * (q1 * q2 - q0 * q3);
-        R[4] = q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3;
-        R[5] = 2 * (q2 * q3 + q0 * q1);
-        const V3<R8> ax = v3<R8>(2 * (q1 * q3 + q0 * q2), 2 * (q2 * q3 - q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3);
-        const R8 nrm = norm3(ax);
-        const V3<R8> pn = v3<R8>(ax.x / nrm, ax.y / nrm, ax.z / nrm);
-        R[6] = pn.x;
-        R[7] = pn.y;
-        R[8] = pn.z;
-        store3(p, n, pn);
-    }
+    FP_ITEMS(n, M) frames_item(n, q, frame, p);
 }
 
 // ---- per pair: normal force of Eq. 4.4 at the closest points (FlexibleModel.evaluate, "normal forces") -----------
+FP_HD void pair_item(long long k, const long long* pi, const long long* pj, const R8* pos, const R8* p, R8 Lx, R8 Ly, R8 Lz, R8 offset, R8 l, R8 f_rep, R8 a_rep, R8 f_att, R8 a_att, R8 h_nor, R8* out) {
+    const long long i = pi[k], j = pj[k];
+    const V3<R8> raw = sub(load3(pos, j), load3(pos, i));
+    const V3<R8> s = minimum_image(raw, Lx, Ly, Lz, offset);
+    const V3<R8> ui = load3(p, i), uj = load3(p, j);
+    const Contact<R8> c = segment_contact(s, ui, uj, l);
+    const R8 h = c.g - 2.0;
+    const R8 f = h < h_nor ? normal_force_eq44(h, f_rep, a_rep, f_att, a_att) : 0.0;
+    const V3<R8> F = scale(-f, c.n);
+    R8* o = out + PAIR_STRIDE * k;
+    store3(o + PAIR_F, 0, F);
+    store3(o + PAIR_TI, 0, cross(scale(c.u, ui), F));
+    store3(o + PAIR_TJ, 0, cross(scale(c.t, uj), neg(F)));
+    o[PAIR_H] = h;
+    o[PAIR_G] = c.g;
+    o[PAIR_U] = c.u;
+    o[PAIR_T] = c.t;
+    store3(o + PAIR_N, 0, c.n);
+    store3(o + PAIR_S, 0, s);
+    o[PAIR_CZ] = f_rint(raw.z / Lz);
+}
 FP_KERNEL void k_pairs(long long P, const long long* pi, const long long* pj, const R8* pos, const R8* p, R8 Lx, R8 Ly, R8 Lz,
                        R8 offset, R8 l, R8 f_rep, R8 a_rep, R8 f_att, R8 a_att, R8 h_nor, R8* out) {
-    FP_ITEMS(k, P) {
-        const long long i = pi[k], j = pj[k];
-        const V3<R8> raw = sub(load3(pos, j), load3(pos, i));
-        const V3<R8> s = minimum_image(raw, Lx, Ly, Lz, offset);
-        const V3<R8> ui = load3(p, i), uj = load3(p, j);
-        const Contact<R8> c = segment_contact(s, ui, uj, l);
-        const R8 h = c.g - 2.0;
-        const R8 f = h < h_nor ? normal_force_eq44(h, f_rep, a_rep, f_att, a_att) : 0.0;
-        const V3<R8> F = scale(-f, c.n);
-        R8* o = out + PAIR_STRIDE * k;
-        store3(o + PAIR_F, 0, F);
-        store3(o + PAIR_TI, 0, cross(scale(c.u, ui), F));
-        store3(o + PAIR_TJ, 0, cross(scale(c.t, uj), neg(F)));
-        o[PAIR_H] = h;
-        o[PAIR_G] = c.g;
-        o[PAIR_U] = c.u;
-        o[PAIR_T] = c.t;
-        store3(o + PAIR_N, 0, c.n);
-        store3(o + PAIR_S, 0, s);
-        o[PAIR_CZ] = f_rint(raw.z / Lz);
-    }
+    FP_ITEMS(k, P) pair_item(k, pi, pj, pos, p, Lx, Ly, Lz, offset, l, f_rep, a_rep, f_att, a_att, h_nor, out);
 }
 
 // ---- per segment: pair sums in the order of np.bincount over concatenate([i, j]) -----------------------------------
 // ptr (M + 1) and entry (2P) list the incidences of each segment in ascending concatenated index: entry e < P is
 // side i of pair e, e >= P side j of pair e - P.
-FP_KERNEL void k_gather(long long M, long long P, const long long* ptr, const long long* entry, const R8* pairs, R8* force, R8* torque) {
-    FP_ITEMS(n, M) {
-        V3<R8> f = v3<R8>(0.0, 0.0, 0.0), t = v3<R8>(0.0, 0.0, 0.0);
-        for (long long e = ptr[n]; e < ptr[n + 1]; ++e) {
-            const long long k = entry[e];
-            if (k < P) {
-                f = add(f, load3(pairs + PAIR_STRIDE * k + PAIR_F, 0));
-                t = add(t, load3(pairs + PAIR_STRIDE * k + PAIR_TI, 0));
-            } else {
-                f = add(f, neg(load3(pairs + PAIR_STRIDE * (k - P) + PAIR_F, 0)));
-                t = add(t, load3(pairs + PAIR_STRIDE * (k - P) + PAIR_TJ, 0));
-            }
+FP_HD void gather_item(long long n, long long P, const long long* ptr, const long long* entry, const R8* pairs, R8* force, R8* torque) {
+    V3<R8> f = v3<R8>(0.0, 0.0, 0.0), t = v3<R8>(0.0, 0.0, 0.0);
+    for (long long e = ptr[n]; e < ptr[n + 1]; ++e) {
+        const long long k = entry[e];
+        if (k < P) {
+            f = add(f, load3(pairs + PAIR_STRIDE * k + PAIR_F, 0));
+            t = add(t, load3(pairs + PAIR_STRIDE * k + PAIR_TI, 0));
+        } else {
+            f = add(f, neg(load3(pairs + PAIR_STRIDE * (k - P) + PAIR_F, 0)));
+            t = add(t, load3(pairs + PAIR_STRIDE * (k - P) + PAIR_TJ, 0));
         }
-        store3(force, n, f);
-        store3(torque, n, t);
     }
+    store3(force, n, f);
+    store3(torque, n, t);
+}
+FP_KERNEL void k_gather(long long M, long long P, const long long* ptr, const long long* entry, const R8* pairs, R8* force, R8* torque) {
+    FP_ITEMS(n, M) gather_item(n, P, ptr, entry, pairs, force, torque);
 }
 
 // ---- per joint: restoring torques (physics/flexible.py joint_deviations, restoring_torques) ------------------------
+FP_HD void joint_item(long long idx, int N, const R8* frame, const R8* r_eq, R8 k_b, R8 k_t, R8* Y, R8* theta, R8* phi) {
+    const int J = N - 1;
+    const long long f = idx / J, k = idx % J;
+    const R8* prev = frame + 9 * (f * N + k);
+    const R8* cur = prev + 9;
+    R8 eq[9];  // R_eq @ prev: rows (x_eq, y_eq, p_eq) of the upper segment
+    for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c) eq[3 * r + c] = r_eq[3 * r] * prev[c] + r_eq[3 * r + 1] * prev[3 + c] + r_eq[3 * r + 2] * prev[6 + c];
+    const V3<R8> p = v3<R8>(cur[6], cur[7], cur[8]), p_eq = v3<R8>(eq[6], eq[7], eq[8]);
+    R8 th, ph;
+    const V3<R8> bend = angle_and_axis(p, p_eq, th);
+    V3<R8> cvec = v3<R8>(prev[6] + p.x, prev[7] + p.y, prev[8] + p.z);
+    const R8 cn = norm3(cvec);
+    cvec = v3<R8>(cvec.x / cn, cvec.y / cn, cvec.z / cn);
+    const V3<R8> twist = angle_and_axis(perp_unit(v3<R8>(cur[3], cur[4], cur[5]), cvec), perp_unit(v3<R8>(eq[3], eq[4], eq[5]), cvec), ph);
+    store3(Y, idx, sub(scale(-k_b, bend), scale(k_t, twist)));
+    theta[idx] = th;
+    phi[idx] = ph;
+}
 FP_KERNEL void k_joints(long long F, int N, const R8* frame, const R8* r_eq, R8 k_b, R8 k_t, R8* Y, R8* theta, R8* phi) {
     const int J = N - 1;
-    FP_ITEMS(idx, F * J) {
-        const long long f = idx / J, k = idx % J;
-        const R8* prev = frame + 9 * (f * N + k);
-        const R8* cur = prev + 9;
-        R8 eq[9];  // R_eq @ prev: rows (x_eq, y_eq, p_eq) of the upper segment
-        for (int r = 0; r < 3; ++r)
-            for (int c = 0; c < 3; ++c) eq[3 * r + c] = r_eq[3 * r] * prev[c] + r_eq[3 * r + 1] * prev[3 + c] + r_eq[3 * r + 2] * prev[6 + c];
-        const V3<R8> p = v3<R8>(cur[6], cur[7], cur[8]), p_eq = v3<R8>(eq[6], eq[7], eq[8]);
-        R8 th, ph;
-        const V3<R8> bend = angle_and_axis(p, p_eq, th);
-        V3<R8> cvec = v3<R8>(prev[6] + p.x, prev[7] + p.y, prev[8] + p.z);
-        const R8 cn = norm3(cvec);
-        cvec = v3<R8>(cvec.x / cn, cvec.y / cn, cvec.z / cn);
-        const V3<R8> twist = angle_and_axis(perp_unit(v3<R8>(cur[3], cur[4], cur[5]), cvec), perp_unit(v3<R8>(eq[3], eq[4], eq[5]), cvec), ph);
-        store3(Y, idx, sub(scale(-k_b, bend), scale(k_t, twist)));
-        theta[idx] = th;
-        phi[idx] = ph;
-    }
+    FP_ITEMS(idx, F * J) joint_item(idx, N, frame, r_eq, k_b, k_t, Y, theta, phi);
 }
 
 // ---- per segment: the known velocities (Eqs. 2.87-2.88) --------------------------------------------------------------
+FP_HD void rates_item(long long n, int N, const R8* pos, const R8* p, const R8* f_normal, const R8* t_normal, const R8* Y, R8 shear, R8 shape, R8 c1, R8 tm_perp, R8 tm_diff, R8 rm_perp, R8 rm_diff, R8* a, R8* b) {
+    const int i = (int)(n % N);
+    const long long f = n / N;
+    const V3<R8> pn = load3(p, n);
+    // segment_joint_torques: (0 + Y_i) - Y_(i-1), without the missing end joints
+    V3<R8> y = v3<R8>(0.0, 0.0, 0.0);
+    if (i < N - 1) y = add(y, load3(Y, f * (N - 1) + i));
+    if (i > 0) y = sub(y, load3(Y, f * (N - 1) + i - 1));
+    V3<R8> u = apply_ti(tm_perp, tm_diff, pn, load3(f_normal, n));
+    u.x = shear * pos[3 * n + 2] + u.x;
+    u.y = 0.0 + u.y;
+    u.z = 0.0 + u.z;
+    store3(a, n, u);
+    const V3<R8> tq = add(scale(c1, load3(t_normal, n)), y);
+    store3(b, n, add(jeffery_angular_velocity(pn, shear, shape), apply_ti(rm_perp, rm_diff, pn, tq)));
+}
 FP_KERNEL void k_rates(long long M, int N, const R8* pos, const R8* p, const R8* f_normal, const R8* t_normal, const R8* Y, R8 shear,
                        R8 shape, R8 c1, R8 tm_perp, R8 tm_diff, R8 rm_perp, R8 rm_diff, R8* a, R8* b) {
-    FP_ITEMS(n, M) {
-        const int i = (int)(n % N);
-        const long long f = n / N;
-        const V3<R8> pn = load3(p, n);
-        // segment_joint_torques: (0 + Y_i) - Y_(i-1), without the missing end joints
-        V3<R8> y = v3<R8>(0.0, 0.0, 0.0);
-        if (i < N - 1) y = add(y, load3(Y, f * (N - 1) + i));
-        if (i > 0) y = sub(y, load3(Y, f * (N - 1) + i - 1));
-        V3<R8> u = apply_ti(tm_perp, tm_diff, pn, load3(f_normal, n));
-        u.x = shear * pos[3 * n + 2] + u.x;
-        u.y = 0.0 + u.y;
-        u.z = 0.0 + u.z;
-        store3(a, n, u);
-        const V3<R8> tq = add(scale(c1, load3(t_normal, n)), y);
-        store3(b, n, add(jeffery_angular_velocity(pn, shear, shape), apply_ti(rm_perp, rm_diff, pn, tq)));
-    }
+    FP_ITEMS(n, M) rates_item(n, N, pos, p, f_normal, t_normal, Y, shear, shape, c1, tm_perp, tm_diff, rm_perp, rm_diff, a, b);
 }
 
 // ---- per segment: u0 = a + A^-1 F, omega0 = b + C^-1 (C1 T) ------------------------------------------------------------
+FP_HD void add_loads_item(long long n, const R8* p, const R8* a, const R8* b, const R8* force, const R8* torque, R8 c1, R8 tm_perp, R8 tm_diff, R8 rm_perp, R8 rm_diff, R8* u0, R8* w0) {
+    const V3<R8> pn = load3(p, n);
+    store3(u0, n, add(load3(a, n), apply_ti(tm_perp, tm_diff, pn, load3(force, n))));
+    store3(w0, n, add(load3(b, n), apply_ti(rm_perp, rm_diff, pn, scale(c1, load3(torque, n)))));
+}
 FP_KERNEL void k_add_loads(long long M, const R8* p, const R8* a, const R8* b, const R8* force, const R8* torque, R8 c1, R8 tm_perp,
                            R8 tm_diff, R8 rm_perp, R8 rm_diff, R8* u0, R8* w0) {
-    FP_ITEMS(n, M) {
-        const V3<R8> pn = load3(p, n);
-        store3(u0, n, add(load3(a, n), apply_ti(tm_perp, tm_diff, pn, load3(force, n))));
-        store3(w0, n, add(load3(b, n), apply_ti(rm_perp, rm_diff, pn, scale(c1, load3(torque, n)))));
-    }
+    FP_ITEMS(n, M) add_loads_item(n, p, a, b, force, torque, c1, tm_perp, tm_diff, rm_perp, rm_diff, u0, w0);
 }
 
 // ---- per segment: base velocities plus those of the joint forces (FlexibleModel.joint_velocities) -------------------
+FP_HD void joint_velocity_item(long long n, int N, const R8* p, const R8* X, const R8* base_u, const R8* base_w, R8 c0, R8 tm_perp, R8 tm_diff, R8 rm_perp, R8 rm_diff, R8* out_u, R8* out_w) {
+    const int i = (int)(n % N);
+    const long long f = n / N;
+    V3<R8> d = v3<R8>(0.0, 0.0, 0.0), s = v3<R8>(0.0, 0.0, 0.0);  // X_(i+1) - X_i and X_(i+1) + X_i
+    if (i < N - 1) {
+        const V3<R8> x = load3(X, f * (N - 1) + i);
+        d = add(d, x);
+        s = add(s, x);
+    }
+    if (i > 0) {
+        const V3<R8> x = load3(X, f * (N - 1) + i - 1);
+        d = sub(d, x);
+        s = add(s, x);
+    }
+    const V3<R8> pn = load3(p, n);
+    store3(out_u, n, add(load3(base_u, n), apply_ti(tm_perp, tm_diff, pn, d)));
+    store3(out_w, n, add(load3(base_w, n), scale(c0, apply_ti(rm_perp, rm_diff, pn, cross(pn, s)))));
+}
 FP_KERNEL void k_joint_velocity(long long M, int N, const R8* p, const R8* X, const R8* base_u, const R8* base_w, R8 c0, R8 tm_perp,
                                 R8 tm_diff, R8 rm_perp, R8 rm_diff, R8* out_u, R8* out_w) {
-    FP_ITEMS(n, M) {
-        const int i = (int)(n % N);
-        const long long f = n / N;
-        V3<R8> d = v3<R8>(0.0, 0.0, 0.0), s = v3<R8>(0.0, 0.0, 0.0);  // X_(i+1) - X_i and X_(i+1) + X_i
-        if (i < N - 1) {
-            const V3<R8> x = load3(X, f * (N - 1) + i);
-            d = add(d, x);
-            s = add(s, x);
-        }
-        if (i > 0) {
-            const V3<R8> x = load3(X, f * (N - 1) + i - 1);
-            d = sub(d, x);
-            s = add(s, x);
-        }
-        const V3<R8> pn = load3(p, n);
-        store3(out_u, n, add(load3(base_u, n), apply_ti(tm_perp, tm_diff, pn, d)));
-        store3(out_w, n, add(load3(base_w, n), scale(c0, apply_ti(rm_perp, rm_diff, pn, cross(pn, s)))));
-    }
+    FP_ITEMS(n, M) joint_velocity_item(n, N, p, X, base_u, base_w, c0, tm_perp, tm_diff, rm_perp, rm_diff, out_u, out_w);
 }
 
 // ---- per fiber: joint forces X from the block-tridiagonal constraint system (physics/flexible.py joint_matrix,
 // solve_joint_forces). Joint k couples to k +- 1 through B_k = -A_(k+1)^-1 + C2 P_(k+1) (symmetric); D_k is the
 // diagonal block. Forward elimination D'_k = D_k - B_(k-1) D'_(k-1)^-1 B_(k-1), y'_k = r_k - B_(k-1) D'_(k-1)^-1 y'_(k-1),
 // then back substitution; the matrix is SPD, so no pivoting is needed. dinv (F, J, 9) and ybuf (F, J, 3) are scratch.
+FP_HD void joint_solve_item(long long f, int N, const R8* u0, const R8* w0, const R8* p, R8 l, R8 inv_ya, R8 inv_xa, R8 c2, R8* dinv, R8* ybuf, R8* X) {
+    const int J = N - 1;
+    const long long s0 = f * N, j0 = f * J;
+    M3 w_prev;  // B_(k-1) D'_(k-1)^-1
+    for (int k = 0; k < J; ++k) {
+        const V3<R8> pa = load3(p, s0 + k), pb = load3(p, s0 + k + 1);
+        const M3 ma = ti_matrix(inv_ya, inv_xa - inv_ya, pa), mb = ti_matrix(inv_ya, inv_xa - inv_ya, pb);
+        const M3 qa = ti_matrix(c2, -c2, pa), qb = ti_matrix(c2, -c2, pb);
+        M3 D = m_add(m_add(m_add(ma, mb, 1.0), qa, 1.0), qb, 1.0);
+        // right-hand side: minus the joint mismatch (tip of k) - (tail of k + 1) (joint_mismatch)
+        const V3<R8> tip = add(load3(u0, s0 + k), scale(l, cross(load3(w0, s0 + k), pa)));
+        const V3<R8> tail = sub(load3(u0, s0 + k + 1), scale(l, cross(load3(w0, s0 + k + 1), pb)));
+        V3<R8> r = neg(sub(tip, tail));
+        if (k > 0) {
+            const M3 B = m_add(qa, ma, -1.0);  // B_(k-1) = C2 P_k - A_k^-1
+            D = m_add(D, m_mul(w_prev, B), -1.0);
+            r = sub(r, m_apply(w_prev, load3(ybuf, j0 + k - 1)));
+        }
+        const M3 Di = m_inverse(D);
+        for (int e = 0; e < 9; ++e) dinv[9 * (j0 + k) + e] = Di.a[e];
+        store3(ybuf, j0 + k, r);
+        if (k + 1 < J) w_prev = m_mul(m_add(qb, mb, -1.0), Di);  // B_k D'_k^-1
+    }
+    V3<R8> x = v3<R8>(0.0, 0.0, 0.0);
+    for (int k = J - 1; k >= 0; --k) {
+        M3 Di;
+        for (int e = 0; e < 9; ++e) Di.a[e] = dinv[9 * (j0 + k) + e];
+        V3<R8> r = load3(ybuf, j0 + k);
+        if (k + 1 < J) {
+            const V3<R8> pb = load3(p, s0 + k + 1);
+            const M3 B = m_add(ti_matrix(c2, -c2, pb), ti_matrix(inv_ya, inv_xa - inv_ya, pb), -1.0);
+            r = sub(r, m_apply(B, x));
+        }
+        x = m_apply(Di, r);
+        store3(X, j0 + k, x);
+    }
+}
 FP_KERNEL void k_joint_solve(long long F, int N, const R8* u0, const R8* w0, const R8* p, R8 l, R8 inv_ya, R8 inv_xa, R8 c2,
                              R8* dinv, R8* ybuf, R8* X) {
-    const int J = N - 1;
-    FP_ITEMS(f, F) {
-        const long long s0 = f * N, j0 = f * J;
-        M3 w_prev;  // B_(k-1) D'_(k-1)^-1
-        for (int k = 0; k < J; ++k) {
-            const V3<R8> pa = load3(p, s0 + k), pb = load3(p, s0 + k + 1);
-            const M3 ma = ti_matrix(inv_ya, inv_xa - inv_ya, pa), mb = ti_matrix(inv_ya, inv_xa - inv_ya, pb);
-            const M3 qa = ti_matrix(c2, -c2, pa), qb = ti_matrix(c2, -c2, pb);
-            M3 D = m_add(m_add(m_add(ma, mb, 1.0), qa, 1.0), qb, 1.0);
-            // right-hand side: minus the joint mismatch (tip of k) - (tail of k + 1) (joint_mismatch)
-            const V3<R8> tip = add(load3(u0, s0 + k), scale(l, cross(load3(w0, s0 + k), pa)));
-            const V3<R8> tail = sub(load3(u0, s0 + k + 1), scale(l, cross(load3(w0, s0 + k + 1), pb)));
-            V3<R8> r = neg(sub(tip, tail));
-            if (k > 0) {
-                const M3 B = m_add(qa, ma, -1.0);  // B_(k-1) = C2 P_k - A_k^-1
-                D = m_add(D, m_mul(w_prev, B), -1.0);
-                r = sub(r, m_apply(w_prev, load3(ybuf, j0 + k - 1)));
-            }
-            const M3 Di = m_inverse(D);
-            for (int e = 0; e < 9; ++e) dinv[9 * (j0 + k) + e] = Di.a[e];
-            store3(ybuf, j0 + k, r);
-            if (k + 1 < J) w_prev = m_mul(m_add(qb, mb, -1.0), Di);  // B_k D'_k^-1
-        }
-        V3<R8> x = v3<R8>(0.0, 0.0, 0.0);
-        for (int k = J - 1; k >= 0; --k) {
-            M3 Di;
-            for (int e = 0; e < 9; ++e) Di.a[e] = dinv[9 * (j0 + k) + e];
-            V3<R8> r = load3(ybuf, j0 + k);
-            if (k + 1 < J) {
-                const V3<R8> pb = load3(p, s0 + k + 1);
-                const M3 B = m_add(ti_matrix(c2, -c2, pb), ti_matrix(inv_ya, inv_xa - inv_ya, pb), -1.0);
-                r = sub(r, m_apply(B, x));
-            }
-            x = m_apply(Di, r);
-            store3(X, j0 + k, x);
-        }
-    }
+    FP_ITEMS(f, F) joint_solve_item(f, N, u0, w0, p, l, inv_ya, inv_xa, c2, dinv, ybuf, X);
 }

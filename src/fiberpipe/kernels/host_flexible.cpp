@@ -31,81 +31,9 @@
 #define FP_HOST_EMULATION
 #include "flexible.cu"
 
+#include "flexible_step.cuh"
+
 namespace fpf {
-using fp::R8;
-typedef fp::V3<R8> V;
-
-// the parameter vector of backends/cpu_flexible.py (keep in sync)
-enum Param {
-    P_N = 0, P_F, P_L, P_KB, P_KT, P_REQ, P_FREP = P_REQ + 9, P_AREP, P_FATT, P_AATT, P_HNOR, P_HFRIC, P_MU, P_FITER,
-    P_C1, P_C0, P_SHAPE, P_TM_PERP, P_TM_DIFF, P_RM_PERP, P_RM_DIFF, P_C2, P_INV_YA, P_INV_XA, P_DT, P_CONTACT_GAP,
-    P_SKIN, P_MAX_OVERLAP, P_NEEDS_PAIRS, P_BOX_STEPS, P_TM_PAR, P_RM_PAR, P_COUNT
-};
-// per-replica results of an evaluation (info row)
-enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_STRIDE = 8 };
-// per-replica outcome of fpf_advance
-enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
-enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2 };
-constexpr R8 JOINT_TIE = 1e-9;  // engine/friction.py JOINT_TIE
-
-struct Params {
-    int N, F, M, J;
-    R8 l, k_b, k_t, r_eq[9], f_rep, a_rep, f_att, a_att, h_nor, h_fric, mu, c1, c0, shape, tm_perp, tm_diff, rm_perp,
-        rm_diff, tm_par, rm_par, c2, inv_ya, inv_xa, dt, contact_gap, skin, max_overlap;
-    int iterations, box_steps;
-    bool needs_pairs;
-    explicit Params(const double* p) {
-        N = (int)p[P_N];
-        F = (int)p[P_F];
-        M = N * F;
-        J = N - 1;
-        l = p[P_L];
-        k_b = p[P_KB];
-        k_t = p[P_KT];
-        for (int k = 0; k < 9; ++k) r_eq[k] = p[P_REQ + k];
-        f_rep = p[P_FREP];
-        a_rep = p[P_AREP];
-        f_att = p[P_FATT];
-        a_att = p[P_AATT];
-        h_nor = p[P_HNOR];
-        h_fric = p[P_HFRIC];
-        mu = p[P_MU];
-        iterations = (int)p[P_FITER];
-        c1 = p[P_C1];
-        c0 = p[P_C0];
-        shape = p[P_SHAPE];
-        tm_perp = p[P_TM_PERP];
-        tm_diff = p[P_TM_DIFF];
-        rm_perp = p[P_RM_PERP];
-        rm_diff = p[P_RM_DIFF];
-        tm_par = p[P_TM_PAR];
-        rm_par = p[P_RM_PAR];
-        c2 = p[P_C2];
-        inv_ya = p[P_INV_YA];
-        inv_xa = p[P_INV_XA];
-        dt = p[P_DT];
-        contact_gap = p[P_CONTACT_GAP];
-        skin = p[P_SKIN];
-        max_overlap = p[P_MAX_OVERLAP];
-        needs_pairs = p[P_NEEDS_PAIRS] != 0.0;
-        box_steps = (int)p[P_BOX_STEPS];
-    }
-};
-
-inline V ld(const R8* a, long long k) { return fp::v3<R8>(a[3 * k], a[3 * k + 1], a[3 * k + 2]); }
-inline void st(R8* a, long long k, const V& v) {
-    a[3 * k] = v.x;
-    a[3 * k + 1] = v.y;
-    a[3 * k + 2] = v.z;
-}
-inline R8 comp(const V& v, int k) { return k == 0 ? v.x : (k == 1 ? v.y : v.z); }
-
-// One replica's view of the caller's arrays (state and current evaluation).
-struct Rep {
-    R8 *pos, *q, *vprev, *qrprev, *shift, *box, *off, *strain, *com, *X;  // FlexibleState fields
-    R8 *u, *w, *Xn, *Y, *theta, *phi, *fn, *ff, *vir, *info;            // Evaluation fields
-};
-
 // 3 x 3 row-major helpers in NumPy's order (transversely_isotropic, matmul, skew)
 struct M3 {
     R8 a[9];
@@ -227,7 +155,7 @@ struct Work {
     // the listed non-adjacent pairs and their incidences per segment in np.bincount's order (k_gather)
     std::vector<long long> pi, pj, ptr, entry;
     // cell list scratch
-    std::vector<long long> cell_head, cell_next, stamp;
+    std::vector<long long> cell_head, cell_next;
     std::vector<R8> wrapped;
     // evaluation scratch
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
@@ -253,76 +181,41 @@ template <class Body> void over_range(const Work& W, long long n, Body body) {
 // contact_gap + skin on the wrapped centres; across a z face the x cells are those of x -+ offset (Lees-Edwards).
 void build_list(const Params& P, Work& W, const Rep& R) {
     const int M = P.M;
-    const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
-    const R8 gap = P.contact_gap + P.skin, reach = 2.0 * P.l + gap;
+    const R8 off = *R.off;
     W.li.clear();
     W.lj.clear();
     W.wrapped.resize(3 * (size_t)M);
-    for (int n = 0; n < M; ++n) st(W.wrapped.data(), n, fp::minimum_image(ld(R.pos, n), Lx, Ly, Lz, off));
-    int nc[3];
-    const R8 L[3] = {Lx, Ly, Lz};
-    for (int d = 0; d < 3; ++d) nc[d] = std::max(1, (int)floor(L[d] / reach));
-    const long long ncell = (long long)nc[0] * nc[1] * nc[2];
-    W.cell_head.assign(ncell, -1);
+    for (int n = 0; n < M; ++n) st(W.wrapped.data(), n, fp::minimum_image(ld(R.pos, n), R.box[0], R.box[1], R.box[2], off));
+    const CellGrid grid = cell_grid(P, R.box, std::numeric_limits<long long>::max());
+    W.cell_head.assign(grid.count(), -1);
     W.cell_next.assign(M, -1);
-    W.stamp.assign(M, -1);
-    auto cell_of = [&](R8 x, int d) {
-        long long c = (long long)floor((x / L[d] + 0.5) * nc[d]);
-        c %= nc[d];
-        if (c < 0) c += nc[d];
-        return (int)c;
-    };
     for (int n = M - 1; n >= 0; --n) {
-        const R8* r = &W.wrapped[3 * (size_t)n];
-        const long long c = ((long long)cell_of(r[2], 2) * nc[1] + cell_of(r[1], 1)) * nc[0] + cell_of(r[0], 0);
+        const long long c = grid.index(&W.wrapped[3 * (size_t)n]);
         W.cell_next[n] = W.cell_head[c];
         W.cell_head[c] = n;
     }
     std::vector<long long> found;
-    // z layers to search: cz - 1 .. cz + 1 (the partner's image across a z face moves with the offset), or every
-    // layer when there are fewer than three, and then every x cell as well
-    const bool all_z = nc[2] < 3, all_x = all_z || nc[0] < 3, all_y = nc[1] < 3;
+    long long cells[NEIGHBOUR_CELLS];
     for (int i = 0; i < M; ++i) {
-        const R8* r = &W.wrapped[3 * (size_t)i];
-        const int cz = cell_of(r[2], 2), cy = cell_of(r[1], 1);
         found.clear();
-        const int z_lo = all_z ? 0 : cz - 1, z_hi = all_z ? nc[2] - 1 : cz + 1;
-        for (int zz = z_lo; zz <= z_hi; ++zz) {
-            R8 xs = r[0];
-            if (zz >= nc[2]) xs = r[0] - off;  // partner in the bottom layer, seen through the top face
-            if (zz < 0) xs = r[0] + off;       // partner in the top layer, seen through the bottom face
-            const int z = ((zz % nc[2]) + nc[2]) % nc[2];
-            const int cx = cell_of(xs, 0);
-            const int x_lo = all_x ? 0 : cx - 1, x_hi = all_x ? nc[0] - 1 : cx + 1;
-            const int y_lo = all_y ? 0 : cy - 1, y_hi = all_y ? nc[1] - 1 : cy + 1;
-            for (int yy = y_lo; yy <= y_hi; ++yy) {
-                const int y = ((yy % nc[1]) + nc[1]) % nc[1];
-                for (int xx = x_lo; xx <= x_hi; ++xx) {
-                    const int x = ((xx % nc[0]) + nc[0]) % nc[0];
-                    for (long long j = W.cell_head[((long long)z * nc[1] + y) * nc[0] + x]; j >= 0; j = W.cell_next[j])
-                        if (j > i && W.stamp[j] != i) {
-                            W.stamp[j] = i;
-                            found.push_back(j);
-                        }
-                }
-            }
-        }
+        const int nc = grid.neighbours(&W.wrapped[3 * (size_t)i], off, cells);
+        if (nc < 0)
+            for (long long j = i + 1; j < M; ++j) found.push_back(j);
+        for (int m = 0; m < nc; ++m)
+            for (long long j = W.cell_head[cells[m]]; j >= 0; j = W.cell_next[j])
+                if (j > i) found.push_back(j);
         std::sort(found.begin(), found.end());
-        for (long long j : found) {
-            const V s = fp::minimum_image(fp::sub(ld(W.wrapped.data(), j), ld(W.wrapped.data(), i)), Lx, Ly, Lz, off);
-            if (fp::dot(s, s) >= reach * reach) continue;
-            const fp::Contact<R8> c = fp::segment_contact(s, ld(W.p.data(), i), ld(W.p.data(), j), P.l);
-            if (c.g < gap) {
+        for (long long j : found)
+            if (listed_pair(P, W.wrapped.data(), W.p.data(), i, j, R.box, off)) {
                 W.li.push_back(i);
                 W.lj.push_back(j);
             }
-        }
     }
     // the non-adjacent pairs and their incidence lists (np.bincount over concatenate([i, j]))
     W.pi.clear();
     W.pj.clear();
     for (size_t k = 0; k < W.li.size(); ++k)
-        if (!(W.lj[k] == W.li[k] + 1 && W.li[k] / P.N == W.lj[k] / P.N)) {
+        if (!adjacent(P, W.li[k], W.lj[k])) {
             W.pi.push_back(W.li[k]);
             W.pj.push_back(W.lj[k]);
         }
@@ -345,9 +238,7 @@ bool needs_rebuild(const Params& P, const Work& W, R8 shear) {
     if (!W.built) return true;
     R8 m = -1.0;
     for (size_t e = 0; e < W.drift.size() / 3; ++e) m = std::max(m, fp::dot_np(ld(W.drift.data(), e), ld(W.drift.data(), e)));
-    const R8 d_max = W.drift.empty() ? 0.0 : sqrt(m);
-    const R8 affine = fabs(shear) * W.elapsed * (P.contact_gap + 2.0 * d_max);
-    return 2.0 * d_max + affine >= P.skin;
+    return rebuild_due(P, W.drift.empty() ? 0.0 : sqrt(m), shear, W.elapsed);
 }
 
 // ---- static friction (engine/friction.py) ----------------------------------------------------------------------
@@ -671,12 +562,8 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
 
 // The NaN / overlap check of NumpyFlexibleBackend._check (the message is made in Python).
 int check(const Params& P, const Rep& R) {
-    for (int n = 0; n < P.M; ++n) {
-        bool ok = true;
-        for (int k = 0; k < 3; ++k) ok &= std::isfinite(R.pos[3 * n + k]) && std::isfinite(R.u[3 * n + k]);
-        for (int k = 0; k < 4; ++k) ok &= std::isfinite(R.q[4 * n + k]);
-        if (!ok) return BAD_NAN;
-    }
+    for (int n = 0; n < P.M; ++n)
+        if (!segment_finite(R, n)) return BAD_NAN;
     return R.info[I_MIN_GAP] < -P.max_overlap ? BAD_OVERLAP : BAD_NONE;
 }
 
@@ -687,93 +574,20 @@ void prepare(const Params& P, Work& W) {
     W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
 }
 
-// regrow (Eqs. 2.123-2.126) of fiber f: centres r_i = com + d_i - mean(d), d_0 = 0, d_i = d_(i-1) + l (p_(i-1) + p_i)
-void regrow_fiber(const Params& P, long long f, const R8* com, const R8* p, R8* out, R8* d) {
-    const int N = P.N;
-    const long long s0 = f * N;
-    d[0] = d[1] = d[2] = 0.0;
-    for (int i = 1; i < N; ++i)
-        for (int k = 0; k < 3; ++k) d[3 * i + k] = d[3 * (i - 1) + k] + P.l * (p[3 * (s0 + i - 1) + k] + p[3 * (s0 + i) + k]);
-    for (int k = 0; k < 3; ++k) {
-        R8 m = d[k];
-        for (int i = 1; i < N; ++i) m += d[3 * i + k];
-        m = m / N;
-        for (int i = 0; i < N; ++i) out[3 * (s0 + i) + k] = com[3 * f + k] + (d[3 * i + k] - m);
-    }
-}
-
 // Steps of one replica (NumpyFlexibleBackend._step); returns the number done and sets *bad on a failed check.
 long long advance(const Params& P, Work& W, const Rep& R, long long step0, long long n_steps, bool history, const R8* rates,
                   const R8* box_targets, int* bad) {
     const int M = P.M, N = P.N, F = P.F;
-    const R8 dt = P.dt, l = P.l;
-    std::vector<R8> qrate(4 * (size_t)M), pnew(3 * (size_t)M);
+    const R8 dt = P.dt;
+    std::vector<R8> pnew(3 * (size_t)M);
     *bad = BAD_NONE;
     for (long long s = 0; s < n_steps; ++s) {
         const R8 rate = rates[s], next_rate = rates[s + 1];
-        const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2];
-        const R8 off_new = fp::advance_offset(*R.off, rate, Lx, Lz, dt);
-        // every fiber on its own: AB2 of its centre of mass (mean segment velocity, Eq. 2.124) and of its segments'
-        // quaternions (advance_replica), the new axes, the wrap with the new offset and the history shift, regrowth,
-        // the Verlet drift (VerletList.record_motion with the old centres and axes), the new centres and shifts
+        const R8 off_new = fp::advance_offset(*R.off, rate, R.box[0], R.box[2], dt);
         over_range(W, F, [&](long long f0, long long nf) {
             std::vector<R8> d(3 * (size_t)N), seg(3 * (size_t)N);
-            for (long long f = f0; f < f0 + nf; ++f) {
-                const long long s0 = f * N;
-                R8 ucm[3], unw[3];
-                for (int k = 0; k < 3; ++k) {
-                    R8 m = R.u[3 * s0 + k];
-                    for (int i = 1; i < N; ++i) m += R.u[3 * (s0 + i) + k];
-                    ucm[k] = m / N;
-                    const R8 dx = history ? dt * (1.5 * ucm[k] - 0.5 * R.vprev[3 * f + k]) : dt * ucm[k];
-                    unw[k] = R.com[3 * f + k] + dx;
-                }
-                for (long long n = s0; n < s0 + N; ++n) {  // quaternion.rate, AB2, normalise
-                    const R8 q0 = R.q[4 * n], q1 = R.q[4 * n + 1], q2 = R.q[4 * n + 2], q3 = R.q[4 * n + 3];
-                    const R8 wx = R.w[3 * n], wy = R.w[3 * n + 1], wz = R.w[3 * n + 2];
-                    R8* qr = &qrate[4 * n];
-                    qr[0] = 0.5 * ((-q1 * wx - q2 * wy) - q3 * wz);
-                    qr[1] = 0.5 * ((q0 * wx + q3 * wy) - q2 * wz);
-                    qr[2] = 0.5 * ((-q3 * wx + q0 * wy) + q1 * wz);
-                    qr[3] = 0.5 * ((q2 * wx - q1 * wy) + q0 * wz);
-                    R8 qn[4];
-                    for (int k = 0; k < 4; ++k) {
-                        const R8 dq = history ? dt * (1.5 * qr[k] - 0.5 * R.qrprev[4 * n + k]) : dt * qr[k];
-                        qn[k] = R.q[4 * n + k] + dq;
-                    }
-                    const R8 nrm = sqrt(((qn[0] * qn[0] + qn[1] * qn[1]) + qn[2] * qn[2]) + qn[3] * qn[3]);
-                    for (int k = 0; k < 4; ++k) R.q[4 * n + k] = qn[k] / nrm;
-                    std::memcpy(R.qrprev + 4 * n, qr, sizeof(R8) * 4);
-                }
-                k_frames(N, R.q + 4 * s0, W.frame.data() + 9 * s0, pnew.data() + 3 * s0);  // quaternion.axis
-                const V r = fp::v3<R8>(unw[0], unw[1], unw[2]);
-                const V wr = fp::minimum_image(r, Lx, Ly, Lz, off_new);
-                const R8 crossings = rint(r.z / Lz);
-                const V sh = fp::sub(wr, r);
-                st(R.com, f, wr);
-                for (int k = 0; k < 3; ++k) R.vprev[3 * f + k] = ucm[k];
-                if (rate != 0.0) R.vprev[3 * f] -= crossings * rate * Lz;
-                R8 com_unw[3] = {unw[0], unw[1], unw[2]};
-                regrow_fiber(P, 0, com_unw, pnew.data() + 3 * s0, seg.data(), d.data());
-                for (int i = 0; i < N; ++i) {
-                    const long long n = s0 + i;
-                    if (P.needs_pairs)
-                        for (int e = 0; e < 2; ++e) {
-                            const R8 sg = e == 0 ? -1.0 : 1.0;
-                            const R8 old_z = R.pos[3 * n + 2] + sg * l * W.p[3 * n + 2];
-                            for (int k = 0; k < 3; ++k) {
-                                const R8 old_end = R.pos[3 * n + k] + sg * l * W.p[3 * n + k];
-                                const R8 new_end = seg[3 * i + k] + sg * l * pnew[3 * n + k];
-                                W.drift[6 * n + 3 * e + k] += k == 0 ? (new_end - old_end) - rate * old_z * dt : new_end - old_end;
-                            }
-                        }
-                    for (int k = 0; k < 3; ++k) {
-                        const R8 s_ = comp(sh, k);
-                        R.pos[3 * n + k] = seg[3 * i + k] + s_;
-                        R.shift[3 * n + k] = R.shift[3 * n + k] + s_;
-                    }
-                }
-            }
+            for (long long f = f0; f < f0 + nf; ++f)
+                fiber_step(P, R, f, rate, off_new, history, W.p.data(), W.frame.data(), pnew.data(), W.drift.data(), d.data(), seg.data());
         });
         if (P.needs_pairs) W.elapsed += dt;
         *R.off = off_new;
@@ -782,30 +596,16 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
         history = true;
         const long long step = step0 + s + 1;
         // the protocol's box (NumpyFlexibleBackend._change_box); NaN targets: no change at this step
-        bool boxed = false;
-        const R8* target = box_targets + 3 * s;
-        if (P.box_steps && step % P.box_steps == 0 && target[0] == target[0]) {
-            bool close = true, shrink = true;
-            R8 factor[3];
-            for (int k = 0; k < 3; ++k) {
-                close &= fabs(target[k] - R.box[k]) <= 1e-14 * fabs(R.box[k]);
-                factor[k] = target[k] / R.box[k];
-                shrink &= factor[k] < 1.0;
-            }
-            if (!close) {
-                if (shrink) {  // drying: the fibers move with the box
-                    for (int f = 0; f < F; ++f)
-                        for (int k = 0; k < 3; ++k) R.com[3 * f + k] *= factor[k];
-                    for (int n = 0; n < M; ++n)
-                        for (int k = 0; k < 3; ++k) R.shift[3 * n + k] *= factor[k];
-                    *R.off *= factor[0];
-                    std::vector<R8> d(3 * (size_t)N);
-                    for (int f = 0; f < F; ++f) regrow_fiber(P, f, R.com, pnew.data(), R.pos, d.data());
-                }
-                for (int k = 0; k < 3; ++k) R.box[k] = target[k];
-                boxed = true;
-            }
+        R8 factor[3];
+        const int change = box_change(P, step, box_targets + 3 * s, R.box, factor);
+        if (change == BOX_SHRINK) {
+            std::vector<R8> d(3 * (size_t)N);
+            for (int f = 0; f < F; ++f) shrink_fiber(P, R, f, factor, pnew.data(), d.data());
+            *R.off *= factor[0];
         }
+        const bool boxed = change != BOX_NONE;
+        if (boxed)
+            for (int k = 0; k < 3; ++k) R.box[k] = box_targets[3 * s + k];
         std::memcpy(W.p.data(), pnew.data(), sizeof(R8) * 3 * M);  // the list is built on the new axes
         if (P.needs_pairs && (boxed || next_rate != W.shear || needs_rebuild(P, W, next_rate))) build_list(P, W, R);
         W.shear = next_rate;
@@ -832,18 +632,6 @@ struct Engine {
     }
 };
 
-// the caller's arrays, replica r
-Rep view(const Engine& E, R8* const* a, int r) {
-    const long long M = E.P.M, F = E.P.F, FJ = (long long)E.P.F * E.P.J;
-    Rep v;
-    v.pos = a[0] + 3 * M * r, v.q = a[1] + 4 * M * r, v.vprev = a[2] + 3 * F * r, v.qrprev = a[3] + 4 * M * r;
-    v.shift = a[4] + 3 * M * r, v.box = a[5] + 3 * r, v.off = a[6] + r, v.strain = a[7] + r, v.com = a[8] + 3 * F * r;
-    v.X = a[9] + 3 * FJ * r;
-    v.u = a[10] + 3 * M * r, v.w = a[11] + 3 * M * r, v.Xn = a[12] + 3 * FJ * r, v.Y = a[13] + 3 * FJ * r;
-    v.theta = a[14] + FJ * r, v.phi = a[15] + FJ * r, v.fn = a[16] + 3 * M * r, v.ff = a[17] + 3 * M * r;
-    v.vir = a[18] + 9 * r, v.info = a[19] + I_STRIDE * r;
-    return v;
-}
 }  // namespace fpf
 
 using namespace fpf;
@@ -868,7 +656,7 @@ int fpf_threads() {
 void fpf_evaluate(void* h, double** arrays, double rate) {
     Engine& E = *static_cast<Engine*>(h);
     for (int r = 0; r < E.R; ++r) {
-        Rep v = view(E, arrays, r);
+        Rep v = replica_view(E.P, arrays, r);
         Work& W = E.work[r];
         W.built = false;
         k_frames(E.P.M, v.q, W.frame.data(), W.p.data());
@@ -885,7 +673,7 @@ void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, i
                  const double* box_targets, long long* outcome) {
     Engine& E = *static_cast<Engine*>(h);
     auto one = [&](int r) {
-        Rep v = view(E, arrays, r);
+        Rep v = replica_view(E.P, arrays, r);
         Work& W = E.work[r];
         const long long b0 = W.builds;
         int bad = 0;
