@@ -14,7 +14,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from fiberpipe.backends.kernel_source import FLEXIBLE_KERNELS, compile_options, kernel_source, rigid_name_expressions
+from fiberpipe.backends.kernel_source import FLEXIBLE_KERNELS, FLEXIBLE_STEP_KERNELS, compile_options, kernel_source, rigid_name_expressions
 from gpu_probes import PLAIN, name_expressions, probe_source
 
 NVCC = shutil.which("nvcc")
@@ -65,3 +65,10 @@ def test_flexible_kernels_compile(tmp_path):
     assert not NOT_IN_NVRTC.search(source)
     registers = _compile(tmp_path, source, compile_options(np.float64), "flexible")
     assert set(FLEXIBLE_KERNELS) <= set(registers), sorted(registers)
+
+
+def test_the_device_step_of_the_flexible_model_compiles(tmp_path):
+    source = kernel_source("flexible_step.cu")
+    assert not NOT_IN_NVRTC.search(source)
+    registers = _compile(tmp_path, source, compile_options(np.float64), "flexible_step")
+    assert set(FLEXIBLE_STEP_KERNELS) <= set(registers), sorted(registers)

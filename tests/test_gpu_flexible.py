@@ -7,14 +7,9 @@ without a GPU.
 """
 from __future__ import annotations
 
-import ctypes
-import hashlib
 import importlib
 import shutil
-import subprocess
 import sys
-import tempfile
-import types
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +17,7 @@ import pytest
 
 from parity import fiber_at_rest_in_its_equilibrium_shape
 from conftest import require_cuda
+from emulated_cupy import fake_cupy
 
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.errors import BlowUp
@@ -34,54 +30,6 @@ from gpu_flexible_validation import PARITY_SCENE, relative  # noqa: E402  (valid
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 
 
-def _fake_cupy():
-    """numpy in cupy's clothes; RawModule compiles the source for the host and calls its loops through ctypes."""
-    cp = types.ModuleType("cupy")
-    libs: dict = {}
-
-    class RawModule:
-        def __init__(self, code, options=()):
-            key = hashlib.sha1(code.encode()).hexdigest()[:16]
-            if key not in libs:
-                tmp = Path(tempfile.mkdtemp(prefix="fp_flex_"))
-                (tmp / "k.cu").write_text(code)
-                cmd = [shutil.which("nvcc"), *options, "-DFP_HOST_EMULATION", "-Xcompiler", "-fPIC", "-shared", str(tmp / "k.cu"), "-o", str(tmp / "k.so")]
-                res = subprocess.run(cmd, capture_output=True, text=True)
-                if res.returncode != 0:
-                    pytest.fail(f"flexible.cu does not build for the host:\n{res.stderr}")
-                libs[key] = ctypes.CDLL(str(tmp / "k.so"))
-            self.lib = libs[key]
-
-        def get_function(self, name):
-            fn = getattr(self.lib, name)
-
-            def launch(grid, block, args):
-                conv = []
-                for a in args:
-                    if isinstance(a, np.ndarray):
-                        assert a.flags.c_contiguous, name
-                        conv.append(ctypes.c_void_p(a.ctypes.data))
-                    elif isinstance(a, np.int64):
-                        conv.append(ctypes.c_longlong(int(a)))
-                    elif isinstance(a, np.int32):
-                        conv.append(ctypes.c_int(int(a)))
-                    else:
-                        assert isinstance(a, np.float64), (name, type(a))
-                        conv.append(ctypes.c_double(float(a)))
-                fn(*conv)
-
-            return launch
-
-    for name in ("empty", "zeros", "argmin", "count_nonzero", "flatnonzero"):
-        setattr(cp, name, getattr(np, name))
-    cp.asarray = lambda a, dtype=None: np.array(a, dtype=dtype, copy=True)
-    cp.asnumpy = lambda a: np.array(a, copy=True)
-    cp.RawModule = RawModule
-    cp.cuda = types.SimpleNamespace(runtime=types.SimpleNamespace(getDeviceCount=lambda: 1),
-                                    Device=lambda: types.SimpleNamespace(synchronize=lambda: None))  # fmt: skip
-    return cp
-
-
 @pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), pytest.param("emulated", marks=pytest.mark.slow)])
 def gpu_flexible(request, monkeypatch):
     """The cupy_flexible module on the device, or on the CPU behind the stub."""
@@ -91,7 +39,7 @@ def gpu_flexible(request, monkeypatch):
         return
     if shutil.which("nvcc") is None:
         pytest.skip("nvcc is not available")
-    monkeypatch.setitem(sys.modules, "cupy", _fake_cupy())
+    monkeypatch.setitem(sys.modules, "cupy", fake_cupy())
     names = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible")
     for name in names:
         sys.modules.pop(name, None)

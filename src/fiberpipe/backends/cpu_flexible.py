@@ -91,8 +91,6 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
         can_touch = scene.n_fibers > 1 or scene.segments > 2
         self.needs_pairs = can_touch and (scene.f_rep > 0 or scene.attraction > 0)
         self.pair_builds = 0
-        self._lib = load_flexible_engine()
-        self.threads = int(self._lib.fpf_threads())
         R, F, N = state.n_replicas, m.F, m.N
         self._st = state.copy()
         for name in STATE_FIELDS:
@@ -101,10 +99,17 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
         self._ev = {"u": (R, M, 3), "omega": (R, M, 3), "X": (R, F, J, 3), "Y": (R, F, J, 3), "theta": (R, F, J), "phi": (R, F, J),
                     "normal_force": (R, M, 3), "friction_force": (R, M, 3), "virial": (R, 3, 3), "info": (R, I_STRIDE)}  # fmt: skip
         self._ev = {k: np.zeros(shape) for k, shape in self._ev.items()}
-        self._handle = self._lib.fpf_create(_ptr(engine_parameters(scene, m, self.needs_pairs, self.box_steps)), R)
-        weakref.finalize(self, self._lib.fpf_destroy, self._handle)
+        self._open_engine(engine_parameters(scene, m, self.needs_pairs, self.box_steps), R)
         self._evaluate_current()
         self._check(self._st, self._eval, last_good=None)
+
+    def _open_engine(self, params: np.ndarray, replicas: int) -> None:
+        """The compiled engine of ``replicas`` replicas with the parameter vector PARAMS (a subclass may run another
+        engine over the same arrays: backends/cupy_flexible_step.py)."""
+        self._lib = load_flexible_engine()
+        self.threads = int(self._lib.fpf_threads())
+        self._handle = self._lib.fpf_create(_ptr(params), replicas)
+        weakref.finalize(self, self._lib.fpf_destroy, self._handle)
 
     # ---- arrays ---------------------------------------------------------------------------------------------------
     @property

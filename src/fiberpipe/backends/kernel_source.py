@@ -11,21 +11,26 @@ import re
 
 import numpy as np
 
-KERNEL_FILES = ("philox.cuh", "physics.cuh", "inertial.cuh", "rigid.cu")
 TEMPLATED = ("k_bin", "k_build_list", "k_stiff_share")
 TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
 FLEXIBLE_KERNELS = ("k_frames", "k_pairs", "k_gather", "k_joints", "k_rates", "k_add_loads", "k_joint_velocity", "k_joint_solve")
 """The extern "C" kernels of flexible.cu (float64 only)."""
+FLEXIBLE_STEP_KERNELS = ("k_flexible_layout", "k_flexible_advance")
+"""The extern "C" kernels of flexible_step.cu, the whole linked-fiber step on the device (float64 only)."""
 
 
 def kernel_source(main: str = "rigid.cu") -> str:
-    """``main`` (rigid.cu, or flexible.cu for backends/cupy_flexible.py) with its headers inlined (read from the
-    installed package)."""
+    """``main`` (rigid.cu; flexible.cu for backends/cupy_flexible.py; flexible_step.cu for the device step) with what
+    it includes inlined, each file once (read from the installed package)."""
     root = importlib.resources.files("fiberpipe").joinpath("kernels")
-    text = {name: root.joinpath(name).read_text() for name in KERNEL_FILES[:-1] + (main,)}
-    src = text[main]
-    for header in KERNEL_FILES[:-1]:
-        src = src.replace(f'#include "{header}"', text[header].replace("#pragma once", ""))
+    done: set[str] = set()
+
+    def inline(name: str) -> str:
+        done.add(name)
+        text = root.joinpath(name).read_text().replace("#pragma once", "")
+        return re.sub(r'#include\s+"([^"]+)"', lambda m: "" if m.group(1) in done else inline(m.group(1)), text)
+
+    src = inline(main)
     if re.search(r'#include\s+"', src):
         raise RuntimeError("an unresolved #include remains in the kernel source")
     return src

@@ -35,6 +35,14 @@ enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
 enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2, BAD_CAPACITY = 3, BAD_FRICTION = 4 };
 constexpr R8 JOINT_TIE = 1e-9;  // engine/friction.py JOINT_TIE
 
+FP_HD R8 positive_infinity() {
+#ifdef __CUDA_ARCH__
+    return __longlong_as_double(0x7ff0000000000000LL);  // NVRTC has no infinity macro
+#else
+    return __builtin_inf();
+#endif
+}
+
 struct Params {
     int N, F, M, J;
     R8 l, k_b, k_t, r_eq[9], f_rep, a_rep, f_att, a_att, h_nor, h_fric, mu, c1, c0, shape, tm_perp, tm_diff, rm_perp,
@@ -92,7 +100,6 @@ struct Rep {
     R8 *pos, *q, *vprev, *qrprev, *shift, *box, *off, *strain, *com, *X;  // FlexibleState fields
     R8 *u, *w, *Xn, *Y, *theta, *phi, *fn, *ff, *vir, *info;            // Evaluation fields
 };
-constexpr int REP_ARRAYS = 20;
 
 // replica r of the 20 arrays (R-stacked) of backends/cpu_flexible.py: position, quaternion, velocity_prev,
 // quaternion_rate_prev, unwrap_shift, box, le_offset, strain, center_of_mass, joint_force (the FlexibleState),

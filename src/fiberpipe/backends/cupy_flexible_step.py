@@ -1,0 +1,134 @@
+"""The whole step of the flexible (linked-spherocylinder) model on the device (issue 15): float64, one CUDA device.
+
+``DeviceStepFlexibleBackend`` is ``CpuFlexibleBackend`` (backends/cpu_flexible.py: the arrays of the state and
+evaluation, the series records between calls, the protocol's schedule, the exact replay of a blow-up) with the
+compiled CPU engine replaced by kernels/flexible_step.cu: one thread block per replica advances the steps up to
+the next series record with no host decision inside (AB2, Lees-Edwards wrap with history shift, regrowth, box
+changes, the Verlet list with its drift-triggered rebuild, the evaluation, the NaN / overlap check), over the
+same per-item bodies as the CPU engine (flexible.cu, flexible_step.cuh), so the two agree to the last bits
+(tests/test_gpu_flexible_step.py).
+
+* The state lives on the device between calls; it is uploaded after a restore and downloaded after every call
+  (the records and a replay are made from the host copies).
+* The Verlet list and the cells live in per-replica scratch of a fixed size; a replica whose list outgrows it
+  stops (BAD_CAPACITY), the scratch is doubled and the call replayed from its start (exact: a rebuild only adds
+  or removes pairs that carry no force).
+* Not yet on the device: static friction. A scene with ``friction > 0`` whose replica meets a friction candidate
+  (a pair with h < h_fric) raises NotImplementedError naming the step; run those on ``backend: cpu`` or the
+  CuPy backend's host-friction path (backends/cupy_flexible.py).
+
+Importing this module raises ImportError when cupy or a CUDA device is missing (via cupy_backend).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .cpu_flexible import O_BAD, O_STEPS, O_STRIDE, STATE_FIELDS, CpuFlexibleBackend
+from .cupy_backend import cp
+from .kernel_source import FLEXIBLE_STEP_KERNELS, compile_options, kernel_source
+
+BAD_CAPACITY, BAD_FRICTION = 3, 4  # flexible_step.cuh Bad
+THREADS = 128
+"""Threads of a replica's block."""
+_KERNELS: dict = {}
+
+
+def load_step_kernels() -> dict:
+    """The compiled kernels of flexible_step.cu (float64, no fused multiply-add; cached per process)."""
+    if not _KERNELS:
+        mod = cp.RawModule(code=kernel_source("flexible_step.cu"), options=compile_options(np.float64))
+        _KERNELS.update({name: mod.get_function(name) for name in FLEXIBLE_STEP_KERNELS})
+    return _KERNELS
+
+
+def _address(a) -> int:
+    data = a.data
+    return int(data.ptr) if hasattr(data, "ptr") else int(a.ctypes.data)
+
+
+class DeviceStepFlexibleBackend(CpuFlexibleBackend):
+    """The flexible model's backend interface with every part of the step on the device (see the module docstring)."""
+
+    name = "cupy"
+
+    def _open_engine(self, params: np.ndarray, replicas: int) -> None:
+        self._kernels = load_step_kernels()
+        self.threads = THREADS
+        self._params = cp.asarray(params)
+        self._replicas = replicas
+        M = self.model.F * self.model.N
+        self.pair_capacity = max(1024, 8 * M)
+        self.cell_capacity = max(64, M)
+        self._device = None
+        self._allocate()
+
+    def _allocate(self) -> None:
+        """Zeroed scratch for the current capacities (the lists are rebuilt by the next fresh evaluation)."""
+        sizes = cp.zeros(2, dtype=np.int64)
+        self._kernels["k_flexible_layout"]((1,), (1,), (self._params, np.int64(self.pair_capacity), np.int64(self.cell_capacity), sizes))
+        real, whole = (int(x) for x in cp.asnumpy(sizes))
+        self._rscratch = cp.zeros(self._replicas * real, dtype=np.float64)
+        self._iscratch = cp.zeros(self._replicas * whole, dtype=np.int64)
+
+    # ---- the arrays on the device ------------------------------------------------------------------------------------
+    def _host_arrays(self) -> list[np.ndarray]:
+        return [getattr(self._st, k) for k in STATE_FIELDS] + list(self._ev.values())
+
+    def _upload(self) -> None:
+        host = self._host_arrays()
+        if self._device is None:
+            self._device = [cp.asarray(a) for a in host]
+            self._table = cp.asarray(np.array([_address(d) for d in self._device], dtype=np.uint64))
+        else:
+            for d, a in zip(self._device, host):
+                d[...] = cp.asarray(a)
+
+    def _download(self) -> None:
+        for d, a in zip(self._device, self._host_arrays()):
+            a[...] = cp.asnumpy(d)
+
+    def _launch(self, step0: int, n: int, history: bool, fresh: bool, rates: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+        outcome = cp.zeros((self._replicas, O_STRIDE), dtype=np.int64)
+        args = (np.int32(self._replicas), self._params, self._table, self._rscratch, self._iscratch, np.int64(self.pair_capacity),
+                np.int64(self.cell_capacity), np.int64(step0), np.int64(n), np.int32(history), np.int32(fresh),
+                cp.asarray(np.ascontiguousarray(rates, dtype=np.float64)), cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)),
+                outcome)  # fmt: skip
+        self._kernels["k_flexible_advance"]((self._replicas,), (THREADS,), args)
+        self._download()
+        return cp.asnumpy(outcome)
+
+    def _refuse_friction(self, outcome: np.ndarray, step0: int) -> None:
+        hit = np.flatnonzero(outcome[:, O_BAD] == BAD_FRICTION)
+        if hit.size:
+            r = int(hit[0])
+            raise NotImplementedError(
+                f"replica {r} meets static-friction contacts at step {step0 + int(outcome[r, O_STEPS])}: the device step of the "
+                "flexible model does not solve friction yet (issue 15); use backend: cpu")
+
+    # ---- the engine calls of CpuFlexibleBackend ---------------------------------------------------------------------
+    def _evaluate_current(self) -> None:
+        self._upload()
+        rates = np.array([self.shear_rate(self._st.step)], dtype=np.float64)
+        outcome = self._launch(self._st.step, 0, False, True, rates, np.zeros((1, 3)))
+        if np.any(outcome[:, O_BAD] == BAD_CAPACITY):
+            self._grow()
+            self._evaluate_current()
+            return
+        self._refuse_friction(outcome, self._st.step)
+
+    def _grow(self) -> None:
+        self.pair_capacity *= 2
+        self.cell_capacity *= 2
+        self._allocate()
+
+    def _call(self, n: int) -> np.ndarray:
+        start = self._st.copy()
+        while True:
+            rates, boxes = self._schedule(start.step, n)
+            outcome = self._launch(start.step, n, start.has_history, False, rates, boxes)
+            if not np.any(outcome[:, O_BAD] == BAD_CAPACITY):
+                break
+            self._grow()
+            self._restore(start)
+        self._refuse_friction(outcome, start.step)
+        return outcome

@@ -1,0 +1,299 @@
+// The whole linked-fiber step on the device (issue 15): one thread block per replica advances a chunk of steps
+// with no host decision inside, in the order of operations of the CPU engine (host_flexible.cpp advance), over the
+// same bodies (flexible.cu's items, flexible_step.cuh's fiber step, box change, rebuild rule, cell grid):
+//
+//   step      per fiber: fiber_step (AB2, wrap, regrowth, drift); the offset, strain, joint-force history; the
+//             protocol's box (targets from Python, one row a step, NaN: none); the axes of the new state
+//   list      the rebuild decision (VerletList.needs_rebuild on the largest drift) and, when due, the Verlet list:
+//             cells by a counting sort, per segment the partners j > i of its neighbour cells counted, an exclusive
+//             prefix sum, the partners written in ascending j (the CPU engine's sorted (i, j) order, adjacent
+//             segments left out), the per-segment incidence lists of k_gather
+//   evaluate  frames -> pairs -> gather -> joints -> rates -> joint solve -> velocities, the virial and the
+//             contact counters summed by one thread in pair order (the CPU engine's sums, so the bits agree)
+//   check     NaN per segment, runaway overlap: the replica stops after the failing step (O_BAD, O_STEPS)
+//
+// Every phase is a loop over its items strided by the block's threads, the phases separated by FP_SYNC. In the
+// host emulation (-DFP_HOST_EMULATION) a block has one thread and FP_SYNC is nothing, so the same text runs
+// sequentially; the replicas (blocks) are then a loop.
+//
+// Not yet on the device: static friction. A replica whose evaluation meets a friction candidate (mu > 0, a pair
+// with h < h_fric) stops with BAD_FRICTION after that step. A Verlet list longer than the scratch (pair_cap) stops
+// the replica with BAD_CAPACITY before the step's evaluation; the caller grows the scratch and replays the chunk.
+#include "flexible.cu"
+#include "flexible_step.cuh"
+
+#ifdef FP_HOST_EMULATION
+#define FP_TID 0LL
+#define FP_THREADS 1LL
+#define FP_SYNC()
+#else
+#define FP_TID ((long long)threadIdx.x)
+#define FP_THREADS ((long long)blockDim.x)
+#define FP_SYNC() __syncthreads()
+#endif
+#define FP_BLOCK_ITEMS(idx, n) for (long long idx = FP_TID; idx < (long long)(n); idx += FP_THREADS)
+#define FP_ONE_THREAD if (FP_TID == 0)
+
+namespace fpf {
+// control words of a replica's scratch (integers, then reals)
+enum Control { C_BUILT = 0, C_BUILDS, C_PAIRS, C_BAD, C_NAN, C_CHANGE, C_REBUILD, C_CONTROL };
+enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR + 3 };
+
+// one replica's scratch, carved from its slices of the real and integer scratch (sizes: layout())
+struct DeviceWork {
+    R8 *frame, *p, *pnew, *tn, *a, *b, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *ctl;
+    long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *ictl;
+};
+
+// carve (or, with null bases, only measure) the scratch of one replica; returns its real and integer sizes
+FP_HD void carve(const Params& P, long long pair_cap, long long cell_cap, R8* rb, long long* ib, DeviceWork* w, long long* sizes) {
+    const long long M = P.M, FJ = (long long)P.F * P.J;
+    long long r = 0, i = 0;
+    auto R_ = [&](long long n) { R8* p = rb ? rb + r : nullptr; r += n; return p; };
+    auto I_ = [&](long long n) { long long* p = ib ? ib + i : nullptr; i += n; return p; };
+    DeviceWork v;
+    v.frame = R_(9 * M), v.p = R_(3 * M), v.pnew = R_(3 * M), v.tn = R_(3 * M), v.a = R_(3 * M), v.b = R_(3 * M);
+    v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * pair_cap);
+    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.ctl = R_(CR_CONTROL);
+    v.pi = I_(pair_cap), v.pj = I_(pair_cap), v.ptr = I_(M + 1), v.entry = I_(2 * pair_cap), v.cell_start = I_(cell_cap + 1);
+    v.cell_fill = I_(cell_cap), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.ictl = I_(C_CONTROL);
+    if (w) *w = v;
+    sizes[0] = r, sizes[1] = i;
+}
+
+// ---- Verlet list ---------------------------------------------------------------------------------------------------
+// the listed non-adjacent partners j > i of segment i: counted (out = null) or written in ascending j into out
+FP_HD long long partners(const Params& P, const DeviceWork& W, const CellGrid& g, const R8* box, R8 off, long long i, long long* out) {
+    long long cells[NEIGHBOUR_CELLS], n = 0;
+    auto consider = [&](long long j) {
+        if (j <= i || adjacent(P, i, j) || !listed_pair(P, W.wrapped, W.p, i, j, box, off)) return;
+        if (out) {  // insertion into the ascending run written so far
+            long long k = n;
+            while (k > 0 && out[k - 1] > j) out[k] = out[k - 1], --k;
+            out[k] = j;
+        }
+        ++n;
+    };
+    const int nc = g.neighbours(W.wrapped + 3 * i, off, cells);
+    if (nc < 0)  // every segment is a candidate
+        for (long long j = i + 1; j < P.M; ++j) consider(j);
+    for (int m = 0; m < nc; ++m)
+        for (long long e = W.cell_start[cells[m]]; e < W.cell_start[cells[m] + 1]; ++e) consider(W.cell_items[e]);
+    return n;
+}
+
+// VerletList.build for one replica (the block); false if the pairs do not fit pair_cap
+FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, long long pair_cap, long long cell_cap) {
+    const long long M = P.M;
+    const R8 off = *R.off;
+    FP_BLOCK_ITEMS(n, M) st(W.wrapped, n, fp::minimum_image(ld(R.pos, n), R.box[0], R.box[1], R.box[2], off));
+    const CellGrid g = cell_grid(P, R.box, cell_cap);
+    FP_SYNC();
+    FP_ONE_THREAD {  // cells by a counting sort, segments ascending within a cell
+        const long long nc = g.count();
+        for (long long c = 0; c <= nc; ++c) W.cell_start[c] = 0;
+        for (long long n = 0; n < M; ++n) ++W.cell_start[g.index(W.wrapped + 3 * n) + 1];
+        for (long long c = 0; c < nc; ++c) W.cell_start[c + 1] += W.cell_start[c], W.cell_fill[c] = W.cell_start[c];
+        for (long long n = 0; n < M; ++n) W.cell_items[W.cell_fill[g.index(W.wrapped + 3 * n)]++] = n;
+    }
+    FP_SYNC();
+    FP_BLOCK_ITEMS(i, M) W.offset[i + 1] = partners(P, W, g, R.box, off, i, nullptr);
+    FP_SYNC();
+    FP_ONE_THREAD {
+        W.offset[0] = 0;
+        for (long long i = 0; i < M; ++i) W.offset[i + 1] += W.offset[i];
+        W.ictl[C_PAIRS] = W.offset[M];
+    }
+    FP_SYNC();
+    const long long np_ = W.ictl[C_PAIRS];
+    if (np_ > pair_cap) return false;
+    FP_BLOCK_ITEMS(i, M) {
+        partners(P, W, g, R.box, off, i, W.pj + W.offset[i]);
+        for (long long k = W.offset[i]; k < W.offset[i + 1]; ++k) W.pi[k] = i;
+    }
+    FP_BLOCK_ITEMS(e, 6 * M) W.drift[e] = 0.0;
+    FP_SYNC();
+    FP_ONE_THREAD {  // the incidence lists of k_gather (np.bincount over concatenate([i, j]))
+        for (long long n = 0; n <= M; ++n) W.ptr[n] = 0;
+        for (long long k = 0; k < np_; ++k) ++W.ptr[W.pi[k] + 1], ++W.ptr[W.pj[k] + 1];
+        for (long long n = 0; n < M; ++n) W.ptr[n + 1] += W.ptr[n], W.fill[n] = W.ptr[n];
+        for (long long k = 0; k < np_; ++k) W.entry[W.fill[W.pi[k]]++] = k;
+        for (long long k = 0; k < np_; ++k) W.entry[W.fill[W.pj[k]]++] = np_ + k;
+        W.ctl[CR_ELAPSED] = 0.0;
+        W.ictl[C_BUILT] = 1;
+        ++W.ictl[C_BUILDS];
+    }
+    FP_SYNC();
+    return true;
+}
+
+// ---- one evaluation (FlexibleModel.evaluate without friction) -------------------------------------------------------
+FP_HD void evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear) {
+    const long long M = P.M, F = P.F, J = P.J;
+    const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
+    const long long np_ = P.needs_pairs ? W.ictl[C_PAIRS] : 0;
+    if (!np_) FP_BLOCK_ITEMS(e, 3 * M) R.fn[e] = 0.0, W.tn[e] = 0.0;
+    FP_BLOCK_ITEMS(k, np_)
+    pair_item(k, W.pi, W.pj, R.pos, W.p, Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_nor, W.pairs);
+    FP_BLOCK_ITEMS(k, F * J) joint_item(k, P.N, W.frame, P.r_eq, P.k_b, P.k_t, R.Y, R.theta, R.phi);
+    FP_SYNC();
+    if (np_) FP_BLOCK_ITEMS(n, M) gather_item(n, np_, W.ptr, W.entry, W.pairs, R.fn, W.tn);
+    FP_SYNC();
+    FP_BLOCK_ITEMS(n, M)
+    rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
+    FP_BLOCK_ITEMS(e, 3 * M) R.ff[e] = 0.0;
+    FP_ONE_THREAD {  // stress.pair_virial in pair order, np.argmin of the gaps, the contacts; friction candidates
+        for (int k = 0; k < 9; ++k) R.vir[k] = 0.0;
+        R8 min_gap = positive_infinity();
+        long long worst = -1, contacts = 0, candidates = 0;
+        for (long long k = 0; k < np_; ++k) {
+            const R8* o = W.pairs + PAIR_STRIDE * k;
+            for (int x = 0; x < 3; ++x)
+                for (int y = 0; y < 3; ++y) R.vir[3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
+            const R8 h = o[PAIR_H];
+            if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;
+            contacts += h < P.h_nor;
+            candidates += P.mu > 0.0 && h < P.h_fric;
+        }
+        R.info[I_MIN_GAP] = min_gap;
+        R.info[I_WORST_I] = worst >= 0 ? (R8)W.pi[worst] : -1.0;
+        R.info[I_WORST_J] = worst >= 0 ? (R8)W.pj[worst] : -1.0;
+        R.info[I_CONTACTS] = (R8)contacts;
+        R.info[I_CANDIDATES] = 0.0;
+        R.info[I_HELD] = 0.0;
+        R.info[I_PASSES] = 0.0;
+        if (candidates) W.ictl[C_BAD] = BAD_FRICTION;
+    }
+    FP_SYNC();
+    FP_BLOCK_ITEMS(f, F) joint_solve_item(f, P.N, W.a, W.b, W.p, P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv, W.ybuf, R.Xn);
+    FP_SYNC();
+    FP_BLOCK_ITEMS(n, M)
+    joint_velocity_item(n, P.N, W.p, R.Xn, W.a, W.b, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
+    FP_ONE_THREAD {  // + joint_virial: sum (r_k - r_(k-1)) X_k
+        R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+        for (long long f = 0; f < F; ++f)
+            for (long long k = 0; k < J; ++k) {
+                const V d = fp::scale(P.l, fp::add(ld(W.p, f * P.N + k), ld(W.p, f * P.N + k + 1)));
+                const V x = ld(R.Xn, f * J + k);
+                for (int a = 0; a < 3; ++a)
+                    for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
+            }
+        for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + jv[k];
+    }
+    FP_SYNC();
+}
+
+// the check of NumpyFlexibleBackend._check into C_BAD (a capacity or friction stop already there stays)
+FP_HD void check(const Params& P, const DeviceWork& W, const Rep& R) {
+    FP_ONE_THREAD W.ictl[C_NAN] = 0;
+    FP_SYNC();
+    FP_BLOCK_ITEMS(n, P.M) if (!segment_finite(R, n)) W.ictl[C_NAN] = 1;
+    FP_SYNC();
+    FP_ONE_THREAD if (W.ictl[C_BAD] == BAD_NONE) W.ictl[C_BAD] = W.ictl[C_NAN] ? BAD_NAN : (R.info[I_MIN_GAP] < -P.max_overlap ? BAD_OVERLAP : BAD_NONE);
+    FP_SYNC();
+}
+
+// fresh: forget the list, frames of the state, the list where pairs can interact, the evaluation at rates[0];
+// else n_steps steps from step0 (host_flexible.cpp advance). outcome: steps done, Bad, builds.
+FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, long long pair_cap, long long cell_cap, long long step0,
+                   long long n_steps, bool history, bool fresh, const R8* rates, const R8* box_targets, long long* outcome) {
+    const long long M = P.M, F = P.F, N = P.N;
+    FP_ONE_THREAD W.ictl[C_BAD] = BAD_NONE;
+    const long long builds0 = W.ictl[C_BUILDS];
+    long long done = 0;
+    FP_SYNC();
+    if (fresh) {
+        FP_BLOCK_ITEMS(n, M) frames_item(n, R.q, W.frame, W.p);
+        FP_SYNC();
+        if (P.needs_pairs && !build_list(P, W, R, pair_cap, cell_cap)) {
+            FP_ONE_THREAD W.ictl[C_BAD] = BAD_CAPACITY;
+        } else {
+            FP_ONE_THREAD W.ctl[CR_SHEAR] = rates[0];
+            evaluate(P, W, R, rates[0]);
+        }
+    }
+    for (long long s = 0; s < n_steps && !fresh; ++s) {
+        const R8 rate = rates[s], next_rate = rates[s + 1];
+        const R8 off_new = fp::advance_offset(*R.off, rate, R.box[0], R.box[2], P.dt);
+        FP_BLOCK_ITEMS(f, F)
+        fiber_step(P, R, f, rate, off_new, history, W.p, W.frame, W.pnew, W.drift, W.fiber + 6 * N * f, W.fiber + 6 * N * f + 3 * N);
+        FP_BLOCK_ITEMS(k, 3 * F * P.J) R.X[k] = R.Xn[k];
+        FP_SYNC();
+        history = true;
+        const long long step = step0 + s + 1;
+        FP_ONE_THREAD {
+            if (P.needs_pairs) W.ctl[CR_ELAPSED] += P.dt;
+            *R.off = off_new;
+            *R.strain = *R.strain + rate * P.dt;
+            W.ictl[C_CHANGE] = box_change(P, step, box_targets + 3 * s, R.box, W.ctl + CR_FACTOR);
+        }
+        FP_SYNC();
+        const int change = (int)W.ictl[C_CHANGE];
+        if (change == BOX_SHRINK) FP_BLOCK_ITEMS(f, F) shrink_fiber(P, R, f, W.ctl + CR_FACTOR, W.pnew, W.fiber + 6 * N * f);
+        FP_BLOCK_ITEMS(e, 3 * M) W.p[e] = W.pnew[e];  // the list is built on the new axes
+        FP_SYNC();
+        FP_ONE_THREAD {
+            if (change == BOX_SHRINK) *R.off *= W.ctl[CR_FACTOR];
+            if (change != BOX_NONE)
+                for (int k = 0; k < 3; ++k) R.box[k] = box_targets[3 * s + k];
+            bool rebuild = false;
+            if (P.needs_pairs) {
+                rebuild = change != BOX_NONE || next_rate != W.ctl[CR_SHEAR] || !W.ictl[C_BUILT];
+                if (!rebuild) {
+                    R8 m = -1.0;
+                    for (long long e = 0; e < 2 * M; ++e) m = fp::np_max(m, fp::dot_np(ld(W.drift, e), ld(W.drift, e)));
+                    rebuild = rebuild_due(P, sqrt(m), next_rate, W.ctl[CR_ELAPSED]);
+                }
+            }
+            W.ictl[C_REBUILD] = rebuild;
+            W.ctl[CR_SHEAR] = next_rate;
+        }
+        FP_SYNC();
+        done = s + 1;
+        if (W.ictl[C_REBUILD] && !build_list(P, W, R, pair_cap, cell_cap)) {
+            FP_ONE_THREAD W.ictl[C_BAD] = BAD_CAPACITY;
+            FP_SYNC();
+            break;
+        }
+        evaluate(P, W, R, next_rate);
+        check(P, W, R);
+        if (W.ictl[C_BAD] != BAD_NONE) break;
+    }
+    FP_ONE_THREAD {
+        outcome[O_STEPS] = done;
+        outcome[O_BAD] = W.ictl[C_BAD];
+        outcome[O_BUILDS] = W.ictl[C_BUILDS] - builds0;
+    }
+}
+}  // namespace fpf
+
+using namespace fpf;
+
+// sizes (2) of one replica's real and integer scratch
+FP_KERNEL void k_flexible_layout(const double* params, long long pair_cap, long long cell_cap, long long* sizes) {
+    const Params P(params);
+    carve(P, pair_cap, cell_cap, nullptr, nullptr, nullptr, sizes);
+}
+
+// replicas blocks: replica r = blockIdx.x (a loop in the host emulation). arrays: the 20 R-stacked arrays of
+// replica_view (device pointers); rscratch, iscratch: R slices of k_flexible_layout's sizes, zeroed before the first
+// call; rates (n_steps + 1) and box_targets (n_steps, 3) as host_flexible.cpp fpf_advance; outcome (R, O_STRIDE).
+FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const* arrays, R8* rscratch, long long* iscratch,
+                                  long long pair_cap, long long cell_cap, long long step0, long long n_steps, int history, int fresh,
+                                  const R8* rates, const R8* box_targets, long long* outcome) {
+    const Params P(params);
+    long long sizes[2];
+    carve(P, pair_cap, cell_cap, nullptr, nullptr, nullptr, sizes);
+#ifdef FP_HOST_EMULATION
+    for (int r = 0; r < replicas; ++r) {
+#else
+    {
+        const int r = blockIdx.x;
+        if (r >= replicas) return;
+#endif
+        DeviceWork W;
+        carve(P, pair_cap, cell_cap, rscratch + sizes[0] * r, iscratch + sizes[1] * r, &W, sizes);
+        replica(P, W, replica_view(P, arrays, r), pair_cap, cell_cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets,
+                outcome + O_STRIDE * r);
+    }
+}

@@ -1,0 +1,176 @@
+"""The whole linked-fiber step on the device (backends/cupy_flexible_step.py over kernels/flexible_step.cu) against
+the compiled CPU engine (backends/cpu_flexible.py, itself checked against NumPy in tests/test_cpu_flexible.py).
+
+Both run the same per-item bodies (flexible.cu, flexible_step.cuh) in the same order with the same sums, so the
+states agree to the last bit, on the device (marker gpu) and in its host emulation (the kernel compiled with
+-DFP_HOST_EMULATION behind a stub cupy: one thread a block, the blocks a loop), which covers the new code in CI.
+The scenes have no friction (not yet on the device) but everything else: attraction, Lees-Edwards crossings,
+Verlet rebuilds, the drying protocol's box changes, replicas.
+"""
+from __future__ import annotations
+
+import importlib
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import require_cuda
+from emulated_cupy import fake_cupy
+from test_cpu_flexible import DRYING, POSITIONS, RATES, SHEARED
+
+from fiberpipe.backends import cpu_build
+from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
+from fiberpipe.engine.errors import BlowUp
+from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
+from fiberpipe.scene import load_scene
+
+pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
+FRICTIONLESS_SHEARED = {**SHEARED, "friction": 0.0}
+FRICTIONLESS_DRYING = {**DRYING, "friction": 0.0, "n_fibers": 32}
+NAMES = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible_step")
+
+
+@pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), "emulated"])
+def device(request, monkeypatch):
+    """The cupy_flexible_step module on the device, or on the CPU behind the stub."""
+    try:
+        from fiberpipe.backends.cpu_flexible import load_flexible_engine
+
+        load_flexible_engine()
+    except cpu_build.EngineUnavailable as exc:
+        pytest.skip(f"the CPU engine does not build here: {exc}")
+    if request.param == "gpu":
+        require_cuda()
+        yield importlib.import_module("fiberpipe.backends.cupy_flexible_step")
+        return
+    if shutil.which("nvcc") is None:
+        pytest.skip("nvcc is not available")
+    monkeypatch.setitem(sys.modules, "cupy", fake_cupy(host_options=("-O2",)))
+    for name in NAMES:
+        sys.modules.pop(name, None)
+    module = importlib.import_module("fiberpipe.backends.cupy_flexible_step")
+    module._KERNELS.clear()
+    yield module
+    for name in NAMES:
+        sys.modules.pop(name, None)
+
+
+def cpu_backend():
+    from fiberpipe.backends.cpu_flexible import CpuFlexibleBackend
+
+    return CpuFlexibleBackend
+
+
+def counts(ev) -> tuple[int, int, int]:
+    return ev.contacts, ev.friction_candidates, ev.friction_contacts
+
+
+def same_states(a: FlexibleState, b: FlexibleState) -> None:
+    assert (a.step, a.has_history) == (b.step, b.has_history)
+    for name in POSITIONS + RATES:
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+def follow(cpu, dev, steps: int, chunk: int = 10) -> tuple[list, list]:
+    """Advance both in chunks: the same records and counts after every chunk, bit for bit; the counts and records."""
+    seen, records = [], []
+    for target in range(chunk, steps + 1, chunk):
+        ra, rb = cpu.advance(target), dev.advance(target)
+        assert [counts(e) for e in cpu._eval] == [counts(e) for e in dev._eval], target
+        for x, y in zip(ra, rb):
+            assert np.array_equal(x.stress, y.stress) and x.elastic_energy == y.elastic_energy, target
+            assert (x.contacts, x.volume_fraction, x.shear_rate, x.step) == (y.contacts, y.volume_fraction, y.shear_rate, y.step)
+        for e_cpu, e_dev in zip(cpu._eval, dev._eval):
+            assert e_cpu.worst_pair == e_dev.worst_pair and e_cpu.min_gap == e_dev.min_gap
+            for name in ("u", "omega", "X", "Y", "normal_force", "virial"):
+                assert np.array_equal(getattr(e_cpu, name), getattr(e_dev, name)), (target, name)
+        seen += [counts(e) for e in cpu._eval]
+        records += rb
+    return seen, records
+
+
+def across_the_z_faces(sc, st: FlexibleState) -> FlexibleState:
+    """The state moved along z (a symmetry at zero LE offset) so that half the fibers sit beyond the top face: they
+    are wrapped through it at the first step and fibers near it cross back and forth later."""
+    moved = st.copy()
+    for r in range(st.n_replicas):
+        dz = 0.5 * sc.box[2] - float(np.median(st.center_of_mass[r, :, 2]))
+        moved.position[r, ..., 2] += dz
+        moved.center_of_mass[r, :, 2] += dz
+    return moved
+
+
+@pytest.mark.parametrize("scene, steps", [pytest.param(FRICTIONLESS_SHEARED, 200, marks=pytest.mark.slow),
+                                          ({**FRICTIONLESS_SHEARED, "n_fibers": 24, "box": [44.0] * 3, "neighbour": {"skin": 0.1}}, 40)])  # fmt: skip
+def test_sheared_attracting_replicas_follow_the_cpu_engine_bit_for_bit(device, scene, steps):
+    """Sheared, attracting replicas: Lees-Edwards crossings (x and z unwrap shifts) and Verlet rebuilds."""
+    sc = load_scene(scene)
+    st = across_the_z_faces(sc, initial_flexible_state(sc))
+    cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
+    seen, _ = follow(cpu, dev, steps)
+    same_states(cpu.state, dev.state)
+    assert min(c[0] for c in seen) > 3 and cpu.shear_rate(steps) != 0.0  # contacts, shear
+    assert np.all(np.any(dev.state.unwrap_shift[..., 2] != 0.0, axis=1))  # z crossings in every replica
+    assert dev.pair_builds == cpu.pair_builds > 2
+
+
+@pytest.mark.slow
+def test_a_drying_rehydrating_attracting_run_follows_the_cpu_engine_bit_for_bit(device):
+    """The drying protocol: box changes every 8 steps (fibers carried by the shrinking box), held, rehydrated, at rest."""
+    sc = load_scene(FRICTIONLESS_DRYING)
+    st = initial_flexible_state(sc)
+    cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
+    _, records = follow(cpu, dev, 220, chunk=20)
+    same_states(cpu.state, dev.state)
+    assert max(r.volume_fraction for r in records) > 1.4 * sc.volume_fraction and dev.pair_builds == cpu.pair_builds > 5
+
+
+def test_replicas_are_each_their_own_run(device):
+    cfg = {**FRICTIONLESS_DRYING, "n_fibers": 24, "volume_fraction": 0.03}
+    sc = load_scene({**cfg, "replicas": 2})
+    st = initial_flexible_state(sc)
+    both = device.DeviceStepFlexibleBackend(sc, st)
+    both.advance(60)
+    one = load_scene(cfg)
+    for r in range(2):
+        alone = device.DeviceStepFlexibleBackend(one, FlexibleState(**{k: (v[r:r + 1] if isinstance(v, np.ndarray) else v) for k, v in vars(st).items()}))
+        alone.advance(60)
+        for name in POSITIONS + RATES:
+            assert np.array_equal(getattr(alone.state, name)[0], getattr(both.state, name)[r]), (r, name)
+
+
+def test_a_list_outgrowing_its_scratch_is_grown_and_the_chunk_replayed(device):
+    sc = load_scene(FRICTIONLESS_SHEARED)
+    st = initial_flexible_state(sc)
+    cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
+    dev.pair_capacity, dev.cell_capacity = 16, 8
+    dev._allocate()
+    dev._evaluate_current()  # grows at once: the first list has hundreds of pairs
+    assert dev.pair_capacity > 16
+    cpu.advance(60), dev.advance(60)
+    same_states(cpu.state, dev.state)
+
+
+def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):
+    # test_cpu_flexible's runaway overlap, without friction a little stiffer: NumPy stops at step 4
+    cfg = {**FRICTIONLESS_SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
+           "interaction": {"f_rep": 5.5e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}
+    sc = load_scene(cfg)
+    st = initial_flexible_state(sc)
+    ref = NumpyFlexibleBackend(sc, st)
+    with pytest.raises(BlowUp) as want:
+        ref.advance(100)
+    dev = device.DeviceStepFlexibleBackend(sc, st)
+    with pytest.raises(BlowUp) as got:
+        dev.advance(100)
+    assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
+    assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
+    assert got.value.last_good.step == got.value.step - 1 == dev.state.step
+
+
+def test_friction_contacts_are_refused_with_the_step(device):
+    sc = load_scene(SHEARED)  # mu 15: friction candidates from the start
+    with pytest.raises(NotImplementedError, match="static-friction contacts at step 0"):
+        device.DeviceStepFlexibleBackend(sc, initial_flexible_state(sc))
