@@ -28,7 +28,7 @@ from ..physics import flexible as fx
 from .cpu_build import load_library
 from .numpy_flexible import NumpyFlexibleBackend
 
-SOURCES = ("host_flexible.cpp", "flexible.cu", "flexible_step.cuh", "physics.cuh")
+SOURCES = ("host_flexible.cpp", "flexible.cu", "flexible_step.cuh", "friction.cuh", "physics.cuh")
 PARAMS = ("N", "F", "l", "k_b", "k_t", *(f"r_eq{k}" for k in range(9)), "f_rep", "a_rep", "f_att", "a_att", "h_nor", "h_fric",
           "mu", "iterations", "c1", "c0", "shape", "tm_perp", "tm_diff", "rm_perp", "rm_diff", "c2", "inv_ya", "inv_xa", "dt",
           "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par")  # fmt: skip

@@ -32,115 +32,9 @@
 #include "flexible.cu"
 
 #include "flexible_step.cuh"
+#include "friction.cuh"
 
 namespace fpf {
-// 3 x 3 row-major helpers in NumPy's order (transversely_isotropic, matmul, skew)
-struct M3 {
-    R8 a[9];
-};
-inline M3 ti(R8 perp, R8 par, const V& p) {  // perp delta + (par - perp) p_i p_j (resistance.transversely_isotropic)
-    const R8 d = par - perp, q[3] = {p.x, p.y, p.z};
-    M3 m;
-    for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) m.a[3 * r + c] = (r == c ? perp : 0.0) + d * q[r] * q[c];
-    return m;
-}
-inline M3 mul(const M3& x, const M3& y) {
-    M3 m;
-    for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) m.a[3 * r + c] = (x.a[3 * r] * y.a[c] + x.a[3 * r + 1] * y.a[3 + c]) + x.a[3 * r + 2] * y.a[6 + c];
-    return m;
-}
-inline M3 skew(const V& v) {  // friction.skew
-    M3 m;
-    m.a[0] = 0.0, m.a[1] = -v.z, m.a[2] = v.y;
-    m.a[3] = v.z, m.a[4] = 0.0, m.a[5] = -v.x;
-    m.a[6] = -v.y, m.a[7] = v.x, m.a[8] = 0.0;
-    return m;
-}
-
-// ---- dense solves of the friction groups ---------------------------------------------------------------------------
-// LU with partial pivoting (the first largest pivot, as LAPACK's getf2); false if a pivot is exactly zero.
-bool lu_solve(std::vector<R8>& A, std::vector<R8>& b, int n) {
-    for (int k = 0; k < n; ++k) {
-        int piv = k;
-        R8 best = fabs(A[(size_t)k * n + k]);
-        for (int r = k + 1; r < n; ++r)
-            if (fabs(A[(size_t)r * n + k]) > best) best = fabs(A[(size_t)r * n + k]), piv = r;
-        if (best == 0.0) {  // singular, unless the column holds NaN (which then propagates, as in LAPACK)
-            bool nan = false;
-            for (int r = k; r < n; ++r) nan |= A[(size_t)r * n + k] != A[(size_t)r * n + k];
-            if (!nan) return false;
-        }
-        if (piv != k) {
-            for (int c = 0; c < n; ++c) std::swap(A[(size_t)k * n + c], A[(size_t)piv * n + c]);
-            std::swap(b[k], b[piv]);
-        }
-        const R8 inv = 1.0 / A[(size_t)k * n + k];
-        for (int r = k + 1; r < n; ++r) {
-            const R8 f = A[(size_t)r * n + k] * inv;
-            if (f == 0.0) continue;
-            A[(size_t)r * n + k] = f;
-            for (int c = k + 1; c < n; ++c) A[(size_t)r * n + c] -= f * A[(size_t)k * n + c];
-            b[r] -= f * b[k];
-        }
-    }
-    for (int r = n - 1; r >= 0; --r) {
-        R8 s = b[r];
-        for (int c = r + 1; c < n; ++c) s -= A[(size_t)r * n + c] * b[c];
-        b[r] = s / A[(size_t)r * n + r];
-    }
-    return true;
-}
-
-// Minimum-norm least squares of a symmetric system (numpy.linalg.lstsq with rcond = eps max(n, n)): cyclic Jacobi
-// eigen-decomposition, singular values |lambda| below rcond * max |lambda| dropped.
-void min_norm_solve(const std::vector<R8>& K, std::vector<R8>& b, int n) {
-    std::vector<R8> A(K), V((size_t)n * n, 0.0);
-    for (int k = 0; k < n; ++k) V[(size_t)k * n + k] = 1.0;
-    for (int sweep = 0; sweep < 100; ++sweep) {
-        R8 off = 0.0, diag = 0.0;
-        for (int r = 0; r < n; ++r)
-            for (int c = 0; c < n; ++c) (r == c ? diag : off) += A[(size_t)r * n + c] * A[(size_t)r * n + c];
-        if (off <= 1e-30 * diag) break;
-        for (int p = 0; p < n; ++p)
-            for (int q = p + 1; q < n; ++q) {
-                const R8 apq = A[(size_t)p * n + q];
-                if (apq == 0.0) continue;
-                const R8 tau = (A[(size_t)q * n + q] - A[(size_t)p * n + p]) / (2.0 * apq);
-                const R8 t = (tau >= 0.0 ? 1.0 : -1.0) / (fabs(tau) + sqrt(1.0 + tau * tau));
-                const R8 c = 1.0 / sqrt(1.0 + t * t), s = t * c;
-                for (int k = 0; k < n; ++k) {  // A <- A G (columns p, q)
-                    const R8 akp = A[(size_t)k * n + p], akq = A[(size_t)k * n + q];
-                    A[(size_t)k * n + p] = c * akp - s * akq;
-                    A[(size_t)k * n + q] = s * akp + c * akq;
-                }
-                for (int k = 0; k < n; ++k) {  // A <- G^T A (rows p, q)
-                    const R8 apk = A[(size_t)p * n + k], aqk = A[(size_t)q * n + k];
-                    A[(size_t)p * n + k] = c * apk - s * aqk;
-                    A[(size_t)q * n + k] = s * apk + c * aqk;
-                }
-                for (int k = 0; k < n; ++k) {
-                    const R8 vkp = V[(size_t)k * n + p], vkq = V[(size_t)k * n + q];
-                    V[(size_t)k * n + p] = c * vkp - s * vkq;
-                    V[(size_t)k * n + q] = s * vkp + c * vkq;
-                }
-            }
-    }
-    R8 top = 0.0;
-    for (int k = 0; k < n; ++k) top = std::max(top, fabs(A[(size_t)k * n + k]));
-    const R8 cut = std::numeric_limits<R8>::epsilon() * n * top;
-    std::vector<R8> x(n, 0.0);
-    for (int k = 0; k < n; ++k) {
-        const R8 lam = A[(size_t)k * n + k];
-        if (fabs(lam) <= cut) continue;
-        R8 proj = 0.0;
-        for (int r = 0; r < n; ++r) proj += V[(size_t)r * n + k] * b[r];
-        for (int r = 0; r < n; ++r) x[r] += V[(size_t)r * n + k] * (proj / lam);
-    }
-    b = x;
-}
-
 // ---- per-replica engine state -----------------------------------------------------------------------------------
 constexpr int THREAD_MIN_SEGMENTS = 2000;  // a lone replica this large splits its fibers over the threads
 
@@ -159,7 +53,28 @@ struct Work {
     std::vector<R8> wrapped;
     // evaluation scratch
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
+    // static friction (friction.cuh) over storage grown on demand
+    FrictionWork fr{};
+    std::vector<R8> fr_real, fr_dense;
+    std::vector<long long> fr_int;
 };
+
+// FrictionWork capacities of at least (contacts, blocks, dense) for M segments: the contact and block storage carved
+// anew where it grows (its content is remade by friction_setup), the dense matrices placed anew
+void size_friction(Work& W, long long M, long long contacts, long long blocks, long long dense) {
+    FrictionWork& S = W.fr;
+    if (!S.k || contacts > S.contact_cap || blocks > S.block_cap) {
+        S.contact_cap = std::max(contacts, S.contact_cap), S.block_cap = std::max(blocks, S.block_cap);
+        long long sizes[2];
+        carve_friction(S, M, nullptr, nullptr, sizes);
+        W.fr_real.resize(sizes[0]);
+        W.fr_int.resize(sizes[1]);
+        carve_friction(S, M, W.fr_real.data(), W.fr_int.data(), sizes);
+    }
+    S.dense_cap = std::max(dense, S.dense_cap);
+    W.fr_dense.resize(3 * S.dense_cap);
+    place_dense(S, W.fr_dense.data());
+}
 
 // body(first, count) over [0, n) in one chunk a thread (W.threads chunks; one call when 1): the per-fiber and
 // per-pair bodies write disjoint items, so the result does not depend on the split.
@@ -241,79 +156,6 @@ bool needs_rebuild(const Params& P, const Work& W, R8 shear) {
     return rebuild_due(P, W.drift.empty() ? 0.0 : sqrt(m), shear, W.elapsed);
 }
 
-// ---- static friction (engine/friction.py) ----------------------------------------------------------------------
-struct Block {  // one 2 x 2 block E_c1^T K E_c2 of the system, in FrictionSystem's np.add.at order
-    int c1, c2;
-    R8 v[4];
-};
-
-struct Contacts {
-    int C = 0;
-    std::vector<long long> a, b, k;  // segments and pair record
-    std::vector<R8> Ga, Gb, E, fn, image, F, mag, rhs;
-    std::vector<Block> blocks;
-    std::vector<char> active;
-};
-
-long long find_root(std::vector<long long>& parent, long long x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-}
-
-// Group labels (a representative segment) of the active contacts: connected components of the segment graph.
-void groups(const Contacts& S, std::vector<long long>& label, std::vector<long long>& parent) {
-    for (int c = 0; c < S.C; ++c) parent[S.a[c]] = S.a[c], parent[S.b[c]] = S.b[c];
-    for (int c = 0; c < S.C; ++c)
-        if (S.active[c]) {
-            const long long ra = find_root(parent, S.a[c]), rb = find_root(parent, S.b[c]);
-            if (ra != rb) parent[std::max(ra, rb)] = std::min(ra, rb);
-        }
-    for (int c = 0; c < S.C; ++c) label[c] = S.active[c] ? find_root(parent, S.a[c]) : -1;
-}
-
-// FrictionSystem.solve for the active contacts, group by group: each connected group's part of E^T B E is an
-// independent block, assembled from the blocks in their order (the entries get NumPy's sums) and solved densely.
-void solve_active(Contacts& S, std::vector<long long>& label, std::vector<long long>& parent) {
-    groups(S, label, parent);
-    std::fill(S.F.begin(), S.F.end(), 0.0);
-    std::vector<int> order;  // active contacts by group, ascending within a group
-    for (int c = 0; c < S.C; ++c)
-        if (S.active[c]) order.push_back(c);
-    std::stable_sort(order.begin(), order.end(), [&](int x, int y) { return label[x] < label[y]; });
-    std::vector<int> group_of(S.C, -1), pos(S.C, -1), start;
-    for (size_t m = 0; m < order.size(); ++m) {
-        if (m == 0 || label[order[m]] != label[order[m - 1]]) start.push_back((int)m);
-        group_of[order[m]] = (int)start.size() - 1;
-        pos[order[m]] = (int)m - start.back();
-    }
-    start.push_back((int)order.size());
-    const int G = (int)start.size() - 1;
-    std::vector<std::vector<R8>> A(G);
-    for (int g = 0; g < G; ++g) A[g].assign((size_t)4 * (start[g + 1] - start[g]) * (start[g + 1] - start[g]), 0.0);
-    for (const Block& bl : S.blocks) {
-        if (!S.active[bl.c1] || !S.active[bl.c2]) continue;
-        const int g = group_of[bl.c1], n = 2 * (start[g + 1] - start[g]);  // c1 and c2 share a segment: one group
-        for (int i = 0; i < 2; ++i)
-            for (int j = 0; j < 2; ++j) A[g][(size_t)(2 * pos[bl.c1] + i) * n + 2 * pos[bl.c2] + j] += bl.v[2 * i + j];
-    }
-    std::vector<R8> y;
-    for (int g = 0; g < G; ++g) {
-        const int n = 2 * (start[g + 1] - start[g]);
-        y.resize(n);
-        for (int r = 0; r < n; ++r) y[r] = S.rhs[2 * order[start[g] + r / 2] + r % 2];
-        const std::vector<R8> K0(A[g]), y0(y);
-        if (!lu_solve(A[g], y, n)) {  // redundant constraints: the minimum-norm friction (as numpy.linalg.lstsq)
-            y = y0;
-            min_norm_solve(K0, y, n);
-        }
-        for (int m = 0; m < n / 2; ++m) {
-            const int c = order[start[g] + m];
-            const R8* E = &S.E[6 * (size_t)c];  // rows k, columns (e1, e2)
-            for (int i = 0; i < 3; ++i) S.F[3 * c + i] = E[2 * i] * y[2 * m] + E[2 * i + 1] * y[2 * m + 1];
-        }
-    }
-}
-
 // ---- one evaluation (FlexibleModel.evaluate) ------------------------------------------------------------------------
 // ``frames_ready``: W.frame and W.p already hold the frames of R.q (the step computed them).
 void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_ready) {
@@ -357,100 +199,18 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
                 P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a.data() + 3 * s0, W.b.data() + 3 * s0);
     });
 
-    // static friction on the candidates with h < h_fric, after the joint rule (drop_joint_duplicates)
-    Contacts S;
-    std::vector<long long> cand;
-    if (np_ && P.mu > 0.0)
-        for (long long k = 0; k < np_; ++k)
-            if (rec[PAIR_STRIDE * k + PAIR_H] < P.h_fric) cand.push_back(k);
-    if (!cand.empty()) {
-        const int C0 = (int)cand.size();
-        std::vector<char> keep(C0, 1);
-        if (C0 >= 2) {
-            struct Inc {
-                long long own, other;
-                int cid;
-            };
-            std::vector<Inc> inc;
-            inc.reserve(2 * C0);
-            for (int c = 0; c < C0; ++c) inc.push_back({W.pi[cand[c]], W.pj[cand[c]], c});
-            for (int c = 0; c < C0; ++c) inc.push_back({W.pj[cand[c]], W.pi[cand[c]], c});
-            std::stable_sort(inc.begin(), inc.end(), [](const Inc& x, const Inc& y) { return x.own != y.own ? x.own < y.own : x.other < y.other; });
-            for (int e = 0; e + 1 < 2 * C0; ++e)
-                if (inc[e + 1].own == inc[e].own && inc[e + 1].other == inc[e].other + 1 && inc[e + 1].other / N == inc[e].other / N) {
-                    const int c1 = inc[e].cid, c2 = inc[e + 1].cid;
-                    const R8 h1 = rec[PAIR_STRIDE * cand[c1] + PAIR_H], h2 = rec[PAIR_STRIDE * cand[c2] + PAIR_H];
-                    keep[h2 > h1 + JOINT_TIE ? c2 : c1] = 0;
-                }
-        }
-        for (int c = 0; c < C0; ++c)
-            if (keep[c]) S.k.push_back(cand[c]);
-    }
-    S.C = (int)S.k.size();
-    const int C = S.C, D = 2 * C;
-    std::vector<long long> label(C), parent(M), touched;  // touched: the fibers of the contacts' segments
+    // static friction on the candidates with h < h_fric, after the joint rule (friction.cuh)
+    FrictionWork& S = W.fr;
+    size_friction(W, M, std::max(np_, 1LL), 16 * std::max(np_, 1LL), 4096);
+    while (!friction_setup(P, S, rec, W.pi.data(), W.pj.data(), np_, W.p.data(), shear, Lz))
+        size_friction(W, M, S.contact_cap, 2 * S.block_cap, S.dense_cap);
+    const long long C = S.C;
+    std::vector<long long> touched;  // the fibers of the contacts' segments
     if (C) {
         std::vector<char> mark(F, 0);
-        for (int c = 0; c < C; ++c)
-            for (long long s : {W.pi[S.k[c]], W.pj[S.k[c]]})
-                mark[s / N] = 1;
+        for (long long c = 0; c < C; ++c) mark[S.a[c] / N] = mark[S.b[c] / N] = 1;
         for (int f = 0; f < F; ++f)
             if (mark[f]) touched.push_back(f);
-        S.a.resize(C), S.b.resize(C), S.Ga.resize(3 * C), S.Gb.resize(3 * C), S.E.resize(6 * C), S.fn.resize(C), S.image.resize(C);
-        S.F.assign(3 * C, 0.0), S.mag.resize(C), S.rhs.resize(D), S.active.assign(C, 1);
-        for (int c = 0; c < C; ++c) {
-            const R8* o = rec + PAIR_STRIDE * S.k[c];
-            S.a[c] = W.pi[S.k[c]];
-            S.b[c] = W.pj[S.k[c]];
-            const V n = ld(o + PAIR_N, 0), pa = ld(W.p.data(), S.a[c]), pb = ld(W.p.data(), S.b[c]);
-            const R8 half_g = 0.5 * o[PAIR_G];
-            st(S.Ga.data(), c, fp::add(fp::scale(o[PAIR_U], pa), fp::scale(half_g, n)));  // Eqs. 2.117-2.118
-            st(S.Gb.data(), c, fp::sub(fp::scale(o[PAIR_T], pb), fp::scale(half_g, n)));
-            S.fn[c] = fp::normal_force_eq44(o[PAIR_H], P.f_rep, P.a_rep, P.f_att, P.a_att);
-            S.image[c] = o[PAIR_CZ] * shear * Lz;  // the partner's image moves with its LE box (D6)
-            // tangent_basis (D10): the coordinate axis least aligned with n, made normal to n
-            const R8 an[3] = {fabs(n.x), fabs(n.y), fabs(n.z)};
-            const int ax = (an[1] < an[0]) ? ((an[2] < an[1]) ? 2 : 1) : ((an[2] < an[0]) ? 2 : 0);
-            const R8 nk = comp(n, ax);
-            V e1 = fp::v3<R8>((ax == 0 ? 1.0 : 0.0) - nk * n.x, (ax == 1 ? 1.0 : 0.0) - nk * n.y, (ax == 2 ? 1.0 : 0.0) - nk * n.z);
-            const R8 en = fp::norm3(e1);
-            e1 = fp::v3<R8>(e1.x / en, e1.y / en, e1.z / en);
-            const V e2 = fp::cross(n, e1);
-            R8* E = &S.E[6 * (size_t)c];
-            E[0] = e1.x, E[1] = e2.x, E[2] = e1.y, E[3] = e2.y, E[4] = e1.z, E[5] = e2.z;
-        }
-        // the blocks of E^T B E: every ordered pair of incidences on one segment, segments ascending, incidences
-        // in the order of concatenate([a, b]) (np.add.at in FrictionSystem's order)
-        S.blocks.clear();
-        std::vector<long long> start(M + 1, 0), inc(2 * C);
-        for (int e = 0; e < 2 * C; ++e) ++start[(e < C ? S.a[e] : S.b[e - C]) + 1];
-        for (int n = 0; n < M; ++n) start[n + 1] += start[n];
-        std::vector<long long> fill(start.begin(), start.end() - 1);
-        for (int e = 0; e < 2 * C; ++e) inc[fill[e < C ? S.a[e] : S.b[e - C]]++] = e;
-        for (int s = 0; s < M; ++s) {
-            if (start[s + 1] == start[s]) continue;
-            const V ps = ld(W.p.data(), s);
-            const M3 Ai = ti(P.tm_perp, P.tm_par, ps), Ci = ti(P.rm_perp, P.rm_par, ps);
-            for (long long x = start[s]; x < start[s + 1]; ++x)
-                for (long long y = start[s]; y < start[s + 1]; ++y) {
-                    const long long e1 = inc[x], e2 = inc[y];
-                    const int c1 = (int)(e1 % C), c2 = (int)(e2 % C);
-                    const R8 sg = (e1 < C ? 1.0 : -1.0) * (e2 < C ? 1.0 : -1.0);
-                    M3 G1 = skew(e1 < C ? ld(S.Ga.data(), c1) : ld(S.Gb.data(), c1));
-                    for (int k = 0; k < 9; ++k) G1.a[k] = P.c1 * G1.a[k];
-                    const M3 G2 = skew(e2 < C ? ld(S.Ga.data(), c2) : ld(S.Gb.data(), c2));
-                    const M3 T = mul(mul(G1, Ci), G2);
-                    M3 K;
-                    for (int k = 0; k < 9; ++k) K.a[k] = (Ai.a[k] - T.a[k]) * sg;
-                    const R8 *E1 = &S.E[6 * (size_t)c1], *E2 = &S.E[6 * (size_t)c2];
-                    Block bl{c1, c2, {0.0, 0.0, 0.0, 0.0}};
-                    for (int i = 0; i < 2; ++i)
-                        for (int j = 0; j < 2; ++j)
-                            for (int k = 0; k < 3; ++k)
-                                for (int l = 0; l < 3; ++l) bl.v[2 * i + j] += E1[2 * k + i] * K.a[3 * k + l] * E2[2 * l + j];
-                    S.blocks.push_back(bl);
-                }
-        }
     }
     R8* Xcur = R.X;  // Switzer's two-step approximation: friction with the previous step's joint forces
     int passes = 0, held = 0, iters = C ? P.iterations : 1;
@@ -462,55 +222,9 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
                 k_joint_velocity(N, N, W.p.data() + s0, Xcur + x0, W.a.data() + s0, W.b.data() + s0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp,
                                  P.rm_diff, W.a1.data() + s0, W.b1.data() + s0);
             }
-            for (int c = 0; c < C; ++c) {  // FlexibleModel.contact_velocity, then FrictionSystem.rhs
-                const V Ga = ld(S.Ga.data(), c), Gb = ld(S.Gb.data(), c);
-                V ub = ld(W.a1.data(), S.b[c]);
-                ub.x -= S.image[c];
-                const V du = fp::sub(fp::sub(fp::add(ld(W.a1.data(), S.a[c]), fp::cross(ld(W.b1.data(), S.a[c]), Ga)), ub),
-                                     fp::cross(ld(W.b1.data(), S.b[c]), Gb));
-                const R8* E = &S.E[6 * (size_t)c];
-                for (int i = 0; i < 2; ++i) S.rhs[2 * c + i] = -((E[i] * du.x + E[2 + i] * du.y) + E[4 + i] * du.z);
-            }
-            // static_friction: solve, then break the largest violator of each group, until none violates
-            std::fill(S.active.begin(), S.active.end(), 1);
-            passes = 0;
-            while (true) {
-                solve_active(S, label, parent);
-                ++passes;
-                bool any = false;
-                for (int c = 0; c < C; ++c) {
-                    S.mag[c] = fp::norm3(ld(S.F.data(), c));
-                    any |= S.active[c] && S.mag[c] > P.mu * fabs(S.fn[c]);
-                }
-                if (!any) break;
-                groups(S, label, parent);
-                std::vector<int> worst_of(M, -1);
-                for (int c = 0; c < C; ++c)
-                    if (S.active[c] && S.mag[c] > P.mu * fabs(S.fn[c])) {
-                        int& wc = worst_of[label[c]];
-                        if (wc < 0 || S.mag[c] > S.mag[wc]) wc = c;
-                    }
-                for (int c = 0; c < C; ++c)
-                    if (S.active[c] && worst_of[label[c]] == c) S.active[c] = 0;
-            }
-            held = 0;
-            for (int c = 0; c < C; ++c) {
-                if (!S.active[c]) S.F[3 * c] = S.F[3 * c + 1] = S.F[3 * c + 2] = 0.0;
-                held += S.active[c];
-            }
-            // contact_loads in np.bincount's order: every contact's a side, then every b side
-            std::memset(R.ff, 0, sizeof(R8) * 3 * M);
-            std::fill(W.tf.begin(), W.tf.end(), 0.0);
-            for (int c = 0; c < C; ++c) {
-                const V Fc = ld(S.F.data(), c);
-                st(R.ff, S.a[c], fp::add(ld(R.ff, S.a[c]), Fc));
-                st(W.tf.data(), S.a[c], fp::add(ld(W.tf.data(), S.a[c]), fp::cross(ld(S.Ga.data(), c), Fc)));
-            }
-            for (int c = 0; c < C; ++c) {
-                const V Fc = fp::neg(ld(S.F.data(), c));
-                st(R.ff, S.b[c], fp::add(ld(R.ff, S.b[c]), Fc));
-                st(W.tf.data(), S.b[c], fp::add(ld(W.tf.data(), S.b[c]), fp::cross(ld(S.Gb.data(), c), Fc)));
-            }
+            friction_rhs(S, W.a1.data(), W.b1.data());
+            while (!coulomb_passes(P, S, &passes, &held)) size_friction(W, M, S.contact_cap, S.block_cap, 4 * S.dense_cap);
+            friction_loads(P, S, R.ff, W.tf.data());
             over_range(W, F, [&](long long f0, long long nf) {
                 const long long s0 = 3 * f0 * N;
                 k_add_loads(nf * N, W.p.data() + s0, W.a.data() + s0, W.b.data() + s0, R.ff + s0, W.tf.data() + s0, P.c1, P.tm_perp,
@@ -528,15 +242,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         std::memcpy(R.Xn, W.Xtmp.data(), sizeof(R8) * 3 * F * J);
         Xcur = R.Xn;
     }
-    if (C) {  // + stress.pair_virial of the friction forces, summed on its own first
-        R8 fv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-        for (int c = 0; c < C; ++c) {
-            const R8* o = rec + PAIR_STRIDE * S.k[c];
-            for (int x = 0; x < 3; ++x)
-                for (int y = 0; y < 3; ++y) fv[3 * x + y] += o[PAIR_S + x] * S.F[3 * c + y];
-        }
-        for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + fv[k];
-    }
+    if (C) friction_virial(S, rec, R.vir);
     over_range(W, F, [&](long long f0, long long nf) {
         const long long s0 = 3 * f0 * N;
         k_joint_velocity(nf * N, N, W.p.data() + s0, R.Xn + 3 * f0 * J, W.u0.data() + s0, W.w0.data() + s0, P.c0, P.tm_perp, P.tm_diff,
