@@ -4,7 +4,7 @@ the compiled CPU engine (backends/cpu_flexible.py, itself checked against NumPy 
 Both run the same per-item bodies (flexible.cu, flexible_step.cuh) in the same order with the same sums, so the
 states agree to the last bit, on the device (marker gpu) and in its host emulation (the kernel compiled with
 -DFP_HOST_EMULATION behind a stub cupy: one thread a block, the blocks a loop), which covers the new code in CI.
-The scenes have no friction (not yet on the device) but everything else: attraction, Lees-Edwards crossings,
+The scenes are test_cpu_flexible's: static friction with Coulomb breaks, attraction, Lees-Edwards crossings,
 Verlet rebuilds, the drying protocol's box changes, replicas.
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ from fiberpipe.scene import load_scene
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 FRICTIONLESS_SHEARED = {**SHEARED, "friction": 0.0}
-FRICTIONLESS_DRYING = {**DRYING, "friction": 0.0, "n_fibers": 32}
+SMALL_DRYING = {**DRYING, "n_fibers": 32}
 NAMES = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible_step")
 
 
@@ -102,10 +102,11 @@ def across_the_z_faces(sc, st: FlexibleState) -> FlexibleState:
     return moved
 
 
-@pytest.mark.parametrize("scene, steps", [pytest.param(FRICTIONLESS_SHEARED, 200, marks=pytest.mark.slow),
+@pytest.mark.parametrize("scene, steps", [pytest.param(SHEARED, 200, marks=pytest.mark.slow),
+                                          ({**SHEARED, "n_fibers": 24, "box": [44.0] * 3, "neighbour": {"skin": 0.1}}, 40),
                                           ({**FRICTIONLESS_SHEARED, "n_fibers": 24, "box": [44.0] * 3, "neighbour": {"skin": 0.1}}, 40)])  # fmt: skip
-def test_sheared_attracting_replicas_follow_the_cpu_engine_bit_for_bit(device, scene, steps):
-    """Sheared, attracting replicas: Lees-Edwards crossings (x and z unwrap shifts) and Verlet rebuilds."""
+def test_sheared_attracting_frictional_replicas_follow_the_cpu_engine_bit_for_bit(device, scene, steps):
+    """Sheared, attracting replicas: Lees-Edwards crossings (x and z unwrap shifts), Verlet rebuilds, Coulomb breaks."""
     sc = load_scene(scene)
     st = across_the_z_faces(sc, initial_flexible_state(sc))
     cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
@@ -114,21 +115,36 @@ def test_sheared_attracting_replicas_follow_the_cpu_engine_bit_for_bit(device, s
     assert min(c[0] for c in seen) > 3 and cpu.shear_rate(steps) != 0.0  # contacts, shear
     assert np.all(np.any(dev.state.unwrap_shift[..., 2] != 0.0, axis=1))  # z crossings in every replica
     assert dev.pair_builds == cpu.pair_builds > 2
+    if sc.friction > 0:
+        assert max(c[2] for c in seen) > 2  # held contacts
+    if steps >= 200:
+        assert any(c[2] < c[1] for c in seen)  # Coulomb breaks
 
 
 @pytest.mark.slow
-def test_a_drying_rehydrating_attracting_run_follows_the_cpu_engine_bit_for_bit(device):
+def test_a_drying_rehydrating_frictional_attracting_run_follows_the_cpu_engine_bit_for_bit(device):
     """The drying protocol: box changes every 8 steps (fibers carried by the shrinking box), held, rehydrated, at rest."""
-    sc = load_scene(FRICTIONLESS_DRYING)
+    sc = load_scene(SMALL_DRYING)
     st = initial_flexible_state(sc)
     cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
     _, records = follow(cpu, dev, 220, chunk=20)
     same_states(cpu.state, dev.state)
     assert max(r.volume_fraction for r in records) > 1.4 * sc.volume_fraction and dev.pair_builds == cpu.pair_builds > 5
+    assert max(r.friction_contacts for r in records) > 10
+
+
+def test_friction_and_joint_force_passes_follow_the_cpu_engine_bit_for_bit(device):
+    """friction_iterations > 1: friction from the latest joint forces, the joint solve repeated (engine/flexible.py)."""
+    sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "friction_iterations": 3})
+    st = initial_flexible_state(sc)
+    cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
+    seen, _ = follow(cpu, dev, 60, chunk=20)
+    same_states(cpu.state, dev.state)
+    assert seen[-1][2] > 5
 
 
 def test_replicas_are_each_their_own_run(device):
-    cfg = {**FRICTIONLESS_DRYING, "n_fibers": 24, "volume_fraction": 0.03}
+    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03}
     sc = load_scene({**cfg, "replicas": 2})
     st = initial_flexible_state(sc)
     both = device.DeviceStepFlexibleBackend(sc, st)
@@ -141,15 +157,20 @@ def test_replicas_are_each_their_own_run(device):
             assert np.array_equal(getattr(alone.state, name)[0], getattr(both.state, name)[r]), (r, name)
 
 
-def test_a_list_outgrowing_its_scratch_is_grown_and_the_chunk_replayed(device):
-    sc = load_scene(FRICTIONLESS_SHEARED)
+@pytest.mark.parametrize("which", range(4))
+def test_scratch_too_small_is_grown_and_the_chunk_replayed(device, which):
+    """Each capacity set far too small: pairs, friction blocks and dense group entries are grown, cells coarsened to fit
+    (cells larger than the list's reach find the same pairs); the same run either way."""
+    sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03})
     st = initial_flexible_state(sc)
     cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
-    dev.pair_capacity, dev.cell_capacity = 16, 8
+    small = dev.capacity.copy()
+    small[which] = 4
+    dev.capacity = small.copy()
     dev._allocate()
-    dev._evaluate_current()  # grows at once: the first list has hundreds of pairs
-    assert dev.pair_capacity > 16
-    cpu.advance(60), dev.advance(60)
+    dev._evaluate_current()
+    cpu.advance(40), dev.advance(40)
+    assert (dev.capacity[which] > 4) == (which != 1)
     same_states(cpu.state, dev.state)
 
 
@@ -168,9 +189,3 @@ def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):
     assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
     assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
     assert got.value.last_good.step == got.value.step - 1 == dev.state.step
-
-
-def test_friction_contacts_are_refused_with_the_step(device):
-    sc = load_scene(SHEARED)  # mu 15: friction candidates from the start
-    with pytest.raises(NotImplementedError, match="static-friction contacts at step 0"):
-        device.DeviceStepFlexibleBackend(sc, initial_flexible_state(sc))

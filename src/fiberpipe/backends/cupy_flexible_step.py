@@ -4,18 +4,16 @@
 evaluation, the series records between calls, the protocol's schedule, the exact replay of a blow-up) with the
 compiled CPU engine replaced by kernels/flexible_step.cu: one thread block per replica advances the steps up to
 the next series record with no host decision inside (AB2, Lees-Edwards wrap with history shift, regrowth, box
-changes, the Verlet list with its drift-triggered rebuild, the evaluation, the NaN / overlap check), over the
-same per-item bodies as the CPU engine (flexible.cu, flexible_step.cuh), so the two agree to the last bits
-(tests/test_gpu_flexible_step.py).
+changes, the Verlet list with its drift-triggered rebuild, the evaluation with static friction, the NaN / overlap
+check), over the same code as the CPU engine (flexible.cu, flexible_step.cuh, friction.cuh), so the two agree to
+the last bits (tests/test_gpu_flexible_step.py).
 
 * The state lives on the device between calls; it is uploaded after a restore and downloaded after every call
   (the records and a replay are made from the host copies).
-* The Verlet list and the cells live in per-replica scratch of a fixed size; a replica whose list outgrows it
-  stops (BAD_CAPACITY), the scratch is doubled and the call replayed from its start (exact: a rebuild only adds
-  or removes pairs that carry no force).
-* Not yet on the device: static friction. A scene with ``friction > 0`` whose replica meets a friction candidate
-  (a pair with h < h_fric) raises NotImplementedError naming the step; run those on ``backend: cpu`` or the
-  CuPy backend's host-friction path (backends/cupy_flexible.py).
+* The Verlet list, the cells and the friction contacts live in per-replica scratch of fixed capacities
+  (``capacity``: pairs, cells, friction blocks, the dense entries of one friction group); a replica that would
+  outgrow one stops (BAD_CAPACITY), the scratch is grown and the call replayed from its start (exact: a rebuild
+  only adds or removes pairs that carry no force), so a friction group is never solved partly.
 
 Importing this module raises ImportError when cupy or a CUDA device is missing (via cupy_backend).
 """
@@ -23,11 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .cpu_flexible import O_BAD, O_STEPS, O_STRIDE, STATE_FIELDS, CpuFlexibleBackend
+from .cpu_flexible import O_BAD, O_STRIDE, STATE_FIELDS, CpuFlexibleBackend
 from .cupy_backend import cp
 from .kernel_source import FLEXIBLE_STEP_KERNELS, compile_options, kernel_source
 
-BAD_CAPACITY, BAD_FRICTION = 3, 4  # flexible_step.cuh Bad
+BAD_CAPACITY = 3  # flexible_step.cuh Bad
 THREADS = 128
 """Threads of a replica's block."""
 _KERNELS: dict = {}
@@ -57,15 +55,16 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         self._params = cp.asarray(params)
         self._replicas = replicas
         M = self.model.F * self.model.N
-        self.pair_capacity = max(1024, 8 * M)
-        self.cell_capacity = max(64, M)
+        self.capacity = np.array([max(1024, 8 * M), max(64, M), max(4096, 32 * M), 4096], dtype=np.int64)
+        """pairs, cells, friction blocks, dense entries of the largest friction group (flexible_step.cu Capacity)"""
         self._device = None
         self._allocate()
 
     def _allocate(self) -> None:
         """Zeroed scratch for the current capacities (the lists are rebuilt by the next fresh evaluation)."""
         sizes = cp.zeros(2, dtype=np.int64)
-        self._kernels["k_flexible_layout"]((1,), (1,), (self._params, np.int64(self.pair_capacity), np.int64(self.cell_capacity), sizes))
+        self._capacity = cp.asarray(self.capacity)
+        self._kernels["k_flexible_layout"]((1,), (1,), (self._params, self._capacity, sizes))
         real, whole = (int(x) for x in cp.asnumpy(sizes))
         self._rscratch = cp.zeros(self._replicas * real, dtype=np.float64)
         self._iscratch = cp.zeros(self._replicas * whole, dtype=np.int64)
@@ -89,21 +88,13 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
 
     def _launch(self, step0: int, n: int, history: bool, fresh: bool, rates: np.ndarray, boxes: np.ndarray) -> np.ndarray:
         outcome = cp.zeros((self._replicas, O_STRIDE), dtype=np.int64)
-        args = (np.int32(self._replicas), self._params, self._table, self._rscratch, self._iscratch, np.int64(self.pair_capacity),
-                np.int64(self.cell_capacity), np.int64(step0), np.int64(n), np.int32(history), np.int32(fresh),
+        args = (np.int32(self._replicas), self._params, self._table, self._rscratch, self._iscratch, self._capacity, np.int64(step0),
+                np.int64(n), np.int32(history), np.int32(fresh),
                 cp.asarray(np.ascontiguousarray(rates, dtype=np.float64)), cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)),
                 outcome)  # fmt: skip
         self._kernels["k_flexible_advance"]((self._replicas,), (THREADS,), args)
         self._download()
         return cp.asnumpy(outcome)
-
-    def _refuse_friction(self, outcome: np.ndarray, step0: int) -> None:
-        hit = np.flatnonzero(outcome[:, O_BAD] == BAD_FRICTION)
-        if hit.size:
-            r = int(hit[0])
-            raise NotImplementedError(
-                f"replica {r} meets static-friction contacts at step {step0 + int(outcome[r, O_STEPS])}: the device step of the "
-                "flexible model does not solve friction yet (issue 15); use backend: cpu")
 
     # ---- the engine calls of CpuFlexibleBackend ---------------------------------------------------------------------
     def _evaluate_current(self) -> None:
@@ -113,12 +104,10 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         if np.any(outcome[:, O_BAD] == BAD_CAPACITY):
             self._grow()
             self._evaluate_current()
-            return
-        self._refuse_friction(outcome, self._st.step)
 
     def _grow(self) -> None:
-        self.pair_capacity *= 2
-        self.cell_capacity *= 2
+        """Every capacity larger (the one that overflowed is not reported; the dense matrix grows with its side squared)."""
+        self.capacity *= np.array([2, 2, 2, 4], dtype=np.int64)
         self._allocate()
 
     def _call(self, n: int) -> np.ndarray:
@@ -130,5 +119,4 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
                 break
             self._grow()
             self._restore(start)
-        self._refuse_friction(outcome, start.step)
         return outcome

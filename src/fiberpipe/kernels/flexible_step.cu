@@ -8,19 +8,23 @@
 //             cells by a counting sort, per segment the partners j > i of its neighbour cells counted, an exclusive
 //             prefix sum, the partners written in ascending j (the CPU engine's sorted (i, j) order, adjacent
 //             segments left out), the per-segment incidence lists of k_gather
-//   evaluate  frames -> pairs -> gather -> joints -> rates -> joint solve -> velocities, the virial and the
-//             contact counters summed by one thread in pair order (the CPU engine's sums, so the bits agree)
+//   evaluate  frames -> pairs -> gather -> joints -> rates -> static friction -> joint solve -> velocities; the
+//             virial and the contact counters summed by one thread in pair order (the CPU engine's sums)
+//   friction  friction.cuh by one thread of the block: candidates, joint rule, connected groups, each group solved
+//             densely, the Coulomb passes, the loads; the other threads wait (the per-segment parts around it, the
+//             velocities of the joint forces and of the loads, are the block's)
 //   check     NaN per segment, runaway overlap: the replica stops after the failing step (O_BAD, O_STEPS)
 //
 // Every phase is a loop over its items strided by the block's threads, the phases separated by FP_SYNC. In the
 // host emulation (-DFP_HOST_EMULATION) a block has one thread and FP_SYNC is nothing, so the same text runs
 // sequentially; the replicas (blocks) are then a loop.
 //
-// Not yet on the device: static friction. A replica whose evaluation meets a friction candidate (mu > 0, a pair
-// with h < h_fric) stops with BAD_FRICTION after that step. A Verlet list longer than the scratch (pair_cap) stops
-// the replica with BAD_CAPACITY before the step's evaluation; the caller grows the scratch and replays the chunk.
+// The scratch has fixed capacities (Capacity: listed pairs, cells, friction blocks, one group's dense entries). A
+// replica that would exceed one stops with BAD_CAPACITY before finishing the step; the caller grows the scratch and
+// replays the chunk (a larger cell or list scratch finds the same pairs; nothing is ever silently dropped).
 #include "flexible.cu"
 #include "flexible_step.cuh"
+#include "friction.cuh"
 
 #ifdef FP_HOST_EMULATION
 #define FP_TID 0LL
@@ -36,27 +40,40 @@
 
 namespace fpf {
 // control words of a replica's scratch (integers, then reals)
-enum Control { C_BUILT = 0, C_BUILDS, C_PAIRS, C_BAD, C_NAN, C_CHANGE, C_REBUILD, C_CONTROL };
+enum Control { C_BUILT = 0, C_BUILDS, C_PAIRS, C_BAD, C_NAN, C_CHANGE, C_REBUILD, C_CONTACTS, C_HELD, C_PASSES, C_CONTROL };
 enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR + 3 };
 
 // one replica's scratch, carved from its slices of the real and integer scratch (sizes: layout())
 struct DeviceWork {
-    R8 *frame, *p, *pnew, *tn, *a, *b, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *ctl;
+    R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *ctl;
     long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *ictl;
+    FrictionWork fr;  // contacts: as many as pairs
 };
 
-// carve (or, with null bases, only measure) the scratch of one replica; returns its real and integer sizes
-FP_HD void carve(const Params& P, long long pair_cap, long long cell_cap, R8* rb, long long* ib, DeviceWork* w, long long* sizes) {
+// the capacities of a replica's scratch
+struct Capacity {
+    long long pairs, cells, blocks, dense;
+};
+
+// carve (or, with null bases, only measure) the scratch of one replica; sizes (2) get its real and integer sizes
+FP_HD void carve(const Params& P, const Capacity& cap, R8* rb, long long* ib, DeviceWork* w, long long* sizes) {
     const long long M = P.M, FJ = (long long)P.F * P.J;
     long long r = 0, i = 0;
     auto R_ = [&](long long n) { R8* p = rb ? rb + r : nullptr; r += n; return p; };
     auto I_ = [&](long long n) { long long* p = ib ? ib + i : nullptr; i += n; return p; };
     DeviceWork v;
     v.frame = R_(9 * M), v.p = R_(3 * M), v.pnew = R_(3 * M), v.tn = R_(3 * M), v.a = R_(3 * M), v.b = R_(3 * M);
-    v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * pair_cap);
+    v.a1 = R_(3 * M), v.b1 = R_(3 * M), v.u0 = R_(3 * M), v.w0 = R_(3 * M), v.tf = R_(3 * M);
+    v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * cap.pairs);
     v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.ctl = R_(CR_CONTROL);
-    v.pi = I_(pair_cap), v.pj = I_(pair_cap), v.ptr = I_(M + 1), v.entry = I_(2 * pair_cap), v.cell_start = I_(cell_cap + 1);
-    v.cell_fill = I_(cell_cap), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.ictl = I_(C_CONTROL);
+    v.pi = I_(cap.pairs), v.pj = I_(cap.pairs), v.ptr = I_(M + 1), v.entry = I_(2 * cap.pairs), v.cell_start = I_(cap.cells + 1);
+    v.cell_fill = I_(cap.cells), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.ictl = I_(C_CONTROL);
+    v.fr = FrictionWork{};
+    v.fr.contact_cap = cap.pairs, v.fr.block_cap = cap.blocks, v.fr.dense_cap = cap.dense;
+    long long fs[2];
+    carve_friction(v.fr, M, rb ? rb + r : nullptr, ib ? ib + i : nullptr, fs);
+    r += fs[0], i += fs[1];
+    place_dense(v.fr, R_(3 * cap.dense));
     if (w) *w = v;
     sizes[0] = r, sizes[1] = i;
 }
@@ -82,12 +99,12 @@ FP_HD long long partners(const Params& P, const DeviceWork& W, const CellGrid& g
     return n;
 }
 
-// VerletList.build for one replica (the block); false if the pairs do not fit pair_cap
-FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, long long pair_cap, long long cell_cap) {
+// VerletList.build for one replica (the block); false if the pairs do not fit the scratch
+FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, const Capacity& cap) {
     const long long M = P.M;
     const R8 off = *R.off;
     FP_BLOCK_ITEMS(n, M) st(W.wrapped, n, fp::minimum_image(ld(R.pos, n), R.box[0], R.box[1], R.box[2], off));
-    const CellGrid g = cell_grid(P, R.box, cell_cap);
+    const CellGrid g = cell_grid(P, R.box, cap.cells);
     FP_SYNC();
     FP_ONE_THREAD {  // cells by a counting sort, segments ascending within a cell
         const long long nc = g.count();
@@ -106,7 +123,7 @@ FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, long l
     }
     FP_SYNC();
     const long long np_ = W.ictl[C_PAIRS];
-    if (np_ > pair_cap) return false;
+    if (np_ > cap.pairs) return false;
     FP_BLOCK_ITEMS(i, M) {
         partners(P, W, g, R.box, off, i, W.pj + W.offset[i]);
         for (long long k = W.offset[i]; k < W.offset[i + 1]; ++k) W.pi[k] = i;
@@ -127,8 +144,9 @@ FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, long l
     return true;
 }
 
-// ---- one evaluation (FlexibleModel.evaluate without friction) -------------------------------------------------------
-FP_HD void evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear) {
+// ---- one evaluation (FlexibleModel.evaluate) ---------------------------------------------------------------------
+// false if the friction scratch is too small (C_BAD = BAD_CAPACITY)
+FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear) {
     const long long M = P.M, F = P.F, J = P.J;
     const R8 Lx = R.box[0], Ly = R.box[1], Lz = R.box[2], off = *R.off;
     const long long np_ = P.needs_pairs ? W.ictl[C_PAIRS] : 0;
@@ -141,11 +159,13 @@ FP_HD void evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     FP_SYNC();
     FP_BLOCK_ITEMS(n, M)
     rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
-    FP_BLOCK_ITEMS(e, 3 * M) R.ff[e] = 0.0;
-    FP_ONE_THREAD {  // stress.pair_virial in pair order, np.argmin of the gaps, the contacts; friction candidates
+    // one thread: stress.pair_virial in pair order, np.argmin of the gaps, the contacts; the friction contacts
+    // (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
+    FrictionWork S = W.fr;
+    FP_ONE_THREAD {
         for (int k = 0; k < 9; ++k) R.vir[k] = 0.0;
         R8 min_gap = positive_infinity();
-        long long worst = -1, contacts = 0, candidates = 0;
+        long long worst = -1, contacts = 0;
         for (long long k = 0; k < np_; ++k) {
             const R8* o = W.pairs + PAIR_STRIDE * k;
             for (int x = 0; x < 3; ++x)
@@ -153,24 +173,46 @@ FP_HD void evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
             const R8 h = o[PAIR_H];
             if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;
             contacts += h < P.h_nor;
-            candidates += P.mu > 0.0 && h < P.h_fric;
         }
         R.info[I_MIN_GAP] = min_gap;
         R.info[I_WORST_I] = worst >= 0 ? (R8)W.pi[worst] : -1.0;
         R.info[I_WORST_J] = worst >= 0 ? (R8)W.pj[worst] : -1.0;
         R.info[I_CONTACTS] = (R8)contacts;
-        R.info[I_CANDIDATES] = 0.0;
-        R.info[I_HELD] = 0.0;
-        R.info[I_PASSES] = 0.0;
-        if (candidates) W.ictl[C_BAD] = BAD_FRICTION;
+        if (!friction_setup(P, S, W.pairs, W.pi, W.pj, np_, W.p, shear, Lz)) W.ictl[C_BAD] = BAD_CAPACITY;
+        W.ictl[C_CONTACTS] = S.C;
+        W.ictl[C_HELD] = W.ictl[C_PASSES] = 0;
     }
     FP_SYNC();
-    FP_BLOCK_ITEMS(f, F) joint_solve_item(f, P.N, W.a, W.b, W.p, P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv, W.ybuf, R.Xn);
-    FP_SYNC();
+    if (W.ictl[C_BAD] == BAD_CAPACITY) return false;
+    const long long C = W.ictl[C_CONTACTS];
+    const R8 *u0 = C ? W.u0 : W.a, *w0 = C ? W.w0 : W.b;  // the velocities without the joint forces
+    if (!C) FP_BLOCK_ITEMS(e, 3 * M) R.ff[e] = 0.0;
+    for (int it = 0; it < (C ? P.iterations : 1); ++it) {
+        if (C) {  // Switzer's two-step approximation: friction with the previous step's joint forces first
+            FP_BLOCK_ITEMS(n, M)
+            joint_velocity_item(n, P.N, W.p, it ? R.Xn : R.X, W.a, W.b, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a1, W.b1);
+            FP_SYNC();
+            FP_ONE_THREAD {
+                friction_rhs(S, W.a1, W.b1);
+                int passes = 0, held = 0;
+                if (!coulomb_passes(P, S, &passes, &held)) W.ictl[C_BAD] = BAD_CAPACITY;
+                friction_loads(P, S, R.ff, W.tf);
+                W.ictl[C_PASSES] = passes, W.ictl[C_HELD] = held;
+            }
+            FP_SYNC();
+            if (W.ictl[C_BAD] == BAD_CAPACITY) return false;
+            FP_BLOCK_ITEMS(n, M)
+            add_loads_item(n, W.p, W.a, W.b, R.ff, W.tf, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.u0, W.w0);
+            FP_SYNC();
+        }
+        FP_BLOCK_ITEMS(f, F) joint_solve_item(f, P.N, u0, w0, W.p, P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv, W.ybuf, R.Xn);
+        FP_SYNC();
+    }
     FP_BLOCK_ITEMS(n, M)
-    joint_velocity_item(n, P.N, W.p, R.Xn, W.a, W.b, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
-    FP_ONE_THREAD {  // + joint_virial: sum (r_k - r_(k-1)) X_k
-        R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    joint_velocity_item(n, P.N, W.p, R.Xn, u0, w0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
+    FP_ONE_THREAD {
+        if (C) friction_virial(S, W.pairs, R.vir);
+        R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // + joint_virial: sum (r_k - r_(k-1)) X_k
         for (long long f = 0; f < F; ++f)
             for (long long k = 0; k < J; ++k) {
                 const V d = fp::scale(P.l, fp::add(ld(W.p, f * P.N + k), ld(W.p, f * P.N + k + 1)));
@@ -179,8 +221,12 @@ FP_HD void evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
                     for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
             }
         for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + jv[k];
+        R.info[I_CANDIDATES] = (R8)C;
+        R.info[I_HELD] = (R8)W.ictl[C_HELD];
+        R.info[I_PASSES] = (R8)W.ictl[C_PASSES];
     }
     FP_SYNC();
+    return true;
 }
 
 // the check of NumpyFlexibleBackend._check into C_BAD (a capacity or friction stop already there stays)
@@ -195,7 +241,7 @@ FP_HD void check(const Params& P, const DeviceWork& W, const Rep& R) {
 
 // fresh: forget the list, frames of the state, the list where pairs can interact, the evaluation at rates[0];
 // else n_steps steps from step0 (host_flexible.cpp advance). outcome: steps done, Bad, builds.
-FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, long long pair_cap, long long cell_cap, long long step0,
+FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Capacity& cap, long long step0,
                    long long n_steps, bool history, bool fresh, const R8* rates, const R8* box_targets, long long* outcome) {
     const long long M = P.M, F = P.F, N = P.N;
     FP_ONE_THREAD W.ictl[C_BAD] = BAD_NONE;
@@ -205,7 +251,7 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, long long
     if (fresh) {
         FP_BLOCK_ITEMS(n, M) frames_item(n, R.q, W.frame, W.p);
         FP_SYNC();
-        if (P.needs_pairs && !build_list(P, W, R, pair_cap, cell_cap)) {
+        if (P.needs_pairs && !build_list(P, W, R, cap)) {
             FP_ONE_THREAD W.ictl[C_BAD] = BAD_CAPACITY;
         } else {
             FP_ONE_THREAD W.ctl[CR_SHEAR] = rates[0];
@@ -250,12 +296,12 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, long long
         }
         FP_SYNC();
         done = s + 1;
-        if (W.ictl[C_REBUILD] && !build_list(P, W, R, pair_cap, cell_cap)) {
+        if (W.ictl[C_REBUILD] && !build_list(P, W, R, cap)) {
             FP_ONE_THREAD W.ictl[C_BAD] = BAD_CAPACITY;
             FP_SYNC();
             break;
         }
-        evaluate(P, W, R, next_rate);
+        if (!evaluate(P, W, R, next_rate)) break;
         check(P, W, R);
         if (W.ictl[C_BAD] != BAD_NONE) break;
     }
@@ -269,21 +315,23 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, long long
 
 using namespace fpf;
 
-// sizes (2) of one replica's real and integer scratch
-FP_KERNEL void k_flexible_layout(const double* params, long long pair_cap, long long cell_cap, long long* sizes) {
+// sizes (2) of one replica's real and integer scratch for the capacities (4: pairs, cells, blocks, dense)
+FP_KERNEL void k_flexible_layout(const double* params, const long long* capacity, long long* sizes) {
     const Params P(params);
-    carve(P, pair_cap, cell_cap, nullptr, nullptr, nullptr, sizes);
+    const Capacity cap{capacity[0], capacity[1], capacity[2], capacity[3]};
+    carve(P, cap, nullptr, nullptr, nullptr, sizes);
 }
 
 // replicas blocks: replica r = blockIdx.x (a loop in the host emulation). arrays: the 20 R-stacked arrays of
 // replica_view (device pointers); rscratch, iscratch: R slices of k_flexible_layout's sizes, zeroed before the first
 // call; rates (n_steps + 1) and box_targets (n_steps, 3) as host_flexible.cpp fpf_advance; outcome (R, O_STRIDE).
 FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const* arrays, R8* rscratch, long long* iscratch,
-                                  long long pair_cap, long long cell_cap, long long step0, long long n_steps, int history, int fresh,
-                                  const R8* rates, const R8* box_targets, long long* outcome) {
+                                  const long long* capacity, long long step0, long long n_steps, int history, int fresh, const R8* rates,
+                                  const R8* box_targets, long long* outcome) {
     const Params P(params);
+    const Capacity cap{capacity[0], capacity[1], capacity[2], capacity[3]};
     long long sizes[2];
-    carve(P, pair_cap, cell_cap, nullptr, nullptr, nullptr, sizes);
+    carve(P, cap, nullptr, nullptr, nullptr, sizes);
 #ifdef FP_HOST_EMULATION
     for (int r = 0; r < replicas; ++r) {
 #else
@@ -292,8 +340,7 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
         if (r >= replicas) return;
 #endif
         DeviceWork W;
-        carve(P, pair_cap, cell_cap, rscratch + sizes[0] * r, iscratch + sizes[1] * r, &W, sizes);
-        replica(P, W, replica_view(P, arrays, r), pair_cap, cell_cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets,
-                outcome + O_STRIDE * r);
+        carve(P, cap, rscratch + sizes[0] * r, iscratch + sizes[1] * r, &W, sizes);
+        replica(P, W, replica_view(P, arrays, r), cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets, outcome + O_STRIDE * r);
     }
 }

@@ -30,9 +30,8 @@ enum Param {
 enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_STRIDE = 8 };
 // per-replica outcome of an advance
 enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
-// BAD_CAPACITY, BAD_FRICTION: the device step's scratch was too small (pairs, cells) or it met friction contacts
-// it does not solve yet; the caller grows the scratch (or falls back) and replays the chunk
-enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2, BAD_CAPACITY = 3, BAD_FRICTION = 4 };
+// BAD_CAPACITY: the device step's scratch was too small; the caller grows it and replays the chunk
+enum Bad { BAD_NONE = 0, BAD_NAN = 1, BAD_OVERLAP = 2, BAD_CAPACITY = 3 };
 constexpr R8 JOINT_TIE = 1e-9;  // engine/friction.py JOINT_TIE
 
 FP_HD R8 positive_infinity() {
