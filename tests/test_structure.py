@@ -15,7 +15,7 @@ from fiberpipe import models, scene
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "fiberpipe"
 SMALL = {"n_fibers": 2, "aspect_ratio": 5, "volume_fraction": 1e-3}
-NEEDS_CUPY = {"fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible"}
+NEEDS_CUPY = {"fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible", "fiberpipe.backends.cupy_flexible_step"}
 
 
 def _modules() -> dict[str, Path]:

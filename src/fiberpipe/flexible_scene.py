@@ -252,7 +252,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     if not isinstance(cfg["allow_small_box"], bool):
         raise ConfigError("allow_small_box", f"must be true or false, got {cfg['allow_small_box']!r}")
     if cfg["backend"] not in ("numpy", "cupy", "cpu", "auto"):
-        raise ConfigError("backend", f"must be 'numpy', 'cupy' (backends/cupy_flexible.py), 'cpu' (backends/cpu_flexible.py)"
+        raise ConfigError("backend", f"must be 'numpy', 'cupy' (backends/cupy_flexible_step.py), 'cpu' (backends/cpu_flexible.py)"
                                      f" or 'auto' (cpu where it builds), got {cfg['backend']!r}")
     if cfg["precision"] != "float64":
         raise ConfigError("precision", f"the flexible model runs in 'float64' only (both backends), got {cfg['precision']!r}")

@@ -84,7 +84,7 @@ RIGID = Model(
 FLEXIBLE = Model(
     name="flexible", schema=scene_schemas.SCHEMAS["flexible"], state_class=flexible_engine.FlexibleState,
     initial_state=flexible_engine.initial_flexible_state, run_log=flexible_engine.model_plan,
-    backends={"numpy": ("numpy_flexible", "NumpyFlexibleBackend"), "cupy": ("cupy_flexible", "CupyFlexibleBackend"),
+    backends={"numpy": ("numpy_flexible", "NumpyFlexibleBackend"), "cupy": ("cupy_flexible_step", "DeviceStepFlexibleBackend"),
               "cpu": ("cpu_flexible", "CpuFlexibleBackend")},
     cpu_engine=("cpu_flexible", "load_flexible_engine"),  # kernels/host_flexible.cpp
 )
