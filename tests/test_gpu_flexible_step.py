@@ -3,7 +3,8 @@ the compiled CPU engine (backends/cpu_flexible.py, itself checked against NumPy 
 
 Both run the same per-item bodies (flexible.cu, flexible_step.cuh) in the same order with the same sums, so the
 states agree to the last bit, on the device (marker gpu) and in its host emulation (the kernel compiled with
--DFP_HOST_EMULATION behind a stub cupy: one thread a block, the blocks a loop), which covers the new code in CI.
+-DFP_HOST_EMULATION behind a stub cupy: one thread a block, or four host threads a block meeting at a barrier; the
+blocks a loop), which covers the new code in CI.
 The scenes are test_cpu_flexible's: static friction with Coulomb breaks, attraction, Lees-Edwards crossings,
 Verlet rebuilds, the drying protocol's box changes, replicas.
 """
@@ -32,7 +33,12 @@ SMALL_DRYING = {**DRYING, "n_fibers": 32}
 NAMES = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible_step")
 
 
-@pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), "emulated"])
+EMULATED = {"emulated": ("-O2",), "emulated-4-threads": ("-O2", "-DFP_EMULATED_THREADS=4", "-Xcompiler", "-pthread")}
+"""nvcc options of the host emulation: one thread a block (the device code run sequentially), or four host threads
+a block meeting at a barrier at each FP_SYNC (the phases' split over threads and their synchronisation)."""
+
+
+@pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), *EMULATED])
 def device(request, monkeypatch):
     """The cupy_flexible_step module on the device, or on the CPU behind the stub."""
     try:
@@ -47,7 +53,7 @@ def device(request, monkeypatch):
         return
     if shutil.which("nvcc") is None:
         pytest.skip("nvcc is not available")
-    monkeypatch.setitem(sys.modules, "cupy", fake_cupy(host_options=("-O2",)))
+    monkeypatch.setitem(sys.modules, "cupy", fake_cupy(host_options=EMULATED[request.param]))
     for name in NAMES:
         sys.modules.pop(name, None)
     module = importlib.import_module("fiberpipe.backends.cupy_flexible_step")
@@ -102,8 +108,7 @@ def across_the_z_faces(sc, st: FlexibleState) -> FlexibleState:
     return moved
 
 
-@pytest.mark.parametrize("scene, steps", [pytest.param(SHEARED, 200, marks=pytest.mark.slow),
-                                          ({**SHEARED, "n_fibers": 24, "box": [44.0] * 3, "neighbour": {"skin": 0.1}}, 40),
+@pytest.mark.parametrize("scene, steps", [(SHEARED, 200),
                                           ({**FRICTIONLESS_SHEARED, "n_fibers": 24, "box": [44.0] * 3, "neighbour": {"skin": 0.1}}, 40)])  # fmt: skip
 def test_sheared_attracting_frictional_replicas_follow_the_cpu_engine_bit_for_bit(device, scene, steps):
     """Sheared, attracting replicas: Lees-Edwards crossings (x and z unwrap shifts), Verlet rebuilds, Coulomb breaks."""
@@ -121,7 +126,6 @@ def test_sheared_attracting_frictional_replicas_follow_the_cpu_engine_bit_for_bi
         assert any(c[2] < c[1] for c in seen)  # Coulomb breaks
 
 
-@pytest.mark.slow
 def test_a_drying_rehydrating_frictional_attracting_run_follows_the_cpu_engine_bit_for_bit(device):
     """The drying protocol: box changes every 8 steps (fibers carried by the shrinking box), held, rehydrated, at rest."""
     sc = load_scene(SMALL_DRYING)

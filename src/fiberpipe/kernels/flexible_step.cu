@@ -26,7 +26,18 @@
 #include "flexible_step.cuh"
 #include "friction.cuh"
 
-#ifdef FP_HOST_EMULATION
+#if defined(FP_HOST_EMULATION) && defined(FP_EMULATED_THREADS)
+// a block of FP_EMULATED_THREADS host threads meeting at a barrier (tests/test_gpu_flexible_step.py: the phases'
+// splits and synchronisation checked on the CPU)
+#include <pthread.h>
+static __thread long long fp_thread_id;
+static pthread_barrier_t fp_barrier;
+#endif
+#if defined(FP_HOST_EMULATION) && !defined(__CUDA_ARCH__) && defined(FP_EMULATED_THREADS)
+#define FP_TID fp_thread_id
+#define FP_THREADS ((long long)FP_EMULATED_THREADS)
+#define FP_SYNC() pthread_barrier_wait(&fp_barrier)
+#elif defined(FP_HOST_EMULATION) && !defined(__CUDA_ARCH__)
 #define FP_TID 0LL
 #define FP_THREADS 1LL
 #define FP_SYNC()
@@ -341,6 +352,36 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
 #endif
         DeviceWork W;
         carve(P, cap, rscratch + sizes[0] * r, iscratch + sizes[1] * r, &W, sizes);
-        replica(P, W, replica_view(P, arrays, r), cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets, outcome + O_STRIDE * r);
+        const Rep view = replica_view(P, arrays, r);
+#ifdef FP_EMULATED_THREADS
+        struct Launch {
+            long long tid;
+            const Params* P;
+            const DeviceWork* W;
+            const Rep* R;
+            const Capacity* cap;
+            long long step0, n_steps;
+            bool history, fresh;
+            const R8 *rates, *box_targets;
+            long long* outcome;
+            static void* run(void* a) {
+                const Launch& L = *static_cast<Launch*>(a);
+                fp_thread_id = L.tid;
+                replica(*L.P, *L.W, *L.R, *L.cap, L.step0, L.n_steps, L.history, L.fresh, L.rates, L.box_targets, L.outcome);
+                return nullptr;
+            }
+        };
+        pthread_t threads[FP_EMULATED_THREADS];
+        Launch launch[FP_EMULATED_THREADS];
+        pthread_barrier_init(&fp_barrier, nullptr, FP_EMULATED_THREADS);
+        for (int t = 0; t < FP_EMULATED_THREADS; ++t) {
+            launch[t] = Launch{t, &P, &W, &view, &cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets, outcome + O_STRIDE * r};
+            pthread_create(&threads[t], nullptr, Launch::run, &launch[t]);
+        }
+        for (int t = 0; t < FP_EMULATED_THREADS; ++t) pthread_join(threads[t], nullptr);
+        pthread_barrier_destroy(&fp_barrier);
+#else
+        replica(P, W, view, cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets, outcome + O_STRIDE * r);
+#endif
     }
 }
