@@ -5,7 +5,7 @@ Both run the same per-item bodies (flexible.cu, flexible_step.cuh) in the same o
 states agree to the last bit, on the device (marker gpu) and in its host emulation (the kernel compiled with
 -DFP_HOST_EMULATION behind a stub cupy: one thread a block, or four host threads a block meeting at a barrier; the
 blocks a loop), which covers the new code in CI.
-The scenes are test_cpu_flexible's: static friction with Coulomb breaks, attraction, Lees-Edwards crossings,
+The scenes are tests/flexible_scenes.py's: static friction with Coulomb breaks, attraction, Lees-Edwards crossings,
 Verlet rebuilds, the drying protocol's box changes, replicas.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ import pytest
 
 from conftest import require_cuda
 from emulated_cupy import fake_cupy
-from test_cpu_flexible import DRYING, POSITIONS, RATES, SHEARED
+from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED
 
 from fiberpipe.backends import cpu_build
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
@@ -179,7 +179,7 @@ def test_scratch_too_small_is_grown_and_the_chunk_replayed(device, which):
 
 
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):
-    # test_cpu_flexible's runaway overlap, without friction a little stiffer: NumPy stops at step 4
+    # tests/flexible_scenes.py's runaway overlap, without friction a little stiffer: NumPy stops at step 4
     cfg = {**FRICTIONLESS_SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
            "interaction": {"f_rep": 5.5e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}
     sc = load_scene(cfg)

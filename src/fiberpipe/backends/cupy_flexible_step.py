@@ -19,6 +19,8 @@ Importing this module raises ImportError when cupy or a CUDA device is missing (
 """
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from .cpu_flexible import O_BAD, O_STRIDE, STATE_FIELDS, CpuFlexibleBackend
@@ -58,6 +60,8 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         self.capacity = np.array([max(1024, 8 * M), max(64, M), max(4096, 32 * M), 4096], dtype=np.int64)
         """pairs, cells, friction blocks, dense entries of the largest friction group (flexible_step.cu Capacity)"""
         self._device = None
+        self.device_seconds = 0.0
+        """wall time of the kernels (launch to synchronise), for the host share of a step (benchmarks/flexible_gpu.py)"""
         self._allocate()
 
     def _allocate(self) -> None:
@@ -92,7 +96,10 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
                 np.int64(n), np.int32(history), np.int32(fresh),
                 cp.asarray(np.ascontiguousarray(rates, dtype=np.float64)), cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)),
                 outcome)  # fmt: skip
+        t0 = time.perf_counter()
         self._kernels["k_flexible_advance"]((self._replicas,), (THREADS,), args)
+        cp.cuda.Device().synchronize()
+        self.device_seconds += time.perf_counter() - t0
         self._download()
         return cp.asnumpy(outcome)
 

@@ -1,0 +1,94 @@
+"""The whole linked-fiber step on one GPU (backend: cupy, backends/cupy_flexible_step.py): time per step and
+fiber-steps per second for 1 system and R systems in one launch set, the thesis's Ch. 4 scene.
+
+    python3 benchmarks/flexible_gpu.py [--replicas 1,24,96,192] [--phi 0.003,0.012] [--steps 200] [--warm 20]
+                                       [--cpu-steps 20] [--out rows.json]
+
+Scene: config/scenes/flexible_chapter4_nd.yaml (1280 fibers x 5 segments, r_p 75, mu 15, A_N 50; --fibers,
+--mu, --attraction change it) at each volume fraction, sheared, from the random start of seed 1, stepped --warm
+steps before the timed window. The R systems are R copies of that state (the same work as R seeds, and one
+random placement instead of R). Reported per row: us per step (all R systems), fiber-steps per second (R F steps
+/ wall), the kernels' share of the wall time (the rest, the host share: records, transfers, the Python loop) and
+the contacts; with --cpu-steps the compiled CPU engine on one system of the same state, for comparison. The last
+lines are a table (.ci/gpu_flexible.sh prints them).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
+from fiberpipe.models import FLEXIBLE
+from fiberpipe.scene import load_scene
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def scene(phi: float, replicas: int, args, backend: str):
+    return load_scene(str(ROOT / "config" / "scenes" / "flexible_chapter4_nd.yaml"),
+                      overrides={"n_fibers": args.fibers, "volume_fraction": phi, "friction": args.mu, "attraction": args.attraction,
+                                 "replicas": replicas, "t_end": 1.0, "allow_small_box": True, "backend": backend,
+                                 "output": {"every": 0.1, "series_every": args.series_every}})  # fmt: skip
+
+
+def copies(st: FlexibleState, replicas: int) -> FlexibleState:
+    return FlexibleState(**{k: (np.repeat(v[:1], replicas, axis=0) if isinstance(v, np.ndarray) else v) for k, v in vars(st).items()})
+
+
+def time_backend(name: str, sc, st: FlexibleState, steps: int) -> dict:
+    backend = FLEXIBLE.backend(name)(sc, st)
+    start = backend.state.step
+    kernels0 = getattr(backend, "device_seconds", 0.0)
+    w0 = time.perf_counter()
+    backend.advance(start + steps)
+    wall = time.perf_counter() - w0
+    kernels = getattr(backend, "device_seconds", 0.0) - kernels0
+    ev = backend._eval
+    R, F = st.n_replicas, sc.n_fibers
+    return {"backend": name, "replicas": R, "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
+            "fiber_steps_per_s": R * F * steps / wall, "kernel_share": kernels / wall if name == "cupy" else None,
+            "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev]))}  # fmt: skip
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--replicas", default="1,24,96,192")
+    ap.add_argument("--phi", default="0.003,0.012")
+    ap.add_argument("--fibers", type=int, default=1280)
+    ap.add_argument("--mu", type=float, default=15.0)
+    ap.add_argument("--attraction", type=float, default=50.0)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--warm", type=int, default=20)
+    ap.add_argument("--series-every", type=int, default=100, help="steps between records (one device call each)")
+    ap.add_argument("--cpu-steps", type=int, default=0, help="also time the CPU engine on one system (0: skip)")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore")
+    rows = []
+    for phi in (float(x) for x in args.phi.split(",")):
+        one = scene(phi, 1, args, "cupy")
+        warm = FLEXIBLE.backend("cupy")(one, initial_flexible_state(one))
+        warm.advance(args.warm)
+        st = warm.state
+        if args.cpu_steps:
+            rows.append({"phi": phi, **time_backend("cpu", scene(phi, 1, args, "cpu"), st, args.cpu_steps)})
+            print(json.dumps(rows[-1]), flush=True)
+        for R in (int(x) for x in args.replicas.split(",")):
+            rows.append({"phi": phi, **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps)})
+            print(json.dumps(rows[-1]), flush=True)
+    if args.out:
+        Path(args.out).write_text(json.dumps(rows, indent=1))
+    print(f"{'Phi':>6} {'backend':>7} {'R':>4} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
+    for r in rows:
+        share = "-" if r["kernel_share"] is None else f"{100 * r['kernel_share']:.1f}%"
+        print(f"{r['phi']:>6g} {r['backend']:>7} {r['replicas']:>4} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e} {share:>8}"
+              f" {r['contacts']:>9.1f} {r['held']:>7.1f}")
+
+
+if __name__ == "__main__":
+    main()
