@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import importlib
+import sys
 import shutil
 import subprocess
 import tempfile
@@ -72,3 +74,17 @@ def fake_cupy(host_options=()):
     cp.cuda = types.SimpleNamespace(runtime=types.SimpleNamespace(getDeviceCount=lambda: 1),
                                     Device=lambda: types.SimpleNamespace(synchronize=lambda: None))  # fmt: skip
     return cp
+
+
+def emulated_module(monkeypatch, module: str, host_options=()):
+    """``module`` (a GPU backend) imported anew over the stub cupy, as a generator for a fixture to yield from: the
+    module and cupy_backend are dropped from sys.modules before and after, so the real ones are not mixed in."""
+    if shutil.which("nvcc") is None:
+        pytest.skip("nvcc is not available")
+    monkeypatch.setitem(sys.modules, "cupy", fake_cupy(host_options))
+    names = ("fiberpipe.backends.cupy_backend", module)
+    for name in names:
+        sys.modules.pop(name, None)
+    yield importlib.import_module(module)
+    for name in names:
+        sys.modules.pop(name, None)

@@ -1,5 +1,11 @@
 """The linked-fiber scenes of the compiled-engine parity tests (tests/test_cpu_flexible.py, tests/test_gpu_flexible_step.py)
-and the state fields they compare."""
+and the state fields they compare, and the blow-up check both make."""
+import pytest
+
+from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
+from fiberpipe.engine.errors import BlowUp
+from fiberpipe.engine.flexible import initial_flexible_state
+from fiberpipe.scene import load_scene
 
 # the default workflow's chapter-4 fibers (48 x 4 segments, r_p 20, the stretched Eq. 4.4 lengths, mu 15, A_N 50)
 # dried to 1.5 Phi_min in 90 steps, held, rehydrated, then at rest from step 200 (box changes every 8 steps)
@@ -16,3 +22,23 @@ SHEARED = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers":
            "output": {"every": 0.1, "series_every": 10}, "backend": "cpu"}  # fmt: skip
 POSITIONS = ("position", "quaternion", "center_of_mass", "unwrap_shift", "box", "le_offset", "strain")
 RATES = ("velocity_prev", "quaternion_rate_prev", "joint_force")
+# a repulsion far too stiff for dt across a long range (h_nor = 5 b): a runaway overlap within a few steps
+RUNAWAY = {**SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
+           "interaction": {"f_rep": 4e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}  # fmt: skip
+
+
+def same_blow_up_as_numpy(make):
+    """NumPy's BlowUp and that of ``make(scene, state)`` on RUNAWAY: the same message, step (> 2), reason, fibers and
+    replica, the engine left at its last good state; returns (NumPy's backend, the engine, NumPy's, the engine's)."""
+    sc = load_scene(RUNAWAY)
+    st = initial_flexible_state(sc)
+    ref = NumpyFlexibleBackend(sc, st)
+    with pytest.raises(BlowUp) as want:
+        ref.advance(100)
+    eng = make(sc, st)
+    with pytest.raises(BlowUp) as got:
+        eng.advance(100)
+    assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
+    assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
+    assert got.value.last_good.step == got.value.step - 1 == eng.state.step
+    return ref, eng, want.value, got.value

@@ -24,7 +24,7 @@ from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
 from fiberpipe.models import backend_for, resolve
 from fiberpipe.simulation import run
 from fiberpipe.scene import load_scene
-from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED
+from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED, same_blow_up_as_numpy
 from parity import fiber_at_rest_in_its_equilibrium_shape, rel
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
@@ -176,21 +176,8 @@ def test_equilibrium_shape_is_kept_at_rest(cpu):
 
 
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(cpu):
-    # a repulsion far too stiff for dt across a long range (h_nor = 5 b): a runaway overlap within a few steps
-    cfg = {**SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
-           "interaction": {"f_rep": 4e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}
-    sc = load_scene(cfg)
-    st = initial_flexible_state(sc)
-    ref = NumpyFlexibleBackend(sc, st)
-    with pytest.raises(BlowUp) as want:
-        ref.advance(100)
-    eng = cpu(sc, st)
-    with pytest.raises(BlowUp) as got:
-        eng.advance(100)
-    assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
-    assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
-    assert got.value.last_good.step == got.value.step - 1 == eng.state.step
-    compare(want.value.last_good, got.value.last_good)
+    ref, eng, want, got = same_blow_up_as_numpy(cpu)
+    compare(want.last_good, got.last_good)
     compare(ref.state, eng.state)  # both left at the last good state
 
 

@@ -8,7 +8,6 @@ without a GPU.
 from __future__ import annotations
 
 import importlib
-import shutil
 import sys
 from pathlib import Path
 
@@ -17,7 +16,7 @@ import pytest
 
 from parity import fiber_at_rest_in_its_equilibrium_shape
 from conftest import require_cuda
-from emulated_cupy import fake_cupy
+from emulated_cupy import emulated_module
 
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.errors import BlowUp
@@ -37,17 +36,7 @@ def gpu_flexible(request, monkeypatch):
         require_cuda()
         yield importlib.import_module("fiberpipe.backends.cupy_flexible")
         return
-    if shutil.which("nvcc") is None:
-        pytest.skip("nvcc is not available")
-    monkeypatch.setitem(sys.modules, "cupy", fake_cupy())
-    names = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible")
-    for name in names:
-        sys.modules.pop(name, None)
-    module = importlib.import_module("fiberpipe.backends.cupy_flexible")
-    module._KERNELS.clear()
-    yield module
-    for name in names:
-        sys.modules.pop(name, None)
+    yield from emulated_module(monkeypatch, "fiberpipe.backends.cupy_flexible")
 
 
 def test_a_sheared_attracting_frictional_run_follows_numpy(gpu_flexible):

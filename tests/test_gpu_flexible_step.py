@@ -11,26 +11,21 @@ Verlet rebuilds, the drying protocol's box changes, replicas.
 from __future__ import annotations
 
 import importlib
-import shutil
-import sys
 
 import numpy as np
 import pytest
 
 from conftest import require_cuda
-from emulated_cupy import fake_cupy
-from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED
+from emulated_cupy import emulated_module
+from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED, same_blow_up_as_numpy
 
 from fiberpipe.backends import cpu_build
-from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
-from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
 from fiberpipe.scene import load_scene
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 FRICTIONLESS_SHEARED = {**SHEARED, "friction": 0.0}
 SMALL_DRYING = {**DRYING, "n_fibers": 32}
-NAMES = ("fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible_step")
 
 
 EMULATED = {"emulated": ("-O2",), "emulated-4-threads": ("-O2", "-DFP_EMULATED_THREADS=4", "-Xcompiler", "-pthread")}
@@ -51,16 +46,7 @@ def device(request, monkeypatch):
         require_cuda()
         yield importlib.import_module("fiberpipe.backends.cupy_flexible_step")
         return
-    if shutil.which("nvcc") is None:
-        pytest.skip("nvcc is not available")
-    monkeypatch.setitem(sys.modules, "cupy", fake_cupy(host_options=EMULATED[request.param]))
-    for name in NAMES:
-        sys.modules.pop(name, None)
-    module = importlib.import_module("fiberpipe.backends.cupy_flexible_step")
-    module._KERNELS.clear()
-    yield module
-    for name in NAMES:
-        sys.modules.pop(name, None)
+    yield from emulated_module(monkeypatch, "fiberpipe.backends.cupy_flexible_step", EMULATED[request.param])
 
 
 def cpu_backend():
@@ -179,17 +165,5 @@ def test_scratch_too_small_is_grown_and_the_chunk_replayed(device, which):
 
 
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):
-    # tests/flexible_scenes.py's runaway overlap, without friction a little stiffer: NumPy stops at step 4
-    cfg = {**FRICTIONLESS_SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
-           "interaction": {"f_rep": 5.5e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}
-    sc = load_scene(cfg)
-    st = initial_flexible_state(sc)
-    ref = NumpyFlexibleBackend(sc, st)
-    with pytest.raises(BlowUp) as want:
-        ref.advance(100)
-    dev = device.DeviceStepFlexibleBackend(sc, st)
-    with pytest.raises(BlowUp) as got:
-        dev.advance(100)
-    assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
-    assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
-    assert got.value.last_good.step == got.value.step - 1 == dev.state.step
+    got = same_blow_up_as_numpy(device.DeviceStepFlexibleBackend)[3]
+    same_states(same_blow_up_as_numpy(cpu_backend())[3].last_good, got.last_good)  # the CPU engine's, bit for bit

@@ -69,6 +69,16 @@ def load_module(dtype, extra=()):
     return _MODULES[key]
 
 
+def float64_kernels(main: str, names: tuple[str, ...]) -> dict:
+    """The extern "C" kernels ``names`` of ``main`` (flexible.cu, flexible_step.cu), float64 without fused multiply-add
+    (cached per process)."""
+    key = (main, tuple(names))
+    if key not in _MODULES:
+        mod = cp.RawModule(code=kernel_source(main), options=compile_options(np.float64))
+        _MODULES[key] = {name: mod.get_function(name) for name in names}
+    return _MODULES[key]
+
+
 def _i32(x):
     return np.int32(x)
 

@@ -35,22 +35,18 @@ from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState, Friction
 from ..engine.friction import drop_joint_duplicates, static_friction
 from ..physics import flexible as fx
 from ..physics.resistance import transversely_isotropic
-from .cupy_backend import cp
-from .kernel_source import FLEXIBLE_KERNELS, compile_options, kernel_source
+from .cupy_backend import cp, float64_kernels
+from .kernel_source import FLEXIBLE_KERNELS
 from .numpy_flexible import NumpyFlexibleBackend
 
 # per-pair record of k_pairs (keep in sync with kernels/flexible.cu)
 PAIR_F, PAIR_TI, PAIR_TJ, PAIR_H, PAIR_G, PAIR_U, PAIR_T, PAIR_N, PAIR_S, PAIR_CZ, PAIR_STRIDE = 0, 3, 6, 9, 10, 11, 12, 13, 16, 19, 20
 BLOCK = 128
-_KERNELS: dict = {}
 
 
 def load_kernels() -> dict:
     """The compiled kernels of flexible.cu (float64, no fused multiply-add; cached per process)."""
-    if not _KERNELS:
-        mod = cp.RawModule(code=kernel_source("flexible.cu"), options=compile_options(np.float64))
-        _KERNELS.update({name: mod.get_function(name) for name in FLEXIBLE_KERNELS})
-    return _KERNELS
+    return float64_kernels("flexible.cu", FLEXIBLE_KERNELS)
 
 
 @dataclass

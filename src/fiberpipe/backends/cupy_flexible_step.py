@@ -24,21 +24,17 @@ import time
 import numpy as np
 
 from .cpu_flexible import O_BAD, O_STRIDE, STATE_FIELDS, CpuFlexibleBackend
-from .cupy_backend import cp
-from .kernel_source import FLEXIBLE_STEP_KERNELS, compile_options, kernel_source
+from .cupy_backend import cp, float64_kernels
+from .kernel_source import FLEXIBLE_STEP_KERNELS
 
 BAD_CAPACITY = 3  # flexible_step.cuh Bad
 THREADS = 128
 """Threads of a replica's block."""
-_KERNELS: dict = {}
 
 
 def load_step_kernels() -> dict:
     """The compiled kernels of flexible_step.cu (float64, no fused multiply-add; cached per process)."""
-    if not _KERNELS:
-        mod = cp.RawModule(code=kernel_source("flexible_step.cu"), options=compile_options(np.float64))
-        _KERNELS.update({name: mod.get_function(name) for name in FLEXIBLE_STEP_KERNELS})
-    return _KERNELS
+    return float64_kernels("flexible_step.cu", FLEXIBLE_STEP_KERNELS)
 
 
 def _address(a) -> int:
