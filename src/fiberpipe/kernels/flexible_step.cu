@@ -174,21 +174,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     // (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
     FrictionWork S = W.fr;
     FP_ONE_THREAD {
-        for (int k = 0; k < 9; ++k) R.vir[k] = 0.0;
-        R8 min_gap = positive_infinity();
-        long long worst = -1, contacts = 0;
-        for (long long k = 0; k < np_; ++k) {
-            const R8* o = W.pairs + PAIR_STRIDE * k;
-            for (int x = 0; x < 3; ++x)
-                for (int y = 0; y < 3; ++y) R.vir[3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
-            const R8 h = o[PAIR_H];
-            if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;
-            contacts += h < P.h_nor;
-        }
-        R.info[I_MIN_GAP] = min_gap;
-        R.info[I_WORST_I] = worst >= 0 ? (R8)W.pi[worst] : -1.0;
-        R.info[I_WORST_J] = worst >= 0 ? (R8)W.pj[worst] : -1.0;
-        R.info[I_CONTACTS] = (R8)contacts;
+        pair_summary(P, W.pairs, np_, W.pi, W.pj, R.vir, R.info);
         if (!friction_setup(P, S, W.pairs, W.pi, W.pj, np_, W.p, shear, Lz)) W.ictl[C_BAD] = BAD_CAPACITY;
         W.ictl[C_CONTACTS] = S.C;
         W.ictl[C_HELD] = W.ictl[C_PASSES] = 0;
@@ -223,15 +209,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     joint_velocity_item(n, P.N, W.p, R.Xn, u0, w0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
     FP_ONE_THREAD {
         if (C) friction_virial(S, W.pairs, R.vir);
-        R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // + joint_virial: sum (r_k - r_(k-1)) X_k
-        for (long long f = 0; f < F; ++f)
-            for (long long k = 0; k < J; ++k) {
-                const V d = fp::scale(P.l, fp::add(ld(W.p, f * P.N + k), ld(W.p, f * P.N + k + 1)));
-                const V x = ld(R.Xn, f * J + k);
-                for (int a = 0; a < 3; ++a)
-                    for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
-            }
-        for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + jv[k];
+        add_joint_virial(P, W.p, R.Xn, R.vir);
         R.info[I_CANDIDATES] = (R8)C;
         R.info[I_HELD] = (R8)W.ictl[C_HELD];
         R.info[I_PASSES] = (R8)W.ictl[C_PASSES];

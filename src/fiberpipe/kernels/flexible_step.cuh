@@ -10,6 +10,7 @@
 //   rebuild_due       engine/neighbours.VerletList.needs_rebuild from the largest end-point drift
 //   CellGrid          the LE-aware cell list of VerletList.build: cells of side >= reach, the cells to search
 //   listed_pair       the list's criterion: centre-line gap below contact_gap + skin
+//   pair_summary      the pair virial in pair order, np.argmin of the gaps, the contacts; add_joint_virial
 //   segment_finite    the NaN part of NumpyFlexibleBackend._check
 //
 // Everything is FP_HD over raw pointers, so that one text is compiled by g++ (the CPU engine) and by NVRTC / nvcc
@@ -293,6 +294,39 @@ FP_HD bool listed_pair(const Params& P, const R8* wrapped, const R8* p, long lon
     const V s = fp::minimum_image(fp::sub(ld(wrapped, j), ld(wrapped, i)), box[0], box[1], box[2], off);
     if (fp::dot(s, s) >= reach * reach) return false;
     return fp::segment_contact(s, ld(p, i), ld(p, j), P.l).g < gap;
+}
+
+// vir = stress.pair_virial of the np_ pair records (each component summed in pair order); the info row's np.argmin
+// of their gaps (the pair, -1 for none) and contacts (h < h_nor)
+FP_HD void pair_summary(const Params& P, const R8* rec, long long np_, const long long* pi, const long long* pj, R8* vir, R8* info) {
+    for (int k = 0; k < 9; ++k) vir[k] = 0.0;
+    R8 min_gap = positive_infinity();
+    long long worst = -1, contacts = 0;
+    for (long long k = 0; k < np_; ++k) {
+        const R8* o = rec + PAIR_STRIDE * k;
+        for (int x = 0; x < 3; ++x)
+            for (int y = 0; y < 3; ++y) vir[3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
+        const R8 h = o[PAIR_H];
+        if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;  // np.argmin
+        contacts += h < P.h_nor;
+    }
+    info[I_MIN_GAP] = min_gap;
+    info[I_WORST_I] = worst >= 0 ? (R8)pi[worst] : -1.0;
+    info[I_WORST_J] = worst >= 0 ? (R8)pj[worst] : -1.0;
+    info[I_CONTACTS] = (R8)contacts;
+}
+
+// vir += joint_virial: sum (r_k - r_(k-1)) X_k over the joints (axes p, joint forces X), summed on its own first
+FP_HD void add_joint_virial(const Params& P, const R8* p, const R8* X, R8* vir) {
+    R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
+    for (long long f = 0; f < P.F; ++f)
+        for (long long k = 0; k < P.J; ++k) {
+            const V d = fp::scale(P.l, fp::add(ld(p, f * P.N + k), ld(p, f * P.N + k + 1)));
+            const V x = ld(X, f * P.J + k);
+            for (int a = 0; a < 3; ++a)
+                for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
+        }
+    for (int k = 0; k < 9; ++k) vir[k] = vir[k] + jv[k];
 }
 
 FP_HD bool adjacent(const Params& P, long long i, long long j) { return j == i + 1 && i / P.N == j / P.N; }

@@ -168,9 +168,6 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         std::memset(R.fn, 0, sizeof(R8) * 3 * M);
         std::fill(W.tn.begin(), W.tn.end(), 0.0);
     }
-    for (int k = 0; k < 9; ++k) R.vir[k] = 0.0;
-    R8 min_gap = INFINITY;
-    long long worst = -1, contacts = 0;
     const R8* rec = nullptr;
     if (np_) {
         W.pairs.resize((size_t)PAIR_STRIDE * np_);
@@ -183,15 +180,8 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
             k_gather(nf * N, np_, W.ptr.data() + s0, W.entry.data(), W.pairs.data(), R.fn + 3 * s0, W.tn.data() + 3 * s0);
         });
         rec = W.pairs.data();
-        for (long long k = 0; k < np_; ++k) {  // stress.pair_virial: each component summed in pair order
-            const R8* o = rec + PAIR_STRIDE * k;
-            for (int x = 0; x < 3; ++x)
-                for (int y = 0; y < 3; ++y) R.vir[3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
-            const R8 h = o[PAIR_H];
-            if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;  // np.argmin
-            contacts += h < P.h_nor;
-        }
     }
+    pair_summary(P, rec, np_, W.pi.data(), W.pj.data(), R.vir, R.info);
     over_range(W, F, [&](long long f0, long long nf) {
         const long long s0 = f0 * N, j0 = f0 * J;
         k_joints(nf, N, W.frame.data() + 9 * s0, P.r_eq, P.k_b, P.k_t, R.Y + 3 * j0, R.theta + j0, R.phi + j0);
@@ -248,19 +238,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         k_joint_velocity(nf * N, N, W.p.data() + s0, R.Xn + 3 * f0 * J, W.u0.data() + s0, W.w0.data() + s0, P.c0, P.tm_perp, P.tm_diff,
                          P.rm_perp, P.rm_diff, R.u + s0, R.w + s0);
     });
-    R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};  // joint_virial: sum (r_k - r_(k-1)) X_k
-    for (int f = 0; f < F; ++f)
-        for (int k = 0; k < J; ++k) {
-            const V d = fp::scale(P.l, fp::add(ld(W.p.data(), (long long)f * N + k), ld(W.p.data(), (long long)f * N + k + 1)));
-            const V x = ld(R.Xn, (long long)f * J + k);
-            for (int a = 0; a < 3; ++a)
-                for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
-        }
-    for (int k = 0; k < 9; ++k) R.vir[k] = R.vir[k] + jv[k];
-    R.info[I_MIN_GAP] = min_gap;
-    R.info[I_WORST_I] = worst >= 0 ? (R8)W.pi[worst] : -1.0;
-    R.info[I_WORST_J] = worst >= 0 ? (R8)W.pj[worst] : -1.0;
-    R.info[I_CONTACTS] = (R8)contacts;
+    add_joint_virial(P, W.p.data(), R.Xn, R.vir);
     R.info[I_CANDIDATES] = (R8)C;
     R.info[I_HELD] = (R8)held;
     R.info[I_PASSES] = (R8)passes;
