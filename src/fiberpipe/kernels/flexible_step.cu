@@ -56,7 +56,7 @@ enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR +
 
 // one replica's scratch, carved from its slices of the real and integer scratch (sizes: layout())
 struct DeviceWork {
-    R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *ctl;
+    R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *parts, *ctl;
     long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *ictl;
     FrictionWork fr;  // contacts: as many as pairs
 };
@@ -76,7 +76,7 @@ FP_HD void carve(const Params& P, const Capacity& cap, R8* rb, long long* ib, De
     v.frame = R_(9 * M), v.p = R_(3 * M), v.pnew = R_(3 * M), v.tn = R_(3 * M), v.a = R_(3 * M), v.b = R_(3 * M);
     v.a1 = R_(3 * M), v.b1 = R_(3 * M), v.u0 = R_(3 * M), v.w0 = R_(3 * M), v.tf = R_(3 * M);
     v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * cap.pairs);
-    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.ctl = R_(CR_CONTROL);
+    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(PART_STRIDE * SUM_CHUNKS), v.ctl = R_(CR_CONTROL);
     v.pi = I_(cap.pairs), v.pj = I_(cap.pairs), v.ptr = I_(M + 1), v.entry = I_(2 * cap.pairs), v.cell_start = I_(cap.cells + 1);
     v.cell_fill = I_(cap.cells), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.ictl = I_(C_CONTROL);
     v.fr = FrictionWork{};
@@ -172,9 +172,11 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
     // one thread: stress.pair_virial in pair order, np.argmin of the gaps, the contacts; the friction contacts
     // (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) pair_summary_chunk(P, W.pairs, np_, c, W.parts + PART_STRIDE * c);
+    FP_SYNC();
     FrictionWork S = W.fr;
     FP_ONE_THREAD {
-        pair_summary(P, W.pairs, np_, W.pi, W.pj, R.vir, R.info);
+        pair_summary_combine(W.parts, W.pi, W.pj, R.vir, R.info);
         if (!friction_setup(P, S, W.pairs, W.pi, W.pj, np_, W.p, shear, Lz)) W.ictl[C_BAD] = BAD_CAPACITY;
         W.ictl[C_CONTACTS] = S.C;
         W.ictl[C_HELD] = W.ictl[C_PASSES] = 0;
@@ -207,9 +209,11 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     }
     FP_BLOCK_ITEMS(n, M)
     joint_velocity_item(n, P.N, W.p, R.Xn, u0, w0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) joint_virial_chunk(P, W.p, R.Xn, c, W.parts + PART_STRIDE * c);
+    FP_SYNC();
     FP_ONE_THREAD {
         if (C) friction_virial(S, W.pairs, R.vir);
-        add_joint_virial(P, W.p, R.Xn, R.vir);
+        add_joint_virial(W.parts, R.vir);
         R.info[I_CANDIDATES] = (R8)C;
         R.info[I_HELD] = (R8)W.ictl[C_HELD];
         R.info[I_PASSES] = (R8)W.ictl[C_PASSES];
@@ -266,6 +270,7 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Cap
         const int change = (int)W.ictl[C_CHANGE];
         if (change == BOX_SHRINK) FP_BLOCK_ITEMS(f, F) shrink_fiber(P, R, f, W.ctl + CR_FACTOR, W.pnew, W.fiber + 6 * N * f);
         FP_BLOCK_ITEMS(e, 3 * M) W.p[e] = W.pnew[e];  // the list is built on the new axes
+        FP_BLOCK_ITEMS(c, SUM_CHUNKS) W.parts[c] = max_drift2(W.drift, chunk_start(2 * M, c), chunk_start(2 * M, c + 1));
         FP_SYNC();
         FP_ONE_THREAD {
             if (change == BOX_SHRINK) *R.off *= W.ctl[CR_FACTOR];
@@ -274,11 +279,9 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Cap
             bool rebuild = false;
             if (P.needs_pairs) {
                 rebuild = change != BOX_NONE || next_rate != W.ctl[CR_SHEAR] || !W.ictl[C_BUILT];
-                if (!rebuild) {
-                    R8 m = -1.0;
-                    for (long long e = 0; e < 2 * M; ++e) m = fp::np_max(m, fp::dot_np(ld(W.drift, e), ld(W.drift, e)));
-                    rebuild = rebuild_due(P, sqrt(m), next_rate, W.ctl[CR_ELAPSED]);
-                }
+                R8 m = -1.0;  // the chunks' largest drifts (below)
+                for (int c = 0; c < SUM_CHUNKS; ++c) m = W.parts[c] > m ? W.parts[c] : m;
+                rebuild = rebuild || rebuild_due(P, sqrt(m), next_rate, W.ctl[CR_ELAPSED]);
             }
             W.ictl[C_REBUILD] = rebuild;
             W.ctl[CR_SHEAR] = next_rate;

@@ -10,7 +10,8 @@
 //   rebuild_due       engine/neighbours.VerletList.needs_rebuild from the largest end-point drift
 //   CellGrid          the LE-aware cell list of VerletList.build: cells of side >= reach, the cells to search
 //   listed_pair       the list's criterion: centre-line gap below contact_gap + skin
-//   pair_summary      the pair virial in pair order, np.argmin of the gaps, the contacts; add_joint_virial
+//   pair_summary_*    the pair virial, np.argmin of the gaps, the contacts; joint_virial_chunk, max_drift2: reductions
+//                     in a fixed order of SUM_CHUNKS chunks, the same bits however many threads share them
 //   segment_finite    the NaN part of NumpyFlexibleBackend._check
 //
 // Everything is FP_HD over raw pointers, so that one text is compiled by g++ (the CPU engine) and by NVRTC / nvcc
@@ -296,19 +297,40 @@ FP_HD bool listed_pair(const Params& P, const R8* wrapped, const R8* p, long lon
     return fp::segment_contact(s, ld(p, i), ld(p, j), P.l).g < gap;
 }
 
-// vir = stress.pair_virial of the np_ pair records (each component summed in pair order); the info row's np.argmin
-// of their gaps (the pair, -1 for none) and contacts (h < h_nor)
-FP_HD void pair_summary(const Params& P, const R8* rec, long long np_, const long long* pi, const long long* pj, R8* vir, R8* info) {
+// ---- fixed-order reductions: SUM_CHUNKS chunks of the items, each reduced in item order, then the chunks in order,
+// whatever the number of threads (the device reduces the chunks side by side), so both engines get the same bits
+constexpr int SUM_CHUNKS = 64;
+enum Part { PART_VIR = 0, PART_MIN_GAP = 9, PART_WORST, PART_CONTACTS, PART_STRIDE };
+FP_HD long long chunk_start(long long n, long long c) { return n * c / SUM_CHUNKS; }
+
+// chunk c of the np_ pair records: stress.pair_virial, np.argmin of the gaps (the first NaN, else the first least),
+// the contacts (h < h_nor), into part (PART_STRIDE)
+FP_HD void pair_summary_chunk(const Params& P, const R8* rec, long long np_, long long c, R8* part) {
+    for (int k = 0; k < 9; ++k) part[PART_VIR + k] = 0.0;
+    R8 min_gap = positive_infinity();
+    long long worst = -1, contacts = 0;
+    for (long long k = chunk_start(np_, c); k < chunk_start(np_, c + 1); ++k) {
+        const R8* o = rec + PAIR_STRIDE * k;
+        for (int x = 0; x < 3; ++x)
+            for (int y = 0; y < 3; ++y) part[PART_VIR + 3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
+        const R8 h = o[PAIR_H];
+        if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;
+        contacts += h < P.h_nor;
+    }
+    part[PART_MIN_GAP] = min_gap, part[PART_WORST] = (R8)worst, part[PART_CONTACTS] = (R8)contacts;
+}
+
+// the chunks combined: vir (from zero) and the info row's gap, worst pair (-1 for none) and contacts
+FP_HD void pair_summary_combine(const R8* parts, const long long* pi, const long long* pj, R8* vir, R8* info) {
     for (int k = 0; k < 9; ++k) vir[k] = 0.0;
     R8 min_gap = positive_infinity();
     long long worst = -1, contacts = 0;
-    for (long long k = 0; k < np_; ++k) {
-        const R8* o = rec + PAIR_STRIDE * k;
-        for (int x = 0; x < 3; ++x)
-            for (int y = 0; y < 3; ++y) vir[3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
-        const R8 h = o[PAIR_H];
-        if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;  // np.argmin
-        contacts += h < P.h_nor;
+    for (int c = 0; c < SUM_CHUNKS; ++c) {
+        const R8* part = parts + PART_STRIDE * c;
+        for (int k = 0; k < 9; ++k) vir[k] += part[PART_VIR + k];
+        const R8 h = part[PART_MIN_GAP];
+        if (part[PART_WORST] >= 0 && (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h)))) min_gap = h, worst = (long long)part[PART_WORST];
+        contacts += (long long)part[PART_CONTACTS];
     }
     info[I_MIN_GAP] = min_gap;
     info[I_WORST_I] = worst >= 0 ? (R8)pi[worst] : -1.0;
@@ -316,17 +338,35 @@ FP_HD void pair_summary(const Params& P, const R8* rec, long long np_, const lon
     info[I_CONTACTS] = (R8)contacts;
 }
 
-// vir += joint_virial: sum (r_k - r_(k-1)) X_k over the joints (axes p, joint forces X), summed on its own first
-FP_HD void add_joint_virial(const Params& P, const R8* p, const R8* X, R8* vir) {
+// chunk c of joint_virial: sum (r_k - r_(k-1)) X_k over the joints (axes p, joint forces X), into part (9)
+FP_HD void joint_virial_chunk(const Params& P, const R8* p, const R8* X, long long c, R8* part) {
+    for (int k = 0; k < 9; ++k) part[k] = 0.0;
+    const long long joints = (long long)P.F * P.J;
+    for (long long g = chunk_start(joints, c); g < chunk_start(joints, c + 1); ++g) {
+        const long long f = g / P.J, k = g % P.J;
+        const V d = fp::scale(P.l, fp::add(ld(p, f * P.N + k), ld(p, f * P.N + k + 1)));
+        const V x = ld(X, g);
+        for (int a = 0; a < 3; ++a)
+            for (int b = 0; b < 3; ++b) part[3 * a + b] += comp(d, a) * comp(x, b);
+    }
+}
+
+// vir += the joint virial of the chunks (PART_STRIDE apart), summed on its own first
+FP_HD void add_joint_virial(const R8* parts, R8* vir) {
     R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (long long f = 0; f < P.F; ++f)
-        for (long long k = 0; k < P.J; ++k) {
-            const V d = fp::scale(P.l, fp::add(ld(p, f * P.N + k), ld(p, f * P.N + k + 1)));
-            const V x = ld(X, f * P.J + k);
-            for (int a = 0; a < 3; ++a)
-                for (int b = 0; b < 3; ++b) jv[3 * a + b] += comp(d, a) * comp(x, b);
-        }
+    for (int c = 0; c < SUM_CHUNKS; ++c)
+        for (int k = 0; k < 9; ++k) jv[k] += parts[PART_STRIDE * c + k];
     for (int k = 0; k < 9; ++k) vir[k] = vir[k] + jv[k];
+}
+
+// the largest squared end-point drift of end points [lo, hi) (-1 for none; NaN ignored, as std::max)
+FP_HD R8 max_drift2(const R8* drift, long long lo, long long hi) {
+    R8 m = -1.0;
+    for (long long e = lo; e < hi; ++e) {
+        const R8 d2 = fp::dot_np(ld(drift, e), ld(drift, e));
+        m = d2 > m ? d2 : m;
+    }
+    return m;
 }
 
 FP_HD bool adjacent(const Params& P, long long i, long long j) { return j == i + 1 && i / P.N == j / P.N; }

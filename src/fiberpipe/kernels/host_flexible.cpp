@@ -53,6 +53,7 @@ struct Work {
     std::vector<R8> wrapped;
     // evaluation scratch
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
+    std::vector<R8> parts = std::vector<R8>(PART_STRIDE * SUM_CHUNKS);  // the chunks of the fixed-order reductions
     // static friction (friction.cuh) over storage grown on demand
     FrictionWork fr{};
     std::vector<R8> fr_real, fr_dense;
@@ -151,8 +152,7 @@ void build_list(const Params& P, Work& W, const Rep& R) {
 // VerletList.needs_rebuild
 bool needs_rebuild(const Params& P, const Work& W, R8 shear) {
     if (!W.built) return true;
-    R8 m = -1.0;
-    for (size_t e = 0; e < W.drift.size() / 3; ++e) m = std::max(m, fp::dot_np(ld(W.drift.data(), e), ld(W.drift.data(), e)));
+    const R8 m = max_drift2(W.drift.data(), 0, (long long)W.drift.size() / 3);
     return rebuild_due(P, W.drift.empty() ? 0.0 : sqrt(m), shear, W.elapsed);
 }
 
@@ -181,7 +181,8 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         });
         rec = W.pairs.data();
     }
-    pair_summary(P, rec, np_, W.pi.data(), W.pj.data(), R.vir, R.info);
+    for (int c = 0; c < SUM_CHUNKS; ++c) pair_summary_chunk(P, rec, np_, c, W.parts.data() + PART_STRIDE * c);
+    pair_summary_combine(W.parts.data(), W.pi.data(), W.pj.data(), R.vir, R.info);
     over_range(W, F, [&](long long f0, long long nf) {
         const long long s0 = f0 * N, j0 = f0 * J;
         k_joints(nf, N, W.frame.data() + 9 * s0, P.r_eq, P.k_b, P.k_t, R.Y + 3 * j0, R.theta + j0, R.phi + j0);
@@ -238,7 +239,8 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         k_joint_velocity(nf * N, N, W.p.data() + s0, R.Xn + 3 * f0 * J, W.u0.data() + s0, W.w0.data() + s0, P.c0, P.tm_perp, P.tm_diff,
                          P.rm_perp, P.rm_diff, R.u + s0, R.w + s0);
     });
-    add_joint_virial(P, W.p.data(), R.Xn, R.vir);
+    for (int c = 0; c < SUM_CHUNKS; ++c) joint_virial_chunk(P, W.p.data(), R.Xn, c, W.parts.data() + PART_STRIDE * c);
+    add_joint_virial(W.parts.data(), R.vir);
     R.info[I_CANDIDATES] = (R8)C;
     R.info[I_HELD] = (R8)held;
     R.info[I_PASSES] = (R8)passes;
