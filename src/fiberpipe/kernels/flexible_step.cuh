@@ -359,7 +359,7 @@ FP_HD void add_joint_virial(const R8* parts, R8* vir) {
     for (int k = 0; k < 9; ++k) vir[k] = vir[k] + jv[k];
 }
 
-// the largest squared end-point drift of end points [lo, hi) (-1 for none; NaN ignored, as std::max)
+// the largest squared end-point drift of end points [lo, hi) (-1 for none; a NaN is passed over)
 FP_HD R8 max_drift2(const R8* drift, long long lo, long long hi) {
     R8 m = -1.0;
     for (long long e = lo; e < hi; ++e) {
