@@ -57,7 +57,7 @@ enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR +
 // one replica's scratch, carved from its slices of the real and integer scratch (sizes: layout())
 struct DeviceWork {
     R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *parts, *ctl;
-    long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *ictl;
+    long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *chunk, *ictl;
     FrictionWork fr;  // contacts: as many as pairs
 };
 
@@ -78,7 +78,8 @@ FP_HD void carve(const Params& P, const Capacity& cap, R8* rb, long long* ib, De
     v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * cap.pairs);
     v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(PART_STRIDE * SUM_CHUNKS), v.ctl = R_(CR_CONTROL);
     v.pi = I_(cap.pairs), v.pj = I_(cap.pairs), v.ptr = I_(M + 1), v.entry = I_(2 * cap.pairs), v.cell_start = I_(cap.cells + 1);
-    v.cell_fill = I_(cap.cells), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.ictl = I_(C_CONTROL);
+    v.cell_fill = I_(cap.cells), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.chunk = I_(SUM_CHUNKS + 1);
+    v.ictl = I_(C_CONTROL);
     v.fr = FrictionWork{};
     v.fr.contact_cap = cap.pairs, v.fr.block_cap = cap.blocks, v.fr.dense_cap = cap.dense;
     long long fs[2];
@@ -172,12 +173,22 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
     // one thread: stress.pair_virial in pair order, np.argmin of the gaps, the contacts; the friction contacts
     // (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
-    FP_BLOCK_ITEMS(c, SUM_CHUNKS) pair_summary_chunk(P, W.pairs, np_, c, W.parts + PART_STRIDE * c);
-    FP_SYNC();
     FrictionWork S = W.fr;
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) {  // the reductions and the friction candidates in chunks
+        pair_summary_chunk(P, W.pairs, np_, c, W.parts + PART_STRIDE * c);
+        W.chunk[c + 1] = friction_candidates(P, W.pairs, chunk_start(np_, c), chunk_start(np_, c + 1), nullptr);
+    }
+    FP_SYNC();
+    FP_ONE_THREAD {
+        W.chunk[0] = 0;
+        for (int c = 0; c < SUM_CHUNKS; ++c) W.chunk[c + 1] += W.chunk[c];
+    }
+    FP_SYNC();
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) friction_candidates(P, W.pairs, chunk_start(np_, c), chunk_start(np_, c + 1), S.k + W.chunk[c]);
+    FP_SYNC();
     FP_ONE_THREAD {
         pair_summary_combine(W.parts, W.pi, W.pj, R.vir, R.info);
-        if (!friction_setup(P, S, W.pairs, W.pi, W.pj, np_, W.p, shear, Lz)) W.ictl[C_BAD] = BAD_CAPACITY;
+        if (!friction_setup(P, S, W.chunk[SUM_CHUNKS], W.pairs, W.pi, W.pj, W.p, shear, Lz)) W.ictl[C_BAD] = BAD_CAPACITY;
         W.ictl[C_CONTACTS] = S.C;
         W.ictl[C_HELD] = W.ictl[C_PASSES] = 0;
     }

@@ -2,7 +2,7 @@
 // shared by the CPU engine (host_flexible.cpp) and the device step (flexible_step.cu), so both make the same
 // contact, Coulomb and group decisions with the same sums.
 //
-//   friction_setup   the candidates (pairs with h < h_fric), the joint rule (drop_joint_duplicates, JOINT_TIE), the
+//   friction_setup   of the candidates (friction_candidates: pairs with h < h_fric), the joint rule (drop_joint_duplicates, JOINT_TIE), the
 //                    contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity) and the
 //                    2 x 2 blocks of E^T B E in FrictionSystem's np.add.at order
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity)
@@ -174,20 +174,26 @@ FP_HD long long find_pair(const long long* pi, const long long* pj, const long l
     return lo < n && pi[cand[lo]] == i && pj[cand[lo]] == j ? lo : -1;
 }
 
-// The contacts of an evaluation: candidates of the np_ listed pairs (records rec, segments pi < pj sorted by (i, j))
-// with h < h_fric after the joint rule, their geometry and the blocks of E^T B E. p: the axes; shear, Lz: the LE
-// image velocity. False if a capacity is exceeded.
-FP_HD bool friction_setup(const Params& P, FrictionWork& S, const R8* rec, const long long* pi, const long long* pj, long long np_,
+// The friction candidates among the pairs [lo, hi) (records rec): those with h < h_fric when mu > 0, counted and,
+// where out is given, written from out on in pair order (the device makes the list in chunks side by side)
+FP_HD long long friction_candidates(const Params& P, const R8* rec, long long lo, long long hi, long long* out) {
+    long long n = 0;
+    if (P.mu > 0.0)
+        for (long long k = lo; k < hi; ++k)
+            if (rec[PAIR_STRIDE * k + PAIR_H] < P.h_fric) {
+                if (out) out[n] = k;
+                ++n;
+            }
+    return n;
+}
+
+// The contacts of an evaluation from the C0 candidates in S.k (friction_candidates of the listed pairs: records rec,
+// segments pi < pj sorted by (i, j)): the joint rule, their geometry and the blocks of E^T B E. p: the axes; shear,
+// Lz: the LE image velocity. False if the blocks exceed their capacity (the contacts fit: contact_cap >= pairs).
+FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const R8* rec, const long long* pi, const long long* pj,
                           const R8* p, R8 shear, R8 Lz) {
     const long long M = P.M, N = P.N;
-    long long C0 = 0;
     S.C = S.B = 0;
-    if (!np_ || P.mu <= 0.0) return true;
-    for (long long k = 0; k < np_; ++k)
-        if (rec[PAIR_STRIDE * k + PAIR_H] < P.h_fric) {
-            if (C0 >= S.contact_cap) return false;
-            S.k[C0++] = k;
-        }
     // drop_joint_duplicates: a segment ``own`` touching both x and x + 1 of one fiber keeps the upper contact when
     // the gaps tie within JOINT_TIE, else the closer (every such couple decided on its own, in any order)
     for (long long c = 0; c < C0; ++c) S.active[c] = 1;

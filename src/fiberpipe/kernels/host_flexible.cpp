@@ -193,7 +193,8 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
     // static friction on the candidates with h < h_fric, after the joint rule (friction.cuh)
     FrictionWork& S = W.fr;
     size_friction(W, M, std::max(np_, 1LL), 16 * std::max(np_, 1LL), 4096);
-    while (!friction_setup(P, S, rec, W.pi.data(), W.pj.data(), np_, W.p.data(), shear, Lz))
+    const long long C0 = friction_candidates(P, rec, 0, np_, S.k);
+    while (!friction_setup(P, S, C0, rec, W.pi.data(), W.pj.data(), W.p.data(), shear, Lz))
         size_friction(W, M, S.contact_cap, 2 * S.block_cap, S.dense_cap);
     const long long C = S.C;
     std::vector<long long> touched;  // the fibers of the contacts' segments
