@@ -9,7 +9,7 @@
 //             prefix sum, the partners written in ascending j (the CPU engine's sorted (i, j) order, adjacent
 //             segments left out), the per-segment incidence lists of k_gather
 //   evaluate  frames -> pairs -> gather -> joints -> rates -> static friction -> joint solve -> velocities; the
-//             virial and the contact counters summed by one thread in pair order (the CPU engine's sums)
+//             virials, argmin, contact counters and friction candidates in flexible_step.cuh's fixed chunks
 //   friction  friction.cuh by one thread of the block: candidates, joint rule, connected groups, each group solved
 //             densely, the Coulomb passes, the loads; the other threads wait (the per-segment parts around it, the
 //             velocities of the joint forces and of the loads, are the block's)
@@ -171,8 +171,8 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     FP_SYNC();
     FP_BLOCK_ITEMS(n, M)
     rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
-    // one thread: stress.pair_virial in pair order, np.argmin of the gaps, the contacts; the friction contacts
-    // (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
+    // the pair virial, np.argmin of the gaps, the contacts and the friction candidates in chunks; then one thread: the
+    // friction contacts (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
     FrictionWork S = W.fr;
     FP_BLOCK_ITEMS(c, SUM_CHUNKS) {  // the reductions and the friction candidates in chunks
         pair_summary_chunk(P, W.pairs, np_, c, W.parts + PART_STRIDE * c);

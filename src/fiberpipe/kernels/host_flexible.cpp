@@ -1,18 +1,21 @@
 // The CPU engine of the linked-fiber model (backends/cpu_flexible.py): the per-segment bodies of flexible.cu (over
-// physics.cuh) compiled for the host with g++, driven by a C++ step loop that advances many steps per call, with
-// the parts the GPU backend keeps on the host written here in the NumPy backend's operation order:
+// physics.cuh), the step's pieces of flexible_step.cuh and the friction solve of friction.cuh, compiled for the host
+// with g++ and driven by a C++ step loop that advances many steps per call, in the NumPy backend's operation order:
 //
 //   list      Verlet pairs of segments with a centre-line gap below contact_gap + skin (engine/neighbours.py's
 //             VerletList: the same pairs, sorted by (i, j), and its end-point drift rebuild rule), from an
 //             LE-aware cell list;
 //   evaluate  FlexibleModel.evaluate (engine/flexible.py): k_frames, k_pairs + k_gather (np.bincount's order),
-//             k_joints, k_rates; static friction (engine/friction.py: joint rule, FrictionSystem, Coulomb passes
-//             with one break per connected group); k_joint_solve; the final velocities; the virial in pair order;
-//   step      NumpyFlexibleBackend._step: AB2 of centres of mass (mean segment velocity) and quaternions,
-//             Lees-Edwards offset and wrap (history shifted on a z re-entry), regrowth, the protocol's box change
-//             (targets from Python), the rebuild decision, the next evaluation, the NaN / overlap check.
+//             k_joints, k_rates; static friction (friction.cuh: engine/friction.py's joint rule, FrictionSystem,
+//             Coulomb passes with one break per connected group); k_joint_solve; the final velocities; the virials
+//             (in flexible_step.cuh's 64 fixed chunks, as the device step sums them);
+//   step      NumpyFlexibleBackend._step (flexible_step.cuh fiber_step): AB2 of centres of mass (mean segment
+//             velocity) and quaternions, Lees-Edwards offset and wrap (history shifted on a z re-entry), regrowth,
+//             the protocol's box change (targets from Python), the rebuild decision, the next evaluation, the NaN /
+//             overlap check.
 //
-// The replicas are independent (one OpenMP thread a replica, no shared writes), so the bits do not depend on the
+// The device step (flexible_step.cu) runs the same code in the same order, so the two agree bit for bit. The
+// replicas are independent (one OpenMP thread a replica, no shared writes), so the bits do not depend on the
 // number of threads. The state and the current evaluation live in the caller's numpy arrays; the lists and their
 // drift live in the engine handle. The series records are made in Python between calls (the backend stops at
 // every record step), from the evaluation arrays this engine fills.
