@@ -15,7 +15,7 @@ deadline=$(( $(date +%s) + ${GPU_CHECK_SECONDS:-540} ))
 left() { local s=$(( deadline - $(date +%s) )); (( s > $1 )) && echo "$1" || echo $(( s > 1 ? s : 1 )); }
 nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/card.txt"
 echo "git HEAD there: $(git rev-parse --short HEAD 2>/dev/null) $(git status --porcelain 2>/dev/null | grep -q . && echo '+ changes')" | tee -a "$OUT/card.txt"
-timeout "$(left 200)" python3 -m pytest -q -m gpu tests/test_gpu_flexible_step.py tests/test_gpu_flexible.py -p no:cacheprovider -W ignore -rfE > "$OUT/pytest.txt" 2>&1
+timeout "$(left 200)" python3 -m pytest -q -m gpu tests/test_gpu_flexible_step.py tests/test_gpu_flexible.py -p no:cacheprovider -W ignore -rfEs > "$OUT/pytest.txt" 2>&1
 echo "== pytest rc=$?"; tail -5 "$OUT/pytest.txt"
 timeout "$(left 320)" python3 benchmarks/flexible_gpu.py --replicas ${BENCH_REPLICAS:-1,24,96,192} --steps ${BENCH_STEPS:-200} \
   --cpu-steps ${CPU_STEPS:-20} --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
