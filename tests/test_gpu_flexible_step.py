@@ -167,3 +167,30 @@ def test_scratch_too_small_is_grown_and_the_chunk_replayed(device, which):
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):
     got = same_blow_up_as_numpy(device.DeviceStepFlexibleBackend)[3]
     same_states(same_blow_up_as_numpy(cpu_backend())[3].last_good, got.last_good)  # the CPU engine's, bit for bit
+
+
+def test_a_run_through_simulate_resumed_after_a_crash_is_the_cpu_engines_run(device, tmp_path):
+    """fiberpipe's run loop with backend: cupy (the trajectory, the series, a resume) gives the cpu backend's file."""
+    netCDF4 = pytest.importorskip("netCDF4")
+    from fiberpipe.simulation import run
+
+    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
+    ref = tmp_path / "cpu.nc"
+    run(load_scene(cfg), ref)
+
+    class Crash(Exception):
+        pass
+
+    def crash(step, total):
+        if step >= 40:
+            raise Crash
+
+    out = tmp_path / "cupy.nc"
+    sc = load_scene({**cfg, "backend": "cupy"})
+    with pytest.raises(Crash):
+        run(sc, out, progress=crash)
+    run(sc, out, resume=True)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b:
+        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
+                     "series_friction_contacts", "series_volume_fraction"):  # fmt: skip
+            assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
