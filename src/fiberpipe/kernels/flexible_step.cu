@@ -201,12 +201,13 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
         if (C) {  // Switzer's two-step approximation: friction with the previous step's joint forces first
             FP_BLOCK_ITEMS(n, M)
             joint_velocity_item(n, P.N, W.p, it ? R.Xn : R.X, W.a, W.b, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a1, W.b1);
+            FP_BLOCK_ITEMS(e, 3 * M) R.ff[e] = 0.0, W.tf[e] = 0.0;
             FP_SYNC();
             FP_ONE_THREAD {
                 friction_rhs(S, W.a1, W.b1);
                 int passes = 0, held = 0;
                 if (!coulomb_passes(P, S, &passes, &held)) W.ictl[C_BAD] = BAD_CAPACITY;
-                friction_loads(P, S, R.ff, W.tf);
+                friction_loads(S, R.ff, W.tf);
                 W.ictl[C_PASSES] = passes, W.ictl[C_HELD] = held;
             }
             FP_SYNC();

@@ -369,9 +369,9 @@ FP_HD bool coulomb_passes(const Params& P, FrictionWork& S, int* passes, int* he
     return true;
 }
 
-// contact_loads in np.bincount's order (every contact's a side, then every b side): force ff, torque tf (M, 3)
-FP_HD void friction_loads(const Params& P, const FrictionWork& S, R8* ff, R8* tf) {
-    for (long long e = 0; e < 3LL * P.M; ++e) ff[e] = 0.0, tf[e] = 0.0;
+// contact_loads in np.bincount's order (every contact's a side, then every b side): force ff, torque tf (M, 3),
+// zeroed by the caller
+FP_HD void friction_loads(const FrictionWork& S, R8* ff, R8* tf) {
     for (long long c = 0; c < S.C; ++c) {
         const V Fc = ld(S.F, c);
         st(ff, S.a[c], fp::add(ld(ff, S.a[c]), Fc));

@@ -219,7 +219,9 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
             }
             friction_rhs(S, W.a1.data(), W.b1.data());
             while (!coulomb_passes(P, S, &passes, &held)) size_friction(W, M, S.contact_cap, S.block_cap, 4 * S.dense_cap);
-            friction_loads(P, S, R.ff, W.tf.data());
+            std::memset(R.ff, 0, sizeof(R8) * 3 * M);
+            std::fill(W.tf.begin(), W.tf.end(), 0.0);
+            friction_loads(S, R.ff, W.tf.data());
             over_range(W, F, [&](long long f0, long long nf) {
                 const long long s0 = 3 * f0 * N;
                 k_add_loads(nf * N, W.p.data() + s0, W.a.data() + s0, W.b.data() + s0, R.ff + s0, W.tf.data() + s0, P.c1, P.tm_perp,
