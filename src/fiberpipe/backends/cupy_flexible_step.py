@@ -23,11 +23,12 @@ import time
 
 import numpy as np
 
-from .cpu_flexible import O_BAD, O_STRIDE, STATE_FIELDS, CpuFlexibleBackend
+from .cpu_flexible import O_BAD, O_STRIDE, REC_STRIDE, STATE_FIELDS, CpuFlexibleBackend
 from .cupy_backend import cp, float64_kernels
 from .kernel_source import FLEXIBLE_STEP_KERNELS
 
 BAD_CAPACITY = 3  # flexible_step.cuh Bad
+MODE_ADVANCE, MODE_FRESH, MODE_RECORD = 0, 1, 2  # flexible_step.cu Mode
 THREADS = 128
 """Threads of a replica's block."""
 
@@ -86,24 +87,27 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         for d, a in zip(self._device, self._host_arrays()):
             a[...] = cp.asnumpy(d)
 
-    def _launch(self, step0: int, n: int, history: bool, fresh: bool, rates: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    def _launch(self, step0: int, n: int, history: bool, mode: int, rates: np.ndarray, boxes: np.ndarray, n_records: int = 0):
+        """One k_flexible_advance over every replica, the arrays downloaded after; the outcome (R, O_STRIDE) and the
+        record rows (n_records, R, REC_STRIDE)."""
         outcome = cp.zeros((self._replicas, O_STRIDE), dtype=np.int64)
+        rows = cp.zeros((max(n_records, 1), self._replicas, REC_STRIDE), dtype=np.float64)
         args = (np.int32(self._replicas), self._params, self._table, self._rscratch, self._iscratch, self._capacity, np.int64(step0),
-                np.int64(n), np.int32(history), np.int32(fresh),
-                cp.asarray(np.ascontiguousarray(rates, dtype=np.float64)), cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)),
-                outcome)  # fmt: skip
+                np.int64(n), np.int32(history), np.int32(mode), cp.asarray(np.ascontiguousarray(rates, dtype=np.float64)),
+                cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)), np.int64(self.scene.series_every_steps), rows,
+                np.int64(n_records), outcome)  # fmt: skip
         t0 = time.perf_counter()
         self._kernels["k_flexible_advance"]((self._replicas,), (THREADS,), args)
         cp.cuda.Device().synchronize()
         self.device_seconds += time.perf_counter() - t0
         self._download()
-        return cp.asnumpy(outcome)
+        return cp.asnumpy(outcome), cp.asnumpy(rows)[:n_records]
 
     # ---- the engine calls of CpuFlexibleBackend ---------------------------------------------------------------------
     def _evaluate_current(self) -> None:
         self._upload()
         rates = np.array([self.shear_rate(self._st.step)], dtype=np.float64)
-        outcome = self._launch(self._st.step, 0, False, True, rates, np.zeros((1, 3)))
+        outcome, _ = self._launch(self._st.step, 0, False, MODE_FRESH, rates, np.zeros((1, 3)))
         if np.any(outcome[:, O_BAD] == BAD_CAPACITY):
             self._grow()
             self._evaluate_current()
@@ -113,13 +117,19 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         self.capacity *= np.array([2, 2, 2, 4], dtype=np.int64)
         self._allocate()
 
-    def _call(self, n: int) -> np.ndarray:
+    def observe(self):
+        """The records of the current state (rows made on the device from its current evaluation)."""
+        st = self._st
+        rates = np.array([self.shear_rate(st.step)], dtype=np.float64)
+        rows = self._launch(st.step, 0, st.has_history, MODE_RECORD, rates, np.zeros((1, 3)), 1)[1][0]
+        return [self._record_from_row(r, row) for r, row in enumerate(rows)]
+
+    def _call(self, n: int, n_records: int = 0):
         start = self._st.copy()
         while True:
             rates, boxes = self._schedule(start.step, n)
-            outcome = self._launch(start.step, n, start.has_history, False, rates, boxes)
+            outcome, rows = self._launch(start.step, n, start.has_history, MODE_ADVANCE, rates, boxes, n_records)
             if not np.any(outcome[:, O_BAD] == BAD_CAPACITY):
-                break
+                return outcome, rows
             self._grow()
             self._restore(start)
-        return outcome

@@ -56,7 +56,8 @@ enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR +
 
 // one replica's scratch, carved from its slices of the real and integer scratch (sizes: layout())
 struct DeviceWork {
-    R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *parts, *ctl;
+    R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *parts, *terms, *energy,
+        *ctl;
     long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *chunk, *ictl;
     FrictionWork fr;  // contacts: as many as pairs
 };
@@ -76,7 +77,8 @@ FP_HD void carve(const Params& P, const Capacity& cap, R8* rb, long long* ib, De
     v.frame = R_(9 * M), v.p = R_(3 * M), v.pnew = R_(3 * M), v.tn = R_(3 * M), v.a = R_(3 * M), v.b = R_(3 * M);
     v.a1 = R_(3 * M), v.b1 = R_(3 * M), v.u0 = R_(3 * M), v.w0 = R_(3 * M), v.tf = R_(3 * M);
     v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * cap.pairs);
-    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(PART_STRIDE * SUM_CHUNKS), v.ctl = R_(CR_CONTROL);
+    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(PART_STRIDE * SUM_CHUNKS);
+    v.terms = R_(RECORD_TERMS * M), v.energy = R_(P.F), v.ctl = R_(CR_CONTROL);
     v.pi = I_(cap.pairs), v.pj = I_(cap.pairs), v.ptr = I_(M + 1), v.entry = I_(2 * cap.pairs), v.cell_start = I_(cap.cells + 1);
     v.cell_fill = I_(cap.cells), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.chunk = I_(SUM_CHUNKS + 1);
     v.ictl = I_(C_CONTROL);
@@ -244,10 +246,25 @@ FP_HD void check(const Params& P, const DeviceWork& W, const Rep& R) {
     FP_SYNC();
 }
 
-// fresh: forget the list, frames of the state, the list where pairs can interact, the evaluation at rates[0];
-// else n_steps steps from step0 (host_flexible.cpp advance). outcome: steps done, Bad, builds.
-FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Capacity& cap, long long step0,
-                   long long n_steps, bool history, bool fresh, const R8* rates, const R8* box_targets, long long* outcome) {
+// the series record row of the current state (step, its shear rate) into row (host_flexible.cpp record_row)
+FP_HD void record(const Params& P, const DeviceWork& W, const Rep& R, long long step, R8 rate, R8* row) {
+    FP_BLOCK_ITEMS(n, P.M) record_terms_item(n, W.p, R.w, rate, W.terms);
+    FP_BLOCK_ITEMS(f, P.F) elastic_energy_item(f, P.N, R.theta, R.phi, P.k_b, P.k_t, W.energy);
+    FP_SYNC();
+    FP_ONE_THREAD record_row(P, W.terms, W.energy, R, step, rate, row);
+    FP_SYNC();
+}
+
+enum Mode { MODE_ADVANCE = 0, MODE_FRESH = 1, MODE_RECORD = 2 };
+
+// MODE_FRESH: forget the list, frames of the state, the list where pairs can interact, the evaluation at rates[0];
+// MODE_RECORD: the record row of the current state (step0, rates[0]) into rows; MODE_ADVANCE: n_steps steps from
+// step0 (host_flexible.cpp advance), the record of every step k % every == 0 into rows + j row_step (j < max_rows).
+// outcome: steps done, Bad, builds.
+FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Capacity& cap, long long step0, long long n_steps,
+                   bool history, int mode, const R8* rates, const R8* box_targets, long long every, R8* rows, long long row_step,
+                   long long max_rows, long long* outcome) {
+    const bool fresh = mode == MODE_FRESH;
     const long long M = P.M, F = P.F, N = P.N;
     FP_ONE_THREAD W.ictl[C_BAD] = BAD_NONE;
     const long long builds0 = W.ictl[C_BUILDS];
@@ -263,8 +280,11 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Cap
             evaluate(P, W, R, rates[0]);
         }
     }
-    for (long long s = 0; s < n_steps && !fresh; ++s) {
+    if (mode == MODE_RECORD) record(P, W, R, step0, rates[0], rows);
+    long long n_rows = 0;
+    for (long long s = 0; s < n_steps && mode == MODE_ADVANCE; ++s) {
         const R8 rate = rates[s], next_rate = rates[s + 1];
+        if ((step0 + s) % every == 0 && n_rows < max_rows) record(P, W, R, step0 + s, rate, rows + row_step * n_rows++);
         const R8 off_new = fp::advance_offset(*R.off, rate, R.box[0], R.box[2], P.dt);
         FP_BLOCK_ITEMS(f, F)
         fiber_step(P, R, f, rate, off_new, history, W.p, W.frame, W.pnew, W.drift, W.fiber + 6 * N * f, W.fiber + 6 * N * f + 3 * N);
@@ -328,10 +348,12 @@ FP_KERNEL void k_flexible_layout(const double* params, const long long* capacity
 
 // replicas blocks: replica r = blockIdx.x (a loop in the host emulation). arrays: the 20 R-stacked arrays of
 // replica_view (device pointers); rscratch, iscratch: R slices of k_flexible_layout's sizes, zeroed before the first
-// call; rates (n_steps + 1) and box_targets (n_steps, 3) as host_flexible.cpp fpf_advance; outcome (R, O_STRIDE).
+// call; mode (Mode); rates (n_steps + 1) and box_targets (n_steps, 3) as host_flexible.cpp fpf_advance; the records
+// of the steps k % every == 0 into rows (max_rows, R, REC_STRIDE) (MODE_RECORD: one, (R, REC_STRIDE)); outcome
+// (R, O_STRIDE).
 FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const* arrays, R8* rscratch, long long* iscratch,
-                                  const long long* capacity, long long step0, long long n_steps, int history, int fresh, const R8* rates,
-                                  const R8* box_targets, long long* outcome) {
+                                  const long long* capacity, long long step0, long long n_steps, int history, int mode, const R8* rates,
+                                  const R8* box_targets, long long every, R8* rows, long long max_rows, long long* outcome) {
     const Params P(params);
     const Capacity cap{capacity[0], capacity[1], capacity[2], capacity[3]};
     long long sizes[2];
@@ -346,6 +368,8 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
         DeviceWork W;
         carve(P, cap, rscratch + sizes[0] * r, iscratch + sizes[1] * r, &W, sizes);
         const Rep view = replica_view(P, arrays, r);
+        R8* const row = rows + (long long)REC_STRIDE * r;  // this replica's first record row
+        const long long row_step = (long long)REC_STRIDE * replicas;
 #ifdef FP_EMULATED_THREADS
         struct Launch {
             long long tid;
@@ -354,13 +378,18 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
             const Rep* R;
             const Capacity* cap;
             long long step0, n_steps;
-            bool history, fresh;
+            bool history;
+            int mode;
             const R8 *rates, *box_targets;
+            long long every;
+            R8* rows;
+            long long row_step, max_rows;
             long long* outcome;
             static void* run(void* a) {
                 const Launch& L = *static_cast<Launch*>(a);
                 fp_thread_id = L.tid;
-                replica(*L.P, *L.W, *L.R, *L.cap, L.step0, L.n_steps, L.history, L.fresh, L.rates, L.box_targets, L.outcome);
+                replica(*L.P, *L.W, *L.R, *L.cap, L.step0, L.n_steps, L.history, L.mode, L.rates, L.box_targets, L.every, L.rows, L.row_step,
+                        L.max_rows, L.outcome);
                 return nullptr;
             }
         };
@@ -368,13 +397,14 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
         Launch launch[FP_EMULATED_THREADS];
         pthread_barrier_init(&fp_barrier, nullptr, FP_EMULATED_THREADS);
         for (int t = 0; t < FP_EMULATED_THREADS; ++t) {
-            launch[t] = Launch{t, &P, &W, &view, &cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets, outcome + O_STRIDE * r};
+            launch[t] = Launch{t, &P, &W, &view, &cap, step0, n_steps, history != 0, mode, rates, box_targets, every, row, row_step,
+                               max_rows, outcome + O_STRIDE * r};
             pthread_create(&threads[t], nullptr, Launch::run, &launch[t]);
         }
         for (int t = 0; t < FP_EMULATED_THREADS; ++t) pthread_join(threads[t], nullptr);
         pthread_barrier_destroy(&fp_barrier);
 #else
-        replica(P, W, view, cap, step0, n_steps, history != 0, fresh != 0, rates, box_targets, outcome + O_STRIDE * r);
+        replica(P, W, view, cap, step0, n_steps, history != 0, mode, rates, box_targets, every, row, row_step, max_rows, outcome + O_STRIDE * r);
 #endif
     }
 }

@@ -13,6 +13,7 @@
 //   pair_summary_*    the pair virial, np.argmin of the gaps, the contacts; joint_virial_chunk, max_drift2: reductions
 //                     in a fixed order of SUM_CHUNKS chunks, the same bits however many threads share them
 //   segment_finite    the NaN part of NumpyFlexibleBackend._check
+//   record_row        a series record's row of raw sums from the per-segment terms and per-fiber energies
 //
 // Everything is FP_HD over raw pointers, so that one text is compiled by g++ (the CPU engine) and by NVRTC / nvcc
 // (the device and its host emulation) and both follow the same arithmetic.
@@ -367,6 +368,33 @@ FP_HD R8 max_drift2(const R8* drift, long long lo, long long hi) {
         m = d2 > m ? d2 : m;
     }
     return m;
+}
+
+// a series record row (backends/cpu_flexible.py; keep in sync): the step, the evaluation's virial (3 x 3), the sum
+// over segments of the stresslet bracket (3 x 3) and of p p (6), the sum over fibers of E_elas (np.mean's order),
+// the evaluation's minimum gap and contact counts, the box and the shear rate of the step
+enum Record {
+    REC_STEP = 0, REC_VIRIAL = 1, REC_BRACKET = 10, REC_PP = 19, REC_ENERGY = 25, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX,
+    REC_RATE = REC_BOX + 3, REC_STRIDE = 36
+};
+constexpr int RECORD_TERMS = 15;  // record_terms_item per segment: bracket (9), p p (6)
+
+// The record row of the current state (step, its shear rate ``rate``) from its per-segment terms (M, RECORD_TERMS)
+// and per-fiber energies (F): the sums of NumpyFlexibleBackend._record in its order (segments in sequence for the
+// stresslet, as np.sum over axis 0; fibers in np.mean's pairwise order)
+FP_HD void record_row(const Params& P, const R8* terms, const R8* energy, const Rep& R, long long step, R8 rate, R8* row) {
+    R8 sums[RECORD_TERMS] = {0};
+    for (long long n = 0; n < P.M; ++n)
+        for (int k = 0; k < RECORD_TERMS; ++k) sums[k] += terms[(long long)RECORD_TERMS * n + k];
+    row[REC_STEP] = (R8)step;
+    for (int k = 0; k < 9; ++k) row[REC_VIRIAL + k] = R.vir[k];
+    for (int k = 0; k < RECORD_TERMS; ++k) row[REC_BRACKET + k] = sums[k];
+    row[REC_ENERGY] = fp::np_sum([energy](long long f) { return energy[f]; }, 0, P.F);
+    row[REC_MIN_GAP] = R.info[I_MIN_GAP];
+    row[REC_CONTACTS] = R.info[I_CONTACTS];
+    row[REC_HELD] = R.info[I_HELD];
+    for (int k = 0; k < 3; ++k) row[REC_BOX + k] = R.box[k];
+    row[REC_RATE] = rate;
 }
 
 FP_HD bool adjacent(const Params& P, long long i, long long j) { return j == i + 1 && i / P.N == j / P.N; }

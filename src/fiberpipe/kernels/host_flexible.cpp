@@ -12,13 +12,15 @@
 //   step      NumpyFlexibleBackend._step (flexible_step.cuh fiber_step): AB2 of centres of mass (mean segment
 //             velocity) and quaternions, Lees-Edwards offset and wrap (history shifted on a z re-entry), regrowth,
 //             the protocol's box change (targets from Python), the rebuild decision, the next evaluation, the NaN /
-//             overlap check.
+//             overlap check;
+//   record    the series record of every step k % every == 0, before its step, into a row of raw sums
+//             (flexible_step.cuh record_row: NumpyFlexibleBackend._record's virial, stresslet bracket, p p, E_elas;
+//             cpu_flexible.py makes the stresses, S and <E_elas> from them, with the NumPy backend's formulas).
 //
 // The device step (flexible_step.cu) runs the same code in the same order, so the two agree bit for bit. The
 // replicas are independent (one OpenMP thread a replica, no shared writes), so the bits do not depend on the
 // number of threads. The state and the current evaluation live in the caller's numpy arrays; the lists and their
-// drift live in the engine handle. The series records are made in Python between calls (the backend stops at
-// every record step), from the evaluation arrays this engine fills.
+// drift live in the engine handle; the record rows go to a caller's buffer, one row a replica and record step.
 #include <math.h>
 
 #include <algorithm>
@@ -61,6 +63,8 @@ struct Work {
     FrictionWork fr{};
     std::vector<R8> fr_real, fr_dense;
     std::vector<long long> fr_int;
+    // record scratch: per-segment terms, per-fiber elastic energies
+    std::vector<R8> terms, energy;
 };
 
 // FrictionWork capacities of at least (contacts, blocks, dense) for M segments: the contact and block storage carved
@@ -266,15 +270,30 @@ void prepare(const Params& P, Work& W) {
     W.dinv.resize(9 * FJ), W.ybuf.resize(3 * FJ), W.Xtmp.resize(3 * FJ);
 }
 
-// Steps of one replica (NumpyFlexibleBackend._step); returns the number done and sets *bad on a failed check.
+// The record row of the current state (step, its shear rate ``rate``): the per-segment terms and per-fiber
+// energies here, their sums by flexible_step.cuh's record_row
+void record_row(const Params& P, Work& W, const Rep& R, long long step, R8 rate, R8* row) {
+    const int N = P.N;
+    W.terms.resize((size_t)RECORD_TERMS * P.M), W.energy.resize(P.F);
+    over_range(W, P.F, [&](long long f0, long long nf) {
+        for (long long n = f0 * N; n < (f0 + nf) * N; ++n) record_terms_item(n, W.p.data(), R.w, rate, W.terms.data());
+        for (long long f = f0; f < f0 + nf; ++f) elastic_energy_item(f, N, R.theta, R.phi, P.k_b, P.k_t, W.energy.data());
+    });
+    record_row(P, W.terms.data(), W.energy.data(), R, step, rate, row);
+}
+
+// Steps of one replica (NumpyFlexibleBackend._step); returns the number done and sets *bad on a failed check. The
+// record of every step k % every == 0 goes to rows + j row_step, j = 0, 1, ... (at most max_rows).
 long long advance(const Params& P, Work& W, const Rep& R, long long step0, long long n_steps, bool history, const R8* rates,
-                  const R8* box_targets, int* bad) {
+                  const R8* box_targets, long long every, R8* rows, long long row_step, long long max_rows, int* bad) {
     const int M = P.M, N = P.N, F = P.F;
     const R8 dt = P.dt;
     std::vector<R8> pnew(3 * (size_t)M);
     *bad = BAD_NONE;
+    long long n_rows = 0;
     for (long long s = 0; s < n_steps; ++s) {
         const R8 rate = rates[s], next_rate = rates[s + 1];
+        if ((step0 + s) % every == 0 && n_rows < max_rows) record_row(P, W, R, step0 + s, rate, rows + row_step * n_rows++);
         const R8 off_new = fp::advance_offset(*R.off, rate, R.box[0], R.box[2], dt);
         over_range(W, F, [&](long long f0, long long nf) {
             std::vector<R8> d(3 * (size_t)N), seg(3 * (size_t)N);
@@ -335,6 +354,7 @@ extern "C" {
 void* fpf_create(const double* params, int replicas) { return new Engine(params, replicas); }
 void fpf_destroy(void* h) { delete static_cast<Engine*>(h); }
 int fpf_param_count() { return P_COUNT; }
+int fpf_record_stride() { return REC_STRIDE; }
 int fpf_threads() {
 #ifdef _OPENMP
     return omp_get_max_threads();
@@ -358,18 +378,26 @@ void fpf_evaluate(void* h, double** arrays, double rate) {
     }
 }
 
+// The record rows (R, REC_STRIDE) of the current state (step ``step``, shear rate ``rate``).
+void fpf_record(void* h, double** arrays, long long step, double rate, double* rows) {
+    Engine& E = *static_cast<Engine*>(h);
+    for (int r = 0; r < E.R; ++r) record_row(E.P, E.work[r], replica_view(E.P, arrays, r), step, rate, rows + (size_t)REC_STRIDE * r);
+}
+
 // Advance every replica by n_steps from step0: rates (n_steps + 1) are the shear rates of steps step0 .. step0 +
-// n_steps, box_targets (n_steps, 3) the protocol's box after each step (NaN: none). outcome (R, O_STRIDE): steps
-// done, the failed check (Bad), list builds.
+// n_steps, box_targets (n_steps, 3) the protocol's box after each step (NaN: none); the records of the steps
+// k % every == 0 into rows (max_rows, R, REC_STRIDE). outcome (R, O_STRIDE): steps done, the failed check (Bad),
+// list builds.
 void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, int history, const double* rates,
-                 const double* box_targets, long long* outcome) {
+                 const double* box_targets, long long every, double* rows, long long max_rows, long long* outcome) {
     Engine& E = *static_cast<Engine*>(h);
     auto one = [&](int r) {
         Rep v = replica_view(E.P, arrays, r);
         Work& W = E.work[r];
         const long long b0 = W.builds;
         int bad = 0;
-        outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, &bad);
+        outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, every,
+                                                  rows + (size_t)REC_STRIDE * r, (long long)REC_STRIDE * E.R, max_rows, &bad);
         outcome[O_STRIDE * r + O_BAD] = bad;
         outcome[O_STRIDE * r + O_BUILDS] = W.builds - b0;
     };
