@@ -64,8 +64,7 @@ def main(argv=None) -> None:
     ap.add_argument("--attraction", type=float, default=50.0)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--warm", type=int, default=20)
-    ap.add_argument("--series-every", type=int, default=5000,
-                    help="steps between records, one device call each (the scene file's 5000: the timed window is one call)")
+    ap.add_argument("--series-every", type=int, default=5000, help="steps between records (made on the device)")
     ap.add_argument("--cpu-steps", type=int, default=0, help="also time the CPU engine on one system (0: skip)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)

@@ -1,15 +1,15 @@
 """The whole step of the flexible (linked-spherocylinder) model on the device (issue 15): float64, one CUDA device.
 
 ``DeviceStepFlexibleBackend`` is ``CpuFlexibleBackend`` (backends/cpu_flexible.py: the arrays of the state and
-evaluation, the series records between calls, the protocol's schedule, the exact replay of a blow-up) with the
-compiled CPU engine replaced by kernels/flexible_step.cu: one thread block per replica advances the steps up to
-the next series record with no host decision inside (AB2, Lees-Edwards wrap with history shift, regrowth, box
-changes, the Verlet list with its drift-triggered rebuild, the evaluation with static friction, the NaN / overlap
-check), over the same code as the CPU engine (flexible.cu, flexible_step.cuh, friction.cuh), so the two agree to
-the last bits (tests/test_gpu_flexible_step.py).
+evaluation, the records made from the engine's rows, the protocol's schedule, the exact replay of a blow-up) with
+the compiled CPU engine replaced by kernels/flexible_step.cu: one thread block per replica does a whole
+``advance`` with no host decision inside (AB2, Lees-Edwards wrap with history shift, regrowth, box changes, the
+Verlet list with its drift-triggered rebuild, the evaluation with static friction, the NaN / overlap check, the
+series record rows of its record steps into a device buffer), over the same code as the CPU engine (flexible.cu,
+flexible_step.cuh, friction.cuh), so the two agree to the last bits (tests/test_gpu_flexible_step.py).
 
 * The state lives on the device between calls; it is uploaded after a restore and downloaded after every call
-  (the records and a replay are made from the host copies).
+  (a replay starts from the host copies).
 * The Verlet list, the cells and the friction contacts live in per-replica scratch of fixed capacities
   (``capacity``: pairs, cells, friction blocks, the dense entries of one friction group); a replica that would
   outgrow one stops (BAD_CAPACITY), the scratch is grown and the call replayed from its start (exact: a rebuild
