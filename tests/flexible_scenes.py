@@ -1,5 +1,5 @@
 """The linked-fiber scenes of the compiled-engine parity tests (tests/test_cpu_flexible.py, tests/test_gpu_flexible_step.py)
-and the state fields they compare, and the blow-up check both make."""
+and the state fields they compare; the blow-up and resume checks both make."""
 import pytest
 
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
@@ -42,3 +42,25 @@ def same_blow_up_as_numpy(make):
     assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
     assert got.value.last_good.step == got.value.step - 1 == eng.state.step
     return ref, eng, want.value, got.value
+
+
+# a short drying run written to a trajectory, and the variables a resumed run must reproduce
+RESUMED = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
+TRAJECTORY_FIELDS = ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
+                     "series_friction_contacts", "series_volume_fraction")  # fmt: skip
+
+
+def crashed_and_resumed(sc, out) -> None:
+    """fiberpipe's run of sc into out stopped by an exception at step 40, then resumed to its end."""
+    from fiberpipe.simulation import run
+
+    class Crash(Exception):
+        pass
+
+    def crash(step, total):
+        if step >= 40:
+            raise Crash
+
+    with pytest.raises(Crash):
+        run(sc, out, progress=crash)
+    run(sc, out, resume=True)

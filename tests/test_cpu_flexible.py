@@ -24,7 +24,7 @@ from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
 from fiberpipe.models import backend_for, resolve
 from fiberpipe.simulation import run
 from fiberpipe.scene import load_scene
-from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED, same_blow_up_as_numpy
+from flexible_scenes import DRYING, POSITIONS, RATES, RESUMED, SHEARED, TRAJECTORY_FIELDS, crashed_and_resumed, same_blow_up_as_numpy
 from parity import fiber_at_rest_in_its_equilibrium_shape, rel
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
@@ -179,27 +179,15 @@ def test_a_new_backend_from_a_state_continues_bit_for_bit(cpu):
 
 
 def test_resume_through_run_is_exact_and_follows_numpy(cpu, tmp_path):
-    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
-    sc = load_scene(cfg)
+    sc = load_scene(RESUMED)
     ref = tmp_path / "ref.nc"
     run(sc, ref)
-
-    class Crash(Exception):
-        pass
-
-    def crash(step, total):
-        if step >= 40:
-            raise Crash
-
     out = tmp_path / "crash.nc"
-    with pytest.raises(Crash):
-        run(sc, out, progress=crash)
-    run(sc, out, resume=True)
+    crashed_and_resumed(sc, out)
     reference = tmp_path / "numpy.nc"
-    run(load_scene({**cfg, "backend": "numpy"}), reference)
+    run(load_scene({**RESUMED, "backend": "numpy"}), reference)
     with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
-        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
-                     "series_friction_contacts", "series_volume_fraction"):  # fmt: skip
+        for name in TRAJECTORY_FIELDS:
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
             assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
 

@@ -17,7 +17,7 @@ import pytest
 
 from conftest import require_cuda
 from emulated_cupy import emulated_module
-from flexible_scenes import DRYING, POSITIONS, RATES, SHEARED, same_blow_up_as_numpy
+from flexible_scenes import DRYING, POSITIONS, RATES, RESUMED, SHEARED, TRAJECTORY_FIELDS, crashed_and_resumed, same_blow_up_as_numpy
 
 from fiberpipe.backends import cpu_build
 from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
@@ -174,23 +174,9 @@ def test_a_run_through_simulate_resumed_after_a_crash_is_the_cpu_engines_run(dev
     netCDF4 = pytest.importorskip("netCDF4")
     from fiberpipe.simulation import run
 
-    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
-    ref = tmp_path / "cpu.nc"
-    run(load_scene(cfg), ref)
-
-    class Crash(Exception):
-        pass
-
-    def crash(step, total):
-        if step >= 40:
-            raise Crash
-
-    out = tmp_path / "cupy.nc"
-    sc = load_scene({**cfg, "backend": "cupy"})
-    with pytest.raises(Crash):
-        run(sc, out, progress=crash)
-    run(sc, out, resume=True)
+    ref, out = tmp_path / "cpu.nc", tmp_path / "cupy.nc"
+    run(load_scene(RESUMED), ref)
+    crashed_and_resumed(load_scene({**RESUMED, "backend": "cupy"}), out)
     with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b:
-        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
-                     "series_friction_contacts", "series_volume_fraction"):  # fmt: skip
+        for name in TRAJECTORY_FIELDS:
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
