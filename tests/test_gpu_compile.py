@@ -67,6 +67,7 @@ def test_flexible_kernels_compile(tmp_path):
     assert set(FLEXIBLE_KERNELS) <= set(registers), sorted(registers)
 
 
+@pytest.mark.slow  # ~30 s: the whole step is one kernel
 def test_the_device_step_of_the_flexible_model_compiles(tmp_path):
     source = kernel_source("flexible_step.cu")
     assert not NOT_IN_NVRTC.search(source)
