@@ -24,25 +24,11 @@ from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
 from fiberpipe.models import backend_for, resolve
 from fiberpipe.simulation import run
 from fiberpipe.scene import load_scene
+from flexible_scenes import DRYING, POSITIONS, RATES, RESUMED, SHEARED, TRAJECTORY_FIELDS, crashed_and_resumed, same_blow_up_as_numpy
 from parity import fiber_at_rest_in_its_equilibrium_shape, rel
 
 pytestmark = pytest.mark.filterwarnings("ignore:the smallest box side")
 
-# the default workflow's chapter-4 fibers (48 x 4 segments, r_p 20, the stretched Eq. 4.4 lengths, mu 15, A_N 50)
-# dried to 1.5 Phi_min in 90 steps, held, rehydrated, then at rest from step 200 (box changes every 8 steps)
-DRYING = {"model": "flexible", "aspect_ratio": 20, "segments": 4, "bend_angle": 0.6, "n_fibers": 48, "volume_fraction": 0.02,
-          "cutoffs": {"friction": 1.32, "normal": 2.64}, "interaction": {"f_rep": 150, "a_rep": 5, "a_att": 2.1875},
-          "allow_small_box": True, "friction": 15.0, "attraction": 50.0, "dt": 2e-4, "t_end": 0.044, "seed": 2,
-          "output": {"every": 0.01, "series_every": 10}, "backend": "cpu",
-          "protocol": {"kind": "dry_rehydrate", "t": [0.0, 0.018, 0.022, 0.04, 0.04, 0.044], "alpha": 0.1, "beta": 0.1,
-                       "ratio": 1.5, "box_every": 0.0016}}  # fmt: skip
-# sheared, attracting, frictional, 2 replicas: LE crossings, Coulomb breaks, 7 Verlet rebuilds in 200 steps
-# (validation/gpu_flexible_validation.PARITY_SCENE)
-SHEARED = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 60, "box": [60.0] * 3, "allow_small_box": True,
-           "friction": 15.0, "attraction": 50.0, "dt": 2e-4, "t_end": 1.0, "seed": 3, "replicas": 2, "neighbour": {"skin": 0.4},
-           "output": {"every": 0.1, "series_every": 10}, "backend": "cpu"}  # fmt: skip
-POSITIONS = ("position", "quaternion", "center_of_mass", "unwrap_shift", "box", "le_offset", "strain")
-RATES = ("velocity_prev", "quaternion_rate_prev", "joint_force")
 
 
 @pytest.fixture(scope="module")
@@ -193,27 +179,15 @@ def test_a_new_backend_from_a_state_continues_bit_for_bit(cpu):
 
 
 def test_resume_through_run_is_exact_and_follows_numpy(cpu, tmp_path):
-    cfg = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
-    sc = load_scene(cfg)
+    sc = load_scene(RESUMED)
     ref = tmp_path / "ref.nc"
     run(sc, ref)
-
-    class Crash(Exception):
-        pass
-
-    def crash(step, total):
-        if step >= 40:
-            raise Crash
-
     out = tmp_path / "crash.nc"
-    with pytest.raises(Crash):
-        run(sc, out, progress=crash)
-    run(sc, out, resume=True)
+    crashed_and_resumed(sc, out)
     reference = tmp_path / "numpy.nc"
-    run(load_scene({**cfg, "backend": "numpy"}), reference)
+    run(load_scene({**RESUMED, "backend": "numpy"}), reference)
     with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b, netCDF4.Dataset(reference) as c:
-        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
-                     "series_friction_contacts", "series_volume_fraction"):  # fmt: skip
+        for name in TRAJECTORY_FIELDS:
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
             assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
 
@@ -240,21 +214,8 @@ def test_equilibrium_shape_is_kept_at_rest(cpu):
 
 
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(cpu):
-    # a repulsion far too stiff for dt across a long range (h_nor = 5 b): a runaway overlap within a few steps
-    cfg = {**SHEARED, "replicas": 1, "n_fibers": 30, "box": [70.0] * 3, "dt": 1e-3, "cutoffs": {"normal": 5.0},
-           "interaction": {"f_rep": 4e3, "a_rep": 2.0}, "output": {"every": 0.1, "series_every": 2}}
-    sc = load_scene(cfg)
-    st = initial_flexible_state(sc)
-    ref = NumpyFlexibleBackend(sc, st)
-    with pytest.raises(BlowUp) as want:
-        ref.advance(100)
-    eng = cpu(sc, st)
-    with pytest.raises(BlowUp) as got:
-        eng.advance(100)
-    assert str(got.value) == str(want.value) and got.value.step == want.value.step > 2
-    assert (got.value.reason, got.value.fibers, got.value.replica) == (want.value.reason, want.value.fibers, want.value.replica)
-    assert got.value.last_good.step == got.value.step - 1 == eng.state.step
-    compare(want.value.last_good, got.value.last_good)
+    ref, eng, want, got = same_blow_up_as_numpy(cpu)
+    compare(want.last_good, got.last_good)
     compare(ref.state, eng.state)  # both left at the last good state
 
 
