@@ -88,8 +88,8 @@ def names_regex(names):
 
 
 def sim_gpu_resources(row_of):
-    """SLURM GPU request of a simulate rule whose job's table row is ``row_of(wildcards)``: one GPU (and its model)
-    for a job on the cupy backend, none for the others (e.g. chapter 4 on the CPU engine in a cupy config);
+    """SLURM GPU request of the simulate jobs, each read from its table row ``row_of(wildcards)``. One GPU (and its
+    model) for a job on the cupy backend, none for the others (e.g. chapter 4 on the CPU engine in a cupy config);
     no request at all where no simulation of the plan runs on cupy."""
     if not any(r["backend"] == "cupy" for r in TABLES.simulations.values()):
         return {}
