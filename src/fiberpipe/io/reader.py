@@ -23,13 +23,16 @@ import struct
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import netCDF4
 import numpy as np
-import xarray as xr
 import yaml
 
 from ..physics.forces import CONTACT_CUTOFF
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 REQUIRED_VARIABLES = ("time", "center", "orientation", "box")
 """What every fiberpipe trajectory (also the oldest and the synthetic ones) has; analyses ask for more by name."""
@@ -322,6 +325,8 @@ def open_trajectory(path, *, allow_partial: bool = False, purpose: str = "readin
         meta, fills = _check(path, nc, layout, allow_partial, purpose)
     finally:
         nc.close()
+    import xarray as xr  # here, not at the top: a simulation that never reads a trajectory skips its 0.4-0.6 s import
+
     try:
         ds = xr.open_dataset(path, decode_times=False, mask_and_scale=False)
     except Exception as exc:

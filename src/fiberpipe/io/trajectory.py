@@ -9,16 +9,19 @@ from __future__ import annotations
 import os
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import netCDF4
 import numpy as np
-import xarray as xr
 import yaml
 
 from .. import __version__
 from ..space import cell_matrix
 from .checkpoint import part_path
 from .reader import open_trajectory
+
+if TYPE_CHECKING:  # the writer needs no xarray (its import is 0.4-0.6 s of every simulate job)
+    import xarray as xr
 
 FORMAT = "NETCDF3_64BIT_OFFSET"
 STRESS_COMPONENTS = ("xx", "xy", "xz", "yy", "yz", "zz")
