@@ -50,15 +50,15 @@ TRAJECTORY_FIELDS = ("center", "quaternion", "unwrapped_center", "le_offset", "s
                      "series_friction_contacts", "series_volume_fraction")  # fmt: skip
 
 
-def crashed_and_resumed(sc, out) -> None:
-    """fiberpipe's run of sc into out stopped by an exception at step 40, then resumed to its end."""
+def crashed_and_resumed(sc, out, at_step: int = 40) -> None:
+    """fiberpipe's run of sc into out stopped by an exception at step ``at_step``, then resumed to its end."""
     from fiberpipe.simulation import run
 
     class Crash(Exception):
         pass
 
     def crash(step, total):
-        if step >= 40:
+        if step >= at_step:
             raise Crash
 
     with pytest.raises(Crash):

@@ -16,6 +16,8 @@ from fiberpipe.io.trajectory import series
 from fiberpipe.physics import flexible as fx
 from fiberpipe.scene import load_scene
 
+from flexible_scenes import TRAJECTORY_FIELDS, crashed_and_resumed
+
 SMALL = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 30, "box": [70.0] * 3, "allow_small_box": True,
          "friction": 10.0, "attraction": 20.0, "dt": 1e-4, "t_end": 0.02, "output": {"every": 0.005, "series_every": 40},
          "seed": 5}  # fmt: skip
@@ -55,26 +57,14 @@ def test_run_writes_segments_with_their_fiber_index(tmp_path):
     assert 1 <= cl["largest_size"].values[0] <= 30 and cl["n_clusters"].values[0] <= 30  # counted in fibers
 
 
-class Crash(Exception):
-    pass
-
-
 def test_resume_equals_uninterrupted(tmp_path):
     sc = load_scene(SMALL)
     ref = tmp_path / "ref.nc"
     run(sc, ref)
     out = tmp_path / "crash.nc"
-
-    def crash(step, total):
-        if step >= 100:
-            raise Crash
-
-    with pytest.raises(Crash):
-        run(sc, out, progress=crash)
-    run(sc, out, resume=True)
+    crashed_and_resumed(sc, out, at_step=100)
     with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b:
-        for name in ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
-                     "series_friction_contacts"):  # fmt: skip
+        for name in TRAJECTORY_FIELDS:
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
 
 
