@@ -3,7 +3,7 @@
 # contacts"), every point at half split's measured stability law (fiberpipe.step_laws.planned_dt; 10-40x AB2's,
 # docs/speed_accuracy.md, "The split integrator": within 2 s.e. of AB2 on the measured scenes, not to 1 %; every
 # caption says so), float32 on the GPU (the speed-accuracy sweeps show it within 1.2e-4 of float64); appendix A's
-# inertial runs on AB2 and chapter 4 on the compiled CPU engine (3x the GPU backend's rate until the linked-fiber
+# inertial runs on AB2 and chapter 4 on the compiled CPU engine (~7x the host-bound GPU backend's rate until the linked-fiber
 # step runs on the device). Otherwise config/thesis.yaml. Cost (with AB2's beside it):
 # python3 workflow/scripts/plan_cost.py --configfile config/thesis_fast.yaml
 label: thesis_fast
@@ -113,7 +113,7 @@ figures:
   # Figs. 4.3-4.10 (one entry; Secs. 4.2.3-4.3): 1280 fibers, r_p = 75, 5 segments, theta_eq = 0.6, S_eff = 0.05,
   # Phi_min = 0.003 (box 588 b = 3.9 L; 370 b = 2.5 L at Phi_max), dt* = 1e-4, ND sheared to 1500 and at rest to 2000,
   # DR t1..t6 = 100, 378, 678, 956, 1256, 1756, 3 ND and 5 DR seeds. One run is 2e7 steps: GPU backend (numpy
-  # takes ~3.5 days per run, docs/flexible.md); the compiled CPU engine runs it at ~3x the GPU backend's rate
+  # takes ~3.5 days per run, docs/flexible.md); the compiled CPU engine runs it at ~7x the host-bound GPU backend's rate
   # (docs/benchmarks.md), so each run is a CPU job until the linked-fiber step runs on the device.
   chapter4:
     backend: cpu

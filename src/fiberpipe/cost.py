@@ -50,8 +50,9 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
         2e-5, 3.0e6, 1.5e6, "docs/benchmarks.md, compiled CPU backend (2026-12-17, shared machine): 2.0e6 (phi 0.05) and"
         " 1.0e6 (phi 0.5 lattice) fiber-steps per CPU-second, x 2 cores x 0.75; 3 barriers a step"),
     ("cpu", "CPU-2core", "flexible", "float64", False): StepCost(
-        1.5e-4, 2.5e6, 2.5e6, "docs/benchmarks.md, flexible on the cpu backend (2026-12-17, shared machine): 2.5 ms of CPU a step"
-        " at 1280 x 5 segments, 0.2 ms at 48 x 4 with a record every 10 steps"),
+        1.5e-4, 5.8e6, 5.8e6, "docs/benchmarks.md, issue 21 item 3 on free cores (2026-12-17): 1.04 ms a step at 1280 x 5"
+        " segments, Phi 0.003, 2 threads (7.2e6 segment-steps/s past the fixed cost), x 0.8 for the denser Phi 0.012 of"
+        " a drying run (per CPU-second 5.0-5.6e5 against 6.7-6.8e5, docs/benchmarks.md); 0.15 ms at 48 x 4"),
     ("numpy", "CPU-2core", "flexible", "float64", False): StepCost(
         6.0e-3, 6.0e5, 6.0e5, "docs/benchmarks.md, flexible on numpy: 16.8-20.2 ms a step at 1280 x 5 segments"),
 }
