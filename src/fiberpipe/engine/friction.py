@@ -30,9 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import spsolve
 
 DENSE_LIMIT = 64
 """Systems with at most this many unknowns are solved densely."""
@@ -66,6 +63,9 @@ def contact_groups(a: np.ndarray, b: np.ndarray, n_segments: int) -> np.ndarray:
     """Group label of every contact: connected components of the segment graph (Sec. 2.15.2's union-find)."""
     if a.size == 0:
         return np.zeros(0, dtype=np.int64)
+    from scipy.sparse import coo_matrix  # scipy.sparse where used: the compiled engines never import it (0.2 s a run)
+    from scipy.sparse.csgraph import connected_components
+
     graph = coo_matrix((np.ones(a.size), (a, b)), shape=(n_segments, n_segments))
     _, labels = connected_components(graph, directed=False)
     return labels[a]
@@ -132,6 +132,8 @@ class FrictionSystem:
             self.K = np.zeros((2 * C, 2 * C))
             np.add.at(self.K, (rows.ravel(), cols.ravel()), blocks.ravel())
         else:
+            from scipy.sparse import csr_matrix
+
             self.K = csr_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(2 * C, 2 * C))
 
     def rhs(self, du0: np.ndarray) -> np.ndarray:
@@ -152,6 +154,8 @@ class FrictionSystem:
         else:
             K = self.K[dof][:, dof]
             with np.errstate(all="ignore"):
+                from scipy.sparse.linalg import spsolve
+
                 y = spsolve(K.tocsc(), r)
             if not np.all(np.isfinite(y)):
                 y = _dense_solve(K.toarray(), r)

@@ -11,7 +11,6 @@ interaction range (see ``needs_rebuild``); that is exact under shear too.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .. import space
 from ..physics.geometry import segment_contact
@@ -56,6 +55,8 @@ def candidate_pairs(position: np.ndarray, box, offset: float, cutoff: float) -> 
     sheared[:, 0] -= k * position[:, 2]
     sheared = np.mod(sheared + 0.5 * box, box)
     sheared = np.where(sheared >= box, 0.0, sheared)  # mod can round up to the box side itself
+    from scipy.spatial import cKDTree  # here: every analysis process imports this module, few search pairs (0.25 s)
+
     found = cKDTree(sheared, boxsize=box).query_pairs(sigma * cutoff, output_type="ndarray")
     if found.size == 0:
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
