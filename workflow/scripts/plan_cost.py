@@ -66,15 +66,12 @@ def report(plan, card=None) -> list[dict]:
 def with_ab2(config: dict) -> dict | None:
     """The config with every figure on AB2 (``scene.integrator`` and each figure's ``integrator`` set to ab2), or
     None where it uses AB2 already: the baseline of the saving column."""
-    figures = config.get("figures", {})
-    if config["scene"].get("integrator", "ab2") == "ab2" and all(
-            isinstance(f, dict) and f.get("integrator", "ab2") == "ab2" for f in figures.values() if isinstance(f, dict)):
+    specs = [f for f in config.get("figures", {}).values() if isinstance(f, dict)]
+    if all(x.get("integrator", "ab2") == "ab2" for x in [config["scene"], *specs]):
         return None
     out = copy.deepcopy(config)
-    out["scene"]["integrator"] = "ab2"
-    for spec in out.get("figures", {}).values():
-        if isinstance(spec, dict) and "integrator" in spec:
-            spec["integrator"] = "ab2"
+    for spec in [out["scene"], *(f for f in out.get("figures", {}).values() if isinstance(f, dict))]:
+        spec["integrator"] = "ab2"
     return out
 
 

@@ -286,10 +286,11 @@ class Plan:
         }
         if spec.get("allow_small_box"):
             scene["allow_small_box"] = True
-        scene.pop("integrator", None)
-        if self.integrator(spec, mass) != "ab2":  # the scene key `integrator`, in the name and hash too
-            scene["integrator"] = self.integrator(spec, mass)
-            tag += f"_{scene['integrator']}"
+        integrator = self.integrator(spec, mass)
+        scene.pop("integrator", None)  # scene.integrator of the config: each figure's own, AB2 left implicit
+        if integrator != "ab2":  # the scene key `integrator`, in the name and hash too
+            scene["integrator"] = integrator
+            tag += f"_{integrator}"
         if spec.get("stress", "thesis") != "thesis":  # the stress model (scene key `stress`); in the name and hash
             scene["stress"] = spec["stress"]
             tag += f"_{spec['stress']}"
