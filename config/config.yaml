@@ -9,19 +9,24 @@ precision: float64
 gpu_model: ""             # optional SLURM gpu_model for simulate jobs (cupy only), e.g. "a100"
 seeds: [1]                # one simulation per seed and point; error bars then come from block averages
 
-# Keys merged into every scene (see src/fiberpipe/scene.py). The thesis's repulsion (f_rep = 150,
-# a_rep = 20) needs dt* <= 2e-6; this softer law (range 1/3 b instead of 1/20 b, contact energy
-# f_rep/a_rep = 10 F_s b against the thesis's 7.5) is stable at dt* ~ 1e-4 for r_p = 5.
+# Keys merged into every scene (see src/fiberpipe/scene.py): the thesis's repulsion (Sec. 3.2.1: f_rep = 150,
+# a_rep = 20, cutoff 0.66 b). With AB2 it needs dt* <= 3e-6 at rest (r_p = 5); `integrator: auto` gives each point
+# the stiff-contact `split` step where it was measured against AB2 (inertialess, Pe <= 1: dt* 10-40x AB2's) and AB2
+# elsewhere (docs/speed_accuracy.md, "The split integrator"). max_overlap 1.5 b: at Pe = 0.1 the thesis's law (in F_s,
+# Eq. 3.7) is 0.5 k_B T / b and surfaces overlap by up to ~0.8 b (docs/thesis_comparison.md, "Region I").
 scene:
-  interaction: {f_rep: 30.0, a_rep: 3.0, f_att: 0.0, a_att: 35.0, cutoff: 1.0}
+  interaction: {f_rep: 150.0, a_rep: 20.0, f_att: 0.0, a_att: 35.0, cutoff: 0.66}
   neighbour: {skin: 1.5}
   max_overlap: 1.5
+  integrator: auto
 
-# dt* = courant / (a_rep^2 r_p^2 D_R*), D_R* = 1 (t_s = 1/D_R) or 1/Pe (t_s = 1/shear rate),
-# capped at dt_max, rounded down to two significant digits. `dt: <value>` fixes it for every scene
-# instead; a figure may override any of these keys with its own `timestep:` mapping.
+# rule auto: each point at half its integrator's measured stability law, AB2 also within its 1 % accuracy bound
+# (fiberpipe.step_laws.planned_dt), capped at dt_max. `dt: <value>` fixes it instead (kept where it is inside the
+# law); without `rule`, dt* = courant / (a_rep^2 r_p^2 D_R*). A figure may override any of these keys with its own
+# `timestep:` mapping.
 timestep:
-  dt: null
+  rule: auto
+  tolerance: 0.01
   courant: 0.015
   dt_max: 5.0e-4
 
@@ -55,25 +60,25 @@ figures:
     aspect_ratio: 5
     volume_fraction: [0.15, 0.45, 0.52, 0.7]
     labels: [isotropic, nematic, smectic, solid]
-    # The soft default law lets fibers overlap (effective diameter < 2 b): its layers stay liquid up to phi = 0.75
-    # (psi6 ~ 0.45). The solid starts on a triangular lattice with a 2x steeper, 2x stronger repulsion (the same
-    # contact energy f_rep/a_rep = 10) and keeps psi6 ~ 0.74 (docs/workflow.md); it runs for t* = 0.1 only.
+    # The solid starts its layers on a triangular lattice (the aligned lattice of the others would need far longer
+    # than t* = 0.6 to order them hexagonally); the same law as every other point.
     point_overrides: &solid
-      - {volume_fraction: 0.7, init: hexagonal, interaction: {f_rep: 60.0, a_rep: 6.0}, duration: {t_rest: 0.1}}
+      - {volume_fraction: 0.7, init: hexagonal}
   fig3_5:                 # phase map; the thesis spans 2 <= r_p <= 30
     grid:
       - {aspect_ratio: 3, reduced_volume_fraction: [0.2, 0.45, 0.6, 0.68]}
       - {aspect_ratio: 5, volume_fraction: [0.15, 0.3, 0.4, 0.45, 0.52, 0.7], point_overrides: *solid}
   fig3_6:                 # thesis: (r_p, phi) = (50, 0.031) and (14, 0.044), 1e-4 <= Pe <= 1e5
-    # No 1e-2 <= Pe < 1: there t_s = 1/shear rate and the repulsion (in F_s, Eq. 3.7) shrinks with Pe against
-    # k_B T; the soft default law then lets fibers pass through each other (runs stop: runaway overlap).
-    peclet: [1.0e-3, 3.0e-3, 1, 10, 100, 1000, 10000]
+    # No Pe = 1e-2, 3e-2: there t_s = 1/shear rate and the thesis's repulsion (150 F_s, Eq. 3.7) is 0.05-0.15 k_B T / b;
+    # fibers pass through each other and the runs stop (runaway overlap at dt* = 1e-6 and 1e-7 alike: the law, not the
+    # step; docs/thesis_comparison.md, "Region I"). At Pe = 0.1 (0.5 k_B T / b) they run. fig3_6_thermal has them all.
+    peclet: [1.0e-3, 3.0e-3, 0.1, 1, 10, 100, 1000, 10000]
     panels:
       - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
       - {label: "(b)", aspect_ratio: 4, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
   fig3_6_spheroid: {}     # the twin of fig3_6 with stress: spheroid (its spec; docs/simulator.md "Particle stress")
   fig3_6_thermal:         # its twin with interaction.units: thermal beside the thesis's law (docs/thesis_comparison.md, Region I)
-    thermal_peclet: [1.0e-3, 3.0e-3, 1.0e-2, 0.1, 1]   # 1e-2 <= Pe < 1: where the thesis's law runs away here
+    thermal_peclet: [1.0e-3, 3.0e-3, 1.0e-2, 0.1, 1]   # Pe = 1e-2, 3e-2: where the thesis's law runs away here
   fig3_7:                 # thesis: r_p = 14, 3e-4 <= phi <= 0.093, Pe = 1, 10, 100
     aspect_ratio: 4
     volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]
@@ -92,18 +97,24 @@ figures:
     volume_fraction: [0.3, 0.45]
     peclet: [1, 10, 100]  # thesis: 0.1, 1, 10; Pe = 0.1 needs 10x more steps per unit strain
     rest_init: lattice
-    timestep: {dt_max: 2.0e-4}   # dense and sheared: the flow pushes fibers into the soft repulsion
+    timestep: {dt_max: 2.0e-4}   # dense and sheared (AB2 at Pe >= 10): not probed beyond 2e-4 here
     shear_duration: {strain_min: 2.0, strain_max: 2.0}
     shear_frames: 30
     snapshots: 5
   # Appendix A (inertial model, scene key `mass`). Thesis: r_p = 10, N = 3200, t* = 20; here r_p = 5, N = 300,
-  # t* = 2 with a fixed dt (the rest rule's 6.6e-5 is for dense contacts; these scenes are dilute). The fits then
-  # span lags <= 0.67 t_s, so inertia biases D* from m* ~ 1e-2 on (the thesis's t* = 20 moves that up for D_T*).
+  # t* = 2 with a fixed dt = 2e-4 on AB2 (the inertial update has no split form). The fits then span lags <= 0.67 t_s,
+  # so inertia biases D* from m* ~ 1e-2 on (the thesis's t* = 20 moves that up for D_T*). These dilute runs keep the
+  # softer law f_rep = 30, a_rep = 3, cutoff 1 b (stable with AB2 at 2e-4): with the thesis's law AB2 needs
+  # dt* = 8e-7 (250x the steps; 20 min of the default's time for the four m* = 0 references alone), and the
+  # diffusivities of these dilute suspensions barely depend on the contact law (docs/thesis_comparison.md: the two
+  # laws agree within their intervals at phi <= 0.15).
   figA_1:                 # D_T*, D_R* vs m* (thesis: 1e-6 <= m* <= 1e2 at nL^3 = 0.27)
     aspect_ratio: 5
     nL3: 0.27
     mass: [1.0e-3, 1.0e-2, 3.0e-2, 0.1, 1.0]
     sizing: {n_fibers: 300}
+    interaction: {f_rep: 30.0, a_rep: 3.0, cutoff: 1.0}
+    integrator: ab2
     timestep: {dt: 2.0e-4}
     duration: {t_rest: 2.0}
     frames: 50
@@ -112,6 +123,8 @@ figures:
     nL3: [0.27, 1, 2.5, 5]
     mass: 1.0e-2
     sizing: {n_fibers: 300}
+    interaction: {f_rep: 30.0, a_rep: 3.0, cutoff: 1.0}
+    integrator: ab2
     timestep: {dt: 2.0e-4}
     duration: {t_rest: 2.0}
     frames: 50

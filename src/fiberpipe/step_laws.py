@@ -65,6 +65,16 @@ Measured (docs/speed_accuracy.md, "The split integrator"): the r_p = 5, phi = 0.
 and fails at 1e-4 (D_perp* = 14.3: 7e-4); the phi = 0.15 suspension is stable at 5e-4 and beyond."""
 SPLIT_MEASURED_RANGE = "r_p = 5 (phi 0.15 and the phi = 0.6 solid) at rest and r_p = 14, phi = 0.044 at Pe = 1"
 """Where the split integrator was measured against AB2 (docs/speed_accuracy.md); the run log names it."""
+SPLIT_MEASURED_MAX_PECLET = 1.0
+"""The largest Pe at which the split integrator was measured against AB2 (SPLIT_MEASURED_RANGE)."""
+
+
+def automatic_integrator(peclet: float, mass: float = 0.0, brownian: bool = True) -> str:
+    """The integrator that ``integrator: auto`` of the workflow gives a point: ``split`` where it was measured against
+    AB2 (Brownian, inertialess, Pe <= SPLIT_MEASURED_MAX_PECLET, at rest included), else ``ab2`` (the inertial
+    model's own update, and sheared runs beyond Pe = 1, where AB2's shear law binds or its accuracy bound was
+    calibrated)."""
+    return "split" if (brownian and not mass and peclet <= SPLIT_MEASURED_MAX_PECLET) else "ab2"
 
 
 @dataclass
@@ -117,7 +127,7 @@ def split_range_warning(scene) -> str | None:
         why = min(law, key=law.get)
         notes.append(f"dt = {scene.dt:g} exceeds its measured stability limit {law[why]:.1e} ({why}; SPLIT_STABILITY_C_BROWNIAN"
                      f" {SPLIT_STABILITY_C_BROWNIAN:g} / D_perp*, or AB2's contact law where larger): expect runaway overlaps")
-    if pe > 1.0 or not scene.brownian:
+    if pe > SPLIT_MEASURED_MAX_PECLET or not scene.brownian:
         notes.append(f"Pe = {pe:g}{'' if scene.brownian else ', non-Brownian'} is outside the regimes where it was measured"
                      f" against AB2 ({SPLIT_MEASURED_RANGE})")
     if not notes:

@@ -66,9 +66,10 @@ $defs:
         duration: {$ref: "#/$defs/duration"}
         timestep: {$ref: "#/$defs/timestep"}
         frames: {type: integer, minimum: 2}
-  integrator: {type: string, enum: [ab2, split], description: "the rigid step (src/fiberpipe/engine/integrator.py): ab2 (thesis) or split (stiff contacts relaxed exactly; its stability law sets dt)"}
+  integrator: {type: string, enum: [ab2, split, auto], description: "the rigid step (src/fiberpipe/engine/integrator.py): ab2 (thesis), split (stiff contacts relaxed exactly; its stability law sets dt) or auto (split where it was measured against AB2: inertialess, Pe <= 1; ab2 elsewhere; fiberpipe.step_laws.automatic_integrator)"}
   figure_common: &figure_common
     integrator: {$ref: "#/$defs/integrator"}
+    interaction: {$ref: "#/$defs/interaction"}
     init: {$ref: "#/$defs/init"}
     frames: {type: integer, minimum: 2}
     duration: {$ref: "#/$defs/duration"}

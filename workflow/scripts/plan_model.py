@@ -29,7 +29,7 @@ from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationE
 from fiberpipe.physics.geometry import close_packing
 from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
 from fiberpipe.sizing import fibers_to_fill, minimum_box_side
-from fiberpipe.step_laws import SPLIT_MEASURED_RANGE, courant_dt, dt_within_stability_law, planned_dt
+from fiberpipe.step_laws import SPLIT_MEASURED_RANGE, automatic_integrator, courant_dt, dt_within_stability_law, planned_dt
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
@@ -159,10 +159,14 @@ class Plan:
         """The pair law of a figure's points: the config's ``scene.interaction`` updated by the spec's own."""
         return {**self.config["scene"]["interaction"], **spec.get("interaction", {})}
 
-    def integrator(self, spec: dict, mass: float = 0.0) -> str:
-        """The integrator of a figure's points: the spec's ``integrator``, else ``scene.integrator``, else ab2. The
-        inertial model (mass > 0) has its own exact update: a figure of it that asks for split is refused."""
+    def integrator(self, spec: dict, pe: float, mass: float = 0.0) -> str:
+        """The integrator of a figure's point at Pe ``pe``: the spec's ``integrator``, else ``scene.integrator``, else
+        ab2; ``auto`` is fiberpipe.step_laws.automatic_integrator (split where it was measured against AB2, ab2
+        elsewhere). The inertial model (mass > 0) has its own exact update: a figure of it that asks for split is
+        refused."""
         name = spec.get("integrator", self.config["scene"].get("integrator", "ab2"))
+        if name == "auto":
+            return automatic_integrator(pe, mass)
         if mass and name != "ab2":
             raise ValueError(f"integrator {name!r} is for the inertialess model; a figure with mass > 0 must use ab2"
                              " (set `integrator: ab2` on that figure)")
@@ -172,11 +176,11 @@ class Plan:
         """dt of a point: ``rule: auto`` (fiberpipe.step_laws.planned_dt: half the measured stability law of the
         point's integrator, within the accuracy ``tolerance`` for AB2), a fixed ``dt`` (kept where it is inside that
         law; where it is not, half the law, named in the plan's warnings), or the Courant-type rule of the module
-        docstring."""
+        docstring. The inertial model's points (mass > 0) take a fixed ``dt`` as it is."""
         ts = {**self.config["timestep"], **spec.get("timestep", {})}
         it = self.interaction(spec)
         a, f = float(it["a_rep"]), float(it["f_rep"])
-        integrator = self.integrator(spec, mass)
+        integrator = self.integrator(spec, pe, mass)
         if mass and ts.get("dt"):  # the inertial model's exact update (appendix A): the AB2 laws do not apply
             return float(ts["dt"])
         if ts.get("rule") == "auto":
@@ -286,7 +290,7 @@ class Plan:
         }
         if spec.get("allow_small_box"):
             scene["allow_small_box"] = True
-        integrator = self.integrator(spec, mass)
+        integrator = self.integrator(spec, pe, mass)
         scene.pop("integrator", None)  # scene.integrator of the config: each figure's own, AB2 left implicit
         if integrator != "ab2":  # the scene key `integrator`, in the name and hash too
             scene["integrator"] = integrator
@@ -371,9 +375,11 @@ class Plan:
         laws = sorted({(x["f_rep"], x["a_rep"]) for x in m if "f_rep" in x})
         rng = lambda v: fmt(v[0]) if len(v) == 1 else f"{fmt(v[0])}-{fmt(v[-1])}"
         law = "; ".join(f"f_rep = {fmt(f)}, a_rep = {fmt(a)}" for f, a in laws)
-        split = "" if all(x.get("integrator", "ab2") == "ab2" for x in m) else (
-            f", integrator split (dt at half its stability law; measured within 2 s.e. of AB2 at its converged dt on"
-            f" {SPLIT_MEASURED_RANGE}, not to 1 %; docs/speed_accuracy.md)")
+        used = {x.get("integrator", "ab2") for x in m}
+        where = " at Pe <= 1 and ab2 above" if used == {"ab2", "split"} else ""
+        split = "" if "split" not in used else (
+            f", integrator split{where} (dt at half its stability law; measured within 2 s.e. of AB2 at its converged dt"
+            f" on {SPLIT_MEASURED_RANGE}, not to 1 %; docs/speed_accuracy.md)")
         return (f"{self.config['label']} scale: N = {rng(ns)}, dt* = {rng(dts)}, t* = {rng(ts)}, "
                 f"{law}, seeds = {len(self.config['seeds'])}, backend = {self.config['backend']}{split}")
 
