@@ -97,7 +97,11 @@ figures:
     volume_fraction: [0.3, 0.45]
     peclet: [1, 10, 100]  # thesis: 0.1, 1, 10; Pe = 0.1 needs 10x more steps per unit strain
     rest_init: lattice
-    timestep: {dt_max: 2.0e-4}   # dense and sheared (AB2 at Pe >= 10): not probed beyond 2e-4 here
+    timestep: {dt_max: 2.0e-4}   # dense and sheared: not probed beyond 2e-4 here
+    # split at every Pe: the sheared runs continue from the split rest state, whose contacts overlap more than AB2
+    # takes (AB2 at Pe = 100 from it: runaway overlap at its 2nd step, measured); Pe = 10, 100 are outside the range
+    # where split was measured against AB2 (the run log warns; the captions say so)
+    integrator: split
     shear_duration: {strain_min: 2.0, strain_max: 2.0}
     shear_frames: 30
     snapshots: 5

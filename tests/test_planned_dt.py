@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from fiberpipe.step_laws import integrator_stability_law, planned_dt, round_down_one_digit, stability_law
+from fiberpipe.step_laws import automatic_integrator, integrator_stability_law, planned_dt, round_down_one_digit, stability_law
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "workflow" / "scripts"))
@@ -151,3 +151,11 @@ def test_every_thesis_phase_map_point_starts_including_the_densest(tmp_path):
     assert backend._inter[0].min_gap > 0  # no overlap at the start
     backend.advance(20)
     assert backend._inter[0].min_gap > -scene.max_overlap
+
+
+def test_automatic_integrator_is_split_only_where_measured():
+    # split was measured against AB2 at rest and up to Pe = 1, inertialess and Brownian; AB2 everywhere else
+    assert [automatic_integrator(pe) for pe in (0.0, 1e-3, 0.1, 1.0)] == ["split"] * 4
+    assert [automatic_integrator(pe) for pe in (1.0 + 1e-9, 10.0, 1e5)] == ["ab2"] * 3
+    assert automatic_integrator(0.0, mass=1e-2) == "ab2"
+    assert automatic_integrator(0.0, brownian=False) == "ab2"

@@ -29,6 +29,7 @@ import fiberplan_flexible
 
 from fiberpipe.physics.resistance import resistance_functions
 from fiberpipe.scene import load_scene, thermal_force_unit
+from fiberpipe.step_laws import automatic_integrator, planned_dt
 
 pytestmark = pytest.mark.skipif(shutil.which("snakemake") is None, reason="snakemake is not installed")
 
@@ -325,30 +326,36 @@ def test_analysis_parameters_do_not_rename_simulations():
     point = next(iter(base.points))
     assert base.analysis_args(point, "stress") != other.analysis_args(point, "stress")
     cfg3 = copy.deepcopy(cfg)
-    cfg3["scene"]["interaction"]["a_att"] = 36.0  # a scene value gives new names (the rigid scenes' only; the
-    # solid's point_overrides replace f_rep and a_rep, not a_att)
+    cfg3["scene"]["interaction"]["a_att"] = 36.0  # a scene value gives new names (the rigid scenes' only; appendix
+    # A's own interaction replaces f_rep, a_rep and cutoff, not a_att)
     assert not {s.name for s in rigid_sims(base)} & set(fiberplan.build(cfg3).sims)
 
 
 def test_time_step_and_duration_rules():
+    # the default: rule auto, integrator auto (split where measured: Pe <= 1, inertialess; ab2 elsewhere)
     cfg = load("config.yaml")
+    assert cfg["timestep"]["rule"] == "auto" and cfg["scene"]["integrator"] == "auto"
     plan = fiberplan.build(cfg)
     nematic = points_of(plan, "fig3_12") | points_of(plan, "fig3_9")
-    # Figs. A.1, A.2: dilute, with their own fixed dt (timestep.dt)
-    fixed = {p: cfg["figures"][f]["timestep"]["dt"] for f in ("figA_1", "figA_2") for p in points_of(plan, f)}
+    appendix = {p: f for f in ("figA_1", "figA_2") for p in points_of(plan, f)}
+    seen = set()
     for sim in rigid_sims(plan):
         sc, pe = sim.scene, sim.scene["peclet"]
-        if sim.point in fixed:
-            assert sc["dt"] == fixed[sim.point]
+        spec = cfg["figures"]["nematic" if sim.point in nematic else appendix.get(sim.point, "fig3_2")]
+        if sc.get("mass"):  # Figs. A.1, A.2: the inertial runs at their figure's fixed dt, on AB2
+            assert sc["dt"] == spec["timestep"]["dt"] and sc.get("integrator", "ab2") == "ab2"
             continue
-        a, rp = sc["interaction"]["a_rep"], sc["aspect_ratio"]
-        d_r = 1.0 if pe < 1e-2 else 1.0 / pe
-        dt_max = cfg["figures"]["nematic"]["timestep"]["dt_max"] if sim.point in nematic else cfg["timestep"]["dt_max"]
-        cap = min(cfg["timestep"]["courant"] / (a * a * rp * rp * d_r), dt_max)
-        assert 0.5 * cap < sc["dt"] <= cap * (1 + 1e-9)
+        integrator = spec.get("integrator") or automatic_integrator(pe)
+        assert sc.get("integrator", "ab2") == integrator
+        seen.add(integrator)
+        it = sc["interaction"]
+        dt_max = spec.get("timestep", {}).get("dt_max", cfg["timestep"]["dt_max"])
+        assert sc["dt"] == planned_dt(sc["aspect_ratio"], pe, it["a_rep"], it["f_rep"], tolerance=cfg["timestep"]["tolerance"],
+                                      dt_max=dt_max, integrator=integrator).dt
         k = round(sc["output"]["every"] / sc["dt"])
         assert abs(k * sc["dt"] - sc["output"]["every"]) < 1e-9 * sc["output"]["every"]
         assert round(sc["t_end"] / sc["dt"]) % k == 0
+    assert seen == {"ab2", "split"}
 
 
 def test_slurm_resources_gpu_only_for_cupy(tmp_path_factory):
