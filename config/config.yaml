@@ -12,8 +12,8 @@ seeds: [1]                # one simulation per seed and point; error bars then c
 # Keys merged into every scene (see src/fiberpipe/scene.py): the thesis's repulsion (Sec. 3.2.1: f_rep = 150,
 # a_rep = 20, cutoff 0.66 b). With AB2 it needs dt* <= 3e-6 at rest (r_p = 5); `integrator: auto` gives each point
 # the stiff-contact `split` step where it was measured against AB2 (inertialess, Pe <= 1: dt* 10-40x AB2's) and AB2
-# elsewhere (docs/speed_accuracy.md, "The split integrator"). max_overlap 1.5 b: at Pe = 0.1 the thesis's law (in F_s,
-# Eq. 3.7) is 0.5 k_B T / b and surfaces overlap by up to ~0.8 b (docs/thesis_comparison.md, "Region I").
+# elsewhere (docs/speed_accuracy.md, "The split integrator"). max_overlap 1.5 b: a guard against runaways (the largest
+# overlap of these runs is 0.2-0.4 b, 0.4 b at Pe = 1e-2 where the law, in F_s (Eq. 3.7), is weakest against k_B T).
 scene:
   interaction: {f_rep: 150.0, a_rep: 20.0, f_att: 0.0, a_att: 35.0, cutoff: 0.66}
   neighbour: {skin: 1.5}
@@ -69,16 +69,15 @@ figures:
       - {aspect_ratio: 3, reduced_volume_fraction: [0.2, 0.45, 0.6, 0.68]}
       - {aspect_ratio: 5, volume_fraction: [0.15, 0.3, 0.4, 0.45, 0.52, 0.7], point_overrides: *solid}
   fig3_6:                 # thesis: (r_p, phi) = (50, 0.031) and (14, 0.044), 1e-4 <= Pe <= 1e5
-    # No Pe = 1e-2, 3e-2: there t_s = 1/shear rate and the thesis's repulsion (150 F_s, Eq. 3.7) is 0.05-0.15 k_B T / b;
-    # fibers pass through each other and the runs stop (runaway overlap at dt* = 1e-6 and 1e-7 alike: the law, not the
-    # step; docs/thesis_comparison.md, "Region I"). At Pe = 0.1 (0.5 k_B T / b) they run. fig3_6_thermal has them all.
-    peclet: [1.0e-3, 3.0e-3, 0.1, 1, 10, 100, 1000, 10000]
+    # At 1e-2 <= Pe < 1 t_s = 1/shear rate and the thesis's repulsion (150 F_s, Eq. 3.7) is only 0.1-2.6 k_B T / b; its
+    # steep range keeps the fibers apart (largest overlap 0.3-0.4 b; the softer law of earlier defaults ran away there)
+    peclet: [1.0e-3, 3.0e-3, 1.0e-2, 3.0e-2, 0.1, 1, 10, 100, 1000, 10000]
     panels:
       - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
       - {label: "(b)", aspect_ratio: 4, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
   fig3_6_spheroid: {}     # the twin of fig3_6 with stress: spheroid (its spec; docs/simulator.md "Particle stress")
   fig3_6_thermal:         # its twin with interaction.units: thermal beside the thesis's law (docs/thesis_comparison.md, Region I)
-    thermal_peclet: [1.0e-3, 3.0e-3, 1.0e-2, 0.1, 1]   # Pe = 1e-2, 3e-2: where the thesis's law runs away here
+    thermal_peclet: [1.0e-3, 3.0e-3, 1.0e-2, 0.1, 1]   # the repulsion held in k_B T / b across the time-unit switch
   fig3_7:                 # thesis: r_p = 14, 3e-4 <= phi <= 0.093, Pe = 1, 10, 100
     aspect_ratio: 4
     volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]
