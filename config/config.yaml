@@ -1,5 +1,5 @@
-# fiberpipe chapter-3 workflow: the DEFAULT configuration, scaled down so that `snakemake --cores 2`
-# finishes in about 22 minutes on 2 CPU cores (NumPy backend; measured 21 min 51 s). Every figure states this scale.
+# fiberpipe workflow (chapters 3, 4, appendix A): the DEFAULT configuration, scaled down so that `snakemake --cores 2`
+# finishes within 30 minutes on 2 CPU cores (measured 13 min 35 s, config/README.md). Every figure states this scale.
 # The thesis's own parameters are in config/thesis.yaml; what each key means is in config/README.md.
 # Checked against workflow/schemas/config.schema.yaml when the workflow starts.
 
@@ -12,8 +12,8 @@ seeds: [1]                # one simulation per seed and point; error bars then c
 # Keys merged into every scene (see src/fiberpipe/scene.py): the thesis's repulsion (Sec. 3.2.1: f_rep = 150,
 # a_rep = 20, cutoff 0.66 b). With AB2 it needs dt* <= 3e-6 at rest (r_p = 5); `integrator: auto` gives each point
 # the stiff-contact `split` step where it was measured against AB2 (inertialess, Pe <= 1: dt* 10-40x AB2's) and AB2
-# elsewhere (docs/speed_accuracy.md, "The split integrator"). max_overlap 1.5 b: a guard against runaways (the largest
-# overlap of these runs is 0.2-0.4 b, 0.4 b at Pe = 1e-2 where the law, in F_s (Eq. 3.7), is weakest against k_B T).
+# elsewhere (docs/speed_accuracy.md, "The split integrator"). max_overlap 1.5 b: a guard against runaways (the runs on
+# this law overlap by at most 0.40 b, at Pe = 1e-2 where it is weakest against k_B T; appendix A's soft law 0.77 b).
 scene:
   interaction: {f_rep: 150.0, a_rep: 20.0, f_att: 0.0, a_att: 35.0, cutoff: 0.66}
   neighbour: {skin: 1.5}

@@ -181,3 +181,13 @@ def test_phase_boundary_against_the_thesis_bracket():
     assert verdict(rule, inside) == "agrees"
     assert verdict(rule, states) == "differs"  # the thesis's I-N transition is missing
     assert verdict(rule, [{**s, "aspect_ratio": 3} for s in states]).startswith("not comparable at this scale")
+
+
+def test_region_one_selection_excludes_the_time_unit_switch():
+    # Region I is Pe < 1e-2; Pe = 1e-2 already runs with t_s = 1/shear rate, so the closed range stops below it
+    from fiberpipe.plots.common import _matches
+    from fiberpipe.plots.thesis_values import REGION_ONE_BELOW, describe_selection
+    rng = (0, REGION_ONE_BELOW)
+    assert _matches(3e-3, rng) and not _matches(1e-2, rng)
+    assert describe_selection({"peclet": rng, "panel": "(a)"}) == "peclet 0..<0.01, panel = (a)"
+    assert describe_selection({"peclet": (100, math.inf)}) == "peclet 100..inf"

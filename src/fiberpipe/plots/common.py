@@ -523,7 +523,8 @@ def _evaluate_value(rule, rows, inp):
 
 
 def _describe(select: dict) -> str:
-    return ", ".join(f"{k} {v[0]:g}..{v[1]:g}" if isinstance(v, tuple) else f"{k} = {v}" for k, v in select.items())
+    from .thesis_values import describe_selection
+    return describe_selection(select)
 
 
 def _evaluate_ratio(rule, rows, inp):

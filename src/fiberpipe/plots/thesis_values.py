@@ -32,6 +32,8 @@ from typing import Callable
 import numpy as np
 
 INF = math.inf
+REGION_ONE_BELOW = math.nextafter(1e-2, 0.0)
+"""The largest Pe of Region I of Fig. 3.6 (Pe < 1e-2, where t_s = 1/D_R): selections are closed ranges."""
 
 
 class NotComparable(Exception):
@@ -312,7 +314,7 @@ ENTRIES: dict[str, list[Entry]] = {
     ],
     "fig3_6": [
         Entry("eta_r", "both panels, Region I (Pe < 1e-2)", "shear thinning", "Sec. 3.3.3, on Fig. 3.6",
-              Trend("peclet", "eta_r", "decreases", {"peclet": (0, 1e-2)}, by="panel")),
+              Trend("peclet", "eta_r", "decreases", {"peclet": (0, REGION_ONE_BELOW)}, by="panel")),
         Entry("eta_r", "both panels, Region III (Pe >= 1e2)", "shear thinning towards a plateau",
               "Sec. 3.3.3, on Fig. 3.6", Trend("peclet", "eta_r", "decreases", {"peclet": (100, INF)}, by="panel")),
         Entry("<S>", "both panels, smallest Pe", "zero (isotropic)", "Sec. 3.3.3, on Fig. 3.6",
@@ -517,9 +519,18 @@ def caption(figure: str, csv_path: str | None = None) -> str:
 
 
 # ---- the table of docs/thesis_comparison.md ------------------------------------------------------------------
+def describe_selection(select: dict) -> str:
+    """A selection as text: ``peclet 100..inf``, ``panel = (a)``; a closed range's upper bound just below a round
+    number (REGION_ONE_BELOW) reads as ``peclet 0..<0.01``."""
+    def bound(x: float) -> str:
+        shown = float(f"{x:g}")
+        return f"<{shown:g}" if x < shown else f"{x:g}"
+    return ", ".join(f"{k} {v[0]:g}..{bound(v[1])}" if isinstance(v, tuple) else f"{k} = {v}" for k, v in select.items())
+
+
 def _where(select: dict) -> str:
-    parts = [f"{k} {v[0]:g}..{v[1]:g}" if isinstance(v, tuple) else f"{k} = {v}" for k, v in select.items()]
-    return f" at {', '.join(parts)}" if parts else ""
+    text = describe_selection(select)
+    return f" at {text}" if text else ""
 
 
 def describe(rule) -> str:
