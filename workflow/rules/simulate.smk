@@ -14,10 +14,8 @@ rule scene:
     log:
         f"{RESULTS}/logs/scene/{{sim}}.log",
     localrule: True
-    conda:
-        "../envs/fiberpipe.yaml"
-    script:
-        "../scripts/write_text.py"
+    run:
+        write_scene(output[0], params.text, log[0])
 
 
 rule simulate:
@@ -55,10 +53,8 @@ rule batch_scene:
     log:
         f"{RESULTS}/logs/batch_scene/{{batch}}.log",
     localrule: True
-    conda:
-        "../envs/fiberpipe.yaml"
-    script:
-        "../scripts/write_text.py"
+    run:
+        write_scene(output[0], params.text, log[0])
 
 
 rule simulate_batch:
