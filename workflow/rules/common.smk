@@ -18,7 +18,7 @@ if "label" not in config:
 
 
     logger.warning(f"fiberpipe: no --configfile given: using the default config/config.yaml (label"
-                   f" '{config.get('label')}'; ~14 min on 2 cores, config/README.md)")
+                   f" '{config.get('label')}'; ~10 min on 2 cores, config/README.md)")
 
 
 validate(config, "../schemas/config.schema.yaml")
@@ -56,14 +56,6 @@ def scene_yaml(scene: dict) -> str:
     import yaml
 
     return yaml.safe_dump(scene, sort_keys=True)
-
-
-def write_scene(path, text, log_path):
-    """The `scene` and `batch_scene` rules' job, run inside Snakemake (no process of its own): the scene YAML written
-    atomically, one line in the log."""
-    plan_tables.write_text(path, text)
-    with open(log_path, "w") as fh:
-        fh.write(f"wrote {path} ({len(text)} characters)\n")
 
 
 def sim_row(wildcards):

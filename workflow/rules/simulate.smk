@@ -14,8 +14,10 @@ rule scene:
     log:
         f"{RESULTS}/logs/scene/{{sim}}.log",
     localrule: True
-    run:
-        write_scene(output[0], params.text, log[0])
+    conda:
+        "../envs/fiberpipe.yaml"
+    script:
+        "../scripts/write_text.py"
 
 
 rule simulate:
@@ -53,8 +55,10 @@ rule batch_scene:
     log:
         f"{RESULTS}/logs/batch_scene/{{batch}}.log",
     localrule: True
-    run:
-        write_scene(output[0], params.text, log[0])
+    conda:
+        "../envs/fiberpipe.yaml"
+    script:
+        "../scripts/write_text.py"
 
 
 rule simulate_batch:
