@@ -1,6 +1,7 @@
 # fiberpipe chapter-3 workflow at the THESIS's scale with the steps the project has proven instead of the thesis's
 # dt* = 1e-6: the thesis's repulsion integrated by the stiff-contact `split` integrator (docs/simulator.md, "Stiff
-# contacts"), every point at half split's measured stability law (fiberpipe.step_laws.planned_dt; 10-40x AB2's,
+# contacts") where it was measured against AB2 (at rest and Pe <= 1; AB2 above: `integrator: auto`), every point at
+# half its integrator's measured stability law (fiberpipe.step_laws.planned_dt; split's 10-40x AB2's,
 # docs/speed_accuracy.md, "The split integrator": within 2 s.e. of AB2 on the measured scenes, not to 1 %; every
 # caption says so), float32 on the GPU (the speed-accuracy sweeps show it within 1.2e-4 of float64); appendix A's
 # inertial runs on AB2 and chapter 4 on the compiled CPU engine (~7x the host-bound GPU backend's rate until the linked-fiber
@@ -17,7 +18,7 @@ scene:                    # Sec. 3.2.1: F_rep* = 150, a = 20/b, no attraction; S
   interaction: {f_rep: 150.0, a_rep: 20.0, f_att: 0.0, a_att: 35.0, cutoff: 0.66}
   neighbour: {skin: 2.0}
   max_overlap: 0.6
-  integrator: split       # stiff contacts relaxed exactly (a figure may set `integrator: ab2`)
+  integrator: auto        # split at rest and Pe <= 1, AB2 above (step_laws.automatic_integrator); a figure may set its own
 
 timestep: {rule: auto, tolerance: 0.01, courant: 0.015, dt_max: 1.0e-3}   # each point at half its integrator's measured stability limit (fiberpipe.step_laws.planned_dt; AB2 also within 1 %)
 duration: {t_rest: 100, strain_min: 100, strain_max: 100, strain_min_from_pe: 0.01}  # t* = 100 (= strain for Pe >= 1e-2)
@@ -86,6 +87,8 @@ figures:
     shear_frames: 500
     snapshots: 5
     block_strain: 1.0
+    integrator: split     # at every Pe: the sheared runs continue from the split rest state (AB2 from such a state ran
+                          # away at its 2nd step at the default's scale); Pe = 10 is outside split's measured range
   # Appendix A: random starts, N = 3200, t* = 20 (Sec. A.3). The inertial model runs on the cupy backend like
   # any rigid scene (its kernels have not run on a card yet: docs/gpu.md). The appendix's law also had attraction (F_att = 100, a_att = 35),
   # which the shared `scene` above does not; its dt grew with m* (1e-7 ... 1e-2), here one dt (the exact

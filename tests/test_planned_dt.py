@@ -88,8 +88,19 @@ def test_rule_auto_gives_every_point_its_planned_step(tmp_path):
         it = sc["interaction"]
         assert sc["dt"] == planned_dt(sc["aspect_ratio"], sc["peclet"], it["a_rep"], it["f_rep"], tolerance=0.01, dt_max=1e-3,
                                       integrator=sc.get("integrator", "ab2")).dt
-    # chapter 3 on split (thesis_fast's scene.integrator); appendix A's inertialess reference on AB2, as its figure says
-    assert sum(s.scene.get("integrator") == "split" for s in plan.sims.values()) >= 399
+    # chapter 3 on split at Pe <= 1 (thesis_fast's integrator: auto) and everywhere in the nematic figures, AB2 at
+    # Pe > 1 elsewhere; appendix A on AB2, as its figure says
+    rigid = [s.scene for s in plan.sims.values() if s.scene.get("model") != "flexible" and not s.scene.get("mass")]
+    assert sum(sc.get("integrator") == "split" for sc in rigid) >= 300
+    def points(*figures):
+        return {r["point"] for f in figures for r in plan.figures[f]["points"]}
+    nematic, appendix = points("fig3_10", "fig3_11", "fig3_12"), points("figA_1", "figA_2")
+    for sim in plan.sims.values():
+        sc = sim.scene
+        if sc.get("model") == "flexible" or sim.point in appendix:
+            continue
+        want = "split" if sim.point in nematic or sc["peclet"] <= 1 else "ab2"
+        assert sc.get("integrator", "ab2") == want, sim.name
 
 
 def test_the_planner_passes_each_figure_its_integrator_and_that_integrators_law(tmp_path):
