@@ -7,7 +7,8 @@ simulation that two figures share is counted in both rows and once in the total.
 job of the calibration's 2 cores). The SLURM runtime requests of
 the workflow use the same estimate with the margin fiberpipe.cost.RUNTIME_MARGIN. Where a config runs a figure with
 ``integrator: split``, two more columns give the same figure's cost with AB2 (the config replanned with every
-integrator set to ab2: AB2's stability law sets dt again) and the saving.
+integrator set to ab2: AB2's stability law sets dt again) and the saving. A config whose total is under an hour
+(the default) is printed in minutes.
 """
 from __future__ import annotations
 
@@ -85,14 +86,18 @@ def main(argv=None) -> int:
     plan = fiberplan.build(config, config.get("results", "results"))
     baseline = with_ab2(config)
     ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
-    extra = f" {'AB2 device-h':>13} {'saving':>7}" if ab2 else ""
-    print(f"{'figure':<15} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-h':>10} {'GPU-h':>9} {'CPU-job-h':>10}{extra}")
-    for r in report(plan, args.card):
-        line = (f"{r['figure']:<15} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {r['device_hours']:>10.1f}"
-                f" {r['gpu_hours']:>9.1f} {r['device_hours'] - r['gpu_hours']:>10.1f}")
+    rows = report(plan, args.card)
+    unit, per_hour = ("h", 1.0) if rows[-1]["device_hours"] >= 1.0 else ("min", 60.0)  # a small config in minutes
+    extra = f" {'AB2 device-' + unit:>15} {'saving':>7}" if ab2 else ""
+    print(f"{'figure':<15} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-' + unit:>11} {'GPU-' + unit:>9}"
+          f" {'CPU-job-' + unit:>12}{extra}")
+    for r in rows:
+        device, gpu = r["device_hours"] * per_hour, r["gpu_hours"] * per_hour
+        line = (f"{r['figure']:<15} {r['simulations']:>6} {r['jobs']:>6} {r['fiber_steps']:>12.3g} {device:>11.1f}"
+                f" {gpu:>9.1f} {device - gpu:>12.1f}")
         if ab2:
             base = ab2[r["figure"]]["device_hours"]
-            line += f" {base:>13.1f} {base / r['device_hours'] if r['device_hours'] > 0 else 1.0:>6.1f}x"
+            line += f" {base * per_hour:>15.1f} {base / r['device_hours'] if r['device_hours'] > 0 else 1.0:>6.1f}x"
         print(line)
     for w in dict.fromkeys(plan.warnings):
         print(f"warning: {w}")
