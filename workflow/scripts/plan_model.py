@@ -29,7 +29,8 @@ from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationE
 from fiberpipe.physics.geometry import close_packing
 from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
 from fiberpipe.sizing import fibers_to_fill, minimum_box_side
-from fiberpipe.step_laws import SPLIT_MEASURED_RANGE, automatic_integrator, courant_dt, dt_within_stability_law, planned_dt
+from fiberpipe.step_laws import (SPLIT_MEASURED_MAX_PECLET, SPLIT_MEASURED_RANGE, automatic_integrator, courant_dt,
+                                 dt_within_stability_law, planned_dt)
 
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
@@ -376,7 +377,7 @@ class Plan:
         rng = lambda v: fmt(v[0]) if len(v) == 1 else f"{fmt(v[0])}-{fmt(v[-1])}"
         law = "; ".join(f"f_rep = {fmt(f)}, a_rep = {fmt(a)}" for f, a in laws)
         used = {x.get("integrator", "ab2") for x in m}
-        where = " at Pe <= 1 and ab2 above" if used == {"ab2", "split"} else ""
+        where = f" at Pe <= {fmt(SPLIT_MEASURED_MAX_PECLET)} and ab2 above" if used == {"ab2", "split"} else ""
         split = "" if "split" not in used else (
             f", integrator split{where} (dt at half its stability law; measured within 2 s.e. of AB2 at its converged dt"
             f" on {SPLIT_MEASURED_RANGE}, not to 1 %; docs/speed_accuracy.md)")
