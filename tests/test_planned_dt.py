@@ -170,3 +170,15 @@ def test_automatic_integrator_is_split_only_where_measured():
     assert [automatic_integrator(pe) for pe in (1.0 + 1e-9, 10.0, 1e5)] == ["ab2"] * 3
     assert automatic_integrator(0.0, mass=1e-2) == "ab2"
     assert automatic_integrator(0.0, brownian=False) == "ab2"
+
+
+def test_ab2_continuing_a_split_run_is_named_in_the_plan_warnings():
+    # the default's nematic runs are on split at every Pe; left to `auto`, their Pe > 1 runs would put AB2 on a split
+    # rest state (measured: a runaway overlap at the 2nd step), which the plan names
+    import fiberplan
+
+    cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    assert not [w for w in fiberplan.build(cfg, "results").warnings if "continues a split run" in w]
+    cfg["figures"]["nematic"].pop("integrator")
+    named = {w.split(":")[0] for w in fiberplan.build(cfg, "results").warnings if "continues a split run" in w}
+    assert named == {f"r_p = 5, phi = {phi}, Pe = {pe}" for phi in ("0.3", "0.45") for pe in ("10", "100")}

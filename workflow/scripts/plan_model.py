@@ -292,6 +292,10 @@ class Plan:
         if spec.get("allow_small_box"):
             scene["allow_small_box"] = True
         integrator = self.integrator(spec, pe, mass)
+        if parent_point and integrator == "ab2" and self.point_meta[parent_point]["integrator"] == "split":
+            self.warnings.append(f"r_p = {fmt(rp)}, phi = {fmt(phi)}, Pe = {fmt(pe)}: AB2 continues a split run, whose"
+                                 " contacts overlap more than AB2 takes at its step (measured: a runaway overlap at the"
+                                 " 2nd step); give that figure `integrator: split`")
         scene.pop("integrator", None)  # scene.integrator of the config: each figure's own, AB2 left implicit
         if integrator != "ab2":  # the scene key `integrator`, in the name and hash too
             scene["integrator"] = integrator
