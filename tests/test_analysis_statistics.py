@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from fiberpipe.analysis.statistics import block_average, block_edges, summarise, t_interval
+from fiberpipe.analysis.statistics import (block_average, block_edges, regularized_incomplete_beta, summarise,
+                                          t_interval, t_quantile)
 
 
 def test_block_edges_follow_the_thesis_protocol():
@@ -32,6 +33,46 @@ def test_t_interval_matches_textbook_values():
     mean, half, n = t_interval(x)
     assert mean == 2.5 and n == 4
     assert half == pytest.approx(3.182446305 * np.std(x, ddof=1) / 2.0)
+
+
+DOFS = [*range(1, 41), 0.5, 1.5, 2.7, 60, 100, 1000]
+
+
+def test_t_quantile_matches_scipy_in_the_tails():
+    """The hand-written quantile against scipy.stats.t.ppf to 1e-12 at the levels intervals use and beyond."""
+    stats = pytest.importorskip("scipy.stats")
+    for p in (1e-9, 1e-4, 0.005, 0.025, 0.1, 0.25, 0.75, 0.9, 0.95, 0.975, 0.995, 1 - 1e-4, 1 - 1e-9):
+        for dof in DOFS:
+            assert t_quantile(p, dof) == pytest.approx(stats.t.ppf(p, dof), rel=1e-12), (p, dof)
+        # beyond a few thousand degrees of freedom log B(dof/2, 1/2) from lgamma differences loses digits
+        assert t_quantile(p, 1e4) == pytest.approx(stats.t.ppf(p, 1e4), rel=1e-10), p
+
+
+def test_t_quantile_inverts_the_cdf_near_the_centre():
+    """Near p = 1/2, where closed forms and scipy lose digits to cancellation, the quantile's CDF is p to 1e-13."""
+    stats = pytest.importorskip("scipy.stats")
+    for p in (0.3, 0.45, 0.4999, 0.5001, 0.55, 0.7):
+        for dof in DOFS:
+            t = t_quantile(p, dof)
+            assert np.sign(t) == np.sign(p - 0.5)
+            assert stats.t.cdf(t, dof) == pytest.approx(p, abs=1e-13), (p, dof)
+    assert t_quantile(0.5, 3) == 0.0
+    assert t_quantile(0.975, 1) == pytest.approx(np.tan(np.pi * 0.475), rel=1e-13)  # Cauchy: tan(pi (p - 1/2))
+    assert t_quantile(0.975, 2) == pytest.approx(0.95 / np.sqrt(2 * 0.975 * 0.025), rel=1e-13)
+
+
+def test_t_quantile_takes_arrays_and_rejects_what_has_no_quantile():
+    q = t_quantile(0.975, np.array([[1, 2], [5, 5]]))
+    assert q.shape == (2, 2) and q[1, 0] == q[1, 1] == pytest.approx(2.5705818356363146, rel=1e-13)  # t_{0.975, 5}
+    assert isinstance(t_quantile(0.975, 5), float)
+    assert np.isnan(t_quantile(1.0, 5)) and np.isnan(t_quantile(0.975, 0))
+
+
+def test_regularized_incomplete_beta_against_scipy():
+    special = pytest.importorskip("scipy.special")
+    for a, b in ((0.5, 0.5), (0.5, 3.0), (2.0, 0.5), (10.0, 0.5), (0.5, 500.0), (7.3, 2.2)):
+        for x in (0.0, 1e-12, 1e-3, 0.2, 0.5, 0.8, 0.999, 1.0):
+            assert regularized_incomplete_beta(x, a, b) == pytest.approx(special.betainc(a, b, x), rel=1e-12, abs=1e-300)
 
 
 def test_summarise_pools_blocks_and_seeds(rng):

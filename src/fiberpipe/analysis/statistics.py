@@ -10,6 +10,8 @@ interval over the per-run means ("over seeds"); both are returned by ``summarise
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import xarray as xr
 
@@ -36,12 +38,99 @@ def mean_sem(samples, axis: int = 0):
     return mean, sem, n
 
 
-def t_quantile(probability: float, dof):
-    """The Student-t quantile t_{probability, dof} (scipy.stats.t.ppf's own function, without importing
-    scipy.stats, which costs ~1.3 s of CPU in every analysis and figure job)."""
-    from scipy.special import stdtrit  # here, not at the top: scipy.special costs 0.5 s of every analysis process
+def _beta_continued_fraction(x: float, a: float, b: float) -> float:
+    """The continued fraction of the incomplete beta function at x < (a + 1)/(a + b + 2), by the modified Lentz
+    method (the classical even/odd form; it converges in O(sqrt(max(a, b))) terms there)."""
+    tiny = 1e-300
+    c, d = 1.0, 1.0 - (a + b) * x / (a + 1.0)
+    d = 1.0 / (d if abs(d) > tiny else tiny)
+    fraction = d
+    for m in range(1, 10_000):
+        for numerator in (m * (b - m) * x / ((a + 2 * m - 1) * (a + 2 * m)),
+                          -(a + m) * (a + b + m) * x / ((a + 2 * m) * (a + 2 * m + 1))):
+            d = 1.0 + numerator * d
+            d = 1.0 / (d if abs(d) > tiny else tiny)
+            c = 1.0 + numerator / c
+            c = c if abs(c) > tiny else tiny
+            fraction *= c * d
+        if abs(c * d - 1.0) < 1e-16:
+            return fraction
+    raise ArithmeticError(f"incomplete beta continued fraction did not converge at x = {x}, a = {a}, b = {b}")
 
-    return stdtrit(dof, probability)
+
+def regularized_incomplete_beta(x: float, a: float, b: float) -> float:
+    """I_x(a, b) = B(x; a, b) / B(a, b) for 0 <= x <= 1 and a, b > 0 (to ~1e-13 relative for a, b <= 500; the
+    log B(a, b) from lgamma differences loses digits beyond)."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    log_front = (math.lgamma(a + b) - math.lgamma(a) - math.lgamma(b) + a * math.log(x) + b * math.log1p(-x))
+    if x < (a + 1.0) / (a + b + 2.0):
+        return math.exp(log_front) * _beta_continued_fraction(x, a, b) / a
+    return 1.0 - math.exp(log_front) * _beta_continued_fraction(1.0 - x, b, a) / b  # I_x(a, b) = 1 - I_(1-x)(b, a)
+
+
+def _t_probability_beyond(t: float, dof: float, central: bool) -> float:
+    """P(|T| < t) (``central``) or P(|T| > t) for Student's t, t >= 0, each by the incomplete beta form that has
+    no cancellation there: I_(t^2/(dof + t^2))(1/2, dof/2) and I_(dof/(dof + t^2))(dof/2, 1/2)."""
+    if central:
+        return regularized_incomplete_beta(t * t / (dof + t * t), 0.5, 0.5 * dof)
+    return regularized_incomplete_beta(dof / (dof + t * t), 0.5 * dof, 0.5)
+
+
+def t_density(t: float, dof: float) -> float:
+    """The Student-t probability density at t."""
+    log_norm = math.lgamma(0.5 * (dof + 1.0)) - math.lgamma(0.5 * dof) - 0.5 * math.log(dof * math.pi)
+    return math.exp(log_norm - 0.5 * (dof + 1.0) * math.log1p(t * t / dof))
+
+
+def _t_quantile_scalar(probability: float, dof: float) -> float:
+    if not 0.0 < probability < 1.0 or not dof > 0.0:
+        return math.nan
+    if probability == 0.5:
+        return 0.0
+    # solve P(|T| < t) = |2p - 1| near the centre, P(|T| > t) = 2 min(p, 1 - p) in the tails
+    central = abs(2.0 * probability - 1.0) < 0.5
+    target = abs(2.0 * probability - 1.0) if central else 2.0 * min(probability, 1.0 - probability)
+    sign = 1.0 if central else -1.0  # the sign of d(probability)/dt = +-2 density
+
+    def excess(t: float) -> float:  # > 0: t below the root; Newton's step is then excess / (2 density)
+        return sign * (target - _t_probability_beyond(t, dof, central))
+
+    low, high = 0.0, 1.0
+    while excess(high) > 0.0:
+        low, high = high, 2.0 * high
+    t = 0.5 * (low + high)
+    for _ in range(200):  # Newton, kept inside the bracket (bisection where it would leave it)
+        e = excess(t)
+        if e == 0.0:
+            break
+        if e > 0.0:
+            low = t
+        else:
+            high = t
+        newton = t + e / (2.0 * t_density(t, dof))
+        t_next = newton if low < newton < high else 0.5 * (low + high)
+        if abs(t_next - t) <= 4e-16 * t_next:
+            t = t_next
+            break
+        t = t_next
+    return t if probability > 0.5 else -t
+
+
+def t_quantile(probability: float, dof):
+    """The Student-t quantile t_{probability, dof} (scipy.stats.t.ppf; ``dof`` a number or an array).
+
+    Written here rather than imported: scipy.special alone costs ~0.5 s of CPU in every analysis and figure
+    process (about 90 s of the default workflow's 176 such jobs). P(T > t) is the regularised incomplete beta
+    function (Abramowitz & Stegun 26.7.1, 26.5.8 for its continued fraction), inverted by safeguarded Newton;
+    tests/test_analysis_statistics.py holds it against scipy to 1e-12.
+    """
+    dof = np.asarray(dof, dtype=float)
+    values = {d: _t_quantile_scalar(float(probability), d) for d in np.unique(dof).tolist()}
+    out = np.vectorize(values.__getitem__, otypes=[float])(dof) if dof.size else dof.copy()
+    return out if out.ndim else float(out)
 
 
 def t_interval(samples, level: float = DEFAULT_LEVEL, axis: int = 0):

@@ -384,10 +384,11 @@ def draw_rods(ax, frame: dict, *, linewidth: float | None = None, title: str = "
     ax.set_ylim(-m, m)
     ax.set_zlim(-m, m)
     ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (flow)", fontsize=7, labelpad=-8)
-    ax.set_ylabel("y (vorticity)", fontsize=7, labelpad=-8)
-    ax.set_zlabel("z (gradient)", fontsize=7, labelpad=-8)
-    ax.tick_params(labelsize=0, length=0)
+    ax.set_xlabel("x (flow)", fontsize=7, labelpad=-14)
+    ax.set_ylabel("y (vorticity)", fontsize=7, labelpad=-14)
+    ax.set_zlabel("z (gradient)", fontsize=7, labelpad=-14)
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # no ticks: the box outline gives the scale (and drawing 3-D ticks
+        axis.set_ticks([])                        # is most of a snapshot figure's time)
     ax.view_init(elev=18, azim=-60)
     if title:
         ax.set_title(title, fontsize=8)
