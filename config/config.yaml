@@ -72,6 +72,10 @@ figures:
     # At 1e-2 <= Pe < 1 t_s = 1/shear rate and the thesis's repulsion (150 F_s, Eq. 3.7) is only 0.1-2.6 k_B T / b; its
     # steep range keeps the fibers apart (largest overlap 0.3-0.4 b; the softer law of earlier defaults ran away there)
     peclet: [1.0e-3, 3.0e-3, 1.0e-2, 3.0e-2, 0.1, 1, 10, 100, 1000, 10000]
+    # Sheared runs to a strain of 20 (Pe >= 100; Pe = 10: 6), about one Jeffery period at r_p = 4 (19.8) and half of
+    # one at r_p = 8 (36): <S> and eta_r near their aligned state rather than in the start-up transient of strain 3.
+    # Costs 3.4 min of the 2 cores (workflow/scripts/plan_cost.py); the thesis ran to strain 100.
+    duration: {strain_max: 20}
     panels:
       - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
       - {label: "(b)", aspect_ratio: 4, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
@@ -82,6 +86,7 @@ figures:
     aspect_ratio: 4
     volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]
     peclet: [1, 10, 100]
+    duration: {strain_max: 20}   # as fig3_6 (its phi = 0.044 runs are fig3_6's panel (b))
   fig3_7_spheroid: {}     # the twin of fig3_7 with stress: spheroid (its spec)
   fig3_8:                 # thesis: r_p = 14, phi = 0.044, Pe = 1e5, strain 100 (Jeffery period 62)
     aspect_ratio: 4       # Jeffery period 2 pi (r_e + 1/r_e) = 19.8 at r_p = 4
