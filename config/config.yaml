@@ -106,7 +106,9 @@ figures:
     # takes (AB2 at Pe = 100 from it: runaway overlap at its 2nd step, measured); Pe = 10, 100 are outside the range
     # where split was measured against AB2 (the run log warns; the captions say so)
     integrator: split
-    shear_duration: {strain_min: 2.0, strain_max: 2.0}
+    # sheared to Pe x 0.6, at least 2 and at most 10: Pe = 1 to 2 (100,020 split steps at phi = 0.45), Pe = 10 to 6,
+    # Pe = 100 to 10 (0.4 min of the two cores more than a strain of 2 for all, workflow/scripts/plan_cost.py)
+    shear_duration: {strain_min: 2.0, strain_max: 10.0}
     shear_frames: 30
     snapshots: 5
   # Appendix A (inertial model, scene key `mass`). Thesis: r_p = 10, N = 3200, t* = 20; here r_p = 5, N = 300,
