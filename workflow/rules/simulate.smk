@@ -14,6 +14,8 @@ rule scene:
     log:
         f"{RESULTS}/logs/scene/{{sim}}.log",
     localrule: True
+    conda:
+        "../envs/fiberpipe.yaml"
     shell:  # printf, not a script: a Python process with Snakemake's preamble costs ~0.25 s, x 108 in the default
         "printf '%s' {params.text:q} > {output} && echo 'wrote {output}' > {log}"
 
@@ -53,6 +55,8 @@ rule batch_scene:
     log:
         f"{RESULTS}/logs/batch_scene/{{batch}}.log",
     localrule: True
+    conda:
+        "../envs/fiberpipe.yaml"
     shell:  # printf, not a script: a Python process with Snakemake's preamble costs ~0.25 s, x 108 in the default
         "printf '%s' {params.text:q} > {output} && echo 'wrote {output}' > {log}"
 
