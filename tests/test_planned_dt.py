@@ -130,6 +130,20 @@ def test_the_planner_passes_each_figure_its_integrator_and_that_integrators_law(
         fiberplan.build(inertial, str(tmp_path))
 
 
+def test_the_cost_report_names_an_unplannable_config_in_one_line(tmp_path, capsys):
+    import plan_cost
+
+    cfg = yaml.safe_load((ROOT / "config" / "config.yaml").read_text())
+    cfg["figures"] = {"fig3_7": {**cfg["figures"]["fig3_7"], "aspect_ratio": 50, "sizing": {"n_fibers": 1000}}}
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(cfg))
+    assert plan_cost.main(["--configfile", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"plan_cost: {bad}: figure fig3_7") and "config key 'box'" in err[0]
+    assert plan_cost.main(["--configfile", str(tmp_path / "missing.yaml")]) == 2
+    assert "No such file" in capsys.readouterr().err
+
+
 def test_the_cost_report_shows_the_split_integrators_saving_per_figure(tmp_path):
     import plan_cost
 

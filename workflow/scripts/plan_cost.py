@@ -81,11 +81,15 @@ def main(argv=None) -> int:
     ap.add_argument("--configfile", required=True)
     ap.add_argument("--card", default=None, help="card of the calibration table (default: H100 for cupy)")
     args = ap.parse_args(argv)
-    with open(args.configfile) as fh:
-        config = yaml.safe_load(fh)
-    plan = fiberplan.build(config, config.get("results", "results"))
-    baseline = with_ab2(config)
-    ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
+    try:  # a config that cannot be planned is one line naming the file and the key, as Snakemake's own check
+        with open(args.configfile) as fh:
+            config = yaml.safe_load(fh)
+        plan = fiberplan.build(config, config.get("results", "results"))
+        baseline = with_ab2(config)
+        ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
+    except (OSError, yaml.YAMLError, ValueError) as exc:
+        print(f"plan_cost: {args.configfile}: {exc}", file=sys.stderr)
+        return 2
     rows = report(plan, args.card)
     unit, per_hour = ("h", 1.0) if rows[-1]["device_hours"] >= 1.0 else ("min", 60.0)  # a small config in minutes
     extra = f" {'AB2 device-' + unit:>15} {'saving':>7}" if ab2 else ""
