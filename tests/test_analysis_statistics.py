@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from fiberpipe.analysis.statistics import (block_average, block_edges, regularized_incomplete_beta, summarise,
-                                          t_interval, t_quantile)
+from fiberpipe.analysis.statistics import (block_average, block_edges, debiased_lag1, decorrelated_interval,
+                                          lag1_autocorrelation, regularized_incomplete_beta, summarise, t_interval,
+                                          t_quantile)
 
 
 def test_block_edges_follow_the_thesis_protocol():
@@ -85,4 +86,50 @@ def test_summarise_pools_blocks_and_seeds(rng):
     assert float(s.x_seed_mean) == pytest.approx(6.0, abs=1e-2)
     # over seeds: t(0.975, 2) * 1 / sqrt(3)
     assert float(s.x_seed_ci95) == pytest.approx(4.302653 / np.sqrt(3), rel=1e-3)
-    assert float(s.x_ci95) < float(s.x_seed_ci95)
+    # the pooled blocks sit in three groups (one per seed): correlated about the grand mean, so the pooled interval
+    # is not the naive one over 18 "independent" blocks, which would hide the seeds' spread
+    naive = t_interval(s.x_block.values.ravel())[1]
+    assert float(s.x_ci95) > float(s.x_seed_ci95) > naive
+    assert float(s.x_block_rho) > 0.5
+
+
+def _ar1_blocks(rng, n_blocks, rho, n_series):
+    """n_series AR(1) sequences of block means with unit variance and coefficient rho (true mean 0)."""
+    x = np.empty((n_series, n_blocks))
+    noise = rng.normal(size=(n_series, n_blocks))
+    x[:, 0] = noise[:, 0]
+    for k in range(1, n_blocks):
+        x[:, k] = rho * x[:, k - 1] + np.sqrt(1.0 - rho * rho) * noise[:, k]
+    return x
+
+
+@pytest.mark.parametrize("n_blocks", [6, 48])
+def test_decorrelated_interval_keeps_95_percent_on_independent_blocks(rng, n_blocks):
+    trials = 1500
+    series = _ar1_blocks(rng, n_blocks, 0.0, trials)
+    hits = sum(abs(m) <= h for m, h, _, _ in (decorrelated_interval(b[None]) for b in series))
+    # it may only be more cautious than the plain interval: 95 % to 97 %, +- 3 binomial sigma
+    sigma = np.sqrt(0.95 * 0.05 / trials)
+    assert 0.95 - 3 * sigma <= hits / trials <= 0.97 + 3 * sigma
+
+
+@pytest.mark.parametrize("rho, floor", [(0.5, 0.92), (0.8, 0.88)])
+def test_decorrelated_interval_covers_correlated_blocks_where_the_plain_one_fails(rng, rho, floor):
+    """48 blocks whose means are AR(1) with coefficient rho, as chapter 4's short blocks are (0.7-0.94 measured):
+    the plain t interval covers ~75 % (rho = 0.5) and ~46 % (0.8); the decorrelated one ~94 % and ~91 %."""
+    trials = 1500
+    series = _ar1_blocks(rng, 48, rho, trials)
+    plain = np.mean([abs(m) <= h for m, h, _ in (t_interval(b) for b in series)])
+    results = [decorrelated_interval(b[None]) for b in series]
+    hits = np.mean([abs(m) <= h for m, h, _, _ in results])
+    sigma = np.sqrt(0.9 * 0.1 / trials)
+    assert plain < 0.8
+    assert hits >= floor - 3 * sigma
+    assert np.median([merged for _, _, merged, _ in results]) >= 2  # it merged blocks to get there
+
+
+def test_debiased_lag1_recovers_the_ar1_coefficient(rng):
+    for rho in (0.0, 0.5, 0.8):
+        raw = np.array([float(lag1_autocorrelation(b[None])) for b in _ar1_blocks(rng, 40, rho, 4000)])
+        assert np.mean(debiased_lag1(raw, 40)) == pytest.approx(rho, abs=0.02)
+        assert np.mean(raw) < rho - 0.02  # the sample value is biased low by (1 + 3 rho)/n

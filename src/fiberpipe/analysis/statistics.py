@@ -1,16 +1,24 @@
 """Block averages and Student-t confidence intervals (thesis Sec. 3.3.3: blocks of Delta t* = 10 from t* = 40).
 
 A time series x(t) is cut into consecutive blocks [start + k B, start + (k+1) B); only complete blocks are kept
-(the data must reach the block's end). The block means are treated as independent samples, so the estimate is
-their mean and the 95% confidence interval is t_{0.975, n-1} s / sqrt(n) over the n blocks (Student t, because
-n is small: with 6 blocks the normal quantile 1.96 would cover only ~89%). Several runs (seeds) are combined
-either by pooling all their blocks (the thesis's "block averaging the results for three runs") or by a t
-interval over the per-run means ("over seeds"); both are returned by ``summarise``.
+(the data must reach the block's end). The estimate is the mean of the block means and the 95% confidence interval is
+t_{0.975, n-1} s / sqrt(n) over n block means (Student t, because n is small: with 6 blocks the normal quantile
+1.96 would cover only ~89%). Several runs (seeds) are combined either by pooling all their blocks (the thesis's
+"block averaging the results for three runs") or by a t interval over the per-run means ("over seeds"); both are
+returned by ``summarise``.
+
+The thesis takes its block means as independent. They are not where a block is shorter than the series'
+correlation time: chapter 4's blocks, the thesis's 10 time units scaled by ``time_scale``, are 0.04-0.2 strain
+units, and their lag-1 autocorrelation was 0.7-0.94, which made the naive interval 5-15x narrower than the spread
+between seeds. The pooled interval therefore merges adjacent blocks (Flyvbjerg & Petersen's blocking) while their
+lag-1 autocorrelation is larger than that of independent blocks, and widens the interval of what remains by the
+AR(1) effective sample size (``decorrelated_interval``).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import xarray as xr
@@ -110,7 +118,8 @@ def _t_quantile_scalar(probability: float, dof: float) -> float:
             low = t
         else:
             high = t
-        newton = t + e / (2.0 * t_density(t, dof))
+        density = t_density(t, dof)
+        newton = t + e / (2.0 * density) if density > 0.0 else math.inf  # far in a tail: bisect
         t_next = newton if low < newton < high else 0.5 * (low + high)
         if abs(t_next - t) <= 4e-16 * t_next:
             t = t_next
@@ -141,6 +150,69 @@ def t_interval(samples, level: float = DEFAULT_LEVEL, axis: int = 0):
     mean, sem, n = mean_sem(samples, axis)
     q = t_quantile(0.5 + level / 2.0, np.maximum(n - 1, 1))
     return mean, q * sem, n
+
+
+def lag1_autocorrelation(blocks, axis: int = 1):
+    """Lag-1 autocorrelation of block means about their grand mean, pooled over runs: ``blocks`` (run, block, ...),
+    the pairs (k, k+1) within each run (NaNs and the pairs they touch ignored). A grand mean, not each run's, so
+    that runs sitting apart (a between-seed spread that pooled blocks would hide) count as correlation."""
+    x = np.moveaxis(np.asarray(blocks, dtype=float), axis, 1)
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN elements: NaN, said by the caller's counts
+        dev = x - np.nanmean(x, axis=(0, 1))
+        lagged = dev[:, :-1] * dev[:, 1:]
+        variance = np.nansum(dev * dev, axis=(0, 1)) / np.maximum(np.sum(np.isfinite(dev), axis=(0, 1)), 1)
+        covariance = np.nansum(lagged, axis=(0, 1)) / np.maximum(np.sum(np.isfinite(lagged), axis=(0, 1)), 1)
+        return np.where(variance > 0, covariance / variance, np.nan)
+
+
+def debiased_lag1(r1, n):
+    """The AR(1) coefficient whose sample lag-1 autocorrelation over n values has mean r1: E[r1] = rho - (1 + 3 rho)/n
+    to first order in 1/n (Marriott & Pope 1954), so rho = (n r1 + 1)/(n - 3); NaN with n <= 3."""
+    n = np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 3, (n * r1 + 1.0) / (n - 3.0), np.nan)
+
+
+def decorrelated_interval(blocks, level: float = DEFAULT_LEVEL, min_blocks: int = 4):
+    """Mean and Student-t half-width of block means ``blocks`` (run, block, ...) pooled over runs, with blocks that
+    are correlated in time made independent first.
+
+    Adjacent blocks of each run are averaged in pairs (the blocking transformation of Flyvbjerg & Petersen 1989)
+    while the debiased lag-1 autocorrelation rho of the pooled blocks exceeds one standard error of independent
+    ones, 1/sqrt(n), and at least ``min_blocks`` merged blocks would remain, element by element. The level where it
+    stops gives the effective-sample-size interval of an AR(1) series: n_eff = n (1 - rho)/(1 + rho), half-width
+    t_{(1+level)/2, n_eff-1} s / sqrt(n_eff), rho clipped to [0, 0.9]. On independent blocks it is the plain
+    interval or slightly wider (coverage 95.5-96.5 % with 6-48 blocks); on AR(1) blocks it covers 94 % at
+    rho = 0.5 and 88-90 % at rho = 0.8-0.9 with 28-48 blocks, where the plain interval covers 32-75 %
+    (tests/test_analysis_statistics.py). Returns (mean, half-width, blocks merged into one, rho at the level used);
+    the mean is that of all blocks.
+    """
+    x = np.asarray(blocks, dtype=float)
+    mean, _, _ = mean_sem(x.reshape((-1,) + x.shape[2:]))
+    rest = x.shape[2:]
+    half, merged_into_one, rho_used = np.full(rest, np.nan), np.ones(rest), np.full(rest, np.nan)
+    pending = np.ones(rest, dtype=bool)
+    level_blocks, merged = x, 1
+    while np.any(pending):
+        _, sem, n = mean_sem(level_blocks.reshape((-1,) + rest))
+        rho = debiased_lag1(lag1_autocorrelation(level_blocks), n)
+        correlated = np.isfinite(rho) & (rho > 1.0 / np.sqrt(np.maximum(n, 1)))
+        settle = pending & ~(correlated & np.bool_(level_blocks.shape[1] // 2 >= min_blocks))
+        if np.any(settle):
+            r = np.where(np.isfinite(rho), np.clip(rho, 0.0, 0.9), 0.0)
+            n_eff = n * (1.0 - r) / (1.0 + r)
+            dof = np.where(np.isfinite(n_eff), np.maximum(n_eff - 1.0, 1.0), 1.0)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                width = t_quantile(0.5 + level / 2.0, dof) * sem * np.sqrt(n / n_eff)
+            half = np.where(settle, width, half)
+            merged_into_one = np.where(settle, merged, merged_into_one)
+            rho_used = np.where(settle, rho, rho_used)
+            pending &= ~settle
+        pairs = level_blocks.shape[1] // 2
+        level_blocks = 0.5 * (level_blocks[:, 0 : 2 * pairs : 2] + level_blocks[:, 1 : 2 * pairs : 2])
+        merged *= 2
+    return mean, half, merged_into_one, rho_used
 
 
 def block_edges(time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START, end: float | None = None) -> np.ndarray:
@@ -230,8 +302,7 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
         for r, (m, s) in enumerate(zip(per_run, starts)):
             blocks[r, : m.shape[0]] = m
             bstart[r, : s.shape[0]] = s
-        pooled = blocks.reshape((n_run * n_blk,) + shape_rest)
-        mean, half, _ = t_interval(pooled, level)
+        mean, half, merged, rho = decorrelated_interval(blocks, level)
         attrs = {k: v for k, v in var.attrs.items() if k in ("units", "long_name", "equation")}
         out[f"{name}_block"] = xr.DataArray(blocks, dims=("run", "block", *rest_dims), attrs=attrs)
         out["block_start"] = xr.DataArray(
@@ -243,7 +314,14 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
         out[f"{name}_{ci_name(level)}"] = xr.DataArray(
             half,
             dims=rest_dims,
-            attrs={**attrs, "estimate": f"{level:.0%} Student-t half-width over the pooled blocks"},
+            attrs={**attrs, "estimate": f"{level:.0%} Student-t half-width over the pooled blocks, decorrelated"
+                                        " (statistics.decorrelated_interval)"},
+        )
+        out[f"{name}_blocks_merged"] = xr.DataArray(
+            merged, dims=rest_dims, attrs={"long_name": "blocks averaged into one before the pooled interval"}
+        )
+        out[f"{name}_block_rho"] = xr.DataArray(
+            rho, dims=rest_dims, attrs={"long_name": "debiased lag-1 autocorrelation of the blocks the interval used"}
         )
         if n_run >= 2:
             run_means = np.stack([mean_sem(blocks[r])[0] for r in range(n_run)])
