@@ -158,11 +158,11 @@ figures:
       cutoffs: {friction: 1.32, normal: 2.64}
       interaction: {f_rep: 150, a_rep: 5, a_att: 2.1875}
       allow_small_box: true       # box 1.35 L at Phi_max, 2.1 L at Phi_min (thesis: >= 2.3 L at Phi_max)
-    dt: 2.0e-4
-    time_scale: 0.004
+    dt: 1.0e-4                    # 2e-4 ran away (runaway overlap early in rehydration, mu = 0, A_N = 50) at times x 0.02 and 0.05
+    time_scale: 0.01              # every thesis time x 0.01: 3 strain units between rehydration and t5 (thesis 300)
     friction: [0, 15]             # thesis: 0, 5, 10, 15
     attraction: [0, 50]           # thesis: 0 ... 50
-    seeds: {never_dried: [1], dried: [1]}   # thesis: 3 and 5
+    seeds: {never_dried: [1, 2, 3], dried: [1, 2, 3, 4, 5]}   # the thesis's 3 and 5: error bars over seeds
     protocol: {t: [100, 378, 678, 956, 1256, 1756], alpha: 0.9995, beta: 0.9995, ratio: 4, box_every: 0.4}
     never_dried: {rest_from: 1500, t_end: 2000}
     windows:                      # Sec. 4.3, thesis units
