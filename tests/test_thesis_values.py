@@ -52,6 +52,34 @@ def test_a_series_is_pooled_with_a_student_t_interval():
     assert verdict(tv.Value("S", y.mean() + 1.01 * half), rows) == "differs"
 
 
+def test_a_correlated_series_is_not_taken_as_independent_samples():
+    """A transient sampled finely (60 points of a slow drift): its points are not 60 independent estimates, so the
+    pooled interval is the decorrelated one, several times the naive t interval."""
+    noise = np.random.default_rng(5).normal(size=60)
+    y = np.empty(60)
+    y[0] = noise[0]
+    for k in range(1, 60):  # AR(1), coefficient 0.8
+        y[k] = 0.8 * y[k - 1] + 0.6 * noise[k]
+    y = 0.6 + 0.02 * y
+    rows = [{"strain": 0.1 * k, "S": float(v)} for k, v in enumerate(y)]
+    naive = 2.0 * y.std(ddof=1) / math.sqrt(y.size)
+    assert verdict(tv.Value("S", y.mean() + 2 * naive), rows) == "agrees"
+    assert verdict(tv.Value("S", y.mean() + 0.05), rows) == "differs"
+    # a smooth drift (one slow oscillation) holds under two independent samples: no interval, the tolerance decides
+    drift = [{"strain": 0.1 * k, "S": 0.6 + 0.05 * math.sin(0.1 * k)} for k in range(60)]
+    mean = float(np.mean([r["S"] for r in drift]))
+    assert verdict(tv.Value("S", mean + 0.04, tol=0.05), drift) == "agrees"
+    assert verdict(tv.Value("S", mean + 0.06, tol=0.05), drift) == "differs"
+
+
+def test_a_series_is_at_least_as_uncertain_as_its_points():
+    """Rows that carry their own intervals (over seeds): averaging them along the series does not shrink an error
+    that is the same at every point, so the pooled half-width is at least the rows' mean half-width."""
+    rows = [{"t": float(k), "d": 0.5 + 1e-4 * (-1) ** k, "d_ci95": 0.1} for k in range(40)]
+    assert verdict(tv.Value("d", 0.58), rows) == "agrees"
+    assert verdict(tv.Value("d", 0.62), rows) == "differs"
+
+
 def test_each_row_must_agree():
     rows = [{"mu": 0, "E": 0.0, "E_ci95": 0.01}, {"mu": 0, "E": 0.5, "E_ci95": 0.01}]
     assert verdict(tv.Value("E", 0.0, {"mu": 0}, each=True), rows) == "differs"

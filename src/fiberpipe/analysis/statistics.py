@@ -179,40 +179,43 @@ def decorrelated_interval(blocks, level: float = DEFAULT_LEVEL, min_blocks: int 
     are correlated in time made independent first.
 
     Adjacent blocks of each run are averaged in pairs (the blocking transformation of Flyvbjerg & Petersen 1989)
-    while the debiased lag-1 autocorrelation rho of the pooled blocks exceeds one standard error of independent
-    ones, 1/sqrt(n), and at least ``min_blocks`` merged blocks would remain, element by element. The level where it
-    stops gives the effective-sample-size interval of an AR(1) series: n_eff = n (1 - rho)/(1 + rho), half-width
-    t_{(1+level)/2, n_eff-1} s / sqrt(n_eff), rho clipped to [0, 0.9]. On independent blocks it is the plain
-    interval or slightly wider (coverage 95.5-96.5 % with 6-48 blocks); on AR(1) blocks it covers 94 % at
-    rho = 0.5 and 88-90 % at rho = 0.8-0.9 with 28-48 blocks, where the plain interval covers 32-75 %
-    (tests/test_analysis_statistics.py). Returns (mean, half-width, blocks merged into one, rho at the level used);
-    the mean is that of all blocks.
+    while the debiased lag-1 autocorrelation of the pooled blocks exceeds one standard error of independent ones,
+    1/sqrt(n), and at least ``min_blocks`` merged blocks would remain, element by element. The level where it stops
+    gives the effective-sample-size interval of an AR(1) series with the sample lag-1 autocorrelation r1 there:
+    n_eff = n (1 - r1)/(1 + r1), half-width t_{(1+level)/2, n_eff-1} s / sqrt(n_eff), r1 clipped to [0, 0.9] and
+    n_eff - 1 to at least 1. (The debiased value there overshoots with the few blocks left: intervals 1.6-7x the
+    ideal width at rho = 0.8-0.9.) On independent blocks it covers 96 % (6-48 blocks); on 48 AR(1) block means it
+    covers 93 / 89 / 85 % at rho = 0.5 / 0.8 / 0.9, where the plain interval covers 75 / 46 / 32 %, with a median
+    width within 20 % of the ideal one (tests/test_analysis_statistics.py). Returns (mean, half-width, blocks merged
+    into one, r1 at the level used, n_eff there); the mean is that of all blocks.
     """
     x = np.asarray(blocks, dtype=float)
     mean, _, _ = mean_sem(x.reshape((-1,) + x.shape[2:]))
     rest = x.shape[2:]
-    half, merged_into_one, rho_used = np.full(rest, np.nan), np.ones(rest), np.full(rest, np.nan)
+    half, merged_into_one, r1_used, n_used = np.full(rest, np.nan), np.ones(rest), np.full(rest, np.nan), np.zeros(rest)
     pending = np.ones(rest, dtype=bool)
     level_blocks, merged = x, 1
     while np.any(pending):
         _, sem, n = mean_sem(level_blocks.reshape((-1,) + rest))
-        rho = debiased_lag1(lag1_autocorrelation(level_blocks), n)
+        r1 = lag1_autocorrelation(level_blocks)
+        rho = debiased_lag1(r1, n)
         correlated = np.isfinite(rho) & (rho > 1.0 / np.sqrt(np.maximum(n, 1)))
         settle = pending & ~(correlated & np.bool_(level_blocks.shape[1] // 2 >= min_blocks))
         if np.any(settle):
-            r = np.where(np.isfinite(rho), np.clip(rho, 0.0, 0.9), 0.0)
+            r = np.where(np.isfinite(r1), np.clip(r1, 0.0, 0.9), 0.0)  # the sample value: debiased, it overshoots
             n_eff = n * (1.0 - r) / (1.0 + r)
             dof = np.where(np.isfinite(n_eff), np.maximum(n_eff - 1.0, 1.0), 1.0)
             with np.errstate(invalid="ignore", divide="ignore"):
                 width = t_quantile(0.5 + level / 2.0, dof) * sem * np.sqrt(n / n_eff)
             half = np.where(settle, width, half)
             merged_into_one = np.where(settle, merged, merged_into_one)
-            rho_used = np.where(settle, rho, rho_used)
+            r1_used = np.where(settle, r1, r1_used)
+            n_used = np.where(settle, n_eff, n_used)
             pending &= ~settle
         pairs = level_blocks.shape[1] // 2
         level_blocks = 0.5 * (level_blocks[:, 0 : 2 * pairs : 2] + level_blocks[:, 1 : 2 * pairs : 2])
         merged *= 2
-    return mean, half, merged_into_one, rho_used
+    return mean, half, merged_into_one, r1_used, n_used
 
 
 def block_edges(time, block: float = DEFAULT_BLOCK, start: float = DEFAULT_START, end: float | None = None) -> np.ndarray:
@@ -302,7 +305,7 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
         for r, (m, s) in enumerate(zip(per_run, starts)):
             blocks[r, : m.shape[0]] = m
             bstart[r, : s.shape[0]] = s
-        mean, half, merged, rho = decorrelated_interval(blocks, level)
+        mean, half, merged, rho, _ = decorrelated_interval(blocks, level)
         attrs = {k: v for k, v in var.attrs.items() if k in ("units", "long_name", "equation")}
         out[f"{name}_block"] = xr.DataArray(blocks, dims=("run", "block", *rest_dims), attrs=attrs)
         out["block_start"] = xr.DataArray(
@@ -320,8 +323,8 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
         out[f"{name}_blocks_merged"] = xr.DataArray(
             merged, dims=rest_dims, attrs={"long_name": "blocks averaged into one before the pooled interval"}
         )
-        out[f"{name}_block_rho"] = xr.DataArray(
-            rho, dims=rest_dims, attrs={"long_name": "debiased lag-1 autocorrelation of the blocks the interval used"}
+        out[f"{name}_block_r1"] = xr.DataArray(
+            rho, dims=rest_dims, attrs={"long_name": "lag-1 autocorrelation of the blocks the interval used"}
         )
         if n_run >= 2:
             run_means = np.stack([mean_sem(blocks[r])[0] for r in range(n_run)])

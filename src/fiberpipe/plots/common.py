@@ -459,14 +459,21 @@ def select_rows(rows: list[dict], select: dict, column: str | None = None) -> li
 
 def _pooled(rows: list[dict], column: str) -> tuple[float, float]:
     """One row (or rows repeating one estimate, as the per-r rows of Fig. 3.4): its value and ``column_ci95``;
-    several estimates (a series): their mean and Student-t half-width."""
+    several estimates (a series in time, in table order): their mean, with the larger of two half-widths:
+    the decorrelated interval of the series (statistics.decorrelated_interval: neighbouring points of a transient
+    are not independent samples; none where they hold under two independent samples) and the mean of the rows' own ``column_ci95`` (averaging does not shrink errors
+    that are correlated along the series, as seed-to-seed differences are; that mean is their bound)."""
     if len({(r[column], r.get(f"{column}_ci95")) for r in rows}) == 1:
         r = rows[0]
         return float(r[column]), float(_number(r.get(f"{column}_ci95")) or float("nan"))
-    from ..analysis.statistics import t_interval
+    from ..analysis.statistics import decorrelated_interval
 
-    m, half, _ = t_interval(np.array([float(r[column]) for r in rows]))
-    return float(m), float(half)
+    m, half, _, _, n_eff = decorrelated_interval(np.array([[float(r[column]) for r in rows]]))
+    own = [c for c in (_number(r.get(f"{column}_ci95")) for r in rows) if c is not None]
+    # a drift holding under two independent samples (a slow transient) gives no interval of its own
+    widths = [w for w in (float(half) if n_eff >= 2.0 else math.nan, float(np.mean(own)) if own else math.nan)
+              if math.isfinite(w)]
+    return float(m), max(widths) if widths else math.nan
 
 
 def _judge(value: float, ci: float, target: float, op: str, tol: float) -> bool:
