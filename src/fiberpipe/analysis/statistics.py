@@ -181,13 +181,14 @@ def decorrelated_interval(blocks, level: float = DEFAULT_LEVEL, min_blocks: int 
     Adjacent blocks of each run are averaged in pairs (the blocking transformation of Flyvbjerg & Petersen 1989)
     while the debiased lag-1 autocorrelation of the pooled blocks exceeds one standard error of independent ones,
     1/sqrt(n), and at least ``min_blocks`` merged blocks would remain, element by element. The level where it stops
-    gives the effective-sample-size interval of an AR(1) series with the sample lag-1 autocorrelation r1 there:
-    n_eff = n (1 - r1)/(1 + r1), half-width t_{(1+level)/2, n_eff-1} s / sqrt(n_eff), r1 clipped to [0, 0.9] and
-    n_eff - 1 to at least 1. (The debiased value there overshoots with the few blocks left: intervals 1.6-7x the
-    ideal width at rho = 0.8-0.9.) On independent blocks it covers 96 % (6-48 blocks); on 48 AR(1) block means it
-    covers 93 / 89 / 85 % at rho = 0.5 / 0.8 / 0.9, where the plain interval covers 75 / 46 / 32 %, with a median
-    width within 20 % of the ideal one (tests/test_analysis_statistics.py). Returns (mean, half-width, blocks merged
-    into one, r1 at the level used, n_eff there); the mean is that of all blocks.
+    gives the standard error of an AR(1) series with the sample lag-1 autocorrelation r1 there, s/sqrt(n_eff) with
+    n_eff = n (1 - r1)/(1 + r1) and r1 clipped to [0, 0.9], times the Student-t quantile of the n blocks there,
+    t_{(1+level)/2, n-1}. (The debiased r1 there, or the quantile at n_eff - 1, overshoot with the few blocks left:
+    95th-percentile widths 4-9x the ideal one.) On independent blocks it covers 96 % (6-48 blocks); on 48 AR(1)
+    block means it covers 93 / 88 / 81 % at rho = 0.5 / 0.8 / 0.9, where the plain interval covers 75 / 46 / 32 %,
+    with median widths 0.7-1.1x and 95th percentiles under 2.2x the ideal one (tests/test_analysis_statistics.py).
+    Returns (mean, half-width, blocks merged into one, r1 at the level used, n_eff there); the mean is that of all
+    blocks.
     """
     x = np.asarray(blocks, dtype=float)
     mean, _, _ = mean_sem(x.reshape((-1,) + x.shape[2:]))
@@ -204,9 +205,8 @@ def decorrelated_interval(blocks, level: float = DEFAULT_LEVEL, min_blocks: int 
         if np.any(settle):
             r = np.where(np.isfinite(r1), np.clip(r1, 0.0, 0.9), 0.0)  # the sample value: debiased, it overshoots
             n_eff = n * (1.0 - r) / (1.0 + r)
-            dof = np.where(np.isfinite(n_eff), np.maximum(n_eff - 1.0, 1.0), 1.0)
             with np.errstate(invalid="ignore", divide="ignore"):
-                width = t_quantile(0.5 + level / 2.0, dof) * sem * np.sqrt(n / n_eff)
+                width = t_quantile(0.5 + level / 2.0, np.maximum(n - 1, 1)) * sem * np.sqrt(n / n_eff)
             half = np.where(settle, width, half)
             merged_into_one = np.where(settle, merged, merged_into_one)
             r1_used = np.where(settle, r1, r1_used)
