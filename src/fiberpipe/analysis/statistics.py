@@ -305,7 +305,7 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
         for r, (m, s) in enumerate(zip(per_run, starts)):
             blocks[r, : m.shape[0]] = m
             bstart[r, : s.shape[0]] = s
-        mean, half, merged, rho, _ = decorrelated_interval(blocks, level)
+        mean, half, merged, r1, _ = decorrelated_interval(blocks, level)
         attrs = {k: v for k, v in var.attrs.items() if k in ("units", "long_name", "equation")}
         out[f"{name}_block"] = xr.DataArray(blocks, dims=("run", "block", *rest_dims), attrs=attrs)
         out["block_start"] = xr.DataArray(
@@ -324,7 +324,7 @@ def summarise(ds: xr.Dataset, variables, *, dim: str = "frame", time: str = "tim
             merged, dims=rest_dims, attrs={"long_name": "blocks averaged into one before the pooled interval"}
         )
         out[f"{name}_block_r1"] = xr.DataArray(
-            rho, dims=rest_dims, attrs={"long_name": "lag-1 autocorrelation of the blocks the interval used"}
+            r1, dims=rest_dims, attrs={"long_name": "lag-1 autocorrelation of the blocks the interval used"}
         )
         if n_run >= 2:
             run_means = np.stack([mean_sem(blocks[r])[0] for r in range(n_run)])

@@ -459,10 +459,11 @@ def select_rows(rows: list[dict], select: dict, column: str | None = None) -> li
 
 def _pooled(rows: list[dict], column: str) -> tuple[float, float]:
     """One row (or rows repeating one estimate, as the per-r rows of Fig. 3.4): its value and ``column_ci95``;
-    several estimates (a series in time, in table order): their mean, with the larger of two half-widths:
-    the decorrelated interval of the series (statistics.decorrelated_interval: neighbouring points of a transient
-    are not independent samples; none where they hold under two independent samples) and the mean of the rows' own ``column_ci95`` (averaging does not shrink errors
-    that are correlated along the series, as seed-to-seed differences are; that mean is their bound)."""
+    several estimates (a series in time, in table order): their mean, with the larger of two half-widths: the
+    decorrelated interval of the series (statistics.decorrelated_interval: neighbouring points of a transient are
+    not independent samples; none where they hold under two independent samples) and the mean of the rows' own
+    ``column_ci95`` (averaging does not shrink errors that are correlated along the series, as seed-to-seed
+    differences are; that mean is their bound)."""
     if len({(r[column], r.get(f"{column}_ci95")) for r in rows}) == 1:
         r = rows[0]
         return float(r[column]), float(_number(r.get(f"{column}_ci95")) or float("nan"))
