@@ -152,11 +152,11 @@ def t_interval(samples, level: float = DEFAULT_LEVEL, axis: int = 0):
     return mean, q * sem, n
 
 
-def lag1_autocorrelation(blocks, axis: int = 1):
+def lag1_autocorrelation(blocks):
     """Lag-1 autocorrelation of block means about their grand mean, pooled over runs: ``blocks`` (run, block, ...),
     the pairs (k, k+1) within each run (NaNs and the pairs they touch ignored). A grand mean, not each run's, so
     that runs sitting apart (a between-seed spread that pooled blocks would hide) count as correlation."""
-    x = np.moveaxis(np.asarray(blocks, dtype=float), axis, 1)
+    x = np.asarray(blocks, dtype=float)
     with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN elements: NaN, said by the caller's counts
         dev = x - np.nanmean(x, axis=(0, 1))
