@@ -7,7 +7,8 @@ label: default
 backend: auto             # auto (the compiled CPU engine where it applies, else numpy) | numpy | cpu | cupy (SLURM jobs ask for a GPU)
 precision: float64
 gpu_model: ""             # optional SLURM gpu_model for simulate jobs (cupy only), e.g. "a100"
-seeds: [1]                # one simulation per seed and point; error bars then come from block averages
+seeds: [1]                # one simulation per seed and point (a figure may set its own: Figs. 3.6, 3.7); error bars
+                          # from block averages, over seeds where a point has several
 
 # Keys merged into every scene (see src/fiberpipe/scene.py): the thesis's repulsion (Sec. 3.2.1: f_rep = 150,
 # a_rep = 20, cutoff 0.66 b). With AB2 it needs dt* <= 3e-6 at rest (r_p = 5); `integrator: auto` gives each point
@@ -76,6 +77,10 @@ figures:
     # one at r_p = 8 (36): <S> and eta_r near their aligned state rather than in the start-up transient of strain 3.
     # Costs 3.4 min of the 2 cores (workflow/scripts/plan_cost.py); the thesis ran to strain 100.
     duration: {strain_max: 20}
+    # Three seeds (the thesis's "averaged over 3 runs"; its twins and Fig. 3.7's shared phi = 0.044 points run them
+    # too): intervals over seeds, not only one seed's blocks. Costs 5 min 17 s more for Figs. 3.6, 3.7 and their
+    # twins (measured: 2 min 56 s with one seed, 8 min 13 s with three)
+    seeds: [1, 2, 3]
     panels:
       - {label: "(a)", aspect_ratio: 8, volume_fraction: 0.031, thesis: "r_p = 50, phi = 0.031"}
       - {label: "(b)", aspect_ratio: 4, volume_fraction: 0.044, thesis: "r_p = 14, phi = 0.044"}
@@ -87,6 +92,7 @@ figures:
     volume_fraction: [3.0e-4, 3.0e-3, 0.01, 0.044, 0.093]
     peclet: [1, 10, 100]
     duration: {strain_max: 20}   # as fig3_6 (its phi = 0.044 runs are fig3_6's panel (b))
+    seeds: [1, 2, 3]             # as fig3_6
   fig3_7_spheroid: {}     # the twin of fig3_7 with stress: spheroid (its spec)
   fig3_8:                 # thesis: r_p = 14, phi = 0.044, Pe = 1e5, strain 100 (Jeffery period 62)
     aspect_ratio: 4       # Jeffery period 2 pi (r_e + 1/r_e) = 19.8 at r_p = 4

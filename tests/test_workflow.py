@@ -311,6 +311,48 @@ def test_stress_twin_reuses_the_thesis_runs_and_adds_spheroid_ones():
     assert all("stress" not in plan.sims[s].scene for point in thesis for s in plan.points[point])
 
 
+def test_a_figure_s_own_seeds_run_its_points_and_shared_points_run_the_union():
+    """figures.X.seeds: that figure's points (and its twins', which copy its spec) run those seeds; every other
+    figure keeps the config's; a point two figures share runs the seeds of both, and a sheared point continues the
+    rest run of its own seed."""
+    cfg = load("config.yaml")
+    cfg["seeds"] = [1]
+    cfg["figures"]["fig3_6"]["seeds"] = [1, 2, 3]
+    cfg["figures"]["fig3_7"].pop("seeds", None)
+    cfg["figures"]["nematic"]["seeds"] = [4, 5]
+    plan = fiberplan.build(cfg)
+    seeds = lambda point: sorted(plan.sims[s].scene["seed"] for s in plan.points[point])  # noqa: E731
+    for fig in ("fig3_6", "fig3_6_spheroid", "fig3_6_thermal"):
+        for point in points_of(plan, fig):
+            assert seeds(point) == [1, 2, 3] and plan.point_meta[point]["seeds"] == [1, 2, 3]
+        assert "seeds = 3," in plan.figures[fig]["scale"]
+    fig36, fig37 = points_of(plan, "fig3_6"), points_of(plan, "fig3_7")
+    assert fig36 & fig37 and all(seeds(p) == [1] for p in fig37 - fig36)
+    assert "seeds = 1-3," in plan.figures["fig3_7"]["scale"]  # the shared points (phi = 0.044) run 3
+    nematic = {p for f in ("fig3_9", "fig3_10") for p in points_of(plan, f)}
+    assert all(seeds(p) == [1] for p in points_of(plan, "fig3_2") - nematic)
+    for point in points_of(plan, "fig3_10"):  # rest (a fig3_5 point too: seeds 1, 4, 5) and sheared runs
+        meta = plan.point_meta[point]
+        if meta["parent"]:
+            assert seeds(point) == [4, 5]
+            for s in plan.points[point]:
+                sim = plan.sims[s]
+                assert sim.parent == f"{meta['parent']}_s{sim.scene['seed']}" and sim.parent in plan.sims
+        else:
+            assert {4, 5} <= set(seeds(point))
+
+
+def test_a_figure_seed_list_is_checked_by_the_schema():
+    from snakemake.utils import validate
+
+    schema = str(REPO / "workflow" / "schemas" / "config.schema.yaml")
+    for bad in ([1, 1], [], [-1], ["one"]):
+        cfg = load("config.yaml")
+        cfg["figures"]["fig3_6"]["seeds"] = bad
+        with pytest.raises(Exception, match="seeds"):
+            validate(cfg, schema)
+
+
 def rigid_sims(plan):
     return [s for s in plan.sims.values() if s.scene.get("model", "rigid") != "flexible"]
 

@@ -68,6 +68,8 @@ $defs:
         frames: {type: integer, minimum: 2}
   integrator: {type: string, enum: [ab2, split, auto], description: "the rigid step (src/fiberpipe/engine/integrator.py): ab2 (thesis), split (stiff contacts relaxed exactly; its stability law sets dt) or auto (split where it was measured against AB2: inertialess, Pe <= 1; ab2 elsewhere; fiberpipe.step_laws.automatic_integrator)"}
   figure_common: &figure_common
+    seeds: {type: array, minItems: 1, uniqueItems: true, items: {type: integer, minimum: 0, maximum: 4294967295},
+            description: "the figure's own seeds (default: the config's); a point shared by figures runs the union"}
     integrator: {$ref: "#/$defs/integrator"}
     interaction: {$ref: "#/$defs/interaction"}
     init: {$ref: "#/$defs/init"}

@@ -317,26 +317,37 @@ class Plan:
             "peclet": pe, "n_fibers": n, "dt": dt, "t_end": scene["t_end"], "frame_every": scene["output"]["every"],
             "init": init, "time_unit": "1/D_R" if pe < LOW_PECLET else "1/shear rate",
             "f_rep": base["interaction"]["f_rep"], "a_rep": base["interaction"]["a_rep"],
-            "seeds": list(self.config["seeds"]), "parent": parent_point, "stress": scene.get("stress", "thesis"),
+            "seeds": self.seeds(spec), "parent": parent_point, "stress": scene.get("stress", "thesis"),
             "integrator": scene.get("integrator", "ab2"),
             **({"mass": sig(mass)} if mass else {}),
         }
-        return self.register_point(point, {**scene, "init": init}, meta, self.config["seeds"], parent_point)
+        return self.register_point(point, {**scene, "init": init}, meta, meta["seeds"], parent_point)
+
+    def seeds(self, spec: dict) -> list[int]:
+        """The seeds of a figure's points: the figure's own ``seeds`` where it sets them, else the config's."""
+        return [int(s) for s in spec.get("seeds", self.config["seeds"])]
 
     def register_point(self, point: str, scene: dict, meta: dict, seeds, parent_point: str | None = None) -> str:
-        """Register ``point`` (its metadata and one simulation of ``scene`` per seed) unless it exists; with
-        ``parent_point`` each simulation starts from the last frame of that point's run of the same seed."""
+        """Register ``point`` (its metadata and one simulation of ``scene`` per seed); a point that exists gains the
+        seeds it lacks, so a point shared by figures runs the union of their seeds and each figure plots all of them.
+        With ``parent_point`` each simulation starts from the last frame of that point's run of the same seed."""
         if point not in self.points:
             self.points[point] = []
             self.point_meta[point] = meta
-            for seed in seeds:
-                name = f"{point}_s{seed}"
-                sc = {**scene, "seed": int(seed), "title": f"{point} seed {seed}"}
-                parent = f"{parent_point}_s{seed}" if parent_point else None
-                if parent:
-                    sc["init"] = self.traj(parent)
-                self.sims[name] = Sim(name, point, sc, parent, meta)
-                self.points[point].append(name)
+        meta = self.point_meta[point]
+        for seed in seeds:
+            name = f"{point}_s{seed}"
+            if name in self.sims:
+                continue
+            sc = {**scene, "seed": int(seed), "title": f"{point} seed {seed}"}
+            parent = f"{parent_point}_s{seed}" if parent_point else None
+            if parent:
+                if parent not in self.sims:
+                    raise ValueError(f"point {point}: seed {seed} continues {parent}, which no figure registers")
+                sc["init"] = self.traj(parent)
+            self.sims[name] = Sim(name, point, sc, parent, meta)
+            self.points[point].append(name)
+        meta["seeds"] = list(dict.fromkeys([*meta.get("seeds", []), *(int(s) for s in seeds)]))
         return point
 
     def trajs(self, point: str) -> list[str]:
@@ -386,7 +397,7 @@ class Plan:
             f", integrator split{where} (dt at half its stability law; measured within 2 s.e. of AB2 at its converged dt"
             f" on {SPLIT_MEASURED_RANGE}, not to 1 %; docs/speed_accuracy.md)")
         return (f"{self.config['label']} scale: N = {rng(ns)}, dt* = {rng(dts)}, t* = {rng(ts)}, "
-                f"{law}, seeds = {len(self.config['seeds'])}, backend = {self.config['backend']}{split}")
+                f"{law}, seeds = {rng(sorted({len(x['seeds']) for x in m}))}, backend = {self.config['backend']}{split}")
 
 
 
