@@ -1,5 +1,5 @@
 # fiberpipe workflow (chapters 3, 4, appendix A): the DEFAULT configuration, scaled down so that `snakemake --cores 2`
-# finishes within 30 minutes on 2 CPU cores (measured 13 min 35 s, config/README.md). Every figure states this scale.
+# finishes within 30 minutes on 2 CPU cores (measured 22 min 16 s, config/README.md). Every figure states this scale.
 # The thesis's own parameters are in config/thesis.yaml; what each key means is in config/README.md.
 # Checked against workflow/schemas/config.schema.yaml when the workflow starts.
 

@@ -18,7 +18,7 @@ if "label" not in config:
 
 
     logger.warning(f"fiberpipe: no --configfile given: using the default config/config.yaml (label"
-                   f" '{config.get('label')}'; ~18 min on 2 cores, config/README.md)")
+                   f" '{config.get('label')}'; ~22 min on 2 cores, config/README.md)")
 
 
 validate(config, "../schemas/config.schema.yaml")
