@@ -4,7 +4,7 @@
 # half its integrator's measured stability law (fiberpipe.step_laws.planned_dt; split's 10-40x AB2's,
 # docs/speed_accuracy.md, "The split integrator": within 2 s.e. of AB2 on the measured scenes, not to 1 %; every
 # caption says so), float32 on the GPU (the speed-accuracy sweeps show it within 1.2e-4 of float64); appendix A's
-# inertial runs on AB2 and chapter 4 on the compiled CPU engine (~7x the host-bound GPU backend's rate until the linked-fiber
+# inertial runs on AB2 and chapter 4 on the compiled CPU engine (~4.6x the host-bound GPU backend's rate on one thread, until the linked-fiber
 # step runs on the device). Otherwise config/thesis.yaml. Cost (with AB2's beside it):
 # python3 workflow/scripts/plan_cost.py --configfile config/thesis_fast.yaml
 label: thesis_fast

@@ -126,3 +126,57 @@ def test_the_cpu_estimate_is_within_a_factor_of_three_of_a_measured_run(tmp_path
     estimate = simulation_seconds({**cfg, "precision": "float64"})
     assert summary.steps == 300
     assert estimate / 3 < measured < 3 * estimate, (measured, estimate)
+
+
+def test_the_cost_model_applies_each_fitted_step_factor_once():
+    """fiberpipe.cost.STEP_FACTORS: a cpu split step, a step below Pe = 1 and an inertial step each cost their
+    factor over a sheared AB2 step of the same N and phi; a batch steps at the pace of its smallest Pe; numpy and
+    cupy apply the split's factor only."""
+    from fiberpipe.cost import STEP_FACTORS, simulation_seconds
+
+    base = {"aspect_ratio": 5.0, "n_fibers": 300, "volume_fraction": 0.1, "peclet": 10.0, "dt": 1e-5, "t_end": 0.01,
+            "backend": "cpu", "precision": "float64"}
+    sheared = simulation_seconds(base)
+    cpu = STEP_FACTORS["cpu"]
+    assert simulation_seconds({**base, "integrator": "split"}) == pytest.approx(cpu["split"] * sheared)
+    assert simulation_seconds({**base, "peclet": 0.0}) == pytest.approx(cpu["brownian"] * sheared)
+    assert simulation_seconds({**base, "peclet": 0.0, "brownian": False}) == pytest.approx(sheared)
+    assert simulation_seconds({**base, "mass": 0.01}) == pytest.approx(cpu["inertial"] * sheared)
+    both = {**base, "peclet": 0.0, "integrator": "split", "mass": 0.01}
+    assert simulation_seconds(both) == pytest.approx(cpu["split"] * cpu["brownian"] * cpu["inertial"] * sheared)
+    batch = {**base, "replicas": 2, "seed": [1, 2], "peclet": [0.5, 10.0]}
+    assert simulation_seconds(batch, 2) == pytest.approx(cpu["brownian"] * simulation_seconds({**base, "peclet": 10.0}, 2))
+    for backend in ("numpy", "cupy"):
+        other = {**base, "backend": backend}
+        assert simulation_seconds({**other, "integrator": "split", "peclet": 0.0, "mass": 0.01}) == pytest.approx(
+            STEP_FACTORS[backend]["split"] * simulation_seconds(other))
+
+
+@pytest.mark.slow
+def test_the_cpu_estimate_holds_a_one_thread_run_as_the_workflow_runs_it(tmp_path):
+    """The cpu rows of fiberpipe.cost are for one thread a job (the workflow's simulate jobs): a one-thread run of a
+    dense split scene at rest and a sheared dilute AB2 one on this machine each within 2.5x of the estimate (the fit
+    is to runs that shared the two cores with another job; a free core is faster)."""
+    import json
+    import os
+    import subprocess
+
+    from fiberpipe.cost import simulation_seconds
+
+    scenes = {
+        "dense split at rest": {"aspect_ratio": 5.0, "n_fibers": 342, "volume_fraction": 0.45, "peclet": 0.0,
+                                "dt": 2e-5, "t_end": 0.04, "init": "lattice", "integrator": "split"},
+        "dilute AB2 at Pe = 100": {"aspect_ratio": 5.0, "n_fibers": 300, "volume_fraction": 0.05, "peclet": 100.0,
+                                   "dt": 1e-4, "t_end": 0.2, "init": "random"},
+    }
+    code = ("import json, sys; from fiberpipe.scene import load_scene; from fiberpipe.simulation import run;"
+            "cfg = json.loads(sys.argv[1]); s = load_scene(cfg); run(s, sys.argv[2] + '/w.nc');"
+            "print(json.dumps([run(s, sys.argv[2] + '/t.nc').wall_seconds]))")
+    for label, sc in scenes.items():
+        cfg = {**sc, "interaction": {"f_rep": 150.0, "a_rep": 20.0, "cutoff": 0.66}, "seed": 1, "backend": "cpu",
+               "output": {"every": sc["t_end"] / 4, "series_every": 50}}
+        res = subprocess.run([sys.executable, "-c", code, json.dumps(cfg), str(tmp_path)], capture_output=True,
+                             text=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, check=True)
+        measured = json.loads(res.stdout.strip().splitlines()[-1])[0]
+        estimate = simulation_seconds({**cfg, "precision": "float64"})
+        assert estimate / 2.5 < measured < 2.5 * estimate, (label, measured, estimate)

@@ -47,12 +47,14 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
     ("numpy", "CPU-2core", "rigid", "float64", True): StepCost(
         1.1e-3, 6.9e5, 4.0e5, "the NumPy backend loops over replicas: a batch costs its members' sum"),
     ("cpu", "CPU-2core", "rigid", "float64", False): StepCost(
-        2e-5, 3.0e6, 1.5e6, "docs/benchmarks.md, compiled CPU backend (2026-12-17, shared machine): 2.0e6 (phi 0.05) and"
-        " 1.0e6 (phi 0.5 lattice) fiber-steps per CPU-second, x 2 cores x 0.75; 3 barriers a step"),
+        6.7e-6, 2.4e6, 5.6e5, "docs/benchmarks.md, 'Cost model against the default's runs' (2026-12-18, 130bd45): a"
+        " least-squares fit (in log step time) to the 236 rigid runs of the default workflow, one thread a job and two"
+        " jobs on the 2 cores, as the workflow runs them; with STEP_FACTORS['cpu'], each run within 0.52-1.94x"),
     ("cpu", "CPU-2core", "flexible", "float64", False): StepCost(
-        1.5e-4, 5.8e6, 5.8e6, "docs/benchmarks.md, issue 21 item 3 on free cores (2026-12-17): 1.04 ms a step at 1280 x 5"
-        " segments, Phi 0.003, 2 threads (7.2e6 segment-steps/s past the fixed cost), x 0.8 for the denser Phi 0.012 of"
-        " a drying run (per CPU-second 5.0-5.6e5 against 6.7-6.8e5, docs/benchmarks.md); 0.15 ms at 48 x 4"),
+        5.7e-5, 3.3e6, 3.3e6, "docs/benchmarks.md, 'Cost model against the default's runs' (2026-12-18): one thread"
+        " a job, as the workflow runs it; 1.62 ms a step at 1280 x 5 segments, Phi 0.003, on one free core (4.1e6"
+        " segment-steps/s past the fixed cost), x 0.8 for the denser Phi 0.012 of a drying run; the fixed cost from the"
+        " default's 32 chapter-4 runs (48 x 4 segments: median 117 us a step, two jobs on the 2 cores)"),
     ("numpy", "CPU-2core", "flexible", "float64", False): StepCost(
         6.0e-3, 6.0e5, 6.0e5, "docs/benchmarks.md, flexible on numpy: 16.8-20.2 ms a step at 1280 x 5 segments"),
 }
@@ -65,6 +67,17 @@ SPLIT_STEP_FACTOR = 1.27
 """A step of ``integrator: split`` over an AB2 step: 1.25x (scene (b)) and 1.29x (the phi 0.6 solid) on the compiled
 CPU engine (docs/benchmarks.md, "Split integrator, cost of a step"). Not measured on a card (the split adds one launch,
 k_stiff_share, to the three-launch step): the same factor is assumed there."""
+
+STEP_FACTORS: dict[str, dict[str, float]] = {
+    "cpu": {"split": 1.37, "brownian": 1.29, "inertial": 1.77},
+    "numpy": {"split": SPLIT_STEP_FACTOR},
+    "cupy": {"split": SPLIT_STEP_FACTOR},
+}
+"""Step-time factors over a sheared AB2 step of the same N and phi, per backend: ``split`` (integrator: split),
+``brownian`` (Pe < 1: the Brownian displacement rebuilds the neighbour list 5-30x more often than at Pe >= 10, measured
+0.026-0.066 rebuilds a step against 0.001-0.006) and ``inertial`` (scene ``mass`` > 0). The cpu factors are fitted with
+its calibration row to the default's 236 rigid runs (the split factor, 1.37, is near the 1.27 measured per step);
+on numpy and cupy only the split's per-step factor is known, so the others are 1 there (not measured)."""
 
 RUNTIME_MARGIN = 2.0
 """SLURM runtime requests ask for RUNTIME_MARGIN x the estimate (plus the rule's minimum)."""
@@ -96,7 +109,23 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
     cost = step_cost(backend, model, precision, replicas > 1, card)
     phi = float(scene.get("volume_fraction", 0.05))
-    factor = SPLIT_STEP_FACTOR if scene.get("integrator", "ab2") == "split" else 1.0
+    factor = step_factor(scene, backend) if model == "rigid" else 1.0
     if backend == "numpy":  # replicas are a Python loop: each pays the fixed cost
         return factor * steps * replicas * cost.seconds_per_step(n, phi)
     return factor * steps * cost.seconds_per_step(n * replicas, phi)
+
+
+def step_factor(scene: dict, backend: str) -> float:
+    """The product of the ``STEP_FACTORS`` of ``backend`` that apply to a rigid ``scene`` (a batch steps at the pace
+    of its smallest Pe)."""
+    factors = STEP_FACTORS.get(backend, {})
+    pe = scene.get("peclet", 0.0)
+    smallest_pe = min(float(p) for p in pe) if isinstance(pe, list) else float(pe)
+    applies = {"split": scene.get("integrator", "ab2") == "split",
+               "brownian": scene.get("brownian", True) and smallest_pe < 1.0,
+               "inertial": float(scene.get("mass", 0.0) or 0.0) > 0.0}
+    out = 1.0
+    for name, value in factors.items():
+        if applies[name]:
+            out *= value
+    return out

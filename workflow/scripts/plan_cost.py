@@ -41,7 +41,7 @@ def figure_points(spec) -> set[str]:
 
 def report(plan, card=None) -> list[dict]:
     """One row per figure and a total: simulations, jobs (batches + single runs), fiber-steps, device-hours (all
-    jobs) and of them the GPU-hours (cupy jobs; the rest are hours of a CPU job, 2 cores by the calibration)."""
+    jobs) and of them the GPU-hours (cupy jobs; the rest are hours of a CPU job as the workflow runs it: one thread, two jobs on the 2-core machine)."""
     jobs = job_seconds(plan, card)
     job_of = {m: j for j, (_, members) in jobs.items() for m in members}
     share = {m: jobs[j][0] / len(jobs[j][1]) for m, j in job_of.items()}  # a batch's time split over its members
