@@ -116,7 +116,7 @@ figures:
   # Figs. 4.3-4.10 (one entry; Secs. 4.2.3-4.3): 1280 fibers, r_p = 75, 5 segments, theta_eq = 0.6, S_eff = 0.05,
   # Phi_min = 0.003 (box 588 b = 3.9 L; 370 b = 2.5 L at Phi_max), dt* = 1e-4, ND sheared to 1500 and at rest to 2000,
   # DR t1..t6 = 100, 378, 678, 956, 1256, 1756, 3 ND and 5 DR seeds. One run is 2e7 steps: GPU backend (numpy
-  # takes ~3.5 days per run, docs/flexible.md); the compiled CPU engine runs it at ~7x the host-bound GPU backend's rate
+  # takes ~3.5 days per run, docs/flexible.md); the compiled CPU engine runs it at ~4.6x the host-bound GPU backend's rate on one thread
   # (docs/benchmarks.md), so each run is a CPU job until the linked-fiber step runs on the device.
   chapter4:
     backend: cpu
