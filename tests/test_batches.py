@@ -180,3 +180,30 @@ def test_the_cpu_estimate_holds_a_one_thread_run_as_the_workflow_runs_it(tmp_pat
         measured = json.loads(res.stdout.strip().splitlines()[-1])[0]
         estimate = simulation_seconds({**cfg, "precision": "float64"})
         assert estimate / 2.5 < measured < 2.5 * estimate, (label, measured, estimate)
+
+
+def test_the_estimate_is_held_against_the_run_line_of_each_finished_log(tmp_path, capsys):
+    """plan_cost --measured: the stepping seconds of each simulate log's last line (RunSummary.log_line, read back by
+    parse_log_line) against the job's estimate; logs of stopped runs and missing logs are left out."""
+    import plan_cost
+
+    from fiberpipe.simulation import RunSummary, parse_log_line
+
+    cfg = yaml.safe_load((ROOT / "config" / "tiny.yaml").read_text())
+    plan = fiberplan.build(cfg, str(tmp_path / "results"))
+    jobs = plan_cost.job_seconds(plan)
+    done, stopped = sorted(n for n in jobs if n not in plan.batches)[:2]
+    sim = plan.sims[done]
+    estimate = jobs[done][0]
+    line = RunSummary(sim.n_steps, sim.n_steps * sim.scene["n_fibers"], 123.4, 7, [Path(plan.traj(done))],
+                      "cpu").log_line(sim.scene["n_fibers"], 1)
+    assert parse_log_line("progress ...\n" + line + "\n")["wall_seconds"] == 123.4
+    logs = tmp_path / "results" / "logs" / "simulate"
+    logs.mkdir(parents=True)
+    (logs / f"{done}.log").write_text("step 10/20 ( 50.0 %)\n" + line + "\n")
+    (logs / f"{stopped}.log").write_text("step 10/20 ( 50.0 %)\nfiberpipe: stopped: runaway overlap\n")
+    rows = plan_cost.measured(plan)
+    assert [r["job"] for r in rows] == [done]
+    assert rows[0]["ratio"] == pytest.approx(123.4 / estimate)
+    plan_cost.print_measured(rows)
+    assert "1 jobs" in capsys.readouterr().out

@@ -66,12 +66,7 @@ def _simulate(args) -> int:
         summary = run(scene, args.output, resume=args.resume, progress=progress)
     finally:
         progress.close()
-    print(
-        f"fiberpipe: {summary.steps} steps of {scene.n_fibers} fibers x {scene.replicas} replica(s) in {summary.wall_seconds:.1f} s"
-        f" ({summary.fiber_steps_per_second:,.0f} fiber-steps/s, {summary.pair_builds} neighbour-list builds, backend"
-        f" {summary.backend}) -> "
-        + ", ".join(str(p) for p in summary.outputs)
-    )
+    print(summary.log_line(scene.n_fibers, scene.replicas))
     return 0
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import re
 import signal
 import threading
 import time
@@ -38,6 +39,29 @@ class RunSummary:
     @property
     def fiber_steps_per_second(self) -> float:
         return self.fiber_steps / max(self.wall_seconds, 1e-12)
+
+    def log_line(self, n_fibers: int, replicas: int) -> str:
+        """The last line of ``fiberpipe simulate`` (what :func:`parse_log_line` reads back, e.g. for the cost model's
+        check against the runs, ``workflow/scripts/plan_cost.py --measured``)."""
+        return (f"fiberpipe: {self.steps} steps of {n_fibers} fibers x {replicas} replica(s) in {self.wall_seconds:.1f} s"
+                f" ({self.fiber_steps_per_second:,.0f} fiber-steps/s, {self.pair_builds} neighbour-list builds, backend"
+                f" {self.backend}) -> " + ", ".join(str(p) for p in self.outputs))
+
+
+_LOG_LINE = re.compile(r"^fiberpipe: (\d+) steps of (\d+) fibers x (\d+) replica\(s\) in ([0-9.]+) s \(.*?(\d+) neighbour-list"
+                       r" builds, backend (\w*)\)", re.MULTILINE)
+
+
+def parse_log_line(text: str) -> dict | None:
+    """The run of a ``fiberpipe simulate`` log (its :meth:`RunSummary.log_line`): steps, n_fibers, replicas,
+    wall_seconds (the stepping, frames and records included, start-up not), pair_builds, backend; None where the log
+    has no such line (a run that stopped or is still going). A resumed run's line counts its own steps only."""
+    found = _LOG_LINE.findall(text)
+    if not found:
+        return None
+    steps, n, r, seconds, builds, backend = found[-1]
+    return {"steps": int(steps), "n_fibers": int(n), "replicas": int(r), "wall_seconds": float(seconds),
+            "pair_builds": int(builds), "backend": backend}
 
 
 def _write_frame(writers, state: ArrayState, index: int, dt: float) -> None:

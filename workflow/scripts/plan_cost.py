@@ -1,10 +1,11 @@
 """The cost of a config before it runs: per figure its simulations, batches, fiber-steps and estimated device-hours.
 
-    python3 workflow/scripts/plan_cost.py --configfile config/thesis.yaml [--card H100]
+    python3 workflow/scripts/plan_cost.py --configfile config/thesis.yaml [--card H100] [--measured]
 
 Estimates come from fiberpipe.cost (step times measured on each backend and card, docs/benchmarks.md); a
 simulation that two figures share is counted in both rows and once in the total. GPU-h are the cupy jobs' hours, CPU-job-h the others' (one
-job of the calibration's 2 cores). The SLURM runtime requests of
+job as the workflow runs it: one thread). ``--measured`` then holds the estimate against the finished runs: the
+stepping time on the last line of each simulate log under the config's results folder. The SLURM runtime requests of
 the workflow use the same estimate with the margin fiberpipe.cost.RUNTIME_MARGIN. Where a config runs a figure with
 ``integrator: split``, two more columns give the same figure's cost with AB2 (the config replanned with every
 integrator set to ab2: AB2's stability law sets dt again) and the saving. A config whose total is under an hour
@@ -22,7 +23,8 @@ import yaml
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fiberplan  # noqa: E402
 
-from fiberpipe.cost import simulation_seconds  # noqa: E402
+from fiberpipe.cost import RUNTIME_MARGIN, simulation_seconds  # noqa: E402
+from fiberpipe.simulation import parse_log_line  # noqa: E402
 
 
 def job_seconds(plan, card=None) -> dict[str, tuple[float, list[str]]]:
@@ -64,6 +66,40 @@ def report(plan, card=None) -> list[dict]:
     return rows
 
 
+def measured(plan, card=None) -> list[dict]:
+    """Every job of ``plan`` whose ``fiberpipe simulate`` log (``results/logs/simulate/SIM.log`` or
+    ``simulate_batch/BATCH.log``) ends with its run line: its name, measured stepping seconds, the estimate and their
+    ratio. Jobs without a finished log are left out."""
+    out = []
+    for job, (estimate, members) in job_seconds(plan, card).items():
+        kind = "simulate_batch" if job in plan.batches else "simulate"
+        path = os.path.join(plan.results, "logs", kind, f"{job}.log")
+        run = parse_log_line(open(path).read()) if os.path.exists(path) else None
+        if run is None or run["steps"] == 0:
+            continue
+        sim = plan.sims[members[0]]
+        # a resumed run's line counts its own steps: scale the estimate to them
+        estimate *= run["steps"] / max(sim.n_steps, 1)
+        out.append({"job": job, "measured_s": run["wall_seconds"], "estimate_s": estimate,
+                    "ratio": run["wall_seconds"] / max(estimate, 1e-12), "n_fibers": sim.scene["n_fibers"]})
+    return out
+
+
+def print_measured(rows: list[dict]) -> None:
+    """The check of the estimate against the runs: totals, the spread of measured / estimate, the extremes."""
+    if not rows:
+        print("measured: no finished simulate logs under this config's results folder")
+        return
+    ratios = sorted(r["ratio"] for r in rows)
+    total_m, total_e = sum(r["measured_s"] for r in rows), sum(r["estimate_s"] for r in rows)
+    within = sum(1 for x in ratios if 1 / 1.5 <= x <= 1.5) / len(ratios)
+    print(f"measured: {len(rows)} jobs, stepping {total_m:.0f} s against {total_e:.0f} s estimated ({total_m / total_e:.2f});"
+          f" per job measured / estimate {ratios[0]:.2f} - {ratios[-1]:.2f}, median {ratios[len(ratios) // 2]:.2f},"
+          f" {100 * within:.0f} % within 1.5x; SLURM asks for {RUNTIME_MARGIN:g}x the estimate + min_runtime")
+    for r in sorted(rows, key=lambda r: r["ratio"])[:3] + sorted(rows, key=lambda r: r["ratio"])[-3:]:
+        print(f"  {r['ratio']:5.2f}  {r['measured_s']:8.1f} s measured, {r['estimate_s']:8.1f} s estimated  {r['job']}")
+
+
 def with_ab2(config: dict) -> dict | None:
     """The config with every figure on AB2 (``scene.integrator`` and each figure's ``integrator`` set to ab2), or
     None where it uses AB2 already: the baseline of the saving column."""
@@ -80,6 +116,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--configfile", required=True)
     ap.add_argument("--card", default=None, help="card of the calibration table (default: H100 for cupy)")
+    ap.add_argument("--measured", action="store_true",
+                    help="also hold the estimate against the finished runs' logs in the config's results folder")
     args = ap.parse_args(argv)
     try:  # a config that cannot be planned is one line naming the file and the key, as Snakemake's own check
         with open(args.configfile) as fh:
@@ -105,6 +143,8 @@ def main(argv=None) -> int:
         print(line)
     for w in dict.fromkeys(plan.warnings):
         print(f"warning: {w}")
+    if args.measured:
+        print_measured(measured(plan, args.card))
     return 0
 
 
