@@ -49,7 +49,7 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
     ("cpu", "CPU-2core", "rigid", "float64", False): StepCost(
         6.7e-6, 2.4e6, 5.6e5, "docs/benchmarks.md, 'Cost model against the default's runs' (2026-12-18, 130bd45): a"
         " least-squares fit (in log step time) to the 236 rigid runs of the default workflow, one thread a job and two"
-        " jobs on the 2 cores, as the workflow runs them; with STEP_FACTORS['cpu'], each run within 0.52-1.94x"),
+        " jobs on the 2 cores, as the workflow runs them; with STEP_FACTORS['cpu'], each run within 0.52-1.95x"),
     ("cpu", "CPU-2core", "flexible", "float64", False): StepCost(
         5.7e-5, 3.3e6, 3.3e6, "docs/benchmarks.md, 'Cost model against the default's runs' (2026-12-18): one thread"
         " a job, as the workflow runs it; 1.62 ms a step at 1280 x 5 segments, Phi 0.003, on one free core (4.1e6"

@@ -17,6 +17,7 @@ import argparse
 import copy
 import os
 import sys
+from pathlib import Path
 
 import yaml
 
@@ -73,8 +74,8 @@ def measured(plan, card=None) -> list[dict]:
     out = []
     for job, (estimate, members) in job_seconds(plan, card).items():
         kind = "simulate_batch" if job in plan.batches else "simulate"
-        path = os.path.join(plan.results, "logs", kind, f"{job}.log")
-        run = parse_log_line(open(path).read()) if os.path.exists(path) else None
+        path = Path(plan.results) / "logs" / kind / f"{job}.log"
+        run = parse_log_line(path.read_text()) if path.exists() else None
         if run is None or run["steps"] == 0:
             continue
         sim = plan.sims[members[0]]
