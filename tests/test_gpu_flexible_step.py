@@ -147,6 +147,20 @@ def test_replicas_are_each_their_own_run(device):
             assert np.array_equal(getattr(alone.state, name)[0], getattr(both.state, name)[r]), (r, name)
 
 
+def test_replicas_with_their_own_friction_and_attraction_follow_the_cpu_engine_bit_for_bit(device):
+    """A batch whose replicas differ in mu and A_N (each its own parameter vector, params + P_COUNT r): the CPU engine's
+    batch (itself each replica's own run, tests/test_flexible_replicas.py), bit for bit."""
+    from test_flexible_replicas import BATCH
+
+    sc = load_scene(BATCH)
+    st = initial_flexible_state(sc)
+    cpu, dev = cpu_backend()(sc, st), device.DeviceStepFlexibleBackend(sc, st)
+    seen, _ = follow(cpu, dev, 60, chunk=20)
+    same_states(cpu.state, dev.state)
+    held = [e.friction_contacts for e in dev._eval]
+    assert held[1] == 0 < min(held[0], held[2]), held  # mu = 0 holds none
+
+
 @pytest.mark.parametrize("which", range(4))
 def test_scratch_too_small_is_grown_and_the_chunk_replayed(device, which):
     """Each capacity set far too small: pairs, friction blocks and dense group entries are grown, cells coarsened to fit

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from .physics import flexible as flexible_physics
@@ -12,7 +12,8 @@ from .physics.forces import CONTACT_CUTOFF
 from .physics.geometry import CYLINDER_CLOSE_PACKING, image_reach
 from .physics.resistance import ResistanceFunctions, resistance_functions
 from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ConfigError, Interaction, SceneRun,
-                           box_sides, fiber_volume, first_unknown, merge_config, number, replica_seeds, run_length)
+                           box_sides, fiber_volume, first_unknown, merge_config, number, per_replica_numbers, replica_seeds,
+                           run_length)
 
 FLEXIBLE_DEFAULTS: dict[str, Any] = {
     "model": "flexible",
@@ -70,9 +71,9 @@ class FlexibleScene(SceneRun):
     bend_angle: float
     twist_angle: float
     stiffness: float
-    friction: float
+    frictions: tuple[float, ...]  # mu per replica (``friction``: a number or one per replica)
     friction_iterations: int  # 1: Switzer's two-step approximation (Eqs. 2.92-2.93); more: fixed-point passes
-    attraction: float
+    attractions: tuple[float, ...]  # A_N per replica (``attraction``: a number or one per replica)
     friction_cutoff: float
     normal_cutoff: float
     f_rep: float
@@ -86,11 +87,43 @@ class FlexibleScene(SceneRun):
     model = "flexible"  # its Model: fiberpipe.models.MODELS["flexible"]
     brownian = False
     mass = 0.0  # inertialess (read by code shared with the rigid model)
+    PER_REPLICA_KEYS = ("friction", "attraction")
+
+    # ---- per-replica parameters --------------------------------------------------------------------------------
+    def _shared(self, name: str, values: tuple[float, ...]) -> float:
+        if len(set(values)) > 1:
+            raise ValueError(f"the replicas of this scene differ in {name} ({', '.join(f'{v:g}' for v in values)});"
+                             f" use scene.for_replica(r) for replica r's value")
+        return values[0]
+
+    @property
+    def friction(self) -> float:
+        """mu of Coulomb's rule (Sec. 2.14), shared by every replica (ValueError where they differ: ``for_replica``)."""
+        return self._shared("friction", self.frictions)
+
+    @property
+    def attraction(self) -> float:
+        """A_N of Eq. 4.4, shared by every replica (ValueError where they differ: ``for_replica``)."""
+        return self._shared("attraction", self.attractions)
+
+    @property
+    def uniform_replicas(self) -> bool:
+        """Whether every replica has the same friction and attraction."""
+        return len(set(self.frictions)) == 1 and len(set(self.attractions)) == 1
+
+    def for_replica(self, replica: int) -> "FlexibleScene":
+        """This scene with every replica given replica ``replica``'s friction and attraction (the constants of its
+        model, engine/flexible.FlexibleModel)."""
+        if self.uniform_replicas:
+            return self
+        R = self.replicas
+        return replace(self, frictions=(self.frictions[replica],) * R, attractions=(self.attractions[replica],) * R)
 
     @property
     def interaction(self) -> Interaction:
-        """The normal-force parameters in the rigid model's form (f_att = A_N, cutoff = h_nor); the law is Eq. 4.4."""
-        return Interaction(self.f_rep, self.a_rep, self.attraction, self.a_att, self.normal_cutoff)
+        """The normal-force parameters in the rigid model's form (f_att = A_N, the largest of the replicas' where they
+        differ; cutoff = h_nor); the law is Eq. 4.4."""
+        return Interaction(self.f_rep, self.a_rep, max(self.attractions), self.a_att, self.normal_cutoff)
 
     # ---- geometry ---------------------------------------------------------------------------------------------
     @property
@@ -127,9 +160,17 @@ class FlexibleScene(SceneRun):
     @property
     def contact_dt_limit(self) -> float:
         """Largest dt* that holds an attractive contact at h_eq (physics.flexible.contact_stability_limit; inf
-        without attraction)."""
+        without attraction), the smallest over the replicas' A_N."""
 
-        return flexible_physics.contact_stability_limit(self.f_rep, self.a_rep, self.attraction, self.a_att, self.resistance)
+        return min(flexible_physics.contact_stability_limit(self.f_rep, self.a_rep, a_n, self.a_att, self.resistance)
+                   for a_n in set(self.attractions))
+
+    @property
+    def pairs_interact(self) -> bool:
+        """Whether segment pairs can exert forces: more than one fiber (or a fiber that can touch itself) and a
+        repulsion or attraction in some replica (else the backends build no neighbour list)."""
+        can_touch = self.n_fibers > 1 or self.segments > 2
+        return can_touch and (self.f_rep > 0 or max(self.attractions) > 0)
 
     @property
     def contact_gap(self) -> float:
@@ -229,9 +270,11 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     bend = number(cfg, "bend_angle", low=0.0, high=math.pi / 2)
     twist = number(cfg, "twist_angle", low=-math.pi, high=math.pi)
     stiffness = number(cfg, "stiffness", low=0.0, low_open=True)
-    mu = number(cfg, "friction", low=0.0)
+    n = number(cfg, "n_fibers", low=1, high=MAX_FIBERS, integer=True)
+    replicas = number(cfg, "replicas", low=1, high=MAX_REPLICAS, integer=True)
+    mu = per_replica_numbers(cfg, "friction", replicas, "friction coefficients", low=0.0)
     friction_iterations = number(cfg, "friction_iterations", low=1, high=1000, integer=True)
-    a_n = number(cfg, "attraction", low=0.0)
+    a_n = per_replica_numbers(cfg, "attraction", replicas, "attraction strengths", low=0.0)
     cut = cfg["cutoffs"]
     h_nor = number(cut, "normal", low=0.0, low_open=True, high=20.0, path="cutoffs.normal")
     h_fric = number(cut, "friction", low=0.0, low_open=True, path="cutoffs.friction")
@@ -241,8 +284,6 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     f_rep = number(it, "f_rep", low=0.0, path="interaction.f_rep")
     a_rep = number(it, "a_rep", low=0.0, low_open=True, path="interaction.a_rep")
     a_att = number(it, "a_att", low=0.0, path="interaction.a_att")
-    n = number(cfg, "n_fibers", low=1, high=MAX_FIBERS, integer=True)
-    replicas = number(cfg, "replicas", low=1, high=MAX_REPLICAS, integer=True)
     shear = number(cfg, "shear_rate", low=0.0)
     if cfg["brownian"] is not False:
         raise ConfigError("brownian", f"the flexible model is non-Brownian: must be false, got {cfg['brownian']!r}")
@@ -297,7 +338,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
 
     return FlexibleScene(
         config=cfg, aspect_ratio=rp, segments=segments, bend_angle=bend, twist_angle=twist, stiffness=stiffness,
-        friction=mu, friction_iterations=friction_iterations, attraction=a_n, friction_cutoff=h_fric, normal_cutoff=h_nor, f_rep=f_rep, a_rep=a_rep,
+        frictions=mu, friction_iterations=friction_iterations, attractions=a_n, friction_cutoff=h_fric, normal_cutoff=h_nor, f_rep=f_rep, a_rep=a_rep,
         a_att=a_att, protocol=protocol, n_fibers=n, box=box, shear_rate=shear, dt=dt, t_end=t_end,
         frame_every_steps=frame_steps, series_every_steps=series_steps, seed=seed, replicas=replicas, init=init,
         skin=skin, max_overlap=max_overlap, backend=cfg["backend"], precision="float64",

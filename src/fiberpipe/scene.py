@@ -35,7 +35,7 @@ from .physics.resistance import ResistanceFunctions, resistance_functions
 from .physics.stress import STRESS_FORMS
 from .scene_common import (MAX_ASPECT_RATIO, MAX_FIBERS, MAX_REPLICAS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, ConfigError,
                            Interaction, SceneRun, box_sides, check_keys, fiber_volume, first_unknown,
-                           merge_config, number, replica_seeds, run_length,
+                           merge_config, number, per_replica_numbers, replica_seeds, run_length,
                            thermal_force_unit)
 
 __all__ = ["DEFAULTS", "FLEXIBLE_DEFAULTS", "ROTATIONAL_TIME_SCALE_BELOW_PECLET", "SCHEMAS", "ConfigError",
@@ -82,6 +82,8 @@ k_B T / b, held fixed whatever the time unit (thermal_force_unit converts)."""
 @dataclass(frozen=True)
 class Scene(SceneRun):
     """A validated rigid-fiber scene with every derived dimensionless constant."""
+
+    PER_REPLICA_KEYS = ("peclet",)
 
     peclet: tuple[float, ...]
     brownian: bool
@@ -235,11 +237,7 @@ def build_rigid_scene(user: dict) -> Scene:
     if not isinstance(cfg["brownian"], bool):
         raise ConfigError("brownian", f"must be true or false, got {cfg['brownian']!r}")
 
-    pe_raw = cfg["peclet"]
-    pe_list = pe_raw if isinstance(pe_raw, list) else [pe_raw] * replicas
-    if len(pe_list) != replicas:
-        raise ConfigError("peclet", f"a list of Peclet numbers needs one value per replica ({replicas}), got {len(pe_list)}")
-    peclet = tuple(number({"peclet": v}, "peclet", low=0.0) for v in pe_list)
+    peclet = per_replica_numbers(cfg, "peclet", replicas, "Peclet numbers", low=0.0)
     if cfg["brownian"] and len(peclet) > 1:
         low = [pe < ROTATIONAL_TIME_SCALE_BELOW_PECLET for pe in peclet]
         if any(low) and not all(low):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import math
 from dataclasses import dataclass
+from typing import ClassVar
 
 from . import config_yaml
 from .physics.geometry import CYLINDER_CLOSE_PACKING
@@ -150,14 +151,19 @@ class SceneGeometry:
             return int(self.replica_seeds[replica]), 0
         return int(self.seed), int(replica)
 
+    PER_REPLICA_KEYS: ClassVar[tuple[str, ...]] = ()
+    """Keys that may be a list of one value per replica (``peclet``; the linked fibers' ``friction``, ``attraction``)."""
+
     def replica_config(self, replica: int) -> dict:
-        """The scene of one replica as a one-replica config (its own seed and Pe) when the replicas are a batch of
-        independent runs (a list of seeds); otherwise the whole scene's config."""
+        """The scene of one replica as a one-replica config (its own seed and its own value of every
+        PER_REPLICA_KEYS list) when the replicas are a batch of independent runs (a list of seeds); otherwise the
+        whole scene's config."""
         if not self.replica_seeds:
             return self.config
         cfg = {**self.config, "replicas": 1, "seed": int(self.replica_seeds[replica])}
-        if isinstance(self.config.get("peclet"), list):
-            cfg["peclet"] = self.config["peclet"][replica]
+        for key in self.PER_REPLICA_KEYS:
+            if isinstance(self.config.get(key), list):
+                cfg[key] = self.config[key][replica]
         return cfg
 
 
@@ -206,6 +212,16 @@ def run_length(cfg: dict) -> tuple[float, float, int, int, int]:
     return dt, t_end, frame_steps, series_steps, seed
 
 
+def per_replica_numbers(cfg: dict, key: str, replicas: int, what: str, **limits) -> tuple[float, ...]:
+    """``cfg[key]`` as one validated number per replica: a number (every replica), or a list of ``replicas`` numbers
+    (``what`` names them in the error, e.g. "Peclet numbers"); ``limits`` as for :func:`number`."""
+    raw = cfg[key]
+    values = raw if isinstance(raw, list) else [raw] * replicas
+    if len(values) != replicas:
+        raise ConfigError(key, f"a list of {what} needs one value per replica ({replicas}), got {len(values)}")
+    return tuple(number({key: v}, key, **limits) for v in values)
+
+
 def replica_seeds(cfg: dict, replicas: int) -> tuple[int, ...]:
     """``seed`` as a list: one seed per replica (a batch of independent runs, docs/scene.md), else ()."""
     raw = cfg["seed"]
@@ -222,8 +238,9 @@ def box_sides(cfg: dict, user: dict, n: int, v_fib: float) -> tuple[float, float
         box_raw = cfg["box"]
         if not isinstance(box_raw, list) or len(box_raw) != 3:
             raise ConfigError("box", f"must be a list [Lx, Ly, Lz] in units of b, got {box_raw!r}")
-        if "volume_fraction" in user:
+        if user.get("volume_fraction") is not None:
             raise ConfigError("volume_fraction", "give either 'volume_fraction' or 'box', not both")
+        cfg["volume_fraction"] = None  # the config a trajectory stores (replica_config) then loads again as it is
         return tuple(number({"box": v}, "box", low=0.0, low_open=True) for v in box_raw)
     phi = number(cfg, "volume_fraction", low=0.0, low_open=True, high=CYLINDER_CLOSE_PACKING)
     side = (n * v_fib / phi) ** (1.0 / 3.0)

@@ -25,7 +25,7 @@ import weakref
 
 import numpy as np
 
-from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState, FrictionContacts
+from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState, FrictionContacts, replica_models
 from ..physics import flexible as fx
 from ..physics.order import order_parameter
 from .cpu_build import load_library
@@ -96,12 +96,12 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
         if scene.precision != "float64":
             raise ValueError(f"the flexible cpu backend runs in float64 only, got precision {scene.precision!r}")
         self.scene = scene
-        self.model = m = FlexibleModel(scene)
+        self.models = replica_models(scene)  # per replica: its friction and attraction (its row of the parameters)
+        self.model = m = self.models[0]  # the constants every replica shares
         self.protocol = scene.protocol
         self.box0 = np.asarray(scene.box, dtype=float)
         self.box_steps = self.protocol.box_update_steps(scene.dt)
-        can_touch = scene.n_fibers > 1 or scene.segments > 2
-        self.needs_pairs = can_touch and (scene.f_rep > 0 or scene.attraction > 0)
+        self.needs_pairs = scene.pairs_interact
         self.pair_builds = 0
         R, F, N = state.n_replicas, m.F, m.N
         self._st = state.copy()
@@ -111,13 +111,14 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
         self._ev = {"u": (R, M, 3), "omega": (R, M, 3), "X": (R, F, J, 3), "Y": (R, F, J, 3), "theta": (R, F, J), "phi": (R, F, J),
                     "normal_force": (R, M, 3), "friction_force": (R, M, 3), "virial": (R, 3, 3), "info": (R, I_STRIDE)}  # fmt: skip
         self._ev = {k: np.zeros(shape) for k, shape in self._ev.items()}
-        self._open_engine(engine_parameters(scene, m, self.needs_pairs, self.box_steps), R)
+        params = np.stack([engine_parameters(scene, model, self.needs_pairs, self.box_steps) for model in self.models])
+        self._open_engine(params, R)
         self._evaluate_current()
         self._check(self._st, self._eval, last_good=None)
 
     def _open_engine(self, params: np.ndarray, replicas: int) -> None:
-        """The compiled engine of ``replicas`` replicas with the parameter vector PARAMS (a subclass may run another
-        engine over the same arrays: backends/cupy_flexible_step.py)."""
+        """The compiled engine of ``replicas`` replicas with their parameter vectors PARAMS (``params`` (R, P_COUNT)
+        float64; a subclass may run another engine over the same arrays: backends/cupy_flexible_step.py)."""
         self._lib = load_flexible_engine()
         self.threads = int(self._lib.fpf_threads())
         self._handle = self._lib.fpf_create(_ptr(params), replicas)

@@ -232,12 +232,14 @@ class CupyFlexibleBackend(NumpyFlexibleBackend):
     def __init__(self, scene, state: FlexibleState):
         if scene.precision != "float64":
             raise ValueError(f"the flexible cupy backend runs in float64 only, got precision {scene.precision!r}")
-        self.device: DeviceEvaluation | None = None  # made on the first evaluation, from the NumPy backend's model
+        self.devices: dict[int, DeviceEvaluation] = {}  # per distinct replica model, made on its first evaluation
         super().__init__(scene, state)
 
     def _evaluate(self, r: int) -> Evaluation:
-        if self.device is None:
-            self.device = DeviceEvaluation(self.model)
+        model = self.models[r]
+        device = self.devices.get(id(model))
+        if device is None:
+            device = self.devices[id(model)] = DeviceEvaluation(model)
         st, vl = self.state, self.lists[r]
-        return self.device.evaluate(r, st.position[r], st.quaternion[r], st.joint_force[r], st.box[r], st.le_offset[r],
+        return device.evaluate(r, st.position[r], st.quaternion[r], st.joint_force[r], st.box[r], st.le_offset[r],
                                     self.shear_rate(st.step), vl.i, vl.j)  # fmt: skip

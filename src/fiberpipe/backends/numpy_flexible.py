@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import space
 from ..engine.errors import BlowUp, check_replica
-from ..engine.flexible import Evaluation, FlexibleModel, FlexibleState
+from ..engine.flexible import Evaluation, FlexibleState, replica_models
 from ..engine.integrator import advance_replica
 from ..engine.neighbours import VerletList
 from ..engine.series import SeriesRecord
@@ -49,15 +49,15 @@ class NumpyFlexibleBackend:
 
     def __init__(self, scene, state: FlexibleState):
         self.scene = scene
-        self.model = FlexibleModel(scene)
+        self.models = replica_models(scene)  # per replica: its friction and attraction
+        self.model = self.models[0]  # the constants every replica shares (geometry, mobilities, elasticity, stress)
         self.state = state.copy()
         self.protocol = scene.protocol
         self.box0 = np.asarray(scene.box, dtype=float)
         self.box_steps = self.protocol.box_update_steps(scene.dt)
         m = self.model
         self.lists = [VerletList(m.l, scene.contact_gap, scene.skin) for _ in range(state.n_replicas)]
-        can_touch = scene.n_fibers > 1 or scene.segments > 2
-        self.needs_pairs = can_touch and (scene.f_rep > 0 or scene.attraction > 0)
+        self.needs_pairs = scene.pairs_interact
         self.pair_builds = 0
         self._shear = [self.shear_rate(self.state.step)] * state.n_replicas
         for r in range(state.n_replicas):
@@ -79,7 +79,7 @@ class NumpyFlexibleBackend:
 
     def _evaluate(self, r: int) -> Evaluation:
         st, vl = self.state, self.lists[r]
-        return self.model.evaluate(st.position[r], st.quaternion[r], st.joint_force[r], st.box[r], st.le_offset[r],
+        return self.models[r].evaluate(st.position[r], st.quaternion[r], st.joint_force[r], st.box[r], st.le_offset[r],
                                    self.shear_rate(st.step), vl.i, vl.j)  # fmt: skip
 
     def _check(self, state: FlexibleState, evals: list[Evaluation], last_good) -> None:

@@ -147,7 +147,8 @@ def _bincount3(idx: np.ndarray, weights: np.ndarray, n: int) -> np.ndarray:
 
 
 class FlexibleModel:
-    """Constants and per-replica formulas of the linked-spherocylinder model for one FlexibleScene."""
+    """Constants and per-replica formulas of the linked-spherocylinder model for one FlexibleScene whose replicas
+    share friction and attraction (``replica_models`` makes one per replica where they differ)."""
 
     def __init__(self, scene):
         self.scene = scene
@@ -440,7 +441,27 @@ def initial_flexible_state(scene) -> FlexibleState:
     return FlexibleState.fresh(np.stack(coms), np.stack(quats), np.tile(box, (R, 1)), scene.segment_half_length)
 
 
+def replica_models(scene) -> list["FlexibleModel"]:
+    """The model of each replica of ``scene``: one object for all where friction and attraction agree, else one per
+    distinct (mu, A_N) (scene.for_replica), shared by the replicas that have it."""
+    if scene.uniform_replicas:
+        return [FlexibleModel(scene)] * scene.replicas
+    made: dict[tuple[float, float], FlexibleModel] = {}
+    for r in range(scene.replicas):
+        key = (scene.frictions[r], scene.attractions[r])
+        if key not in made:
+            made[key] = FlexibleModel(scene.for_replica(r))
+    return [made[(scene.frictions[r], scene.attractions[r])] for r in range(scene.replicas)]
+
+
 # ---- run log ---------------------------------------------------------------------------------------------------
+def _per_replica(values: tuple[float, ...]) -> str:
+    """One value, or the replicas' values in order (``0, 5, 15 per replica``)."""
+    if len(set(values)) == 1:
+        return f"{values[0]:g}"
+    return ", ".join(f"{v:g}" for v in values) + " per replica"
+
+
 def model_plan(scene) -> list[str]:
     """The flexible model's modelling decisions, one line each with its reason (cf. engine/plan.py)."""
     lines = ["time unit: t_s = 1/shear rate (non-Brownian linked spherocylinders, Ch. 4)",
@@ -449,10 +470,11 @@ def model_plan(scene) -> list[str]:
              f" k_t* = {scene.twisting_constant:.4g} (S_eff = {scene.stiffness:g}, Eq. 2.64)",
              "joints: exact per-fiber constraint solve (Eq. 2.93), segments regrown from the centres of mass (Eqs. 2.123-2.126)",
              f"normal force: Eq. 4.4 for h < {scene.normal_cutoff:g} b (f_rep = {scene.f_rep:g}, a_rep = {scene.a_rep:g},"
-             f" A_N = {scene.attraction:g}); LE cell list -> Verlet list (skin {scene.skin:g} b)"]
-    if scene.friction > 0:
+             f" A_N = {_per_replica(scene.attractions)}); LE cell list -> Verlet list (skin {scene.skin:g} b)"]
+    if max(scene.frictions) > 0:
         how = "Switzer's two-step approximation" if scene.friction_iterations == 1 else f"{scene.friction_iterations} friction/joint passes"
-        lines.append(f"friction: static, mu = {scene.friction:g} for h < {scene.friction_cutoff:g} b, groups by connected components, {how}")
+        lines.append(f"friction: static, mu = {_per_replica(scene.frictions)} for h < {scene.friction_cutoff:g} b, groups by"
+                     f" connected components, {how}")
     else:
         lines.append("friction: off (mu = 0)")
     p = scene.protocol

@@ -141,7 +141,7 @@ class TrajectoryWriter:
             f"Pe={scene.peclet[replica]:g}, replica {replica}"
             if not self.flexible else
             f"fiberpipe linked fibers: N={scene.n_fibers} x {self.segments} segments, r_p={scene.aspect_ratio:g}, "
-            f"mu={scene.friction:g}, A_N={scene.attraction:g}, protocol {scene.protocol.kind}, replica {replica}"
+            f"mu={scene.frictions[replica]:g}, A_N={scene.attractions[replica]:g}, protocol {scene.protocol.kind}, replica {replica}"
         )
         ds.setncatts({
             "Conventions": "AMBER", "ConventionVersion": "1.0", "program": "fiberpipe",
@@ -172,7 +172,7 @@ class TrajectoryWriter:
                 "bending_constant": np.float64(scene.bending_constant),
                 "twisting_constant": np.float64(scene.twisting_constant),
                 "bend_angle": np.float64(scene.bend_angle), "twist_angle": np.float64(scene.twist_angle),
-                "friction": np.float64(scene.friction), "attraction": np.float64(scene.attraction),
+                "friction": np.float64(scene.frictions[replica]), "attraction": np.float64(scene.attractions[replica]),
                 "protocol": scene.protocol.kind,
             })  # fmt: skip
 

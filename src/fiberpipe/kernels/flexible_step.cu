@@ -346,7 +346,8 @@ FP_KERNEL void k_flexible_layout(const double* params, const long long* capacity
     carve(P, cap, nullptr, nullptr, nullptr, sizes);
 }
 
-// replicas blocks: replica r = blockIdx.x (a loop in the host emulation). arrays: the 20 R-stacked arrays of
+// replicas blocks: replica r = blockIdx.x (a loop in the host emulation) with the parameter vector params + P_COUNT r
+// (params: (R, P_COUNT); the replicas differ in friction and attraction at most). arrays: the 20 R-stacked arrays of
 // replica_view (device pointers); rscratch, iscratch: R slices of k_flexible_layout's sizes, zeroed before the first
 // call; mode (Mode); rates (n_steps + 1) and box_targets (n_steps, 3) as host_flexible.cpp fpf_advance; the records
 // of the steps k % every == 0 into rows (max_rows, R, REC_STRIDE) (MODE_RECORD: one, (R, REC_STRIDE)); outcome
@@ -354,10 +355,9 @@ FP_KERNEL void k_flexible_layout(const double* params, const long long* capacity
 FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const* arrays, R8* rscratch, long long* iscratch,
                                   const long long* capacity, long long step0, long long n_steps, int history, int mode, const R8* rates,
                                   const R8* box_targets, long long every, R8* rows, long long max_rows, long long* outcome) {
-    const Params P(params);
     const Capacity cap{capacity[0], capacity[1], capacity[2], capacity[3]};
     long long sizes[2];
-    carve(P, cap, nullptr, nullptr, nullptr, sizes);
+    carve(Params(params), cap, nullptr, nullptr, nullptr, sizes);  // the layout depends on N, F only: any replica's
 #ifdef FP_HOST_EMULATION
     for (int r = 0; r < replicas; ++r) {
 #else
@@ -365,6 +365,7 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
         const int r = blockIdx.x;
         if (r >= replicas) return;
 #endif
+        const Params P(params + (long long)P_COUNT * r);
         DeviceWork W;
         carve(P, cap, rscratch + sizes[0] * r, iscratch + sizes[1] * r, &W, sizes);
         const Rep view = replica_view(P, arrays, r);

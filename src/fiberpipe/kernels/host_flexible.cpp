@@ -327,18 +327,21 @@ long long advance(const Params& P, Work& W, const Rep& R, long long step0, long 
     return n_steps;
 }
 
+// replica r's parameters are the vector p + P_COUNT r (they differ in friction and attraction at most; the sizes
+// N, F are common to all, so replica_view may take any of them)
 struct Engine {
-    Params P;
+    std::vector<Params> P;
     int R;
     std::vector<Work> work;
-    Engine(const double* p, int replicas) : P(p), R(replicas), work(replicas) {
+    Engine(const double* p, int replicas) : R(replicas), work(replicas) {
         int threads = 1;
 #ifdef _OPENMP
         threads = omp_get_max_threads();
 #endif
-        for (auto& w : work) {
-            prepare(P, w);
-            w.threads = (replicas == 1 && P.M >= THREAD_MIN_SEGMENTS) ? threads : 1;
+        for (int r = 0; r < replicas; ++r) {
+            P.emplace_back(p + (size_t)P_COUNT * r);
+            prepare(P[r], work[r]);
+            work[r].threads = (replicas == 1 && P[r].M >= THREAD_MIN_SEGMENTS) ? threads : 1;
         }
     }
 };
@@ -351,6 +354,7 @@ extern "C" {
 // arrays (20 pointers): position, quaternion, velocity_prev, quaternion_rate_prev, unwrap_shift, box, le_offset,
 // strain, center_of_mass, joint_force (the FlexibleState), then u, omega, X, Y, theta, phi, normal_force,
 // friction_force, virial (R, 9), info (R, I_STRIDE) (the Evaluation)
+// params: (replicas, P_COUNT), one parameter vector per replica
 void* fpf_create(const double* params, int replicas) { return new Engine(params, replicas); }
 void fpf_destroy(void* h) { delete static_cast<Engine*>(h); }
 int fpf_param_count() { return P_COUNT; }
@@ -368,20 +372,21 @@ int fpf_threads() {
 void fpf_evaluate(void* h, double** arrays, double rate) {
     Engine& E = *static_cast<Engine*>(h);
     for (int r = 0; r < E.R; ++r) {
-        Rep v = replica_view(E.P, arrays, r);
+        const Params& P = E.P[r];
+        Rep v = replica_view(P, arrays, r);
         Work& W = E.work[r];
         W.built = false;
-        k_frames(E.P.M, v.q, W.frame.data(), W.p.data());
-        if (E.P.needs_pairs) build_list(E.P, W, v);
+        k_frames(P.M, v.q, W.frame.data(), W.p.data());
+        if (P.needs_pairs) build_list(P, W, v);
         W.shear = rate;
-        evaluate(E.P, W, v, rate, true);
+        evaluate(P, W, v, rate, true);
     }
 }
 
 // The record rows (R, REC_STRIDE) of the current state (step ``step``, shear rate ``rate``).
 void fpf_record(void* h, double** arrays, long long step, double rate, double* rows) {
     Engine& E = *static_cast<Engine*>(h);
-    for (int r = 0; r < E.R; ++r) record_row(E.P, E.work[r], replica_view(E.P, arrays, r), step, rate, rows + (size_t)REC_STRIDE * r);
+    for (int r = 0; r < E.R; ++r) record_row(E.P[r], E.work[r], replica_view(E.P[r], arrays, r), step, rate, rows + (size_t)REC_STRIDE * r);
 }
 
 // Advance every replica by n_steps from step0: rates (n_steps + 1) are the shear rates of steps step0 .. step0 +
@@ -392,11 +397,11 @@ void fpf_advance(void* h, double** arrays, long long step0, long long n_steps, i
                  const double* box_targets, long long every, double* rows, long long max_rows, long long* outcome) {
     Engine& E = *static_cast<Engine*>(h);
     auto one = [&](int r) {
-        Rep v = replica_view(E.P, arrays, r);
+        Rep v = replica_view(E.P[r], arrays, r);
         Work& W = E.work[r];
         const long long b0 = W.builds;
         int bad = 0;
-        outcome[O_STRIDE * r + O_STEPS] = advance(E.P, W, v, step0, n_steps, history != 0, rates, box_targets, every,
+        outcome[O_STRIDE * r + O_STEPS] = advance(E.P[r], W, v, step0, n_steps, history != 0, rates, box_targets, every,
                                                   rows + (size_t)REC_STRIDE * r, (long long)REC_STRIDE * E.R, max_rows, &bad);
         outcome[O_STRIDE * r + O_BAD] = bad;
         outcome[O_STRIDE * r + O_BUILDS] = W.builds - b0;
