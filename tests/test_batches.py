@@ -55,7 +55,8 @@ def _thesis(**batch):
 def test_the_thesis_plan_batches_seeds_and_peclet_numbers_of_one_scene(tmp_path):
     plan = fiberplan.build(_thesis(), str(tmp_path / "results"))
     assert plan.batches and len(plan.batches) < len(plan.sims)
-    for batch, members in plan.batches.items():
+    rigid = {b: m for b, m in plan.batches.items() if plan.sims[m[0]].scene.get("model") != "flexible"}
+    for batch, members in rigid.items():
         scenes = [plan.sims[m].scene for m in members]
         assert 2 <= len(members) <= 64 and sum(s["n_fibers"] for s in scenes) <= 250000
         common = [{k: v for k, v in s.items() if k not in ("seed", "peclet", "title")} for s in scenes]
@@ -65,12 +66,35 @@ def test_the_thesis_plan_batches_seeds_and_peclet_numbers_of_one_scene(tmp_path)
         sc = load_scene({k: v for k, v in plan.batch_scene(batch).items() if k != "init"} | {"init": "random"})
         assert sc.replicas == len(members)
     batched = set(plan.batch_of)
-    assert not any(plan.sims[s].parent or plan.sims[s].scene.get("model") == "flexible" for s in batched)
+    assert not any(plan.sims[s].parent for s in batched)
     # Fig. 3.6(b): its 10 Pe x 3 seeds at N = 3200 run as fewer jobs than points (Pe of one dt and regime together)
     rows = plan.figures["fig3_6"]["points"]
     panel_b = [r for r in rows if r["panel"] == list(dict.fromkeys(r["panel"] for r in rows))[1]]
     sims = [s for row in panel_b for s in plan.points[row["point"]]]
     assert all(s in plan.batch_of for s in sims) and len({plan.batch_of[s] for s in sims}) < len(panel_b)
+
+
+def test_the_thesis_plan_batches_the_chapter_4_grid_with_friction_and_attraction_per_replica(tmp_path):
+    """thesis.yaml runs chapter 4 on the device step: the (mu, A_N) grid and seeds of one protocol share batches,
+    each member's own mu and A_N a replica's; thesis_fast.yaml runs it on the CPU engine, one job a simulation."""
+    plan = fiberplan.build(_thesis(), str(tmp_path / "results"))
+    flexible = [s for s, sim in plan.sims.items() if sim.scene.get("model") == "flexible"]
+    assert len(flexible) == 4 * 6 * (3 + 5) and all(s in plan.batch_of for s in flexible)
+    batches = {plan.batch_of[s] for s in flexible}
+    assert len(batches) < len(flexible) / 20
+    for batch in batches:
+        members = [plan.sims[m].scene for m in plan.batches[batch]]
+        assert sum(m["n_fibers"] * m["segments"] for m in members) <= 250000 and len(members) <= 64
+        common = [{k: v for k, v in m.items() if k not in ("seed", "friction", "attraction", "title")} for m in members]
+        assert all(c == common[0] for c in common)
+        scene = plan.batch_scene(batch)
+        assert scene["friction"] == [m["friction"] for m in members] and scene["seed"] == [m["seed"] for m in members]
+        sc = load_scene(scene)
+        assert sc.replicas == len(members) and sc.attractions == tuple(m["attraction"] for m in members)
+    assert len({plan.sims[m].scene["friction"] for b in batches for m in plan.batches[b]}) == 4
+    fast = yaml.safe_load((ROOT / "config" / "thesis_fast.yaml").read_text())
+    fast_plan = fiberplan.build(fast, str(tmp_path / "fast"), validate_scenes=False)
+    assert not any(fast_plan.sims[s].scene.get("model") == "flexible" for s in fast_plan.batch_of)
 
 
 def test_finished_simulations_are_not_batched_again_and_a_new_seed_reruns_nothing_else(tmp_path):
@@ -207,3 +231,16 @@ def test_the_estimate_is_held_against_the_run_line_of_each_finished_log(tmp_path
     assert rows[0]["ratio"] == pytest.approx(123.4 / estimate)
     plan_cost.print_measured(rows)
     assert "1 jobs" in capsys.readouterr().out
+
+
+def test_a_batch_without_a_measured_batch_cost_is_estimated_as_its_members_in_turn():
+    """The linked fibers' device step has no measured batch row: a batch is its members one after another (an upper
+    bound); the rigid GPU batch, measured, costs less than that."""
+    from fiberpipe.cost import batch_measured, simulation_seconds
+
+    flexible = {"model": "flexible", "backend": "cupy", "n_fibers": 1280, "segments": 5, "t_end": 1.0, "dt": 1e-4,
+                "volume_fraction": 0.003}
+    assert not batch_measured("cupy", "flexible", "float64")
+    assert simulation_seconds(flexible, 39) == pytest.approx(39 * simulation_seconds(flexible, 1), rel=1e-12)
+    rigid = {"backend": "cupy", "precision": "float32", "n_fibers": 3200, "t_end": 1.0, "dt": 1e-4, "peclet": 1.0}
+    assert batch_measured("cupy", "rigid", "float32") and simulation_seconds(rigid, 64) < 0.5 * 64 * simulation_seconds(rigid, 1)

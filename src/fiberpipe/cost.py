@@ -107,12 +107,22 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     precision = scene.get("precision", "float64")
     n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
-    cost = step_cost(backend, model, precision, replicas > 1, card)
+    batched = replicas > 1 and batch_measured(backend, model, precision, card)
+    cost = step_cost(backend, model, precision, batched, card)
     phi = float(scene.get("volume_fraction", 0.05))
     factor = step_factor(scene, backend) if model == "rigid" else 1.0
-    if backend == "numpy":  # replicas are a Python loop: each pays the fixed cost
+    if backend == "numpy" or not batched:  # replicas one after another: each pays the fixed cost
         return factor * steps * replicas * cost.seconds_per_step(n, phi)
     return factor * steps * cost.seconds_per_step(n * replicas, phi)
+
+
+def batch_measured(backend: str, model: str, precision: str, card: str | None = None) -> bool:
+    """Whether a batch of ``model`` on ``backend`` has a measured step cost of its own. Where it has none (the linked
+    fibers' device step, one block a replica, is not measured on a card) a batch is estimated as its members one
+    after another: an upper bound, since its replicas run concurrently."""
+    if backend in ("numpy", "cpu", "auto"):
+        return True  # numpy: the members' sum by design; cpu: one call over all replicas' fibers
+    return (backend, card or CARD_OF_BACKEND.get(backend, ""), model, precision, True) in CALIBRATION
 
 
 def step_factor(scene: dict, backend: str) -> float:

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 
 from fiberpipe.engine.initial import LATTICE_GAP, LATTICE_KINDS, InitialisationError, lattice_gap
 from fiberpipe.physics.geometry import close_packing
-from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, fiber_volume
+from fiberpipe.flexible_scene import FlexibleScene
+from fiberpipe.scene import DEFAULTS, ROTATIONAL_TIME_SCALE_BELOW_PECLET, Scene, fiber_volume
 from fiberpipe.sizing import fibers_to_fill, minimum_box_side
 from fiberpipe.step_laws import (SPLIT_MEASURED_MAX_PECLET, SPLIT_MEASURED_RANGE, automatic_integrator, courant_dt,
                                  dt_within_stability_law, planned_dt)
@@ -35,6 +36,11 @@ from fiberpipe.step_laws import (SPLIT_MEASURED_MAX_PECLET, SPLIT_MEASURED_RANGE
 LOW_PECLET = ROTATIONAL_TIME_SCALE_BELOW_PECLET
 """Below this Pe the engine's time unit is 1/D_R (Eq. 3.6; the scene's rule, fiberpipe.scene)."""
 KINDS = ("stress", "order", "pairs", "hexatic", "diffusion", "phase", "clusters", "segregation", "elastic")
+
+
+def per_replica_keys(scene: dict) -> tuple[str, ...]:
+    """The keys of a workflow scene that may differ between the replicas of one run (its schema's PER_REPLICA_KEYS)."""
+    return (FlexibleScene if scene.get("model") == "flexible" else Scene).PER_REPLICA_KEYS
 
 
 def sig(x: float, digits: int = 3) -> float:
@@ -107,10 +113,14 @@ class Plan:
     def _group_batches(self) -> None:
         """Group simulations that can share one ``fiberpipe simulate`` as replicas (config ``batch``).
 
-        Members share everything but their seed and Pe (one time-scale regime: the scene's rule), are rigid, start from no
-        other run's frame, and their trajectories do not exist yet: a finished simulation is never rerun, and a
-        seed added later forms a batch of the new simulations only. Each member is the run of its own seed
-        (``seed`` as a list, Scene.noise_key), so its trajectory does not depend on the batch it ran in.
+        Members share everything but their seed and the keys their model lets differ per replica (PER_REPLICA_KEYS:
+        the rigid model's Pe, within one time-scale regime, the scene's rule; the linked fibers' friction and
+        attraction), start from no other run's frame, and their trajectories do not exist yet: a finished simulation
+        is never rerun, and a seed added later forms a batch of the new simulations only. Each member is the run of
+        its own seed (``seed`` as a list, Scene.noise_key) and parameters, so its trajectory does not depend on the
+        batch it ran in. Linked fibers batch on ``backend: cupy`` only (the device step gives each replica its own
+        block; the CPU engine gives each one thread, and a workflow job has one, so a batch there would only
+        serialise its members). ``max_fibers`` counts segments for them (the device holds per-segment state).
         """
         spec = {"max_replicas": 1, "max_fibers": 10**9, **self.config.get("batch", {})}
         cap_r, cap_n = int(spec["max_replicas"]), int(spec["max_fibers"])
@@ -118,14 +128,17 @@ class Plan:
             return
         groups: dict[str, list[str]] = {}
         for name, sim in self.sims.items():
-            if sim.parent or sim.scene.get("model") == "flexible" or os.path.exists(self.traj(name)):
-                continue  # linked fibers: one system per run on both backends (issue on the device step)
             sc = sim.scene
-            key = {k: v for k, v in sc.items() if k not in ("seed", "peclet", "title")}
-            key["regime"] = float(sc.get("peclet", 0.0)) < LOW_PECLET
+            flexible = sc.get("model") == "flexible"
+            if sim.parent or (flexible and sc.get("backend") != "cupy") or os.path.exists(self.traj(name)):
+                continue
+            key = {k: v for k, v in sc.items() if k not in ("seed", "title", *per_replica_keys(sc))}
+            if not flexible:
+                key["regime"] = float(sc.get("peclet", 0.0)) < LOW_PECLET
             groups.setdefault(short_hash(key), []).append(name)
         for members in groups.values():
-            n = int(self.sims[members[0]].scene["n_fibers"])
+            first = self.sims[members[0]].scene
+            n = int(first["n_fibers"]) * int(first.get("segments", 1))
             size = max(1, min(cap_r, cap_n // max(n, 1)))
             members = sorted(members)
             for k in range(0, len(members), size):
@@ -138,11 +151,14 @@ class Plan:
                     self.batch_of[m] = batch
 
     def batch_scene(self, batch: str) -> dict:
-        """The scene of a batch: its members' common scene with one seed and one Pe per replica."""
+        """The scene of a batch: its members' common scene with one seed and one value of each per-replica key (Pe;
+        friction and attraction) per replica."""
         members = [self.sims[m].scene for m in self.batches[batch]]
         scene = {k: v for k, v in members[0].items() if k != "title"}
-        scene.update(replicas=len(members), seed=[int(m["seed"]) for m in members],
-                     peclet=[float(m["peclet"]) for m in members], title=batch)
+        scene.update(replicas=len(members), seed=[int(m["seed"]) for m in members], title=batch)
+        for key in per_replica_keys(members[0]):
+            if key in members[0]:
+                scene[key] = [float(m[key]) for m in members]
         return scene
 
     def batch_member_file(self, sim: str) -> str:
