@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -165,6 +166,24 @@ class SceneGeometry:
             if isinstance(self.config.get(key), list):
                 cfg[key] = self.config[key][replica]
         return cfg
+
+
+    def subset(self, replicas: list[int]):
+        """This scene with only the replicas ``replicas`` (in that order), each keeping its seed and its values of the
+        PER_REPLICA_KEYS lists: what a batch of independent runs (a list of seeds) goes on with when one of its
+        replicas stopped (fiberpipe.simulation.run). ValueError for replicas that are streams of one seed, whose
+        noise depends on their place in the run."""
+        if not self.replica_seeds:
+            raise ValueError("only a batch of independent runs (a list of seeds) can go on without some of its replicas")
+        from .scene import build_scene
+
+        cfg = {**self.config, "replicas": len(replicas), "seed": [int(self.replica_seeds[i]) for i in replicas]}
+        for key in self.PER_REPLICA_KEYS:
+            if isinstance(self.config.get(key), list):
+                cfg[key] = [self.config[key][i] for i in replicas]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the scene's warnings were given when it was built
+            return build_scene(cfg)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import logging
 import re
 import signal
 import threading
@@ -18,7 +19,9 @@ from pathlib import Path
 from typing import Callable
 
 
-from .engine.errors import BlowUp, RunStopped
+import numpy as np
+
+from .engine.errors import BlowUp, ReplicasStopped, RunStopped
 from .engine.state import ArrayState
 from .io import checkpoint as ckpt
 from .io.reader import TrajectoryError, open_trajectory
@@ -87,11 +90,14 @@ def _write_series(writers, records, every: int) -> None:
             writers[replica].write_series_entries(first, entries)
 
 
-def _resume_state(scene, paths, checkpoint_file):
-    """The checkpointed state, after checking the checkpoint and that every ``.part`` holds the frames up to it
-    (io/reader.py); a damaged one is refused with what to do instead (ValueError: an input error)."""
+def _resume_state(scene, paths, checkpoint_file, select: int | None = None):
+    """The checkpointed state (without its replica ``select`` where given: one that stopped), after checking the
+    checkpoint and that every ``.part`` holds the frames up to it (io/reader.py); a damaged one is refused with what
+    to do instead (ValueError: an input error)."""
     try:
         state, frame_index, series_index, _ = model_of(scene).load_state(checkpoint_file)
+        if select is not None:
+            state = state.select([r for r in range(state.n_replicas) if r != select])
     except Exception as exc:  # a torn or foreign .npz fails in zipfile, numpy or the state's own checks
         raise ValueError(f"checkpoint {checkpoint_file} is damaged ({type(exc).__name__}: {exc}); --overwrite starts"
                          f" the run again") from None  # fmt: skip
@@ -135,6 +141,8 @@ class _StopSignals:
             signal.signal(sig, handler)
 
 
+_log = logging.getLogger("fiberpipe")
+
 POLL_SECONDS = 2.0
 """Longest wall time between two checks for a stop signal (the backend advances in pieces of about this)."""
 FIRST_PIECE_STEPS = 100
@@ -152,7 +160,11 @@ def _disk_full(exc: BaseException) -> bool:
 
 def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int, int], None] | None = None) -> RunSummary:
     """Simulate ``scene`` into ``out`` (one file per replica). Raises BlowUp after saving the last good frame,
-    RunStopped after a stop signal (final checkpoint written) or a full disk (last checkpoint kept)."""
+    RunStopped after a stop signal (final checkpoint written) or a full disk (last checkpoint kept).
+
+    In a batch of independent runs (a list of seeds) a blow-up stops only its replica: its last good frame is
+    saved in its ``.failed`` file, the others go on from the last checkpoint without it (each replica is the run
+    of its own seed, so theirs do not change) and finish; then BlowUp names every replica that stopped."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     paths = replica_paths(out, scene.replicas)
@@ -160,21 +172,29 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
     writers: list[TrajectoryWriter] = []
     backend = None
     saved = {"step": None}
+    active = list(range(scene.replicas))  # the replicas still running (those of ``writers`` and the backend)
+    stopped: list[str] = []  # the replicas that stopped, each its diagnosis
 
     def checkpoint(st):
-        ckpt.save_checkpoint(checkpoint_file, st, frame_index=-(-st.step // k), series_index=st.step // every)
+        extra = {"active": np.asarray(active), "stopped": "\n".join(stopped)} if stopped else None
+        ckpt.save_checkpoint(checkpoint_file, st, frame_index=-(-st.step // k), series_index=st.step // every, extra=extra)
         saved["step"] = st.step
 
     k, n_steps, every = scene.frame_every_steps, scene.n_steps, scene.series_every_steps
     stop = _StopSignals()
     with contextlib.ExitStack() as handlers:
         try:
-            resuming = resume and checkpoint_file.exists() and all(ckpt.part_path(p).exists() for p in paths)
-            state = _resume_state(scene, paths, checkpoint_file) if resuming else initial_state(scene)
-            backend = backend_for(scene, state)  # before any file is written: a backend that cannot start leaves none
+            if resume and checkpoint_file.exists():  # replicas that stopped before the checkpoint stay stopped
+                active, stopped = _checkpointed_replicas(checkpoint_file, scene.replicas)
+            resuming = resume and checkpoint_file.exists() and all(ckpt.part_path(paths[i]).exists() for i in active)
+            if not resuming:
+                active, stopped = list(range(scene.replicas)), []
+            running = _running(scene, active)
+            state = _resume_state(running, [paths[i] for i in active], checkpoint_file) if resuming else initial_state(scene)
+            backend = backend_for(running, state)  # before any file is written: a backend that cannot start leaves none
             if resuming:
                 saved["step"] = state.step
-                writers = [TrajectoryWriter(p, scene, r, resume=True) for r, p in enumerate(paths)]
+                writers = [TrajectoryWriter(paths[i], scene, i, resume=True) for i in active]
             else:
                 writers = [TrajectoryWriter(p, scene, r) for r, p in enumerate(paths)]
                 _write_frame(writers, state, 0, scene.dt)
@@ -185,16 +205,33 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
             piece = max(1, min(k, FIRST_PIECE_STEPS))
             step = state.step  # advance(t) ends at step t; backend.state (a device copy on the GPU) is read per frame
             while step < n_steps:
-                target = min(n_steps, (step // k + 1) * k)
-                while step < target:
-                    t_piece = time.perf_counter()
-                    step = min(target, step + piece)
-                    _write_series(writers, backend.advance(step), every)
-                    if stop.received and step < target:  # mid-frame: checkpoint where it is
-                        checkpoint(backend.state)
-                        raise RunStopped(f"stopped by {stop.received} at step {saved['step']}")
-                    elapsed = time.perf_counter() - t_piece
-                    piece = max(1, int(piece * min(4.0, POLL_SECONDS / max(elapsed, 1e-6))))
+                try:
+                    target = min(n_steps, (step // k + 1) * k)
+                    while step < target:
+                        t_piece = time.perf_counter()
+                        step = min(target, step + piece)
+                        _write_series(writers, backend.advance(step), every)
+                        if stop.received and step < target:  # mid-frame: checkpoint where it is
+                            checkpoint(backend.state)
+                            raise RunStopped(f"stopped by {stop.received} at step {saved['step']}")
+                        elapsed = time.perf_counter() - t_piece
+                        piece = max(1, int(piece * min(4.0, POLL_SECONDS / max(elapsed, 1e-6))))
+                except BlowUp as exc:
+                    if len(active) < 2 or not scene.replica_seeds:
+                        raise
+                    # the replica stops; the others go on from the last checkpoint (their runs do not depend on it)
+                    r, good = exc.replica, exc.last_good if exc.last_good is not None else backend.state
+                    kept_in = _save_failed(good, r, writers[r], paths[active[r]], k, scene.dt)
+                    stopped.append(f"replica {active[r]} (seed {scene.replica_seeds[active[r]]}): "
+                                   f"{_renamed(exc.args[0], active[r])}; the last good frame (step {good.step}) is saved"
+                                   f" in {kept_in}")
+                    _log.warning("%s; the other %d replicas go on from step %s", stopped[-1], len(active) - 1, saved["step"])
+                    del writers[r], active[r]
+                    state = _resume_state(_running(scene, active), [paths[i] for i in active], checkpoint_file, select=r)
+                    backend = backend_for(_running(scene, active), state)
+                    checkpoint(state)
+                    step = state.step
+                    continue
                 st = backend.state
                 _write_frame(writers, st, -(-st.step // k), scene.dt)
                 checkpoint(st)
@@ -205,21 +242,19 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
             if n_steps % every == 0:
                 _write_series(writers, backend.observe(), every)
         except BlowUp as exc:
+            if backend is None:  # the start failed (the initial configuration): nothing was written
+                raise
             good = exc.last_good if exc.last_good is not None else backend.state
-            if good.step % k:  # frames at multiples of k are on disk already
-                _write_frame(writers, good, good.step // k + 1, scene.dt)
-            failed = []
-            for w, p in zip(writers, paths):
-                w.close()
-                target = _unused(p.with_name(p.stem + ".failed" + p.suffix))
-                ckpt.part_path(p).replace(target)
-                failed.append(target)
-            exc.args = (exc.args[0] + f"; the last good frame (step {good.step}) is saved in {', '.join(map(str, failed))}",)
+            failed = [_save_failed(good, r, w, paths[i], k, scene.dt) for r, (w, i) in enumerate(zip(writers, active))]
+            what = _renamed(exc.args[0], active[exc.replica]) if 0 <= exc.replica < len(active) else exc.args[0]
+            exc.args = ("; ".join(stopped + [f"{what}; the last good frame (step {good.step}) is saved in"
+                                             f" {', '.join(map(str, failed))}"]),)
             raise
         except BaseException as exc:
             _close_quietly(writers)
             kept = (f"the checkpoint of step {saved['step']} ({checkpoint_file}) and the frames up to it in"
-                    f" {ckpt.part_path(paths[0])}{' ...' if len(paths) > 1 else ''} are kept; continue with --resume")
+                    f" {ckpt.part_path(paths[active[0]] if active else paths[0])}{' ...' if len(active) > 1 else ''} are"
+                    f" kept; continue with --resume")  # fmt: skip
             if isinstance(exc, RunStopped):
                 raise RunStopped(f"{exc}: {kept}") from None
             if _disk_full(exc) and saved["step"] is not None:
@@ -234,9 +269,45 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
     for w in writers:
         w.finalize()
     checkpoint_file.unlink(missing_ok=True)
+    if stopped:
+        raise ReplicasStopped(stopped, [paths[i] for i in active])
     steps = n_steps - start_step
     return RunSummary(steps, steps * scene.n_fibers * scene.replicas, wall, getattr(backend, "pair_builds", 0), paths,
                       getattr(backend, "name", scene.backend))
+
+
+def _renamed(message: str, replica: int) -> str:
+    """A backend's diagnosis with the replica named by its index in the whole scene (a scene without stopped replicas
+    counts only those still running: engine/errors.check_replica writes '(replica r')."""
+    return re.sub(r"\(replica \d+", f"(replica {replica}", message, count=1)
+
+
+def _running(scene, active: list[int]):
+    """The scene of the replicas still running (``scene`` itself while all are)."""
+    return scene if len(active) == scene.replicas else scene.subset(active)
+
+
+def _save_failed(good: ArrayState, r: int, writer, path: Path, k: int, dt: float) -> Path:
+    """Replica r's last good frame (of the state ``good``) written where it is not on disk yet, its file closed and
+    kept as ``NAME.failed.nc`` (an earlier failure's file is kept too); returns that name."""
+    if good.step % k:  # frames at multiples of k are on disk already
+        _write_frame([writer], good.select([r]), good.step // k + 1, dt)
+    writer.close()
+    target = _unused(path.with_name(path.stem + ".failed" + path.suffix))
+    ckpt.part_path(path).replace(target)
+    return target
+
+
+def _checkpointed_replicas(checkpoint_file: Path, replicas: int) -> tuple[list[int], list[str]]:
+    """The replicas a checkpoint goes on with and the diagnoses of those that stopped before it (all and none where
+    it names none; a damaged checkpoint is reported by _resume_state)."""
+    try:
+        extra = ckpt.load_extra(checkpoint_file)
+    except Exception:
+        return list(range(replicas)), []
+    if "active" not in extra:
+        return list(range(replicas)), []
+    return [int(i) for i in np.atleast_1d(extra["active"])], [line for line in str(extra.get("stopped", "")).split("\n") if line]
 
 
 def _unused(path: Path) -> Path:

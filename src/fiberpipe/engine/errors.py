@@ -18,6 +18,18 @@ class BlowUp(RuntimeError):
         self.last_good = last_good
 
 
+class ReplicasStopped(BlowUp):
+    """Replicas of a batch of independent runs blew up, each saved as its ``.failed`` file, and the others finished
+    (fiberpipe.simulation.run). ``stopped``: each stopped replica's diagnosis; ``finished``: the complete files.
+    ``step`` and ``replica`` are -1 (there may be several: see ``stopped``)."""
+
+    def __init__(self, stopped: list[str], finished: list):
+        super().__init__(f"{'; '.join(stopped)}; the other replicas finished: {', '.join(map(str, finished))}", step=-1,
+                         replica=-1, fibers=(), last_good=None)
+        self.stopped = stopped
+        self.finished = finished
+
+
 class RunStopped(RuntimeError):
     """The run was stopped from outside (a signal, a full disk); its checkpoint and written frames are kept."""
 

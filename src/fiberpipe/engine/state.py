@@ -29,6 +29,12 @@ class ArrayState:
         return type(self)(**{f.name: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v)
                              for f in fields(self) for v in [getattr(self, f.name)]})
 
+    def select(self, replicas: list[int]):
+        """The state of the replicas ``replicas`` only (copies, in that order)."""
+        index = np.asarray(replicas, dtype=int)
+        return type(self)(**{f.name: (np.array(v[index]) if isinstance(v, np.ndarray) else v)
+                             for f in fields(self) for v in [getattr(self, f.name)]})
+
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Flat mapping for checkpoints (np.savez)."""
         return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}

@@ -73,3 +73,10 @@ def load_checkpoint(path, state_class) -> tuple[object, int, int, dict]:
                 value = data[key]
                 extra[key[len(_EXTRA_PREFIX):]] = value.item() if value.ndim == 0 else value
         return state, int(data["frame_index"]), int(data["series_index"]), extra
+
+
+def load_extra(path) -> dict:
+    """Only the ``extra`` values of a checkpoint (as ``load_checkpoint`` returns them)."""
+    with np.load(path, allow_pickle=False) as data:
+        return {key[len(_EXTRA_PREFIX):]: (data[key].item() if data[key].ndim == 0 else data[key])
+                for key in data.files if key.startswith(_EXTRA_PREFIX)}
