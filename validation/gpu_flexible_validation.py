@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-CH4 = Path(__file__).resolve().parents[3] / "config" / "scenes" / "flexible_chapter4_nd.yaml"
+CH4 = Path(__file__).resolve().parents[1] / "config" / "scenes" / "flexible_chapter4_nd.yaml"
 # sheared, attracting and frictional: ~35 normal contacts and ~10 frictional ones (some broken) per replica; in 200
 # steps fibers cross the sheared z face and the small skin makes the Verlet lists be rebuilt (7 times)
 PARITY_SCENE = {"model": "flexible", "aspect_ratio": 25.0, "segments": 5, "n_fibers": 60, "box": [60.0] * 3, "allow_small_box": True,
@@ -80,10 +80,12 @@ def speed(n_fibers: int, phi: float, numpy_steps: int = 100, cupy_steps: int = 3
         row[f"{name}_fsps"] = n_fibers * steps / dt
         ev = b._eval[0]
         row["contacts"], row["friction"] = ev.contacts, ev.friction_candidates
-    # where a cupy step's time goes
-    b = FLEXIBLE.backend("cupy")(sc, st)
+    # where a step of the host-loop GPU path (CupyFlexibleBackend; ``cupy`` above is the device step) spends its time
+    from fiberpipe.backends.cupy_flexible import CupyFlexibleBackend
+
+    b = CupyFlexibleBackend(sc, st)
     b.advance(warm)
-    dev = b.device
+    dev = next(iter(b.devices.values()))  # one DeviceEvaluation: every replica shares mu and A_N here
     dev.profile, dev.timings = True, {}
     evaluate = b._evaluate
     spent = {"evaluate": 0.0}
