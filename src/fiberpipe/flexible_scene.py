@@ -89,6 +89,9 @@ class FlexibleScene(SceneRun):
     mass = 0.0  # inertialess (read by code shared with the rigid model)
     PER_REPLICA_KEYS = ("friction", "attraction")
 
+    def rebuilt(self, cfg: dict) -> "FlexibleScene":
+        return build_flexible_scene(cfg)
+
     # ---- per-replica parameters --------------------------------------------------------------------------------
     def _shared(self, name: str, values: tuple[float, ...]) -> float:
         if len(set(values)) > 1:

@@ -85,6 +85,9 @@ class Scene(SceneRun):
 
     PER_REPLICA_KEYS = ("peclet",)
 
+    def rebuilt(self, cfg: dict) -> "Scene":
+        return build_rigid_scene(cfg)
+
     peclet: tuple[float, ...]
     brownian: bool
     interaction: Interaction

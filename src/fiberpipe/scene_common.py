@@ -175,15 +175,17 @@ class SceneGeometry:
         noise depends on their place in the run."""
         if not self.replica_seeds:
             raise ValueError("only a batch of independent runs (a list of seeds) can go on without some of its replicas")
-        from .scene import build_scene
-
         cfg = {**self.config, "replicas": len(replicas), "seed": [int(self.replica_seeds[i]) for i in replicas]}
         for key in self.PER_REPLICA_KEYS:
             if isinstance(self.config.get(key), list):
                 cfg[key] = [self.config[key][i] for i in replicas]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the scene's warnings were given when it was built
-            return build_scene(cfg)
+            return self.rebuilt(cfg)
+
+    def rebuilt(self, cfg: dict):
+        """The scene of config ``cfg`` validated by this scene's own schema (each model's scene class defines it)."""
+        raise NotImplementedError
 
 
 @dataclass(frozen=True)
