@@ -244,3 +244,49 @@ def test_a_batch_without_a_measured_batch_cost_is_estimated_as_its_members_in_tu
     assert simulation_seconds(flexible, 39) == pytest.approx(39 * simulation_seconds(flexible, 1), rel=1e-12)
     rigid = {"backend": "cupy", "precision": "float32", "n_fibers": 3200, "t_end": 1.0, "dt": 1e-4, "peclet": 1.0}
     assert batch_measured("cupy", "rigid", "float32") and simulation_seconds(rigid, 64) < 0.5 * 64 * simulation_seconds(rigid, 1)
+
+
+def test_a_gpu_job_larger_than_the_card_is_refused_by_the_cost_report_with_the_numbers(tmp_path, capsys):
+    import plan_cost
+
+    cfg = _thesis(max_replicas=1)
+    cfg["figures"] = {"fig3_8": {**cfg["figures"]["fig3_8"], "sizing": {"box_min_L": 3, "n_fibers": 100_000_000}}}
+    path = tmp_path / "big.yaml"
+    path.write_text(yaml.safe_dump({**cfg, "results": str(tmp_path / "results")}))
+    assert plan_cost.main(["--configfile", str(path)]) == 2
+    err = capsys.readouterr().err  # float64: 1e8 x 1536 B + the 2 GiB reserve
+    assert "needs about 145.1 GiB of device memory (1 x 100000000 fibers" in err and "the H100 has 78 GiB" in err
+    cfg["figures"]["fig3_8"]["sizing"]["n_fibers"] = 40_000_000  # 59 GiB: fits
+    plan_cost.check_device_memory(fiberplan.build(cfg, str(tmp_path / "results"), validate_scenes=False))
+
+
+@pytest.mark.filterwarnings("ignore:the smallest box side")
+def test_the_device_memory_table_covers_the_gpu_backends_own_allocations():
+    """fiberpipe.cost.DEVICE_BYTES against the arrays the backends allocate, counted on their host emulation: the
+    linked-fiber device step's state, evaluation and scratch per segment (kernels/flexible_step.cu's layout), at
+    most half the table's entry (the other half for scratch grown on overflow)."""
+    import shutil
+
+    if shutil.which("nvcc") is None:
+        pytest.skip("nvcc is not available")
+    from emulated_cupy import fake_cupy
+
+    from fiberpipe.cost import DEVICE_BYTES
+    from fiberpipe.engine.flexible import initial_flexible_state
+
+    saved = {k: sys.modules.pop(k) for k in ("cupy", "fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible_step")
+             if k in sys.modules}
+    sys.modules["cupy"] = fake_cupy(("-O2",))
+    try:
+        import fiberpipe.backends.cupy_flexible_step as step
+
+        sc = load_scene(str(ROOT / "config" / "scenes" / "flexible_chapter4_nd.yaml"),
+                        overrides={"n_fibers": 200, "volume_fraction": 0.012, "allow_small_box": True, "t_end": 0.01,
+                                   "replicas": 2, "seed": [1, 2]})  # fmt: skip
+        b = step.DeviceStepFlexibleBackend(sc, initial_flexible_state(sc))
+        per_segment = (b._rscratch.nbytes + b._iscratch.nbytes + sum(a.nbytes for a in b._device)) / (2 * sc.n_segments)
+    finally:
+        for k in ("cupy", "fiberpipe.backends.cupy_backend", "fiberpipe.backends.cupy_flexible_step"):
+            sys.modules.pop(k, None)
+        sys.modules.update(saved)
+    assert 0.3 * DEVICE_BYTES[("flexible", "float64")] < per_segment <= 0.5 * DEVICE_BYTES[("flexible", "float64")]

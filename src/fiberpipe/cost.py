@@ -79,6 +79,31 @@ STEP_FACTORS: dict[str, dict[str, float]] = {
 its calibration row to the default's 236 rigid runs (the split factor, 1.37, is near the 1.27 measured per step);
 on numpy and cupy only the split's per-step factor is known, so the others are 1 there (not measured)."""
 
+DEVICE_BYTES: dict[tuple[str, str], int] = {("rigid", "float32"): 1024, ("rigid", "float64"): 1536,
+                                            ("flexible", "float64"): 16384}
+"""Device memory per fiber (linked fibers: per segment) and replica of the GPU backends, (model, precision): about
+twice the allocations counted on their host emulation (2026-12-18): rigid 472 / 696 B (float32 / float64) at the
+starting 32 neighbour slots a fiber, at phi 0.05 and on the 0.5 lattice alike (3200 fibers, 2 replicas, after 5
+steps: the arrays of CupyBackend and its snapshot); the linked-fiber device step 7.3 kB a segment at its starting
+capacities (listed pairs 8 a segment, friction blocks 32; recounted by tests/test_batches.py). The factor two
+covers the neighbour rows and scratch that a run grows on overflow."""
+DEVICE_RESERVE_BYTES = 2 * 2**30
+"""Device memory a job needs besides its arrays: the CUDA context, the compiled modules, cupy's memory pool."""
+CARD_MEMORY_BYTES = {"H100": 78 * 2**30, "H200": 139 * 2**30}
+"""The memory a job may use on each card (an H100 80GB shows about 78 GiB free, an H200 about 139 GiB)."""
+
+
+def device_memory_bytes(scene: dict, replicas: int = 1) -> int:
+    """Estimated device memory of one ``fiberpipe simulate`` of a workflow scene mapping with ``replicas`` systems
+    of its size on ``backend: cupy`` (0 on the CPU backends)."""
+    if scene.get("backend", "numpy") != "cupy":
+        return 0
+    model = scene.get("model", "rigid")
+    rows = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
+    per_row = DEVICE_BYTES[(model, scene.get("precision", "float64") if model == "rigid" else "float64")]
+    return DEVICE_RESERVE_BYTES + replicas * rows * per_row
+
+
 RUNTIME_MARGIN = 2.0
 """SLURM runtime requests ask for RUNTIME_MARGIN x the estimate (plus the rule's minimum)."""
 

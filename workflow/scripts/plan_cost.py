@@ -24,7 +24,7 @@ import yaml
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fiberplan  # noqa: E402
 
-from fiberpipe.cost import RUNTIME_MARGIN, simulation_seconds  # noqa: E402
+from fiberpipe.cost import CARD_MEMORY_BYTES, RUNTIME_MARGIN, device_memory_bytes, simulation_seconds  # noqa: E402
 from fiberpipe.simulation import parse_log_line  # noqa: E402
 
 
@@ -35,6 +35,25 @@ def job_seconds(plan, card=None) -> dict[str, tuple[float, list[str]]]:
         if name not in plan.batch_of:
             jobs[name] = (simulation_seconds(sim.scene, 1, card), [name])
     return jobs
+
+
+def check_device_memory(plan, card=None) -> None:
+    """ValueError naming the first GPU job (batch or simulation) whose estimated device memory
+    (fiberpipe.cost.device_memory_bytes) exceeds the card's, with both numbers and what to change."""
+    card = card or "H100"
+    have = CARD_MEMORY_BYTES.get(card)
+    if have is None:
+        raise ValueError(f"no device memory known for card {card!r}; known: {sorted(CARD_MEMORY_BYTES)}")
+    jobs = [(b, plan.sims[m[0]].scene, len(m)) for b, m in plan.batches.items()]
+    jobs += [(name, sim.scene, 1) for name, sim in plan.sims.items() if name not in plan.batch_of]
+    for job, scene, replicas in jobs:
+        need = device_memory_bytes(scene, replicas)
+        if need > have:
+            what = f"batch {job} ({replicas} replicas)" if replicas > 1 else f"simulation {job}"
+            rows = f"{scene['n_fibers']} x {scene['segments']} segments" if scene.get("model") == "flexible" else f"{scene['n_fibers']} fibers"
+            raise ValueError(f"{what} needs about {need / 2**30:.1f} GiB of device memory ({replicas} x {rows},"
+                             f" fiberpipe.cost.DEVICE_BYTES), the {card} has {have / 2**30:.0f} GiB; lower"
+                             f" batch.max_fibers or the figure's sizing")
 
 
 def figure_points(spec) -> set[str]:
@@ -126,6 +145,7 @@ def main(argv=None) -> int:
         plan = fiberplan.build(config, config.get("results", "results"))
         baseline = with_ab2(config)
         ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
+        check_device_memory(plan, args.card)
     except (OSError, yaml.YAMLError, ValueError) as exc:
         print(f"plan_cost: {args.configfile}: {exc}", file=sys.stderr)
         return 2
