@@ -129,7 +129,10 @@ figures:
       n_fibers: 1280
       volume_fraction: 0.003
       cutoffs: {friction: 0.33, normal: 0.66}
-      interaction: {f_rep: 150, a_rep: 20, a_att: 35}
+      # the thesis code's overlap cap (h frozen below g = 1.85 b) and no stop at an overlap: without them a run of
+      # this scene at dt* = 1e-4 ends in a runaway overlap at strain ~2 (docs/flexible.md, "Overlap cap")
+      interaction: {f_rep: 150, a_rep: 20, a_att: 35, overlap_cap: 1.85}
+      max_overlap: 2.0
     dt: 1.0e-4
     time_scale: 1
     friction: [0, 5, 10, 15]

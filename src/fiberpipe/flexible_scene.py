@@ -26,7 +26,7 @@ FLEXIBLE_DEFAULTS: dict[str, Any] = {
     "friction_iterations": 1,
     "attraction": 0.0,
     "cutoffs": {"friction": 0.33, "normal": CONTACT_CUTOFF},
-    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0},
+    "interaction": {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0, "overlap_cap": None},
     "protocol": {"kind": "none"},
     "n_fibers": 1280,
     "volume_fraction": 0.003,
@@ -48,7 +48,7 @@ FLEXIBLE_DEFAULTS: dict[str, Any] = {
 }
 FLEXIBLE_KNOWN_SUB = {
     "output": {"every", "series_every"},
-    "interaction": {"f_rep", "a_rep", "a_att"},
+    "interaction": {"f_rep", "a_rep", "a_att", "overlap_cap"},
     "cutoffs": {"friction", "normal"},
     "neighbour": {"skin"},
 }
@@ -79,6 +79,7 @@ class FlexibleScene(SceneRun):
     f_rep: float
     a_rep: float
     a_att: float
+    overlap_cap: float | None  # centre-line distance (b) below which the normal force is frozen (the thesis code's over_cut)
     protocol: Any  # engine.protocol.Protocol
     shear_rate: float
     resistance: ResistanceFunctions = field(repr=False)  # of one segment (r_e = 0.7 r_ps)
@@ -167,6 +168,11 @@ class FlexibleScene(SceneRun):
 
         return min(flexible_physics.contact_stability_limit(self.f_rep, self.a_rep, a_n, self.a_att, self.resistance)
                    for a_n in set(self.attractions))
+
+    @property
+    def overlap_h_min(self) -> float:
+        """The smallest h the normal force sees: overlap_cap - 2, or -inf without a cap (physics.flexible.normal_force_magnitude)."""
+        return -math.inf if self.overlap_cap is None else self.overlap_cap - 2.0
 
     @property
     def pairs_interact(self) -> bool:
@@ -287,6 +293,9 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     f_rep = number(it, "f_rep", low=0.0, path="interaction.f_rep")
     a_rep = number(it, "a_rep", low=0.0, low_open=True, path="interaction.a_rep")
     a_att = number(it, "a_att", low=0.0, path="interaction.a_att")
+    cap = it["overlap_cap"]
+    if cap is not None:
+        cap = number(it, "overlap_cap", low=0.0, low_open=True, high=2.0, path="interaction.overlap_cap")
     shear = number(cfg, "shear_rate", low=0.0)
     if cfg["brownian"] is not False:
         raise ConfigError("brownian", f"the flexible model is non-Brownian: must be false, got {cfg['brownian']!r}")
@@ -342,7 +351,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     return FlexibleScene(
         config=cfg, aspect_ratio=rp, segments=segments, bend_angle=bend, twist_angle=twist, stiffness=stiffness,
         frictions=mu, friction_iterations=friction_iterations, attractions=a_n, friction_cutoff=h_fric, normal_cutoff=h_nor, f_rep=f_rep, a_rep=a_rep,
-        a_att=a_att, protocol=protocol, n_fibers=n, box=box, shear_rate=shear, dt=dt, t_end=t_end,
+        a_att=a_att, overlap_cap=cap, protocol=protocol, n_fibers=n, box=box, shear_rate=shear, dt=dt, t_end=t_end,
         frame_every_steps=frame_steps, series_every_steps=series_steps, seed=seed, replicas=replicas, init=init,
         skin=skin, max_overlap=max_overlap, backend=cfg["backend"], precision="float64",
         resistance=res, replica_seeds=replica_seeds(cfg, replicas),

@@ -34,7 +34,7 @@ from .numpy_flexible import NumpyFlexibleBackend
 SOURCES = ("host_flexible.cpp", "flexible.cu", "flexible_step.cuh", "friction.cuh", "physics.cuh")
 PARAMS = ("N", "F", "l", "k_b", "k_t", *(f"r_eq{k}" for k in range(9)), "f_rep", "a_rep", "f_att", "a_att", "h_nor", "h_fric",
           "mu", "iterations", "c1", "c0", "shape", "tm_perp", "tm_diff", "rm_perp", "rm_diff", "c2", "inv_ya", "inv_xa", "dt",
-          "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par")  # fmt: skip
+          "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par", "h_min")  # fmt: skip
 """The engine's parameter vector, in the order of host_flexible.cpp's Param."""
 I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES = range(7)
 I_STRIDE = 8
@@ -83,7 +83,7 @@ def engine_parameters(scene, model: FlexibleModel, needs_pairs: bool, box_steps:
               "tm_perp": tm[0], "tm_diff": tm[1] - tm[0], "rm_perp": rm[0], "rm_diff": rm[1] - rm[0],
               "c2": fx.joint_projection_factor(res), "inv_ya": 1.0 / res.Y_A, "inv_xa": 1.0 / res.X_A, "dt": scene.dt,
               "contact_gap": scene.contact_gap, "skin": scene.skin, "max_overlap": scene.max_overlap,
-              "needs_pairs": float(needs_pairs), "box_steps": box_steps, "tm_par": tm[1], "rm_par": rm[1]}  # fmt: skip
+              "needs_pairs": float(needs_pairs), "box_steps": box_steps, "tm_par": tm[1], "rm_par": rm[1], "h_min": m.law[4]}  # fmt: skip
     return np.array([values[k] for k in PARAMS], dtype=np.float64)
 
 

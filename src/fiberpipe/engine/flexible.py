@@ -166,7 +166,7 @@ class FlexibleModel:
         self.k_b = scene.bending_constant
         self.k_t = scene.twisting_constant
         self.r_eq = fx.equilibrium_rotation(scene.bend_angle, scene.twist_angle)
-        self.law = (scene.f_rep, scene.a_rep, scene.attraction, scene.a_att)
+        self.law = (scene.f_rep, scene.a_rep, scene.attraction, scene.a_att, scene.overlap_h_min)  # normal_force_magnitude
         self.h_nor = scene.normal_cutoff
         self.h_fric = scene.friction_cutoff
         self.mu = scene.friction
@@ -470,7 +470,9 @@ def model_plan(scene) -> list[str]:
              f" k_t* = {scene.twisting_constant:.4g} (S_eff = {scene.stiffness:g}, Eq. 2.64)",
              "joints: exact per-fiber constraint solve (Eq. 2.93), segments regrown from the centres of mass (Eqs. 2.123-2.126)",
              f"normal force: Eq. 4.4 for h < {scene.normal_cutoff:g} b (f_rep = {scene.f_rep:g}, a_rep = {scene.a_rep:g},"
-             f" A_N = {_per_replica(scene.attractions)}); LE cell list -> Verlet list (skin {scene.skin:g} b)"]
+             f" A_N = {_per_replica(scene.attractions)})"
+             + (f", frozen below g = {scene.overlap_cap:g} b (the thesis code's overlap cap)" if scene.overlap_cap is not None else "")
+             + f"; LE cell list -> Verlet list (skin {scene.skin:g} b)"]
     if max(scene.frictions) > 0:
         how = "Switzer's two-step approximation" if scene.friction_iterations == 1 else f"{scene.friction_iterations} friction/joint passes"
         lines.append(f"friction: static, mu = {_per_replica(scene.frictions)} for h < {scene.friction_cutoff:g} b, groups by"

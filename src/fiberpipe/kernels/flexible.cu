@@ -175,14 +175,14 @@ FP_KERNEL void k_frames(long long M, const R8* q, R8* frame, R8* p) {
 }
 
 // ---- per pair: normal force of Eq. 4.4 at the closest points (FlexibleModel.evaluate, "normal forces") -----------
-FP_HD void pair_item(long long k, const long long* pi, const long long* pj, const R8* pos, const R8* p, R8 Lx, R8 Ly, R8 Lz, R8 offset, R8 l, R8 f_rep, R8 a_rep, R8 f_att, R8 a_att, R8 h_nor, R8* out) {
+FP_HD void pair_item(long long k, const long long* pi, const long long* pj, const R8* pos, const R8* p, R8 Lx, R8 Ly, R8 Lz, R8 offset, R8 l, R8 f_rep, R8 a_rep, R8 f_att, R8 a_att, R8 h_min, R8 h_nor, R8* out) {
     const long long i = pi[k], j = pj[k];
     const V3<R8> raw = sub(load3(pos, j), load3(pos, i));
     const V3<R8> s = minimum_image(raw, Lx, Ly, Lz, offset);
     const V3<R8> ui = load3(p, i), uj = load3(p, j);
     const Contact<R8> c = segment_contact(s, ui, uj, l);
     const R8 h = c.g - 2.0;
-    const R8 f = h < h_nor ? normal_force_eq44(h, f_rep, a_rep, f_att, a_att) : 0.0;
+    const R8 f = h < h_nor ? normal_force_eq44(h, f_rep, a_rep, f_att, a_att, h_min) : 0.0;
     const V3<R8> F = scale(-f, c.n);
     R8* o = out + PAIR_STRIDE * k;
     store3(o + PAIR_F, 0, F);
@@ -197,8 +197,8 @@ FP_HD void pair_item(long long k, const long long* pi, const long long* pj, cons
     o[PAIR_CZ] = f_rint(raw.z / Lz);
 }
 FP_KERNEL void k_pairs(long long P, const long long* pi, const long long* pj, const R8* pos, const R8* p, R8 Lx, R8 Ly, R8 Lz,
-                       R8 offset, R8 l, R8 f_rep, R8 a_rep, R8 f_att, R8 a_att, R8 h_nor, R8* out) {
-    FP_ITEMS(k, P) pair_item(k, pi, pj, pos, p, Lx, Ly, Lz, offset, l, f_rep, a_rep, f_att, a_att, h_nor, out);
+                       R8 offset, R8 l, R8 f_rep, R8 a_rep, R8 f_att, R8 a_att, R8 h_min, R8 h_nor, R8* out) {
+    FP_ITEMS(k, P) pair_item(k, pi, pj, pos, p, Lx, Ly, Lz, offset, l, f_rep, a_rep, f_att, a_att, h_min, h_nor, out);
 }
 
 // ---- per segment: pair sums in the order of np.bincount over concatenate([i, j]) -----------------------------------

@@ -166,7 +166,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     const long long np_ = P.needs_pairs ? W.ictl[C_PAIRS] : 0;
     if (!np_) FP_BLOCK_ITEMS(e, 3 * M) R.fn[e] = 0.0, W.tn[e] = 0.0;
     FP_BLOCK_ITEMS(k, np_)
-    pair_item(k, W.pi, W.pj, R.pos, W.p, Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_nor, W.pairs);
+    pair_item(k, W.pi, W.pj, R.pos, W.p, Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_min, P.h_nor, W.pairs);
     FP_BLOCK_ITEMS(k, F * J) joint_item(k, P.N, W.frame, P.r_eq, P.k_b, P.k_t, R.Y, R.theta, R.phi);
     FP_SYNC();
     if (np_) FP_BLOCK_ITEMS(n, M) gather_item(n, np_, W.ptr, W.entry, W.pairs, R.fn, W.tn);

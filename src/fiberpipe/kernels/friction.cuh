@@ -218,7 +218,7 @@ FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const 
         const R8 half_g = 0.5 * o[PAIR_G];
         st(S.Ga, c, fp::add(fp::scale(o[PAIR_U], pa), fp::scale(half_g, n)));  // Eqs. 2.117-2.118
         st(S.Gb, c, fp::sub(fp::scale(o[PAIR_T], pb), fp::scale(half_g, n)));
-        S.fn[c] = fp::normal_force_eq44(o[PAIR_H], P.f_rep, P.a_rep, P.f_att, P.a_att);
+        S.fn[c] = fp::normal_force_eq44(o[PAIR_H], P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_min);
         S.image[c] = o[PAIR_CZ] * shear * Lz;  // the partner's image moves with its LE box (D6)
         // tangent_basis (D10): the coordinate axis least aligned with n, made normal to n
         const R8 an[3] = {fabs(n.x), fabs(n.y), fabs(n.z)};

@@ -180,7 +180,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         W.pairs.resize((size_t)PAIR_STRIDE * np_);
         over_range(W, np_, [&](long long k0, long long nk) {
             k_pairs(nk, W.pi.data() + k0, W.pj.data() + k0, R.pos, W.p.data(), Lx, Ly, Lz, off, P.l, P.f_rep, P.a_rep, P.f_att, P.a_att,
-                    P.h_nor, W.pairs.data() + PAIR_STRIDE * k0);
+                    P.h_min, P.h_nor, W.pairs.data() + PAIR_STRIDE * k0);
         });
         over_range(W, F, [&](long long f0, long long nf) {
             const long long s0 = f0 * N;

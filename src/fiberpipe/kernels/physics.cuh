@@ -191,8 +191,10 @@ template <typename T> FP_HD T relaxed_force_magnitude(T h, T f_rep, T a_rep, T f
 }
 
 // ---- physics/flexible.py: normal_force_magnitude (Eq. 4.4) -----------------------------------------------------
-// The ch. 4 law: as above for h > 0, but the attraction is the constant F_att for overlapping surfaces (h <= 0).
-template <typename T> FP_HD T normal_force_eq44(T h, T f_rep, T a_rep, T f_att, T a_att) {
+// The ch. 4 law: as above for h > 0, but the attraction is the constant F_att for overlapping surfaces (h <= 0);
+// below h_min (interaction.overlap_cap - 2; -inf without a cap) the force is that of h_min.
+template <typename T> FP_HD T normal_force_eq44(T h, T f_rep, T a_rep, T f_att, T a_att, T h_min) {
+    if (h < h_min) h = h_min;
     T f = f_rep * f_exp(-a_rep * h);
     if (f_att != T(0)) f = f - f_att * (h > T(0) ? f_exp(-a_att * h * h) : T(1));
     return f;

@@ -89,12 +89,15 @@ def elastic_stability_limit(stiffness: float, segments: int, bend_angle: float, 
 
 
 # ---- normal force (Eq. 4.4) ----------------------------------------------------------------------------------
-def normal_force_magnitude(h, f_rep: float, a_rep: float, f_att: float = 0.0, a_att: float = 0.0):
+def normal_force_magnitude(h, f_rep: float, a_rep: float, f_att: float = 0.0, a_att: float = 0.0, h_min: float = -math.inf):
     """f(h) = F_rep e^(-a_rep h) - F_att e^(-a_att h^2) for h > 0 and F_rep e^(-a_rep h) - F_att for h <= 0 (Eq. 4.4).
 
+    Below ``h_min`` the force is f(h_min): the thesis's code freezes the centre-line distance of an overlapping pair
+    at its ``over_cut`` (1.85 b in its sample input, so h_min = -0.15 b and the repulsion stays below ~3000 F_s;
+    docs/flexible.md, "Overlap cap"); -inf (the default) is Eq. 4.4 as printed.
     Positive is repulsive: the force on segment i from j is -f n_ij with n_ij from i to j.
     """
-    h = np.asarray(h, dtype=float)
+    h = np.maximum(np.asarray(h, dtype=float), h_min)
     f = f_rep * np.exp(-a_rep * h)
     if f_att:
         f = f - f_att * np.where(h > 0.0, np.exp(-a_att * h * h), 1.0)
