@@ -210,7 +210,8 @@ def test_chapter4_thesis_parameters():
     sc = dr[0].scene
     assert (sc["n_fibers"], sc["aspect_ratio"], sc["segments"], sc["stiffness"], sc["dt"]) == (1280, 75, 5, 0.05, 1e-4)
     assert sc["protocol"]["t"] == [100, 378, 678, 956, 1256, 1756] and sc["protocol"]["alpha"] == 0.9995
-    assert sc["interaction"] == {"f_rep": 150, "a_rep": 20, "a_att": 35} and sc["volume_fraction"] == 0.003
+    assert sc["interaction"] == {"f_rep": 150, "a_rep": 20, "a_att": 35, "overlap_cap": 1.85} and sc["volume_fraction"] == 0.003
+    assert sc["max_overlap"] == 2.0  # the thesis code's cap and no stop at an overlap (docs/flexible.md, "Overlap cap")
     assert {s.scene["t_end"] for s in chapter4_sims(plan, False)} == {2000}
     assert spec["friction"] == [0, 5, 10, 15] and spec["seeds"] == {"never_dried": [1, 2, 3], "dried": [1, 2, 3, 4, 5]}
 

@@ -313,6 +313,7 @@ properties:
                   f_rep: {type: number, minimum: 0}
                   a_rep: {$ref: "#/$defs/positive"}
                   a_att: {type: number, minimum: 0}
+                  overlap_cap: {oneOf: [{type: "null"}, {type: number, exclusiveMinimum: 0, maximum: 2}], description: "centre-line distance (b) below which the normal force is frozen, the thesis code's over_cut (docs/flexible.md, 'Overlap cap')"}
               neighbour:
                 type: object
                 additionalProperties: false
