@@ -99,9 +99,13 @@ def device_memory_bytes(scene: dict, replicas: int = 1) -> int:
     if scene.get("backend", "numpy") != "cupy":
         return 0
     model = scene.get("model", "rigid")
-    rows = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
     per_row = DEVICE_BYTES[(model, scene.get("precision", "float64") if model == "rigid" else "float64")]
-    return DEVICE_RESERVE_BYTES + replicas * rows * per_row
+    return DEVICE_RESERVE_BYTES + replicas * _rows(scene) * per_row
+
+
+def _rows(scene: dict) -> int:
+    """The rows a backend steps per replica: fibers, or the segments of linked fibers."""
+    return int(scene["n_fibers"]) * (int(scene.get("segments", 1)) if scene.get("model", "rigid") == "flexible" else 1)
 
 
 RUNTIME_MARGIN = 2.0
@@ -130,7 +134,7 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     if backend == "auto":
         backend = "cpu"  # what auto resolves to where the engines build (Model.resolve)
     precision = scene.get("precision", "float64")
-    n = int(scene["n_fibers"]) * int(scene.get("segments", 1) if model == "flexible" else 1)
+    n = _rows(scene)
     steps = round(float(scene["t_end"]) / float(scene["dt"]))
     batched = replicas > 1 and batch_measured(backend, model, precision, card)
     cost = step_cost(backend, model, precision, batched, card)

@@ -227,8 +227,9 @@ def run(scene, out: str | Path, *, resume: bool = False, progress: Callable[[int
                                    f" in {kept_in}")
                     _log.warning("%s; the other %d replicas go on from step %s", stopped[-1], len(active) - 1, saved["step"])
                     del writers[r], active[r]
-                    state = _resume_state(_running(scene, active), [paths[i] for i in active], checkpoint_file, select=r)
-                    backend = backend_for(_running(scene, active), state)
+                    running = _running(scene, active)
+                    state = _resume_state(running, [paths[i] for i in active], checkpoint_file, select=r)
+                    backend = backend_for(running, state)
                     checkpoint(state)
                     step = state.step
                     continue

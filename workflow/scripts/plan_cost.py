@@ -28,13 +28,14 @@ from fiberpipe.cost import CARD_MEMORY_BYTES, RUNTIME_MARGIN, device_memory_byte
 from fiberpipe.simulation import parse_log_line  # noqa: E402
 
 
+def jobs_of(plan) -> dict[str, list[str]]:
+    """Every job that runs a simulation: a batch or a single simulation -> its members (replica r = members[r])."""
+    return {**plan.batches, **{name: [name] for name in plan.sims if name not in plan.batch_of}}
+
+
 def job_seconds(plan, card=None) -> dict[str, tuple[float, list[str]]]:
-    """Every job that runs a simulation: a batch (its members) or a single simulation -> (seconds, members)."""
-    jobs = {b: (simulation_seconds(plan.sims[m[0]].scene, len(m), card), m) for b, m in plan.batches.items()}
-    for name, sim in plan.sims.items():
-        if name not in plan.batch_of:
-            jobs[name] = (simulation_seconds(sim.scene, 1, card), [name])
-    return jobs
+    """Every job (jobs_of) -> (estimated seconds, members)."""
+    return {job: (simulation_seconds(plan.sims[m[0]].scene, len(m), card), m) for job, m in jobs_of(plan).items()}
 
 
 def check_device_memory(plan, card=None) -> None:
@@ -44,9 +45,8 @@ def check_device_memory(plan, card=None) -> None:
     have = CARD_MEMORY_BYTES.get(card)
     if have is None:
         raise ValueError(f"no device memory known for card {card!r}; known: {sorted(CARD_MEMORY_BYTES)}")
-    jobs = [(b, plan.sims[m[0]].scene, len(m)) for b, m in plan.batches.items()]
-    jobs += [(name, sim.scene, 1) for name, sim in plan.sims.items() if name not in plan.batch_of]
-    for job, scene, replicas in jobs:
+    for job, members in jobs_of(plan).items():
+        scene, replicas = plan.sims[members[0]].scene, len(members)
         need = device_memory_bytes(scene, replicas)
         if need > have:
             what = f"batch {job} ({replicas} replicas)" if replicas > 1 else f"simulation {job}"

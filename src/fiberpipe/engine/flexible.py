@@ -444,8 +444,6 @@ def initial_flexible_state(scene) -> FlexibleState:
 def replica_models(scene) -> list["FlexibleModel"]:
     """The model of each replica of ``scene``: one object for all where friction and attraction agree, else one per
     distinct (mu, A_N) (scene.for_replica), shared by the replicas that have it."""
-    if scene.uniform_replicas:
-        return [FlexibleModel(scene)] * scene.replicas
     made: dict[tuple[float, float], FlexibleModel] = {}
     for r in range(scene.replicas):
         key = (scene.frictions[r], scene.attractions[r])

@@ -67,16 +67,16 @@ def load_checkpoint(path, state_class) -> tuple[object, int, int, dict]:
     instance of ``state_class`` (its model's: fiberpipe.models.Model.load_state)."""
     with np.load(path, allow_pickle=False) as data:
         state = state_class.from_arrays(data)
-        extra = {}
-        for key in data.files:
-            if key.startswith(_EXTRA_PREFIX):
-                value = data[key]
-                extra[key[len(_EXTRA_PREFIX):]] = value.item() if value.ndim == 0 else value
-        return state, int(data["frame_index"]), int(data["series_index"]), extra
+        return state, int(data["frame_index"]), int(data["series_index"]), _extras(data)
 
 
 def load_extra(path) -> dict:
     """Only the ``extra`` values of a checkpoint (as ``load_checkpoint`` returns them)."""
     with np.load(path, allow_pickle=False) as data:
-        return {key[len(_EXTRA_PREFIX):]: (data[key].item() if data[key].ndim == 0 else data[key])
-                for key in data.files if key.startswith(_EXTRA_PREFIX)}
+        return _extras(data)
+
+
+def _extras(data) -> dict:
+    """The ``extra`` values of an open checkpoint: 0-d values as Python scalars, the rest as arrays."""
+    return {key[len(_EXTRA_PREFIX):]: (data[key].item() if data[key].ndim == 0 else data[key])
+            for key in data.files if key.startswith(_EXTRA_PREFIX)}
