@@ -114,6 +114,16 @@ def test_finished_simulations_are_not_batched_again_and_a_new_seed_reruns_nothin
     assert plan2.batch_of and set(plan2.batch_of) <= new  # only the new seed's runs are batched (and run)
 
 
+def test_a_card_without_measured_step_costs_is_one_line_naming_the_calibrated_ones(tmp_path, capsys):
+    import plan_cost
+
+    path = tmp_path / "thesis.yaml"
+    path.write_text(yaml.safe_dump({**_thesis(), "results": str(tmp_path / "results")}))
+    assert plan_cost.main(["--configfile", str(path), "--card", "H200"]) == 2
+    err = capsys.readouterr().err
+    assert "no measured step cost for ('cupy', 'H200'" in err and "calibrated:" in err and "Traceback" not in err
+
+
 def test_max_replicas_one_runs_every_simulation_alone(tmp_path):
     assert not fiberplan.build(_thesis(max_replicas=1), str(tmp_path)).batches
 
@@ -256,6 +266,8 @@ def test_a_gpu_job_larger_than_the_card_is_refused_by_the_cost_report_with_the_n
     assert plan_cost.main(["--configfile", str(path)]) == 2
     err = capsys.readouterr().err  # float64: 1e8 x 1536 B + the 2 GiB reserve
     assert "needs about 145.1 GiB of device memory (1 x 100000000 fibers" in err and "the H100 has 78 GiB" in err
+    assert plan_cost.main(["--configfile", str(path), "--card", "A100"]) == 2  # an unknown card: one line, no traceback
+    assert "no device memory known for card 'A100'" in capsys.readouterr().err
     cfg["figures"]["fig3_8"]["sizing"]["n_fibers"] = 40_000_000  # 59 GiB: fits
     plan_cost.check_device_memory(fiberplan.build(cfg, str(tmp_path / "results"), validate_scenes=False))
 

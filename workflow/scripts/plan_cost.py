@@ -146,10 +146,10 @@ def main(argv=None) -> int:
         baseline = with_ab2(config)
         ab2 = {r["figure"]: r for r in report(fiberplan.build(baseline, config.get("results", "results")), args.card)} if baseline else {}
         check_device_memory(plan, args.card)
-    except (OSError, yaml.YAMLError, ValueError) as exc:
-        print(f"plan_cost: {args.configfile}: {exc}", file=sys.stderr)
+        rows = report(plan, args.card)
+    except (OSError, yaml.YAMLError, ValueError, KeyError) as exc:  # KeyError: a card without measured step costs
+        print(f"plan_cost: {args.configfile}: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
         return 2
-    rows = report(plan, args.card)
     unit, per_hour = ("h", 1.0) if rows[-1]["device_hours"] >= 1.0 else ("min", 60.0)  # a small config in minutes
     extra = f" {'AB2 device-' + unit:>15} {'saving':>7}" if ab2 else ""
     print(f"{'figure':<15} {'sims':>6} {'jobs':>6} {'fiber-steps':>12} {'device-' + unit:>11} {'GPU-' + unit:>9}"
