@@ -10,7 +10,10 @@ stiffness: 0.05
 friction: 15
 attraction: 50
 cutoffs: {friction: 0.33, normal: 0.66}
-interaction: {f_rep: 150, a_rep: 20, a_att: 35}
+# the thesis code's overlap cap (h frozen below g = 1.85 b) and no stop at an overlap: without them this scene
+# ends in a runaway overlap at strain ~2 (docs/flexible.md, "Overlap cap"); as in config/thesis*.yaml
+interaction: {f_rep: 150, a_rep: 20, a_att: 35, overlap_cap: 1.85}
+max_overlap: 2.0
 n_fibers: 1280
 volume_fraction: 0.003
 shear_rate: 1.0
