@@ -14,6 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+from .engine.protocol import Protocol
+from .flexible_scene import FLEXIBLE_DEFAULTS, PROTOCOL_DEFAULTS
+from .scene_common import per_replica_numbers
+
 
 @dataclass(frozen=True)
 class StepCost:
@@ -59,6 +65,95 @@ CALIBRATION: dict[tuple[str, str, str, str, bool], StepCost] = {
         6.0e-3, 6.0e5, 6.0e5, "docs/benchmarks.md, flexible on numpy: 16.8-20.2 ms a step at 1280 x 5 segments"),
 }
 """Measured step costs. Cards not listed are refused by ``step_cost`` with the list of those that are."""
+
+
+@dataclass(frozen=True)
+class Flocculation:
+    """What a flocculated step costs over a dilute one, per segment, for one linked-fiber geometry on one backend.
+
+    The dear part of a flocculated step is the static-friction solve of the contact groups: at mu = 0 a run that
+    holds 0.44 contacts a segment (A_N = 50) steps within 16 % of a dilute one, at mu = 15 the held contacts and the
+    groups they form make a step 2.4x (320 fibers) to 3.1x (1280) dearer (docs/benchmarks.md, "What a
+    flocculating chapter-4 run costs"). Along a sheared run from a random start the surcharge grows as
+
+        s(t) = s_sat(Phi, A_N) (1 - exp(-c(t) / ramp_strain)),   c(t) = integral of (Phi / Phi_ref) dgamma,
+
+    c the strain weighted by the volume fraction (collisions come at a rate ~ Phi gamma-dot: the held contacts at
+    Phi 0.012 saturated about 4x sooner than at 0.003), frozen at rest. ``s_sat`` is bilinear in (Phi, A_N)
+    between the measured corners and clamped outside them. Any mu > 0 counts as the measured mu = 15 (mu = 5 at
+    A_N = 20 held 0.21 contacts a segment where the mu = 15 interpolation says 0.24: on the high side); mu = 0
+    costs nothing more.
+    """
+
+    backend: str
+    geometry: tuple  # flocculation_geometry(scene) of the measured scene
+    fibers: int  # the system size measured (the surcharge per segment grows with the groups, so with N)
+    volume_fractions: tuple[float, float]  # Phi_ref = the first
+    attractions: tuple[float, float]
+    saturated_s: tuple[tuple[float, float], tuple[float, float]]  # [phi][A_N]: seconds a segment-step at saturation
+    ramp_strain: float
+    source: str
+
+    def saturated_at(self, volume_fraction: float, attraction: float) -> float:
+        def weight(x, lo_hi):
+            lo, hi = lo_hi
+            return min(1.0, max(0.0, (x - lo) / (hi - lo)))
+        u, v = weight(volume_fraction, self.volume_fractions), weight(attraction, self.attractions)
+        (a, b), (c, d) = self.saturated_s
+        return (1 - u) * ((1 - v) * a + v * b) + u * ((1 - v) * c + v * d)
+
+
+FLOCCULATION = (
+    Flocculation(
+        backend="cpu", geometry=(75.0, 5, 0.33, 0.66, 35.0), fibers=1280, volume_fractions=(0.003, 0.012),
+        attractions=(0.0, 50.0), saturated_s=((0.17e-6, 0.55e-6), (1.2e-6, 1.5e-6)), ramp_strain=6.0,
+        source="docs/benchmarks.md, 'What a flocculating chapter-4 run costs' (2026-12-18, 860762d): 1280 x 5"
+        " segments, mu 15, capped, one thread; 200 steps timed every 1-2 strain units from a random start: 2.65 / 4.6-5.0"
+        " ms a step at Phi 0.003 (A_N 0 / 50, strain 8-15; dilute 1.5-1.7 ms), 9.2 / 11.0 ms at Phi 0.012 (strain 3-4),"
+        " each divided by the ramp's reach there; the ramp between the held contacts' (4.5) and the step time's (6-9)"),
+)
+"""Measured flocculation surcharges (the thesis's chapter-4 scene on the CPU engine). A linked-fiber scene of a
+geometry or backend not listed is estimated without one: the cpu row's fixed cost, fitted to the default's small
+chapter-4 runs, covers theirs; on cupy it is not measured."""
+
+
+def flocculation_geometry(scene: dict) -> tuple:
+    """The scene keys that set how a linked-fiber suspension flocculates, besides Phi, mu and A_N."""
+    merged = {key: scene.get(key, FLEXIBLE_DEFAULTS[key]) for key in ("aspect_ratio", "segments", "cutoffs", "interaction")}
+    cut = {**FLEXIBLE_DEFAULTS["cutoffs"], **merged["cutoffs"]}
+    a_att = {**FLEXIBLE_DEFAULTS["interaction"], **merged["interaction"]}["a_att"]
+    return (float(merged["aspect_ratio"]), int(merged["segments"]), float(cut["friction"]), float(cut["normal"]), float(a_att))
+
+
+def flocculation_seconds(scene: dict, backend: str, samples: int = 1000) -> float:
+    """The run-averaged flocculation surcharge, in seconds a segment-step, of a linked-fiber workflow scene on
+    ``backend`` (Flocculation; 0 where none is measured). A batch's lists of friction and attraction are averaged
+    over its replicas."""
+    table = next((t for t in FLOCCULATION if t.backend == backend and t.geometry == flocculation_geometry(scene)), None)
+    if table is None:
+        return 0.0
+    replicas = max(len(v) if isinstance(v, list) else 1 for v in (scene.get("friction", 0.0), scene.get("attraction", 0.0)))
+    pairs = zip(*(per_replica_numbers({key: scene.get(key, 0.0)}, key, replicas, key) for key in ("friction", "attraction")))
+    protocol = _protocol(scene.get("protocol", {"kind": "none"}))
+    t_end, rate, phi_min = float(scene["t_end"]), float(scene.get("shear_rate", 1.0)), float(scene["volume_fraction"])
+    t = (np.arange(samples) + 0.5) * (t_end / samples)
+    phi = phi_min * np.array([protocol.phi_ratio(x) for x in t])
+    sheared = np.array([protocol.sheared(x) for x in t], dtype=float)
+    increment = sheared * rate * (t_end / samples) * phi / table.volume_fractions[0]
+    collisions = np.cumsum(increment) - increment / 2  # at each sample's midpoint
+    ramp = 1.0 - np.exp(-collisions / table.ramp_strain)
+    total = sum(float(np.mean(np.array([table.saturated_at(f, a_n) for f in phi]) * ramp)) for mu, a_n in pairs if mu > 0.0)
+    return total / replicas
+
+
+def _protocol(spec: dict) -> Protocol:
+    """The Protocol of a workflow scene's ``protocol`` mapping (validated by the scene where it runs)."""
+    full = {**PROTOCOL_DEFAULTS, **spec}
+    if full.get("kind", "none") == "none":
+        return Protocol(kind="none", rest_from=full["rest_from"])
+    return Protocol(kind="dry_rehydrate", times=tuple(float(t) for t in full["t"]), alpha=float(full["alpha"]),
+                    beta=float(full["beta"]), ratio=float(full["ratio"]), box_every=float(full["box_every"]))
+
 
 CARD_OF_BACKEND = {"cupy": "H100", "numpy": "CPU-2core", "cpu": "CPU-2core"}
 """The card an estimate assumes for each backend unless one is named."""
@@ -140,9 +235,10 @@ def simulation_seconds(scene: dict, replicas: int = 1, card: str | None = None) 
     cost = step_cost(backend, model, precision, batched, card)
     phi = float(scene.get("volume_fraction", 0.05))
     factor = step_factor(scene, backend) if model == "rigid" else 1.0
+    floc = n * flocculation_seconds(scene, backend) if model == "flexible" else 0.0
     if backend == "numpy" or not batched:  # replicas one after another: each pays the fixed cost
-        return factor * steps * replicas * cost.seconds_per_step(n, phi)
-    return factor * steps * cost.seconds_per_step(n * replicas, phi)
+        return factor * steps * replicas * (cost.seconds_per_step(n, phi) + floc)
+    return factor * steps * (cost.seconds_per_step(n * replicas, phi) + replicas * floc)
 
 
 def batch_measured(backend: str, model: str, precision: str, card: str | None = None) -> bool:
