@@ -2,7 +2,7 @@
 fiber-steps per second for 1 system and R systems in one launch set, the thesis's Ch. 4 scene.
 
     python3 benchmarks/flexible_gpu.py [--replicas 1,24,96,192] [--phi 0.003,0.012] [--steps 200] [--warm 20]
-                                       [--cpu-steps 20] [--out rows.json]
+                                       [--cpu-steps 20] [--flocculated CHECKPOINT] [--out rows.json]
 
 Scene: config/scenes/flexible_chapter4_nd.yaml (1280 fibers x 5 segments, r_p 75, mu 15, A_N 50; --fibers,
 --mu, --attraction change it) at each volume fraction, sheared, from the random start of seed 1, stepped --warm
@@ -10,7 +10,12 @@ steps before the timed window. The R systems are R copies of that state (the sam
 random placement instead of R). Reported per row: us per step (all R systems), fiber-steps per second (R F steps
 / wall), the kernels' share of the wall time (the rest, the host share: records, transfers, the Python loop) and
 the contacts; with --cpu-steps the compiled CPU engine on one system of the same state, for comparison. The last
-lines are a table (.ci/gpu_flexible.sh prints them).
+lines are a table (.ci/gpu_flexible.sh prints them). ``--flocculated`` adds rows from a flocculated state: the
+checkpoint (``traj.nc.ckpt.npz``) of a run of the same scene at Phi = ``--flocculated-phi`` made on the CPU (a
+strain-15 state of the thesis's scene holds ~3 300 contacts, 2 200 of them held; its dilute start holds ~90),
+since the card's budget cannot shear a suspension into flocs (docs/benchmarks.md, "What a flocculating chapter-4
+run costs"). ``--make-flocculated FILE --strain 15`` makes one here: the scene at the first ``--phi`` sheared from
+its random start on the CPU engine (one thread: about 10 minutes to strain 15), saved as a checkpoint.
 """
 from __future__ import annotations
 
@@ -23,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
+from fiberpipe.io.checkpoint import save_checkpoint
 from fiberpipe.models import FLEXIBLE
 from fiberpipe.scene import load_scene
 
@@ -55,6 +61,15 @@ def time_backend(name: str, sc, st: FlexibleState, steps: int) -> dict:
             "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev]))}  # fmt: skip
 
 
+def make_flocculated(args) -> None:
+    sc = scene(float(args.phi.split(",")[0]), 1, args, "cpu")
+    backend = FLEXIBLE.backend("cpu")(sc, initial_flexible_state(sc))
+    backend.advance(round(args.strain / sc.dt))
+    save_checkpoint(args.make_flocculated, backend.state, frame_index=0, series_index=0)
+    ev = backend._eval[0]
+    print(f"{args.make_flocculated}: strain {backend.state.step * sc.dt:g}, {ev.contacts} contacts, {ev.friction_contacts} held")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--replicas", default="1,24,96,192")
@@ -66,28 +81,39 @@ def main(argv=None) -> None:
     ap.add_argument("--warm", type=int, default=20)
     ap.add_argument("--series-every", type=int, default=5000, help="steps between records (made on the device)")
     ap.add_argument("--cpu-steps", type=int, default=0, help="also time the CPU engine on one system (0: skip)")
+    ap.add_argument("--flocculated", default=None, help="checkpoint of a flocculated run of the scene (CPU-made)")
+    ap.add_argument("--flocculated-phi", type=float, default=0.003)
+    ap.add_argument("--make-flocculated", default=None, help="shear the scene on the CPU to --strain, save it here, stop")
+    ap.add_argument("--strain", type=float, default=15.0)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
+    if args.make_flocculated:
+        make_flocculated(args)
+        return
+    starts = [(phi, "random", None) for phi in (float(x) for x in args.phi.split(",") if x)]
+    if args.flocculated:
+        starts.append((args.flocculated_phi, "flocculated", FLEXIBLE.load_state(args.flocculated)[0]))
     rows = []
-    for phi in (float(x) for x in args.phi.split(",")):
-        one = scene(phi, 1, args, "cupy")
-        warm = FLEXIBLE.backend("cupy")(one, initial_flexible_state(one))
-        warm.advance(args.warm)
-        st = warm.state
+    for phi, start, st in starts:
+        if st is None:
+            one = scene(phi, 1, args, "cupy")
+            warm = FLEXIBLE.backend("cupy")(one, initial_flexible_state(one))
+            warm.advance(args.warm)
+            st = warm.state
         if args.cpu_steps:
-            rows.append({"phi": phi, **time_backend("cpu", scene(phi, 1, args, "cpu"), st, args.cpu_steps)})
+            rows.append({"phi": phi, "start": start, **time_backend("cpu", scene(phi, 1, args, "cpu"), st, args.cpu_steps)})
             print(json.dumps(rows[-1]), flush=True)
-        for R in (int(x) for x in args.replicas.split(",")):
-            rows.append({"phi": phi, **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps)})
+        for R in (int(x) for x in args.replicas.split(",") if x):
+            rows.append({"phi": phi, "start": start, **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps)})
             print(json.dumps(rows[-1]), flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1))
-    print(f"{'Phi':>6} {'backend':>7} {'R':>4} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
+    print(f"{'Phi':>6} {'start':>11} {'backend':>7} {'R':>4} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
     for r in rows:
         share = "-" if r["kernel_share"] is None else f"{100 * r['kernel_share']:.1f}%"
-        print(f"{r['phi']:>6g} {r['backend']:>7} {r['replicas']:>4} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e} {share:>8}"
-              f" {r['contacts']:>9.1f} {r['held']:>7.1f}")
+        print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
+              f" {share:>8} {r['contacts']:>9.1f} {r['held']:>7.1f}")
 
 
 if __name__ == "__main__":
