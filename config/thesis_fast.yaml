@@ -152,5 +152,6 @@ figures:
 
 resources:                # one GPU per simulation; a rough rate for the runtime request (minutes)
   simulate: {min_runtime: 60, mem_mb: 8000}
+  # add max_runtime: <your partition's wall-time limit, minutes>; plan_cost.py then names the jobs that resume past it
   analyze: {runtime: 240, mem_mb: 16000}
   figure: {runtime: 30, mem_mb: 4000}

@@ -124,6 +124,46 @@ def test_a_card_without_measured_step_costs_is_one_line_naming_the_calibrated_on
     assert "no measured step cost for ('cupy', 'H200'" in err and "calibrated:" in err and "Traceback" not in err
 
 
+def test_a_runtime_request_is_capped_at_the_partition_limit_and_the_rest_resumes():
+    """fiberpipe.cost.runtime_request_minutes: min_runtime + margin x the estimate, longer on a retry, at most
+    max_runtime; attempts_needed counts the attempts of that length a job needs with the margin."""
+    from fiberpipe.cost import RUNTIME_MARGIN, attempts_needed, runtime_request_minutes
+
+    hour = 3600.0
+    assert runtime_request_minutes(10 * hour, 1, 60) == int(60 + RUNTIME_MARGIN * 600)
+    assert runtime_request_minutes(10 * hour, 2, 60) == 2 * int(60 + RUNTIME_MARGIN * 600)
+    assert runtime_request_minutes(10 * hour, 1, 60, max_runtime=2880) == int(60 + RUNTIME_MARGIN * 600)  # fits
+    assert runtime_request_minutes(30 * hour, 1, 60, max_runtime=2880) == 2880
+    assert runtime_request_minutes(30 * hour, 3, 60, max_runtime=2880) == 2880
+    assert attempts_needed(30 * hour, 60) == 1  # no limit: one attempt
+    assert attempts_needed(10 * hour, 60, 2880) == 1
+    assert attempts_needed(30 * hour, 60, 2880) == 2  # 60 + 3600 min in 2880-min attempts
+    assert attempts_needed(70 * hour, 60, 2880) == 3
+
+
+def test_the_cost_report_names_the_jobs_longer_than_the_partition_and_the_retries_they_need(tmp_path):
+    import plan_cost
+
+    plan = fiberplan.build(_thesis(), str(tmp_path / "results"))
+    jobs = plan_cost.job_seconds(plan)
+    longest = max(seconds for seconds, _ in jobs.values())
+    profile = tmp_path / "profile.yaml"
+    profile.write_text("retries: 1\n")
+    simulate = {"min_runtime": 60}
+    assert plan_cost.partition_limit(plan, simulate, profile=profile) == []  # no limit set
+    fits = plan_cost.partition_limit(plan, {**simulate, "max_runtime": int(60 + 2 * longest / 60) + 1}, profile=profile)
+    assert fits == [f"max_runtime: every simulate job fits in {int(60 + 2 * longest / 60) + 1} min"]
+    limit = 2880
+    lines = plan_cost.partition_limit(plan, {**simulate, "max_runtime": limit}, profile=profile)
+    n_long = sum(1 for seconds, _ in jobs.values() if 60 + 2 * seconds / 60 > limit)
+    most = -(-(60 + 2 * longest / 60) // limit)
+    assert lines[0].startswith(f"max_runtime: {n_long} simulate jobs need more than {limit} min")
+    assert f"up to {most:.0f} attempts" in lines[0] and n_long > 0
+    assert lines[1].startswith("warning:") and f"retries: {most - 1:.0f}" in lines[1]
+    profile.write_text(f"retries: {most - 1:.0f}\n")
+    assert len(plan_cost.partition_limit(plan, {**simulate, "max_runtime": limit}, profile=profile)) == 1  # enough
+
+
 def test_max_replicas_one_runs_every_simulation_alone(tmp_path):
     assert not fiberplan.build(_thesis(max_replicas=1), str(tmp_path)).batches
 

@@ -12,6 +12,7 @@ good to a factor of about two: tests/test_cost.py holds it against a short measu
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -205,6 +206,22 @@ def _rows(scene: dict) -> int:
 
 RUNTIME_MARGIN = 2.0
 """SLURM runtime requests ask for RUNTIME_MARGIN x the estimate (plus the rule's minimum)."""
+
+
+def runtime_request_minutes(estimate_s: float, attempt: int, min_runtime: int, max_runtime: int | None = None) -> int:
+    """Minutes of wall time a simulate job asks for: min_runtime + RUNTIME_MARGIN x the estimate, times the
+    attempt (a retry asks for more), at most ``max_runtime`` (a partition's limit: a longer job is killed there,
+    keeps its checkpoint and goes on with ``--resume`` in its next attempt; :func:`attempts_needed`)."""
+    want = int(min_runtime + RUNTIME_MARGIN * estimate_s / 60.0) * attempt
+    return want if max_runtime is None else min(want, int(max_runtime))
+
+
+def attempts_needed(estimate_s: float, min_runtime: int, max_runtime: int | None = None) -> int:
+    """Attempts of at most ``max_runtime`` minutes each that a job of ``estimate_s`` seconds needs, with the margin
+    (1 without a limit)."""
+    if max_runtime is None:
+        return 1
+    return max(1, math.ceil((min_runtime + RUNTIME_MARGIN * estimate_s / 60.0) / max_runtime))
 
 
 def step_cost(backend: str, model: str, precision: str, batched: bool, card: str | None = None) -> StepCost:

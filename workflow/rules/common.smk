@@ -26,7 +26,7 @@ validate(config, "../schemas/config.schema.yaml")
 sys.path.insert(0, os.path.join(workflow.basedir, "workflow", "scripts"))
 import fiberplan  # noqa: E402
 import plan_tables  # noqa: E402
-from fiberpipe.cost import RUNTIME_MARGIN  # noqa: E402
+from fiberpipe.cost import runtime_request_minutes  # noqa: E402
 from fiberpipe.plots import figure_modules, module_files  # noqa: E402
 
 RESULTS = config.get("results", "results")
@@ -69,9 +69,10 @@ def sim_init(wildcards):
 
 
 def runtime_minutes(estimate_s, attempt):
-    """Minutes of wall time for the plan-time estimate (fiberpipe.cost, the same as workflow/scripts/plan_cost.py)
-    x RUNTIME_MARGIN plus min_runtime, longer on each retry."""
-    return int(config["resources"]["simulate"]["min_runtime"] + RUNTIME_MARGIN * estimate_s / 60.0) * attempt
+    """Minutes of wall time for the plan-time estimate (fiberpipe.cost, the same as workflow/scripts/plan_cost.py):
+    fiberpipe.cost.runtime_request_minutes, at most resources.simulate.max_runtime."""
+    res = config["resources"]["simulate"]
+    return runtime_request_minutes(estimate_s, attempt, res["min_runtime"], res.get("max_runtime"))
 
 
 def memory_mb(n_fibers, attempt):

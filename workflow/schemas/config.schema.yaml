@@ -396,6 +396,7 @@ properties:
         required: [min_runtime, mem_mb]
         properties:
           min_runtime: {type: integer, minimum: 1}
+          max_runtime: {type: integer, minimum: 1, description: "minutes: the partition's wall-time limit; a longer simulation is asked for this and resumes from its checkpoint in the next attempt (the profile's retries)"}
           mem_mb: {type: integer, minimum: 100}
       analyze: &job
         type: object

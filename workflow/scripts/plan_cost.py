@@ -24,7 +24,7 @@ import yaml
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import fiberplan  # noqa: E402
 
-from fiberpipe.cost import CARD_MEMORY_BYTES, RUNTIME_MARGIN, device_memory_bytes, simulation_seconds  # noqa: E402
+from fiberpipe.cost import CARD_MEMORY_BYTES, RUNTIME_MARGIN, attempts_needed, device_memory_bytes, simulation_seconds  # noqa: E402
 from fiberpipe.simulation import parse_log_line  # noqa: E402
 
 
@@ -120,6 +120,30 @@ def print_measured(rows: list[dict]) -> None:
         print(f"  {r['ratio']:5.2f}  {r['measured_s']:8.1f} s measured, {r['estimate_s']:8.1f} s estimated  {r['job']}")
 
 
+SLURM_PROFILE = Path(__file__).resolve().parents[1] / "profiles" / "slurm" / "config.yaml"
+
+
+def partition_limit(plan, simulate: dict, card=None, profile: Path = SLURM_PROFILE) -> list[str]:
+    """Lines on the jobs longer than ``resources.simulate.max_runtime`` (none without one): how many, the attempts
+    they need (each resumes from the last one's checkpoint), and a warning where the SLURM profile's ``retries``
+    cannot give them that many."""
+    limit = simulate.get("max_runtime")
+    if limit is None:
+        return []
+    need = {job: attempts_needed(seconds, simulate["min_runtime"], limit) for job, (seconds, _) in job_seconds(plan, card).items()}
+    long_jobs = [job for job, n in need.items() if n > 1]
+    if not long_jobs:
+        return [f"max_runtime: every simulate job fits in {limit} min"]
+    most = max(need.values())
+    retries = int((yaml.safe_load(profile.read_text()) or {}).get("retries", 0)) if profile.exists() else 0
+    lines = [f"max_runtime: {len(long_jobs)} simulate jobs need more than {limit} min (with the margin): each goes on from"
+             f" its checkpoint in the next attempt, up to {most} attempts"]
+    if retries < most - 1:
+        lines.append(f"warning: the SLURM profile ({profile}) allows {retries} retries; the longest jobs need {most - 1}"
+                     f" (set `retries: {most - 1}` there or raise max_runtime)")
+    return lines
+
+
 def with_ab2(config: dict) -> dict | None:
     """The config with every figure on AB2 (``scene.integrator`` and each figure's ``integrator`` set to ab2), or
     None where it uses AB2 already: the baseline of the saving column."""
@@ -164,6 +188,8 @@ def main(argv=None) -> int:
         print(line)
     for w in dict.fromkeys(plan.warnings):
         print(f"warning: {w}")
+    for line in partition_limit(plan, config["resources"]["simulate"], args.card):
+        print(line)
     if args.measured:
         print_measured(measured(plan, args.card))
     return 0
