@@ -7,8 +7,10 @@ A step of a system of N fibers (all replicas of one launch together, N = R x n) 
 where ``fixed`` is the latency floor (launches and host checks on a GPU, Python and array overhead on the CPU)
 and ``rate`` the fiber-steps per second the hardware reaches on large systems. Both are read off the benchmark
 tables of docs/benchmarks.md (each entry names its source row); a dense start (the phi = 0.5 lattice rows)
-has its own rate, and volume fractions in between are interpolated linearly. The estimate is a planning figure,
-good to a factor of about two: tests/test_cost.py holds it against a short measured run on the CPU.
+has its own rate, and volume fractions in between are interpolated linearly; a rigid step is multiplied by the
+``STEP_FACTORS`` that apply to its scene, and a linked-fiber step gets the surcharge of its flocs' friction solve
+(``FLOCCULATION``) added per segment. The estimate is a planning figure, good to a factor of about two:
+tests/test_batches.py and tests/test_cost_flocculation.py hold it against short measured runs on the CPU.
 """
 from __future__ import annotations
 
