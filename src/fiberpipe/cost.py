@@ -19,8 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .engine.protocol import Protocol
-from .flexible_scene import FLEXIBLE_DEFAULTS, PROTOCOL_DEFAULTS
+from .flexible_scene import FLEXIBLE_DEFAULTS, parse_protocol
 from .scene_common import per_replica_numbers
 
 
@@ -137,8 +136,8 @@ def flocculation_seconds(scene: dict, backend: str, samples: int = 1000) -> floa
         return 0.0
     replicas = max(len(v) if isinstance(v, list) else 1 for v in (scene.get("friction", 0.0), scene.get("attraction", 0.0)))
     pairs = zip(*(per_replica_numbers({key: scene.get(key, 0.0)}, key, replicas, key) for key in ("friction", "attraction")))
-    protocol = _protocol(scene.get("protocol", {"kind": "none"}))
     t_end, rate, phi_min = float(scene["t_end"]), float(scene.get("shear_rate", 1.0)), float(scene["volume_fraction"])
+    protocol = parse_protocol({"protocol": dict(scene.get("protocol", {"kind": "none"}))}, float(scene["dt"]), t_end)
     t = (np.arange(samples) + 0.5) * (t_end / samples)
     phi = phi_min * np.array([protocol.phi_ratio(x) for x in t])
     sheared = np.array([protocol.sheared(x) for x in t], dtype=float)
@@ -147,15 +146,6 @@ def flocculation_seconds(scene: dict, backend: str, samples: int = 1000) -> floa
     ramp = 1.0 - np.exp(-collisions / table.ramp_strain)
     total = sum(float(np.mean(np.array([table.saturated_at(f, a_n) for f in phi]) * ramp)) for mu, a_n in pairs if mu > 0.0)
     return total / replicas
-
-
-def _protocol(spec: dict) -> Protocol:
-    """The Protocol of a workflow scene's ``protocol`` mapping (validated by the scene where it runs)."""
-    full = {**PROTOCOL_DEFAULTS, **spec}
-    if full.get("kind", "none") == "none":
-        return Protocol(kind="none", rest_from=full["rest_from"])
-    return Protocol(kind="dry_rehydrate", times=tuple(float(t) for t in full["t"]), alpha=float(full["alpha"]),
-                    beta=float(full["beta"]), ratio=float(full["ratio"]), box_every=float(full["box_every"]))
 
 
 CARD_OF_BACKEND = {"cupy": "H100", "numpy": "CPU-2core", "cpu": "CPU-2core"}
@@ -214,8 +204,12 @@ def runtime_request_minutes(estimate_s: float, attempt: int, min_runtime: int, m
     """Minutes of wall time a simulate job asks for: min_runtime + RUNTIME_MARGIN x the estimate, times the
     attempt (a retry asks for more), at most ``max_runtime`` (a partition's limit: a longer job is killed there,
     keeps its checkpoint and goes on with ``--resume`` in its next attempt; :func:`attempts_needed`)."""
-    want = int(min_runtime + RUNTIME_MARGIN * estimate_s / 60.0) * attempt
+    want = int(_wanted_minutes(estimate_s, min_runtime)) * attempt
     return want if max_runtime is None else min(want, int(max_runtime))
+
+
+def _wanted_minutes(estimate_s: float, min_runtime: int) -> float:
+    return min_runtime + RUNTIME_MARGIN * estimate_s / 60.0
 
 
 def attempts_needed(estimate_s: float, min_runtime: int, max_runtime: int | None = None) -> int:
@@ -223,7 +217,7 @@ def attempts_needed(estimate_s: float, min_runtime: int, max_runtime: int | None
     (1 without a limit)."""
     if max_runtime is None:
         return 1
-    return max(1, math.ceil((min_runtime + RUNTIME_MARGIN * estimate_s / 60.0) / max_runtime))
+    return max(1, math.ceil(_wanted_minutes(estimate_s, min_runtime) / max_runtime))
 
 
 def step_cost(backend: str, model: str, precision: str, batched: bool, card: str | None = None) -> StepCost:

@@ -215,7 +215,8 @@ class FlexibleScene(SceneRun):
         }
 
 
-def _protocol(cfg: dict, dt: float, t_end: float):
+def parse_protocol(cfg: dict, dt: float, t_end: float):
+    """The validated Protocol of ``cfg["protocol"]`` (defaults filled in, written back) for a run of ``dt``, ``t_end``."""
     from .engine.protocol import Protocol
 
     raw = cfg["protocol"]
@@ -312,7 +313,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     init = cfg["init"]
     if not isinstance(init, str) or not (init == "random" or init.endswith(".nc")):
         raise ConfigError("init", f"must be 'random' or a path to a flexible trajectory .nc file, got {init!r}")
-    protocol = _protocol(cfg, dt, t_end)
+    protocol = parse_protocol(cfg, dt, t_end)
 
     res = resistance_functions(rp / segments)
     dt_elastic = flexible_physics.elastic_stability_limit(stiffness, segments, bend, res)
