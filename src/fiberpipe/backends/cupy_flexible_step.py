@@ -11,7 +11,7 @@ flexible_step.cuh, friction.cuh), so the two agree to the last bits (tests/test_
 * The state lives on the device between calls; it is uploaded after a restore and downloaded after every call
   (a replay starts from the host copies).
 * The Verlet list, the cells and the friction contacts live in per-replica scratch of fixed capacities
-  (``capacity``: pairs, cells, friction blocks, the dense entries of one friction group); a replica that would
+  (``capacity``: pairs, cells, friction blocks, the dense entries of the friction groups solved in one pass); a replica that would
   outgrow one stops (BAD_CAPACITY), the scratch is grown and the call replayed from its start (exact: a rebuild
   only adds or removes pairs that carry no force), so a friction group is never solved partly.
 
@@ -55,7 +55,7 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         self._replicas = replicas
         M = self.model.F * self.model.N
         self.capacity = np.array([max(1024, 8 * M), max(64, M), max(4096, 32 * M), 4096], dtype=np.int64)
-        """pairs, cells, friction blocks, dense entries of the largest friction group (flexible_step.cu Capacity)"""
+        """pairs, cells, friction blocks, dense entries of a pass's friction groups (flexible_step.cu Capacity)"""
         self._device = None
         self.device_seconds = 0.0
         """wall time of the kernels (launch to synchronise), for the host share of a step (benchmarks/flexible_gpu.py)"""

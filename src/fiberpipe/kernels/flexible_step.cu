@@ -10,18 +10,19 @@
 //             segments left out), the per-segment incidence lists of k_gather
 //   evaluate  frames -> pairs -> gather -> joints -> rates -> static friction -> joint solve -> velocities; the
 //             virials, argmin, contact counters and friction candidates in flexible_step.cuh's fixed chunks
-//   friction  friction.cuh by one thread of the block: candidates, joint rule, connected groups, each group solved
-//             densely, the Coulomb passes, the loads; the other threads wait (the per-segment parts around it, the
-//             velocities of the joint forces and of the loads, are the block's)
+//   friction  friction.cuh over the block's threads (BlockPhases): joint rule per candidate, geometry per contact,
+//             the E^T B E blocks per incidence, each connected group solved densely by one thread, the loads per
+//             segment; the O(C) bookkeeping (compaction, incidence lists, union-find groups, the Coulomb breaks) on
+//             one thread
 //   check     NaN per segment, runaway overlap: the replica stops after the failing step (O_BAD, O_STEPS)
 //
 // Every phase is a loop over its items strided by the block's threads, the phases separated by FP_SYNC. In the
 // host emulation (-DFP_HOST_EMULATION) a block has one thread and FP_SYNC is nothing, so the same text runs
 // sequentially; the replicas (blocks) are then a loop.
 //
-// The scratch has fixed capacities (Capacity: listed pairs, cells, friction blocks, one group's dense entries). A
-// replica that would exceed one stops with BAD_CAPACITY before finishing the step; the caller grows the scratch and
-// replays the chunk (a larger cell or list scratch finds the same pairs; nothing is ever silently dropped).
+// The scratch has fixed capacities (Capacity: listed pairs, cells, friction blocks, the dense entries of the friction
+// groups solved in one pass). A replica that would exceed one stops with BAD_CAPACITY before finishing the step; the
+// caller grows the scratch and replays the chunk (a larger cell or list scratch finds the same pairs; nothing is ever silently dropped).
 #include "flexible.cu"
 #include "flexible_step.cuh"
 #include "friction.cuh"
@@ -48,6 +49,20 @@ static pthread_barrier_t fp_barrier;
 #endif
 #define FP_BLOCK_ITEMS(idx, n) for (long long idx = FP_TID; idx < (long long)(n); idx += FP_THREADS)
 #define FP_ONE_THREAD if (FP_TID == 0)
+
+namespace fpf {
+// friction.cuh's phases over the threads of a block, each followed by the block's barrier
+struct BlockPhases {
+    template <class Body> FP_HD void over(long long n, Body&& body) const {
+        FP_BLOCK_ITEMS(i, n) body(i);
+        FP_SYNC();
+    }
+    template <class Body> FP_HD void one(Body&& body) const {
+        FP_ONE_THREAD body();
+        FP_SYNC();
+    }
+};
+}  // namespace fpf
 
 namespace fpf {
 // control words of a replica's scratch (integers, then reals)
@@ -188,10 +203,12 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     FP_SYNC();
     FP_BLOCK_ITEMS(c, SUM_CHUNKS) friction_candidates(P, W.pairs, chunk_start(np_, c), chunk_start(np_, c + 1), S.k + W.chunk[c]);
     FP_SYNC();
+    FP_ONE_THREAD pair_summary_combine(W.parts, W.pi, W.pj, R.vir, R.info);
+    const BlockPhases ph;
+    const bool fits = friction_setup(P, S, W.chunk[SUM_CHUNKS], W.pairs, W.pi, W.pj, W.p, shear, Lz, ph);
     FP_ONE_THREAD {
-        pair_summary_combine(W.parts, W.pi, W.pj, R.vir, R.info);
-        if (!friction_setup(P, S, W.chunk[SUM_CHUNKS], W.pairs, W.pi, W.pj, W.p, shear, Lz)) W.ictl[C_BAD] = BAD_CAPACITY;
-        W.ictl[C_CONTACTS] = S.C;
+        if (!fits) W.ictl[C_BAD] = BAD_CAPACITY;
+        W.ictl[C_CONTACTS] = fits ? S.n[F_C] : 0;
         W.ictl[C_HELD] = W.ictl[C_PASSES] = 0;
     }
     FP_SYNC();
@@ -205,12 +222,12 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
             joint_velocity_item(n, P.N, W.p, it ? R.Xn : R.X, W.a, W.b, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a1, W.b1);
             FP_BLOCK_ITEMS(e, 3 * M) R.ff[e] = 0.0, W.tf[e] = 0.0;
             FP_SYNC();
+            friction_rhs(S, W.a1, W.b1, ph);
+            const bool solved = coulomb_passes(P, S, ph);
+            if (solved) friction_loads(S, R.ff, W.tf, ph);
             FP_ONE_THREAD {
-                friction_rhs(S, W.a1, W.b1);
-                int passes = 0, held = 0;
-                if (!coulomb_passes(P, S, &passes, &held)) W.ictl[C_BAD] = BAD_CAPACITY;
-                friction_loads(S, R.ff, W.tf);
-                W.ictl[C_PASSES] = passes, W.ictl[C_HELD] = held;
+                if (!solved) W.ictl[C_BAD] = BAD_CAPACITY;
+                W.ictl[C_PASSES] = S.n[F_PASSES], W.ictl[C_HELD] = S.n[F_HELD];
             }
             FP_SYNC();
             if (W.ictl[C_BAD] == BAD_CAPACITY) return false;

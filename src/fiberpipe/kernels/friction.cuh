@@ -1,18 +1,21 @@
-// Static friction of the linked-fiber model (engine/friction.py) over raw scratch, run by one thread of a replica:
-// shared by the CPU engine (host_flexible.cpp) and the device step (flexible_step.cu), so both make the same
-// contact, Coulomb and group decisions with the same sums.
+// Static friction of the linked-fiber model (engine/friction.py) over raw scratch, in phases split over a replica's
+// threads (Phases: the CPU engine's SerialPhases, the device block's BlockPhases): shared by the CPU engine
+// (host_flexible.cpp) and the device step (flexible_step.cu), so both make the same contact, Coulomb and group
+// decisions with the same sums, however many threads share the work.
 //
-//   friction_setup   of the candidates (friction_candidates: pairs with h < h_fric), the joint rule (drop_joint_duplicates, JOINT_TIE), the
-//                    contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity) and the
-//                    2 x 2 blocks of E^T B E in FrictionSystem's np.add.at order
-//   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity)
-//   coulomb_passes   static_friction: every connected group of active contacts solved densely (LU with partial
-//                    pivoting; minimum-norm least squares when singular), the largest violator of each group broken,
-//                    until none violates
-//   friction_loads   contact_loads in np.bincount's order
+//   friction_setup   of the candidates (friction_candidates: pairs with h < h_fric), the joint rule (drop_joint_duplicates,
+//                    JOINT_TIE; per candidate), the kept contacts and their incidences per segment (one thread, O(C)),
+//                    the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
+//                    contact) and the 2 x 2 blocks of E^T B E (per incidence: its row of blocks)
+//   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
+//   coulomb_passes   static_friction: the connected groups of the active contacts (one thread, union-find, O(C)),
+//                    each group solved densely (per group: LU with partial pivoting; minimum-norm least squares when
+//                    singular) and its largest violator found; the violators broken (one thread); again, solving
+//                    only the groups that had a break, until none violates
+//   friction_loads   contact_loads in np.bincount's order (per segment)
 //
-// The scratch has fixed capacities (contacts, blocks, dense entries of one group's matrix); a call that would
-// exceed one returns false, and the caller grows the scratch and repeats (never a silently wrong load).
+// The scratch has fixed capacities (contacts, blocks, the dense entries of the groups solved in one pass); a call
+// that would exceed one returns false, and the caller grows the scratch and repeats (never a silently wrong load).
 #pragma once
 
 namespace fpf {
@@ -26,16 +29,35 @@ FP_HD fp::M3 skew(const V& v) {  // friction.skew
     return m;
 }
 
+// Control words of a FrictionWork, shared by the threads of a block (each thread holds its own copy of the struct)
+enum FrictionCount { F_C = 0, F_B, F_G, F_SEGS, F_ANY, F_BAD, F_PASSES, F_HELD, F_CONTROL };
+
 struct FrictionWork {
-    long long contact_cap, block_cap, dense_cap;  // capacities
-    long long C, B;                               // contacts, blocks of the current evaluation
-    // per contact (contact_cap): pair record, segments, state, group order
-    long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *gstart, *bstart;
+    long long contact_cap, block_cap, dense_cap;  // capacities (dense: the entries of all groups solved in one pass)
+    long long* n;                                 // F_CONTROL counts: contacts, blocks, groups, segments, flags
+    // per contact (contact_cap): pair record, segments, state; the groups of a pass (group_of, gpos: position in
+    // its group; order: the active contacts group by group; gstart, gsize, gdense, gworst per group; dirty: the
+    // contact's group had a break in the last pass, so it is solved again)
+    long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *gstart, *gsize, *gdense, *gworst, *dirty;
     R8 *Ga, *Gb, *E, *fn, *image, *F, *mag, *rhs, *y, *y0, *x;  // y, y0, x: 2 contact_cap
-    long long *bc1, *bc2, *border;                               // per block (block_cap)
+    long long *bc1, *bc2;                                        // per block (block_cap)
     R8* bv;                                                      // 4 per block
-    long long *parent, *worst, *seg_start, *seg_fill, *inc;      // per segment (M + 1), inc: 2 contact_cap
-    R8 *A, *K0, *V;                                              // dense_cap each: one group's matrix and copies
+    // per segment (M; only the contacts' segments are set): union-find parent, group of a root, incidences (deg,
+    // their start istart in inc, their blocks' start bseg); per incidence (2 contact_cap: a sides, then b sides):
+    // its place xloc among its segment's, inc the incidences segment by segment; segs: the contacts' segments
+    long long *parent, *gid, *deg, *istart, *bseg, *xloc, *inc, *segs;
+    R8 *A, *K0, *V;  // dense_cap each: the groups' matrices and copies
+};
+
+// The phases of a solve over a replica's threads: over(n, body) runs body(i) for i < n, split over the threads, then
+// waits for all; one(body) runs body on one thread, then waits. The CPU engine runs them in sequence (SerialPhases),
+// the device step over a block (flexible_step.cu BlockPhases); every phase writes disjoint items, so the bits do not
+// depend on the split.
+struct SerialPhases {
+    template <class Body> FP_HD void over(long long n, Body&& body) const {
+        for (long long i = 0; i < n; ++i) body(i);
+    }
+    template <class Body> FP_HD void one(Body&& body) const { body(); }
 };
 
 // carve (or, with null bases, only measure) the scratch of S's contact and block capacities for M segments from rb /
@@ -45,12 +67,14 @@ FP_HD void carve_friction(FrictionWork& S, long long M, R8* rb, long long* ib, l
     auto R_ = [&](long long n) { R8* q = rb ? rb + r : nullptr; r += n; return q; };
     auto I_ = [&](long long n) { long long* q = ib ? ib + i : nullptr; i += n; return q; };
     const long long C = S.contact_cap;
+    S.n = I_(F_CONTROL);
     S.k = I_(C), S.a = I_(C), S.b = I_(C), S.active = I_(C), S.label = I_(C), S.order = I_(C), S.group_of = I_(C);
-    S.gpos = I_(2 * C), S.gstart = I_(C + 1), S.bstart = I_(C + 1);
+    S.gpos = I_(C), S.gstart = I_(C + 1), S.gsize = I_(C), S.gdense = I_(C), S.gworst = I_(C), S.dirty = I_(C);
     S.Ga = R_(3 * C), S.Gb = R_(3 * C), S.E = R_(6 * C), S.fn = R_(C), S.image = R_(C), S.F = R_(3 * C), S.mag = R_(C);
     S.rhs = R_(2 * C), S.y = R_(2 * C), S.y0 = R_(2 * C), S.x = R_(2 * C);
-    S.bc1 = I_(S.block_cap), S.bc2 = I_(S.block_cap), S.border = I_(S.block_cap), S.bv = R_(4 * S.block_cap);
-    S.parent = I_(M), S.worst = I_(M), S.seg_start = I_(M + 1), S.seg_fill = I_(M), S.inc = I_(2 * C);
+    S.bc1 = I_(S.block_cap), S.bc2 = I_(S.block_cap), S.bv = R_(4 * S.block_cap);
+    S.parent = I_(M), S.gid = I_(M), S.deg = I_(M), S.istart = I_(M), S.bseg = I_(M);
+    S.xloc = I_(2 * C), S.inc = I_(2 * C), S.segs = I_(2 * C);
     sizes[0] = r, sizes[1] = i;
 }
 
@@ -152,15 +176,16 @@ FP_HD long long find_root(long long* parent, long long x) {
     return x;
 }
 
-// Group labels (a representative segment) of the active contacts: connected components of the segment graph.
-FP_HD void label_groups(FrictionWork& S) {
-    for (long long c = 0; c < S.C; ++c) S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c];
-    for (long long c = 0; c < S.C; ++c)
+// Group labels (the smallest segment of the group) of the C active contacts: connected components of the segment
+// graph by union-find.
+FP_HD void label_groups(FrictionWork& S, long long C) {
+    for (long long c = 0; c < C; ++c) S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c];
+    for (long long c = 0; c < C; ++c)
         if (S.active[c]) {
             const long long ra = find_root(S.parent, S.a[c]), rb = find_root(S.parent, S.b[c]);
             if (ra != rb) S.parent[ra > rb ? ra : rb] = ra < rb ? ra : rb;
         }
-    for (long long c = 0; c < S.C; ++c) S.label[c] = S.active[c] ? find_root(S.parent, S.a[c]) : -1;
+    for (long long c = 0; c < C; ++c) S.label[c] = S.active[c] ? find_root(S.parent, S.a[c]) : -1;
 }
 
 // the index of the listed pair (i, j), i < j, in the (i, j)-sorted pairs [lo, hi) of cand (pair indices), or -1
@@ -187,17 +212,26 @@ FP_HD long long friction_candidates(const Params& P, const R8* rec, long long lo
     return n;
 }
 
+// the segment of incidence e of C contacts (a sides, then b sides: the order of concatenate([a, b]))
+FP_HD long long incidence_segment(const FrictionWork& S, long long C, long long e) { return e < C ? S.a[e] : S.b[e - C]; }
+
 // The contacts of an evaluation from the C0 candidates in S.k (friction_candidates of the listed pairs: records rec,
 // segments pi < pj sorted by (i, j)): the joint rule, their geometry and the blocks of E^T B E. p: the axes; shear,
 // Lz: the LE image velocity. False if the blocks exceed their capacity (the contacts fit: contact_cap >= pairs).
+//
+// The blocks of E^T B E are every ordered pair of incidences on one segment (the 2 x 2 B_cd of contacts c, d
+// sharing it), stored segment by segment, the incidences of a segment in the order of concatenate([a, b]); an entry
+// of a group's matrix is one block (c != d share one segment) or the sum of two (the diagonal: segments a and b),
+// so its value does not depend on the order in which the blocks are added (FrictionSystem's np.add.at order).
+template <class Phases>
 FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const R8* rec, const long long* pi, const long long* pj,
-                          const R8* p, R8 shear, R8 Lz) {
-    const long long M = P.M, N = P.N;
-    S.C = S.B = 0;
+                          const R8* p, R8 shear, R8 Lz, const Phases& ph) {
+    const long long N = P.N;
+    long long* const n = S.n;
     // drop_joint_duplicates: a segment ``own`` touching both x and x + 1 of one fiber keeps the upper contact when
     // the gaps tie within JOINT_TIE, else the closer (every such couple decided on its own, in any order)
-    for (long long c = 0; c < C0; ++c) S.active[c] = 1;
-    for (long long c1 = 0; c1 < C0; ++c1)
+    ph.over(C0, [&](long long c) { S.active[c] = 1; });
+    ph.over(C0, [&](long long c1) {
         for (int side = 0; side < 2; ++side) {
             const long long own = side ? pj[S.k[c1]] : pi[S.k[c1]], other = side ? pi[S.k[c1]] : pj[S.k[c1]], next = other + 1;
             if (next / N != other / N || next == own) continue;
@@ -206,188 +240,200 @@ FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const 
             const R8 h1 = rec[PAIR_STRIDE * S.k[c1] + PAIR_H], h2 = rec[PAIR_STRIDE * S.k[c2] + PAIR_H];
             S.active[h2 > h1 + JOINT_TIE ? c2 : c1] = 0;
         }
-    long long C = 0;
-    for (long long c = 0; c < C0; ++c)
-        if (S.active[c]) S.k[C++] = S.k[c];
-    S.C = C;
-    for (long long c = 0; c < C; ++c) {
+    });
+    // the kept contacts, their incidences segment by segment (segments in the order they first occur) and the
+    // place of every segment's blocks
+    ph.one([&] {
+        long long C = 0;
+        for (long long c = 0; c < C0; ++c)
+            if (S.active[c]) S.k[C] = S.k[c], S.a[C] = pi[S.k[c]], S.b[C] = pj[S.k[c]], ++C;
+        for (long long c = 0; c < C; ++c) S.deg[S.a[c]] = S.deg[S.b[c]] = 0, S.istart[S.a[c]] = S.istart[S.b[c]] = -1;
+        for (long long e = 0; e < 2 * C; ++e) S.xloc[e] = S.deg[incidence_segment(S, C, e)]++;
+        long long filled = 0, blocks = 0, segs = 0;
+        for (long long e = 0; e < 2 * C; ++e) {
+            const long long s = incidence_segment(S, C, e);
+            if (S.istart[s] < 0) S.istart[s] = filled, filled += S.deg[s], S.bseg[s] = blocks, blocks += S.deg[s] * S.deg[s], S.segs[segs++] = s;
+            S.inc[S.istart[s] + S.xloc[e]] = e;
+        }
+        n[F_C] = C, n[F_B] = blocks, n[F_SEGS] = segs, n[F_BAD] = blocks > S.block_cap;
+    });
+    if (n[F_BAD]) return false;
+    const long long C = n[F_C];
+    ph.over(C, [&](long long c) {
         const R8* o = rec + PAIR_STRIDE * S.k[c];
-        S.a[c] = pi[S.k[c]];
-        S.b[c] = pj[S.k[c]];
-        const V n = ld(o + PAIR_N, 0), pa = ld(p, S.a[c]), pb = ld(p, S.b[c]);
+        const V nv = ld(o + PAIR_N, 0), pa = ld(p, S.a[c]), pb = ld(p, S.b[c]);
         const R8 half_g = 0.5 * o[PAIR_G];
-        st(S.Ga, c, fp::add(fp::scale(o[PAIR_U], pa), fp::scale(half_g, n)));  // Eqs. 2.117-2.118
-        st(S.Gb, c, fp::sub(fp::scale(o[PAIR_T], pb), fp::scale(half_g, n)));
+        st(S.Ga, c, fp::add(fp::scale(o[PAIR_U], pa), fp::scale(half_g, nv)));  // Eqs. 2.117-2.118
+        st(S.Gb, c, fp::sub(fp::scale(o[PAIR_T], pb), fp::scale(half_g, nv)));
         S.fn[c] = fp::normal_force_eq44(o[PAIR_H], P.f_rep, P.a_rep, P.f_att, P.a_att, P.h_min);
         S.image[c] = o[PAIR_CZ] * shear * Lz;  // the partner's image moves with its LE box (D6)
         // tangent_basis (D10): the coordinate axis least aligned with n, made normal to n
-        const R8 an[3] = {fabs(n.x), fabs(n.y), fabs(n.z)};
+        const R8 an[3] = {fabs(nv.x), fabs(nv.y), fabs(nv.z)};
         const int ax = (an[1] < an[0]) ? ((an[2] < an[1]) ? 2 : 1) : ((an[2] < an[0]) ? 2 : 0);
-        const R8 nk = comp(n, ax);
-        V e1 = fp::v3<R8>((ax == 0 ? 1.0 : 0.0) - nk * n.x, (ax == 1 ? 1.0 : 0.0) - nk * n.y, (ax == 2 ? 1.0 : 0.0) - nk * n.z);
+        const R8 nk = comp(nv, ax);
+        V e1 = fp::v3<R8>((ax == 0 ? 1.0 : 0.0) - nk * nv.x, (ax == 1 ? 1.0 : 0.0) - nk * nv.y, (ax == 2 ? 1.0 : 0.0) - nk * nv.z);
         const R8 en = fp::norm3(e1);
         e1 = fp::v3<R8>(e1.x / en, e1.y / en, e1.z / en);
-        const V e2 = fp::cross(n, e1);
+        const V e2 = fp::cross(nv, e1);
         R8* E = S.E + 6 * c;
         E[0] = e1.x, E[1] = e2.x, E[2] = e1.y, E[3] = e2.y, E[4] = e1.z, E[5] = e2.z;
-    }
-    // the blocks of E^T B E: every ordered pair of incidences on one segment, segments ascending, incidences in the
-    // order of concatenate([a, b]) (np.add.at in FrictionSystem's order)
-    for (long long n = 0; n <= M; ++n) S.seg_start[n] = 0;
-    for (long long e = 0; e < 2 * C; ++e) ++S.seg_start[(e < C ? S.a[e] : S.b[e - C]) + 1];
-    for (long long n = 0; n < M; ++n) S.seg_start[n + 1] += S.seg_start[n], S.seg_fill[n] = S.seg_start[n];
-    for (long long e = 0; e < 2 * C; ++e) S.inc[S.seg_fill[e < C ? S.a[e] : S.b[e - C]]++] = e;
-    for (long long s = 0; s < M; ++s) {
-        if (S.seg_start[s + 1] == S.seg_start[s]) continue;
+    });
+    // the row of blocks of incidence e1: (e1, e2) for every incidence e2 of its segment
+    ph.over(2 * C, [&](long long e1) {
+        const long long s = incidence_segment(S, C, e1), d = S.deg[s], c1 = e1 % C;
         const V ps = ld(p, s);
         const fp::M3 Ai = fp::ti_matrix(P.tm_perp, P.tm_par - P.tm_perp, ps), Ci = fp::ti_matrix(P.rm_perp, P.rm_par - P.rm_perp, ps);
-        for (long long x = S.seg_start[s]; x < S.seg_start[s + 1]; ++x)
-            for (long long y = S.seg_start[s]; y < S.seg_start[s + 1]; ++y) {
-                const long long e1 = S.inc[x], e2 = S.inc[y];
-                const long long c1 = e1 % C, c2 = e2 % C;
-                const R8 sg = (e1 < C ? 1.0 : -1.0) * (e2 < C ? 1.0 : -1.0);
-                fp::M3 G1 = skew(e1 < C ? ld(S.Ga, c1) : ld(S.Gb, c1));
-                for (int k = 0; k < 9; ++k) G1.a[k] = P.c1 * G1.a[k];
-                const fp::M3 G2 = skew(e2 < C ? ld(S.Ga, c2) : ld(S.Gb, c2));
-                const fp::M3 T = fp::m_mul(fp::m_mul(G1, Ci), G2);
-                fp::M3 K;
-                for (int k = 0; k < 9; ++k) K.a[k] = (Ai.a[k] - T.a[k]) * sg;
-                const R8 *E1 = S.E + 6 * c1, *E2 = S.E + 6 * c2;
-                if (S.B >= S.block_cap) return false;
-                R8* v = S.bv + 4 * S.B;
-                for (int i = 0; i < 2; ++i)
-                    for (int j = 0; j < 2; ++j) {
-                        v[2 * i + j] = 0.0;
-                        for (int k = 0; k < 3; ++k)
-                            for (int l = 0; l < 3; ++l) v[2 * i + j] += E1[2 * k + i] * K.a[3 * k + l] * E2[2 * l + j];
-                    }
-                S.bc1[S.B] = c1, S.bc2[S.B] = c2;
-                ++S.B;
-            }
-    }
+        for (long long y = 0; y < d; ++y) {
+            const long long e2 = S.inc[S.istart[s] + y], c2 = e2 % C;
+            const R8 sg = (e1 < C ? 1.0 : -1.0) * (e2 < C ? 1.0 : -1.0);
+            fp::M3 G1 = skew(e1 < C ? ld(S.Ga, c1) : ld(S.Gb, c1));
+            for (int k = 0; k < 9; ++k) G1.a[k] = P.c1 * G1.a[k];
+            const fp::M3 G2 = skew(e2 < C ? ld(S.Ga, c2) : ld(S.Gb, c2));
+            const fp::M3 T = fp::m_mul(fp::m_mul(G1, Ci), G2);
+            fp::M3 K;
+            for (int k = 0; k < 9; ++k) K.a[k] = (Ai.a[k] - T.a[k]) * sg;
+            const R8 *E1 = S.E + 6 * c1, *E2 = S.E + 6 * c2;
+            const long long blk = S.bseg[s] + S.xloc[e1] * d + y;
+            R8* v = S.bv + 4 * blk;
+            for (int i = 0; i < 2; ++i)
+                for (int j = 0; j < 2; ++j) {
+                    v[2 * i + j] = 0.0;
+                    for (int k = 0; k < 3; ++k)
+                        for (int l = 0; l < 3; ++l) v[2 * i + j] += E1[2 * k + i] * K.a[3 * k + l] * E2[2 * l + j];
+                }
+            S.bc1[blk] = c1, S.bc2[blk] = c2;
+        }
+    });
     return true;
 }
 
 // FrictionSystem.rhs of every contact from the segment velocities u, omega (FlexibleModel.contact_velocity)
-FP_HD void friction_rhs(FrictionWork& S, const R8* u, const R8* w) {
-    for (long long c = 0; c < S.C; ++c) {
+template <class Phases> FP_HD void friction_rhs(FrictionWork& S, const R8* u, const R8* w, const Phases& ph) {
+    ph.over(S.n[F_C], [&](long long c) {
         const V Ga = ld(S.Ga, c), Gb = ld(S.Gb, c);
         V ub = ld(u, S.b[c]);
         ub.x -= S.image[c];
         const V du = fp::sub(fp::sub(fp::add(ld(u, S.a[c]), fp::cross(ld(w, S.a[c]), Ga)), ub), fp::cross(ld(w, S.b[c]), Gb));
         const R8* E = S.E + 6 * c;
         for (int i = 0; i < 2; ++i) S.rhs[2 * c + i] = -((E[i] * du.x + E[2 + i] * du.y) + E[4 + i] * du.z);
-    }
+    });
 }
 
-// FrictionSystem.solve for the active contacts, group by group: each connected group's part of E^T B E is an
-// independent block, assembled from its blocks in their order (the entries get NumPy's sums) and solved densely.
-FP_HD bool solve_active(const Params& P, FrictionWork& S) {
-    const long long C = S.C, M = P.M;
-    label_groups(S);
-    for (long long e = 0; e < 3 * C; ++e) S.F[e] = 0.0;
-    // the active contacts by group (label ascending), ascending within a group: a counting sort over the labels
-    for (long long n = 0; n <= M; ++n) S.seg_start[n] = 0;
+// The groups of a pass (one thread): connected groups of the active contacts, numbered in the order of their first
+// contact, each listed in ascending contact order (its matrix's row order, as FrictionSystem's), and the dense
+// storage of the groups solved in this pass (those with a dirty contact). False if that exceeds dense_cap.
+FP_HD bool group_contacts(FrictionWork& S, long long C) {
+    label_groups(S, C);
+    long long G = 0, dense = 0;
     for (long long c = 0; c < C; ++c)
-        if (S.active[c]) ++S.seg_start[S.label[c] + 1];
-    for (long long n = 0; n < M; ++n) S.seg_start[n + 1] += S.seg_start[n], S.seg_fill[n] = S.seg_start[n];
+        if (S.active[c]) S.gid[S.label[c]] = -1;
     for (long long c = 0; c < C; ++c)
-        if (S.active[c]) S.order[S.seg_fill[S.label[c]]++] = c;
-    const long long active = S.seg_start[M];
-    long long G = 0;
-    for (long long m = 0; m < active; ++m) {
-        if (m == 0 || S.label[S.order[m]] != S.label[S.order[m - 1]]) S.gstart[G++] = m;
-        S.group_of[S.order[m]] = G - 1;
-        S.gpos[S.order[m]] = m - S.gstart[G - 1];
-    }
-    S.gstart[G] = active;
-    // the blocks of each group, in block order (a counting sort over the groups)
-    for (long long g = 0; g <= G; ++g) S.bstart[g] = 0;
-    for (long long k = 0; k < S.B; ++k)
-        if (S.active[S.bc1[k]] && S.active[S.bc2[k]]) ++S.bstart[S.group_of[S.bc1[k]] + 1];
-    for (long long g = 0; g < G; ++g) S.bstart[g + 1] += S.bstart[g];
-    for (long long g = 0; g < G; ++g) S.gpos[C + g] = S.bstart[g];  // fill cursors (gpos has room: 2 contact_cap)
-    for (long long k = 0; k < S.B; ++k)
-        if (S.active[S.bc1[k]] && S.active[S.bc2[k]]) S.border[S.gpos[C + S.group_of[S.bc1[k]]]++] = k;
-    for (long long g = 0; g < G; ++g) {
-        const int n = (int)(2 * (S.gstart[g + 1] - S.gstart[g]));
-        if ((long long)n * n > S.dense_cap) return false;
-        for (long long e = 0; e < (long long)n * n; ++e) S.A[e] = 0.0;
-        for (long long m = S.bstart[g]; m < S.bstart[g + 1]; ++m) {  // c1 and c2 share a segment: one group
-            const long long k = S.border[m], r0 = 2 * S.gpos[S.bc1[k]], c0 = 2 * S.gpos[S.bc2[k]];
-            for (int i = 0; i < 2; ++i)
-                for (int j = 0; j < 2; ++j) S.A[(r0 + i) * n + c0 + j] += S.bv[4 * k + 2 * i + j];
+        if (S.active[c]) {
+            long long& g = S.gid[S.label[c]];
+            if (g < 0) g = G, S.gsize[G++] = 0;
+            S.group_of[c] = g, S.gpos[c] = S.gsize[g]++;
         }
-        for (int r = 0; r < n; ++r) S.y[r] = S.rhs[2 * S.order[S.gstart[g] + r / 2] + r % 2];
-        for (long long e = 0; e < (long long)n * n; ++e) S.K0[e] = S.A[e];
-        for (int r = 0; r < n; ++r) S.y0[r] = S.y[r];
-        if (!lu_solve(S.A, S.y, n)) {  // redundant constraints: the minimum-norm friction (as numpy.linalg.lstsq)
-            for (int r = 0; r < n; ++r) S.y[r] = S.y0[r];
-            for (long long e = 0; e < (long long)n * n; ++e) S.A[e] = S.K0[e];
-            min_norm_solve(S.A, S.V, S.x, S.y, n);
-        }
-        for (int m = 0; m < n / 2; ++m) {
-            const long long c = S.order[S.gstart[g] + m];
-            const R8* E = S.E + 6 * c;  // rows k, columns (e1, e2)
-            for (int i = 0; i < 3; ++i) S.F[3 * c + i] = E[2 * i] * S.y[2 * m] + E[2 * i + 1] * S.y[2 * m + 1];
-        }
-    }
-    return true;
+    S.gstart[0] = 0;
+    for (long long g = 0; g < G; ++g) S.gstart[g + 1] = S.gstart[g] + S.gsize[g];
+    for (long long c = 0; c < C; ++c)
+        if (S.active[c]) S.order[S.gstart[S.group_of[c]] + S.gpos[c]] = c;
+    for (long long g = 0; g < G; ++g)
+        if (S.dirty[S.order[S.gstart[g]]]) S.gdense[g] = dense, dense += 4 * S.gsize[g] * S.gsize[g];
+    S.n[F_G] = G;
+    return dense <= S.dense_cap;
 }
 
-// static_friction: solve, then break the largest violator of each group, until none violates; the broken contacts'
-// forces zeroed. passes and held get the counts; false if a group does not fit the dense scratch.
-FP_HD bool coulomb_passes(const Params& P, FrictionWork& S, int* passes, int* held) {
-    const long long C = S.C;
-    for (long long c = 0; c < C; ++c) S.active[c] = 1;
-    *passes = 0;
-    while (true) {
-        if (!solve_active(P, S)) return false;
-        ++*passes;
-        bool any = false;
-        for (long long c = 0; c < C; ++c) {
-            S.mag[c] = fp::norm3(ld(S.F, c));
-            any |= S.active[c] && S.mag[c] > P.mu * fabs(S.fn[c]);
-        }
-        if (!any) break;
-        label_groups(S);
-        for (long long c = 0; c < C; ++c)
-            if (S.active[c]) S.worst[S.label[c]] = -1;
-        for (long long c = 0; c < C; ++c)
-            if (S.active[c] && S.mag[c] > P.mu * fabs(S.fn[c])) {
-                long long& wc = S.worst[S.label[c]];
-                if (wc < 0 || S.mag[c] > S.mag[wc]) wc = c;
+// FrictionSystem.solve of group g: its matrix assembled from the blocks of its contacts' rows, solved densely (LU
+// with partial pivoting; the minimum-norm least squares as numpy.linalg.lstsq when singular), the forces written;
+// then Coulomb's test: gworst[g] gets the first contact of largest |F| among those with |F| > mu |F_N|, or -1.
+FP_HD void solve_group(const Params& P, FrictionWork& S, long long C, long long g) {
+    const long long first = S.gstart[g], m = S.gsize[g];
+    const int n = (int)(2 * m);
+    R8 *A = S.A + S.gdense[g], *K0 = S.K0 + S.gdense[g], *V = S.V + S.gdense[g];
+    R8 *y = S.y + 2 * first, *y0 = S.y0 + 2 * first, *x = S.x + 2 * first;
+    for (long long e = 0; e < (long long)n * n; ++e) A[e] = 0.0;
+    for (long long q = 0; q < m; ++q)
+        for (int side = 0; side < 2; ++side) {  // the blocks (c, d) of the row of c's incidence on segment a, then b
+            const long long c = S.order[first + q], e = side ? C + c : c, s = incidence_segment(S, C, e), d = S.deg[s];
+            const long long r0 = 2 * q;
+            for (long long blk = S.bseg[s] + S.xloc[e] * d; blk < S.bseg[s] + (S.xloc[e] + 1) * d; ++blk) {
+                if (!S.active[S.bc2[blk]]) continue;  // active and sharing s with c: in c's group
+                const long long c0 = 2 * S.gpos[S.bc2[blk]];
+                for (int i = 0; i < 2; ++i)
+                    for (int j = 0; j < 2; ++j) A[(r0 + i) * n + c0 + j] += S.bv[4 * blk + 2 * i + j];
             }
-        for (long long c = 0; c < C; ++c)
-            if (S.active[c] && S.worst[S.label[c]] == c) S.active[c] = 0;
+        }
+    for (int r = 0; r < n; ++r) y[r] = S.rhs[2 * S.order[first + r / 2] + r % 2];
+    for (long long e = 0; e < (long long)n * n; ++e) K0[e] = A[e];
+    for (int r = 0; r < n; ++r) y0[r] = y[r];
+    if (!lu_solve(A, y, n)) {  // redundant constraints: the minimum-norm friction (as numpy.linalg.lstsq)
+        for (int r = 0; r < n; ++r) y[r] = y0[r];
+        for (long long e = 0; e < (long long)n * n; ++e) A[e] = K0[e];
+        min_norm_solve(A, V, x, y, n);
     }
-    *held = 0;
-    for (long long c = 0; c < C; ++c) {
-        if (!S.active[c]) S.F[3 * c] = S.F[3 * c + 1] = S.F[3 * c + 2] = 0.0;
-        *held += (int)S.active[c];
+    long long worst = -1;
+    for (long long q = 0; q < m; ++q) {
+        const long long c = S.order[first + q];
+        const R8* E = S.E + 6 * c;  // rows k, columns (e1, e2)
+        for (int i = 0; i < 3; ++i) S.F[3 * c + i] = E[2 * i] * y[2 * q] + E[2 * i + 1] * y[2 * q + 1];
+        S.mag[c] = fp::norm3(ld(S.F, c));
+        if (S.mag[c] > P.mu * fabs(S.fn[c]) && (worst < 0 || S.mag[c] > S.mag[worst])) worst = c;
     }
+    S.gworst[g] = worst;
+}
+
+// static_friction: solve every group, break the largest violator of each group, solve again the groups that had a
+// break (the others' systems, hence their forces, are unchanged), until none violates; the broken contacts' forces
+// are zero. S.n gets the passes and the held contacts; false if the groups do not fit the dense scratch.
+template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork& S, const Phases& ph) {
+    long long* const n = S.n;
+    const long long C = n[F_C];
+    ph.over(C, [&](long long c) { S.active[c] = 1, S.dirty[c] = 1; });
+    ph.one([&] { n[F_PASSES] = 0; });
+    while (true) {
+        ph.one([&] { n[F_BAD] = !group_contacts(S, C); });
+        if (n[F_BAD]) return false;
+        ph.over(n[F_G], [&](long long g) {
+            if (S.dirty[S.order[S.gstart[g]]]) solve_group(P, S, C, g);
+            else S.gworst[g] = -1;  // unchanged since its last solve, which had no violator
+        });
+        ph.one([&] {
+            ++n[F_PASSES];
+            n[F_ANY] = 0;
+            for (long long g = 0; g < n[F_G]; ++g) {
+                const long long w = S.gworst[g];
+                for (long long q = S.gstart[g]; q < S.gstart[g + 1]; ++q) S.dirty[S.order[q]] = w >= 0;
+                if (w >= 0) S.active[w] = 0, S.F[3 * w] = S.F[3 * w + 1] = S.F[3 * w + 2] = 0.0, n[F_ANY] = 1;
+            }
+        });
+        if (!n[F_ANY]) break;
+    }
+    ph.one([&] {
+        n[F_HELD] = 0;
+        for (long long c = 0; c < C; ++c) n[F_HELD] += S.active[c];
+    });
     return true;
 }
 
-// contact_loads in np.bincount's order (every contact's a side, then every b side): force ff, torque tf (M, 3),
-// zeroed by the caller
-FP_HD void friction_loads(const FrictionWork& S, R8* ff, R8* tf) {
-    for (long long c = 0; c < S.C; ++c) {
-        const V Fc = ld(S.F, c);
-        st(ff, S.a[c], fp::add(ld(ff, S.a[c]), Fc));
-        st(tf, S.a[c], fp::add(ld(tf, S.a[c]), fp::cross(ld(S.Ga, c), Fc)));
-    }
-    for (long long c = 0; c < S.C; ++c) {
-        const V Fc = fp::neg(ld(S.F, c));
-        st(ff, S.b[c], fp::add(ld(ff, S.b[c]), Fc));
-        st(tf, S.b[c], fp::add(ld(tf, S.b[c]), fp::cross(ld(S.Gb, c), Fc)));
-    }
+// contact_loads in np.bincount's order (every contact's a side, then every b side), segment by segment: force ff,
+// torque tf (M, 3), zeroed by the caller
+template <class Phases> FP_HD void friction_loads(const FrictionWork& S, R8* ff, R8* tf, const Phases& ph) {
+    const long long C = S.n[F_C];
+    ph.over(S.n[F_SEGS], [&](long long i) {
+        const long long s = S.segs[i];
+        for (long long q = S.istart[s]; q < S.istart[s] + S.deg[s]; ++q) {
+            const long long e = S.inc[q], c = e % C;
+            const V Fc = e < C ? ld(S.F, c) : fp::neg(ld(S.F, c));
+            st(ff, s, fp::add(ld(ff, s), Fc));
+            st(tf, s, fp::add(ld(tf, s), fp::cross(e < C ? ld(S.Ga, c) : ld(S.Gb, c), Fc)));
+        }
+    });
 }
 
 // + stress.pair_virial of the friction forces, summed on its own first
 FP_HD void friction_virial(const FrictionWork& S, const R8* rec, R8* vir) {
     R8 fv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (long long c = 0; c < S.C; ++c) {
+    for (long long c = 0; c < S.n[F_C]; ++c) {
         const R8* o = rec + PAIR_STRIDE * S.k[c];
         for (int x = 0; x < 3; ++x)
             for (int y = 0; y < 3; ++y) fv[3 * x + y] += o[PAIR_S + x] * S.F[3 * c + y];

@@ -200,10 +200,13 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
     // static friction on the candidates with h < h_fric, after the joint rule (friction.cuh)
     FrictionWork& S = W.fr;
     size_friction(W, M, std::max(np_, 1LL), 16 * std::max(np_, 1LL), 4096);
-    const long long C0 = friction_candidates(P, rec, 0, np_, S.k);
-    while (!friction_setup(P, S, C0, rec, W.pi.data(), W.pj.data(), W.p.data(), shear, Lz))
-        size_friction(W, M, S.contact_cap, 2 * S.block_cap, S.dense_cap);
-    const long long C = S.C;
+    const SerialPhases serial;
+    while (true) {  // the candidates anew on every try: a setup that ran out of blocks has compacted them
+        const long long C0 = friction_candidates(P, rec, 0, np_, S.k);
+        if (friction_setup(P, S, C0, rec, W.pi.data(), W.pj.data(), W.p.data(), shear, Lz, serial)) break;
+        size_friction(W, M, S.contact_cap, std::max(2 * S.block_cap, S.n[F_B]), S.dense_cap);
+    }
+    const long long C = S.n[F_C];
     std::vector<long long> touched;  // the fibers of the contacts' segments
     if (C) {
         std::vector<char> mark(F, 0);
@@ -221,11 +224,12 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
                 k_joint_velocity(N, N, W.p.data() + s0, Xcur + x0, W.a.data() + s0, W.b.data() + s0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp,
                                  P.rm_diff, W.a1.data() + s0, W.b1.data() + s0);
             }
-            friction_rhs(S, W.a1.data(), W.b1.data());
-            while (!coulomb_passes(P, S, &passes, &held)) size_friction(W, M, S.contact_cap, S.block_cap, 4 * S.dense_cap);
+            friction_rhs(S, W.a1.data(), W.b1.data(), serial);
+            while (!coulomb_passes(P, S, serial)) size_friction(W, M, S.contact_cap, S.block_cap, 4 * S.dense_cap);
+            passes = (int)S.n[F_PASSES], held = (int)S.n[F_HELD];
             std::memset(R.ff, 0, sizeof(R8) * 3 * M);
             std::fill(W.tf.begin(), W.tf.end(), 0.0);
-            friction_loads(S, R.ff, W.tf.data());
+            friction_loads(S, R.ff, W.tf.data(), serial);
             over_range(W, F, [&](long long f0, long long nf) {
                 const long long s0 = 3 * f0 * N;
                 k_add_loads(nf * N, W.p.data() + s0, W.a.data() + s0, W.b.data() + s0, R.ff + s0, W.tf.data() + s0, P.c1, P.tm_perp,
