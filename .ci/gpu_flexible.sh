@@ -19,7 +19,7 @@ nvidia-smi --query-gpu=name,driver_version --format=csv,noheader | tee "$OUT/car
 echo "git HEAD there: $(git rev-parse --short HEAD 2>/dev/null) $(git status --porcelain 2>/dev/null | grep -q . && echo '+ changes')" | tee -a "$OUT/card.txt"
 timeout "$(left 200)" python3 -m pytest -q -m gpu tests/test_gpu_flexible_step.py tests/test_gpu_flexible.py -p no:cacheprovider -W ignore -rfEs > "$OUT/pytest.txt" 2>&1
 echo "== pytest rc=$?"; tail -5 "$OUT/pytest.txt"
-timeout "$(left 320)" python3 benchmarks/flexible_gpu.py --replicas ${BENCH_REPLICAS:-1,24,96,192} --steps ${BENCH_STEPS:-200} \
+timeout "$(left 320)" python3 benchmarks/flexible_gpu.py --replicas ${BENCH_REPLICAS:-1,24,96,192} --steps ${BENCH_STEPS:-200} --threads 128,256 \
   --cpu-steps ${CPU_STEPS:-20} $FLOCCULATED --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
 echo "== benchmarks/flexible_gpu.py rc=$?"
 grep -A 20 "^   Phi" "$OUT/flexible_gpu.txt" || tail -20 "$OUT/flexible_gpu.txt"

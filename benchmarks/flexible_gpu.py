@@ -2,7 +2,7 @@
 fiber-steps per second for 1 system and R systems in one launch set, the thesis's Ch. 4 scene.
 
     python3 benchmarks/flexible_gpu.py [--replicas 1,24,96,192] [--phi 0.003,0.012] [--steps 200] [--warm 20]
-                                       [--cpu-steps 20] [--flocculated CHECKPOINT] [--out rows.json]
+                                       [--cpu-steps 20] [--flocculated CHECKPOINT] [--threads 128,256] [--out rows.json]
 
 Scene: config/scenes/flexible_chapter4_nd.yaml (1280 fibers x 5 segments, r_p 75, mu 15, A_N 50; --fibers,
 --mu, --attraction change it) at each volume fraction, sheared, from the random start of seed 1, stepped --warm
@@ -16,6 +16,9 @@ strain-15 state of the thesis's scene holds ~3 300 contacts, 2 200 of them held;
 since the card's budget cannot shear a suspension into flocs (docs/benchmarks.md, "What a flocculating chapter-4
 run costs"). ``--make-flocculated FILE --strain 15`` makes one here: the scene at the first ``--phi`` sheared from
 its random start on the CPU engine (one thread: about 10 minutes to strain 15), saved as a checkpoint.
+``--threads`` times the single-system rows (R = 1) at each of these threads a block (the backend's default, 128,
+for batches): a lone replica has one block, so more threads split its phases further (255 registers a thread
+allow at most 256); the bits do not depend on it.
 """
 from __future__ import annotations
 
@@ -46,8 +49,10 @@ def copies(st: FlexibleState, replicas: int) -> FlexibleState:
     return FlexibleState(**{k: (np.repeat(v[:1], replicas, axis=0) if isinstance(v, np.ndarray) else v) for k, v in vars(st).items()})
 
 
-def time_backend(name: str, sc, st: FlexibleState, steps: int) -> dict:
+def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | None = None) -> dict:
     backend = FLEXIBLE.backend(name)(sc, st)
+    if threads:
+        backend.threads = threads
     start = backend.state.step
     kernels0 = getattr(backend, "device_seconds", 0.0)
     w0 = time.perf_counter()
@@ -56,7 +61,7 @@ def time_backend(name: str, sc, st: FlexibleState, steps: int) -> dict:
     kernels = getattr(backend, "device_seconds", 0.0) - kernels0
     ev = backend._eval
     R, F = st.n_replicas, sc.n_fibers
-    return {"backend": name, "replicas": R, "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
+    return {"backend": name, "replicas": R, "threads": getattr(backend, "threads", None), "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
             "fiber_steps_per_s": R * F * steps / wall, "kernel_share": kernels / wall if name == "cupy" else None,
             "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev]))}  # fmt: skip
 
@@ -85,6 +90,7 @@ def main(argv=None) -> None:
     ap.add_argument("--flocculated-phi", type=float, default=0.003)
     ap.add_argument("--make-flocculated", default=None, help="shear the scene on the CPU to --strain, save it here, stop")
     ap.add_argument("--strain", type=float, default=15.0)
+    ap.add_argument("--threads", default="", help="threads a block of the R = 1 rows (default: the backend's)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -105,14 +111,15 @@ def main(argv=None) -> None:
             rows.append({"phi": phi, "start": start, **time_backend("cpu", scene(phi, 1, args, "cpu"), st, args.cpu_steps)})
             print(json.dumps(rows[-1]), flush=True)
         for R in (int(x) for x in args.replicas.split(",") if x):
-            rows.append({"phi": phi, "start": start, **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps)})
-            print(json.dumps(rows[-1]), flush=True)
+            for threads in ([int(x) for x in args.threads.split(",") if x] or [None]) if R == 1 else [None]:
+                rows.append({"phi": phi, "start": start, **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps, threads)})
+                print(json.dumps(rows[-1]), flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1))
-    print(f"{'Phi':>6} {'start':>11} {'backend':>7} {'R':>4} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
+    print(f"{'Phi':>6} {'start':>11} {'backend':>7} {'R':>4} {'threads':>7} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
     for r in rows:
         share = "-" if r["kernel_share"] is None else f"{100 * r['kernel_share']:.1f}%"
-        print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
+        print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['threads'] or '-':>7} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
               f" {share:>8} {r['contacts']:>9.1f} {r['held']:>7.1f}")
 
 

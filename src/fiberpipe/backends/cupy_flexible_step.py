@@ -97,7 +97,7 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
                 cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)), np.int64(self.scene.series_every_steps), rows,
                 np.int64(n_records), outcome)  # fmt: skip
         t0 = time.perf_counter()
-        self._kernels["k_flexible_advance"]((self._replicas,), (THREADS,), args)
+        self._kernels["k_flexible_advance"]((self._replicas,), (self.threads,), args)
         cp.cuda.Device().synchronize()
         self.device_seconds += time.perf_counter() - t0
         self._download()
