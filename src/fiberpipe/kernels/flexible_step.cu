@@ -5,9 +5,9 @@
 //   step      per fiber: fiber_step (AB2, wrap, regrowth, drift); the offset, strain, joint-force history; the
 //             protocol's box (targets from Python, one row a step, NaN: none); the axes of the new state
 //   list      the rebuild decision (VerletList.needs_rebuild on the largest drift) and, when due, the Verlet list:
-//             cells by a counting sort, per segment the partners j > i of its neighbour cells counted, an exclusive
-//             prefix sum, the partners written in ascending j (the CPU engine's sorted (i, j) order, adjacent
-//             segments left out), the per-segment incidence lists of k_gather
+//             cells filled through atomic slots, per segment the partners j > i of its neighbour cells counted, a
+//             chunked prefix sum, the partners written in ascending j (the CPU engine's sorted (i, j) order, adjacent
+//             segments left out), the per-segment incidence lists of k_gather (the (i, n) half sorted per segment)
 //   evaluate  frames -> pairs -> gather -> joints -> rates -> static friction -> joint solve -> velocities; the
 //             virials, argmin, contact counters and friction candidates in flexible_step.cuh's fixed chunks
 //   friction  friction.cuh over the block's threads (BlockPhases): joint rule per candidate, geometry per contact,
@@ -128,43 +128,98 @@ FP_HD long long partners(const Params& P, const DeviceWork& W, const CellGrid& g
     return n;
 }
 
-// VerletList.build for one replica (the block); false if the pairs do not fit the scratch
+// an atomic add of the block (the emulation's host threads: the compiler's builtin; one thread: a plain add), the
+// value before
+FP_HD long long fetch_add(long long* a, long long v) {
+#if defined(__CUDA_ARCH__)
+    return (long long)atomicAdd((unsigned long long*)a, (unsigned long long)v);
+#elif defined(FP_EMULATED_THREADS)
+    return __atomic_fetch_add(a, v, __ATOMIC_RELAXED);
+#else
+    const long long before = *a;
+    *a += v;
+    return before;
+#endif
+}
+
+// x[0, n) replaced by its inclusive prefix sums, over the block: each of SUM_CHUNKS chunks summed, the chunk sums
+// scanned by one thread (in chunk), then each chunk scanned from its base (integers: exact in any order)
+FP_HD void block_inclusive_scan(long long* x, long long n, long long* chunk) {
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
+        long long sum = 0;
+        for (long long k = chunk_start(n, c); k < chunk_start(n, c + 1); ++k) sum += x[k];
+        chunk[c + 1] = sum;
+    }
+    FP_SYNC();
+    FP_ONE_THREAD {
+        chunk[0] = 0;
+        for (int c = 0; c < SUM_CHUNKS; ++c) chunk[c + 1] += chunk[c];
+    }
+    FP_SYNC();
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
+        long long sum = chunk[c];
+        for (long long k = chunk_start(n, c); k < chunk_start(n, c + 1); ++k) sum += x[k], x[k] = sum;
+    }
+    FP_SYNC();
+}
+
+// VerletList.build for one replica (the block); false if the pairs do not fit the scratch. Every phase is split over
+// the block's threads: the cells are filled in any order (partners() sorts what it finds), and the incidence lists'
+// second halves (the pairs (i, n), i < n, of segment n), filled in any order, are sorted per segment, so the lists
+// are the same however many threads make them.
 FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, const Capacity& cap) {
     const long long M = P.M;
     const R8 off = *R.off;
     FP_BLOCK_ITEMS(n, M) st(W.wrapped, n, fp::minimum_image(ld(R.pos, n), R.box[0], R.box[1], R.box[2], off));
     const CellGrid g = cell_grid(P, R.box, cap.cells);
+    const long long nc = g.count();
+    FP_BLOCK_ITEMS(c, nc + 1) W.cell_start[c] = 0;
     FP_SYNC();
-    FP_ONE_THREAD {  // cells by a counting sort, segments ascending within a cell
-        const long long nc = g.count();
-        for (long long c = 0; c <= nc; ++c) W.cell_start[c] = 0;
-        for (long long n = 0; n < M; ++n) ++W.cell_start[g.index(W.wrapped + 3 * n) + 1];
-        for (long long c = 0; c < nc; ++c) W.cell_start[c + 1] += W.cell_start[c], W.cell_fill[c] = W.cell_start[c];
-        for (long long n = 0; n < M; ++n) W.cell_items[W.cell_fill[g.index(W.wrapped + 3 * n)]++] = n;
-    }
+    FP_BLOCK_ITEMS(n, M) fetch_add(W.cell_start + g.index(W.wrapped + 3 * n) + 1, 1);
+    FP_SYNC();
+    block_inclusive_scan(W.cell_start + 1, nc, W.chunk);
+    FP_BLOCK_ITEMS(c, nc) W.cell_fill[c] = W.cell_start[c];
+    FP_SYNC();
+    FP_BLOCK_ITEMS(n, M) W.cell_items[fetch_add(W.cell_fill + g.index(W.wrapped + 3 * n), 1)] = n;
     FP_SYNC();
     FP_BLOCK_ITEMS(i, M) W.offset[i + 1] = partners(P, W, g, R.box, off, i, nullptr);
+    FP_ONE_THREAD W.offset[0] = 0;
     FP_SYNC();
-    FP_ONE_THREAD {
-        W.offset[0] = 0;
-        for (long long i = 0; i < M; ++i) W.offset[i + 1] += W.offset[i];
-        W.ictl[C_PAIRS] = W.offset[M];
-    }
-    FP_SYNC();
-    const long long np_ = W.ictl[C_PAIRS];
+    block_inclusive_scan(W.offset + 1, M, W.chunk);
+    const long long np_ = W.offset[M];
+    FP_ONE_THREAD W.ictl[C_PAIRS] = np_;
     if (np_ > cap.pairs) return false;
     FP_BLOCK_ITEMS(i, M) {
         partners(P, W, g, R.box, off, i, W.pj + W.offset[i]);
         for (long long k = W.offset[i]; k < W.offset[i + 1]; ++k) W.pi[k] = i;
+        W.fill[i] = 0;
     }
     FP_BLOCK_ITEMS(e, 6 * M) W.drift[e] = 0.0;
     FP_SYNC();
-    FP_ONE_THREAD {  // the incidence lists of k_gather (np.bincount over concatenate([i, j]))
-        for (long long n = 0; n <= M; ++n) W.ptr[n] = 0;
-        for (long long k = 0; k < np_; ++k) ++W.ptr[W.pi[k] + 1], ++W.ptr[W.pj[k] + 1];
-        for (long long n = 0; n < M; ++n) W.ptr[n + 1] += W.ptr[n], W.fill[n] = W.ptr[n];
-        for (long long k = 0; k < np_; ++k) W.entry[W.fill[W.pi[k]]++] = k;
-        for (long long k = 0; k < np_; ++k) W.entry[W.fill[W.pj[k]]++] = np_ + k;
+    // the incidence lists of k_gather (np.bincount over concatenate([i, j])): segment n's pairs (n, j) (k ascending,
+    // the rows offset[n] .. offset[n + 1]), then its pairs (i, n) (np + k, k ascending)
+    FP_BLOCK_ITEMS(k, np_) fetch_add(W.fill + W.pj[k], 1);
+    FP_ONE_THREAD W.ptr[0] = 0;
+    FP_SYNC();
+    FP_BLOCK_ITEMS(n, M) W.ptr[n + 1] = W.offset[n + 1] - W.offset[n] + W.fill[n];
+    FP_SYNC();
+    block_inclusive_scan(W.ptr + 1, M, W.chunk);
+    FP_BLOCK_ITEMS(n, M) {
+        const long long own = W.offset[n + 1] - W.offset[n];
+        for (long long t = 0; t < own; ++t) W.entry[W.ptr[n] + t] = W.offset[n] + t;
+        W.fill[n] = W.ptr[n] + own;
+    }
+    FP_SYNC();
+    FP_BLOCK_ITEMS(k, np_) W.entry[fetch_add(W.fill + W.pj[k], 1)] = np_ + k;
+    FP_SYNC();
+    FP_BLOCK_ITEMS(n, M)
+    for (long long a = W.ptr[n] + W.offset[n + 1] - W.offset[n] + 1; a < W.ptr[n + 1]; ++a) {  // insertion sort
+        const long long e = W.entry[a];
+        long long b = a;
+        while (b > W.ptr[n] + W.offset[n + 1] - W.offset[n] && W.entry[b - 1] > e) W.entry[b] = W.entry[b - 1], --b;
+        W.entry[b] = e;
+    }
+    FP_ONE_THREAD {
         W.ctl[CR_ELAPSED] = 0.0;
         W.ictl[C_BUILT] = 1;
         ++W.ictl[C_BUILDS];
