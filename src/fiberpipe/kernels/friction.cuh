@@ -8,10 +8,10 @@
 //                    the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
 //                    contact) and the 2 x 2 blocks of E^T B E (per incidence: its row of blocks)
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
-//   coulomb_passes   static_friction: the connected groups of the active contacts (one thread, union-find, O(C)),
-//                    each group solved densely (per group: LU with partial pivoting; minimum-norm least squares when
-//                    singular) and its largest violator found; the violators broken (one thread); again, solving
-//                    only the groups that had a break, until none violates
+//   coulomb_passes   static_friction: the connected groups of the contacts (one thread, union-find, O(C)), each
+//                    solved densely (per group: LU with partial pivoting; minimum-norm least squares when singular)
+//                    and its largest violator found; each violator broken and only its group split anew and solved
+//                    again (one thread, O(G + the broken groups' contacts)), until none violates
 //   friction_loads   contact_loads in np.bincount's order (per segment)
 //
 // The scratch has fixed capacities (contacts, blocks, the dense entries of the groups solved in one pass); a call
@@ -30,15 +30,23 @@ FP_HD fp::M3 skew(const V& v) {  // friction.skew
 }
 
 // Control words of a FrictionWork, shared by the threads of a block (each thread holds its own copy of the struct)
-enum FrictionCount { F_C = 0, F_B, F_G, F_SEGS, F_ANY, F_BAD, F_PASSES, F_HELD, F_CONTROL };
+enum FrictionCount { F_C = 0, F_B, F_G, F_SEGS, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_CONTROL };
+
+// The connected groups of a Coulomb pass: group g holds the contacts order[start[g] .. start[g] + size[g]) in
+// ascending contact order (its matrix's row order, as FrictionSystem's); dirty[g]: it is new (the first pass, or a
+// part of a group that had a break), so it is solved
+struct GroupList {
+    long long *start, *size, *dirty;
+};
 
 struct FrictionWork {
     long long contact_cap, block_cap, dense_cap;  // capacities (dense: the entries of all groups solved in one pass)
     long long* n;                                 // F_CONTROL counts: contacts, blocks, groups, segments, flags
-    // per contact (contact_cap): pair record, segments, state; the groups of a pass (group_of, gpos: position in
-    // its group; order: the active contacts group by group; gstart, gsize, gdense, gworst per group; dirty: the
-    // contact's group had a break in the last pass, so it is solved again)
-    long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *gstart, *gsize, *gdense, *gworst, *dirty;
+    // per contact (contact_cap): pair record, segments, state; order (with the group lists, n[F_LIST] the current
+    // one), group_of and gpos (its group and place there), tmp (a group's contacts while it is split); per group:
+    // gdense (its matrix's place in A), gworst (its largest Coulomb violator, or -1)
+    long long *k, *a, *b, *active, *order, *group_of, *gpos, *tmp, *gdense, *gworst;
+    GroupList list[2];
     R8 *Ga, *Gb, *E, *fn, *image, *F, *mag, *rhs, *y, *y0, *x;  // y, y0, x: 2 contact_cap
     long long *bc1, *bc2;                                        // per block (block_cap)
     R8* bv;                                                      // 4 per block
@@ -68,8 +76,9 @@ FP_HD void carve_friction(FrictionWork& S, long long M, R8* rb, long long* ib, l
     auto I_ = [&](long long n) { long long* q = ib ? ib + i : nullptr; i += n; return q; };
     const long long C = S.contact_cap;
     S.n = I_(F_CONTROL);
-    S.k = I_(C), S.a = I_(C), S.b = I_(C), S.active = I_(C), S.label = I_(C), S.order = I_(C), S.group_of = I_(C);
-    S.gpos = I_(C), S.gstart = I_(C + 1), S.gsize = I_(C), S.gdense = I_(C), S.gworst = I_(C), S.dirty = I_(C);
+    S.k = I_(C), S.a = I_(C), S.b = I_(C), S.active = I_(C), S.order = I_(C), S.group_of = I_(C), S.gpos = I_(C);
+    S.tmp = I_(C), S.gdense = I_(C), S.gworst = I_(C);
+    for (GroupList& L : S.list) L.start = I_(C), L.size = I_(C), L.dirty = I_(C);
     S.Ga = R_(3 * C), S.Gb = R_(3 * C), S.E = R_(6 * C), S.fn = R_(C), S.image = R_(C), S.F = R_(3 * C), S.mag = R_(C);
     S.rhs = R_(2 * C), S.y = R_(2 * C), S.y0 = R_(2 * C), S.x = R_(2 * C);
     S.bc1 = I_(S.block_cap), S.bc2 = I_(S.block_cap), S.bv = R_(4 * S.block_cap);
@@ -174,18 +183,6 @@ FP_HD void min_norm_solve(R8* A, R8* V, R8* x, R8* b, int n) {
 FP_HD long long find_root(long long* parent, long long x) {
     while (parent[x] != x) x = parent[x] = parent[parent[x]];
     return x;
-}
-
-// Group labels (the smallest segment of the group) of the C active contacts: connected components of the segment
-// graph by union-find.
-FP_HD void label_groups(FrictionWork& S, long long C) {
-    for (long long c = 0; c < C; ++c) S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c];
-    for (long long c = 0; c < C; ++c)
-        if (S.active[c]) {
-            const long long ra = find_root(S.parent, S.a[c]), rb = find_root(S.parent, S.b[c]);
-            if (ra != rb) S.parent[ra > rb ? ra : rb] = ra < rb ? ra : rb;
-        }
-    for (long long c = 0; c < C; ++c) S.label[c] = S.active[c] ? find_root(S.parent, S.a[c]) : -1;
 }
 
 // the index of the listed pair (i, j), i < j, in the (i, j)-sorted pairs [lo, hi) of cand (pair indices), or -1
@@ -319,35 +316,68 @@ template <class Phases> FP_HD void friction_rhs(FrictionWork& S, const R8* u, co
     });
 }
 
-// The groups of a pass (one thread): connected groups of the active contacts, numbered in the order of their first
-// contact, each listed in ascending contact order (its matrix's row order, as FrictionSystem's), and the dense
-// storage of the groups solved in this pass (those with a dirty contact). False if that exceeds dense_cap.
-FP_HD bool group_contacts(FrictionWork& S, long long C) {
-    label_groups(S, C);
-    long long G = 0, dense = 0;
-    for (long long c = 0; c < C; ++c)
-        if (S.active[c]) S.gid[S.label[c]] = -1;
-    for (long long c = 0; c < C; ++c)
-        if (S.active[c]) {
-            long long& g = S.gid[S.label[c]];
-            if (g < 0) g = G, S.gsize[G++] = 0;
-            S.group_of[c] = g, S.gpos[c] = S.gsize[g]++;
+// The contacts list[0 .. m) (ascending) but ``skip``, split into their connected groups (union-find over their
+// segments), appended to the groups of L from group G and contact place pos on (both advanced): numbered in the
+// order of their first contact, each in ascending contact order, all dirty. list may not overlap order[pos ..).
+FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, long long skip, GroupList& L, long long& G, long long& pos) {
+    for (long long q = 0; q < m; ++q) S.parent[S.a[list[q]]] = S.a[list[q]], S.parent[S.b[list[q]]] = S.b[list[q]];
+    for (long long q = 0; q < m; ++q)
+        if (list[q] != skip) {
+            const long long ra = find_root(S.parent, S.a[list[q]]), rb = find_root(S.parent, S.b[list[q]]);
+            if (ra != rb) S.parent[ra > rb ? ra : rb] = ra < rb ? ra : rb;
         }
-    S.gstart[0] = 0;
-    for (long long g = 0; g < G; ++g) S.gstart[g + 1] = S.gstart[g] + S.gsize[g];
-    for (long long c = 0; c < C; ++c)
-        if (S.active[c]) S.order[S.gstart[S.group_of[c]] + S.gpos[c]] = c;
+    for (long long q = 0; q < m; ++q) S.gid[find_root(S.parent, S.a[list[q]])] = -1;
+    const long long G0 = G;
+    for (long long q = 0; q < m; ++q) {
+        const long long c = list[q];
+        if (c == skip) continue;
+        long long& g = S.gid[find_root(S.parent, S.a[c])];
+        if (g < 0) g = G, L.size[G++] = 0;
+        S.group_of[c] = g, S.gpos[c] = L.size[g]++;
+    }
+    for (long long g = G0; g < G; ++g) L.start[g] = pos, pos += L.size[g], L.dirty[g] = 1;
+    for (long long q = 0; q < m; ++q)
+        if (list[q] != skip) S.order[L.start[S.group_of[list[q]]] + S.gpos[list[q]]] = list[q];
+}
+
+// The groups of the next pass (one thread), into the other group list: on the first pass the connected groups of
+// all C contacts; after a pass, a group without a violator kept as it is (clean: its system, hence its forces, are
+// unchanged), one with a violator without its largest (broken, its force zero) and split into its connected parts
+// (breaking can split a group) in its place. Then the dense storage of the dirty groups. n[F_ANY]: a contact broke;
+// false if the dense storage exceeds dense_cap.
+FP_HD bool next_groups(FrictionWork& S, long long C, bool first) {
+    long long* const n = S.n;
+    const GroupList& cur = S.list[n[F_LIST]];
+    GroupList& nxt = S.list[1 - n[F_LIST]];
+    long long G = 0, pos = 0, dense = 0;
+    n[F_ANY] = 0;
+    if (first) {
+        for (long long c = 0; c < C; ++c) S.tmp[c] = c;
+        split_contacts(S, S.tmp, C, -1, nxt, G, pos);
+    } else
+        for (long long g = 0; g < n[F_G]; ++g) {
+            const long long w = S.gworst[g];
+            if (w < 0) {  // in place: the same contacts at the same places
+                nxt.start[G] = cur.start[g], nxt.size[G] = cur.size[g], nxt.dirty[G++] = 0;
+                continue;
+            }
+            n[F_ANY] = 1;
+            S.active[w] = 0, S.F[3 * w] = S.F[3 * w + 1] = S.F[3 * w + 2] = 0.0;
+            for (long long q = 0; q < cur.size[g]; ++q) S.tmp[q] = S.order[cur.start[g] + q];
+            pos = cur.start[g];  // its parts fill its places
+            split_contacts(S, S.tmp, cur.size[g], w, nxt, G, pos);
+        }
     for (long long g = 0; g < G; ++g)
-        if (S.dirty[S.order[S.gstart[g]]]) S.gdense[g] = dense, dense += 4 * S.gsize[g] * S.gsize[g];
-    S.n[F_G] = G;
+        if (nxt.dirty[g]) S.gdense[g] = dense, dense += 4 * nxt.size[g] * nxt.size[g];
+    n[F_G] = G, n[F_LIST] = 1 - n[F_LIST];
     return dense <= S.dense_cap;
 }
 
-// FrictionSystem.solve of group g: its matrix assembled from the blocks of its contacts' rows, solved densely (LU
+// FrictionSystem.solve of group g of L: its matrix assembled from the blocks of its contacts' rows, solved densely (LU
 // with partial pivoting; the minimum-norm least squares as numpy.linalg.lstsq when singular), the forces written;
 // then Coulomb's test: gworst[g] gets the first contact of largest |F| among those with |F| > mu |F_N|, or -1.
-FP_HD void solve_group(const Params& P, FrictionWork& S, long long C, long long g) {
-    const long long first = S.gstart[g], m = S.gsize[g];
+FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, long long C, long long g) {
+    const long long first = L.start[g], m = L.size[g];
     const int n = (int)(2 * m);
     R8 *A = S.A + S.gdense[g], *K0 = S.K0 + S.gdense[g], *V = S.V + S.gdense[g];
     R8 *y = S.y + 2 * first, *y0 = S.y0 + 2 * first, *x = S.x + 2 * first;
@@ -382,32 +412,27 @@ FP_HD void solve_group(const Params& P, FrictionWork& S, long long C, long long 
     S.gworst[g] = worst;
 }
 
-// static_friction: solve every group, break the largest violator of each group, solve again the groups that had a
-// break (the others' systems, hence their forces, are unchanged), until none violates; the broken contacts' forces
-// are zero. S.n gets the passes and the held contacts; false if the groups do not fit the dense scratch.
+// static_friction: solve every group, break the largest violator of each group, solve again the parts of the groups
+// that had a break, until none violates; the broken contacts' forces are zero. S.n gets the passes and the held
+// contacts; false if the groups do not fit the dense scratch.
 template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork& S, const Phases& ph) {
     long long* const n = S.n;
     const long long C = n[F_C];
-    ph.over(C, [&](long long c) { S.active[c] = 1, S.dirty[c] = 1; });
-    ph.one([&] { n[F_PASSES] = 0; });
-    while (true) {
-        ph.one([&] { n[F_BAD] = !group_contacts(S, C); });
-        if (n[F_BAD]) return false;
+    ph.over(C, [&](long long c) { S.active[c] = 1; });
+    ph.one([&] { n[F_PASSES] = 0, n[F_LIST] = 0, n[F_BAD] = !next_groups(S, C, true); });
+    while (!n[F_BAD]) {
         ph.over(n[F_G], [&](long long g) {
-            if (S.dirty[S.order[S.gstart[g]]]) solve_group(P, S, C, g);
+            const GroupList& L = S.list[n[F_LIST]];
+            if (L.dirty[g]) solve_group(P, S, L, C, g);
             else S.gworst[g] = -1;  // unchanged since its last solve, which had no violator
         });
         ph.one([&] {
             ++n[F_PASSES];
-            n[F_ANY] = 0;
-            for (long long g = 0; g < n[F_G]; ++g) {
-                const long long w = S.gworst[g];
-                for (long long q = S.gstart[g]; q < S.gstart[g + 1]; ++q) S.dirty[S.order[q]] = w >= 0;
-                if (w >= 0) S.active[w] = 0, S.F[3 * w] = S.F[3 * w + 1] = S.F[3 * w + 2] = 0.0, n[F_ANY] = 1;
-            }
+            n[F_BAD] = !next_groups(S, C, false);
         });
         if (!n[F_ANY]) break;
     }
+    if (n[F_BAD]) return false;
     ph.one([&] {
         n[F_HELD] = 0;
         for (long long c = 0; c < C; ++c) n[F_HELD] += S.active[c];
