@@ -18,7 +18,8 @@ run costs"). ``--make-flocculated FILE --strain 15`` makes one here: the scene a
 its random start on the CPU engine (one thread: about 10 minutes to strain 15), saved as a checkpoint.
 ``--threads`` times the single-system rows (R = 1) at each of these threads a block (the backend's default, 128,
 for batches): a lone replica has one block, so more threads split its phases further (255 registers a thread
-allow at most 256); the bits do not depend on it.
+allow at most 256); the bits do not depend on it. The last table is where a block's time goes: each phase's share
+(flexible_step.cu's phase clocks, summed over the replicas) in the timed window.
 """
 from __future__ import annotations
 
@@ -34,6 +35,10 @@ from fiberpipe.engine.flexible import FlexibleState, initial_flexible_state
 from fiberpipe.io.checkpoint import save_checkpoint
 from fiberpipe.models import FLEXIBLE
 from fiberpipe.scene import load_scene
+
+PHASES = ("step", "list", "forces", "rates, candidates", "friction setup", "friction passes", "joint solve", "velocities",
+          "check", "record")
+"""backends/cupy_flexible_step.py PHASES (not imported: that module needs cupy)."""
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -55,15 +60,21 @@ def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | No
         backend.threads = threads
     start = backend.state.step
     kernels0 = getattr(backend, "device_seconds", 0.0)
+    ticks0 = backend.phase_ticks() if hasattr(backend, "phase_ticks") else None
     w0 = time.perf_counter()
     backend.advance(start + steps)
     wall = time.perf_counter() - w0
     kernels = getattr(backend, "device_seconds", 0.0) - kernels0
+    phases = None
+    if ticks0 is not None:
+        ticks = backend.phase_ticks() - ticks0
+        phases = dict(zip(PHASES, (ticks / max(ticks.sum(), 1.0)).round(4).tolist()))
     ev = backend._eval
     R, F = st.n_replicas, sc.n_fibers
     return {"backend": name, "replicas": R, "threads": getattr(backend, "threads", None), "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
             "fiber_steps_per_s": R * F * steps / wall, "kernel_share": kernels / wall if name == "cupy" else None,
-            "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev]))}  # fmt: skip
+            "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev])),
+            "phases": phases}  # fmt: skip
 
 
 def make_flocculated(args) -> None:
@@ -99,7 +110,10 @@ def main(argv=None) -> None:
         return
     starts = [(phi, "random", None) for phi in (float(x) for x in args.phi.split(",") if x)]
     if args.flocculated:
-        starts.append((args.flocculated_phi, "flocculated", FLEXIBLE.load_state(args.flocculated)[0]))
+        flocs = FLEXIBLE.load_state(args.flocculated)[0]
+        if flocs.center_of_mass.shape[1] != args.fibers:
+            raise SystemExit(f"{args.flocculated}: {flocs.center_of_mass.shape[1]} fibers, not --fibers {args.fibers}")
+        starts.append((args.flocculated_phi, "flocculated", flocs))
     rows = []
     for phi, start, st in starts:
         if st is None:
@@ -121,6 +135,12 @@ def main(argv=None) -> None:
         share = "-" if r["kernel_share"] is None else f"{100 * r['kernel_share']:.1f}%"
         print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['threads'] or '-':>7} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
               f" {share:>8} {r['contacts']:>9.1f} {r['held']:>7.1f}")
+    timed = [r for r in rows if r["phases"]]
+    if timed:  # where a block's time goes (flexible_step.cu's phase clocks), in % of the block's time
+        print(f"{'Phi':>6} {'start':>11} {'R':>4} {'threads':>7} " + " ".join(f"{p[:10]:>10}" for p in PHASES))
+        for r in timed:
+            print(f"{r['phi']:>6g} {r['start']:>11} {r['replicas']:>4} {r['threads'] or '-':>7} "
+                  + " ".join(f"{100 * r['phases'][p]:>9.1f}%" for p in PHASES))
 
 
 if __name__ == "__main__":

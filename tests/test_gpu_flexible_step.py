@@ -178,6 +178,19 @@ def test_scratch_too_small_is_grown_and_the_chunk_replayed(device, which):
     same_states(cpu.state, dev.state)
 
 
+def test_phase_clocks_time_every_phase_of_a_step(device):
+    """flexible_step.cu's phase clocks: every phase of a sheared, frictional step with rebuilds and records takes time,
+    and a window's ticks are what its steps added."""
+    sc = load_scene({**SHEARED, "output": {"every": 0.01, "series_every": 5}})
+    dev = device.DeviceStepFlexibleBackend(sc, initial_flexible_state(sc))
+    start = dev.phase_ticks()
+    builds = dev.pair_builds
+    dev.advance(60)
+    window = dev.phase_ticks() - start
+    assert dev.pair_builds > builds
+    assert len(window) == len(device.PHASES) and np.all(window > 0), dict(zip(device.PHASES, window))
+
+
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):
     got = same_blow_up_as_numpy(device.DeviceStepFlexibleBackend)[3]
     same_states(same_blow_up_as_numpy(cpu_backend())[3].last_good, got.last_good)  # the CPU engine's, bit for bit

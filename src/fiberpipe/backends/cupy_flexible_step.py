@@ -31,6 +31,9 @@ BAD_CAPACITY = 3  # flexible_step.cuh Bad
 MODE_ADVANCE, MODE_FRESH, MODE_RECORD = 0, 1, 2  # flexible_step.cu Mode
 THREADS = 128
 """Threads of a replica's block."""
+PHASES = ("step", "list", "forces", "rates, candidates", "friction setup", "friction passes", "joint solve", "velocities",
+          "check", "record")
+"""The phases of flexible_step.cu's clocks (enum Clock), in order."""
 
 
 def load_step_kernels() -> dict:
@@ -69,6 +72,12 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         real, whole = (int(x) for x in cp.asnumpy(sizes))
         self._rscratch = cp.zeros(self._replicas * real, dtype=np.float64)
         self._iscratch = cp.zeros(self._replicas * whole, dtype=np.int64)
+
+    def phase_ticks(self) -> np.ndarray:
+        """The time of each phase (PHASES) since the scratch was allocated, summed over the replicas: flexible_step.cu's
+        clocks, at the start of every replica's integer scratch (SM cycles on a card; differences of two calls time
+        a window)."""
+        return cp.asnumpy(self._iscratch.reshape(self._replicas, -1)[:, : len(PHASES)]).sum(axis=0).astype(float)
 
     # ---- the arrays on the device ------------------------------------------------------------------------------------
     def _host_arrays(self) -> list[np.ndarray]:

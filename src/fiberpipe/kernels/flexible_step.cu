@@ -34,6 +34,9 @@
 static __thread long long fp_thread_id;
 static pthread_barrier_t fp_barrier;
 #endif
+#ifdef FP_HOST_EMULATION
+#include <time.h>  // the phase clocks' host clock
+#endif
 #if defined(FP_HOST_EMULATION) && !defined(__CUDA_ARCH__) && defined(FP_EMULATED_THREADS)
 #define FP_TID fp_thread_id
 #define FP_THREADS ((long long)FP_EMULATED_THREADS)
@@ -62,6 +65,26 @@ struct BlockPhases {
         FP_SYNC();
     }
 };
+
+// Phase clocks: thread 0 adds the time since the last mark to a phase's total at the mark after the phase's closing
+// barrier, so a phase's time is the block's (DeviceStepFlexibleBackend.phase_shares; benchmarks/flexible_gpu.py).
+// SM cycles on the device (clock64), nanoseconds in the host emulation; read as shares of their sum.
+enum Clock { K_STEP = 0, K_LIST, K_FORCES, K_CANDIDATES, K_SETUP, K_PASSES, K_JOINTS, K_VELOCITIES, K_CHECK, K_RECORD, K_LAST, K_COUNT };
+#if defined(FP_HOST_EMULATION) && !defined(__CUDA_ARCH__)
+FP_HD long long clock_now() {
+    timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (long long)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+#else
+FP_HD long long clock_now() { return (long long)clock64(); }
+#endif
+#define FP_CLOCK(W, phase)                                       \
+    FP_ONE_THREAD {                                              \
+        const long long now_ = clock_now();                      \
+        (W).clock[phase] += now_ - (W).clock[K_LAST];            \
+        (W).clock[K_LAST] = now_;                                \
+    }
 }  // namespace fpf
 
 namespace fpf {
@@ -73,7 +96,7 @@ enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR +
 struct DeviceWork {
     R8 *frame, *p, *pnew, *tn, *a, *b, *a1, *b1, *u0, *w0, *tf, *drift, *wrapped, *fiber, *pairs, *dinv, *ybuf, *parts, *terms, *energy,
         *ctl;
-    long long *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *chunk, *ictl;
+    long long *clock, *pi, *pj, *ptr, *entry, *cell_start, *cell_fill, *cell_items, *offset, *fill, *chunk, *ictl;  // clock: first
     FrictionWork fr;  // contacts: as many as pairs
 };
 
@@ -94,6 +117,7 @@ FP_HD void carve(const Params& P, const Capacity& cap, R8* rb, long long* ib, De
     v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * cap.pairs);
     v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(PART_STRIDE * SUM_CHUNKS);
     v.terms = R_(RECORD_TERMS * M), v.energy = R_(P.F), v.ctl = R_(CR_CONTROL);
+    v.clock = I_(K_COUNT);  // at the start of the replica's integers (the host reads it there)
     v.pi = I_(cap.pairs), v.pj = I_(cap.pairs), v.ptr = I_(M + 1), v.entry = I_(2 * cap.pairs), v.cell_start = I_(cap.cells + 1);
     v.cell_fill = I_(cap.cells), v.cell_items = I_(M), v.offset = I_(M + 1), v.fill = I_(M), v.chunk = I_(SUM_CHUNKS + 1);
     v.ictl = I_(C_CONTROL);
@@ -241,6 +265,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     FP_SYNC();
     if (np_) FP_BLOCK_ITEMS(n, M) gather_item(n, np_, W.ptr, W.entry, W.pairs, R.fn, W.tn);
     FP_SYNC();
+    FP_CLOCK(W, K_FORCES);
     FP_BLOCK_ITEMS(n, M)
     rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
     // the pair virial, np.argmin of the gaps, the contacts and the friction candidates in chunks; then one thread: the
@@ -258,6 +283,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     FP_SYNC();
     FP_BLOCK_ITEMS(c, SUM_CHUNKS) friction_candidates(P, W.pairs, chunk_start(np_, c), chunk_start(np_, c + 1), S.k + W.chunk[c]);
     FP_SYNC();
+    FP_CLOCK(W, K_CANDIDATES);
     FP_ONE_THREAD pair_summary_combine(W.parts, W.pi, W.pj, R.vir, R.info);
     const BlockPhases ph;
     const bool fits = friction_setup(P, S, W.chunk[SUM_CHUNKS], W.pairs, W.pi, W.pj, W.p, shear, Lz, ph);
@@ -267,6 +293,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
         W.ictl[C_HELD] = W.ictl[C_PASSES] = 0;
     }
     FP_SYNC();
+    FP_CLOCK(W, K_SETUP);
     if (W.ictl[C_BAD] == BAD_CAPACITY) return false;
     const long long C = W.ictl[C_CONTACTS];
     const R8 *u0 = C ? W.u0 : W.a, *w0 = C ? W.w0 : W.b;  // the velocities without the joint forces
@@ -285,6 +312,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
                 W.ictl[C_PASSES] = S.n[F_PASSES], W.ictl[C_HELD] = S.n[F_HELD];
             }
             FP_SYNC();
+            FP_CLOCK(W, K_PASSES);
             if (W.ictl[C_BAD] == BAD_CAPACITY) return false;
             FP_BLOCK_ITEMS(n, M)
             add_loads_item(n, W.p, W.a, W.b, R.ff, W.tf, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.u0, W.w0);
@@ -292,6 +320,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
         }
         FP_BLOCK_ITEMS(f, F) joint_solve_item(f, P.N, u0, w0, W.p, P.l, P.inv_ya, P.inv_xa, P.c2, W.dinv, W.ybuf, R.Xn);
         FP_SYNC();
+        FP_CLOCK(W, K_JOINTS);
     }
     FP_BLOCK_ITEMS(n, M)
     joint_velocity_item(n, P.N, W.p, R.Xn, u0, w0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
@@ -305,6 +334,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
         R.info[I_PASSES] = (R8)W.ictl[C_PASSES];
     }
     FP_SYNC();
+    FP_CLOCK(W, K_VELOCITIES);
     return true;
 }
 
@@ -316,6 +346,7 @@ FP_HD void check(const Params& P, const DeviceWork& W, const Rep& R) {
     FP_SYNC();
     FP_ONE_THREAD if (W.ictl[C_BAD] == BAD_NONE) W.ictl[C_BAD] = W.ictl[C_NAN] ? BAD_NAN : (R.info[I_MIN_GAP] < -P.max_overlap ? BAD_OVERLAP : BAD_NONE);
     FP_SYNC();
+    FP_CLOCK(W, K_CHECK);
 }
 
 // the series record row of the current state (step, its shear rate) into row (host_flexible.cpp record_row)
@@ -325,6 +356,7 @@ FP_HD void record(const Params& P, const DeviceWork& W, const Rep& R, long long 
     FP_SYNC();
     FP_ONE_THREAD record_row(P, W.terms, W.energy, R, step, rate, row);
     FP_SYNC();
+    FP_CLOCK(W, K_RECORD);
 }
 
 enum Mode { MODE_ADVANCE = 0, MODE_FRESH = 1, MODE_RECORD = 2 };
@@ -339,6 +371,7 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Cap
     const bool fresh = mode == MODE_FRESH;
     const long long M = P.M, F = P.F, N = P.N;
     FP_ONE_THREAD W.ictl[C_BAD] = BAD_NONE;
+    FP_ONE_THREAD W.clock[K_LAST] = clock_now();
     const long long builds0 = W.ictl[C_BUILDS];
     long long done = 0;
     FP_SYNC();
@@ -391,12 +424,14 @@ FP_HD void replica(const Params& P, const DeviceWork& W, const Rep& R, const Cap
             W.ctl[CR_SHEAR] = next_rate;
         }
         FP_SYNC();
+        FP_CLOCK(W, K_STEP);
         done = s + 1;
         if (W.ictl[C_REBUILD] && !build_list(P, W, R, cap)) {
             FP_ONE_THREAD W.ictl[C_BAD] = BAD_CAPACITY;
             FP_SYNC();
             break;
         }
+        FP_CLOCK(W, K_LIST);
         if (!evaluate(P, W, R, next_rate)) break;
         check(P, W, R);
         if (W.ictl[C_BAD] != BAD_NONE) break;
