@@ -152,20 +152,6 @@ FP_HD long long partners(const Params& P, const DeviceWork& W, const CellGrid& g
     return n;
 }
 
-// an atomic add of the block (the emulation's host threads: the compiler's builtin; one thread: a plain add), the
-// value before
-FP_HD long long fetch_add(long long* a, long long v) {
-#if defined(__CUDA_ARCH__)
-    return (long long)atomicAdd((unsigned long long*)a, (unsigned long long)v);
-#elif defined(FP_EMULATED_THREADS)
-    return __atomic_fetch_add(a, v, __ATOMIC_RELAXED);
-#else
-    const long long before = *a;
-    *a += v;
-    return before;
-#endif
-}
-
 // x[0, n) replaced by its inclusive prefix sums, over the block: each of SUM_CHUNKS chunks summed, the chunk sums
 // scanned by one thread (in chunk), then each chunk scanned from its base (integers: exact in any order)
 FP_HD void block_inclusive_scan(long long* x, long long n, long long* chunk) {

@@ -299,6 +299,53 @@ FP_HD bool listed_pair(const Params& P, const R8* wrapped, const R8* p, long lon
     return fp::segment_contact(s, ld(p, i), ld(p, j), P.l).g < gap;
 }
 
+// ---- atomics of a block: the device's; the emulation's host threads (FP_EMULATED_THREADS): the compiler's builtins;
+// one thread (the CPU engine, the plain emulation): plain operations -----------------------------------------------
+FP_HD long long fetch_add(long long* a, long long v) {  // the value before
+#if defined(__CUDA_ARCH__)
+    return (long long)atomicAdd((unsigned long long*)a, (unsigned long long)v);
+#elif defined(FP_EMULATED_THREADS)
+    return __atomic_fetch_add(a, v, __ATOMIC_RELAXED);
+#else
+    const long long before = *a;
+    *a += v;
+    return before;
+#endif
+}
+
+FP_HD long long compare_swap(long long* a, long long expected, long long desired) {  // the value before
+#if defined(__CUDA_ARCH__)
+    return (long long)atomicCAS((unsigned long long*)a, (unsigned long long)expected, (unsigned long long)desired);
+#elif defined(FP_EMULATED_THREADS)
+    __atomic_compare_exchange_n(a, &expected, desired, false, __ATOMIC_RELAXED, __ATOMIC_RELAXED);
+    return expected;
+#else
+    const long long before = *a;
+    if (before == expected) *a = desired;
+    return before;
+#endif
+}
+
+FP_HD long long load_shared(const long long* a) {  // a load that sees the other threads' writes of this phase
+#if defined(__CUDA_ARCH__)
+    return *(const volatile long long*)a;
+#elif defined(FP_EMULATED_THREADS)
+    return __atomic_load_n(a, __ATOMIC_RELAXED);
+#else
+    return *a;
+#endif
+}
+
+FP_HD void store_shared(long long* a, long long v) {
+#if defined(__CUDA_ARCH__)
+    *(volatile long long*)a = v;
+#elif defined(FP_EMULATED_THREADS)
+    __atomic_store_n(a, v, __ATOMIC_RELAXED);
+#else
+    *a = v;
+#endif
+}
+
 // ---- fixed-order reductions: SUM_CHUNKS chunks of the items, each reduced in item order, then the chunks in order,
 // whatever the number of threads (the device reduces the chunks side by side), so both engines get the same bits
 constexpr int SUM_CHUNKS = 64;

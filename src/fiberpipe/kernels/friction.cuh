@@ -8,7 +8,8 @@
 //                    the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
 //                    contact) and the 2 x 2 blocks of E^T B E (per incidence: its row of blocks)
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
-//   coulomb_passes   static_friction: the connected groups of the contacts (one thread, union-find, O(C)), each
+//   coulomb_passes   static_friction: the connected groups of the contacts (union-find per contact, numbered on one
+//                    thread, O(C)), each
 //                    solved densely (per group: LU with partial pivoting; minimum-norm least squares when singular)
 //                    and its largest violator found; each violator broken and only its group split anew and solved
 //                    again (one thread, O(G + the broken groups' contacts)), until none violates
@@ -42,10 +43,10 @@ struct GroupList {
 struct FrictionWork {
     long long contact_cap, block_cap, dense_cap;  // capacities (dense: the entries of all groups solved in one pass)
     long long* n;                                 // F_CONTROL counts: contacts, blocks, groups, segments, flags
-    // per contact (contact_cap): pair record, segments, state; order (with the group lists, n[F_LIST] the current
-    // one), group_of and gpos (its group and place there), tmp (a group's contacts while it is split); per group:
+    // per contact (contact_cap): pair record, segments, state, label (its group's smallest segment); order (with the
+    // group lists, n[F_LIST] the current one), group_of and gpos (its group and place there), tmp (a group's contacts while it is split); per group:
     // gdense (its matrix's place in A), gworst (its largest Coulomb violator, or -1)
-    long long *k, *a, *b, *active, *order, *group_of, *gpos, *tmp, *gdense, *gworst;
+    long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *tmp, *gdense, *gworst;
     GroupList list[2];
     R8 *Ga, *Gb, *E, *fn, *image, *F, *mag, *rhs, *y, *y0, *x;  // y, y0, x: 2 contact_cap
     long long *bc1, *bc2;                                        // per block (block_cap)
@@ -77,7 +78,7 @@ FP_HD void carve_friction(FrictionWork& S, long long M, R8* rb, long long* ib, l
     const long long C = S.contact_cap;
     S.n = I_(F_CONTROL);
     S.k = I_(C), S.a = I_(C), S.b = I_(C), S.active = I_(C), S.order = I_(C), S.group_of = I_(C), S.gpos = I_(C);
-    S.tmp = I_(C), S.gdense = I_(C), S.gworst = I_(C);
+    S.tmp = I_(C), S.gdense = I_(C), S.gworst = I_(C), S.label = I_(C);
     for (GroupList& L : S.list) L.start = I_(C), L.size = I_(C), L.dirty = I_(C);
     S.Ga = R_(3 * C), S.Gb = R_(3 * C), S.E = R_(6 * C), S.fn = R_(C), S.image = R_(C), S.F = R_(3 * C), S.mag = R_(C);
     S.rhs = R_(2 * C), S.y = R_(2 * C), S.y0 = R_(2 * C), S.x = R_(2 * C);
@@ -180,9 +181,32 @@ FP_HD void min_norm_solve(R8* A, R8* V, R8* x, R8* b, int n) {
     for (int r = 0; r < n; ++r) b[r] = x[r];
 }
 
+// Union-find over segments whose every link points to a smaller segment, so a root is its group's smallest segment.
+// find_root halves the path as it goes (each write an ancestor's index: safe while other threads unite); unite hooks
+// the larger of two roots under the smaller by compare-and-swap, retrying from the new parent when another thread
+// hooked it first (ECL-CC's scheme): the same groups and roots however many threads unite, in any order.
 FP_HD long long find_root(long long* parent, long long x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    long long up = load_shared(parent + x);
+    while (up != x) {
+        const long long upper = load_shared(parent + up);
+        if (upper != up) store_shared(parent + x, upper);
+        x = up, up = upper;
+    }
     return x;
+}
+
+FP_HD void unite(long long* parent, long long a, long long b) {
+    long long ra = find_root(parent, a), rb = find_root(parent, b);
+    while (ra != rb) {
+        if (ra > rb) {
+            const long long t = ra;
+            ra = rb, rb = t;
+        }
+        const long long was = compare_swap(parent + rb, rb, ra);  // hook rb under ra if rb is still a root
+        if (was == rb) return;
+        rb = find_root(parent, was);
+        ra = find_root(parent, ra);
+    }
 }
 
 // the index of the listed pair (i, j), i < j, in the (i, j)-sorted pairs [lo, hi) of cand (pair indices), or -1
@@ -316,22 +340,16 @@ template <class Phases> FP_HD void friction_rhs(FrictionWork& S, const R8* u, co
     });
 }
 
-// The contacts list[0 .. m) (ascending) but ``skip``, split into their connected groups (union-find over their
-// segments), appended to the groups of L from group G and contact place pos on (both advanced): numbered in the
-// order of their first contact, each in ascending contact order, all dirty. list may not overlap order[pos ..).
-FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, long long skip, GroupList& L, long long& G, long long& pos) {
-    for (long long q = 0; q < m; ++q) S.parent[S.a[list[q]]] = S.a[list[q]], S.parent[S.b[list[q]]] = S.b[list[q]];
-    for (long long q = 0; q < m; ++q)
-        if (list[q] != skip) {
-            const long long ra = find_root(S.parent, S.a[list[q]]), rb = find_root(S.parent, S.b[list[q]]);
-            if (ra != rb) S.parent[ra > rb ? ra : rb] = ra < rb ? ra : rb;
-        }
-    for (long long q = 0; q < m; ++q) S.gid[find_root(S.parent, S.a[list[q]])] = -1;
+// The contacts list[0 .. m) (ascending) but ``skip``, labelled (S.label), appended as groups to L from group G and
+// contact place pos on (both advanced): numbered in the order of their first contact, each in ascending contact
+// order, all dirty. list may not overlap order[pos ..).
+FP_HD void number_groups(FrictionWork& S, const long long* list, long long m, long long skip, GroupList& L, long long& G, long long& pos) {
+    for (long long q = 0; q < m; ++q) S.gid[S.label[list[q]]] = -1;
     const long long G0 = G;
     for (long long q = 0; q < m; ++q) {
         const long long c = list[q];
         if (c == skip) continue;
-        long long& g = S.gid[find_root(S.parent, S.a[c])];
+        long long& g = S.gid[S.label[c]];
         if (g < 0) g = G, L.size[G++] = 0;
         S.group_of[c] = g, S.gpos[c] = L.size[g]++;
     }
@@ -340,8 +358,17 @@ FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, l
         if (list[q] != skip) S.order[L.start[S.group_of[list[q]]] + S.gpos[list[q]]] = list[q];
 }
 
+// The contacts list[0 .. m) but ``skip`` split into their connected groups (one thread) and numbered (number_groups).
+FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, long long skip, GroupList& L, long long& G, long long& pos) {
+    for (long long q = 0; q < m; ++q) S.parent[S.a[list[q]]] = S.a[list[q]], S.parent[S.b[list[q]]] = S.b[list[q]];
+    for (long long q = 0; q < m; ++q)
+        if (list[q] != skip) unite(S.parent, S.a[list[q]], S.b[list[q]]);
+    for (long long q = 0; q < m; ++q) S.label[list[q]] = find_root(S.parent, S.a[list[q]]);
+    number_groups(S, list, m, skip, L, G, pos);
+}
+
 // The groups of the next pass (one thread), into the other group list: on the first pass the connected groups of
-// all C contacts; after a pass, a group without a violator kept as it is (clean: its system, hence its forces, are
+// all C contacts (S.label and S.tmp = 0 .. C - 1 set by the caller); after a pass, a group without a violator kept as it is (clean: its system, hence its forces, are
 // unchanged), one with a violator without its largest (broken, its force zero) and split into its connected parts
 // (breaking can split a group) in its place. Then the dense storage of the dirty groups. n[F_ANY]: a contact broke;
 // false if the dense storage exceeds dense_cap.
@@ -351,10 +378,9 @@ FP_HD bool next_groups(FrictionWork& S, long long C, bool first) {
     GroupList& nxt = S.list[1 - n[F_LIST]];
     long long G = 0, pos = 0, dense = 0;
     n[F_ANY] = 0;
-    if (first) {
-        for (long long c = 0; c < C; ++c) S.tmp[c] = c;
-        split_contacts(S, S.tmp, C, -1, nxt, G, pos);
-    } else
+    if (first)  // labelled by coulomb_passes over the threads
+        number_groups(S, S.tmp, C, -1, nxt, G, pos);
+    else
         for (long long g = 0; g < n[F_G]; ++g) {
             const long long w = S.gworst[g];
             if (w < 0) {  // in place: the same contacts at the same places
@@ -369,7 +395,7 @@ FP_HD bool next_groups(FrictionWork& S, long long C, bool first) {
         }
     for (long long g = 0; g < G; ++g)
         if (nxt.dirty[g]) S.gdense[g] = dense, dense += 4 * nxt.size[g] * nxt.size[g];
-    n[F_G] = G, n[F_LIST] = 1 - n[F_LIST];
+    n[F_G] = G, n[F_LIST] = 1 - n[F_LIST], n[F_HELD] = 0;
     return dense <= S.dense_cap;
 }
 
@@ -418,7 +444,10 @@ FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, lon
 template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork& S, const Phases& ph) {
     long long* const n = S.n;
     const long long C = n[F_C];
-    ph.over(C, [&](long long c) { S.active[c] = 1; });
+    // the first pass's groups: every contact united over the threads, labelled, then numbered
+    ph.over(C, [&](long long c) { S.active[c] = 1, S.tmp[c] = c, S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c]; });
+    ph.over(C, [&](long long c) { unite(S.parent, S.a[c], S.b[c]); });
+    ph.over(C, [&](long long c) { S.label[c] = find_root(S.parent, S.a[c]); });
     ph.one([&] { n[F_PASSES] = 0, n[F_LIST] = 0, n[F_BAD] = !next_groups(S, C, true); });
     while (!n[F_BAD]) {
         ph.over(n[F_G], [&](long long g) {
@@ -433,9 +462,8 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
         if (!n[F_ANY]) break;
     }
     if (n[F_BAD]) return false;
-    ph.one([&] {
-        n[F_HELD] = 0;
-        for (long long c = 0; c < C; ++c) n[F_HELD] += S.active[c];
+    ph.over(C, [&](long long c) {  // n[F_HELD] zeroed by next_groups
+        if (S.active[c]) fetch_add(n + F_HELD, 1);
     });
     return true;
 }
