@@ -54,8 +54,28 @@ static pthread_barrier_t fp_barrier;
 #define FP_ONE_THREAD if (FP_TID == 0)
 
 namespace fpf {
-// friction.cuh's phases over the threads of a block, each followed by the block's barrier
+// friction.cuh's phases over the threads of a block, each followed by the block's barrier; scan: x[0, n) replaced by
+// its inclusive prefix sums, each of SUM_CHUNKS chunks summed, the chunk sums scanned by one thread (in chunk, SUM_CHUNKS
+// + 1), then each chunk scanned from its base (integers: exact in any split)
 struct BlockPhases {
+    FP_HD void scan(long long* x, long long n, long long* chunk) const {
+        FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
+            long long sum = 0;
+            for (long long k = chunk_start(n, c); k < chunk_start(n, c + 1); ++k) sum += x[k];
+            chunk[c + 1] = sum;
+        }
+        FP_SYNC();
+        FP_ONE_THREAD {
+            chunk[0] = 0;
+            for (int c = 0; c < SUM_CHUNKS; ++c) chunk[c + 1] += chunk[c];
+        }
+        FP_SYNC();
+        FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
+            long long sum = chunk[c];
+            for (long long k = chunk_start(n, c); k < chunk_start(n, c + 1); ++k) sum += x[k], x[k] = sum;
+        }
+        FP_SYNC();
+    }
     template <class Body> FP_HD void over(long long n, Body&& body) const {
         FP_BLOCK_ITEMS(i, n) body(i);
         FP_SYNC();
@@ -152,27 +172,6 @@ FP_HD long long partners(const Params& P, const DeviceWork& W, const CellGrid& g
     return n;
 }
 
-// x[0, n) replaced by its inclusive prefix sums, over the block: each of SUM_CHUNKS chunks summed, the chunk sums
-// scanned by one thread (in chunk), then each chunk scanned from its base (integers: exact in any order)
-FP_HD void block_inclusive_scan(long long* x, long long n, long long* chunk) {
-    FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
-        long long sum = 0;
-        for (long long k = chunk_start(n, c); k < chunk_start(n, c + 1); ++k) sum += x[k];
-        chunk[c + 1] = sum;
-    }
-    FP_SYNC();
-    FP_ONE_THREAD {
-        chunk[0] = 0;
-        for (int c = 0; c < SUM_CHUNKS; ++c) chunk[c + 1] += chunk[c];
-    }
-    FP_SYNC();
-    FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
-        long long sum = chunk[c];
-        for (long long k = chunk_start(n, c); k < chunk_start(n, c + 1); ++k) sum += x[k], x[k] = sum;
-    }
-    FP_SYNC();
-}
-
 // VerletList.build for one replica (the block); false if the pairs do not fit the scratch. Every phase is split over
 // the block's threads: the cells are filled in any order (partners() sorts what it finds), and the incidence lists'
 // second halves (the pairs (i, n), i < n, of segment n), filled in any order, are sorted per segment, so the lists
@@ -187,7 +186,7 @@ FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, const 
     FP_SYNC();
     FP_BLOCK_ITEMS(n, M) fetch_add(W.cell_start + g.index(W.wrapped + 3 * n) + 1, 1);
     FP_SYNC();
-    block_inclusive_scan(W.cell_start + 1, nc, W.chunk);
+    BlockPhases().scan(W.cell_start + 1, nc, W.chunk);
     FP_BLOCK_ITEMS(c, nc) W.cell_fill[c] = W.cell_start[c];
     FP_SYNC();
     FP_BLOCK_ITEMS(n, M) W.cell_items[fetch_add(W.cell_fill + g.index(W.wrapped + 3 * n), 1)] = n;
@@ -195,7 +194,7 @@ FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, const 
     FP_BLOCK_ITEMS(i, M) W.offset[i + 1] = partners(P, W, g, R.box, off, i, nullptr);
     FP_ONE_THREAD W.offset[0] = 0;
     FP_SYNC();
-    block_inclusive_scan(W.offset + 1, M, W.chunk);
+    BlockPhases().scan(W.offset + 1, M, W.chunk);
     const long long np_ = W.offset[M];
     FP_ONE_THREAD W.ictl[C_PAIRS] = np_;
     if (np_ > cap.pairs) return false;
@@ -213,7 +212,7 @@ FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, const 
     FP_SYNC();
     FP_BLOCK_ITEMS(n, M) W.ptr[n + 1] = W.offset[n + 1] - W.offset[n] + W.fill[n];
     FP_SYNC();
-    block_inclusive_scan(W.ptr + 1, M, W.chunk);
+    BlockPhases().scan(W.ptr + 1, M, W.chunk);
     FP_BLOCK_ITEMS(n, M) {
         const long long own = W.offset[n + 1] - W.offset[n];
         for (long long t = 0; t < own; ++t) W.entry[W.ptr[n] + t] = W.offset[n] + t;
@@ -292,7 +291,7 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
             FP_SYNC();
             friction_rhs(S, W.a1, W.b1, ph);
             const bool solved = coulomb_passes(P, S, ph);
-            if (solved) friction_loads(S, R.ff, W.tf, ph);
+            if (solved) friction_loads(S, M, R.ff, W.tf, ph);
             FP_ONE_THREAD {
                 if (!solved) W.ictl[C_BAD] = BAD_CAPACITY;
                 W.ictl[C_PASSES] = S.n[F_PASSES], W.ictl[C_HELD] = S.n[F_HELD];

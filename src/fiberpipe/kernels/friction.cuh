@@ -4,8 +4,8 @@
 // decisions with the same sums, however many threads share the work.
 //
 //   friction_setup   of the candidates (friction_candidates: pairs with h < h_fric), the joint rule (drop_joint_duplicates,
-//                    JOINT_TIE; per candidate), the kept contacts and their incidences per segment (one thread, O(C)),
-//                    the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
+//                    JOINT_TIE; per candidate), the kept contacts (a stable compaction by a scan) and their incidences
+//                    per segment (atomic slots, scans over the segments, sorted per segment), the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
 //                    contact) and the 2 x 2 blocks of E^T B E (per incidence: its row of blocks)
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
 //   coulomb_passes   static_friction: the connected groups of the contacts (union-find per contact, numbered on one
@@ -31,7 +31,7 @@ FP_HD fp::M3 skew(const V& v) {  // friction.skew
 }
 
 // Control words of a FrictionWork, shared by the threads of a block (each thread holds its own copy of the struct)
-enum FrictionCount { F_C = 0, F_B, F_G, F_SEGS, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_CONTROL };
+enum FrictionCount { F_C = 0, F_B, F_G, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_CONTROL };
 
 // The connected groups of a Coulomb pass: group g holds the contacts order[start[g] .. start[g] + size[g]) in
 // ascending contact order (its matrix's row order, as FrictionSystem's); dirty[g]: it is new (the first pass, or a
@@ -53,13 +53,14 @@ struct FrictionWork {
     R8* bv;                                                      // 4 per block
     // per segment (M; only the contacts' segments are set): union-find parent, group of a root, incidences (deg,
     // their start istart in inc, their blocks' start bseg); per incidence (2 contact_cap: a sides, then b sides):
-    // its place xloc among its segment's, inc the incidences segment by segment; segs: the contacts' segments
-    long long *parent, *gid, *deg, *istart, *bseg, *xloc, *inc, *segs;
+    // its place xloc among its segment's, inc the incidences segment by segment (ascending); chunk: a scan's scratch
+    long long *parent, *gid, *deg, *istart, *bseg, *xloc, *inc, *chunk;
     R8 *A, *K0, *V;  // dense_cap each: the groups' matrices and copies
 };
 
 // The phases of a solve over a replica's threads: over(n, body) runs body(i) for i < n, split over the threads, then
-// waits for all; one(body) runs body on one thread, then waits. The CPU engine runs them in sequence (SerialPhases),
+// waits for all; one(body) runs body on one thread, then waits; scan(x, n, chunk) makes x[0, n) its inclusive prefix
+// sums (chunk: SUM_CHUNKS + 1 scratch). The CPU engine runs them in sequence (SerialPhases),
 // the device step over a block (flexible_step.cu BlockPhases); every phase writes disjoint items, so the bits do not
 // depend on the split.
 struct SerialPhases {
@@ -67,6 +68,9 @@ struct SerialPhases {
         for (long long i = 0; i < n; ++i) body(i);
     }
     template <class Body> FP_HD void one(Body&& body) const { body(); }
+    FP_HD void scan(long long* x, long long n, long long*) const {  // x[0, n) -> its inclusive prefix sums
+        for (long long i = 1; i < n; ++i) x[i] += x[i - 1];
+    }
 };
 
 // carve (or, with null bases, only measure) the scratch of S's contact and block capacities for M segments from rb /
@@ -84,7 +88,7 @@ FP_HD void carve_friction(FrictionWork& S, long long M, R8* rb, long long* ib, l
     S.rhs = R_(2 * C), S.y = R_(2 * C), S.y0 = R_(2 * C), S.x = R_(2 * C);
     S.bc1 = I_(S.block_cap), S.bc2 = I_(S.block_cap), S.bv = R_(4 * S.block_cap);
     S.parent = I_(M), S.gid = I_(M), S.deg = I_(M), S.istart = I_(M), S.bseg = I_(M);
-    S.xloc = I_(2 * C), S.inc = I_(2 * C), S.segs = I_(2 * C);
+    S.xloc = I_(2 * C), S.inc = I_(2 * C), S.chunk = I_(SUM_CHUNKS + 1);
     sizes[0] = r, sizes[1] = i;
 }
 
@@ -247,7 +251,7 @@ FP_HD long long incidence_segment(const FrictionWork& S, long long C, long long 
 template <class Phases>
 FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const R8* rec, const long long* pi, const long long* pj,
                           const R8* p, R8 shear, R8 Lz, const Phases& ph) {
-    const long long N = P.N;
+    const long long N = P.N, M = P.M;
     long long* const n = S.n;
     // drop_joint_duplicates: a segment ``own`` touching both x and x + 1 of one fiber keeps the upper contact when
     // the gaps tie within JOINT_TIE, else the closer (every such couple decided on its own, in any order)
@@ -262,24 +266,36 @@ FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const 
             S.active[h2 > h1 + JOINT_TIE ? c2 : c1] = 0;
         }
     });
-    // the kept contacts, their incidences segment by segment (segments in the order they first occur) and the
-    // place of every segment's blocks
-    ph.one([&] {
-        long long C = 0;
-        for (long long c = 0; c < C0; ++c)
-            if (S.active[c]) S.k[C] = S.k[c], S.a[C] = pi[S.k[c]], S.b[C] = pj[S.k[c]], ++C;
-        for (long long c = 0; c < C; ++c) S.deg[S.a[c]] = S.deg[S.b[c]] = 0, S.istart[S.a[c]] = S.istart[S.b[c]] = -1;
-        for (long long e = 0; e < 2 * C; ++e) S.xloc[e] = S.deg[incidence_segment(S, C, e)]++;
-        long long filled = 0, blocks = 0, segs = 0;
-        for (long long e = 0; e < 2 * C; ++e) {
-            const long long s = incidence_segment(S, C, e);
-            if (S.istart[s] < 0) S.istart[s] = filled, filled += S.deg[s], S.bseg[s] = blocks, blocks += S.deg[s] * S.deg[s], S.segs[segs++] = s;
-            S.inc[S.istart[s] + S.xloc[e]] = e;
-        }
-        n[F_C] = C, n[F_B] = blocks, n[F_SEGS] = segs, n[F_BAD] = blocks > S.block_cap;
+    // the kept contacts in candidate order (a stable compaction: tmp their places + 1, order a copy)
+    ph.over(C0, [&](long long c) { S.tmp[c] = S.active[c]; });
+    ph.scan(S.tmp, C0, S.chunk);
+    ph.over(C0, [&](long long c) {
+        if (S.active[c]) S.order[S.tmp[c] - 1] = S.k[c];
     });
+    const long long C = C0 ? S.tmp[C0 - 1] : 0;
+    ph.over(M, [&](long long s) { S.deg[s] = 0; });
+    ph.over(C, [&](long long c) { S.k[c] = S.order[c], S.a[c] = pi[S.order[c]], S.b[c] = pj[S.order[c]]; });
+    // the incidences segment by segment (segments ascending, a segment's in the order of concatenate([a, b])), the
+    // place of every segment's blocks
+    ph.over(2 * C, [&](long long e) { S.xloc[e] = fetch_add(S.deg + incidence_segment(S, C, e), 1); });
+    ph.over(M, [&](long long s) { S.istart[s] = S.deg[s], S.bseg[s] = S.deg[s] * S.deg[s]; });
+    ph.scan(S.istart, M, S.chunk);
+    ph.scan(S.bseg, M, S.chunk);
+    ph.over(M, [&](long long s) { S.istart[s] -= S.deg[s], S.bseg[s] -= S.deg[s] * S.deg[s]; });
+    const long long blocks = M ? S.bseg[M - 1] + S.deg[M - 1] * S.deg[M - 1] : 0;  // (read after the last change)
+    ph.one([&] { n[F_C] = C, n[F_B] = blocks, n[F_BAD] = blocks > S.block_cap; });
     if (n[F_BAD]) return false;
-    const long long C = n[F_C];
+    ph.over(2 * C, [&](long long e) { S.inc[S.istart[incidence_segment(S, C, e)] + S.xloc[e]] = e; });
+    ph.over(M, [&](long long s) {
+        long long* const row = S.inc + S.istart[s];
+        for (long long q = 1; q < S.deg[s]; ++q) {  // insertion sort: a segment has few contacts
+            const long long e = row[q];
+            long long r = q;
+            while (r > 0 && row[r - 1] > e) row[r] = row[r - 1], --r;
+            row[r] = e;
+        }
+        for (long long q = 0; q < S.deg[s]; ++q) S.xloc[row[q]] = q;
+    });
     ph.over(C, [&](long long c) {
         const R8* o = rec + PAIR_STRIDE * S.k[c];
         const V nv = ld(o + PAIR_N, 0), pa = ld(p, S.a[c]), pb = ld(p, S.b[c]);
@@ -468,12 +484,11 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
     return true;
 }
 
-// contact_loads in np.bincount's order (every contact's a side, then every b side), segment by segment: force ff,
-// torque tf (M, 3), zeroed by the caller
-template <class Phases> FP_HD void friction_loads(const FrictionWork& S, R8* ff, R8* tf, const Phases& ph) {
+// contact_loads in np.bincount's order (every contact's a side, then every b side), segment by segment (M segments):
+// force ff, torque tf (M, 3), zeroed by the caller
+template <class Phases> FP_HD void friction_loads(const FrictionWork& S, long long M, R8* ff, R8* tf, const Phases& ph) {
     const long long C = S.n[F_C];
-    ph.over(S.n[F_SEGS], [&](long long i) {
-        const long long s = S.segs[i];
+    ph.over(M, [&](long long s) {
         for (long long q = S.istart[s]; q < S.istart[s] + S.deg[s]; ++q) {
             const long long e = S.inc[q], c = e % C;
             const V Fc = e < C ? ld(S.F, c) : fp::neg(ld(S.F, c));

@@ -229,7 +229,7 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
             passes = (int)S.n[F_PASSES], held = (int)S.n[F_HELD];
             std::memset(R.ff, 0, sizeof(R8) * 3 * M);
             std::fill(W.tf.begin(), W.tf.end(), 0.0);
-            friction_loads(S, R.ff, W.tf.data(), serial);
+            friction_loads(S, M, R.ff, W.tf.data(), serial);
             over_range(W, F, [&](long long f0, long long nf) {
                 const long long s0 = 3 * f0 * N;
                 k_add_loads(nf * N, W.p.data() + s0, W.a.data() + s0, W.b.data() + s0, R.ff + s0, W.tf.data() + s0, P.c1, P.tm_perp,
