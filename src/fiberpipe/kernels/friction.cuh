@@ -8,8 +8,8 @@
 //                    per segment (atomic slots, scans over the segments, sorted per segment), the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
 //                    contact) and the 2 x 2 blocks of E^T B E (per incidence: its row of blocks)
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
-//   coulomb_passes   static_friction: the connected groups of the contacts (union-find per contact, numbered on one
-//                    thread, O(C)), each
+//   coulomb_passes   static_friction: the connected groups of the contacts (first_groups: union-find per contact,
+//                    numbered by root with scans, sorted per group), each
 //                    solved densely (per group: LU with partial pivoting; minimum-norm least squares when singular)
 //                    and its largest violator found; each violator broken and only its group split anew and solved
 //                    again (one thread, O(G + the broken groups' contacts)), until none violates
@@ -383,36 +383,69 @@ FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, l
     number_groups(S, list, m, skip, L, G, pos);
 }
 
-// The groups of the next pass (one thread), into the other group list: on the first pass the connected groups of
-// all C contacts (S.label and S.tmp = 0 .. C - 1 set by the caller); after a pass, a group without a violator kept as it is (clean: its system, hence its forces, are
-// unchanged), one with a violator without its largest (broken, its force zero) and split into its connected parts
+// The groups of the next pass (one thread), into the other group list: a group without a violator kept as it is
+// (clean: its system, hence its forces, are unchanged), one with a violator without its largest (broken, its force zero) and split into its connected parts
 // (breaking can split a group) in its place. Then the dense storage of the dirty groups. n[F_ANY]: a contact broke;
 // false if the dense storage exceeds dense_cap.
-FP_HD bool next_groups(FrictionWork& S, long long C, bool first) {
+FP_HD bool next_groups(FrictionWork& S, long long C) {
     long long* const n = S.n;
     const GroupList& cur = S.list[n[F_LIST]];
     GroupList& nxt = S.list[1 - n[F_LIST]];
     long long G = 0, pos = 0, dense = 0;
     n[F_ANY] = 0;
-    if (first)  // labelled by coulomb_passes over the threads
-        number_groups(S, S.tmp, C, -1, nxt, G, pos);
-    else
-        for (long long g = 0; g < n[F_G]; ++g) {
-            const long long w = S.gworst[g];
-            if (w < 0) {  // in place: the same contacts at the same places
-                nxt.start[G] = cur.start[g], nxt.size[G] = cur.size[g], nxt.dirty[G++] = 0;
-                continue;
-            }
-            n[F_ANY] = 1;
-            S.active[w] = 0, S.F[3 * w] = S.F[3 * w + 1] = S.F[3 * w + 2] = 0.0;
-            for (long long q = 0; q < cur.size[g]; ++q) S.tmp[q] = S.order[cur.start[g] + q];
-            pos = cur.start[g];  // its parts fill its places
-            split_contacts(S, S.tmp, cur.size[g], w, nxt, G, pos);
+    for (long long g = 0; g < n[F_G]; ++g) {
+        const long long w = S.gworst[g];
+        if (w < 0) {  // in place: the same contacts at the same places
+            nxt.start[G] = cur.start[g], nxt.size[G] = cur.size[g], nxt.dirty[G++] = 0;
+            continue;
         }
+        n[F_ANY] = 1;
+        S.active[w] = 0, S.F[3 * w] = S.F[3 * w + 1] = S.F[3 * w + 2] = 0.0;
+        for (long long q = 0; q < cur.size[g]; ++q) S.tmp[q] = S.order[cur.start[g] + q];
+        pos = cur.start[g];  // its parts fill its places
+        split_contacts(S, S.tmp, cur.size[g], w, nxt, G, pos);
+    }
     for (long long g = 0; g < G; ++g)
         if (nxt.dirty[g]) S.gdense[g] = dense, dense += 4 * nxt.size[g] * nxt.size[g];
     n[F_G] = G, n[F_LIST] = 1 - n[F_LIST], n[F_HELD] = 0;
     return dense <= S.dense_cap;
+}
+
+// The first pass's groups (group list 0, all dirty), over the threads: every contact united (lock-free union-find),
+// labelled by its root, the groups numbered by root (a scan over the segments), each group's contacts placed through
+// atomic slots and sorted (ascending: the matrix's row order), the dense storage of each group by a scan.
+template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S, const Phases& ph) {
+    long long* const n = S.n;
+    const long long C = n[F_C], M = P.M;
+    GroupList& L = S.list[0];
+    ph.over(C, [&](long long c) { S.active[c] = 1, S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c]; });
+    ph.over(C, [&](long long c) { unite(S.parent, S.a[c], S.b[c]); });
+    ph.over(M, [&](long long s) { S.gid[s] = 0; });
+    ph.over(C, [&](long long c) { S.label[c] = find_root(S.parent, S.a[c]), S.gid[S.label[c]] = 1; });
+    ph.scan(S.gid, M, S.chunk);  // a root's group + 1
+    const long long G = M ? S.gid[M - 1] : 0;
+    ph.over(G, [&](long long g) { L.size[g] = 0, L.dirty[g] = 1; });
+    ph.over(C, [&](long long c) {
+        S.group_of[c] = S.gid[S.label[c]] - 1;
+        S.gpos[c] = fetch_add(L.size + S.group_of[c], 1);  // a slot; sorted below
+    });
+    ph.over(G, [&](long long g) { L.start[g] = L.size[g], S.gdense[g] = 4 * L.size[g] * L.size[g]; });
+    ph.scan(L.start, G, S.chunk);
+    ph.scan(S.gdense, G, S.chunk);
+    ph.over(G, [&](long long g) { L.start[g] -= L.size[g], S.gdense[g] -= 4 * L.size[g] * L.size[g]; });
+    ph.over(C, [&](long long c) { S.order[L.start[S.group_of[c]] + S.gpos[c]] = c; });
+    ph.over(G, [&](long long g) {
+        long long* const row = S.order + L.start[g];
+        for (long long q = 1; q < L.size[g]; ++q) {  // insertion sort
+            const long long c = row[q];
+            long long r = q;
+            while (r > 0 && row[r - 1] > c) row[r] = row[r - 1], --r;
+            row[r] = c;
+        }
+        for (long long q = 0; q < L.size[g]; ++q) S.gpos[row[q]] = q;
+    });
+    const long long dense = G ? S.gdense[G - 1] + 4 * L.size[G - 1] * L.size[G - 1] : 0;
+    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_BAD] = dense > S.dense_cap; });
 }
 
 // FrictionSystem.solve of group g of L: its matrix assembled from the blocks of its contacts' rows, solved densely (LU
@@ -460,11 +493,7 @@ FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, lon
 template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork& S, const Phases& ph) {
     long long* const n = S.n;
     const long long C = n[F_C];
-    // the first pass's groups: every contact united over the threads, labelled, then numbered
-    ph.over(C, [&](long long c) { S.active[c] = 1, S.tmp[c] = c, S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c]; });
-    ph.over(C, [&](long long c) { unite(S.parent, S.a[c], S.b[c]); });
-    ph.over(C, [&](long long c) { S.label[c] = find_root(S.parent, S.a[c]); });
-    ph.one([&] { n[F_PASSES] = 0, n[F_LIST] = 0, n[F_BAD] = !next_groups(S, C, true); });
+    first_groups(P, S, ph);
     while (!n[F_BAD]) {
         ph.over(n[F_G], [&](long long g) {
             const GroupList& L = S.list[n[F_LIST]];
@@ -473,7 +502,7 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
         });
         ph.one([&] {
             ++n[F_PASSES];
-            n[F_BAD] = !next_groups(S, C, false);
+            n[F_BAD] = !next_groups(S, C);
         });
         if (!n[F_ANY]) break;
     }
