@@ -163,6 +163,22 @@ def test_sheared_replicas_with_coulomb_breaks_follow_numpy(cpu):
     assert eng.pair_builds == ref.pair_builds > 0 and np.any(ref.state.unwrap_shift != 0.0)
 
 
+def test_the_verlet_skin_changes_when_lists_are_built_never_a_bit(cpu):
+    """The skin only decides how often the list is rebuilt and how many pairs without force it carries (they add exact
+    zeros), so sheared, frictional replicas take the same trajectory, bit for bit, at every skin."""
+    states, builds = [], []
+    for skin in (0.2, 0.4, 1.5):
+        sc = load_scene({**SHEARED, "neighbour": {"skin": skin}})
+        eng = cpu(sc, initial_flexible_state(sc))
+        eng.advance(200)
+        states.append(eng.state)
+        builds.append(eng.pair_builds)
+    assert builds[0] > builds[1] > builds[2], builds  # e.g. 18, 7 and no rebuild after the first list
+    for other in states[1:]:
+        for name in POSITIONS + RATES:
+            assert np.array_equal(getattr(states[0], name), getattr(other, name)), name
+
+
 def test_a_new_backend_from_a_state_continues_bit_for_bit(cpu):
     """What a resume does: the lists are rebuilt, pairs beyond the cut-offs add exact zeros."""
     sc = load_scene({**DRYING, "n_fibers": 24, "volume_fraction": 0.03})
