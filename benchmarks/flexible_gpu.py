@@ -36,10 +36,6 @@ from fiberpipe.io.checkpoint import save_checkpoint
 from fiberpipe.models import FLEXIBLE
 from fiberpipe.scene import load_scene
 
-PHASES = ("step", "list", "forces", "rates, candidates", "friction setup", "friction passes", "joint solve", "velocities",
-          "check", "record")
-"""backends/cupy_flexible_step.py PHASES (not imported: that module needs cupy)."""
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -68,7 +64,7 @@ def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | No
     phases = None
     if ticks0 is not None:
         ticks = backend.phase_ticks() - ticks0
-        phases = dict(zip(PHASES, (ticks / max(ticks.sum(), 1.0)).round(4).tolist()))
+        phases = dict(zip(backend.phases, (ticks / max(ticks.sum(), 1.0)).round(4).tolist()))
     ev = backend._eval
     R, F = st.n_replicas, sc.n_fibers
     return {"backend": name, "replicas": R, "threads": getattr(backend, "threads", None), "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
@@ -137,10 +133,10 @@ def main(argv=None) -> None:
               f" {share:>8} {r['contacts']:>9.1f} {r['held']:>7.1f}")
     timed = [r for r in rows if r["phases"]]
     if timed:  # where a block's time goes (flexible_step.cu's phase clocks), in % of the block's time
-        print(f"{'Phi':>6} {'start':>11} {'R':>4} {'threads':>7} " + " ".join(f"{p[:10]:>10}" for p in PHASES))
+        print(f"{'Phi':>6} {'start':>11} {'R':>4} {'threads':>7} " + " ".join(f"{p[:10]:>10}" for p in timed[0]["phases"]))
         for r in timed:
             print(f"{r['phi']:>6g} {r['start']:>11} {r['replicas']:>4} {r['threads'] or '-':>7} "
-                  + " ".join(f"{100 * r['phases'][p]:>9.1f}%" for p in PHASES))
+                  + " ".join(f"{100 * share:>9.1f}%" for share in r["phases"].values()))
 
 
 if __name__ == "__main__":

@@ -50,6 +50,7 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
     """The flexible model's backend interface with every part of the step on the device (see the module docstring)."""
 
     name = "cupy"
+    phases = PHASES
 
     def _open_engine(self, params: np.ndarray, replicas: int) -> None:
         self._kernels = load_step_kernels()

@@ -10,10 +10,10 @@
 //             segments left out), the per-segment incidence lists of k_gather (the (i, n) half sorted per segment)
 //   evaluate  frames -> pairs -> gather -> joints -> rates -> static friction -> joint solve -> velocities; the
 //             virials, argmin, contact counters and friction candidates in flexible_step.cuh's fixed chunks
-//   friction  friction.cuh over the block's threads (BlockPhases): joint rule per candidate, geometry per contact,
-//             the E^T B E blocks per incidence, each connected group solved densely by one thread, the loads per
-//             segment; the O(C) bookkeeping (compaction, incidence lists, union-find groups, the Coulomb breaks) on
-//             one thread
+//   friction  friction.cuh over the block's threads (BlockPhases): joint rule per candidate, compaction and
+//             incidence lists by scans and atomic slots, geometry per contact, the E^T B E blocks per incidence,
+//             groups by a lock-free union-find, each group solved densely by one thread, the loads per segment; on
+//             one thread only each Coulomb pass's breaks and splits and the friction virial
 //   check     NaN per segment, runaway overlap: the replica stops after the failing step (O_BAD, O_STEPS)
 //
 // Every phase is a loop over its items strided by the block's threads, the phases separated by FP_SYNC. In the
@@ -22,7 +22,8 @@
 //
 // The scratch has fixed capacities (Capacity: listed pairs, cells, friction blocks, the dense entries of the friction
 // groups solved in one pass). A replica that would exceed one stops with BAD_CAPACITY before finishing the step; the
-// caller grows the scratch and replays the chunk (a larger cell or list scratch finds the same pairs; nothing is ever silently dropped).
+// caller grows the scratch and replays the chunk (a larger cell or list scratch finds the same pairs; nothing is
+// ever silently dropped).
 #include "flexible.cu"
 #include "flexible_step.cuh"
 #include "friction.cuh"
@@ -87,7 +88,7 @@ struct BlockPhases {
 };
 
 // Phase clocks: thread 0 adds the time since the last mark to a phase's total at the mark after the phase's closing
-// barrier, so a phase's time is the block's (DeviceStepFlexibleBackend.phase_shares; benchmarks/flexible_gpu.py).
+// barrier, so a phase's time is the block's (DeviceStepFlexibleBackend.phase_ticks; benchmarks/flexible_gpu.py).
 // SM cycles on the device (clock64), nanoseconds in the host emulation; read as shares of their sum.
 enum Clock { K_STEP = 0, K_LIST, K_FORCES, K_CANDIDATES, K_SETUP, K_PASSES, K_JOINTS, K_VELOCITIES, K_CHECK, K_RECORD, K_LAST, K_COUNT };
 #if defined(FP_HOST_EMULATION) && !defined(__CUDA_ARCH__)
@@ -105,9 +106,7 @@ FP_HD long long clock_now() { return (long long)clock64(); }
         (W).clock[phase] += now_ - (W).clock[K_LAST];            \
         (W).clock[K_LAST] = now_;                                \
     }
-}  // namespace fpf
 
-namespace fpf {
 // control words of a replica's scratch (integers, then reals)
 enum Control { C_BUILT = 0, C_BUILDS, C_PAIRS, C_BAD, C_NAN, C_CHANGE, C_REBUILD, C_CONTACTS, C_HELD, C_PASSES, C_CONTROL };
 enum ControlReal { CR_ELAPSED = 0, CR_SHEAR, CR_FACTOR, CR_CONTROL = CR_FACTOR + 3 };
@@ -221,12 +220,9 @@ FP_HD bool build_list(const Params& P, const DeviceWork& W, const Rep& R, const 
     FP_SYNC();
     FP_BLOCK_ITEMS(k, np_) W.entry[fetch_add(W.fill + W.pj[k], 1)] = np_ + k;
     FP_SYNC();
-    FP_BLOCK_ITEMS(n, M)
-    for (long long a = W.ptr[n] + W.offset[n + 1] - W.offset[n] + 1; a < W.ptr[n + 1]; ++a) {  // insertion sort
-        const long long e = W.entry[a];
-        long long b = a;
-        while (b > W.ptr[n] + W.offset[n + 1] - W.offset[n] && W.entry[b - 1] > e) W.entry[b] = W.entry[b - 1], --b;
-        W.entry[b] = e;
+    FP_BLOCK_ITEMS(n, M) {
+        const long long theirs = W.ptr[n] + W.offset[n + 1] - W.offset[n];  // the (i, n) half
+        sort_ascending(W.entry + theirs, W.ptr[n + 1] - theirs);
     }
     FP_ONE_THREAD {
         W.ctl[CR_ELAPSED] = 0.0;

@@ -346,6 +346,17 @@ FP_HD void store_shared(long long* a, long long v) {
 #endif
 }
 
+// x[0, n) sorted ascending in place (insertion sort: the lists a block sorts, a segment's incidences or a friction
+// group's contacts, are short)
+FP_HD void sort_ascending(long long* x, long long n) {
+    for (long long q = 1; q < n; ++q) {
+        const long long v = x[q];
+        long long r = q;
+        while (r > 0 && x[r - 1] > v) x[r] = x[r - 1], --r;
+        x[r] = v;
+    }
+}
+
 // ---- fixed-order reductions: SUM_CHUNKS chunks of the items, each reduced in item order, then the chunks in order,
 // whatever the number of threads (the device reduces the chunks side by side), so both engines get the same bits
 constexpr int SUM_CHUNKS = 64;

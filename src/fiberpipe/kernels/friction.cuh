@@ -5,12 +5,12 @@
 //
 //   friction_setup   of the candidates (friction_candidates: pairs with h < h_fric), the joint rule (drop_joint_duplicates,
 //                    JOINT_TIE; per candidate), the kept contacts (a stable compaction by a scan) and their incidences
-//                    per segment (atomic slots, scans over the segments, sorted per segment), the contact geometry (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per
-//                    contact) and the 2 x 2 blocks of E^T B E (per incidence: its row of blocks)
+//                    per segment (atomic slots, scans over the segments, sorted per segment), the contact geometry
+//                    (lever arms Eqs. 2.117-2.118, tangent basis, the LE image velocity; per contact) and the 2 x 2
+//                    blocks of E^T B E (per incidence: its row of blocks)
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
 //   coulomb_passes   static_friction: the connected groups of the contacts (first_groups: union-find per contact,
-//                    numbered by root with scans, sorted per group), each
-//                    solved densely (per group: LU with partial pivoting; minimum-norm least squares when singular)
+//                    numbered by root with scans, sorted per group), each solved densely (per group: LU with partial pivoting; minimum-norm least squares when singular)
 //                    and its largest violator found; each violator broken and only its group split anew and solved
 //                    again (one thread, O(G + the broken groups' contacts)), until none violates
 //   friction_loads   contact_loads in np.bincount's order (per segment)
@@ -42,10 +42,10 @@ struct GroupList {
 
 struct FrictionWork {
     long long contact_cap, block_cap, dense_cap;  // capacities (dense: the entries of all groups solved in one pass)
-    long long* n;                                 // F_CONTROL counts: contacts, blocks, groups, segments, flags
+    long long* n;                                 // F_CONTROL counts and flags (FrictionCount)
     // per contact (contact_cap): pair record, segments, state, label (its group's smallest segment); order (with the
-    // group lists, n[F_LIST] the current one), group_of and gpos (its group and place there), tmp (a group's contacts while it is split); per group:
-    // gdense (its matrix's place in A), gworst (its largest Coulomb violator, or -1)
+    // group lists, n[F_LIST] the current one), group_of and gpos (its group and place there), tmp (a group's
+    // contacts while it is split); per group: gdense (its matrix's place in A), gworst (its largest violator, or -1)
     long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *tmp, *gdense, *gworst;
     GroupList list[2];
     R8 *Ga, *Gb, *E, *fn, *image, *F, *mag, *rhs, *y, *y0, *x;  // y, y0, x: 2 contact_cap
@@ -60,9 +60,8 @@ struct FrictionWork {
 
 // The phases of a solve over a replica's threads: over(n, body) runs body(i) for i < n, split over the threads, then
 // waits for all; one(body) runs body on one thread, then waits; scan(x, n, chunk) makes x[0, n) its inclusive prefix
-// sums (chunk: SUM_CHUNKS + 1 scratch). The CPU engine runs them in sequence (SerialPhases),
-// the device step over a block (flexible_step.cu BlockPhases); every phase writes disjoint items, so the bits do not
-// depend on the split.
+// sums (chunk: SUM_CHUNKS + 1 scratch). The CPU engine runs them in sequence (SerialPhases), the device step over a
+// block (flexible_step.cu BlockPhases); every phase writes disjoint items, so the bits do not depend on the split.
 struct SerialPhases {
     template <class Body> FP_HD void over(long long n, Body&& body) const {
         for (long long i = 0; i < n; ++i) body(i);
@@ -288,12 +287,7 @@ FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const 
     ph.over(2 * C, [&](long long e) { S.inc[S.istart[incidence_segment(S, C, e)] + S.xloc[e]] = e; });
     ph.over(M, [&](long long s) {
         long long* const row = S.inc + S.istart[s];
-        for (long long q = 1; q < S.deg[s]; ++q) {  // insertion sort: a segment has few contacts
-            const long long e = row[q];
-            long long r = q;
-            while (r > 0 && row[r - 1] > e) row[r] = row[r - 1], --r;
-            row[r] = e;
-        }
+        sort_ascending(row, S.deg[s]);
         for (long long q = 0; q < S.deg[s]; ++q) S.xloc[row[q]] = q;
     });
     ph.over(C, [&](long long c) {
@@ -384,8 +378,8 @@ FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, l
 }
 
 // The groups of the next pass (one thread), into the other group list: a group without a violator kept as it is
-// (clean: its system, hence its forces, are unchanged), one with a violator without its largest (broken, its force zero) and split into its connected parts
-// (breaking can split a group) in its place. Then the dense storage of the dirty groups. n[F_ANY]: a contact broke;
+// (clean: its system, hence its forces, are unchanged), one with a violator without its largest (broken, its force
+// zero) and split into its connected parts (breaking can split a group) in its place. Then the dense storage of the dirty groups. n[F_ANY]: a contact broke;
 // false if the dense storage exceeds dense_cap.
 FP_HD bool next_groups(FrictionWork& S, long long C) {
     long long* const n = S.n;
@@ -407,7 +401,7 @@ FP_HD bool next_groups(FrictionWork& S, long long C) {
     }
     for (long long g = 0; g < G; ++g)
         if (nxt.dirty[g]) S.gdense[g] = dense, dense += 4 * nxt.size[g] * nxt.size[g];
-    n[F_G] = G, n[F_LIST] = 1 - n[F_LIST], n[F_HELD] = 0;
+    n[F_G] = G, n[F_LIST] = 1 - n[F_LIST];
     return dense <= S.dense_cap;
 }
 
@@ -436,16 +430,11 @@ template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S
     ph.over(C, [&](long long c) { S.order[L.start[S.group_of[c]] + S.gpos[c]] = c; });
     ph.over(G, [&](long long g) {
         long long* const row = S.order + L.start[g];
-        for (long long q = 1; q < L.size[g]; ++q) {  // insertion sort
-            const long long c = row[q];
-            long long r = q;
-            while (r > 0 && row[r - 1] > c) row[r] = row[r - 1], --r;
-            row[r] = c;
-        }
+        sort_ascending(row, L.size[g]);
         for (long long q = 0; q < L.size[g]; ++q) S.gpos[row[q]] = q;
     });
     const long long dense = G ? S.gdense[G - 1] + 4 * L.size[G - 1] * L.size[G - 1] : 0;
-    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_BAD] = dense > S.dense_cap; });
+    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BAD] = dense > S.dense_cap; });
 }
 
 // FrictionSystem.solve of group g of L: its matrix assembled from the blocks of its contacts' rows, solved densely (LU
@@ -507,7 +496,7 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
         if (!n[F_ANY]) break;
     }
     if (n[F_BAD]) return false;
-    ph.over(C, [&](long long c) {  // n[F_HELD] zeroed by next_groups
+    ph.over(C, [&](long long c) {  // n[F_HELD] zeroed by first_groups
         if (S.active[c]) fetch_add(n + F_HELD, 1);
     });
     return true;
