@@ -28,9 +28,11 @@ FRICTIONLESS_SHEARED = {**SHEARED, "friction": 0.0}
 SMALL_DRYING = {**DRYING, "n_fibers": 32}
 
 
-EMULATED = {"emulated": ("-O2",), "emulated-4-threads": ("-O2", "-DFP_EMULATED_THREADS=4", "-Xcompiler", "-pthread")}
+EMULATED = {"emulated": ("-O2",),
+            "emulated-4-threads": ("-O2", "-DFP_EMULATED_THREADS=4", "-DFP_TEAM_LANES=2", "-DFP_TEAM_CONTACTS=2", "-Xcompiler", "-pthread")}
 """nvcc options of the host emulation: one thread a block (the device code run sequentially), or four host threads
-a block meeting at a barrier at each FP_SYNC (the phases' split over threads and their synchronisation)."""
+a block meeting at a barrier at each FP_SYNC (the phases' split over threads and their synchronisation), in two
+teams of two that solve every friction group of two or more contacts (the warps' shared dense solves)."""
 
 
 @pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), *EMULATED])

@@ -31,6 +31,9 @@ BAD_CAPACITY = 3  # flexible_step.cuh Bad
 MODE_ADVANCE, MODE_FRESH, MODE_RECORD = 0, 1, 2  # flexible_step.cu Mode
 THREADS = 128
 """Threads of a replica's block."""
+TEAM_LANES = 32
+"""Threads of a team (flexible_step.cu FP_TEAM_LANES: a warp), which solves one large friction group; a block holds
+whole teams."""
 PHASES = ("step", "list", "forces", "rates, candidates", "friction setup", "friction passes", "joint solve", "velocities",
           "check", "record")
 """The phases of flexible_step.cu's clocks (enum Clock), in order."""
@@ -106,6 +109,8 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
                 np.int64(n), np.int32(history), np.int32(mode), cp.asarray(np.ascontiguousarray(rates, dtype=np.float64)),
                 cp.asarray(np.ascontiguousarray(boxes, dtype=np.float64)), np.int64(self.scene.series_every_steps), rows,
                 np.int64(n_records), outcome)  # fmt: skip
+        if self.threads <= 0 or self.threads % TEAM_LANES:
+            raise ValueError(f"threads of a block must be a positive multiple of {TEAM_LANES} (a warp), not {self.threads}")
         t0 = time.perf_counter()
         self._kernels["k_flexible_advance"]((self._replicas,), (self.threads,), args)
         cp.cuda.Device().synchronize()

@@ -34,6 +34,10 @@
 #include <pthread.h>
 static __thread long long fp_thread_id;
 static pthread_barrier_t fp_barrier;
+#ifndef FP_TEAM_LANES
+#define FP_TEAM_LANES 2  // the block's teams: FP_EMULATED_THREADS / FP_TEAM_LANES, each with its own barrier
+#endif
+static pthread_barrier_t fp_team_barrier[FP_EMULATED_THREADS / FP_TEAM_LANES];
 #endif
 #ifdef FP_HOST_EMULATION
 #include <time.h>  // the phase clocks' host clock
@@ -42,14 +46,19 @@ static pthread_barrier_t fp_barrier;
 #define FP_TID fp_thread_id
 #define FP_THREADS ((long long)FP_EMULATED_THREADS)
 #define FP_SYNC() pthread_barrier_wait(&fp_barrier)
+#define FP_TEAM_SYNC() pthread_barrier_wait(&fp_team_barrier[fp_thread_id / FP_TEAM_LANES])
 #elif defined(FP_HOST_EMULATION) && !defined(__CUDA_ARCH__)
 #define FP_TID 0LL
 #define FP_THREADS 1LL
 #define FP_SYNC()
+#define FP_TEAM_LANES 1
+#define FP_TEAM_SYNC()
 #else
 #define FP_TID ((long long)threadIdx.x)
 #define FP_THREADS ((long long)blockDim.x)
 #define FP_SYNC() __syncthreads()
+#define FP_TEAM_LANES 32  // a warp; the block's threads a multiple of it (cupy_flexible_step.TEAM_LANES)
+#define FP_TEAM_SYNC() __syncwarp()
 #endif
 #define FP_BLOCK_ITEMS(idx, n) for (long long idx = FP_TID; idx < (long long)(n); idx += FP_THREADS)
 #define FP_ONE_THREAD if (FP_TID == 0)
@@ -58,7 +67,13 @@ namespace fpf {
 // friction.cuh's phases over the threads of a block, each followed by the block's barrier; scan: x[0, n) replaced by
 // its inclusive prefix sums, each of SUM_CHUNKS chunks summed, the chunk sums scanned by one thread (in chunk, SUM_CHUNKS
 // + 1), then each chunk scanned from its base (integers: exact in any split)
+struct WarpTeam {  // a team of BlockPhases::teams: FP_TEAM_LANES consecutive threads (a warp on the device)
+    int lane, lanes;
+    FP_HD void sync() const { FP_TEAM_SYNC(); }
+};
+
 struct BlockPhases {
+    typedef WarpTeam Team;
     FP_HD void scan(long long* x, long long n, long long* chunk) const {
         FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
             long long sum = 0;
@@ -79,6 +94,11 @@ struct BlockPhases {
     }
     template <class Body> FP_HD void over(long long n, Body&& body) const {
         FP_BLOCK_ITEMS(i, n) body(i);
+        FP_SYNC();
+    }
+    template <class Body> FP_HD void teams(long long n, Body&& body) const {
+        const WarpTeam team{(int)(FP_TID % FP_TEAM_LANES), FP_TEAM_LANES};
+        for (long long i = FP_TID / FP_TEAM_LANES; i < n; i += FP_THREADS / FP_TEAM_LANES) body(i, team);
         FP_SYNC();
     }
     template <class Body> FP_HD void one(Body&& body) const {
@@ -134,7 +154,7 @@ FP_HD void carve(const Params& P, const Capacity& cap, R8* rb, long long* ib, De
     v.frame = R_(9 * M), v.p = R_(3 * M), v.pnew = R_(3 * M), v.tn = R_(3 * M), v.a = R_(3 * M), v.b = R_(3 * M);
     v.a1 = R_(3 * M), v.b1 = R_(3 * M), v.u0 = R_(3 * M), v.w0 = R_(3 * M), v.tf = R_(3 * M);
     v.drift = R_(6 * M), v.wrapped = R_(3 * M), v.fiber = R_(6 * M), v.pairs = R_(PAIR_STRIDE * cap.pairs);
-    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(PART_STRIDE * SUM_CHUNKS);
+    v.dinv = R_(9 * FJ), v.ybuf = R_(3 * FJ), v.parts = R_(2 * PART_STRIDE * SUM_CHUNKS);
     v.terms = R_(RECORD_TERMS * M), v.energy = R_(P.F), v.ctl = R_(CR_CONTROL);
     v.clock = I_(K_COUNT);  // at the start of the replica's integers (the host reads it there)
     v.pi = I_(cap.pairs), v.pj = I_(cap.pairs), v.ptr = I_(M + 1), v.entry = I_(2 * cap.pairs), v.cell_start = I_(cap.cells + 1);
@@ -305,11 +325,15 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     }
     FP_BLOCK_ITEMS(n, M)
     joint_velocity_item(n, P.N, W.p, R.Xn, u0, w0, P.c0, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, R.u, R.w);
-    FP_BLOCK_ITEMS(c, SUM_CHUNKS) joint_virial_chunk(P, W.p, R.Xn, c, W.parts + PART_STRIDE * c);
+    R8* const friction_parts = W.parts + PART_STRIDE * SUM_CHUNKS;
+    FP_BLOCK_ITEMS(c, SUM_CHUNKS) {
+        joint_virial_chunk(P, W.p, R.Xn, c, W.parts + PART_STRIDE * c);
+        if (C) friction_virial_chunk(S, W.pairs, c, friction_parts + PART_STRIDE * c);
+    }
     FP_SYNC();
     FP_ONE_THREAD {
-        if (C) friction_virial(S, W.pairs, R.vir);
-        add_joint_virial(W.parts, R.vir);
+        if (C) add_virial_parts(friction_parts, R.vir);
+        add_virial_parts(W.parts, R.vir);
         R.info[I_CANDIDATES] = (R8)C;
         R.info[I_HELD] = (R8)W.ictl[C_HELD];
         R.info[I_PASSES] = (R8)W.ictl[C_PASSES];
@@ -485,6 +509,7 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
         pthread_t threads[FP_EMULATED_THREADS];
         Launch launch[FP_EMULATED_THREADS];
         pthread_barrier_init(&fp_barrier, nullptr, FP_EMULATED_THREADS);
+        for (pthread_barrier_t& b : fp_team_barrier) pthread_barrier_init(&b, nullptr, FP_TEAM_LANES);
         for (int t = 0; t < FP_EMULATED_THREADS; ++t) {
             launch[t] = Launch{t, &P, &W, &view, &cap, step0, n_steps, history != 0, mode, rates, box_targets, every, row, row_step,
                                max_rows, outcome + O_STRIDE * r};
@@ -492,6 +517,7 @@ FP_KERNEL void k_flexible_advance(int replicas, const double* params, R8* const*
         }
         for (int t = 0; t < FP_EMULATED_THREADS; ++t) pthread_join(threads[t], nullptr);
         pthread_barrier_destroy(&fp_barrier);
+        for (pthread_barrier_t& b : fp_team_barrier) pthread_barrier_destroy(&b);
 #else
         replica(P, W, view, cap, step0, n_steps, history != 0, mode, rates, box_targets, every, row, row_step, max_rows, outcome + O_STRIDE * r);
 #endif

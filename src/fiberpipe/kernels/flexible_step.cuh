@@ -411,8 +411,9 @@ FP_HD void joint_virial_chunk(const Params& P, const R8* p, const R8* X, long lo
     }
 }
 
-// vir += the joint virial of the chunks (PART_STRIDE apart), summed on its own first
-FP_HD void add_joint_virial(const R8* parts, R8* vir) {
+// vir += a virial from its SUM_CHUNKS chunks (PART_STRIDE apart: joint_virial_chunk, friction_virial_chunk), summed
+// on its own first
+FP_HD void add_virial_parts(const R8* parts, R8* vir) {
     R8 jv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
     for (int c = 0; c < SUM_CHUNKS; ++c)
         for (int k = 0; k < 9; ++k) jv[k] += parts[PART_STRIDE * c + k];

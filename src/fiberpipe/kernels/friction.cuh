@@ -31,7 +31,7 @@ FP_HD fp::M3 skew(const V& v) {  // friction.skew
 }
 
 // Control words of a FrictionWork, shared by the threads of a block (each thread holds its own copy of the struct)
-enum FrictionCount { F_C = 0, F_B, F_G, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_CONTROL };
+enum FrictionCount { F_C = 0, F_B, F_G, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_BIG, F_CONTROL };
 
 // The connected groups of a Coulomb pass: group g holds the contacts order[start[g] .. start[g] + size[g]) in
 // ascending contact order (its matrix's row order, as FrictionSystem's); dirty[g]: it is new (the first pass, or a
@@ -45,8 +45,9 @@ struct FrictionWork {
     long long* n;                                 // F_CONTROL counts and flags (FrictionCount)
     // per contact (contact_cap): pair record, segments, state, label (its group's smallest segment); order (with the
     // group lists, n[F_LIST] the current one), group_of and gpos (its group and place there), tmp (a group's
-    // contacts while it is split); per group: gdense (its matrix's place in A), gworst (its largest violator, or -1)
-    long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *tmp, *gdense, *gworst;
+    // contacts while it is split); per group: gdense (its matrix's place in A), gworst (its largest violator, or -1);
+    // big: the dirty groups of a pass left to teams (n[F_BIG] of them, in any order)
+    long long *k, *a, *b, *active, *label, *order, *group_of, *gpos, *tmp, *gdense, *gworst, *big;
     GroupList list[2];
     R8 *Ga, *Gb, *E, *fn, *image, *F, *mag, *rhs, *y, *y0, *x;  // y, y0, x: 2 contact_cap
     long long *bc1, *bc2;                                        // per block (block_cap)
@@ -58,13 +59,25 @@ struct FrictionWork {
     R8 *A, *K0, *V;  // dense_cap each: the groups' matrices and copies
 };
 
+// A team of threads sharing one item of a phase (a large group's dense solve): thread `lane` of `lanes`, sync() their
+// barrier (with memory ordering among them). SoloTeam: one thread, the CPU engine's and each small group's.
+struct SoloTeam {
+    int lane = 0, lanes = 1;
+    FP_HD void sync() const {}
+};
+
 // The phases of a solve over a replica's threads: over(n, body) runs body(i) for i < n, split over the threads, then
-// waits for all; one(body) runs body on one thread, then waits; scan(x, n, chunk) makes x[0, n) its inclusive prefix
-// sums (chunk: SUM_CHUNKS + 1 scratch). The CPU engine runs them in sequence (SerialPhases), the device step over a
-// block (flexible_step.cu BlockPhases); every phase writes disjoint items, so the bits do not depend on the split.
+// waits for all; teams(n, body) runs body(i, team) for i < n, each item on one team of threads (Phases::Team), then
+// waits; one(body) runs body on one thread, then waits; scan(x, n, chunk) makes x[0, n) its inclusive prefix sums
+// (chunk: SUM_CHUNKS + 1 scratch). The CPU engine runs them in sequence (SerialPhases), the device step over a block
+// (flexible_step.cu BlockPhases); every phase writes disjoint items, so the bits do not depend on the split.
 struct SerialPhases {
+    typedef SoloTeam Team;
     template <class Body> FP_HD void over(long long n, Body&& body) const {
         for (long long i = 0; i < n; ++i) body(i);
+    }
+    template <class Body> FP_HD void teams(long long n, Body&& body) const {
+        for (long long i = 0; i < n; ++i) body(i, SoloTeam{});
     }
     template <class Body> FP_HD void one(Body&& body) const { body(); }
     FP_HD void scan(long long* x, long long n, long long*) const {  // x[0, n) -> its inclusive prefix sums
@@ -81,7 +94,7 @@ FP_HD void carve_friction(FrictionWork& S, long long M, R8* rb, long long* ib, l
     const long long C = S.contact_cap;
     S.n = I_(F_CONTROL);
     S.k = I_(C), S.a = I_(C), S.b = I_(C), S.active = I_(C), S.order = I_(C), S.group_of = I_(C), S.gpos = I_(C);
-    S.tmp = I_(C), S.gdense = I_(C), S.gworst = I_(C), S.label = I_(C);
+    S.tmp = I_(C), S.gdense = I_(C), S.gworst = I_(C), S.label = I_(C), S.big = I_(C);
     for (GroupList& L : S.list) L.start = I_(C), L.size = I_(C), L.dirty = I_(C);
     S.Ga = R_(3 * C), S.Gb = R_(3 * C), S.E = R_(6 * C), S.fn = R_(C), S.image = R_(C), S.F = R_(3 * C), S.mag = R_(C);
     S.rhs = R_(2 * C), S.y = R_(2 * C), S.y0 = R_(2 * C), S.x = R_(2 * C);
@@ -94,8 +107,11 @@ FP_HD void carve_friction(FrictionWork& S, long long M, R8* rb, long long* ib, l
 // the dense matrices (3 dense_cap reals from base), apart from the rest so that they can grow alone
 FP_HD void place_dense(FrictionWork& S, R8* base) { S.A = base, S.K0 = base + S.dense_cap, S.V = base + 2 * S.dense_cap; }
 
-// LU with partial pivoting (the first largest pivot, as LAPACK's getf2); false if a pivot is exactly zero.
-FP_HD bool lu_solve(R8* A, R8* b, int n) {
+// LU with partial pivoting (the first largest pivot, as LAPACK's getf2); false if a pivot is exactly zero. Over a
+// team: every lane finds the pivot (the same loads, the same answer), the rows are swapped and eliminated split over
+// the lanes (each entry gets the same operations in the same order as on one thread), the back substitution is the
+// first lane's (its sums in the serial order).
+template <class Team> FP_HD bool lu_solve(R8* A, R8* b, int n, const Team& t) {
     for (int k = 0; k < n; ++k) {
         int piv = k;
         R8 best = fabs(A[(long long)k * n + k]);
@@ -106,28 +122,35 @@ FP_HD bool lu_solve(R8* A, R8* b, int n) {
             for (int r = k; r < n; ++r) nan |= A[(long long)r * n + k] != A[(long long)r * n + k];
             if (!nan) return false;
         }
+        t.sync();  // every lane has read column k (the elimination overwrites it with the multipliers)
         if (piv != k) {
-            for (int c = 0; c < n; ++c) {
-                const R8 t = A[(long long)k * n + c];
-                A[(long long)k * n + c] = A[(long long)piv * n + c], A[(long long)piv * n + c] = t;
+            for (int c = t.lane; c < n; c += t.lanes) {
+                const R8 v = A[(long long)k * n + c];
+                A[(long long)k * n + c] = A[(long long)piv * n + c], A[(long long)piv * n + c] = v;
             }
-            const R8 t = b[k];
-            b[k] = b[piv], b[piv] = t;
+            if (t.lane == 0) {
+                const R8 v = b[k];
+                b[k] = b[piv], b[piv] = v;
+            }
+            t.sync();
         }
         const R8 inv = 1.0 / A[(long long)k * n + k];
-        for (int r = k + 1; r < n; ++r) {
+        for (int r = k + 1 + t.lane; r < n; r += t.lanes) {
             const R8 f = A[(long long)r * n + k] * inv;
             if (f == 0.0) continue;
             A[(long long)r * n + k] = f;
             for (int c = k + 1; c < n; ++c) A[(long long)r * n + c] -= f * A[(long long)k * n + c];
             b[r] -= f * b[k];
         }
+        t.sync();
     }
-    for (int r = n - 1; r >= 0; --r) {
-        R8 s = b[r];
-        for (int c = r + 1; c < n; ++c) s -= A[(long long)r * n + c] * b[c];
-        b[r] = s / A[(long long)r * n + r];
-    }
+    if (t.lane == 0)
+        for (int r = n - 1; r >= 0; --r) {
+            R8 s = b[r];
+            for (int c = r + 1; c < n; ++c) s -= A[(long long)r * n + c] * b[c];
+            b[r] = s / A[(long long)r * n + r];
+        }
+    t.sync();
     return true;
 }
 
@@ -386,7 +409,7 @@ FP_HD bool next_groups(FrictionWork& S, long long C) {
     const GroupList& cur = S.list[n[F_LIST]];
     GroupList& nxt = S.list[1 - n[F_LIST]];
     long long G = 0, pos = 0, dense = 0;
-    n[F_ANY] = 0;
+    n[F_ANY] = 0, n[F_BIG] = 0;
     for (long long g = 0; g < n[F_G]; ++g) {
         const long long w = S.gworst[g];
         if (w < 0) {  // in place: the same contacts at the same places
@@ -434,19 +457,30 @@ template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S
         for (long long q = 0; q < L.size[g]; ++q) S.gpos[row[q]] = q;
     });
     const long long dense = G ? S.gdense[G - 1] + 4 * L.size[G - 1] * L.size[G - 1] : 0;
-    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BAD] = dense > S.dense_cap; });
+    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BIG] = 0, n[F_BAD] = dense > S.dense_cap; });
 }
 
-// FrictionSystem.solve of group g of L: its matrix assembled from the blocks of its contacts' rows, solved densely (LU
-// with partial pivoting; the minimum-norm least squares as numpy.linalg.lstsq when singular), the forces written;
-// then Coulomb's test: gworst[g] gets the first contact of largest |F| among those with |F| > mu |F_N|, or -1.
-FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, long long C, long long g) {
+// Groups of at least TEAM_CONTACTS contacts are solved by a team of threads (a warp on the device), smaller ones by
+// one thread each: the largest group is the Coulomb pass's straggler (23 contacts, a 46 x 46 system, at the
+// flocculated chapter-4 state; docs/flexible.md). The threshold is a guess: no card has timed either side of it
+// (-DFP_TEAM_CONTACTS sets it: the emulation's tests send every group of two or more contacts to the teams).
+#ifndef FP_TEAM_CONTACTS
+#define FP_TEAM_CONTACTS 8
+#endif
+constexpr long long TEAM_CONTACTS = FP_TEAM_CONTACTS;
+
+// FrictionSystem.solve of group g of L over team t: its matrix assembled from the blocks of its contacts' rows
+// (a row per lane), solved densely (lu_solve; the minimum-norm least squares as numpy.linalg.lstsq when singular, on
+// the first lane), the forces written; then Coulomb's test: gworst[g] gets the first contact of largest |F| among
+// those with |F| > mu |F_N|, or -1. The same bits on any team.
+template <class Team> FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, long long C, long long g, const Team& t) {
     const long long first = L.start[g], m = L.size[g];
     const int n = (int)(2 * m);
     R8 *A = S.A + S.gdense[g], *K0 = S.K0 + S.gdense[g], *V = S.V + S.gdense[g];
     R8 *y = S.y + 2 * first, *y0 = S.y0 + 2 * first, *x = S.x + 2 * first;
-    for (long long e = 0; e < (long long)n * n; ++e) A[e] = 0.0;
-    for (long long q = 0; q < m; ++q)
+    for (long long e = t.lane; e < (long long)n * n; e += t.lanes) A[e] = 0.0;
+    t.sync();
+    for (long long q = t.lane; q < m; q += t.lanes)
         for (int side = 0; side < 2; ++side) {  // the blocks (c, d) of the row of c's incidence on segment a, then b
             const long long c = S.order[first + q], e = side ? C + c : c, s = incidence_segment(S, C, e), d = S.deg[s];
             const long long r0 = 2 * q;
@@ -457,23 +491,34 @@ FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, lon
                     for (int j = 0; j < 2; ++j) A[(r0 + i) * n + c0 + j] += S.bv[4 * blk + 2 * i + j];
             }
         }
-    for (int r = 0; r < n; ++r) y[r] = S.rhs[2 * S.order[first + r / 2] + r % 2];
-    for (long long e = 0; e < (long long)n * n; ++e) K0[e] = A[e];
-    for (int r = 0; r < n; ++r) y0[r] = y[r];
-    if (!lu_solve(A, y, n)) {  // redundant constraints: the minimum-norm friction (as numpy.linalg.lstsq)
-        for (int r = 0; r < n; ++r) y[r] = y0[r];
-        for (long long e = 0; e < (long long)n * n; ++e) A[e] = K0[e];
-        min_norm_solve(A, V, x, y, n);
+    for (int r = t.lane; r < n; r += t.lanes) y0[r] = y[r] = S.rhs[2 * S.order[first + r / 2] + r % 2];
+    t.sync();
+    for (long long e = t.lane; e < (long long)n * n; e += t.lanes) K0[e] = A[e];
+    t.sync();
+    if (!lu_solve(A, y, n, t)) {  // redundant constraints: the minimum-norm friction (as numpy.linalg.lstsq)
+        if (t.lane == 0) {
+            for (int r = 0; r < n; ++r) y[r] = y0[r];
+            for (long long e = 0; e < (long long)n * n; ++e) A[e] = K0[e];
+            min_norm_solve(A, V, x, y, n);
+        }
+        t.sync();
     }
-    long long worst = -1;
-    for (long long q = 0; q < m; ++q) {
+    for (long long q = t.lane; q < m; q += t.lanes) {
         const long long c = S.order[first + q];
         const R8* E = S.E + 6 * c;  // rows k, columns (e1, e2)
         for (int i = 0; i < 3; ++i) S.F[3 * c + i] = E[2 * i] * y[2 * q] + E[2 * i + 1] * y[2 * q + 1];
         S.mag[c] = fp::norm3(ld(S.F, c));
-        if (S.mag[c] > P.mu * fabs(S.fn[c]) && (worst < 0 || S.mag[c] > S.mag[worst])) worst = c;
     }
-    S.gworst[g] = worst;
+    t.sync();
+    if (t.lane == 0) {
+        long long worst = -1;
+        for (long long q = 0; q < m; ++q) {
+            const long long c = S.order[first + q];
+            if (S.mag[c] > P.mu * fabs(S.fn[c]) && (worst < 0 || S.mag[c] > S.mag[worst])) worst = c;
+        }
+        S.gworst[g] = worst;
+    }
+    t.sync();
 }
 
 // static_friction: solve every group, break the largest violator of each group, solve again the parts of the groups
@@ -486,9 +531,11 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
     while (!n[F_BAD]) {
         ph.over(n[F_G], [&](long long g) {
             const GroupList& L = S.list[n[F_LIST]];
-            if (L.dirty[g]) solve_group(P, S, L, C, g);
-            else S.gworst[g] = -1;  // unchanged since its last solve, which had no violator
+            if (!L.dirty[g]) S.gworst[g] = -1;  // unchanged since its last solve, which had no violator
+            else if (L.size[g] < TEAM_CONTACTS) solve_group(P, S, L, C, g, SoloTeam{});
+            else S.big[fetch_add(n + F_BIG, 1)] = g;
         });
+        ph.teams(n[F_BIG], [&](long long i, const typename Phases::Team& team) { solve_group(P, S, S.list[n[F_LIST]], C, S.big[i], team); });
         ph.one([&] {
             ++n[F_PASSES];
             n[F_BAD] = !next_groups(S, C);
@@ -516,14 +563,15 @@ template <class Phases> FP_HD void friction_loads(const FrictionWork& S, long lo
     });
 }
 
-// + stress.pair_virial of the friction forces, summed on its own first
-FP_HD void friction_virial(const FrictionWork& S, const R8* rec, R8* vir) {
-    R8 fv[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0};
-    for (long long c = 0; c < S.n[F_C]; ++c) {
+// chunk q of stress.pair_virial of the friction forces (SUM_CHUNKS chunks of the contacts, each summed in contact
+// order: the same bits however many threads share them), into part (9; added up by add_virial_parts)
+FP_HD void friction_virial_chunk(const FrictionWork& S, const R8* rec, long long q, R8* part) {
+    for (int k = 0; k < 9; ++k) part[k] = 0.0;
+    const long long C = S.n[F_C];
+    for (long long c = chunk_start(C, q); c < chunk_start(C, q + 1); ++c) {
         const R8* o = rec + PAIR_STRIDE * S.k[c];
         for (int x = 0; x < 3; ++x)
-            for (int y = 0; y < 3; ++y) fv[3 * x + y] += o[PAIR_S + x] * S.F[3 * c + y];
+            for (int y = 0; y < 3; ++y) part[3 * x + y] += o[PAIR_S + x] * S.F[3 * c + y];
     }
-    for (int k = 0; k < 9; ++k) vir[k] = vir[k] + fv[k];
 }
 }  // namespace fpf

@@ -247,14 +247,17 @@ void evaluate(const Params& P, Work& W, const Rep& R, R8 shear, bool frames_read
         std::memcpy(R.Xn, W.Xtmp.data(), sizeof(R8) * 3 * F * J);
         Xcur = R.Xn;
     }
-    if (C) friction_virial(S, rec, R.vir);
+    if (C) {
+        for (int c = 0; c < SUM_CHUNKS; ++c) friction_virial_chunk(S, rec, c, W.parts.data() + PART_STRIDE * c);
+        add_virial_parts(W.parts.data(), R.vir);
+    }
     over_range(W, F, [&](long long f0, long long nf) {
         const long long s0 = 3 * f0 * N;
         k_joint_velocity(nf * N, N, W.p.data() + s0, R.Xn + 3 * f0 * J, W.u0.data() + s0, W.w0.data() + s0, P.c0, P.tm_perp, P.tm_diff,
                          P.rm_perp, P.rm_diff, R.u + s0, R.w + s0);
     });
     for (int c = 0; c < SUM_CHUNKS; ++c) joint_virial_chunk(P, W.p.data(), R.Xn, c, W.parts.data() + PART_STRIDE * c);
-    add_joint_virial(W.parts.data(), R.vir);
+    add_virial_parts(W.parts.data(), R.vir);
     R.info[I_CANDIDATES] = (R8)C;
     R.info[I_HELD] = (R8)held;
     R.info[I_PASSES] = (R8)passes;
