@@ -18,12 +18,16 @@ run costs"). ``--make-flocculated FILE --strain 15`` makes one here: the scene a
 its random start on the CPU engine (one thread: about 10 minutes to strain 15), saved as a checkpoint.
 ``--threads`` times the single-system rows (R = 1) at each of these threads a block (the backend's default, 128,
 for batches): a lone replica has one block, so more threads split its phases further (255 registers a thread
-allow at most 256); the bits do not depend on it. The last table is where a block's time goes: each phase's share
-(flexible_step.cu's phase clocks, summed over the replicas) in the timed window.
+allow at most 256); the bits do not depend on it. With --cpu-steps, one system is also stepped as many steps on the
+device from each start and its state compared with the CPU engine's, bit for bit (from the flocculated state this
+covers the friction groups big enough for the warps' shared solves, which the test scenes lack). The last table is
+where a block's time goes: each phase's share (flexible_step.cu's phase clocks, summed over the replicas) in the
+timed window.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import time
 import warnings
@@ -50,6 +54,15 @@ def copies(st: FlexibleState, replicas: int) -> FlexibleState:
     return FlexibleState(**{k: (np.repeat(v[:1], replicas, axis=0) if isinstance(v, np.ndarray) else v) for k, v in vars(st).items()})
 
 
+def digest(st: FlexibleState) -> str:
+    """A hash of the first replica's state arrays (every bit of them)."""
+    h = hashlib.sha256()
+    for name, value in sorted(vars(st).items()):
+        if isinstance(value, np.ndarray):
+            h.update(name.encode() + np.ascontiguousarray(value[:1]).tobytes())
+    return h.hexdigest()[:16]
+
+
 def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | None = None) -> dict:
     backend = FLEXIBLE.backend(name)(sc, st)
     if threads:
@@ -70,7 +83,7 @@ def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | No
     return {"backend": name, "replicas": R, "threads": getattr(backend, "threads", None), "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
             "fiber_steps_per_s": R * F * steps / wall, "kernel_share": kernels / wall if name == "cupy" else None,
             "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev])),
-            "phases": phases}  # fmt: skip
+            "phases": phases, "digest": digest(backend.state)}  # fmt: skip
 
 
 def make_flocculated(args) -> None:
@@ -119,6 +132,8 @@ def main(argv=None) -> None:
             st = warm.state
         if args.cpu_steps:
             rows.append({"phi": phi, "start": start, **time_backend("cpu", scene(phi, 1, args, "cpu"), st, args.cpu_steps)})
+            same = time_backend("cupy", scene(phi, 1, args, "cupy"), copies(st, 1), args.cpu_steps)["digest"] == rows[-1]["digest"]
+            rows[-1]["device_bitwise"] = same
             print(json.dumps(rows[-1]), flush=True)
         for R in (int(x) for x in args.replicas.split(",") if x):
             for threads in ([int(x) for x in args.threads.split(",") if x] or [None]) if R == 1 else [None]:
@@ -131,6 +146,10 @@ def main(argv=None) -> None:
         share = "-" if r["kernel_share"] is None else f"{100 * r['kernel_share']:.1f}%"
         print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['threads'] or '-':>7} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
               f" {share:>8} {r['contacts']:>9.1f} {r['held']:>7.1f}")
+    for r in rows:
+        if "device_bitwise" in r:
+            print(f"device = CPU engine bit for bit after {r['steps']} steps from the {r['start']} state at Phi {r['phi']:g}: "
+                  + ("yes" if r["device_bitwise"] else "NO"))
     timed = [r for r in rows if r["phases"]]
     if timed:  # where a block's time goes (flexible_step.cu's phase clocks), in % of the block's time
         print(f"{'Phi':>6} {'start':>11} {'R':>4} {'threads':>7} " + " ".join(f"{p[:10]:>10}" for p in timed[0]["phases"]))
