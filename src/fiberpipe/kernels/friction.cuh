@@ -31,7 +31,7 @@ FP_HD fp::M3 skew(const V& v) {  // friction.skew
 }
 
 // Control words of a FrictionWork, shared by the threads of a block (each thread holds its own copy of the struct)
-enum FrictionCount { F_C = 0, F_B, F_G, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_BIG, F_CONTROL };
+enum FrictionCount { F_C = 0, F_B, F_G, F_ANY, F_BAD, F_PASSES, F_HELD, F_LIST, F_BIG, F_BROKEN, F_NEXT, F_CONTROL };
 
 // The connected groups of a Coulomb pass: group g holds the contacts order[start[g] .. start[g] + size[g]) in
 // ascending contact order (its matrix's row order, as FrictionSystem's); dirty[g]: it is new (the first pass, or a
@@ -391,41 +391,61 @@ FP_HD void number_groups(FrictionWork& S, const long long* list, long long m, lo
         if (list[q] != skip) S.order[L.start[S.group_of[list[q]]] + S.gpos[list[q]]] = list[q];
 }
 
-// The contacts list[0 .. m) but ``skip`` split into their connected groups (one thread) and numbered (number_groups).
-FP_HD void split_contacts(FrictionWork& S, const long long* list, long long m, long long skip, GroupList& L, long long& G, long long& pos) {
+// The connected parts of the contacts list[0 .. m) but ``skip`` (a group without its broken contact), labelled by
+// their smallest segment (S.label; union-find on one thread); their number. The segments of one group are no
+// other group's, so groups are split side by side.
+FP_HD long long label_parts(FrictionWork& S, const long long* list, long long m, long long skip) {
     for (long long q = 0; q < m; ++q) S.parent[S.a[list[q]]] = S.a[list[q]], S.parent[S.b[list[q]]] = S.b[list[q]];
     for (long long q = 0; q < m; ++q)
         if (list[q] != skip) unite(S.parent, S.a[list[q]], S.b[list[q]]);
-    for (long long q = 0; q < m; ++q) S.label[list[q]] = find_root(S.parent, S.a[list[q]]);
-    number_groups(S, list, m, skip, L, G, pos);
+    for (long long q = 0; q < m; ++q) S.label[list[q]] = find_root(S.parent, S.a[list[q]]), S.gid[S.label[list[q]]] = -1;
+    long long parts = 0;
+    for (long long q = 0; q < m; ++q)
+        if (list[q] != skip && S.gid[S.label[list[q]]] < 0) S.gid[S.label[list[q]]] = parts++;
+    return parts;
 }
 
-// The groups of the next pass (one thread), into the other group list: a group without a violator kept as it is
+// The groups of the next pass, into the other group list, over the threads: a group without a violator kept as it is
 // (clean: its system, hence its forces, are unchanged), one with a violator without its largest (broken, its force
-// zero) and split into its connected parts (breaking can split a group) in its place. Then the dense storage of the dirty groups. n[F_ANY]: a contact broke;
-// false if the dense storage exceeds dense_cap.
-FP_HD bool next_groups(FrictionWork& S, long long C) {
+// zero) and split into its connected parts (breaking can split a group) in its place; each group's parts counted
+// (label_parts, per group), the new groups numbered by a scan of the counts (in the order of the old groups, a
+// group's parts in the order of their first contacts), then the dense storage of the dirty groups by a scan. n[F_ANY]:
+// a contact broke; n[F_BAD]: the dense storage exceeds dense_cap.
+template <class Phases> FP_HD void next_groups(FrictionWork& S, const Phases& ph) {
     long long* const n = S.n;
     const GroupList& cur = S.list[n[F_LIST]];
     GroupList& nxt = S.list[1 - n[F_LIST]];
-    long long G = 0, pos = 0, dense = 0;
-    n[F_ANY] = 0, n[F_BIG] = 0;
-    for (long long g = 0; g < n[F_G]; ++g) {
+    const long long G = n[F_G];
+    long long* const parts = S.gdense;  // the current groups' matrices are solved: their places hold the counts
+    ph.over(G, [&](long long g) {
         const long long w = S.gworst[g];
-        if (w < 0) {  // in place: the same contacts at the same places
-            nxt.start[G] = cur.start[g], nxt.size[G] = cur.size[g], nxt.dirty[G++] = 0;
-            continue;
+        if (w < 0) {
+            parts[g] = 1;
+            return;
         }
-        n[F_ANY] = 1;
+        fetch_add(n + F_BROKEN, 1);
         S.active[w] = 0, S.F[3 * w] = S.F[3 * w + 1] = S.F[3 * w + 2] = 0.0;
-        for (long long q = 0; q < cur.size[g]; ++q) S.tmp[q] = S.order[cur.start[g] + q];
-        pos = cur.start[g];  // its parts fill its places
-        split_contacts(S, S.tmp, cur.size[g], w, nxt, G, pos);
-    }
-    for (long long g = 0; g < G; ++g)
-        if (nxt.dirty[g]) S.gdense[g] = dense, dense += 4 * nxt.size[g] * nxt.size[g];
-    n[F_G] = G, n[F_LIST] = 1 - n[F_LIST];
-    return dense <= S.dense_cap;
+        long long* const list = S.tmp + cur.start[g];
+        for (long long q = 0; q < cur.size[g]; ++q) list[q] = S.order[cur.start[g] + q];
+        parts[g] = label_parts(S, list, cur.size[g], w);
+    });
+    ph.scan(parts, G, S.chunk);
+    ph.over(G, [&](long long g) {
+        long long first = g ? parts[g - 1] : 0, pos = cur.start[g];
+        if (g == G - 1) n[F_NEXT] = parts[g];
+        if (S.gworst[g] < 0) nxt.start[first] = cur.start[g], nxt.size[first] = cur.size[g], nxt.dirty[first] = 0;
+        else number_groups(S, S.tmp + cur.start[g], cur.size[g], S.gworst[g], nxt, first, pos);  // its parts fill its places
+    });
+    const long long Gn = G ? n[F_NEXT] : 0;
+    ph.over(Gn, [&](long long g) { S.gdense[g] = nxt.dirty[g] ? 4 * nxt.size[g] * nxt.size[g] : 0; });
+    ph.scan(S.gdense, Gn, S.chunk);
+    ph.over(Gn, [&](long long g) { S.gdense[g] -= nxt.dirty[g] ? 4 * nxt.size[g] * nxt.size[g] : 0; });
+    const long long dense = Gn ? S.gdense[Gn - 1] + (nxt.dirty[Gn - 1] ? 4 * nxt.size[Gn - 1] * nxt.size[Gn - 1] : 0) : 0;
+    ph.one([&] {
+        ++n[F_PASSES];
+        n[F_ANY] = n[F_BROKEN] > 0, n[F_BROKEN] = 0, n[F_BIG] = 0;
+        n[F_G] = Gn, n[F_LIST] = 1 - n[F_LIST], n[F_BAD] = dense > S.dense_cap;
+    });
 }
 
 // The first pass's groups (group list 0, all dirty), over the threads: every contact united (lock-free union-find),
@@ -457,7 +477,7 @@ template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S
         for (long long q = 0; q < L.size[g]; ++q) S.gpos[row[q]] = q;
     });
     const long long dense = G ? S.gdense[G - 1] + 4 * L.size[G - 1] * L.size[G - 1] : 0;
-    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BIG] = 0, n[F_BAD] = dense > S.dense_cap; });
+    ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BIG] = 0, n[F_BROKEN] = 0, n[F_BAD] = dense > S.dense_cap; });
 }
 
 // Groups of at least TEAM_CONTACTS contacts are solved by a team of threads (a warp on the device), smaller ones by
@@ -536,10 +556,7 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
             else S.big[fetch_add(n + F_BIG, 1)] = g;
         });
         ph.teams(n[F_BIG], [&](long long i, const typename Phases::Team& team) { solve_group(P, S, S.list[n[F_LIST]], C, S.big[i], team); });
-        ph.one([&] {
-            ++n[F_PASSES];
-            n[F_BAD] = !next_groups(S, C);
-        });
+        next_groups(S, ph);
         if (!n[F_ANY]) break;
     }
     if (n[F_BAD]) return false;
