@@ -12,8 +12,8 @@
 //             virials, argmin, contact counters and friction candidates in flexible_step.cuh's fixed chunks
 //   friction  friction.cuh over the block's threads (BlockPhases): joint rule per candidate, compaction and
 //             incidence lists by scans and atomic slots, geometry per contact, the E^T B E blocks per incidence,
-//             groups by a lock-free union-find, each group solved densely by one thread, the loads per segment; on
-//             one thread only each Coulomb pass's breaks and splits and the friction virial
+//             groups by a lock-free union-find, each group solved densely by one thread (a large one by a warp:
+//             WarpTeam), each pass's breaks and splits a group a thread, the loads per segment, the virial in chunks
 //   check     NaN per segment, runaway overlap: the replica stops after the failing step (O_BAD, O_STEPS)
 //
 // Every phase is a loop over its items strided by the block's threads, the phases separated by FP_SYNC. In the
@@ -269,8 +269,8 @@ FP_HD bool evaluate(const Params& P, const DeviceWork& W, const Rep& R, R8 shear
     FP_CLOCK(W, K_FORCES);
     FP_BLOCK_ITEMS(n, M)
     rates_item(n, P.N, R.pos, W.p, R.fn, W.tn, R.Y, shear, P.shape, P.c1, P.tm_perp, P.tm_diff, P.rm_perp, P.rm_diff, W.a, W.b);
-    // the pair virial, np.argmin of the gaps, the contacts and the friction candidates in chunks; then one thread: the
-    // friction contacts (friction.cuh), whose solve, loads and virial stay with this thread (its S holds their count)
+    // the pair virial, np.argmin of the gaps, the contacts and the friction candidates in chunks; then the friction
+    // (friction.cuh) over the block
     FrictionWork S = W.fr;
     FP_BLOCK_ITEMS(c, SUM_CHUNKS) {  // the reductions and the friction candidates in chunks
         pair_summary_chunk(P, W.pairs, np_, c, W.parts + PART_STRIDE * c);

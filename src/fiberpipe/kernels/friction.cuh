@@ -10,9 +10,10 @@
 //                    blocks of E^T B E (per incidence: its row of blocks)
 //   friction_rhs     FrictionSystem.rhs from the segment velocities (contact_velocity; per contact)
 //   coulomb_passes   static_friction: the connected groups of the contacts (first_groups: union-find per contact,
-//                    numbered by root with scans, sorted per group), each solved densely (per group: LU with partial pivoting; minimum-norm least squares when singular)
-//                    and its largest violator found; each violator broken and only its group split anew and solved
-//                    again (one thread, O(G + the broken groups' contacts)), until none violates
+//                    numbered by root with scans, sorted per group), each solved densely (per group, a large one
+//                    per team: LU with partial pivoting; minimum-norm least squares when singular) and its largest
+//                    violator found; each violator broken and only its group split anew (next_groups: per group,
+//                    numbered by scans) and solved again, until none violates
 //   friction_loads   contact_loads in np.bincount's order (per segment)
 //
 // The scratch has fixed capacities (contacts, blocks, the dense entries of the groups solved in one pass); a call
