@@ -47,7 +47,7 @@ def same_blow_up_as_numpy(make):
 # a short drying run written to a trajectory, and the variables a resumed run must reproduce
 RESUMED = {**DRYING, "n_fibers": 24, "volume_fraction": 0.03, "t_end": 0.016, "output": {"every": 0.004, "series_every": 10}}
 TRAJECTORY_FIELDS = ("center", "quaternion", "unwrapped_center", "le_offset", "series_stress", "series_elastic_energy",
-                     "series_friction_contacts", "series_volume_fraction")  # fmt: skip
+                     "series_friction_contacts", "series_volume_fraction", "series_overlaps", "series_capped_overlaps")  # fmt: skip
 
 
 def crashed_and_resumed(sc, out, at_step: int = 40) -> None:

@@ -42,8 +42,8 @@ def cpu():
     return CpuFlexibleBackend
 
 
-def counts(ev) -> tuple[int, int, int]:
-    return ev.contacts, ev.friction_candidates, ev.friction_contacts
+def counts(ev) -> tuple[int, ...]:
+    return ev.contacts, ev.friction_candidates, ev.friction_contacts, ev.overlaps, ev.capped
 
 
 def follow(ref, eng, steps: int, chunk: int = 10, tol: float = 1e-12):
@@ -52,7 +52,8 @@ def follow(ref, eng, steps: int, chunk: int = 10, tol: float = 1e-12):
     for target in range(chunk, steps + 1, chunk):
         ra, rb = ref.advance(target), eng.advance(target)
         assert [counts(e) for e in ref._eval] == [counts(e) for e in eng._eval], target
-        assert [(r.contacts, r.friction_contacts) for r in ra] == [(r.contacts, r.friction_contacts) for r in rb]
+        assert [(r.contacts, r.friction_contacts, r.overlaps, r.capped_overlaps) for r in ra] == [
+            (r.contacts, r.friction_contacts, r.overlaps, r.capped_overlaps) for r in rb]
         for x, y in zip(ra, rb):
             for name in ("stress", "stress_virial", "stress_stresslet"):  # to tol of the record's stress
                 assert np.max(np.abs(getattr(y, name) - getattr(x, name))) <= tol * np.max(np.abs(x.stress)), name
@@ -206,6 +207,51 @@ def test_resume_through_run_is_exact_and_follows_numpy(cpu, tmp_path):
         for name in TRAJECTORY_FIELDS:
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
             assert rel(np.asarray(a[name][:]), np.asarray(c[name][:])) <= 1e-12, name
+
+
+def without_variables(path, names) -> None:
+    """Rewrite the netCDF file ``path`` without the variables ``names`` (a file of an earlier layout)."""
+    old = path.with_name(path.name + ".old")
+    path.rename(old)
+    with netCDF4.Dataset(old) as src, netCDF4.Dataset(path, "w", format=src.data_model) as dst:
+        dst.setncatts({k: src.getncattr(k) for k in src.ncattrs()})
+        for name, dim in src.dimensions.items():
+            dst.createDimension(name, None if dim.isunlimited() else len(dim))
+        for name, var in src.variables.items():
+            if name not in names:
+                out = dst.createVariable(name, var.dtype, var.dimensions)
+                out.setncatts({k: var.getncattr(k) for k in var.ncattrs()})
+                out.set_auto_mask(False), var.set_auto_mask(False)
+                out[:] = var[:]
+    old.unlink()
+
+
+def test_a_run_begun_without_the_overlap_series_resumes_with_them(cpu, tmp_path):
+    """A .part of an earlier layout, without series_overlaps / series_capped_overlaps, resumed by this version: the
+    two are added, "not written" (-1) for the entries before the checkpoint, counted from it on; the rest of the file
+    is the uninterrupted run's."""
+    from fiberpipe.io.trajectory import part_path
+
+    sc = load_scene(RESUMED)
+    ref = tmp_path / "ref.nc"
+    run(sc, ref)
+    out = tmp_path / "old.nc"
+    new = ("series_overlaps", "series_capped_overlaps")
+    with pytest.raises(RuntimeError):
+        run(sc, out, progress=lambda step, total: (_ for _ in ()).throw(RuntimeError("crash")) if step >= 40 else None)
+    with netCDF4.Dataset(part_path(out)) as ds:
+        before = int(np.count_nonzero(np.asarray(ds["series_step"][:]) >= 0))
+    without_variables(part_path(out), new)
+    run(sc, out, resume=True)
+    with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b:
+        for name in TRAJECTORY_FIELDS:
+            if name not in new:
+                assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+        for name in new:
+            got, want = np.asarray(b[name][:]), np.asarray(a[name][:])
+            rewritten = np.flatnonzero(got >= 0)
+            assert 0 < rewritten[0] <= before and np.all(got[:rewritten[0]] == -1), name
+            assert np.array_equal(got[rewritten[0]:], want[rewritten[0]:]) and np.all(want >= 0), name
 
 
 def test_replicas_are_each_their_own_run(cpu):

@@ -52,3 +52,26 @@ def test_a_pair_pressed_into_overlap_feels_the_capped_force_on_both_engines(cap)
     assert np.allclose(eng._eval[0].normal_force, ref._eval[0].normal_force, rtol=1e-12, atol=0.0)
     ref.advance(2), eng.advance(2)
     assert np.allclose(eng.state.position, ref.state.position, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("z, cap, overlaps, capped", [(1.7, None, 1, 0), (1.7, 1.85, 1, 1), (1.7, 1.5, 1, 0), (2.02, 1.85, 0, 0)])
+def test_overlapping_pairs_and_those_below_the_cap_are_counted_in_the_records(z, cap, overlaps, capped):
+    """The thesis code's ``overs`` (pairs with h < 0) and the pairs deeper than the cap (h < cap - 2), in the
+    evaluation and the series record, alike on NumPy and the CPU engine: the crossed middle segments z apart, at
+    h = -0.3 b, overlap; they are below a cap at 1.85 b (h_min = -0.15) but not one at 1.5 b (h_min = -0.5); at
+    h = +0.02 b they are a contact (h < h_nor = 0.66 b) but no overlap."""
+    try:
+        from fiberpipe.backends.cpu_flexible import CpuFlexibleBackend, load_flexible_engine
+
+        load_flexible_engine()
+    except cpu_build.EngineUnavailable as exc:
+        pytest.skip(f"the CPU engine does not build here: {exc}")
+    coms = np.array([np.zeros(3), [0.0, 0.0, z]])
+    first = np.stack([frame_along([0, 1, 0]), frame_along([1, 0, 0])])
+    cfg = {"bend_angle": 0.0, "dt": 1e-6, "interaction": {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0, "overlap_cap": cap}}
+    sc, ref = backend(cfg, coms, first)
+    eng = CpuFlexibleBackend(sc, ref.state)
+    for b in (ref, eng):
+        ev, rec = b._eval[0], b.observe()[0]
+        assert ev.min_gap == pytest.approx(z - 2.0) and ev.contacts == 1 and (ev.overlaps, ev.capped) == (overlaps, capped)
+        assert (rec.overlaps, rec.capped_overlaps) == (overlaps, capped) and rec.as_kwargs()["overlaps"] == overlaps

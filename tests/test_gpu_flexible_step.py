@@ -57,8 +57,8 @@ def cpu_backend():
     return CpuFlexibleBackend
 
 
-def counts(ev) -> tuple[int, int, int]:
-    return ev.contacts, ev.friction_candidates, ev.friction_contacts
+def counts(ev) -> tuple[int, ...]:
+    return ev.contacts, ev.friction_candidates, ev.friction_contacts, ev.overlaps, ev.capped
 
 
 def same_states(a: FlexibleState, b: FlexibleState) -> None:
@@ -75,7 +75,8 @@ def follow(cpu, dev, steps: int, chunk: int = 10) -> tuple[list, list]:
         assert [counts(e) for e in cpu._eval] == [counts(e) for e in dev._eval], target
         for x, y in zip(ra, rb):
             assert np.array_equal(x.stress, y.stress) and x.elastic_energy == y.elastic_energy, target
-            assert (x.contacts, x.volume_fraction, x.shear_rate, x.step) == (y.contacts, y.volume_fraction, y.shear_rate, y.step)
+            assert (x.contacts, x.overlaps, x.capped_overlaps, x.volume_fraction, x.shear_rate, x.step) == (
+                y.contacts, y.overlaps, y.capped_overlaps, y.volume_fraction, y.shear_rate, y.step)
         for e_cpu, e_dev in zip(cpu._eval, dev._eval):
             assert e_cpu.worst_pair == e_dev.worst_pair and e_cpu.min_gap == e_dev.min_gap
             for name in ("u", "omega", "X", "Y", "normal_force", "virial"):

@@ -36,10 +36,11 @@ PARAMS = ("N", "F", "l", "k_b", "k_t", *(f"r_eq{k}" for k in range(9)), "f_rep",
           "mu", "iterations", "c1", "c0", "shape", "tm_perp", "tm_diff", "rm_perp", "rm_diff", "c2", "inv_ya", "inv_xa", "dt",
           "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par", "h_min")  # fmt: skip
 """The engine's parameter vector, in the order of host_flexible.cpp's Param."""
-I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES = range(7)
-I_STRIDE = 8
+I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_OVERLAPS, I_CAPPED = range(9)
+I_STRIDE = 10
 O_STEPS, O_BAD, O_BUILDS, O_STRIDE = 0, 1, 2, 4
 REC_STEP, REC_VIRIAL, REC_BRACKET, REC_PP, REC_ENERGY, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX, REC_RATE = 0, 1, 10, 19, 25, 26, 27, 28, 29, 32
+REC_OVERLAPS, REC_CAPPED = 33, 34
 REC_STRIDE = 36
 """A record row of host_flexible.cpp (Record): step, virial (9), stresslet bracket (9), p p (6: xx, xy, xz, yy, yz,
 zz), sum of E_elas over fibers, minimum gap, contacts, held contacts, box (3), shear rate."""
@@ -155,7 +156,7 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
             out.append(Evaluation(
                 **{k: ev[k][r].copy() for k in ("u", "omega", "X", "Y", "theta", "phi", "normal_force", "friction_force", "virial")},
                 min_gap=float(info[I_MIN_GAP]), worst_pair=worst, contacts=int(info[I_CONTACTS]),
-                friction_candidates=int(info[I_CANDIDATES]), friction_contacts=int(info[I_HELD]), friction_passes=int(info[I_PASSES]),
+                overlaps=int(info[I_OVERLAPS]), capped=int(info[I_CAPPED]), friction_candidates=int(info[I_CANDIDATES]), friction_contacts=int(info[I_HELD]), friction_passes=int(info[I_PASSES]),
                 friction=FrictionContacts.empty()))  # fmt: skip
         return out
 
@@ -175,7 +176,8 @@ class CpuFlexibleBackend(NumpyFlexibleBackend):
         return self._make_record(
             r, int(row[REC_STEP]), row[REC_BOX:REC_BOX + 3], float(row[REC_RATE]), row[REC_VIRIAL:REC_VIRIAL + 9].reshape(3, 3),
             row[REC_BRACKET:REC_BRACKET + 9].reshape(3, 3), float(order_parameter(np.linalg.eigvalsh(q)[-1])),
-            float(row[REC_ENERGY] / self.model.F), float(row[REC_MIN_GAP]), int(row[REC_CONTACTS]), int(row[REC_HELD]))  # fmt: skip
+            float(row[REC_ENERGY] / self.model.F), float(row[REC_MIN_GAP]), int(row[REC_CONTACTS]), int(row[REC_HELD]),
+            int(row[REC_OVERLAPS]), int(row[REC_CAPPED]))  # fmt: skip
 
     # ---- stepping -------------------------------------------------------------------------------------------------
     def advance(self, target_step: int):

@@ -135,7 +135,7 @@ class DeviceEvaluation:
         f_normal = cp.zeros((M, 3))
         t_normal = cp.zeros((M, 3))
         virial = np.zeros((3, 3))
-        min_gap, worst, n_contacts = np.inf, None, 0
+        min_gap, worst, n_contacts, n_overlaps, n_capped = np.inf, None, 0, 0, 0
         fric = np.zeros(0, dtype=np.int64)
         P = pl.i.size
         if P:
@@ -148,6 +148,7 @@ class DeviceEvaluation:
                 virial = cp.asnumpy(pairs[:, PAIR_S:PAIR_S + 3].T @ pairs[:, PAIR_F:PAIR_F + 3])
                 k = int(cp.argmin(h))
                 min_gap, worst, n_contacts = float(h[k]), (int(pl.i[k]), int(pl.j[k])), int(cp.count_nonzero(h < m.h_nor))
+                n_overlaps, n_capped = int(cp.count_nonzero(h < 0.0)), int(cp.count_nonzero(h < m.law[4]))
                 if m.mu > 0.0:
                     fric = cp.asnumpy(cp.flatnonzero(h < m.h_fric))
 
@@ -218,7 +219,7 @@ class DeviceEvaluation:
                 u=cp.asnumpy(u), omega=cp.asnumpy(w), X=X_host, Y=cp.asnumpy(Y), theta=cp.asnumpy(theta), phi=cp.asnumpy(phi),
                 normal_force=cp.asnumpy(f_normal), friction_force=f_fric_host,
                 virial=virial + fx.joint_virial(p_host.reshape(F, N, 3), X_host, l), min_gap=min_gap, worst_pair=worst,
-                contacts=n_contacts, friction_candidates=n_cand, friction_contacts=n_held, friction_passes=passes, friction=held,
+                contacts=n_contacts, overlaps=n_overlaps, capped=n_capped, friction_candidates=n_cand, friction_contacts=n_held, friction_passes=passes, friction=held,
             )  # fmt: skip
         return out
 

@@ -34,11 +34,14 @@ class FlexibleSeriesRecord(SeriesRecord):
     friction_contacts: int = 0  # contacts held by static friction
     volume_fraction: float = 0.0  # Phi of the current box
     shear_rate: float = 0.0  # shear rate of this step (the protocol may switch it off)
+    overlaps: int = 0  # pairs that overlap (h < 0; the thesis code's ``overs``)
+    capped_overlaps: int = 0  # of those, pairs deeper than the overlap cap (their force frozen; 0 without a cap)
 
     def as_kwargs(self) -> dict:
         out = super().as_kwargs()
         out.update(elastic_energy=self.elastic_energy, friction_contacts=self.friction_contacts,
-                   volume_fraction=self.volume_fraction, shear_rate=self.shear_rate)  # fmt: skip
+                   volume_fraction=self.volume_fraction, shear_rate=self.shear_rate, overlaps=self.overlaps,
+                   capped_overlaps=self.capped_overlaps)  # fmt: skip
         return out
 
 
@@ -93,10 +96,10 @@ class NumpyFlexibleBackend:
         rate = self.shear_rate(st.step)
         return self._make_record(r, st.step, st.box[r], rate, ev.virial, self.model.stresslet_bracket(p, ev.omega, rate),
                                  nematic_order(p), float(np.mean(self.model.elastic_energy(ev))), ev.min_gap, ev.contacts,
-                                 ev.friction_contacts)  # fmt: skip
+                                 ev.friction_contacts, ev.overlaps, ev.capped)  # fmt: skip
 
     def _make_record(self, r: int, step: int, box, rate: float, virial, bracket, order_S: float, elastic_energy: float,
-                     min_gap: float, contacts: int, friction_contacts: int) -> FlexibleSeriesRecord:
+                     min_gap: float, contacts: int, friction_contacts: int, overlaps: int, capped: int) -> FlexibleSeriesRecord:
         """A record from its sums: the evaluation's virial, the segments' stresslet bracket, S, <E_elas> per fiber (the
         cpu backend passes those its engine made)."""
         sc = self.scene
@@ -106,7 +109,7 @@ class NumpyFlexibleBackend:
             replica=r, step=step, time=step * sc.dt, stress=total, stress_virial=vir, stress_stresslet=sl,
             stress_brownian=np.zeros(6), order_S=order_S, max_overlap=max(0.0, -min_gap) if np.isfinite(min_gap) else 0.0,
             contacts=contacts, elastic_energy=elastic_energy, friction_contacts=friction_contacts,
-            volume_fraction=sc.n_fibers * sc.fiber_volume / volume, shear_rate=rate,
+            volume_fraction=sc.n_fibers * sc.fiber_volume / volume, shear_rate=rate, overlaps=overlaps, capped_overlaps=capped,
         )  # fmt: skip
 
     # ------------------------------------------------------------------------------------------------

@@ -133,6 +133,8 @@ class Evaluation:
     min_gap: float
     worst_pair: tuple[int, int] | None
     contacts: int  # segment pairs with h < h_nor (adjacent segments excluded)
+    overlaps: int  # of those, pairs that overlap (h < 0; the thesis code's ``overs``)
+    capped: int  # of those, pairs deeper than the overlap cap (h < h_min: their force frozen; 0 without a cap)
     friction_candidates: int  # contacts with h < h_fric (after the joint rule)
     friction_contacts: int  # of those, held by static friction
     friction_passes: int
@@ -235,7 +237,7 @@ class FlexibleModel:
         f_normal = np.zeros((M, 3))
         t_normal = np.zeros((M, 3))
         virial = np.zeros((3, 3))
-        min_gap, worst, n_contacts = np.inf, None, 0
+        min_gap, worst, n_contacts, n_overlaps, n_capped = np.inf, None, 0, 0, 0
         fric = np.zeros(0, dtype=np.int64)
         if i.size:
             raw = position[j] - position[i]
@@ -252,6 +254,7 @@ class FlexibleModel:
             virial = stress.pair_virial(s, F_i)
             k = int(np.argmin(h))
             min_gap, worst, n_contacts = float(h[k]), (int(i[k]), int(j[k])), int(np.count_nonzero(active))
+            n_overlaps, n_capped = int(np.count_nonzero(h < 0.0)), int(np.count_nonzero(h < self.law[4]))
             fric = np.flatnonzero(h < self.h_fric) if self.mu > 0.0 else np.zeros(0, dtype=np.int64)
 
         # restoring torques (Eqs. 2.48-2.58)
@@ -303,8 +306,8 @@ class FlexibleModel:
         virial = virial + fx.joint_virial(p.reshape(F, N, 3), X, l)
         return Evaluation(
             u=u, omega=omega, X=X, Y=Y, theta=theta, phi=phi, normal_force=f_normal, friction_force=f_fric,
-            virial=virial, min_gap=min_gap, worst_pair=worst, contacts=n_contacts, friction_candidates=n_cand,
-            friction_contacts=n_held, friction_passes=passes, friction=held,
+            virial=virial, min_gap=min_gap, worst_pair=worst, contacts=n_contacts, overlaps=n_overlaps, capped=n_capped,
+            friction_candidates=n_cand, friction_contacts=n_held, friction_passes=passes, friction=held,
         )  # fmt: skip
 
     def slip_velocity(self, ev: Evaluation, box, shear_rate: float) -> np.ndarray:

@@ -63,6 +63,8 @@ _FLEXIBLE_VARIABLES = {
     "series_friction_contacts": ("i4", ("series",), None),
     "series_volume_fraction": ("f8", ("series",), None),
     "series_shear_rate": ("f8", ("series",), None),
+    "series_overlaps": ("i4", ("series",), None),
+    "series_capped_overlaps": ("i4", ("series",), None),
 }
 
 
@@ -111,10 +113,23 @@ class TrajectoryWriter:
             if self._ds.getncattr("scene") != scene_yaml or int(self._ds.getncattr("replica")) != replica:
                 self._ds.close()
                 raise ValueError(f"{self.part} was written for another scene or replica; cannot resume it")
+            # a file of an earlier version lacks the series added since: their entries so far read "not written"
+            self._add_variables({k: v for k, v in self._layout().items() if k not in self._ds.variables})
         else:
             self._ds = netCDF4.Dataset(self.part, "w", format=FORMAT)
             self._create(scene, replica, scene_yaml)
         self._ds.set_auto_mask(False)
+
+    def _layout(self) -> dict:
+        return {**_VARIABLES, **(_FLEXIBLE_VARIABLES if self.flexible else {})}
+
+    def _add_variables(self, variables: dict) -> None:
+        for name, (dtype, dims, units) in variables.items():
+            var = self._ds.createVariable(name, dtype, dims)
+            if units:
+                var.units = units
+            if dims[0] == "series":
+                var[:] = -1 if dtype == "i4" else np.nan  # "not written yet"
 
     def _create(self, scene, replica: int, scene_yaml: str) -> None:
         ds = self._ds
@@ -125,17 +140,10 @@ class TrajectoryWriter:
         }  # fmt: skip
         for name, size in sizes.items():
             ds.createDimension(name, size)
-        variables = {**_VARIABLES, **(_FLEXIBLE_VARIABLES if self.flexible else {})}
-        for name, (dtype, dims, units) in variables.items():
-            var = ds.createVariable(name, dtype, dims)
-            if units:
-                var.units = units
+        self._add_variables(self._layout())
         ds["spatial"][:] = np.array(list("xyz"), "S1")
         ds["cell_spatial"][:] = np.array(list("abc"), "S1")
         ds["cell_angular"][:] = netCDF4.stringtochar(np.array(["alpha", "beta", "gamma"], "S5"))
-        for name, (dtype, dims, _) in variables.items():
-            if dims[0] == "series":
-                ds[name][:] = -1 if dtype == "i4" else np.nan  # "not written yet"
         title = scene.config.get("title") or (
             f"fiberpipe rigid fibers: N={scene.n_fibers}, r_p={scene.aspect_ratio:g}, "
             f"Pe={scene.peclet[replica]:g}, replica {replica}"
@@ -217,7 +225,7 @@ class TrajectoryWriter:
 
         Each entry holds step, time, stress, stress_virial, stress_stresslet, stress_brownian (6 components: xx, xy,
         xz, yy, yz, zz), order_S, max_overlap and contacts; a flexible trajectory's entries add the model's
-        elastic_energy, friction_contacts, volume_fraction and shear_rate. Entry ``name`` goes to ``series_<name>``.
+        elastic_energy, friction_contacts, volume_fraction, shear_rate, overlaps and capped_overlaps. Entry ``name`` goes to ``series_<name>``.
         """
         k = len(entries)
         if not (0 <= first and first + k <= self.n_series):

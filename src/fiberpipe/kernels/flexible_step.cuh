@@ -30,7 +30,7 @@ enum Param {
     P_SKIN, P_MAX_OVERLAP, P_NEEDS_PAIRS, P_BOX_STEPS, P_TM_PAR, P_RM_PAR, P_HMIN, P_COUNT
 };
 // per-replica results of an evaluation (info row)
-enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_STRIDE = 8 };
+enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_OVERLAPS, I_CAPPED, I_STRIDE = 10 };
 // per-replica outcome of an advance
 enum Outcome { O_STEPS = 0, O_BAD, O_BUILDS, O_STRIDE = 4 };
 // BAD_CAPACITY: the device step's scratch was too small; the caller grows it and replays the chunk
@@ -360,42 +360,45 @@ FP_HD void sort_ascending(long long* x, long long n) {
 // ---- fixed-order reductions: SUM_CHUNKS chunks of the items, each reduced in item order, then the chunks in order,
 // whatever the number of threads (the device reduces the chunks side by side), so both engines get the same bits
 constexpr int SUM_CHUNKS = 64;
-enum Part { PART_VIR = 0, PART_MIN_GAP = 9, PART_WORST, PART_CONTACTS, PART_STRIDE };
+enum Part { PART_VIR = 0, PART_MIN_GAP = 9, PART_WORST, PART_CONTACTS, PART_OVERLAPS, PART_CAPPED, PART_STRIDE };
 FP_HD long long chunk_start(long long n, long long c) { return n * c / SUM_CHUNKS; }
 
 // chunk c of the np_ pair records: stress.pair_virial, np.argmin of the gaps (the first NaN, else the first least),
-// the contacts (h < h_nor), into part (PART_STRIDE)
+// the contacts (h < h_nor), the overlaps (h < 0) and those deeper than the cap (h < h_min), into part (PART_STRIDE)
 FP_HD void pair_summary_chunk(const Params& P, const R8* rec, long long np_, long long c, R8* part) {
     for (int k = 0; k < 9; ++k) part[PART_VIR + k] = 0.0;
     R8 min_gap = positive_infinity();
-    long long worst = -1, contacts = 0;
+    long long worst = -1, contacts = 0, overlaps = 0, capped = 0;
     for (long long k = chunk_start(np_, c); k < chunk_start(np_, c + 1); ++k) {
         const R8* o = rec + PAIR_STRIDE * k;
         for (int x = 0; x < 3; ++x)
             for (int y = 0; y < 3; ++y) part[PART_VIR + 3 * x + y] += o[PAIR_S + x] * o[PAIR_F + y];
         const R8 h = o[PAIR_H];
         if (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h))) min_gap = h, worst = k;
-        contacts += h < P.h_nor;
+        contacts += h < P.h_nor, overlaps += h < 0.0, capped += h < P.h_min;
     }
     part[PART_MIN_GAP] = min_gap, part[PART_WORST] = (R8)worst, part[PART_CONTACTS] = (R8)contacts;
+    part[PART_OVERLAPS] = (R8)overlaps, part[PART_CAPPED] = (R8)capped;
 }
 
-// the chunks combined: vir (from zero) and the info row's gap, worst pair (-1 for none) and contacts
+// the chunks combined: vir (from zero) and the info row's gap, worst pair (-1 for none), contacts and overlaps
 FP_HD void pair_summary_combine(const R8* parts, const long long* pi, const long long* pj, R8* vir, R8* info) {
     for (int k = 0; k < 9; ++k) vir[k] = 0.0;
     R8 min_gap = positive_infinity();
-    long long worst = -1, contacts = 0;
+    long long worst = -1, contacts = 0, overlaps = 0, capped = 0;
     for (int c = 0; c < SUM_CHUNKS; ++c) {
         const R8* part = parts + PART_STRIDE * c;
         for (int k = 0; k < 9; ++k) vir[k] += part[PART_VIR + k];
         const R8 h = part[PART_MIN_GAP];
         if (part[PART_WORST] >= 0 && (worst < 0 || (min_gap == min_gap && (h < min_gap || h != h)))) min_gap = h, worst = (long long)part[PART_WORST];
         contacts += (long long)part[PART_CONTACTS];
+        overlaps += (long long)part[PART_OVERLAPS], capped += (long long)part[PART_CAPPED];
     }
     info[I_MIN_GAP] = min_gap;
     info[I_WORST_I] = worst >= 0 ? (R8)pi[worst] : -1.0;
     info[I_WORST_J] = worst >= 0 ? (R8)pj[worst] : -1.0;
     info[I_CONTACTS] = (R8)contacts;
+    info[I_OVERLAPS] = (R8)overlaps, info[I_CAPPED] = (R8)capped;
 }
 
 // chunk c of joint_virial: sum (r_k - r_(k-1)) X_k over the joints (axes p, joint forces X), into part (9)
@@ -435,7 +438,7 @@ FP_HD R8 max_drift2(const R8* drift, long long lo, long long hi) {
 // the evaluation's minimum gap and contact counts, the box and the shear rate of the step
 enum Record {
     REC_STEP = 0, REC_VIRIAL = 1, REC_BRACKET = 10, REC_PP = 19, REC_ENERGY = 25, REC_MIN_GAP, REC_CONTACTS, REC_HELD, REC_BOX,
-    REC_RATE = REC_BOX + 3, REC_STRIDE = 36
+    REC_RATE = REC_BOX + 3, REC_OVERLAPS, REC_CAPPED, REC_STRIDE = 36
 };
 constexpr int RECORD_TERMS = 15;  // record_terms_item per segment: bracket (9), p p (6)
 
@@ -455,6 +458,7 @@ FP_HD void record_row(const Params& P, const R8* terms, const R8* energy, const 
     row[REC_HELD] = R.info[I_HELD];
     for (int k = 0; k < 3; ++k) row[REC_BOX + k] = R.box[k];
     row[REC_RATE] = rate;
+    row[REC_OVERLAPS] = R.info[I_OVERLAPS], row[REC_CAPPED] = R.info[I_CAPPED];
 }
 
 FP_HD bool adjacent(const Params& P, long long i, long long j) { return j == i + 1 && i / P.N == j / P.N; }
