@@ -20,5 +20,5 @@ KERNEL_TIMES=0 THESIS_BASELINE=0 BENCH_SIZES=3200,25600,204800,1638400 BENCH_REP
   bash .ci/gpu_rigid_bench.sh > "$OUT/rigid_bench.txt" 2>&1
 echo "== rigid bench done"
 grep -E "passed|failed|error" "$OUT/pytest.txt" | tail -3; grep -E "^(FAILED|ERROR|SKIPPED)" "$OUT/pytest.txt" | head -12
-grep -A 20 "^   Phi" "$OUT/flexible_gpu.txt" || tail -12 "$OUT/flexible_gpu.txt"
+grep -A 40 "^   Phi" "$OUT/flexible_gpu.txt" || tail -12 "$OUT/flexible_gpu.txt"
 grep -E "^ *cupy" "$OUT/rigid_bench.txt" | head -20

@@ -22,4 +22,4 @@ echo "== pytest rc=$?"; tail -5 "$OUT/pytest.txt"
 timeout "$(left 320)" python3 benchmarks/flexible_gpu.py --replicas ${BENCH_REPLICAS:-1,24,96,192} --steps ${BENCH_STEPS:-200} --threads 128,256 \
   --cpu-steps ${CPU_STEPS:-20} $FLOCCULATED --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
 echo "== benchmarks/flexible_gpu.py rc=$?"
-grep -A 20 "^   Phi" "$OUT/flexible_gpu.txt" || tail -20 "$OUT/flexible_gpu.txt"
+grep -A 40 "^   Phi" "$OUT/flexible_gpu.txt" || tail -20 "$OUT/flexible_gpu.txt"

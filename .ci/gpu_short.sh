@@ -18,5 +18,5 @@ if [ "${SHORT_BENCH_SECONDS:-0}" -gt 0 ] && [ -f .states/ch4_nd_strain15.npz ]; 
   timeout "$SHORT_BENCH_SECONDS" python3 benchmarks/flexible_gpu.py --phi "" --flocculated .states/ch4_nd_strain15.npz \
     --replicas 1,24,192 --threads 128,256 --steps 40 --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
   echo "== flocculated device step rc=$?"
-  grep -A 20 "^   Phi" "$OUT/flexible_gpu.txt" || tail -12 "$OUT/flexible_gpu.txt"
+  grep -A 40 "^   Phi" "$OUT/flexible_gpu.txt" || tail -12 "$OUT/flexible_gpu.txt"
 fi
