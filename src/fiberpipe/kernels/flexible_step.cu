@@ -37,6 +37,7 @@ static pthread_barrier_t fp_barrier;
 #ifndef FP_TEAM_LANES
 #define FP_TEAM_LANES 2  // the block's teams: FP_EMULATED_THREADS / FP_TEAM_LANES, each with its own barrier
 #endif
+static_assert(FP_EMULATED_THREADS % FP_TEAM_LANES == 0, "an emulated block holds whole teams");
 static pthread_barrier_t fp_team_barrier[FP_EMULATED_THREADS / FP_TEAM_LANES];
 #endif
 #ifdef FP_HOST_EMULATION
