@@ -13,7 +13,7 @@ echo "git HEAD there: $(git rev-parse --short HEAD 2>/dev/null)" | tee -a "$OUT/
 timeout $(( total / 2 )) python3 -m pytest -q -m gpu tests/ -p no:cacheprovider --ignore=tests/test_io.py -W ignore -rfEs \
   --durations=8 > "$OUT/pytest.txt" 2>&1
 echo "== pytest rc=$?"
-timeout $(( total / 4 )) python3 benchmarks/flexible_gpu.py --replicas 1,24,192 --threads 128,256 --steps 100 --cpu-steps 10 $FLOCCULATED \
+timeout $(( total / 4 )) python3 benchmarks/flexible_gpu.py --replicas 1,24,192 --threads 128,256 --steps 100 --cpu-steps 200 $FLOCCULATED \
   --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
 echo "== flexible device step rc=$?"
 KERNEL_TIMES=0 THESIS_BASELINE=0 BENCH_SIZES=3200,25600,204800,1638400 BENCH_REPLICAS="64 256" BENCH_SECONDS=$(( total / 4 )) \
