@@ -53,8 +53,8 @@ struct Work {
     long long builds = 0;
     // the listed non-adjacent pairs and their incidences per segment in np.bincount's order (k_gather)
     std::vector<long long> pi, pj, ptr, entry;
-    // cell list scratch
-    std::vector<long long> cell_head, cell_next;
+    // cell list scratch: the segments of cell c are cell_items[cell_start[c] .. cell_start[c + 1]), ascending
+    std::vector<long long> cell_start, cell_items, cell_of;
     std::vector<R8> wrapped;
     // evaluation scratch
     std::vector<R8> frame, p, pairs, tn, a, b, u0, w0, a1, b1, tf, dinv, ybuf, Xtmp;
@@ -110,12 +110,14 @@ void build_list(const Params& P, Work& W, const Rep& R) {
     W.wrapped.resize(3 * (size_t)M);
     for (int n = 0; n < M; ++n) st(W.wrapped.data(), n, fp::minimum_image(ld(R.pos, n), R.box[0], R.box[1], R.box[2], off));
     const CellGrid grid = cell_grid(P, R.box, std::numeric_limits<long long>::max());
-    W.cell_head.assign(grid.count(), -1);
-    W.cell_next.assign(M, -1);
-    for (int n = M - 1; n >= 0; --n) {
-        const long long c = grid.index(&W.wrapped[3 * (size_t)n]);
-        W.cell_next[n] = W.cell_head[c];
-        W.cell_head[c] = n;
+    W.cell_start.assign(grid.count() + 1, 0);
+    W.cell_of.resize(M);
+    for (int n = 0; n < M; ++n) ++W.cell_start[(W.cell_of[n] = grid.index(&W.wrapped[3 * (size_t)n])) + 1];
+    for (long long c = 0; c < grid.count(); ++c) W.cell_start[c + 1] += W.cell_start[c];
+    W.cell_items.resize(M);
+    {
+        std::vector<long long> fill(W.cell_start.begin(), W.cell_start.end() - 1);
+        for (int n = 0; n < M; ++n) W.cell_items[fill[W.cell_of[n]]++] = n;  // ascending in each cell
     }
     std::vector<long long> found;
     long long cells[NEIGHBOUR_CELLS];
@@ -124,9 +126,10 @@ void build_list(const Params& P, Work& W, const Rep& R) {
         const int nc = grid.neighbours(&W.wrapped[3 * (size_t)i], off, cells);
         if (nc < 0)
             for (long long j = i + 1; j < M; ++j) found.push_back(j);
-        for (int m = 0; m < nc; ++m)
-            for (long long j = W.cell_head[cells[m]]; j >= 0; j = W.cell_next[j])
-                if (j > i) found.push_back(j);
+        for (int m = 0; m < nc; ++m) {
+            const auto first = W.cell_items.begin() + W.cell_start[cells[m]], last = W.cell_items.begin() + W.cell_start[cells[m] + 1];
+            found.insert(found.end(), std::upper_bound(first, last, (long long)i), last);  // the partners j > i
+        }
         std::sort(found.begin(), found.end());
         for (long long j : found)
             if (listed_pair(P, W.wrapped.data(), W.p.data(), i, j, R.box, off)) {
