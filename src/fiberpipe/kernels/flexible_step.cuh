@@ -249,6 +249,7 @@ struct CellGrid {
     FP_HD int neighbours(const R8* r, R8 off, long long* cells) const {
         const int cz = cell_of(r[2], 2), cy = cell_of(r[1], 1);
         const bool all_z = nc[2] < 3, all_x = all_z || nc[0] < 3, all_y = nc[1] < 3;
+        const bool distinct = !all_x && !all_y && !all_z;  // 3 x 3 x 3 different cells: nothing to deduplicate
         const int z_lo = all_z ? 0 : cz - 1, z_hi = all_z ? nc[2] - 1 : cz + 1;
         if ((z_hi - z_lo + 1) * (all_x ? nc[0] : 3) * (all_y ? nc[1] : 3) > NEIGHBOUR_CELLS) return -1;
         int n = 0;
@@ -265,7 +266,7 @@ struct CellGrid {
                     const int y = ((yy % nc[1]) + nc[1]) % nc[1], x = ((xx % nc[0]) + nc[0]) % nc[0];
                     const long long c = ((long long)z * nc[1] + y) * nc[0] + x;
                     bool seen = false;
-                    for (int m = 0; m < n; ++m) seen |= cells[m] == c;
+                    for (int m = 0; m < n && !distinct; ++m) seen |= cells[m] == c;
                     if (!seen) cells[n++] = c;
                 }
         }
