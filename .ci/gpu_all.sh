@@ -18,7 +18,7 @@ PYTEST="python3 -m pytest -q -m gpu -p no:cacheprovider -W ignore -rfEs --durati
 timeout $(( total * 3 / 10 )) $PYTEST tests/test_gpu_flexible_step.py tests/test_gpu_backend.py -k "flexible or thermal" \
   > "$OUT/pytest_new.txt" 2>&1
 echo "== pytest (device step, thermal) rc=$?"
-timeout $(( total * 3 / 10 )) python3 benchmarks/flexible_gpu.py --replicas 1,24,192 --threads 128,256 --steps 100 --cpu-steps 200 $FLOCCULATED \
+timeout $(( total * 3 / 10 )) python3 benchmarks/flexible_gpu.py --replicas 1,24,192 --threads 128,256 --team-contacts 8,1000000000 --steps 100 --cpu-steps 200 $FLOCCULATED \
   --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
 echo "== flexible device step rc=$?"
 timeout $(( total * 2 / 10 )) $PYTEST tests/ --ignore=tests/test_io.py --ignore=tests/test_gpu_flexible_step.py -k "not thermal" \

@@ -16,7 +16,7 @@ tail -25 "$OUT/pytest.txt"
 # 24 and 192), with where a block's time goes (benchmarks/flexible_gpu.py's phase table) and 100 steps against the CPU engine, bit for bit
 if [ "${SHORT_BENCH_SECONDS:-0}" -gt 0 ] && [ -f .states/ch4_nd_strain15.npz ]; then
   timeout "$SHORT_BENCH_SECONDS" python3 benchmarks/flexible_gpu.py --phi "" --flocculated .states/ch4_nd_strain15.npz \
-    --replicas 1,24,192 --threads 128,256 --steps 40 --cpu-steps 100 --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
+    --replicas 1,24,192 --threads 128,256 --team-contacts 8,1000000000 --steps 40 --cpu-steps 100 --out "$OUT/flexible_gpu.json" > "$OUT/flexible_gpu.txt" 2>&1
   echo "== flocculated device step rc=$?"
   grep -A 40 "^   Phi" "$OUT/flexible_gpu.txt" || tail -12 "$OUT/flexible_gpu.txt"
 fi

@@ -2,7 +2,8 @@
 fiber-steps per second for 1 system and R systems in one launch set, the thesis's Ch. 4 scene.
 
     python3 benchmarks/flexible_gpu.py [--replicas 1,24,96,192] [--phi 0.003,0.012] [--steps 200] [--warm 20]
-                                       [--cpu-steps 20] [--flocculated CHECKPOINT] [--threads 128,256] [--out rows.json]
+                                       [--cpu-steps 20] [--flocculated CHECKPOINT] [--threads 128,256]
+                                       [--team-contacts 8,1000000000] [--out rows.json]
 
 Scene: config/scenes/flexible_chapter4_nd.yaml (1280 fibers x 5 segments, r_p 75, mu 15, A_N 50; --fibers,
 --mu, --attraction change it) at each volume fraction, sheared, from the random start of seed 1, stepped --warm
@@ -18,7 +19,9 @@ run costs"). ``--make-flocculated FILE --strain 15`` makes one here: the scene a
 its random start on the CPU engine (one thread: about 10 minutes to strain 15), saved as a checkpoint.
 ``--threads`` times the single-system rows (R = 1) at each of these threads a block (the backend's default, 128,
 for batches): a lone replica has one block, so more threads split its phases further (255 registers a thread
-allow at most 256); the bits do not depend on it. With --cpu-steps, one system is also stepped as many steps on the
+allow at most 256); the bits do not depend on it. ``--team-contacts`` times them at each of these thresholds too
+(a friction group of that many contacts or more is solved by a warp, a smaller one by one thread; a huge value: every
+group on one thread), the measure of cpu_flexible.TEAM_CONTACTS's guess. With --cpu-steps, one system is also stepped as many steps on the
 device from each start and its state compared with the CPU engine's, bit for bit (from the flocculated state this
 covers the friction groups big enough for the warps' shared solves, which the test scenes lack). The last table is
 where a block's time goes: each phase's share (flexible_step.cu's phase clocks, summed over the replicas) in the
@@ -63,10 +66,12 @@ def digest(st: FlexibleState) -> str:
     return h.hexdigest()[:16]
 
 
-def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | None = None) -> dict:
+def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | None = None, team: int | None = None) -> dict:
     backend = FLEXIBLE.backend(name)(sc, st)
     if threads:
         backend.threads = threads
+    if team:
+        backend.team_contacts = team
     start = backend.state.step
     kernels0 = getattr(backend, "device_seconds", 0.0)
     ticks0 = backend.phase_ticks() if hasattr(backend, "phase_ticks") else None
@@ -80,7 +85,7 @@ def time_backend(name: str, sc, st: FlexibleState, steps: int, threads: int | No
         phases = dict(zip(backend.phases, (ticks / max(ticks.sum(), 1.0)).round(4).tolist()))
     ev = backend._eval
     R, F = st.n_replicas, sc.n_fibers
-    return {"backend": name, "replicas": R, "threads": getattr(backend, "threads", None), "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
+    return {"backend": name, "replicas": R, "threads": getattr(backend, "threads", None), "team": getattr(backend, "team_contacts", None), "fibers": F, "segments": F * sc.segments, "steps": steps, "us_per_step": 1e6 * wall / steps,
             "fiber_steps_per_s": R * F * steps / wall, "kernel_share": kernels / wall if name == "cupy" else None,
             "contacts": float(np.mean([e.contacts for e in ev])), "held": float(np.mean([e.friction_contacts for e in ev])),
             "phases": phases, "digest": digest(backend.state)}  # fmt: skip
@@ -111,6 +116,7 @@ def main(argv=None) -> None:
     ap.add_argument("--make-flocculated", default=None, help="shear the scene on the CPU to --strain, save it here, stop")
     ap.add_argument("--strain", type=float, default=15.0)
     ap.add_argument("--threads", default="", help="threads a block of the R = 1 rows (default: the backend's)")
+    ap.add_argument("--team-contacts", default="", help="friction groups solved by a warp from this size on, R = 1 rows (default: the backend's)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
@@ -136,15 +142,18 @@ def main(argv=None) -> None:
             rows[-1]["device_bitwise"] = same
             print(json.dumps(rows[-1]), flush=True)
         for R in (int(x) for x in args.replicas.split(",") if x):
-            for threads in ([int(x) for x in args.threads.split(",") if x] or [None]) if R == 1 else [None]:
-                rows.append({"phi": phi, "start": start, **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps, threads)})
-                print(json.dumps(rows[-1]), flush=True)
+            single = R == 1
+            for threads in ([int(x) for x in args.threads.split(",") if x] or [None]) if single else [None]:
+                for team in ([int(x) for x in args.team_contacts.split(",") if x] or [None]) if single else [None]:
+                    rows.append({"phi": phi, "start": start,
+                                 **time_backend("cupy", scene(phi, R, args, "cupy"), copies(st, R), args.steps, threads, team)})
+                    print(json.dumps(rows[-1]), flush=True)
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1))
-    print(f"{'Phi':>6} {'start':>11} {'backend':>7} {'R':>4} {'threads':>7} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
+    print(f"{'Phi':>6} {'start':>11} {'backend':>7} {'R':>4} {'threads':>7} {'team':>10} {'us/step':>10} {'fiber-steps/s':>14} {'kernels':>8} {'contacts':>9} {'held':>7}")
     for r in rows:
         share = "-" if r["kernel_share"] is None else f"{100 * r['kernel_share']:.1f}%"
-        print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['threads'] or '-':>7} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
+        print(f"{r['phi']:>6g} {r['start']:>11} {r['backend']:>7} {r['replicas']:>4} {r['threads'] or '-':>7} {r['team'] or '-':>10} {r['us_per_step']:>10.1f} {r['fiber_steps_per_s']:>14.3e}"
               f" {share:>8} {r['contacts']:>9.1f} {r['held']:>7.1f}")
     for r in rows:
         if "device_bitwise" in r:
@@ -152,9 +161,9 @@ def main(argv=None) -> None:
                   + ("yes" if r["device_bitwise"] else "NO"))
     timed = [r for r in rows if r["phases"]]
     if timed:  # where a block's time goes (flexible_step.cu's phase clocks), in % of the block's time
-        print(f"{'Phi':>6} {'start':>11} {'R':>4} {'threads':>7} " + " ".join(f"{p[:10]:>10}" for p in timed[0]["phases"]))
+        print(f"{'Phi':>6} {'start':>11} {'R':>4} {'threads':>7} {'team':>10} " + " ".join(f"{p[:10]:>10}" for p in timed[0]["phases"]))
         for r in timed:
-            print(f"{r['phi']:>6g} {r['start']:>11} {r['replicas']:>4} {r['threads'] or '-':>7} "
+            print(f"{r['phi']:>6g} {r['start']:>11} {r['replicas']:>4} {r['threads'] or '-':>7} {r['team'] or '-':>10} "
                   + " ".join(f"{100 * share:>9.1f}%" for share in r["phases"].values()))
 
 

@@ -29,10 +29,13 @@ SMALL_DRYING = {**DRYING, "n_fibers": 32}
 
 
 EMULATED = {"emulated": ("-O2",),
-            "emulated-4-threads": ("-O2", "-DFP_EMULATED_THREADS=4", "-DFP_TEAM_LANES=2", "-DFP_TEAM_CONTACTS=2", "-Xcompiler", "-pthread")}
+            "emulated-4-threads": ("-O2", "-DFP_EMULATED_THREADS=4", "-DFP_TEAM_LANES=2", "-Xcompiler", "-pthread")}
 """nvcc options of the host emulation: one thread a block (the device code run sequentially), or four host threads
 a block meeting at a barrier at each FP_SYNC (the phases' split over threads and their synchronisation), in two
-teams of two that solve every friction group of two or more contacts (the warps' shared dense solves)."""
+teams of two (the warps of the shared dense friction solves)."""
+TEAM_CONTACTS = 2
+"""In these tests every friction group of two or more contacts goes to a team (a warp on the card): the scenes hold
+no group of the default's 8."""
 
 
 @pytest.fixture(params=[pytest.param("gpu", marks=pytest.mark.gpu), *EMULATED])
@@ -44,6 +47,7 @@ def device(request, monkeypatch):
         load_flexible_engine()
     except cpu_build.EngineUnavailable as exc:
         pytest.skip(f"the CPU engine does not build here: {exc}")
+    monkeypatch.setattr("fiberpipe.backends.cpu_flexible.TEAM_CONTACTS", TEAM_CONTACTS)
     if request.param == "gpu":
         require_cuda()
         yield importlib.import_module("fiberpipe.backends.cupy_flexible_step")
@@ -192,6 +196,21 @@ def test_phase_clocks_time_every_phase_of_a_step(device):
     window = dev.phase_ticks() - start
     assert dev.pair_builds > builds
     assert len(window) == len(device.PHASES) and np.all(window > 0), dict(zip(device.PHASES, window))
+
+
+def test_who_solves_a_friction_group_changes_no_bit(device):
+    """Every group on one thread (team_contacts huge) or every group on a team (team_contacts 1): the same states,
+    evaluations and records; a threshold below 1 is refused."""
+    sc = load_scene(SHEARED)
+    st = initial_flexible_state(sc)
+    alone, shared = device.DeviceStepFlexibleBackend(sc, st), device.DeviceStepFlexibleBackend(sc, st)
+    alone.team_contacts, shared.team_contacts = 10**9, 1
+    assert (alone.team_contacts, shared.team_contacts) == (10**9, 1)
+    seen, records = follow(alone, shared, 100)
+    assert max(c[2] for c in seen) > 2  # held contacts (SHEARED has groups of several: a broken team solve fails here)
+    same_states(alone.state, shared.state)
+    with pytest.raises(ValueError, match="team_contacts"):
+        alone.team_contacts = 0
 
 
 def test_blow_up_has_the_numpy_diagnosis_and_last_good_state(device):

@@ -34,8 +34,13 @@ from .numpy_flexible import NumpyFlexibleBackend
 SOURCES = ("host_flexible.cpp", "flexible.cu", "flexible_step.cuh", "friction.cuh", "physics.cuh")
 PARAMS = ("N", "F", "l", "k_b", "k_t", *(f"r_eq{k}" for k in range(9)), "f_rep", "a_rep", "f_att", "a_att", "h_nor", "h_fric",
           "mu", "iterations", "c1", "c0", "shape", "tm_perp", "tm_diff", "rm_perp", "rm_diff", "c2", "inv_ya", "inv_xa", "dt",
-          "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par", "h_min")  # fmt: skip
+          "contact_gap", "skin", "max_overlap", "needs_pairs", "box_steps", "tm_par", "rm_par", "h_min", "team_contacts")  # fmt: skip
 """The engine's parameter vector, in the order of host_flexible.cpp's Param."""
+TEAM_CONTACTS = 8
+"""Friction groups of at least this many contacts are solved by a team of threads (a warp) in the device step
+(friction.cuh ``solve_group``), smaller ones by one thread each; the results do not depend on it, and the CPU
+engine solves every group on one thread. A guess no card has timed: DeviceStepFlexibleBackend.team_contacts (and
+benchmarks/flexible_gpu.py ``--team-contacts``) sets it per run."""
 I_MIN_GAP, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_OVERLAPS, I_CAPPED = range(9)
 I_STRIDE = 10
 O_STEPS, O_BAD, O_BUILDS, O_STRIDE = 0, 1, 2, 4
@@ -84,7 +89,8 @@ def engine_parameters(scene, model: FlexibleModel, needs_pairs: bool, box_steps:
               "tm_perp": tm[0], "tm_diff": tm[1] - tm[0], "rm_perp": rm[0], "rm_diff": rm[1] - rm[0],
               "c2": fx.joint_projection_factor(res), "inv_ya": 1.0 / res.Y_A, "inv_xa": 1.0 / res.X_A, "dt": scene.dt,
               "contact_gap": scene.contact_gap, "skin": scene.skin, "max_overlap": scene.max_overlap,
-              "needs_pairs": float(needs_pairs), "box_steps": box_steps, "tm_par": tm[1], "rm_par": rm[1], "h_min": m.law[4]}  # fmt: skip
+              "needs_pairs": float(needs_pairs), "box_steps": box_steps, "tm_par": tm[1], "rm_par": rm[1], "h_min": m.law[4],
+              "team_contacts": TEAM_CONTACTS}  # fmt: skip
     return np.array([values[k] for k in PARAMS], dtype=np.float64)
 
 

@@ -23,7 +23,7 @@ import time
 
 import numpy as np
 
-from .cpu_flexible import O_BAD, O_STRIDE, REC_STRIDE, STATE_FIELDS, CpuFlexibleBackend
+from .cpu_flexible import O_BAD, O_STRIDE, PARAMS, REC_STRIDE, STATE_FIELDS, CpuFlexibleBackend
 from .cupy_backend import cp, float64_kernels
 from .kernel_source import FLEXIBLE_STEP_KERNELS
 
@@ -76,6 +76,18 @@ class DeviceStepFlexibleBackend(CpuFlexibleBackend):
         real, whole = (int(x) for x in cp.asnumpy(sizes))
         self._rscratch = cp.zeros(self._replicas * real, dtype=np.float64)
         self._iscratch = cp.zeros(self._replicas * whole, dtype=np.int64)
+
+    @property
+    def team_contacts(self) -> int:
+        """Friction groups of at least this many contacts are solved by a warp, smaller ones by one thread
+        (cpu_flexible.TEAM_CONTACTS unless set); the bits do not depend on it."""
+        return int(cp.asnumpy(self._params[0, PARAMS.index("team_contacts")]))
+
+    @team_contacts.setter
+    def team_contacts(self, contacts: int) -> None:
+        if int(contacts) != contacts or contacts < 1:
+            raise ValueError(f"team_contacts must be an integer >= 1, not {contacts!r}")
+        self._params[:, PARAMS.index("team_contacts")] = float(contacts)
 
     def phase_ticks(self) -> np.ndarray:
         """The time of each phase (PHASES) since the scratch was allocated, summed over the replicas: flexible_step.cu's

@@ -27,7 +27,7 @@ typedef fp::V3<R8> V;
 enum Param {
     P_N = 0, P_F, P_L, P_KB, P_KT, P_REQ, P_FREP = P_REQ + 9, P_AREP, P_FATT, P_AATT, P_HNOR, P_HFRIC, P_MU, P_FITER,
     P_C1, P_C0, P_SHAPE, P_TM_PERP, P_TM_DIFF, P_RM_PERP, P_RM_DIFF, P_C2, P_INV_YA, P_INV_XA, P_DT, P_CONTACT_GAP,
-    P_SKIN, P_MAX_OVERLAP, P_NEEDS_PAIRS, P_BOX_STEPS, P_TM_PAR, P_RM_PAR, P_HMIN, P_COUNT
+    P_SKIN, P_MAX_OVERLAP, P_NEEDS_PAIRS, P_BOX_STEPS, P_TM_PAR, P_RM_PAR, P_HMIN, P_TEAM, P_COUNT
 };
 // per-replica results of an evaluation (info row)
 enum Info { I_MIN_GAP = 0, I_WORST_I, I_WORST_J, I_CONTACTS, I_CANDIDATES, I_HELD, I_PASSES, I_OVERLAPS, I_CAPPED, I_STRIDE = 10 };
@@ -50,6 +50,7 @@ struct Params {
     R8 l, k_b, k_t, r_eq[9], f_rep, a_rep, f_att, a_att, h_min, h_nor, h_fric, mu, c1, c0, shape, tm_perp, tm_diff, rm_perp,
         rm_diff, tm_par, rm_par, c2, inv_ya, inv_xa, dt, contact_gap, skin, max_overlap;
     int iterations, box_steps;
+    long long team_contacts;  // friction groups of this many contacts or more: solved by a team (friction.cuh)
     bool needs_pairs;
     FP_HD explicit Params(const double* p) {
         N = (int)p[P_N];
@@ -65,6 +66,7 @@ struct Params {
         f_att = p[P_FATT];
         a_att = p[P_AATT];
         h_min = p[P_HMIN];
+        team_contacts = (long long)p[P_TEAM];
         h_nor = p[P_HNOR];
         h_fric = p[P_HFRIC];
         mu = p[P_MU];

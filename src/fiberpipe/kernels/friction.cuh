@@ -481,17 +481,9 @@ template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S
     ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BIG] = 0, n[F_BROKEN] = 0, n[F_BAD] = dense > S.dense_cap; });
 }
 
-// Groups of at least TEAM_CONTACTS contacts are solved by a team of threads (a warp on the device), smaller ones by
-// one thread each: the largest group is the Coulomb pass's straggler (23 contacts, a 46 x 46 system, at the
-// flocculated chapter-4 state; docs/flexible.md). The threshold is a guess: no card has timed either side of it
-// (-DFP_TEAM_CONTACTS sets it: the emulation's tests send every group of two or more contacts to the teams).
-#ifndef FP_TEAM_CONTACTS
-#define FP_TEAM_CONTACTS 8
-#endif
-constexpr long long TEAM_CONTACTS = FP_TEAM_CONTACTS;
-
-// FrictionSystem.solve of group g of L over team t: its matrix assembled from the blocks of its contacts' rows
-// (a row per lane), solved densely (lu_solve; the minimum-norm least squares as numpy.linalg.lstsq when singular, on
+// FrictionSystem.solve of group g of L over team t (a team for groups of at least P.team_contacts contacts, the
+// Coulomb pass's stragglers: 23 contacts, a 46 x 46 system, at the flocculated chapter-4 state; one thread for the
+// others): its matrix assembled from the blocks of its contacts' rows (a row per lane), solved densely (lu_solve; the minimum-norm least squares as numpy.linalg.lstsq when singular, on
 // the first lane), the forces written; then Coulomb's test: gworst[g] gets the first contact of largest |F| among
 // those with |F| > mu |F_N|, or -1. The same bits on any team.
 template <class Team> FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, long long C, long long g, const Team& t) {
@@ -553,7 +545,7 @@ template <class Phases> FP_HD bool coulomb_passes(const Params& P, FrictionWork&
         ph.over(n[F_G], [&](long long g) {
             const GroupList& L = S.list[n[F_LIST]];
             if (!L.dirty[g]) S.gworst[g] = -1;  // unchanged since its last solve, which had no violator
-            else if (L.size[g] < TEAM_CONTACTS) solve_group(P, S, L, C, g, SoloTeam{});
+            else if (L.size[g] < P.team_contacts) solve_group(P, S, L, C, g, SoloTeam{});
             else S.big[fetch_add(n + F_BIG, 1)] = g;
         });
         ph.teams(n[F_BIG], [&](long long i, const typename Phases::Team& team) { solve_group(P, S, S.list[n[F_LIST]], C, S.big[i], team); });
