@@ -21,9 +21,9 @@ its random start on the CPU engine (one thread: about 10 minutes to strain 15), 
 for batches): a lone replica has one block, so more threads split its phases further (255 registers a thread
 allow at most 256); the bits do not depend on it. ``--team-contacts`` times them at each of these thresholds too
 (a friction group of that many contacts or more is solved by a warp, a smaller one by one thread; a huge value: every
-group on one thread), the measure of cpu_flexible.TEAM_CONTACTS's guess. With --cpu-steps, one system is also stepped as many steps on the
-device from each start and its state compared with the CPU engine's, bit for bit (from the flocculated state this
-covers the friction groups big enough for the warps' shared solves, which the test scenes lack). The last table is
+group on one thread), the measure of cpu_flexible.TEAM_CONTACTS's guess. With --cpu-steps, one system is also
+stepped as many steps on the device from each start and its state compared with the CPU engine's, bit for bit (from
+the flocculated state: the default threshold on the groups a thesis run meets). The last table is
 where a block's time goes: each phase's share (flexible_step.cu's phase clocks, summed over the replicas) in the
 timed window.
 """

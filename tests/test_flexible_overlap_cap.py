@@ -32,15 +32,21 @@ def test_the_scene_key_is_a_centre_line_distance_in_0_2():
             load_scene({**base, "interaction": {"overlap_cap": bad}})
 
 
-@pytest.mark.parametrize("cap", [None, 1.85])
-def test_a_pair_pressed_into_overlap_feels_the_capped_force_on_both_engines(cap):
-    """Two crossed straight fibers whose middle segments overlap by 0.3 b (h = -0.3): |F| = f(max(h, cap - 2))."""
+def cpu_engine():
+    """The compiled CPU engine's backend class (the test skipped where it does not build)."""
     try:
         from fiberpipe.backends.cpu_flexible import CpuFlexibleBackend, load_flexible_engine
 
         load_flexible_engine()
     except cpu_build.EngineUnavailable as exc:
         pytest.skip(f"the CPU engine does not build here: {exc}")
+    return CpuFlexibleBackend
+
+
+@pytest.mark.parametrize("cap", [None, 1.85])
+def test_a_pair_pressed_into_overlap_feels_the_capped_force_on_both_engines(cap):
+    """Two crossed straight fibers whose middle segments overlap by 0.3 b (h = -0.3): |F| = f(max(h, cap - 2))."""
+    CpuFlexibleBackend = cpu_engine()
     coms = np.array([np.zeros(3), [0.0, 0.0, 1.7]])
     first = np.stack([frame_along([0, 1, 0]), frame_along([1, 0, 0])])
     cfg = {"bend_angle": 0.0, "dt": 1e-6, "interaction": {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0, "overlap_cap": cap}}
@@ -60,12 +66,7 @@ def test_overlapping_pairs_and_those_below_the_cap_are_counted_in_the_records(z,
     evaluation and the series record, alike on NumPy and the CPU engine: the crossed middle segments z apart, at
     h = -0.3 b, overlap; they are below a cap at 1.85 b (h_min = -0.15) but not one at 1.5 b (h_min = -0.5); at
     h = +0.02 b they are a contact (h < h_nor = 0.66 b) but no overlap."""
-    try:
-        from fiberpipe.backends.cpu_flexible import CpuFlexibleBackend, load_flexible_engine
-
-        load_flexible_engine()
-    except cpu_build.EngineUnavailable as exc:
-        pytest.skip(f"the CPU engine does not build here: {exc}")
+    CpuFlexibleBackend = cpu_engine()
     coms = np.array([np.zeros(3), [0.0, 0.0, z]])
     first = np.stack([frame_along([0, 1, 0]), frame_along([1, 0, 0])])
     cfg = {"bend_angle": 0.0, "dt": 1e-6, "interaction": {"f_rep": 150.0, "a_rep": 20.0, "a_att": 35.0, "overlap_cap": cap}}

@@ -65,14 +65,14 @@ static pthread_barrier_t fp_team_barrier[FP_EMULATED_THREADS / FP_TEAM_LANES];
 #define FP_ONE_THREAD if (FP_TID == 0)
 
 namespace fpf {
-// friction.cuh's phases over the threads of a block, each followed by the block's barrier; scan: x[0, n) replaced by
-// its inclusive prefix sums, each of SUM_CHUNKS chunks summed, the chunk sums scanned by one thread (in chunk, SUM_CHUNKS
-// + 1), then each chunk scanned from its base (integers: exact in any split)
 struct WarpTeam {  // a team of BlockPhases::teams: FP_TEAM_LANES consecutive threads (a warp on the device)
     int lane, lanes;
     FP_HD void sync() const { FP_TEAM_SYNC(); }
 };
 
+// friction.cuh's phases over the threads of a block, each followed by the block's barrier; scan: x[0, n) replaced by
+// its inclusive prefix sums, each of SUM_CHUNKS chunks summed, the chunk sums scanned by one thread (in chunk, SUM_CHUNKS
+// + 1), then each chunk scanned from its base (integers: exact in any split)
 struct BlockPhases {
     typedef WarpTeam Team;
     FP_HD void scan(long long* x, long long n, long long* chunk) const {

@@ -406,11 +406,21 @@ FP_HD long long label_parts(FrictionWork& S, const long long* list, long long m,
     return parts;
 }
 
+// The dense storage of the dirty groups of L (G of them; a group of m contacts takes 4 m^2 entries): S.gdense[g] the
+// place of group g's matrix, by a scan; returns the entries of all of them.
+template <class Phases> FP_HD long long place_dense_groups(FrictionWork& S, const GroupList& L, long long G, const Phases& ph) {
+    auto entries = [&](long long g) { return L.dirty[g] ? 4 * L.size[g] * L.size[g] : 0; };
+    ph.over(G, [&](long long g) { S.gdense[g] = entries(g); });
+    ph.scan(S.gdense, G, S.chunk);
+    ph.over(G, [&](long long g) { S.gdense[g] -= entries(g); });
+    return G ? S.gdense[G - 1] + entries(G - 1) : 0;
+}
+
 // The groups of the next pass, into the other group list, over the threads: a group without a violator kept as it is
 // (clean: its system, hence its forces, are unchanged), one with a violator without its largest (broken, its force
 // zero) and split into its connected parts (breaking can split a group) in its place; each group's parts counted
 // (label_parts, per group), the new groups numbered by a scan of the counts (in the order of the old groups, a
-// group's parts in the order of their first contacts), then the dense storage of the dirty groups by a scan. n[F_ANY]:
+// group's parts in the order of their first contacts), then the dense storage of the dirty groups. n[F_ANY]:
 // a contact broke; n[F_BAD]: the dense storage exceeds dense_cap.
 template <class Phases> FP_HD void next_groups(FrictionWork& S, const Phases& ph) {
     long long* const n = S.n;
@@ -438,10 +448,7 @@ template <class Phases> FP_HD void next_groups(FrictionWork& S, const Phases& ph
         else number_groups(S, S.tmp + cur.start[g], cur.size[g], S.gworst[g], nxt, first, pos);  // its parts fill its places
     });
     const long long Gn = G ? n[F_NEXT] : 0;
-    ph.over(Gn, [&](long long g) { S.gdense[g] = nxt.dirty[g] ? 4 * nxt.size[g] * nxt.size[g] : 0; });
-    ph.scan(S.gdense, Gn, S.chunk);
-    ph.over(Gn, [&](long long g) { S.gdense[g] -= nxt.dirty[g] ? 4 * nxt.size[g] * nxt.size[g] : 0; });
-    const long long dense = Gn ? S.gdense[Gn - 1] + (nxt.dirty[Gn - 1] ? 4 * nxt.size[Gn - 1] * nxt.size[Gn - 1] : 0) : 0;
+    const long long dense = place_dense_groups(S, nxt, Gn, ph);
     ph.one([&] {
         ++n[F_PASSES];
         n[F_ANY] = n[F_BROKEN] > 0, n[F_BROKEN] = 0, n[F_BIG] = 0;
@@ -451,7 +458,7 @@ template <class Phases> FP_HD void next_groups(FrictionWork& S, const Phases& ph
 
 // The first pass's groups (group list 0, all dirty), over the threads: every contact united (lock-free union-find),
 // labelled by its root, the groups numbered by root (a scan over the segments), each group's contacts placed through
-// atomic slots and sorted (ascending: the matrix's row order), the dense storage of each group by a scan.
+// atomic slots and sorted (ascending: the matrix's row order), the dense storage of each group (place_dense_groups).
 template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S, const Phases& ph) {
     long long* const n = S.n;
     const long long C = n[F_C], M = P.M;
@@ -467,25 +474,25 @@ template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S
         S.group_of[c] = S.gid[S.label[c]] - 1;
         S.gpos[c] = fetch_add(L.size + S.group_of[c], 1);  // a slot; sorted below
     });
-    ph.over(G, [&](long long g) { L.start[g] = L.size[g], S.gdense[g] = 4 * L.size[g] * L.size[g]; });
+    ph.over(G, [&](long long g) { L.start[g] = L.size[g]; });
     ph.scan(L.start, G, S.chunk);
-    ph.scan(S.gdense, G, S.chunk);
-    ph.over(G, [&](long long g) { L.start[g] -= L.size[g], S.gdense[g] -= 4 * L.size[g] * L.size[g]; });
+    ph.over(G, [&](long long g) { L.start[g] -= L.size[g]; });
+    const long long dense = place_dense_groups(S, L, G, ph);
     ph.over(C, [&](long long c) { S.order[L.start[S.group_of[c]] + S.gpos[c]] = c; });
     ph.over(G, [&](long long g) {
         long long* const row = S.order + L.start[g];
         sort_ascending(row, L.size[g]);
         for (long long q = 0; q < L.size[g]; ++q) S.gpos[row[q]] = q;
     });
-    const long long dense = G ? S.gdense[G - 1] + 4 * L.size[G - 1] * L.size[G - 1] : 0;
     ph.one([&] { n[F_G] = G, n[F_LIST] = 0, n[F_PASSES] = 0, n[F_HELD] = 0, n[F_BIG] = 0, n[F_BROKEN] = 0, n[F_BAD] = dense > S.dense_cap; });
 }
 
 // FrictionSystem.solve of group g of L over team t (a team for groups of at least P.team_contacts contacts, the
 // Coulomb pass's stragglers: 23 contacts, a 46 x 46 system, at the flocculated chapter-4 state; one thread for the
-// others): its matrix assembled from the blocks of its contacts' rows (a row per lane), solved densely (lu_solve; the minimum-norm least squares as numpy.linalg.lstsq when singular, on
-// the first lane), the forces written; then Coulomb's test: gworst[g] gets the first contact of largest |F| among
-// those with |F| > mu |F_N|, or -1. The same bits on any team.
+// others): its matrix assembled from the blocks of its contacts' rows (a row per lane), solved densely (lu_solve; the
+// minimum-norm least squares as numpy.linalg.lstsq when singular, on the first lane), the forces written; then
+// Coulomb's test: gworst[g] gets the first contact of largest |F| among those with |F| > mu |F_N|, or -1. The same
+// bits on any team.
 template <class Team> FP_HD void solve_group(const Params& P, FrictionWork& S, const GroupList& L, long long C, long long g, const Team& t) {
     const long long first = L.start[g], m = L.size[g];
     const int n = (int)(2 * m);
