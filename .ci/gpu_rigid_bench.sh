@@ -27,6 +27,9 @@ if [ "${KERNEL_TIMES:-1}" = 1 ]; then
     timeout "$(left)" python3 benchmarks/rigid_kernel_times.py --precision $prec --sizes 3200 --replicas ${KERNEL_REPLICAS:-64,256} \
       2>&1 | grep "^|" | tail -n +3 | tee -a "$OUT/kernel_times.txt"
   done
+  # the split integrator's step: the rebuild in k_stiff_share (3 launches) against k_build_list before it (4)
+  timeout "$(left)" python3 benchmarks/rigid_kernel_times.py --precision float32 --integrator split --compare merged --sizes 3200 \
+    --replicas 1,4 2>&1 | tail -n +2 | tee -a "$OUT/kernel_times.txt"
 fi
 TC=${THESIS_CODE:-.thesis}  # a copy of ../shared/thesis_code and the thesis text, carried (git-ignored)
 if [ -d "$TC/thesis_code" ] && [ "${THESIS_BASELINE:-1}" = 1 ]; then

@@ -2,14 +2,16 @@
 column and the two kernels timed apart on steps with and without a Verlet rebuild.
 
     python3 benchmarks/rigid_kernel_times.py --sizes 3200,204800 --replicas 1,64 --precision float32
+    python3 benchmarks/rigid_kernel_times.py --integrator split --compare merged --sizes 3200 --replicas 1,4
 
-For each N x replicas and each layout (``cell_order`` off, on): us/step and fiber-steps/s of the graph-replayed
+For each N x replicas and each setting of the compared option (``--compare``: the layout ``cell_order``, or
+``merged``, the rebuild inside the step against its own k_build_list launch) off, then on: us/step and fiber-steps/s of the graph-replayed
 step (``advance``, as ``fiberpipe bench``), the fraction of the bandwidth bound (``roofline``: the bytes a
 fiber-step must move, ``step_bytes``, at the copy bandwidth measured in the same run), the step time of graph
 replays back to back and the difference (the host work per step of advance's chunks), then ``--kernel-steps``
 directly launched steps with CUDA events around k_integrate and k_forces: their mean times on steps where some
 replica rebuilt its list and where none did, and the share of steps with a rebuild. The scene is fiberpipe bench's
-(r_p = 10, Pe = 1, dt* = 1e-6; ``--volume-fraction``, ``--init``). Needs numpy, cupy and fiberpipe only.
+(r_p = 10, Pe = 1, dt* = 1e-6; ``--volume-fraction``, ``--init``, ``--integrator``). Needs numpy, cupy and fiberpipe only.
 """
 from __future__ import annotations
 
@@ -43,7 +45,7 @@ def copy_bandwidth(cp, nbytes: int = 1 << 30, repeats: int = 10) -> float:
     return 2.0 * nbytes * repeats / (cp.cuda.get_elapsed_time(start, stop) * 1e-3)
 
 
-def bench_scene(n: int, replicas: int, volume_fraction: float, init: str, precision: str):
+def bench_scene(n: int, replicas: int, volume_fraction: float, init: str, precision: str, integrator: str = "ab2"):
     import warnings
 
     from fiberpipe.bench import bench_config
@@ -51,7 +53,7 @@ def bench_scene(n: int, replicas: int, volume_fraction: float, init: str, precis
 
     with warnings.catch_warnings():  # small boxes are fine for timing
         warnings.simplefilter("ignore")
-        return load_scene(bench_config(n, volume_fraction, 10.0, init, replicas, "cupy", precision))
+        return load_scene({**bench_config(n, volume_fraction, 10.0, init, replicas, "cupy", precision), "integrator": integrator})
 
 
 def graph_step_time(backend, steps: int, min_seconds: float) -> float:
@@ -80,7 +82,8 @@ def replay_step_time(cp, backend, launches: int = 20) -> float:
 
 
 def kernel_times(cp, backend, steps: int) -> dict:
-    """Direct launches with events: mean us of k_integrate and of the rest of the step, on steps with and without
+    """Direct launches with events: mean us of k_integrate and of the rest of the step (k_build_list, k_stiff_share,
+    k_forces: those the backend launches), on steps with and without
     a rebuild in some replica (RU_REBUILD after the step)."""
     from fiberpipe.backends.cupy_backend import F_CELL_NEED, F_LIST_NEED, RU_REBUILD
 
@@ -91,11 +94,7 @@ def kernel_times(cp, backend, steps: int) -> dict:
             e0.record(backend.stream)
             backend._k_integrate(0)
             e1.record(backend.stream)
-            if backend.needs_pairs and not backend.merged:
-                backend._k_build_list()
-            if backend.needs_pairs and backend.relax:
-                backend._k_stiff_share()
-            backend._k_forces(1)
+            backend._launch_lists_and_forces()
             e2.record(backend.stream)
             e2.synchronize()
             rebuilt = bool(np.any(cp.asnumpy(backend.repu[:, RU_REBUILD], stream=backend.stream)))
@@ -123,27 +122,32 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--min-seconds", type=float, default=0.5)
     ap.add_argument("--kernel-steps", type=int, default=300)
+    ap.add_argument("--integrator", default="ab2", choices=["ab2", "split"])
+    ap.add_argument("--compare", default="cell_order", choices=["cell_order", "merged"],
+                    help="the backend option set off, then on, back to back: the cell-ordered layout, or the rebuild inside the"
+                         " step (merged: 2 launches a step, 3 for the split integrator; off: k_build_list, one launch more)")
     args = ap.parse_args(argv)
     bandwidth = copy_bandwidth(cp)
     itemsize = np.dtype(args.precision).itemsize
     bound = bandwidth / step_bytes(itemsize)
     print(f"copy bandwidth {bandwidth / 1e12:.2f} TB/s; {step_bytes(itemsize)} B per fiber-step ({args.precision}):"
           f" bound {bound:.3g} fiber-steps/s", flush=True)
-    print("| N | replicas | cell order | us/step | fiber-steps/s | roofline | graph replays us/step | host us/step |"
+    print(f"integrator {args.integrator}; A/B of {args.compare}", flush=True)
+    print(f"| N | replicas | {args.compare.replace('_', ' ')} | us/step | fiber-steps/s | roofline | graph replays us/step | host us/step |"
           " integrate us (plain / rebuild) | forces us (plain / rebuild) | steps with a rebuild |")
     print("|---:|---:|---|---:|---:|---:|---:|---:|---|---|---:|")
     for n in (int(s) for s in args.sizes.split(",") if s):
         for replicas in (int(r) for r in args.replicas.split(",") if r):
-            scene = bench_scene(n, replicas, args.volume_fraction, args.init, args.precision)
+            scene = bench_scene(n, replicas, args.volume_fraction, args.init, args.precision, args.integrator)
             state = initial_state(scene)
-            for cell_order in (False, True):
-                backend = CupyBackend(scene, state, cell_order=cell_order)
+            for on in (False, True):
+                backend = CupyBackend(scene, state, **{args.compare: on})
                 us = graph_step_time(backend, args.steps, args.min_seconds)
                 rate = n * replicas / (us * 1e-6)
                 device_us = replay_step_time(cp, backend)
                 k = kernel_times(cp, backend, args.kernel_steps)
                 note = " (a list overflowed: kernel times invalid)" if k["lists_overflowed"] else ""
-                print(f"| {n} | {replicas} | {'on' if cell_order else 'off'} | {us:.1f} | {rate:.3g} | {rate / bound:.1%} |"
+                print(f"| {n} | {replicas} | {'on' if on else 'off'} | {us:.1f} | {rate:.3g} | {rate / bound:.1%} |"
                       f" {device_us:.1f} | {us - device_us:.1f} | {k['integrate_us_plain']:.1f} / {k['integrate_us_rebuild']:.1f} | {k['forces_us_plain']:.1f} /"
                       f" {k['forces_us_rebuild']:.1f} | {k['rebuild_share']:.0%}{note} |", flush=True)
                 del backend

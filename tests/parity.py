@@ -66,6 +66,18 @@ def check_layout_changes_no_bit(make_backend, scene, state, stops=(40, 100, 160)
     assert not np.array_equal(perm, np.tile(np.arange(scene.n_fibers), (scene.replicas, 1)))  # the layout is not the identity
 
 
+def check_step_layouts_agree(make_backend, stops=(40, 100, 160)) -> None:
+    """The merged step (the rebuild inside the step: k_forces, or k_stiff_share for the split integrator) gives the step
+    with its own rebuild launch (k_build_list) bit for bit: records, states, rebuild counts, an observation.
+    make_backend(merged) -> a backend."""
+    separate, merged = make_backend(False), make_backend(True)
+    for stop in stops:
+        compare_records(separate.advance(stop), merged.advance(stop), 0.0)
+    compare_states(separate.state, merged.state, 0.0)
+    assert separate.pair_builds == merged.pair_builds > 0
+    compare_records(separate.observe(), merged.observe(), 0.0)
+
+
 def check_batch_equals_each_alone(make_backend, base: dict, members, stop: int) -> None:
     """A batch of independent members (seeds and Pe, as the workflow batches them) equals each member run alone on the
     same backend bit for bit: states and records (make_backend(scene) -> a backend of scene from initial_state)."""

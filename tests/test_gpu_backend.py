@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import require_cuda
-from parity import check_batch_equals_each_alone, check_layout_changes_no_bit, compare_states, inertial_scene, sheared_start
+from parity import (check_batch_equals_each_alone, check_layout_changes_no_bit, check_step_layouts_agree, compare_states, inertial_scene,
+                    sheared_start)
 from gpu_probes import load_probes
 
 from fiberpipe import space
@@ -215,6 +216,17 @@ def test_cell_order_changes_no_bit_on_the_card(gpu, merged, precision):
 
 
 @pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("integrator", ["ab2", "split"])
+def test_rebuild_inside_the_step_changes_no_bit_on_the_card(gpu, integrator, precision):
+    """The rebuild inside the step (k_forces; k_stiff_share for the split integrator) = the rebuild in its own launch
+    (k_build_list) on the card, bit for bit, graph replays and the cell-ordered layout included."""
+    scene = _small_scene(integrator=integrator, dt=1e-5 if integrator == "split" else 2e-6)
+    state = sheared_start(scene, [17.3, -31.9])
+    check_step_layouts_agree(lambda merged: gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=32, merged=merged),
+                             (200, 600, 1000))
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
 def test_a_batch_equals_each_member_alone_bit_for_bit(gpu, precision):
     """A batch's member (layout sorted whenever any member rebuilt) = the member alone on the card, to the bit."""
     base = dict(aspect_ratio=10.0, n_fibers=800, volume_fraction=0.05, dt=2e-6, t_end=1e-2, init="random",
@@ -262,15 +274,16 @@ def test_inertial_model_float64(gpu, merged):
         assert _rel(getattr(single.state, name), getattr(ref.state, name)) < tol, name
 
 
+@pytest.mark.parametrize("merged", [True, False])
 @pytest.mark.parametrize("precision,tol", [("float64", 1e-10), ("float32", None)])
-def test_split_integrator_on_the_card(gpu, precision, tol):
-    """integrator: split (k_stiff_share + relax_pair in k_forces, three-launch step) against NumPy at a step where the
-    contacts are stiff (r_p = 10, dt = 1e-5: 5x the AB2 limit): float64 to 1e-10, float32 positions within 1e-4."""
+def test_split_integrator_on_the_card(gpu, precision, tol, merged):
+    """integrator: split (k_stiff_share + relax_pair in k_forces; the rebuild in k_stiff_share, or in k_build_list)
+    against NumPy at a step where the contacts are stiff (r_p = 10, dt = 1e-5: 5x the AB2 limit): float64 to 1e-10,
+    float32 positions within 1e-4."""
     scene = _small_scene(integrator="split", dt=1e-5, peclet=[1.0, 3.0])
     state = initial_state(scene)
     ref = NumpyBackend(scene, state)
-    dev = gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=64)
-    assert not dev.merged
+    dev = gpu.CupyBackend(scene, state, precision=precision, graph_steps=8, check_every=64, merged=merged)
     ra, rb = ref.advance(100), dev.advance(100)
     assert max(r.contacts for r in ra) > 0
     if tol is None:

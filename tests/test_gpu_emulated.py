@@ -26,8 +26,8 @@ from fiberpipe.engine.errors import BlowUp
 from fiberpipe.engine.initial import initial_state
 from fiberpipe.scene import build_scene
 from fiberpipe.backends.rigid_layout import RP_FORCE_UNIT, RP_MAX_TURN_COS
-from parity import (check_batch_equals_each_alone, check_layout_changes_no_bit, check_resume_is_exact, compare_records, compare_states, inertial_scene, rel,
-                    sheared_start)
+from parity import (check_batch_equals_each_alone, check_layout_changes_no_bit, check_resume_is_exact, check_step_layouts_agree, compare_records,
+                    compare_states, inertial_scene, rel, sheared_start)
 
 pytestmark = pytest.mark.slow
 
@@ -182,6 +182,16 @@ LAYOUT_CASES = {  # scene, backend options, stops
     "inertial": (lambda: inertial_scene(backend="cupy"), {}, (40, 100, 160)),
     "split integrator": (lambda: _scene(integrator="split", dt=1e-4, n_fibers=200, volume_fraction=0.06), {}, (20, 40, 60)),
 }
+
+
+@pytest.mark.parametrize("integrator", ["ab2", "split"])
+def test_rebuild_inside_the_step_changes_no_bit(cupy_backend, integrator):
+    """The rebuild inside the step (k_forces; k_stiff_share for the split integrator) = the rebuild in its own launch
+    (k_build_list), bit for bit, with shear, offsets, several rebuilds and the cell-ordered layout."""
+    scene = _scene(integrator=integrator, dt=1e-4 if integrator == "split" else 5e-6, n_fibers=200, volume_fraction=0.06)
+    state = sheared_start(scene, [17.3, -31.9])
+    check_step_layouts_agree(lambda merged: cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16,
+                                                                     merged=merged), (20, 40, 60))
 
 
 @pytest.mark.parametrize("case", list(LAYOUT_CASES))
@@ -384,15 +394,15 @@ def test_per_replica_force_units_of_the_thermal_law(cupy_backend):
 
 
 
-def test_split_integrator_float64_matches_numpy(cupy_backend):
-    """integrator: split in the kernels (k_stiff_share, then relax_pair inside k_forces; the three-launch step) =
-    NumPy, with stiff contacts (dt = 1e-4, 5x the AB2 limit), shear, Lees-Edwards offsets, graph replays and a
-    replay from a snapshot (check_every)."""
+@pytest.mark.parametrize("merged", [True, False])
+def test_split_integrator_float64_matches_numpy(cupy_backend, merged):
+    """integrator: split in the kernels (k_stiff_share, then relax_pair inside k_forces; three launches a step with
+    the rebuild in k_stiff_share, four with k_build_list) = NumPy, with stiff contacts (dt = 1e-4, 5x the AB2 limit),
+    shear, Lees-Edwards offsets, graph replays and a replay from a snapshot (check_every)."""
     scene = _scene(integrator="split", dt=1e-4, peclet=[1.0, 3.0], n_fibers=200, volume_fraction=0.06)
     state = sheared_start(scene, [3.1, -7.7])
     ref = NumpyBackend(scene, state)
-    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16)
-    assert not gpu.merged
+    gpu = cupy_backend.CupyBackend(scene, state, precision="float64", graph_steps=4, check_every=16, merged=merged)
     for target in (20, 40):
         compare_records(ref.advance(target), gpu.advance(target), 1e-10)
     assert max(r.contacts for r in ref.observe()) > 0

@@ -107,31 +107,55 @@ void h_bin(int gx, int gy, int bx, const long long* ctr, const double* rprm, con
     }
 }
 
+// Replica r's rebuild (replica_rebuilds on the drift maximum ru[dmax_slot], noted when `note`; then every row from
+// the cells cc/cs): k_build_list's, and the merged step's (merged_rebuild) in k_forces or k_stiff_share.
+template <typename T>
+void h_rebuild(int r, bool note, int dmax_slot, long long* ctr, const double* prm, const double* rprm, const int* rint, const double* rep,
+               unsigned long long* repu, const T* pos, const T* pax, T* drift, const int* cc, const int* cs, int* nbr, int* ncount,
+               unsigned long long* flags, int N, int K, int ccap, int* nsplit, const int* perm, const int* inv) {
+    const double* rp = rprm + r * RP_STRIDE;
+    unsigned long long* ru = repu + r * RU_STRIDE;
+    const bool rebuild = replica_rebuilds(prm, rp, rep + r * REP_STRIDE, ru, dmax_slot);
+    if (note) note_rebuild(ctr, ru, rebuild);
+    if (!rebuild) return;
+    for (int n = 0; n < N; ++n)
+        build_row<T>(n, N, (long long)r * N, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cc, cs, ccap, nbr, ncount,
+                     K, perm, inv, nsplit, drift, flags);
+}
+
+// The merged step's rebuild of replica r: the drift maximum and the cells of the new state's parity.
+template <typename T>
+void h_merged_rebuild(int r, long long step, bool note, long long* ctr, const double* prm, const double* rprm, const int* rint, const double* rep,
+                      unsigned long long* repu, const T* pos, const T* pax, T* drift, const int* cell_count, const int* cell_slots, int* nbr,
+                      int* ncount, unsigned long long* flags, int N, int K, int ccap, int total_cells, int* nsplit, const int* perm,
+                      const int* inv) {
+    const int par = (int)(step & 1);
+    h_rebuild<T>(r, note, par ? RU_DMAX2_B : RU_DMAX2, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count + (long long)par * total_cells,
+                 cell_slots + (long long)par * total_cells * ccap, nbr, ncount, flags, N, K, ccap, nsplit, perm, inv);
+}
+
 template <typename T>
 void h_build_list(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, const double* rep,
                   unsigned long long* repu, const T* pos, const T* pax, T* drift, const int* cell_count, const int* cell_slots, int* nbr, int* ncount,
                   unsigned long long* flags, int N, int K, int ccap, int* nsplit, const int* perm, const int* inv) {
+    for (int r = 0; r < gy; ++r)
+        h_rebuild<T>(r, true, RU_DMAX2, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount, flags, N, K, ccap,
+                     nsplit, perm, inv);
+}
+
+template <typename T, bool MERGED>
+void h_stiff_share(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, const double* rep,
+                   unsigned long long* repu, const T* pos, const T* pax, T* drift, const int* cell_count, const int* cell_slots, int* nbr,
+                   int* ncount, T* share, unsigned long long* flags, int N, int K, int ccap, int total_cells, int* nsplit, const int* perm,
+                   const int* inv) {
     for (int r = 0; r < gy; ++r) {
-        const double* rp = rprm + r * RP_STRIDE;
-        unsigned long long* ru = repu + r * RU_STRIDE;
-        double d2;
-        memcpy(&d2, &ru[RU_DMAX2], 8);
-        const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
-        const bool rebuild = forced || rebuild_needed(d2, rp[RP_SHEAR], rep[r * REP_STRIDE + REP_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN]);
-        ru[RU_REBUILD] = rebuild ? 1ull : 0ull;
-        if (rebuild && !forced) ctr[C_BUILDS] += 1;
-        if (!rebuild) continue;
+        if (MERGED)
+            h_merged_rebuild<T>(r, ctr[C_STEP_NEXT], true, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount,
+                                flags, N, K, ccap, total_cells, nsplit, perm, inv);
         const long long base = (long long)r * N;
-        for (int n = 0; n < N; ++n) {
-            const long long g = base + n;
-            const int count = fiber_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count,
-                                            cell_slots, ccap, nbr + g * K, K, perm, inv, nsplit + g);
-            ncount[g] = count < K ? count : K;
-            if (count > K) at_max(flags + F_LIST_NEED, (unsigned long long)count);
-            const V3<T> zero = v3<T>(T(0), T(0), T(0));
-            Store<T>::st3(drift, 2 * g, zero);
-            Store<T>::st3(drift, 2 * g + 1, zero);
-        }
+        for (int n = 0; n < N; ++n)
+            share[base + n] = fiber_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K,
+                                             ncount[base + n], nsplit[base + n]);
     }
 }
 
@@ -147,31 +171,10 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
         const double* rp = rprm + r * RP_STRIDE;
         const int* ri = rint + r * RI_STRIDE;
         const long long base = (long long)r * N;
-        if (MERGED && needs_pairs && !observe) {
-            const int par = (int)(step & 1);
-            unsigned long long* ru = repu + r * RU_STRIDE;
-            double d2;
-            memcpy(&d2, &ru[par ? RU_DMAX2_B : RU_DMAX2], 8);
-            const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
-            const bool rebuild = forced || rebuild_needed(d2, rp[RP_SHEAR], rep[r * REP_STRIDE + REP_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN]);
-            if (mode & 1) {
-                ru[RU_REBUILD] = rebuild ? 1ull : 0ull;
-                if (rebuild && !forced) ctr[C_BUILDS] += 1;
-            }
-            if (rebuild) {
-                for (int n = 0; n < N; ++n) {
-                    const long long g = base + n;
-                    const int count = fiber_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
-                                                    cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap,
-                                                    ccap, nbr + g * K, K, perm, inv, nsplit + g);
-                    ncount[g] = count < K ? count : K;
-                    if (count > K) at_max(flags + F_LIST_NEED, (unsigned long long)count);
-                    const V3<T> zero = v3<T>(T(0), T(0), T(0));
-                    Store<T>::st3(drift, 2 * g, zero);
-                    Store<T>::st3(drift, 2 * g + 1, zero);
-                }
-            }
-        }
+        const bool split_integrator = prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT;  // its rows: h_stiff_share
+        if (MERGED && needs_pairs && !observe && !split_integrator)
+            h_merged_rebuild<T>(r, step, (mode & 1) != 0, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount,
+                                flags, N, K, ccap, total_cells, nsplit, perm, inv);
         double sums[10] = {0};
         double min_all = INFINITY;
         for (int t = 0; t < N; ++t) {
@@ -181,7 +184,7 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
             double min_gap = INFINITY;
             const unsigned long long bad = fiber_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
                                                            quat, nbr + g * K, ncount[g], nsplit[g], force, torque, vir, min_gap,
-                                                           prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
+                                                           split_integrator ? share : nullptr);
             if (bad && !observe) {
                 flags[F_BAD] |= bad;
                 if ((unsigned long long)step < flags[F_BAD_STEP]) flags[F_BAD_STEP] = (unsigned long long)step;
@@ -244,6 +247,14 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
         fp::h_forces<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, quat, force, torque, nbr, ncount, cell_count, cell_slots,   \
                            drift, partial, records, flags, N, K, every, rec_cap, ccap, total_cells, needs_pairs, mode, share, nsplit, perm,   \
                            inv);                                                                                                               \
+    }                                                                                                                                            \
+    extern "C" void h_k_stiff_share_##S##_##MS(int gx, int gy, int bx, long long* ctr, const double* prm, const double* rprm, const int* rint, \
+                                               const double* rep, unsigned long long* repu, const T* pos, const T* pax, T* drift,              \
+                                               const int* cell_count, const int* cell_slots, int* nbr, int* ncount, T* share,                  \
+                                               unsigned long long* flags, int N, int K, int ccap, int total_cells, int* nsplit,                \
+                                               const int* perm, const int* inv) {                                                              \
+        fp::h_stiff_share<T, M>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount, share,     \
+                                flags, N, K, ccap, total_cells, nsplit, perm, inv);                                                            \
     }
 
 #define FP_EXPORT(T, S)                                                                                                                          \
@@ -259,15 +270,6 @@ void h_forces(int gx, int gy, int bx, long long* ctr, const double* prm, const d
                                        int K, int ccap, int* nsplit, const int* perm, const int* inv) {                                        \
         fp::h_build_list<T>(gx, gy, bx, ctr, prm, rprm, rint, rep, repu, pos, pax, drift, cell_count, cell_slots, nbr, ncount, flags, N, K,   \
                             ccap, nsplit, perm, inv);                                                                                           \
-    }                                                                                                                                            \
-    extern "C" void h_k_stiff_share_##S(int gx, int gy, int bx, const double* prm, const double* rprm, const double* rep, const T* pos,        \
-                                        const T* pax, const int* nbr, const int* ncount, T* share, int N, int K, const int* nsplit) {          \
-        for (int r = 0; r < gy; ++r)                                                                                                             \
-            for (int n = 0; n < N; ++n)                                                                                                          \
-                share[(long long)r * N + n] = fp::fiber_share<T>(n, (long long)r * N, prm, rprm + r * fp::RP_STRIDE,                           \
-                                                                 rep[r * fp::REP_STRIDE + fp::REP_OFF_B], pos, pax,                              \
-                                                                 nbr + ((long long)r * N + n) * K, ncount[(long long)r * N + n],                \
-                                                                 nsplit[(long long)r * N + n]);                                                 \
     }                                                                                                                                            \
     extern "C" void h_k_cell_key_##S(int gx, int gy, int bx, const double* rprm, const int* rint, const T* pos, long long* key, int N,         \
                                      int total_cells) {                                                                                          \

@@ -6,7 +6,8 @@ Design (docs/gpu.md has the full account):
   physics/*.py and the engine one function at a time; the float64 build keeps NumPy's operation order and is
   compiled with ``--fmad=false``, so it follows the reference to rounding (tests/test_gpu_backend.py);
 * a step is two launches over all replicas (integrate; forces, with the Verlet rebuild of each fiber's row
-  where its replica's drift criterion fired; ``merged=False`` gives the earlier three launches) with every
+  where its replica's drift criterion fired; the split integrator's k_stiff_share between them, which then does
+  the rebuild; ``merged=False`` gives the earlier step with a k_build_list launch before them) with every
   changing scalar in device memory, so runs of ``graph_steps`` steps are captured once in a CUDA graph and
   replayed; the host reads one flag word every ``check_every`` steps;
 * the inertial model (``mass > 0``, appendix A): k_integrate advances the velocities (``velocity_prev`` in the
@@ -104,11 +105,14 @@ class CupyBackend:
         self.dtype = np.dtype(np.float32 if self.precision == "float32" else np.float64)
         self.fns = load_module(self.dtype, extra_options)
         self.inertial = scene.mass > 0.0
-        # split integrator: k_forces needs every neighbour's share (k_stiff_share) first, so the rows are built before it
+        # split integrator: k_forces needs every neighbour's share (k_stiff_share) first, so k_stiff_share builds the rows
         self.relax = self.model.integrator.relaxes_contacts
-        self.merged = bool(merged) and not self.relax  # rebuild inside k_forces (2 launches a step) or in k_build_list (3)
-        self._kint = self.fns[("k_integrate_merged" if self.merged else "k_integrate_split") + ("_inertial" if self.inertial else "")]
-        self._kfor = self.fns["k_forces_merged" if self.merged else "k_forces_split"]
+        # rebuild inside the step (2 launches a step, 3 for the split integrator) or in k_build_list (3, 4)
+        self.merged = bool(merged)
+        layout = "merged" if self.merged else "split"
+        self._kint = self.fns[f"k_integrate_{layout}" + ("_inertial" if self.inertial else "")]
+        self._kfor = self.fns[f"k_forces_{layout}"]
+        self._kshare = self.fns[f"k_stiff_share_{layout}"]
         self.R, self.N = state.n_replicas, state.n_fibers
         if self.R > 65535:
             raise ValueError("at most 65535 replicas per backend (grid y dimension)")
@@ -268,11 +272,17 @@ class CupyBackend:
 
     def _k_stiff_share(self) -> None:
         grid, block = self._grid()
-        self.fns["k_stiff_share"](grid, block, (self.prm, self.rprm, self.rep, self.pos, self.pax, self.nbr, self.ncount, self.share,
-                                                _i32(self.N), _i32(self.K), self.nsplit))
+        self._kshare(grid, block, (
+            self.ctr, self.prm, self.rprm, self.rint, self.rep, self.repu, self.pos, self.pax, self.drift, self.cell_count,
+            self.cell_slots, self.nbr, self.ncount, self.share, self.flags, _i32(self.N), _i32(self.K), _i32(self.ccap),
+            _i32(self.total_cells), self.nsplit, self.perm, self.inv))
 
     def _launch_step(self) -> None:
         self._k_integrate(0)
+        self._launch_lists_and_forces()
+
+    def _launch_lists_and_forces(self) -> None:
+        """The step after k_integrate: k_build_list (merged=False), k_stiff_share (split integrator), k_forces."""
         if self.needs_pairs and not self.merged:
             self._k_build_list()
         if self.needs_pairs and self.relax:

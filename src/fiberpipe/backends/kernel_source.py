@@ -11,8 +11,8 @@ import re
 
 import numpy as np
 
-TEMPLATED = ("k_bin", "k_build_list", "k_stiff_share", "k_cell_key")
-TEMPLATED_MERGED = ("k_integrate", "k_forces")  # <T, MERGED>: two-launch (true) or three-launch (false) step
+TEMPLATED = ("k_bin", "k_build_list", "k_cell_key")
+TEMPLATED_MERGED = ("k_integrate", "k_stiff_share", "k_forces")  # <T, MERGED>: rebuild inside the step (true) or in k_build_list (false)
 FLEXIBLE_KERNELS = ("k_frames", "k_pairs", "k_gather", "k_joints", "k_rates", "k_add_loads", "k_joint_velocity", "k_joint_solve")
 """The extern "C" kernels of flexible.cu (float64 only)."""
 FLEXIBLE_STEP_KERNELS = ("k_flexible_layout", "k_flexible_advance")
@@ -46,7 +46,7 @@ def compile_options(dtype, extra=()) -> tuple[str, ...]:
 
 def rigid_name_expressions(dtype) -> dict[str, str]:
     """Key -> C++ name expression of each templated kernel of rigid.cu for one real type (the keys the backend
-    calls them by: k_integrate_merged / k_integrate_split for the two step layouts, with _inertial for the inertial
+    calls them by: k_integrate_merged / k_integrate_split (k_stiff_share_..., k_forces_...) for the two step layouts, with _inertial for the inertial
     model's)."""
     ctype = "double" if np.dtype(dtype) == np.float64 else "float"
     names = {k: f"fp::{k}<{ctype}>" for k in TEMPLATED}

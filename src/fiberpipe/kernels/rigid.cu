@@ -16,14 +16,15 @@
 //                 sorted by the neighbours' original index (a row is read only by its own thread); then a gather
 //                 over the row (no write races), summed in the order of the NumPy bincount (neighbours above n,
 //                 then below), each pair evaluated in its canonical (i < j) orientation; the virial / min-gap /
-//                 contacts of the record; the NaN and overlap flag; end-of-step bookkeeping.
+//                 contacts of the record; the NaN and overlap flag; end-of-step bookkeeping. The split integrator
+//                 launches k_stiff_share (each fiber's share of its stiff pairs) in between, which then builds the rows.
 //
 // Fibers live in slots (the cell-ordered layout, sorted by the host between graph replays: CupyBackend._sort_by_cell);
 // perm maps a slot to the fiber's original index and inv back. Everything a fiber computes follows original
 // indices (noise counter, pair orientation, row order: fiber_list's nsplit), and record steps run the threads in
 // original order (thread_fiber), so the layout changes no bit of a trajectory or a record.
 //
-// The template flag MERGED = false gives the earlier three-launch step (k_integrate, k_build_list, k_forces).
+// The template flag MERGED = false gives the earlier step with its own rebuild launch, k_build_list (see Kernels).
 // Every value that changes during a run lives in device memory (step counters, offsets, strain, flags), read
 // from one slot and written to its twin (or alternating by step parity), so a kernel never reads what a
 // concurrent block of it writes. Sums that must be deterministic (forces, stress, virial) have a fixed order:
@@ -607,6 +608,48 @@ FP_HD FiberSlot thread_fiber(int t, long long base, bool original_order, const i
 
 #ifndef FP_HOST_ENGINE  // kernels/host_engine.cpp (the CPU backend) compiles only the per-fiber bodies above with g++
 // =====================================================================================================================
+// The Verlet rebuild of a replica, shared by the kernels below and the serial host harness (host_harness.cu)
+// =====================================================================================================================
+// Whether the replica rebuilds its lists for the new state: forced (upload, restore), or VerletList.needs_rebuild on
+// the drift maximum held as the bits of a double in ru[dmax_slot] and the time since its last rebuild.
+FP_HD bool replica_rebuilds(const double* prm, const double* rp, const double* rep_r, const unsigned long long* ru, int dmax_slot) {
+    const unsigned long long bits = ru[dmax_slot];
+    double dmax2;
+#ifdef __CUDA_ARCH__
+    dmax2 = __longlong_as_double((long long)bits);
+#else
+    __builtin_memcpy(&dmax2, &bits, sizeof dmax2);
+#endif
+    return ru[RU_FORCE_REBUILD] != 0ull || rebuild_needed(dmax2, rp[RP_SHEAR], rep_r[REP_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN]);
+}
+
+// One thread of the replica: the decision for the step's bookkeeping, and the count of unforced rebuilds.
+FP_HD void note_rebuild(long long* ctr, unsigned long long* ru, bool rebuild) {
+    if (rebuild && ru[RU_FORCE_REBUILD] == 0ull) {
+#ifdef __CUDA_ARCH__
+        atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
+#else
+        ctr[C_BUILDS] += 1;
+#endif
+    }
+    ru[RU_REBUILD] = rebuild ? 1ull : 0ull;
+}
+
+// Slot n's new Verlet row from the cells cc/cs (fiber_list), its count (capped at K, the need flagged), its drift reset.
+template <typename T>
+FP_HD void build_row(int n, int N, long long base, const double* prm, const double* rp, const int* ri, double off, const T* pos, const T* pax,
+                     const int* cc, const int* cs, int ccap, int* nbr, int* ncount, int K, const int* perm, const int* inv, int* nsplit,
+                     T* drift, unsigned long long* flags) {
+    const long long g = base + n;
+    const int count = fiber_list<T>(n, N, base, prm, rp, ri, off, pos, pax, cc, cs, ccap, nbr + g * K, K, perm, inv, nsplit + g);
+    ncount[g] = count < K ? count : K;
+    if (count > K) at_max(flags + F_LIST_NEED, (unsigned long long)count);
+    const V3<T> zero = v3<T>(T(0), T(0), T(0));
+    Store<T>::st3(drift, 2 * g, zero);
+    Store<T>::st3(drift, 2 * g + 1, zero);
+}
+
+// =====================================================================================================================
 // Device-only helpers: fixed-order block reductions and the last-block ticket
 // =====================================================================================================================
 // Sum K doubles over the block; the result is valid in thread 0. Order: shuffle tree in each warp, warps in order.
@@ -665,9 +708,10 @@ __device__ __forceinline__ bool last_block(unsigned long long* ticket) {
 
 // =====================================================================================================================
 // Kernels. MERGED = true (the default path): two launches a step, k_integrate and k_forces, the Verlet rebuild
-// done inside k_forces (a fiber's row is read only by its own thread, so it can be built right before use);
-// the drift maximum and the cell lists then alternate between two slots by step parity, and the per-step resets
-// move to k_integrate. MERGED = false: the three-launch path (k_integrate, k_build_list, k_forces).
+// done inside k_forces (merged_rebuild); the split integrator adds k_stiff_share between them, which then does the
+// rebuild instead. The drift maximum and the cell lists alternate between two slots by step parity, and the
+// per-step resets move to k_integrate. MERGED = false: the earlier path with k_build_list before k_forces (and
+// before k_stiff_share): three launches a step, four for the split integrator.
 // =====================================================================================================================
 template <typename T, bool MERGED, bool INERTIAL = false>
 __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
@@ -796,7 +840,7 @@ __global__ void k_cell_key(const double* __restrict__ rprm, const int* __restric
     key[g] = (long long)r * total_cells + cell_id_in_replica<T>(Store<T>::ld3(pos, g), rprm + r * RP_STRIDE, rint + r * RI_STRIDE);
 }
 
-// k_build_list (three-launch path only): the rebuild decision and the sorted rows of replicas that need it
+// k_build_list (merged = false only): the rebuild decision and the sorted rows of replicas that need it
 template <typename T>
 __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
                              const double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, T* drift,
@@ -806,38 +850,50 @@ __global__ void k_build_list(long long* ctr, const double* __restrict__ prm, con
     const int r = blockIdx.y;
     const int n = blockIdx.x * blockDim.x + threadIdx.x;  // a slot
     const double* rp = rprm + r * RP_STRIDE;
-    const unsigned long long* ru = repu + r * RU_STRIDE;
-    const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
-    const bool rebuild = forced || rebuild_needed(__longlong_as_double((long long)ru[RU_DMAX2]), rp[RP_SHEAR], rep[r * REP_STRIDE + REP_ELAPSED],
-                                                  prm[P_CONTACT_GAP], prm[P_SKIN]);
-    if (n == 0) {
-        repu[r * RU_STRIDE + RU_REBUILD] = rebuild ? 1ull : 0ull;
-        if (rebuild && !forced) atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
-    }
+    const bool rebuild = replica_rebuilds(prm, rp, rep + r * REP_STRIDE, repu + r * RU_STRIDE, RU_DMAX2);
+    if (n == 0) note_rebuild(ctr, repu + r * RU_STRIDE, rebuild);
     if (!rebuild || n >= N) return;
-    const long long base = (long long)r * N;
-    const long long g = base + n;
-    const int count = fiber_list<T>(n, N, base, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count, cell_slots,
-                                    ccap, nbr + g * K, K, perm, inv, nsplit + g);
-    ncount[g] = count < K ? count : K;
-    if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
-    const V3<T> zero = v3<T>(T(0), T(0), T(0));
-    Store<T>::st3(drift, 2 * g, zero);
-    Store<T>::st3(drift, 2 * g + 1, zero);
+    build_row<T>(n, N, (long long)r * N, prm, rp, rint + r * RI_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count, cell_slots, ccap,
+                 nbr, ncount, K, perm, inv, nsplit, drift, flags);
 }
 
-// k_stiff_share (split integrator, three-launch path: after k_build_list, before k_forces): each fiber's share of its
-// stiff pairs, which k_forces's relax_pair needs for both fibers of a pair
+// The merged step's rebuild, in the first kernel of the step that reads the rows (k_forces; k_stiff_share for the split
+// integrator): the replica's decision on the drift maximum of the new state's parity (noted by thread 0 when `note`)
+// and, if it rebuilds, slot n's row from the cells binned for the new state (buffer step & 1). A row is read only by
+// its own thread until the kernel ends, so it can be built right before use.
 template <typename T>
-__global__ void k_stiff_share(const double* __restrict__ prm, const double* __restrict__ rprm, const double* __restrict__ rep, const T* __restrict__ pos,
-                              const T* __restrict__ pax, const int* __restrict__ nbr, const int* __restrict__ ncount, T* share, int N, int K,
-                              const int* __restrict__ nsplit) {
+__device__ __forceinline__ void merged_rebuild(int t, int n, int r, long long step, bool note, long long* ctr, const double* prm,
+                                               const double* rp, const int* ri, const double* rep, unsigned long long* repu, const T* pos,
+                                               const T* pax, const int* cell_count, const int* cell_slots, int ccap, int total_cells,
+                                               int* nbr, int* ncount, int K, const int* perm, const int* inv, int* nsplit, T* drift,
+                                               unsigned long long* flags, int N) {
+    const int par = (int)(step & 1);
+    unsigned long long* ru = repu + r * RU_STRIDE;
+    const bool rebuild = replica_rebuilds(prm, rp, rep + r * REP_STRIDE, ru, par ? RU_DMAX2_B : RU_DMAX2);
+    if (t == 0 && note) note_rebuild(ctr, ru, rebuild);
+    if (rebuild && t < N)
+        build_row<T>(n, N, (long long)r * N, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, cell_count + (long long)par * total_cells,
+                     cell_slots + (long long)par * total_cells * ccap, ccap, nbr, ncount, K, perm, inv, nsplit, drift, flags);
+}
+
+// k_stiff_share (split integrator: before k_forces, which needs the share of both fibers of a pair for relax_pair):
+// each fiber's share of its stiff pairs. MERGED: the step's rebuild first (merged_rebuild), so the split integrator's
+// step is three launches (k_integrate, k_stiff_share, k_forces); otherwise after k_build_list (four).
+template <typename T, bool MERGED>
+__global__ void k_stiff_share(long long* ctr, const double* __restrict__ prm, const double* __restrict__ rprm, const int* __restrict__ rint,
+                              const double* rep, unsigned long long* repu, const T* __restrict__ pos, const T* __restrict__ pax, T* drift,
+                              const int* __restrict__ cell_count, const int* __restrict__ cell_slots, int* nbr, int* ncount, T* share,
+                              unsigned long long* flags, int N, int K, int ccap, int total_cells, int* nsplit, const int* __restrict__ perm,
+                              const int* __restrict__ inv) {
     const int r = blockIdx.y;
     const int n = blockIdx.x * blockDim.x + threadIdx.x;  // a slot
+    const double* rp = rprm + r * RP_STRIDE;
+    if (MERGED)
+        merged_rebuild<T>(n, n, r, ctr[C_STEP_NEXT], true, ctr, prm, rp, rint + r * RI_STRIDE, rep, repu, pos, pax, cell_count, cell_slots, ccap,
+                          total_cells, nbr, ncount, K, perm, inv, nsplit, drift, flags, N);
     if (n >= N) return;
-    const long long base = (long long)r * N;
-    share[base + n] = fiber_share<T>(n, base, prm, rprm + r * RP_STRIDE, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + (base + n) * K, ncount[base + n],
-                                     nsplit[base + n]);
+    const long long g = (long long)r * N + n;
+    share[g] = fiber_share<T>(n, (long long)r * N, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, nbr + g * K, ncount[g], nsplit[g]);
 }
 
 // k_forces: (MERGED: the rebuild decision and this fiber's new row first) forces and torques of the new state,
@@ -863,27 +919,10 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
     const double* rp = rprm + r * RP_STRIDE;
     const int* ri = rint + r * RI_STRIDE;
 
-    if (MERGED && needs_pairs && !observe) {
-        const int par = (int)(step & 1);
-        const unsigned long long* ru = repu + r * RU_STRIDE;
-        const bool forced = ru[RU_FORCE_REBUILD] != 0ull;
-        const bool rebuild = forced || rebuild_needed(__longlong_as_double((long long)ru[par ? RU_DMAX2_B : RU_DMAX2]), rp[RP_SHEAR],
-                                                      rep[r * REP_STRIDE + REP_ELAPSED], prm[P_CONTACT_GAP], prm[P_SKIN]);
-        if (t == 0 && (mode & 1)) {
-            repu[r * RU_STRIDE + RU_REBUILD] = rebuild ? 1ull : 0ull;
-            if (rebuild && !forced) atomicAdd((unsigned long long*)(ctr + C_BUILDS), 1ull);
-        }
-        if (rebuild && t < N) {
-            const int count = fiber_list<T>(n, N, base, prm, rp, ri, rep[r * REP_STRIDE + REP_OFF_B], pos, pax,
-                                            cell_count + (long long)par * total_cells, cell_slots + (long long)par * total_cells * ccap, ccap,
-                                            nbr + g * K, K, perm, inv, nsplit + g);
-            ncount[g] = count < K ? count : K;
-            if (count > K) atomicMax(flags + F_LIST_NEED, (unsigned long long)count);
-            const V3<T> zero = v3<T>(T(0), T(0), T(0));
-            Store<T>::st3(drift, 2 * g, zero);
-            Store<T>::st3(drift, 2 * g + 1, zero);
-        }
-    }
+    const bool split_integrator = prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT;  // its rows: k_stiff_share
+    if (MERGED && needs_pairs && !observe && !split_integrator)
+        merged_rebuild<T>(t, n, r, step, (mode & 1) != 0, ctr, prm, rp, ri, rep, repu, pos, pax, cell_count, cell_slots, ccap, total_cells, nbr,
+                          ncount, K, perm, inv, nsplit, drift, flags, N);
 
     double vir[10];
 #pragma unroll
@@ -892,7 +931,7 @@ __global__ void k_forces(long long* ctr, const double* __restrict__ prm, const d
     if (t < N) {
         const unsigned long long bad = fiber_forces<T>(n, base, record, needs_pairs != 0, prm, rp, rep[r * REP_STRIDE + REP_OFF_B], pos, pax, quat,
                                                        nbr + g * K, ncount[g], nsplit[g], force, torque, vir, min_gap,
-                                                       prm[P_INTEGRATOR] == (double)INTEGRATOR_SPLIT ? share : nullptr);
+                                                       split_integrator ? share : nullptr);
         if (bad && !observe) {
             atomicOr(flags + F_BAD, bad);
             atomicMin(flags + F_BAD_STEP, (unsigned long long)step);
