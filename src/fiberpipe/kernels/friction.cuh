@@ -286,7 +286,7 @@ FP_HD bool friction_setup(const Params& P, FrictionWork& S, long long C0, const 
             const long long c2 = find_pair(pi, pj, S.k, C0, own < next ? own : next, own < next ? next : own);
             if (c2 < 0) continue;
             const R8 h1 = rec[PAIR_STRIDE * S.k[c1] + PAIR_H], h2 = rec[PAIR_STRIDE * S.k[c2] + PAIR_H];
-            S.active[h2 > h1 + JOINT_TIE ? c2 : c1] = 0;
+            store_shared(S.active + (h2 > h1 + JOINT_TIE ? c2 : c1), 0);  // two couples may drop one contact: the same 0
         }
     });
     // the kept contacts in candidate order (a stable compaction: tmp their places + 1, order a copy)
@@ -463,10 +463,11 @@ template <class Phases> FP_HD void first_groups(const Params& P, FrictionWork& S
     long long* const n = S.n;
     const long long C = n[F_C], M = P.M;
     GroupList& L = S.list[0];
-    ph.over(C, [&](long long c) { S.active[c] = 1, S.parent[S.a[c]] = S.a[c], S.parent[S.b[c]] = S.b[c]; });
+    // a segment of several contacts is set by each of them, to the same value: shared stores (no data race)
+    ph.over(C, [&](long long c) { S.active[c] = 1, store_shared(S.parent + S.a[c], S.a[c]), store_shared(S.parent + S.b[c], S.b[c]); });
     ph.over(C, [&](long long c) { unite(S.parent, S.a[c], S.b[c]); });
     ph.over(M, [&](long long s) { S.gid[s] = 0; });
-    ph.over(C, [&](long long c) { S.label[c] = find_root(S.parent, S.a[c]), S.gid[S.label[c]] = 1; });
+    ph.over(C, [&](long long c) { S.label[c] = find_root(S.parent, S.a[c]), store_shared(S.gid + S.label[c], 1); });
     ph.scan(S.gid, M, S.chunk);  // a root's group + 1
     const long long G = M ? S.gid[M - 1] : 0;
     ph.over(G, [&](long long g) { L.size[g] = 0, L.dirty[g] = 1; });
