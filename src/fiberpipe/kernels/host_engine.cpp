@@ -242,11 +242,8 @@ template <typename T> struct Engine {
     // each pair once, by its i (RigidModel.interactions), in pair order (i, then j); bit 2 for runaway overlap
     void pairs_of(int r, int n0, int n1) {
         Lists<T>& L = lists[r];
-        const double* q = rp(r);
-        const T Lx = (T)q[RP_LX], Ly = (T)q[RP_LY], Lz = (T)q[RP_LZ], o = (T)off(r);
-        const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
-        const T f_rep = (T)(prm[P_FREP] * q[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * q[RP_FORCE_UNIT]),
-                a_att = (T)prm[P_AATT];
+        const PairLaw<T> law = pair_law<T>(prm.data(), rp(r), off(r));
+        const T limit = -(T)prm[P_MAX_OVERLAP];
         for (int n = n0; n < n1; ++n) {
             const long long g = (long long)r * N + n;
             const V3<T> xn = Store<T>::ld3(pos, g), pn = Store<T>::ld3(pax, g);
@@ -254,8 +251,7 @@ template <typename T> struct Engine {
             bad_force[g] = 0ull;
             for (int k = L.split[n]; k < L.count[n]; ++k) {
                 const long long gm = (long long)r * N + row[k];
-                const PairLoad<T> pl = pair_load<T>(xn, pn, Store<T>::ld3(pos, gm), Store<T>::ld3(pax, gm), Lx, Ly, Lz, o, l, cutoff, f_rep,
-                                                    a_rep, f_att, a_att);
+                const PairLoad<T> pl = pair_load<T>(xn, pn, Store<T>::ld3(pos, gm), Store<T>::ld3(pax, gm), law);
                 L.pairs[L.start[n] + k - L.split[n]] = pl;
                 if (split) L.stiff[L.start[n] + k - L.split[n]] = pair_stiffness<T>(pl, pn, Store<T>::ld3(pax, gm), prm.data());
                 if (pl.h < limit) bad_force[g] |= 2ull;

@@ -160,6 +160,22 @@ struct StepInfo {
     unsigned int seed, stream;  // the replica's Philox key (Scene.noise_key)
 };
 
+// Replica r's StepInfo for the step counted in ctr (the integration kernel and the serial harness read it alike)
+FP_HD StepInfo step_info(const long long* ctr, const double* prm, const double* rp, const int* ri, const double* rep_r, int observe, int every,
+                         int brownian, int needs_pairs) {
+    StepInfo info;
+    info.step = ctr[C_STEP];
+    info.hist = ctr[C_HIST] != 0;
+    info.observe = observe != 0;
+    info.record = info.observe || (info.step % every) == 0;
+    info.brownian = brownian != 0;
+    info.needs_pairs = needs_pairs != 0;
+    info.seed = (unsigned int)ri[RI_SEED];
+    info.stream = (unsigned int)ri[RI_STREAM];
+    info.off_new = advance_offset(rep_r[REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
+    return info;
+}
+
 // ---- the split integrator (engine/integrator.py, engine/rigid.py RigidModel.relaxed_force) ------------------------
 // Integrator.split for the split integrator: AB2 on the flow's rates (u = U, om = Jeffery), the contact rates
 // (mob, rmob) as dt x rate outside the history (ue, we; the Brownian rates are added to them).
@@ -461,21 +477,40 @@ template <typename T> struct PairLoad {
     T f_rep, f_att;  // the replica's law in F_s, as applied (RP_FORCE_UNIT included)
 };
 
-template <typename T>
-FP_HD PairLoad<T> pair_load(const V3<T>& xi, const V3<T>& pi, const V3<T>& xj, const V3<T>& pj, T Lx, T Ly, T Lz, T off, T l, T cutoff,
-                            T f_rep, T a_rep, T f_att, T a_att) {
+// A replica's box (with its Lees-Edwards offset) and contact law as every pair loop uses them: the repulsion and
+// attraction amplitudes in the replica's force unit (RP_FORCE_UNIT: interaction.units), the ranges and cutoff as given.
+template <typename T> struct PairLaw {
+    T Lx, Ly, Lz, off, l, cutoff, f_rep, a_rep, f_att, a_att;
+};
+
+template <typename T> FP_HD PairLaw<T> pair_law(const double* prm, const double* rp, double off) {
+    PairLaw<T> o;
+    o.Lx = (T)rp[RP_LX];
+    o.Ly = (T)rp[RP_LY];
+    o.Lz = (T)rp[RP_LZ];
+    o.off = (T)off;
+    o.l = (T)prm[P_L];
+    o.cutoff = (T)prm[P_CUTOFF];
+    o.f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]);
+    o.a_rep = (T)prm[P_AREP];
+    o.f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]);
+    o.a_att = (T)prm[P_AATT];
+    return o;
+}
+
+template <typename T> FP_HD PairLoad<T> pair_load(const V3<T>& xi, const V3<T>& pi, const V3<T>& xj, const V3<T>& pj, const PairLaw<T>& law) {
     PairLoad<T> o;
-    o.s = minimum_image<T>(sub(xj, xi), Lx, Ly, Lz, off);
-    const Contact<T> c = segment_contact<T>(o.s, pi, pj, l);
+    o.s = minimum_image<T>(sub(xj, xi), law.Lx, law.Ly, law.Lz, law.off);
+    const Contact<T> c = segment_contact<T>(o.s, pi, pj, law.l);
     o.h = c.g - T(2);
-    o.active = o.h < cutoff;
-    const T f = o.active ? normal_force_magnitude<T>(o.h, f_rep, a_rep, f_att, a_att) : T(0);
+    o.active = o.h < law.cutoff;
+    const T f = o.active ? normal_force_magnitude<T>(o.h, law.f_rep, law.a_rep, law.f_att, law.a_att) : T(0);
     o.Fi = v3<T>((-f) * c.n.x, (-f) * c.n.y, (-f) * c.n.z);
     o.Ti = cross(scale(c.u, pi), o.Fi);
     o.Tj = cross(scale(c.t, pj), neg(o.Fi));
     o.c = c;
-    o.f_rep = f_rep;
-    o.f_att = f_att;
+    o.f_rep = law.f_rep;
+    o.f_att = law.f_att;
     return o;
 }
 
@@ -522,17 +557,13 @@ FP_HD void relax_canonical(PairLoad<T>& pl, int n, int m, bool n_is_i, long long
     relax_pair<T>(pl, pair_stiffness<T>(pl, pi, pj, prm), pi, pj, share[base + (n_is_i ? n : m)], share[base + (n_is_i ? m : n)], prm);
 }
 
-// The share of the fiber in slot n over its row (GPU path, k_stiff_share): w of each pair in fiber_forces's order
-template <typename T>
-FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt,
-                    int split) {
+// Visits the pairs of slot n's row (slots sorted by original index, the first `split` below n's own) in the order of
+// RigidModel.interactions' bincount: neighbours above n, then below. Each pair is loaded in its canonical orientation
+// (n_is_i: n's original index is the smaller) and handed to visit(pl, m, n_is_i, pm), pm being m's axis.
+template <typename T, typename Visit>
+FP_HD void visit_row(int n, long long base, const PairLaw<T>& law, const T* pos, const T* pax, const int* row, int cnt, int split, Visit visit) {
     const V3<T> xn = Store<T>::ld3(pos, base + n);
     const V3<T> pn = Store<T>::ld3(pax, base + n);
-    const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ], off = (T)off_d;
-    const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF];
-    const T f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]),
-            a_att = (T)prm[P_AATT];
-    T w = T(0);
     for (int kk = 0; kk < cnt; ++kk) {
         int k = split + kk;
         if (k >= cnt) k -= cnt;
@@ -540,10 +571,18 @@ FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, 
         const V3<T> xm = Store<T>::ld3(pos, base + m);
         const V3<T> pm = Store<T>::ld3(pax, base + m);
         const bool n_is_i = k >= split;
-        const PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
-                                            f_rep, a_rep, f_att, a_att);
-        w = w + pair_stiffness<T>(pl, n_is_i ? pn : pm, n_is_i ? pm : pn, prm).w;
+        visit(pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, law), m, n_is_i, pm);
     }
+}
+
+// The share of the fiber in slot n over its row (GPU path, k_stiff_share): w of each pair in fiber_forces's order
+template <typename T>
+FP_HD T fiber_share(int n, long long base, const double* prm, const double* rp, double off_d, const T* pos, const T* pax, const int* row, int cnt,
+                    int split) {
+    const V3<T> pn = Store<T>::ld3(pax, base + n);
+    T w = T(0);
+    visit_row<T>(n, base, pair_law<T>(prm, rp, off_d), pos, pax, row, cnt, split,
+                 [&](const PairLoad<T>& pl, int, bool n_is_i, const V3<T>& pm) { w = w + pair_stiffness<T>(pl, n_is_i ? pn : pm, n_is_i ? pm : pn, prm).w; });
     return stiff_share<T>(w);
 }
 
@@ -562,20 +601,8 @@ FP_HD unsigned long long fiber_forces(int n, long long base, bool record, bool n
     V3<T> Tq = v3<T>(T(0), T(0), T(0));
     unsigned long long bad = 0ull;
     if (needs_pairs) {
-        const T Lx = (T)rp[RP_LX], Ly = (T)rp[RP_LY], Lz = (T)rp[RP_LZ];
-        const T off = (T)off_d;
-        const T l = (T)prm[P_L], cutoff = (T)prm[P_CUTOFF], limit = -(T)prm[P_MAX_OVERLAP];
-        const T f_rep = (T)(prm[P_FREP] * rp[RP_FORCE_UNIT]), a_rep = (T)prm[P_AREP], f_att = (T)(prm[P_FATT] * rp[RP_FORCE_UNIT]),
-                a_att = (T)prm[P_AATT];
-        for (int kk = 0; kk < cnt; ++kk) {
-            int k = split + kk;
-            if (k >= cnt) k -= cnt;
-            const int m = row[k];
-            const V3<T> xm = Store<T>::ld3(pos, base + m);
-            const V3<T> pm = Store<T>::ld3(pax, base + m);
-            const bool n_is_i = k >= split;
-            PairLoad<T> pl = pair_load<T>(n_is_i ? xn : xm, n_is_i ? pn : pm, n_is_i ? xm : xn, n_is_i ? pm : pn, Lx, Ly, Lz, off, l, cutoff,
-                                          f_rep, a_rep, f_att, a_att);
+        const T limit = -(T)prm[P_MAX_OVERLAP];
+        visit_row<T>(n, base, pair_law<T>(prm, rp, off_d), pos, pax, row, cnt, split, [&](PairLoad<T> pl, int m, bool n_is_i, const V3<T>& pm) {
             if (share != nullptr) relax_canonical<T>(pl, n, m, n_is_i, base, pn, pm, share, prm);
             if (n_is_i) {
                 F = add(F, pl.Fi);
@@ -586,7 +613,7 @@ FP_HD unsigned long long fiber_forces(int n, long long base, bool record, bool n
                 Tq = add(Tq, pl.Tj);
             }
             if (pl.h < limit) bad |= 2ull;
-        }
+        });
     }
     const Q4<T> q = Store<T>::ld4(quat, g);
     if (!(f_isfinite(xn.x) && f_isfinite(xn.y) && f_isfinite(xn.z) && f_isfinite(q.w) && f_isfinite(q.x) && f_isfinite(q.y) && f_isfinite(q.z)))
@@ -727,16 +754,7 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     const long long base = (long long)r * N;
     const double* rp = rprm + r * RP_STRIDE;
     const int* ri = rint + r * RI_STRIDE;
-    StepInfo info;
-    info.step = ctr[C_STEP];
-    info.hist = ctr[C_HIST] != 0;
-    info.observe = observe != 0;
-    info.record = info.observe || (info.step % every) == 0;
-    info.brownian = brownian != 0;
-    info.needs_pairs = needs_pairs != 0;
-    info.seed = (unsigned int)ri[RI_SEED];
-    info.stream = (unsigned int)ri[RI_STREAM];
-    info.off_new = advance_offset(rep[r * REP_STRIDE + REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
+    const StepInfo info = step_info(ctr, prm, rp, ri, rep + r * REP_STRIDE, observe, every, brownian, needs_pairs);
     // slots of the state being written (next) and of the state being left (now)
     const int nxt = MERGED ? (int)((info.step + 1) & 1) : 0;
     const int now = MERGED ? (int)(info.step & 1) : 0;
