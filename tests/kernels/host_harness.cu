@@ -24,7 +24,16 @@ void h_integrate(int gx, int gy, int bx, long long* ctr, const double* prm, cons
     for (int r = 0; r < gy; ++r) {
         const double* rp = rprm + r * RP_STRIDE;
         const int* ri = rint + r * RI_STRIDE;
-        const StepInfo info = step_info(ctr, prm, rp, ri, rep + r * REP_STRIDE, observe, every, brownian, needs_pairs);
+        StepInfo info;
+        info.step = step0;
+        info.hist = ctr[C_HIST] != 0;
+        info.observe = observe != 0;
+        info.record = info.observe || (info.step % every) == 0;
+        info.brownian = brownian != 0;
+        info.needs_pairs = needs_pairs != 0;
+        info.seed = (unsigned int)ri[RI_SEED];
+        info.stream = (unsigned int)ri[RI_STREAM];
+        info.off_new = advance_offset(rep[r * REP_STRIDE + REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
         const bool cells = info.needs_pairs && !ri[RI_BRUTE];
         double sums[12] = {0};
         double dmax_all = 0.0;

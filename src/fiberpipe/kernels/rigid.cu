@@ -160,22 +160,6 @@ struct StepInfo {
     unsigned int seed, stream;  // the replica's Philox key (Scene.noise_key)
 };
 
-// Replica r's StepInfo for the step counted in ctr (the integration kernel and the serial harness read it alike)
-FP_HD StepInfo step_info(const long long* ctr, const double* prm, const double* rp, const int* ri, const double* rep_r, int observe, int every,
-                         int brownian, int needs_pairs) {
-    StepInfo info;
-    info.step = ctr[C_STEP];
-    info.hist = ctr[C_HIST] != 0;
-    info.observe = observe != 0;
-    info.record = info.observe || (info.step % every) == 0;
-    info.brownian = brownian != 0;
-    info.needs_pairs = needs_pairs != 0;
-    info.seed = (unsigned int)ri[RI_SEED];
-    info.stream = (unsigned int)ri[RI_STREAM];
-    info.off_new = advance_offset(rep_r[REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
-    return info;
-}
-
 // ---- the split integrator (engine/integrator.py, engine/rigid.py RigidModel.relaxed_force) ------------------------
 // Integrator.split for the split integrator: AB2 on the flow's rates (u = U, om = Jeffery), the contact rates
 // (mob, rmob) as dt x rate outside the history (ue, we; the Brownian rates are added to them).
@@ -754,7 +738,16 @@ __global__ void k_integrate(long long* ctr, const double* __restrict__ prm, cons
     const long long base = (long long)r * N;
     const double* rp = rprm + r * RP_STRIDE;
     const int* ri = rint + r * RI_STRIDE;
-    const StepInfo info = step_info(ctr, prm, rp, ri, rep + r * REP_STRIDE, observe, every, brownian, needs_pairs);
+    StepInfo info;
+    info.step = ctr[C_STEP];
+    info.hist = ctr[C_HIST] != 0;
+    info.observe = observe != 0;
+    info.record = info.observe || (info.step % every) == 0;
+    info.brownian = brownian != 0;
+    info.needs_pairs = needs_pairs != 0;
+    info.seed = (unsigned int)ri[RI_SEED];
+    info.stream = (unsigned int)ri[RI_STREAM];
+    info.off_new = advance_offset(rep[r * REP_STRIDE + REP_OFF_A], rp[RP_SHEAR], rp[RP_LX], rp[RP_LZ], prm[P_DT]);
     // slots of the state being written (next) and of the state being left (now)
     const int nxt = MERGED ? (int)((info.step + 1) & 1) : 0;
     const int now = MERGED ? (int)(info.step & 1) : 0;
