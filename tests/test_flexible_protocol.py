@@ -4,6 +4,7 @@ import math
 import numpy as np
 import pytest
 import xarray as xr
+from test_flexible_dynamics import backend, frame_along
 
 from fiberpipe.backends.numpy_flexible import NumpyFlexibleBackend
 from fiberpipe.engine.flexible import initial_flexible_state
@@ -11,7 +12,9 @@ from fiberpipe.engine.protocol import Protocol
 from fiberpipe.simulation import run
 from fiberpipe.io.trajectory import series
 from fiberpipe.physics import flexible as fx
-from fiberpipe.scene import load_scene
+from fiberpipe.physics.geometry import segment_contact
+from fiberpipe.scene import ConfigError, load_scene
+from fiberpipe.space import minimum_image
 
 THESIS = Protocol(kind="dry_rehydrate", times=(100, 378, 678, 956, 1256, 1756), alpha=0.9995, beta=0.9995, ratio=4.0)
 
@@ -118,3 +121,67 @@ def test_a_resumed_dry_rehydrate_run_equals_an_uninterrupted_one(tmp_path):
     with netCDF4.Dataset(ref) as a, netCDF4.Dataset(out) as b:
         for name in ("center", "quaternion", "unwrapped_center", "frame_box", "le_offset", "series_stress", "series_volume_fraction"):
             assert np.array_equal(np.asarray(a[name][:]), np.asarray(b[name][:])), name
+
+
+# ---- box changes while rehydrating (docs/flexible.md, "Box changes while rehydrating") ----------------------------
+def test_the_largest_rehydration_jump_is_the_largest_growth_of_the_side_over_the_steps():
+    """largest_box_jump against the side at every step of the rehydration, at the steps where the backends change it
+    (box_update_steps), and against the unclamped growth side (1 - beta^(10 box_every / 3)) of the last changes."""
+    side, dt = 587.567, 1e-4
+    for beta, every in ((0.9995, 0.1), (0.99, 0.1), (0.995, 0.4)):
+        p = Protocol(kind="dry_rehydrate", times=THESIS.times, alpha=0.9995, beta=beta, ratio=4.0, box_every=every)
+        k = p.box_update_steps(dt)
+        steps = range(int(p.times[2] / dt) // k * k, int(p.times[3] / dt) + 2 * k, k)
+        sides = np.array([side * p.box_scale(s * dt) for s in steps])
+        assert p.largest_box_jump(side) == pytest.approx(np.diff(sides).max(), rel=1e-9)
+        assert p.largest_box_jump(side) <= side * (1 - beta ** (10 * every / 3)) * (1 + 1e-12)
+    assert p.largest_box_jump(side) == pytest.approx(side * (1 - 0.995 ** (4 / 3)), rel=0.01)
+    assert THESIS.largest_box_jump(side) == pytest.approx(0.0979, abs=1e-4)  # the thesis's run at 1280 x 5, Phi_min = 0.003
+    assert Protocol(kind="none").largest_box_jump(side) == 0.0
+
+
+def test_a_rehydration_box_change_pushes_fibers_interlocked_across_a_face_into_each_other():
+    """The mechanism behind the check: the box grows with the centres of mass fixed, so the image of a fiber that
+    sticks out through the bottom face moves up by the growth dL at once. Fiber J (axis (1, 0, 1)/sqrt 2, centre
+    just inside the bottom) pokes its first segment out; its image near the top sits 0.1 b above fiber I (along y)
+    along their common normal n = (1, 0, -1)/sqrt 2. One change closes their gap by dL |n_z| = dL / sqrt 2 exactly."""
+    protocol = {"kind": "dry_rehydrate", "t": [0.0, 0.1, 0.2, 0.5, 0.6, 0.7], "alpha": 0.2, "beta": 0.85, "ratio": 1.5,
+                "box_every": 0.01}  # fmt: skip
+    L0, gap = 200.0, 0.1
+    side = L0 * Protocol(kind="dry_rehydrate", times=tuple(protocol["t"]), alpha=0.2, beta=0.85, ratio=1.5).box_scale(0.29)
+    pj, n = np.array([1.0, 0.0, 1.0]) / math.sqrt(2), np.array([1.0, 0.0, -1.0]) / math.sqrt(2)
+    com_j = np.array([0.0, 0.0, 5.0 - side / 2])
+    image = com_j - 2 * 10.0 * pj + [0.0, 0.0, side]  # J's first segment (segment length 10 b) seen across the face
+    com_i = image - (2.0 + gap) * n
+    sc, b = backend({"bend_angle": 0.0, "shear_rate": 0.0, "box": [L0] * 3, "protocol": protocol, "t_end": 0.7},
+                    [com_i, com_j], [frame_along([0, 1, 0]), frame_along(pj)])
+
+    def h(state):
+        x = state.position[0]
+        s = minimum_image(x[5] - x[2], state.box[0], 0.0)  # J's first segment from I's middle one
+        return float(segment_contact(s, np.array([0.0, 1.0, 0.0]), pj, sc.segment_half_length).gap[()]) - 2.0
+
+    st = b.state.copy()
+    st.step, st.box[0] = int(round(0.3 / sc.dt)), side  # rehydrating: the box at t = 0.29, about to grow
+    before = h(st)
+    assert b._change_box(st, 0)
+    jump = st.box[0][2] - side
+    assert before == pytest.approx(gap, abs=1e-9) and jump > 0.5 and abs(com_j[2] - st.center_of_mass[0][1][2]) < 1e-12
+    assert h(st) - before == pytest.approx(-jump / math.sqrt(2), rel=1e-9)
+
+
+def test_a_capped_scene_whose_rehydration_jumps_exceed_the_cap_is_refused():
+    """The thesis's rate passes (0.098 b a change at 1280 x 5 against the cap's 0.15 b); ten times faster (0.98 b) is
+    refused, naming protocol.beta and the rates that would pass, unless allow_box_jumps; an uncapped scene is not
+    checked (a jump that deep ends in a runaway overlap, which stops the run)."""
+    thesis = {"model": "flexible", "n_fibers": 1280, "segments": 5, "aspect_ratio": 75.0, "volume_fraction": 0.003,
+              "interaction": {"overlap_cap": 1.85}, "dt": 1e-4, "t_end": 1756.0,
+              "protocol": {"kind": "dry_rehydrate", "t": [100, 378, 678, 956, 1256, 1756]}}  # fmt: skip
+    assert load_scene(thesis).protocol.beta == 0.9995
+    fast = {**thesis, "t_end": 76.0, "protocol": {"kind": "dry_rehydrate", "t": [5, 33, 38, 66, 71, 76], "alpha": 0.995, "beta": 0.995}}
+    with pytest.raises(ConfigError, match=r"protocol\.beta.*0\.980 b.*0\.150 b.*beta >= 0\.99923.*allow_box_jumps"):
+        load_scene(fast)
+    assert load_scene({**fast, "protocol": {**fast["protocol"], "allow_box_jumps": True}}).protocol.beta == 0.995
+    assert load_scene({**fast, "interaction": {"overlap_cap": None}}).overlap_cap is None
+    with pytest.raises(ConfigError, match="protocol.allow_box_jumps"):
+        load_scene({**fast, "protocol": {**fast["protocol"], "allow_box_jumps": "yes"}})

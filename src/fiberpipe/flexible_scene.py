@@ -52,7 +52,7 @@ FLEXIBLE_KNOWN_SUB = {
     "cutoffs": {"friction", "normal"},
     "neighbour": {"skin"},
 }
-PROTOCOL_KEYS = {"none": {"kind", "rest_from"}, "dry_rehydrate": {"kind", "t", "alpha", "beta", "ratio", "box_every"}}
+PROTOCOL_KEYS = {"none": {"kind", "rest_from"}, "dry_rehydrate": {"kind", "t", "alpha", "beta", "ratio", "box_every", "allow_box_jumps"}}
 PROTOCOL_DEFAULTS = {"alpha": 0.9995, "beta": 0.9995, "ratio": 4.0, "box_every": 0.1, "rest_from": None}
 FLEXIBLE_MIN_BOX_FIBER_LENGTHS = 2.3
 """Ch. 4: box sides are at least 2.3 L, even at Phi_max."""
@@ -258,7 +258,29 @@ def parse_protocol(cfg: dict, dt: float, t_end: float):
                                         f" to Phi_min; t4 - t3 must be at least {need_wet:.4f}")
     if t_end > t[5] * (1 + 1e-12):
         raise ConfigError("t_end", f"must not exceed the protocol's last time t6 = {t[5]}, got {t_end}")
+    if not isinstance(full.get("allow_box_jumps", False), bool):  # no default written back: scene hashes stay as they were
+        raise ConfigError("protocol.allow_box_jumps", f"must be true or false, got {full['allow_box_jumps']!r}")
     return Protocol(kind="dry_rehydrate", times=t, alpha=alpha, beta=beta, ratio=ratio, box_every=box_every)
+
+
+def check_rehydration_jumps(protocol, side: float, h_min: float, allowed: bool) -> None:
+    """Refuse a rehydration whose box changes push fibers interlocked across a face of the periodic box deeper into
+    each other than the overlap cap (Protocol.largest_box_jump): there the capped repulsion stops growing and the
+    pair stays crossed, silently (docs/flexible.md, "Box changes while rehydrating"). Without a cap a jump this deep
+    ends in a runaway overlap, which stops the run by itself, so only capped scenes are checked.
+    """
+    jump = protocol.largest_box_jump(side)
+    depth = -h_min
+    if allowed or not math.isfinite(depth) or jump <= depth:
+        return
+    every = protocol.box_every
+    beta_min = (1.0 - depth / side) ** (3.0 / (10.0 * every))
+    every_max = 3.0 * math.log(1.0 - depth / side) / (10.0 * math.log(protocol.beta))
+    raise ConfigError("protocol.beta", f"a rehydration box change grows the side (up to {side:.1f} b) by up to {jump:.3f} b at"
+                                       f" once, deeper than the overlap cap's {depth:.3f} b (interaction.overlap_cap): fibers"
+                                       f" interlocked across a face of the box are pushed through each other and stay crossed;"
+                                       f" need beta >= {beta_min:.6f} at box_every = {every}, or box_every <= {every_max:.4g}"
+                                       f" at beta = {protocol.beta}, or protocol.allow_box_jumps: true")
 
 
 def build_flexible_scene(user: dict) -> FlexibleScene:
@@ -342,6 +364,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     if smallest <= 2.0 * reach:
         raise ConfigError("box", f"every side must exceed 2 (2 l + 2 + cutoffs.normal + skin) = {2 * reach:.3f} b at all"
                                  f" times so that each segment pair has one nearest image, got {smallest:.3f} b")
+    check_rehydration_jumps(protocol, max(box), -math.inf if cap is None else cap - 2.0, cfg["protocol"].get("allow_box_jumps", False))
     densest = n * v_fib / (box[0] * box[1] * box[2]) * (protocol.ratio if protocol.drying else 1.0)
     if densest > CYLINDER_CLOSE_PACKING:
         raise ConfigError("volume_fraction", f"exceeds close packing of spherocylinders ({CYLINDER_CLOSE_PACKING:.4f})"

@@ -65,6 +65,21 @@ class Protocol:
         """Box side / initial side at time t: (Phi_min / Phi(t))^(1/3)."""
         return self.phi_ratio(t) ** (-1.0 / 3.0)
 
+    def largest_box_jump(self, side: float) -> float:
+        """The largest growth of a box side of ``side`` (its length at Phi_min) in one rehydration box change; 0 when
+        the box never grows.
+
+        Rehydration grows the box with the fibers' centres of mass fixed (see the module's docstring), so each change
+        moves every periodic image by the growth at once: two fibers interlocked across a face of the box are pushed
+        that far into each other in one step, across an edge sqrt(2) and across a corner sqrt(3) times that far
+        (docs/flexible.md, "Box changes while rehydrating"). The changes fall at the multiples of box_every.
+        """
+        if not self.drying:
+            return 0.0
+        first, last = math.floor(self.times[2] / self.box_every), math.ceil(self.times[3] / self.box_every)
+        sides = [side * self.box_scale(k * self.box_every) for k in range(first, last + 1)]
+        return max([0.0] + [b - a for a, b in zip(sides, sides[1:])])
+
     def box_update_steps(self, dt: float) -> int:
         """Steps between box changes (0: the box never changes)."""
         return int(round(self.box_every / dt)) if self.drying else 0
