@@ -170,17 +170,58 @@ def test_a_rehydration_box_change_pushes_fibers_interlocked_across_a_face_into_e
     assert h(st) - before == pytest.approx(-jump / math.sqrt(2), rel=1e-9)
 
 
-def test_a_capped_scene_whose_rehydration_jumps_exceed_the_cap_is_refused():
-    """The thesis's rate passes (0.098 b a change at 1280 x 5 against the cap's 0.15 b); ten times faster (0.98 b) is
-    refused, naming protocol.beta and the rates that would pass, unless allow_box_jumps; an uncapped scene is not
-    checked (a jump that deep ends in a runaway overlap, which stops the run)."""
+def test_the_largest_drying_jump_is_the_largest_shrink_over_the_steps_times_the_reach():
+    side_reach = 152.0  # two touching fibers of L = 150 b: centres at most L + 2 b apart
+    for alpha, every in ((0.9995, 0.1), (0.99, 0.1), (0.995, 0.4)):
+        p = Protocol(kind="dry_rehydrate", times=THESIS.times, alpha=alpha, beta=0.9995, ratio=4.0, box_every=every)
+        k, dt = p.box_update_steps(1e-4), 1e-4
+        steps = range(int(p.times[0] / dt) // k * k, int(p.times[1] / dt) + 2 * k, k)
+        scales = np.array([p.box_scale(s * dt) for s in steps])
+        assert p.largest_drying_jump(side_reach) == pytest.approx(side_reach * (1 - scales[1:] / scales[:-1]).max(), rel=1e-9)
+    assert THESIS.largest_drying_jump(side_reach) == pytest.approx(152.0 * (1 - 0.9995 ** (1 / 3)), rel=1e-9)
+    assert Protocol(kind="none").largest_drying_jump(side_reach) == 0.0
+
+
+def test_a_drying_box_change_moves_a_fiber_touching_another_with_its_end_by_its_centres_distance():
+    """Drying scales the centres of mass by f and keeps the shapes: fiber J (along z) touches fiber I (along x, at the
+    origin) with its lower end 0.1 b away, its centre 27.1 b up; one change closes the gap by (1 - f) 27.1 b exactly,
+    far more than the (1 - f) 2.1 b of two fibers touching side to side."""
+    protocol = {"kind": "dry_rehydrate", "t": [0.0, 0.1, 0.2, 0.5, 0.6, 0.7], "alpha": 0.2, "beta": 0.85, "ratio": 1.5,
+                "box_every": 0.01}  # fmt: skip
+    gap = 0.1
+    com_j = np.array([0.0, 0.0, 2.0 + gap + 5.0 + 20.0])  # lowest segment 20 b below the centre, half-axis 5 b
+    sc, b = backend({"bend_angle": 0.0, "shear_rate": 0.0, "box": [200.0] * 3, "protocol": protocol, "t_end": 0.7},
+                    [np.zeros(3), com_j], [frame_along([1, 0, 0]), frame_along([0, 0, 1])])
+
+    def h(state):
+        x = state.position[0]
+        s = minimum_image(x[5] - x[2], state.box[0], 0.0)
+        return float(segment_contact(s, np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), sc.segment_half_length).gap[()]) - 2.0
+
+    st = b.state.copy()
+    st.step = int(round(0.01 / sc.dt))  # the first drying change
+    before = h(st)
+    assert b._change_box(st, 0)
+    f = st.box[0][2] / 200.0
+    assert before == pytest.approx(gap, abs=1e-9) and f < 0.999
+    assert h(st) - before == pytest.approx(-(1 - f) * com_j[2], rel=1e-9)
+
+
+def test_a_capped_scene_whose_box_jumps_exceed_the_cap_is_refused():
+    """The thesis's rates pass (drying 0.025 b, rehydration 0.098 b a change at 1280 x 5, against the cap's 0.15 b);
+    rehydrating ten times faster (0.98 b) is refused naming protocol.beta, drying ten times faster (0.25 b) naming
+    protocol.alpha, each with the rates that would pass, unless allow_box_jumps; an uncapped scene is not checked (a
+    jump that deep ends in a runaway overlap, which stops the run)."""
     thesis = {"model": "flexible", "n_fibers": 1280, "segments": 5, "aspect_ratio": 75.0, "volume_fraction": 0.003,
               "interaction": {"overlap_cap": 1.85}, "dt": 1e-4, "t_end": 1756.0,
               "protocol": {"kind": "dry_rehydrate", "t": [100, 378, 678, 956, 1256, 1756]}}  # fmt: skip
     assert load_scene(thesis).protocol.beta == 0.9995
     fast = {**thesis, "t_end": 76.0, "protocol": {"kind": "dry_rehydrate", "t": [5, 33, 38, 66, 71, 76], "alpha": 0.995, "beta": 0.995}}
-    with pytest.raises(ConfigError, match=r"protocol\.beta.*0\.980 b.*0\.150 b.*beta >= 0\.99923.*allow_box_jumps"):
+    with pytest.raises(ConfigError, match=r"protocol\.alpha.*152\.0 b.*0\.254 b.*0\.150 b.*alpha >= 0\.99704.*allow_box_jumps"):
         load_scene(fast)
+    wet = {**fast, "protocol": {**fast["protocol"], "alpha": 0.9995, "t": [5, 300, 305, 333, 338, 343]}, "t_end": 343.0}
+    with pytest.raises(ConfigError, match=r"protocol\.beta.*0\.980 b.*0\.150 b.*beta >= 0\.99923.*allow_box_jumps"):
+        load_scene(wet)
     assert load_scene({**fast, "protocol": {**fast["protocol"], "allow_box_jumps": True}}).protocol.beta == 0.995
     assert load_scene({**fast, "interaction": {"overlap_cap": None}}).overlap_cap is None
     with pytest.raises(ConfigError, match="protocol.allow_box_jumps"):

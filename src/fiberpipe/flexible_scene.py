@@ -263,24 +263,31 @@ def parse_protocol(cfg: dict, dt: float, t_end: float):
     return Protocol(kind="dry_rehydrate", times=t, alpha=alpha, beta=beta, ratio=ratio, box_every=box_every)
 
 
-def check_rehydration_jumps(protocol, side: float, h_min: float, allowed: bool) -> None:
-    """Refuse a rehydration whose box changes push fibers interlocked across a face of the periodic box deeper into
-    each other than the overlap cap (Protocol.largest_box_jump): there the capped repulsion stops growing and the
-    pair stays crossed, silently (docs/flexible.md, "Box changes while rehydrating"). Without a cap a jump this deep
-    ends in a runaway overlap, which stops the run by itself, so only capped scenes are checked.
+def check_box_jumps(protocol, side: float, reach: float, h_min: float, allowed: bool) -> None:
+    """Refuse a protocol whose box changes can push fibers into each other deeper than the overlap cap in one change
+    (Protocol.largest_drying_jump, largest_box_jump): there the capped repulsion stops growing and the pair stays
+    crossed, silently (docs/flexible.md, "Box changes"). Without a cap a jump this deep ends in a runaway overlap,
+    which stops the run by itself, so only capped scenes are checked. ``side`` is the box side at Phi_min, ``reach``
+    the largest distance of two touching fibers' centres.
     """
-    jump = protocol.largest_box_jump(side)
     depth = -h_min
-    if allowed or not math.isfinite(depth) or jump <= depth:
+    if allowed or not math.isfinite(depth):
         return
     every = protocol.box_every
-    beta_min = (1.0 - depth / side) ** (3.0 / (10.0 * every))
-    every_max = 3.0 * math.log(1.0 - depth / side) / (10.0 * math.log(protocol.beta))
-    raise ConfigError("protocol.beta", f"a rehydration box change grows the side (up to {side:.1f} b) by up to {jump:.3f} b at"
-                                       f" once, deeper than the overlap cap's {depth:.3f} b (interaction.overlap_cap): fibers"
-                                       f" interlocked across a face of the box are pushed through each other and stay crossed;"
-                                       f" need beta >= {beta_min:.6f} at box_every = {every}, or box_every <= {every_max:.4g}"
-                                       f" at beta = {protocol.beta}, or protocol.allow_box_jumps: true")
+    for key, rate, jump, length, what in (
+        ("alpha", protocol.alpha, protocol.largest_drying_jump(reach), reach,
+         f"a drying box change moves touching fibers' centres (up to {reach:.1f} b apart) together by up to"),
+        ("beta", protocol.beta, protocol.largest_box_jump(side), side,
+         f"a rehydration box change grows the side (up to {side:.1f} b) by up to"),
+    ):
+        if jump <= depth:
+            continue
+        rate_min = (1.0 - depth / length) ** (3.0 / (10.0 * every))
+        every_max = 3.0 * math.log(1.0 - depth / length) / (10.0 * math.log(rate))
+        raise ConfigError(f"protocol.{key}", f"{what} {jump:.3f} b at once, deeper than the overlap cap's {depth:.3f} b"
+                                             f" (interaction.overlap_cap): the pairs it presses are pushed through each"
+                                             f" other and stay crossed; need {key} >= {rate_min:.6f} at box_every = {every},"
+                                             f" or box_every <= {every_max:.4g} at {key} = {rate}, or protocol.allow_box_jumps: true")
 
 
 def build_flexible_scene(user: dict) -> FlexibleScene:
@@ -364,7 +371,7 @@ def build_flexible_scene(user: dict) -> FlexibleScene:
     if smallest <= 2.0 * reach:
         raise ConfigError("box", f"every side must exceed 2 (2 l + 2 + cutoffs.normal + skin) = {2 * reach:.3f} b at all"
                                  f" times so that each segment pair has one nearest image, got {smallest:.3f} b")
-    check_rehydration_jumps(protocol, max(box), -math.inf if cap is None else cap - 2.0, cfg["protocol"].get("allow_box_jumps", False))
+    check_box_jumps(protocol, max(box), 2.0 * rp + 2.0, -math.inf if cap is None else cap - 2.0, cfg["protocol"].get("allow_box_jumps", False))
     densest = n * v_fib / (box[0] * box[1] * box[2]) * (protocol.ratio if protocol.drying else 1.0)
     if densest > CYLINDER_CLOSE_PACKING:
         raise ConfigError("volume_fraction", f"exceeds close packing of spherocylinders ({CYLINDER_CLOSE_PACKING:.4f})"

@@ -72,13 +72,27 @@ class Protocol:
         Rehydration grows the box with the fibers' centres of mass fixed (see the module's docstring), so each change
         moves every periodic image by the growth at once: two fibers interlocked across a face of the box are pushed
         that far into each other in one step, across an edge sqrt(2) and across a corner sqrt(3) times that far
-        (docs/flexible.md, "Box changes while rehydrating"). The changes fall at the multiples of box_every.
+        (docs/flexible.md, "Box changes"). The changes fall at the multiples of box_every.
         """
         if not self.drying:
             return 0.0
         first, last = math.floor(self.times[2] / self.box_every), math.ceil(self.times[3] / self.box_every)
         sides = [side * self.box_scale(k * self.box_every) for k in range(first, last + 1)]
         return max([0.0] + [b - a for a, b in zip(sides, sides[1:])])
+
+    def largest_drying_jump(self, reach: float) -> float:
+        """The most one drying box change can move two fibers into each other, for fibers whose centres of mass are at
+        most ``reach`` apart when they touch (L + 2 b); 0 when the box never shrinks.
+
+        Drying moves the centres affinely and keeps the shapes, so a change of scale f moves two fibers' centres d
+        apart by (1 - f) d towards each other; their gap closes by the part of that along the contact normal, which
+        is large for a fiber touching another with its end, or a curved one (docs/flexible.md, "Box changes").
+        """
+        if not self.drying:
+            return 0.0
+        first, last = math.floor(self.times[0] / self.box_every), math.ceil(self.times[1] / self.box_every)
+        scales = [self.box_scale(k * self.box_every) for k in range(first, last + 1)]
+        return reach * max([0.0] + [1.0 - b / a for a, b in zip(scales, scales[1:])])
 
     def box_update_steps(self, dt: float) -> int:
         """Steps between box changes (0: the box never changes)."""
