@@ -74,11 +74,8 @@ class Protocol:
         that far into each other in one step, across an edge sqrt(2) and across a corner sqrt(3) times that far
         (docs/flexible.md, "Box changes"). The changes fall at the multiples of box_every.
         """
-        if not self.drying:
-            return 0.0
-        first, last = math.floor(self.times[2] / self.box_every), math.ceil(self.times[3] / self.box_every)
-        sides = [side * self.box_scale(k * self.box_every) for k in range(first, last + 1)]
-        return max([0.0] + [b - a for a, b in zip(sides, sides[1:])])
+        scales = self._change_scales(2)
+        return side * max([0.0] + [b - a for a, b in zip(scales, scales[1:])])
 
     def largest_drying_jump(self, reach: float) -> float:
         """The most one drying box change can move two fibers into each other, for fibers whose centres of mass are at
@@ -88,11 +85,16 @@ class Protocol:
         apart by (1 - f) d towards each other; their gap closes by the part of that along the contact normal, which
         is large for a fiber touching another with its end, or a curved one (docs/flexible.md, "Box changes").
         """
-        if not self.drying:
-            return 0.0
-        first, last = math.floor(self.times[0] / self.box_every), math.ceil(self.times[1] / self.box_every)
-        scales = [self.box_scale(k * self.box_every) for k in range(first, last + 1)]
+        scales = self._change_scales(0)
         return reach * max([0.0] + [1.0 - b / a for a, b in zip(scales, scales[1:])])
+
+    def _change_scales(self, phase: int) -> list[float]:
+        """box_scale at the box changes (the multiples of box_every) that bracket the drying (phase 0: t1..t2) or the
+        rehydration (phase 2: t3..t4); none for a never-dried run."""
+        if not self.drying:
+            return []
+        first, last = math.floor(self.times[phase] / self.box_every), math.ceil(self.times[phase + 1] / self.box_every)
+        return [self.box_scale(k * self.box_every) for k in range(first, last + 1)]
 
     def box_update_steps(self, dt: float) -> int:
         """Steps between box changes (0: the box never changes)."""
